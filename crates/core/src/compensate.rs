@@ -1,0 +1,268 @@
+//! Hysteresis compensation of the commanded bending angle, one compensator per axis.
+//!
+//! The paper's compensator shifts the commanded angle by `+- w/2` in the direction of motion,
+//! `w` being the backlash width of the tendon-sheath drive (about 20 degrees). Here the
+//! direction is decided by a play operator of width `deadband` on the desired angle, so noise
+//! or a stationary command never makes it chatter, and the shift may ramp over `ramp_s`
+//! seconds instead of stepping (`ramp_s = 0` is the paper's step).
+//!
+//! Every compensator implements [`Compensator`]; fitted models (a backlash inverse, a
+//! Prandtl-Ishlinskii inverse) plug in the same way.
+
+/// A per-axis map from the desired bending angle to the commanded one.
+pub trait Compensator {
+    /// The angle to command (rad) for the desired angle `desired` (rad), `dt` seconds after
+    /// the previous call. Inputs are finite (the control step checks them).
+    fn compensate(&mut self, desired: f64, dt: f64) -> f64;
+    /// Forgets the history (direction of motion), as at power-up.
+    fn reset(&mut self);
+}
+
+/// How to compensate, as configured from the host or a file.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum CompensatorConfig {
+    /// Command the desired angle unchanged.
+    None,
+    /// The paper's directional shift.
+    Directional {
+        /// Backlash width `w` (rad); the shift is `+- w/2`. Paper: 20 degrees.
+        width: f64,
+        /// Reversal of the desired angle (rad) needed to flip the direction of motion.
+        deadband: f64,
+        /// Time (s) for the shift to swing from `-w/2` to `+w/2`; 0 steps at once.
+        ramp_s: f64,
+    },
+}
+
+impl CompensatorConfig {
+    /// The paper's `+- 10` degree step, decided with a 0.5 degree deadband.
+    pub fn paper() -> Self {
+        Self::Directional {
+            width: 20.0_f64.to_radians(),
+            deadband: 0.5_f64.to_radians(),
+            ramp_s: 0.0,
+        }
+    }
+
+    /// Checks the values: finite and non-negative.
+    pub fn validate(&self) -> Result<(), CompensatorError> {
+        match *self {
+            Self::None => Ok(()),
+            Self::Directional {
+                width,
+                deadband,
+                ramp_s,
+            } => {
+                for (name, v) in [("width", width), ("deadband", deadband), ("ramp_s", ramp_s)] {
+                    if !(v.is_finite() && v >= 0.0) {
+                        return Err(CompensatorError(name));
+                    }
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+/// A compensator setting that is NaN, infinite or negative; names the field.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CompensatorError(pub &'static str);
+
+impl core::fmt::Display for CompensatorError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "compensator `{}` must be finite and >= 0", self.0)
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for CompensatorError {}
+
+/// Passes the desired angle through.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct NoCompensation;
+
+impl Compensator for NoCompensation {
+    fn compensate(&mut self, desired: f64, _dt: f64) -> f64 {
+        desired
+    }
+    fn reset(&mut self) {}
+}
+
+/// The paper's compensator: `commanded = desired + s`, where `s` tends to `+w/2` while the
+/// desired angle rises and to `-w/2` while it falls.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DirectionalShift {
+    half_width: f64,
+    deadband: f64,
+    /// Shift change per second; infinite for a step.
+    rate: f64,
+    /// +1 rising, -1 falling, 0 not yet known.
+    direction: f64,
+    /// Extreme of the desired angle since the last reversal.
+    extreme: f64,
+    shift: f64,
+    started: bool,
+}
+
+impl DirectionalShift {
+    /// A compensator of backlash width `width` (rad), `deadband` (rad) and `ramp_s` (s).
+    pub fn new(width: f64, deadband: f64, ramp_s: f64) -> Result<Self, CompensatorError> {
+        CompensatorConfig::Directional {
+            width,
+            deadband,
+            ramp_s,
+        }
+        .validate()?;
+        Ok(Self {
+            half_width: 0.5 * width,
+            deadband,
+            rate: if ramp_s > 0.0 { width / ramp_s } else { f64::INFINITY },
+            direction: 0.0,
+            extreme: 0.0,
+            shift: 0.0,
+            started: false,
+        })
+    }
+
+    /// Current direction of motion: +1 rising, -1 falling, 0 unknown.
+    pub fn direction(&self) -> f64 {
+        self.direction
+    }
+}
+
+impl Compensator for DirectionalShift {
+    fn compensate(&mut self, desired: f64, dt: f64) -> f64 {
+        if !self.started {
+            self.started = true;
+            self.extreme = desired;
+        }
+        // Play operator: the direction flips only once the desired angle has come back from
+        // its extreme since the last flip by more than the deadband.
+        let rising = desired - self.extreme > self.deadband;
+        let falling = self.extreme - desired > self.deadband;
+        if self.direction > 0.0 && desired > self.extreme
+            || self.direction < 0.0 && desired < self.extreme
+        {
+            self.extreme = desired;
+        } else if self.direction <= 0.0 && rising {
+            self.direction = 1.0;
+            self.extreme = desired;
+        } else if self.direction >= 0.0 && falling {
+            self.direction = -1.0;
+            self.extreme = desired;
+        }
+        let target = self.direction * self.half_width;
+        let step = self.rate * dt.max(0.0);
+        self.shift = if step.is_finite() {
+            self.shift + (target - self.shift).clamp(-step, step)
+        } else {
+            target
+        };
+        desired + self.shift
+    }
+
+    fn reset(&mut self) {
+        self.direction = 0.0;
+        self.shift = 0.0;
+        self.started = false;
+    }
+}
+
+/// The compensators the configuration can name, as one type for the control step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AnyCompensator {
+    /// See [`NoCompensation`].
+    None(NoCompensation),
+    /// See [`DirectionalShift`].
+    Directional(DirectionalShift),
+}
+
+impl AnyCompensator {
+    /// The compensator `config` describes.
+    pub fn from_config(config: &CompensatorConfig) -> Result<Self, CompensatorError> {
+        match *config {
+            CompensatorConfig::None => Ok(Self::None(NoCompensation)),
+            CompensatorConfig::Directional {
+                width,
+                deadband,
+                ramp_s,
+            } => Ok(Self::Directional(DirectionalShift::new(width, deadband, ramp_s)?)),
+        }
+    }
+}
+
+impl Compensator for AnyCompensator {
+    fn compensate(&mut self, desired: f64, dt: f64) -> f64 {
+        match self {
+            Self::None(c) => c.compensate(desired, dt),
+            Self::Directional(c) => c.compensate(desired, dt),
+        }
+    }
+    fn reset(&mut self) {
+        match self {
+            Self::None(c) => c.reset(),
+            Self::Directional(c) => c.reset(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DEG: f64 = core::f64::consts::PI / 180.0;
+
+    #[test]
+    fn shifts_by_half_width_in_the_direction_of_motion() {
+        let mut c = DirectionalShift::new(20.0 * DEG, 0.5 * DEG, 0.0).unwrap();
+        assert_eq!(c.compensate(0.0, 1e-3), 0.0);
+        let mut out = 0.0;
+        for i in 1..=100 {
+            out = c.compensate(i as f64 * 0.1 * DEG, 1e-3);
+        }
+        assert!((out - 20.0 * DEG).abs() < 1e-12, "rising: +10 deg on 10 deg");
+        for i in (0..100).rev() {
+            out = c.compensate(i as f64 * 0.1 * DEG, 1e-3);
+        }
+        assert!((out - -10.0 * DEG).abs() < 1e-12, "falling: -10 deg on 0 deg");
+    }
+
+    #[test]
+    fn does_not_chatter_on_noise() {
+        let mut c = DirectionalShift::new(20.0 * DEG, 0.5 * DEG, 0.0).unwrap();
+        for i in 0..=50 {
+            c.compensate(i as f64 * 0.2 * DEG, 1e-3);
+        }
+        assert_eq!(c.direction(), 1.0);
+        // +-0.2 degree noise around a held command never flips the direction.
+        for i in 0..1000 {
+            let noise = if i % 2 == 0 { 0.2 } else { -0.2 } * DEG;
+            c.compensate(10.0 * DEG + noise, 1e-3);
+            assert_eq!(c.direction(), 1.0);
+        }
+        // A real reversal does.
+        c.compensate(9.0 * DEG, 1e-3);
+        assert_eq!(c.direction(), -1.0);
+    }
+
+    #[test]
+    fn ramp_limits_the_rate_of_the_shift() {
+        let mut c = DirectionalShift::new(20.0 * DEG, 0.0, 0.1).unwrap();
+        c.compensate(0.0, 1e-3);
+        let out = c.compensate(1e-3, 1e-3);
+        // 20 degrees over 0.1 s is 0.2 degrees per millisecond.
+        assert!((out - 1e-3 - 0.2 * DEG).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        assert_eq!(
+            DirectionalShift::new(f64::NAN, 0.0, 0.0),
+            Err(CompensatorError("width"))
+        );
+        assert_eq!(
+            DirectionalShift::new(1.0, -1.0, 0.0),
+            Err(CompensatorError("deadband"))
+        );
+    }
+}

@@ -1,0 +1,271 @@
+//! The control step: one target in, motor setpoints out. The firmware calls it every tick and
+//! the host calls the very same function to predict, plan and analyse.
+//!
+//! ```text
+//! desired [ap, rl] (rad) -> compensate (per axis) -> q = angles / l0 (1/m)
+//!   -> tau = argmin 0.5 tau^T W tau, D tau = K q, tmin <= tau <= tmax (N)
+//!   -> y = G tau (m, eq 2) -> motor = spool_ratio * y (m)
+//! ```
+//!
+//! Motor positions are relative to each motor's position where its tendon is just taut at zero
+//! tension; the firmware adds that offset, found while pretensioning.
+
+use crate::alloc::{AllocError, Allocator, Bound};
+use crate::compensate::{AnyCompensator, Compensator, CompensatorConfig, CompensatorError};
+use crate::model::Model;
+use crate::num::{all_finite, hypot};
+use crate::params::{CatheterParams, ParamError};
+
+/// Everything one control step computed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Setpoint<const N: usize> {
+    /// Desired bending angles `[ap, rl]` (rad).
+    pub desired: [f64; 2],
+    /// Commanded angles after hysteresis compensation (rad).
+    pub commanded: [f64; 2],
+    /// Commanded curvature `q` (1/m).
+    pub curvature: [f64; 2],
+    /// Allocated tensions (N).
+    pub tension: [f64; N],
+    /// Which tension bound is active per tendon.
+    pub active: [Bound; N],
+    /// Tendon displacements `y = G tau` (m).
+    pub tendon: [f64; N],
+    /// Motor positions (m) relative to the zero-tension contact.
+    pub motor: [f64; N],
+}
+
+/// Why a control step produced no setpoint. The step's state is then left as it was.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepError {
+    /// A target or the time step is NaN or infinite, or the time step is negative.
+    NonFinite,
+    /// The target bends past the envelope (`max_bending_angle`) on the named axis: 0 = AP,
+    /// 1 = RL, 2 = the combined bend.
+    OutOfEnvelope(u8),
+    /// The commanded bend needs tensions outside `[tmin, tmax]`.
+    Infeasible,
+    /// A motor would leave its stroke (index of the first such motor).
+    Stroke(u8),
+}
+
+impl core::fmt::Display for StepError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NonFinite => write!(f, "target or time step is not finite"),
+            Self::OutOfEnvelope(0) => write!(f, "AP target is past the bending envelope"),
+            Self::OutOfEnvelope(1) => write!(f, "RL target is past the bending envelope"),
+            Self::OutOfEnvelope(_) => write!(f, "combined bend is past the bending envelope"),
+            Self::Infeasible => write!(f, "target needs tensions outside [tmin, tmax]"),
+            Self::Stroke(i) => write!(f, "motor {i} would leave its stroke"),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for StepError {}
+
+impl From<AllocError> for StepError {
+    fn from(e: AllocError) -> Self {
+        match e {
+            AllocError::NonFinite => Self::NonFinite,
+            AllocError::Infeasible => Self::Infeasible,
+        }
+    }
+}
+
+/// Why a control step could not be built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ConfigError {
+    /// The catheter parameters are invalid.
+    Params(ParamError),
+    /// The compensator settings are invalid.
+    Compensator(CompensatorError),
+}
+
+impl core::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Params(e) => write!(f, "catheter parameters: {e}"),
+            Self::Compensator(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for ConfigError {}
+
+impl From<ParamError> for ConfigError {
+    fn from(e: ParamError) -> Self {
+        Self::Params(e)
+    }
+}
+
+impl From<CompensatorError> for ConfigError {
+    fn from(e: CompensatorError) -> Self {
+        Self::Compensator(e)
+    }
+}
+
+/// The controller of one catheter: model, allocator and one compensator per axis.
+#[derive(Debug, Clone)]
+pub struct ControlStep<const N: usize, C: Compensator + Clone = AnyCompensator> {
+    model: Model<N>,
+    allocator: Allocator<N>,
+    compensators: [C; 2],
+    last_active: [Bound; N],
+}
+
+impl<const N: usize> ControlStep<N, AnyCompensator> {
+    /// A control step for `params` with the compensator `config` describes on both axes.
+    pub fn new(params: CatheterParams<N>, config: &CompensatorConfig) -> Result<Self, ConfigError> {
+        let c = AnyCompensator::from_config(config)?;
+        Ok(Self::with_compensators(params, [c, c])?)
+    }
+}
+
+impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
+    /// A control step with the given per-axis compensators `[ap, rl]`.
+    pub fn with_compensators(
+        params: CatheterParams<N>,
+        compensators: [C; 2],
+    ) -> Result<Self, ParamError> {
+        let model = Model::new(params)?;
+        let allocator = Allocator::new(&params)?;
+        Ok(Self {
+            model,
+            allocator,
+            compensators,
+            last_active: [Bound::Lower; N],
+        })
+    }
+
+    /// The model the step uses.
+    pub fn model(&self) -> &Model<N> {
+        &self.model
+    }
+
+    /// The allocator the step uses.
+    pub fn allocator(&self) -> &Allocator<N> {
+        &self.allocator
+    }
+
+    /// Forgets the compensators' history.
+    pub fn reset(&mut self) {
+        for c in self.compensators.iter_mut() {
+            c.reset();
+        }
+        self.last_active = [Bound::Lower; N];
+    }
+
+    /// Checks a desired bend `[ap, rl]` (rad) against the envelope without changing anything.
+    pub fn check_target(&self, desired: [f64; 2]) -> Result<(), StepError> {
+        if !all_finite(&desired) {
+            return Err(StepError::NonFinite);
+        }
+        let limit = self.model.params().max_bending_angle;
+        if desired[0].abs() > limit {
+            return Err(StepError::OutOfEnvelope(0));
+        }
+        if desired[1].abs() > limit {
+            return Err(StepError::OutOfEnvelope(1));
+        }
+        if hypot(desired[0], desired[1]) > limit {
+            return Err(StepError::OutOfEnvelope(2));
+        }
+        Ok(())
+    }
+
+    /// One step toward the desired bend `[ap, rl]` (rad), `dt` (s) after the previous one.
+    /// On error nothing changes (the compensators keep their history).
+    pub fn step(&mut self, desired: [f64; 2], dt: f64) -> Result<Setpoint<N>, StepError> {
+        self.check_target(desired)?;
+        if !(dt.is_finite() && dt >= 0.0) {
+            return Err(StepError::NonFinite);
+        }
+        let mut comp = self.compensators.clone();
+        let [c_ap, c_rl] = &mut comp;
+        let commanded = [c_ap.compensate(desired[0], dt), c_rl.compensate(desired[1], dt)];
+        let setpoint = self.plan(desired, commanded)?;
+        self.compensators = comp;
+        self.last_active = setpoint.active;
+        Ok(setpoint)
+    }
+
+    /// The setpoint for an already compensated command (rad), without touching any state:
+    /// the part of [`Self::step`] after compensation.
+    pub fn plan(&self, desired: [f64; 2], commanded: [f64; 2]) -> Result<Setpoint<N>, StepError> {
+        if !all_finite(&commanded) {
+            return Err(StepError::NonFinite);
+        }
+        let l0 = self.model.params().l0;
+        let curvature = [commanded[0] / l0, commanded[1] / l0];
+        let alloc = self.allocator.allocate_from(curvature, &self.last_active)?;
+        let tendon = self
+            .model
+            .tendon_displacement(&alloc.tension)
+            .map_err(|_| StepError::NonFinite)?;
+        let motor = self.model.motor_from_tendon(&tendon);
+        let stroke = self.model.params().stroke;
+        if let Some(i) = motor.iter().position(|m| m.abs() > stroke) {
+            return Err(StepError::Stroke(i as u8));
+        }
+        Ok(Setpoint {
+            desired,
+            commanded,
+            curvature,
+            tension: alloc.tension,
+            active: alloc.active,
+            tendon,
+            motor,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn step() -> ControlStep<4> {
+        ControlStep::new(CatheterParams::default(), &CompensatorConfig::None).unwrap()
+    }
+
+    #[test]
+    fn forward_of_the_setpoint_is_the_target() {
+        let mut s = step();
+        for target in [[0.0, 0.0], [0.5, 0.0], [0.0, -1.2], [0.7, 1.1], [-2.5, 0.8]] {
+            let sp = s.step(target, 1e-3).unwrap();
+            let q = s.model().forward(&sp.tendon).unwrap();
+            let l0 = s.model().params().l0;
+            for (got, want) in q.iter().zip(target.iter()) {
+                assert!((got * l0 - want).abs() <= 1e-12 * want.abs().max(1e-3), "{target:?}");
+            }
+            // The motors move three times as far as the tendons.
+            assert!((sp.motor[0] - 3.0 * sp.tendon[0]).abs() < 1e-18);
+        }
+    }
+
+    #[test]
+    fn envelope_and_bad_input_change_nothing() {
+        let mut s = ControlStep::<4>::new(CatheterParams::default(), &CompensatorConfig::paper())
+            .unwrap();
+        s.step([0.1, 0.0], 1e-3).unwrap();
+        let before = s.compensators;
+        assert_eq!(s.step([3.0, 0.0], 1e-3), Err(StepError::OutOfEnvelope(0)));
+        assert_eq!(s.step([0.0, f64::NAN], 1e-3), Err(StepError::NonFinite));
+        assert_eq!(s.step([2.0, 2.0], 1e-3), Err(StepError::OutOfEnvelope(2)));
+        assert_eq!(s.step([0.0, 0.0], f64::INFINITY), Err(StepError::NonFinite));
+        assert_eq!(before, s.compensators);
+    }
+
+    #[test]
+    fn compensation_shifts_the_command() {
+        let mut s = ControlStep::<4>::new(CatheterParams::default(), &CompensatorConfig::paper())
+            .unwrap();
+        let mut sp = s.step([0.0, 0.0], 1e-3).unwrap();
+        for i in 1..=100 {
+            sp = s.step([i as f64 * 0.002, 0.0], 1e-3).unwrap();
+        }
+        assert!((sp.commanded[0] - sp.desired[0] - 10f64.to_radians()).abs() < 1e-12);
+    }
+}

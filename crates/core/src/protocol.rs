@@ -1,0 +1,1 @@
+//! The host <-> board wire protocol (written in the firmware-sim issue).

@@ -1,0 +1,3 @@
+//! firmware-sim: the motor board's firmware loop and the simulated plant it drives.
+
+pub mod hal;

@@ -1,0 +1,1 @@
+//! host-cli (work in progress).
