@@ -27,7 +27,9 @@ use crate::num::{all_finite, hypot};
 use crate::params::{CatheterParams, ParamError};
 
 /// Where a tendon's tension sits in the solution.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
 pub enum Bound {
     /// Strictly between the bounds (or, degenerately, on one with zero multiplier).
     #[default]
@@ -132,7 +134,7 @@ impl<const N: usize> Allocator<N> {
             arm_scale = arm_scale.max(hypot(d[0], d[1]));
         }
         let det = a * c - b * b;
-        if !(det > 0.0) || !det.is_finite() {
+        if det.is_nan() || det <= 0.0 || det.is_infinite() {
             return Err(ParamError::RankDeficient);
         }
         let tau_scale = params.tmax.max(1e-300);
@@ -209,10 +211,13 @@ impl<const N: usize> Allocator<N> {
     /// `d_i . lambda / w_i` against its bounds.
     fn classify(&self, lambda: [f64; 2]) -> [Bound; N] {
         let mut set = [Bound::Free; N];
-        for (s, (((d, wi), lo), hi)) in set
-            .iter_mut()
-            .zip(self.arms.iter().zip(self.winv.iter()).zip(self.lo.iter()).zip(self.hi.iter()))
-        {
+        for (s, (((d, wi), lo), hi)) in set.iter_mut().zip(
+            self.arms
+                .iter()
+                .zip(self.winv.iter())
+                .zip(self.lo.iter())
+                .zip(self.hi.iter()),
+        ) {
             let t = dot(*d, lambda) * wi;
             *s = if t < *lo {
                 Bound::Lower
@@ -258,7 +263,10 @@ impl<const N: usize> Allocator<N> {
         };
         // lambda = lambda_p + s * n, s free when fewer than two free tendons are independent.
         let (lambda_p, null) = if det > 1e-12 * trace * trace {
-            ([(c * r[0] - b * r[1]) / det, (a * r[1] - b * r[0]) / det], None)
+            (
+                [(c * r[0] - b * r[1]) / det, (a * r[1] - b * r[0]) / det],
+                None,
+            )
         } else if trace > 0.0 {
             // Rank one: M = trace * u u^T.
             let u = if a >= c { [a, b] } else { [b, c] };
@@ -301,7 +309,11 @@ impl<const N: usize> Allocator<N> {
                 }
                 Bound::Lower | Bound::Upper => {
                     // Lower: d.lambda <= w lo; Upper: d.lambda >= w hi, i.e. -d.lambda <= -w hi.
-                    let (sign, edge) = if *s == Bound::Lower { (1.0, *lo) } else { (-1.0, *hi) };
+                    let (sign, edge) = if *s == Bound::Lower {
+                        (1.0, *lo)
+                    } else {
+                        (-1.0, *hi)
+                    };
                     let slack = sign * (w * edge - g) + w * tol_t;
                     match null {
                         None => ok &= slack >= 0.0,
@@ -378,7 +390,10 @@ impl<const N: usize> Allocator<N> {
                 if det.abs() <= 1e-12 * n2.max(dot(aj, aj)) {
                     continue;
                 }
-                let v = [(ci * aj[1] - cj * ai[1]) / det, (ai[0] * cj - aj[0] * ci) / det];
+                let v = [
+                    (ci * aj[1] - cj * ai[1]) / det,
+                    (ai[0] * cj - aj[0] * ci) / det,
+                ];
                 if inside(v) {
                     return Some(v);
                 }
@@ -470,7 +485,9 @@ mod tests {
             let a = alloc.allocate([0.0, ky]).unwrap();
             let t0 = p.tmin + p.kb[1] * ky / 1.2e-3;
             assert!((a.tension[0] - t0).abs() < 1e-12 * t0);
-            assert_eq!([a.tension[1], a.tension[2], a.tension[3]], [0.5; 3]);
+            for t in [a.tension[1], a.tension[2], a.tension[3]] {
+                assert!((t - 0.5).abs() < 1e-12);
+            }
             assert_eq!(a.active[0], Bound::Free);
         }
         // Both axes: each antagonistic pair independently.
@@ -478,16 +495,18 @@ mod tests {
         let m = moment_of(&p, &a.tension);
         assert!((m[0] - p.kb[0] * -20.0).abs() < 1e-15);
         assert!((m[1] - p.kb[1] * 15.0).abs() < 1e-15);
-        assert_eq!(a.tension[2], 0.5);
-        assert_eq!(a.tension[3], 0.5);
+        assert!((a.tension[2] - 0.5).abs() < 1e-12);
+        assert!((a.tension[3] - 0.5).abs() < 1e-12);
     }
 
     #[test]
     fn zero_tmin_spreads_the_load() {
         // Without a lower bound that binds, the least-norm solution pushes and pulls: with
         // tmin = 0 the push side is cut at zero and the pull side carries everything.
-        let mut p = CatheterParams::<4>::default();
-        p.tmin = 0.0;
+        let p = CatheterParams::<4> {
+            tmin: 0.0,
+            ..CatheterParams::default()
+        };
         let a = Allocator::new(&p).unwrap().allocate([0.0, 10.0]).unwrap();
         assert!((a.tension[0] - p.kb[1] * 10.0 / 1.2e-3).abs() < 1e-12);
         assert_eq!(a.tension[2], 0.0);
@@ -499,9 +518,18 @@ mod tests {
         // (tmax - tmin) * r / Kb is the largest curvature one tendon can hold.
         let k_max = (p.tmax - p.tmin) * 1.2e-3 / p.kb[1];
         assert!(default().allocate([0.0, 0.999 * k_max]).is_ok());
-        assert_eq!(default().allocate([0.0, 1.001 * k_max]), Err(AllocError::Infeasible));
-        assert_eq!(default().allocate([f64::NAN, 0.0]), Err(AllocError::NonFinite));
-        assert_eq!(default().allocate([1e308, 1e308]), Err(AllocError::Infeasible));
+        assert_eq!(
+            default().allocate([0.0, 1.001 * k_max]),
+            Err(AllocError::Infeasible)
+        );
+        assert_eq!(
+            default().allocate([f64::NAN, 0.0]),
+            Err(AllocError::NonFinite)
+        );
+        assert_eq!(
+            default().allocate([1e308, 1e308]),
+            Err(AllocError::Infeasible)
+        );
     }
 
     #[test]
@@ -521,15 +549,18 @@ mod tests {
 
     #[test]
     fn weights_shift_load_to_cheap_tendons() {
-        // Three tendons, the layout under-determined by one: a heavy weight on tendon 1 makes
-        // the optimum load it less than with equal weights.
+        // Six tendons: a heavy weight on tendon 5 makes the optimum load it much less than
+        // with equal weights.
         let mut p = CatheterParams::<6>::symmetric(1e-3);
         p.tmin = 0.0;
         let even = Allocator::new(&p).unwrap().allocate([5.0, 5.0]).unwrap();
         let mut w = [1.0; 6];
-        w[1] = 10.0;
-        let heavy = Allocator::with_weights(&p, w).unwrap().allocate([5.0, 5.0]).unwrap();
-        assert!(heavy.tension[1] < even.tension[1]);
+        w[5] = 10.0;
+        let heavy = Allocator::with_weights(&p, w)
+            .unwrap()
+            .allocate([5.0, 5.0])
+            .unwrap();
+        assert!(even.tension[5] > 0.5 && heavy.tension[5] < 0.5 * even.tension[5]);
         assert!(Allocator::with_weights(&p, [0.0; 6]).is_err());
     }
 }

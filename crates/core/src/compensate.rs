@@ -116,7 +116,11 @@ impl DirectionalShift {
         Ok(Self {
             half_width: 0.5 * width,
             deadband,
-            rate: if ramp_s > 0.0 { width / ramp_s } else { f64::INFINITY },
+            rate: if ramp_s > 0.0 {
+                width / ramp_s
+            } else {
+                f64::INFINITY
+            },
             direction: 0.0,
             extreme: 0.0,
             shift: 0.0,
@@ -186,7 +190,9 @@ impl AnyCompensator {
                 width,
                 deadband,
                 ramp_s,
-            } => Ok(Self::Directional(DirectionalShift::new(width, deadband, ramp_s)?)),
+            } => Ok(Self::Directional(DirectionalShift::new(
+                width, deadband, ramp_s,
+            )?)),
         }
     }
 }
@@ -220,11 +226,17 @@ mod tests {
         for i in 1..=100 {
             out = c.compensate(i as f64 * 0.1 * DEG, 1e-3);
         }
-        assert!((out - 20.0 * DEG).abs() < 1e-12, "rising: +10 deg on 10 deg");
+        assert!(
+            (out - 20.0 * DEG).abs() < 1e-12,
+            "rising: +10 deg on 10 deg"
+        );
         for i in (0..100).rev() {
             out = c.compensate(i as f64 * 0.1 * DEG, 1e-3);
         }
-        assert!((out - -10.0 * DEG).abs() < 1e-12, "falling: -10 deg on 0 deg");
+        assert!(
+            (out - -10.0 * DEG).abs() < 1e-12,
+            "falling: -10 deg on 0 deg"
+        );
     }
 
     #[test]

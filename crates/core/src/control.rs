@@ -185,7 +185,10 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
         }
         let mut comp = self.compensators.clone();
         let [c_ap, c_rl] = &mut comp;
-        let commanded = [c_ap.compensate(desired[0], dt), c_rl.compensate(desired[1], dt)];
+        let commanded = [
+            c_ap.compensate(desired[0], dt),
+            c_rl.compensate(desired[1], dt),
+        ];
         let setpoint = self.plan(desired, commanded)?;
         self.compensators = comp;
         self.last_active = setpoint.active;
@@ -238,7 +241,10 @@ mod tests {
             let q = s.model().forward(&sp.tendon).unwrap();
             let l0 = s.model().params().l0;
             for (got, want) in q.iter().zip(target.iter()) {
-                assert!((got * l0 - want).abs() <= 1e-12 * want.abs().max(1e-3), "{target:?}");
+                assert!(
+                    (got * l0 - want).abs() <= 1e-12 * want.abs().max(1e-3),
+                    "{target:?}"
+                );
             }
             // The motors move three times as far as the tendons.
             assert!((sp.motor[0] - 3.0 * sp.tendon[0]).abs() < 1e-18);
@@ -247,8 +253,8 @@ mod tests {
 
     #[test]
     fn envelope_and_bad_input_change_nothing() {
-        let mut s = ControlStep::<4>::new(CatheterParams::default(), &CompensatorConfig::paper())
-            .unwrap();
+        let mut s =
+            ControlStep::<4>::new(CatheterParams::default(), &CompensatorConfig::paper()).unwrap();
         s.step([0.1, 0.0], 1e-3).unwrap();
         let before = s.compensators;
         assert_eq!(s.step([3.0, 0.0], 1e-3), Err(StepError::OutOfEnvelope(0)));
@@ -260,8 +266,8 @@ mod tests {
 
     #[test]
     fn compensation_shifts_the_command() {
-        let mut s = ControlStep::<4>::new(CatheterParams::default(), &CompensatorConfig::paper())
-            .unwrap();
+        let mut s =
+            ControlStep::<4>::new(CatheterParams::default(), &CompensatorConfig::paper()).unwrap();
         let mut sp = s.step([0.0, 0.0], 1e-3).unwrap();
         for i in 1..=100 {
             sp = s.step([i as f64 * 0.002, 0.0], 1e-3).unwrap();

@@ -198,13 +198,14 @@ mod tests {
     fn continuous_through_zero_curvature() {
         // The series and the closed form agree where they meet, and the pose is Lipschitz
         // across k = 0 with the analytic slope: dp_x/dky = l0^2 / 2 at 0.
-        let mut prev = tip_pose([0.0, -1e-3], L0).unwrap();
+        let mut prev = tip_pose([-0.3e-3, -1e-3], L0).unwrap();
         let mut ky = -1e-3;
         while ky < 1e-3 {
             ky += 1e-6;
             let p = tip_pose([0.3 * ky, ky], L0).unwrap();
             for (a, b) in p.position.iter().zip(prev.position.iter()) {
-                assert!((a - b).abs() < 1e-9, "jump at ky = {ky}");
+                // |dp/dk| <= l0^2 / 2 = 1.8e-3 m^2 near 0, so a 1e-6 step moves < 2e-9 m.
+                assert!((a - b).abs() < 2e-9, "jump at ky = {ky}");
             }
             prev = p;
         }
@@ -216,8 +217,13 @@ mod tests {
         for t in [0.99e-4, 1.01e-4, 1.99e-4, 2.01e-4] {
             let k = t / L0;
             let p = tip_pose([0.0, k], L0).unwrap();
-            let exact_x = (1.0 - libm::cos(t)) / (k * k);
-            assert!(close(p.position[0], exact_x, 1e-12 * exact_x.max(1e-30) + 1e-20));
+            // p_x = ky (1 - cos t) / k^2 with 1 - cos t = 2 sin^2(t/2), without the series.
+            let exact_x = 2.0 * libm::sin(t / 2.0).powi(2) / k;
+            assert!(close(
+                p.position[0],
+                exact_x,
+                1e-12 * exact_x.max(1e-30) + 1e-20
+            ));
         }
     }
 
@@ -226,7 +232,11 @@ mod tests {
         let p = tip_pose([12.0, -30.0], L0).unwrap();
         let [w, x, y, z] = p.quaternion;
         // R e_z = [2(xz + wy), 2(yz - wx), 1 - 2(x^2 + y^2)].
-        let rz = [2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)];
+        let rz = [
+            2.0 * (x * z + w * y),
+            2.0 * (y * z - w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ];
         for (a, b) in rz.iter().zip(p.direction.iter()) {
             assert!(close(*a, *b, 1e-14));
         }
@@ -234,11 +244,20 @@ mod tests {
 
     #[test]
     fn angles_round_trip_through_direction() {
-        for q in [[0.0, 0.0], [10.0, 0.0], [0.0, -25.0], [-20.0, 31.0], [1e-9, 2e-9]] {
+        for q in [
+            [0.0, 0.0],
+            [10.0, 0.0],
+            [0.0, -25.0],
+            [-20.0, 31.0],
+            [1e-9, 2e-9],
+        ] {
             let p = tip_pose(q, L0).unwrap();
             let a = angles_from_direction(p.direction).unwrap();
             let expect = angles_from_curvature(q, L0).unwrap();
-            assert!(close(a[0], expect[0], 1e-12) && close(a[1], expect[1], 1e-12), "{q:?}");
+            assert!(
+                close(a[0], expect[0], 1e-12) && close(a[1], expect[1], 1e-12),
+                "{q:?}"
+            );
             let back = curvature_from_angles(a, L0).unwrap();
             assert!(close(back[0], q[0], 1e-9) && close(back[1], q[1], 1e-9));
         }
@@ -258,8 +277,14 @@ mod tests {
     #[test]
     fn bad_inputs_are_errors() {
         assert_eq!(tip_pose([f64::NAN, 0.0], L0), Err(GeometryError::NonFinite));
-        assert_eq!(tip_pose([0.0, 0.0], 0.0), Err(GeometryError::NonPositiveLength));
-        assert_eq!(angles_from_direction([0.0; 3]), Err(GeometryError::ZeroDirection));
+        assert_eq!(
+            tip_pose([0.0, 0.0], 0.0),
+            Err(GeometryError::NonPositiveLength)
+        );
+        assert_eq!(
+            angles_from_direction([0.0; 3]),
+            Err(GeometryError::ZeroDirection)
+        );
         assert!(angle_between([1.0, 0.0, 0.0], [f64::INFINITY, 0.0, 0.0]).is_err());
     }
 }

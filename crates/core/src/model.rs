@@ -52,8 +52,7 @@ impl<const N: usize> Model<N> {
         let k = Mat2::new(params.kb[0], 0.0, 0.0, params.kb[1]);
         let mut d = SMatrix::<f64, 2, N>::zeros();
         for (mut col, arm) in d.column_iter_mut().zip(params.moment_arms().iter()) {
-            col[0] = arm[0];
-            col[1] = arm[1];
+            col.copy_from_slice(arm);
         }
         let k_inv = Mat2::new(1.0 / params.kb[0], 0.0, 0.0, 1.0 / params.kb[1]);
         let mut g: SMatrix<f64, N, N> = d.transpose() * k_inv * d * params.l0;
@@ -100,7 +99,7 @@ impl<const N: usize> Model<N> {
     /// Moment the tensions produce, `D tau` (N*m), eq (1).
     pub fn moment(&self, tau: &[f64; N]) -> [f64; 2] {
         let m = self.d * SVector::<f64, N>::from_column_slice(tau);
-        [m[0], m[1]]
+        [m.x, m.y]
     }
 
     /// Curvature in static equilibrium under tensions `tau` (N): `q = K^-1 D tau` (1/m), eq (1).
@@ -132,7 +131,7 @@ impl<const N: usize> Model<N> {
             return Err(ModelError::NonFinite);
         }
         let q = self.forward * SVector::<f64, N>::from_column_slice(y);
-        Ok([q[0], q[1]])
+        Ok([q.x, q.y])
     }
 
     /// Motor positions (m from the tendons' unloaded contact point) for tendon displacements
@@ -208,7 +207,10 @@ mod tests {
     #[test]
     fn non_finite_inputs_are_errors() {
         let m = model();
-        assert_eq!(m.forward(&[f64::NAN, 0.0, 0.0, 0.0]), Err(ModelError::NonFinite));
+        assert_eq!(
+            m.forward(&[f64::NAN, 0.0, 0.0, 0.0]),
+            Err(ModelError::NonFinite)
+        );
         assert_eq!(
             m.tendon_displacement(&[f64::INFINITY, 0.0, 0.0, 0.0]),
             Err(ModelError::NonFinite)

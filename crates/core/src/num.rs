@@ -10,10 +10,6 @@ pub(crate) fn sinc(x: f64) -> f64 {
     }
 }
 
-pub(crate) fn sqrt(x: f64) -> f64 {
-    libm::sqrt(x)
-}
-
 pub(crate) fn hypot(x: f64, y: f64) -> f64 {
     libm::hypot(x, y)
 }

@@ -231,7 +231,10 @@ mod tests {
         assert_eq!(p.validate(), Err(ParamError::NonFinite("dx")));
         let mut p = good;
         p.max_bending_angle = 4.0;
-        assert_eq!(p.validate(), Err(ParamError::OutOfRange("max_bending_angle")));
+        assert_eq!(
+            p.validate(),
+            Err(ParamError::OutOfRange("max_bending_angle"))
+        );
     }
 
     #[test]

@@ -253,9 +253,18 @@ mod tests {
     #[test]
     fn min_jerk_passes_through_waypoints_at_rest() {
         let pts = [
-            Waypoint { t: 0.0, angles: [0.0, 0.0] },
-            Waypoint { t: 1.0, angles: [1.0, -0.5] },
-            Waypoint { t: 3.0, angles: [0.0, 0.5] },
+            Waypoint {
+                t: 0.0,
+                angles: [0.0, 0.0],
+            },
+            Waypoint {
+                t: 1.0,
+                angles: [1.0, -0.5],
+            },
+            Waypoint {
+                t: 3.0,
+                angles: [0.0, 0.5],
+            },
         ];
         let mj = MinJerk::new(&pts).unwrap();
         assert_eq!(mj.sample(1.0), [1.0, -0.5]);
@@ -279,10 +288,19 @@ mod tests {
             Err(TrajectoryError::NonFinite("amplitude"))
         );
         let pts = [
-            Waypoint { t: 0.0, angles: [0.0, 0.0] },
-            Waypoint { t: 0.0, angles: [1.0, 0.0] },
+            Waypoint {
+                t: 0.0,
+                angles: [0.0, 0.0],
+            },
+            Waypoint {
+                t: 0.0,
+                angles: [1.0, 0.0],
+            },
         ];
-        assert_eq!(MinJerk::new(&pts).err(), Some(TrajectoryError::NotIncreasing(1)));
+        assert_eq!(
+            MinJerk::new(&pts).err(),
+            Some(TrajectoryError::NotIncreasing(1))
+        );
         assert_eq!(MinJerk::new(&[]).err(), Some(TrajectoryError::Empty));
     }
 }
