@@ -1,1 +1,0 @@
-//! The host <-> board wire protocol (written in the firmware-sim issue).

@@ -1,0 +1,59 @@
+//! The host <-> board wire protocol, shared by the firmware and the host (no_std, no heap).
+//!
+//! - [`messages`]: the message table, [`HostMsg`] (host -> board) and [`BoardMsg`]
+//!   (board -> host);
+//! - [`frame`]: `COBS(seq | postcard | crc32) 0x00` frames, [`encode_frame`] and the
+//!   resynchronising [`FrameDecoder`];
+//! - [`reliable`]: host -> board reliability, [`ReliableSender`] (host) and
+//!   [`ReliableReceiver`] (board): sequence numbers, acks, retransmission on timeout,
+//!   go-back-N after a gap, duplicates answered but never applied twice;
+//! - [`calibration`]: [`WireCalibration`], the wire form of [`crate::CatheterParams`];
+//! - the handshake: `Hello{protocol_version, schema_hash, session_id}` is answered by
+//!   `HelloAck` when [`check_hello`] passes, else by a nack with the reason.
+//!
+//! Board -> host status, telemetry and events carry the board's own sequence number (from a
+//! [`SeqCounter`]) and are not acknowledged; the host counts the gaps with a [`GapCounter`].
+
+pub mod calibration;
+pub mod frame;
+pub mod messages;
+pub mod reliable;
+mod schema;
+
+pub use calibration::{CalibrationError, WireCalibration};
+pub use frame::{
+    EncodeError, FrameDecoder, FrameError, FrameStats, MAX_FRAME, MAX_PAYLOAD, RawFrame, SYNC,
+    encode_frame,
+};
+pub use messages::{
+    BoardConfig, BoardMsg, BoardState, Counters, DriveMode, EventKind, FaultKind, HostMsg,
+    NackReason, PerTendon, StatusReport, TRAJ_POINTS_MAX, Telemetry, TrajPoint,
+};
+pub use reliable::{GapCounter, ReliableReceiver, ReliableSender, SeqCounter};
+pub use schema::SCHEMA_HASH;
+
+/// Version of the protocol. Bump it with every change to the message table or the framing.
+pub const PROTOCOL_VERSION: u16 = 1;
+
+/// The board's check of a `Hello`: `Ok` when the host speaks this protocol version and message
+/// schema, else the nack reason (version first: a different version implies a different hash).
+pub fn check_hello(protocol_version: u16, schema_hash: u64) -> Result<(), NackReason> {
+    if protocol_version != PROTOCOL_VERSION {
+        Err(NackReason::VersionMismatch)
+    } else if schema_hash != SCHEMA_HASH {
+        Err(NackReason::SchemaMismatch)
+    } else {
+        Ok(())
+    }
+}
+
+impl HostMsg {
+    /// This build's `Hello` for session `session_id`.
+    pub fn hello(session_id: u32) -> Self {
+        Self::Hello {
+            protocol_version: PROTOCOL_VERSION,
+            schema_hash: SCHEMA_HASH,
+            session_id,
+        }
+    }
+}
