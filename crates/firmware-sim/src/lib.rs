@@ -1,3 +1,4 @@
 //! firmware-sim: the motor board's firmware loop and the simulated plant it drives.
 
 pub mod hal;
+pub mod plant;

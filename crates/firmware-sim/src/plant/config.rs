@@ -1,0 +1,566 @@
+//! The plant file: every physical value of the simulated world, in TOML.
+//!
+//! Keys carry their unit in their name (`stroke_mm`, `force_peak_n`, `kb_nm2`); the plant
+//! converts them to SI when it is built. Every section and key may be omitted (it then takes
+//! its default), unknown keys are refused, and every value is checked (finite, positive where
+//! it must be, within range) with a message that names the key: for example
+//! `plant.toml: motors.force_peak_n must be > 0`.
+//!
+//! [`default_toml`] is the default file with comments; values not taken from a datasheet, the
+//! paper or DESIGN.md are marked `# estimate` there.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+/// Number of tendons (and motors) of the simulated robot.
+pub const TENDONS: usize = 4;
+
+/// Least plant substep rate (Hz) the simulator accepts.
+pub const MIN_SUBSTEP_HZ: f64 = 10_000.0;
+
+/// Largest number of lumped friction nodes per tendon.
+pub const MAX_FRICTION_NODES: u32 = 64;
+
+/// Why a plant file was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantConfigError {
+    /// The file could not be read.
+    #[error("{file}: {source}")]
+    Io {
+        /// File name as given.
+        file: String,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The text is not valid TOML, has an unknown key or a value of the wrong type. The
+    /// message is toml's, with the line, the column and the key.
+    #[error("{file}: {message}")]
+    Parse {
+        /// File name as given.
+        file: String,
+        /// toml's message (names the key, with a span).
+        message: String,
+    },
+    /// A value parsed but is physically invalid.
+    #[error("{file}: {error}")]
+    Invalid {
+        /// File name as given.
+        file: String,
+        /// Which key and why.
+        error: InvalidValue,
+    },
+}
+
+/// A value outside its valid range: the dotted key (with an index for list entries) and the
+/// rule it breaks.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{key} {rule}")]
+pub struct InvalidValue {
+    /// Dotted key, e.g. `motors.force_peak_n` or `tendons.slack_mm[2]`.
+    pub key: String,
+    /// The rule, e.g. `must be > 0`.
+    pub rule: String,
+}
+
+/// Simulation settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Plant substep rate (Hz); at least 10 kHz.
+    pub substep_hz: f64,
+}
+
+/// The four linear motors (Faulhaber LM 1483-080-11-C) with their drivers' position loops,
+/// and the magnetic coupling of each rod to its tendon anchor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MotorConfig {
+    /// Stroke (mm): positions run from 0 (retracted) to this.
+    pub stroke_mm: f64,
+    /// Moving mass of the rod with its magnet (g).
+    pub rod_mass_g: f64,
+    /// Continuous force (N): the thermal (I^2 t) limit.
+    pub force_continuous_n: f64,
+    /// Peak force (N): the driver's current limit.
+    pub force_peak_n: f64,
+    /// Thermal time constant of the I^2 t limiter (s).
+    pub thermal_time_constant_s: f64,
+    /// Speed limit of the driver's profile (m/s).
+    pub speed_max_m_per_s: f64,
+    /// Acceleration limit of the driver's profile (m/s^2).
+    pub accel_max_m_per_s2: f64,
+    /// Position-loop gain (1/s): velocity command per metre of position error.
+    pub position_gain_per_s: f64,
+    /// Velocity-loop (PI) bandwidth (Hz).
+    pub velocity_bandwidth_hz: f64,
+    /// Viscous friction of the rod's guide (N*s/m).
+    pub viscous_damping_n_s_per_m: f64,
+    /// Encoder resolution (um): reported positions are multiples of it.
+    pub encoder_resolution_um: f64,
+    /// Standard deviation of the force estimate's noise (N).
+    pub force_noise_n: f64,
+    /// Seed of the force-noise generator.
+    pub noise_seed: u64,
+    /// Distance (mm) from the retracted rod to magnetic contact with its tendon anchor, per
+    /// motor.
+    pub contact_gap_mm: [f64; TENDONS],
+    /// Magnetic attraction (N) between rod and anchor just before contact.
+    pub magnet_force_n: f64,
+    /// Decay length (mm) of the attraction: `F = magnet_force_n * exp(-gap / range)`.
+    pub magnet_range_mm: f64,
+}
+
+/// The 3:1 spools between motor rods and tendons.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SpoolConfig {
+    /// Motor displacement per tendon displacement; tendon tension per motor force.
+    pub ratio: f64,
+}
+
+/// The tendons: elastic, slack when not pulled.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TendonConfig {
+    /// Unstretched length of each tendon from spool to tip (m).
+    pub length_m: [f64; TENDONS],
+    /// Axial stiffness `E A` of each tendon (N): stretch = tension * length / EA.
+    pub axial_stiffness_n: [f64; TENDONS],
+    /// Slack (mm of tendon) when the rod makes magnetic contact: the tendon pays out this much
+    /// before it carries tension.
+    pub slack_mm: [f64; TENDONS],
+    /// Lumped friction nodes per tendon along its sheath (2 ..= 64); the tendon is
+    /// `friction_nodes + 1` elastic segments between them.
+    pub friction_nodes: u32,
+}
+
+/// Friction of each tendon in its sheath: at each of the `friction_nodes` nodes a Coulomb
+/// element that holds a tension difference up to `mu (wrap / nodes) (T_left + T_right) / 2 +
+/// coulomb / nodes` (the capstan law, discretised, plus a tension-independent part).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SheathConfig {
+    /// Friction coefficient of tendon on sheath, per tendon.
+    pub friction_coefficient: [f64; TENDONS],
+    /// Total angle the sheath's path turns through, per tendon (deg).
+    pub wrap_angle_deg: [f64; TENDONS],
+    /// Tension-independent friction summed along the sheath, per tendon (N).
+    pub coulomb_n: [f64; TENDONS],
+}
+
+/// The bending section: the plant's true values of eq (1) and what the linear model lacks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CatheterConfig {
+    /// Length of the bending section `l0` (mm).
+    pub length_mm: f64,
+    /// Bending stiffness `[Kb_x, Kb_y]` (N*m^2).
+    pub kb_nm2: [f64; 2],
+    /// x offset of each tendon from the central axis (mm).
+    pub offset_x_mm: [f64; TENDONS],
+    /// y offset of each tendon from the central axis (mm).
+    pub offset_y_mm: [f64; TENDONS],
+    /// Stiffening with bend: the moment is `Kb q (1 + s t^2)`, `t` the total bending angle
+    /// (1/rad^2).
+    pub stiffening_per_rad2: f64,
+}
+
+/// The 6-DoF electromagnetic tracker at the tip (NDI Aurora-like).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrackerConfig {
+    /// Sample rate (Hz).
+    pub rate_hz: f64,
+    /// RMS of the 3-D position error (mm).
+    pub position_rms_mm: f64,
+    /// RMS of the orientation error's rotation angle (deg).
+    pub orientation_rms_deg: f64,
+    /// Seed of the noise generator.
+    pub seed: u64,
+}
+
+/// Every value of the simulated plant. See [`default_toml`] for the documented default file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlantConfig {
+    /// Simulation settings.
+    pub sim: SimConfig,
+    /// Linear motors and their drivers.
+    pub motors: MotorConfig,
+    /// Spools.
+    pub spools: SpoolConfig,
+    /// Tendons.
+    pub tendons: TendonConfig,
+    /// Tendon-sheath friction.
+    pub sheath: SheathConfig,
+    /// Bending section.
+    pub catheter: CatheterConfig,
+    /// EM tracker.
+    pub tracker: TrackerConfig,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self { substep_hz: 10_000.0 }
+    }
+}
+
+impl Default for MotorConfig {
+    fn default() -> Self {
+        Self {
+            stroke_mm: 80.0,
+            rod_mass_g: 12.0,
+            force_continuous_n: 3.6,
+            force_peak_n: 10.0,
+            thermal_time_constant_s: 15.0,
+            speed_max_m_per_s: 1.8,
+            accel_max_m_per_s2: 200.0,
+            position_gain_per_s: 300.0,
+            velocity_bandwidth_hz: 150.0,
+            viscous_damping_n_s_per_m: 0.5,
+            encoder_resolution_um: 1.0,
+            force_noise_n: 0.01,
+            noise_seed: 7,
+            contact_gap_mm: [3.2, 2.6, 4.1, 3.5],
+            magnet_force_n: 0.8,
+            magnet_range_mm: 0.4,
+        }
+    }
+}
+
+impl Default for SpoolConfig {
+    fn default() -> Self {
+        Self { ratio: 3.0 }
+    }
+}
+
+impl Default for TendonConfig {
+    fn default() -> Self {
+        Self {
+            length_m: [1.0; TENDONS],
+            axial_stiffness_n: [6150.0, 6450.0, 6050.0, 6600.0],
+            slack_mm: [0.35, 0.25, 0.45, 0.30],
+            friction_nodes: 8,
+        }
+    }
+}
+
+impl Default for SheathConfig {
+    fn default() -> Self {
+        Self {
+            friction_coefficient: [0.15, 0.15, 0.15, 0.15],
+            wrap_angle_deg: [300.0, 300.0, 300.0, 300.0],
+            coulomb_n: [0.8, 0.8, 0.8, 0.8],
+        }
+    }
+}
+
+impl Default for CatheterConfig {
+    fn default() -> Self {
+        Self {
+            length_mm: 60.3,
+            kb_nm2: [2.1e-4, 1.9e-4],
+            offset_x_mm: [1.22, 0.02, -1.17, -0.03],
+            offset_y_mm: [0.03, 1.18, -0.02, -1.23],
+            stiffening_per_rad2: 0.04,
+        }
+    }
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 40.0,
+            position_rms_mm: 0.5,
+            orientation_rms_deg: 0.3,
+            seed: 42,
+        }
+    }
+}
+
+/// The default plant file, with a comment on every key and `# estimate` on every number that
+/// is not from a datasheet, the paper or DESIGN.md. It parses to [`PlantConfig::default`].
+pub fn default_toml() -> &'static str {
+    DEFAULT_TOML
+}
+
+const DEFAULT_TOML: &str = r##"# zeroslack simulated plant: the world the firmware cannot see.
+# Units are in the key names. Every key may be left out (it then takes the value shown here);
+# unknown keys are refused. "# estimate" marks numbers that are not from a datasheet, the
+# paper or DESIGN.md.
+
+[sim]
+# Plant integration rate (Hz); at least 10 kHz.
+substep_hz = 10000.0
+
+[motors]
+# Faulhaber LM 1483-080-11-C linear motors with their drivers' position loops.
+# Stroke (mm): from the part number.
+stroke_mm = 80.0
+# Moving mass of the rod with its magnet (g).
+rod_mass_g = 12.0  # estimate
+# Continuous force (N), enforced by an I^2 t limiter.
+force_continuous_n = 3.6  # estimate
+# Peak force (N): the driver's current limit.
+force_peak_n = 10.0  # estimate
+# Thermal time constant of the I^2 t limiter (s).
+thermal_time_constant_s = 15.0  # estimate
+# Speed and acceleration limits of the driver's motion profile.
+speed_max_m_per_s = 1.8  # estimate
+accel_max_m_per_s2 = 200.0  # estimate
+# Cascade position loop: P on position (1/s), PI on velocity (bandwidth, Hz).
+position_gain_per_s = 300.0  # estimate
+velocity_bandwidth_hz = 150.0  # estimate
+# Viscous friction of the rod guide (N*s/m).
+viscous_damping_n_s_per_m = 0.5  # estimate
+# Encoder resolution (um): reported positions are multiples of it.
+encoder_resolution_um = 1.0  # estimate
+# Standard deviation of the driver's force estimate (N), and its noise seed.
+force_noise_n = 0.01  # estimate
+noise_seed = 7
+# Travel (mm) from the retracted rod to magnetic contact with the tendon anchor, per motor.
+contact_gap_mm = [3.2, 2.6, 4.1, 3.5]  # estimate
+# Magnetic attraction just before contact (N) and its decay length (mm):
+# F = magnet_force_n * exp(-gap / magnet_range_mm).
+magnet_force_n = 0.8  # estimate
+magnet_range_mm = 0.4  # estimate
+
+[spools]
+# Motor displacement per tendon displacement, tendon tension per motor force (paper: 3:1).
+ratio = 3.0
+
+[tendons]
+# Unstretched length from spool to tip (m).
+length_m = [1.0, 1.0, 1.0, 1.0]  # estimate
+# Axial stiffness EA (N): 0.2 mm steel stretches ~0.16 mm per newton over 1 m (6.3e3 N),
+# here within +-5 % per tendon.
+axial_stiffness_n = [6150.0, 6450.0, 6050.0, 6600.0]  # estimate
+# Slack at magnetic contact (mm of tendon), taken up before the tendon carries tension.
+slack_mm = [0.35, 0.25, 0.45, 0.30]  # estimate
+# Lumped Coulomb friction nodes along each sheath (2 ..= 64).
+friction_nodes = 8
+
+[sheath]
+# Tendon-sheath friction. Each node holds a tension difference up to
+# mu * (wrap / nodes) * T + coulomb / nodes (capstan law plus a tension-independent part).
+friction_coefficient = [0.15, 0.15, 0.15, 0.15]  # estimate
+# Total angle the sheath's path turns through (deg).
+wrap_angle_deg = [300.0, 300.0, 300.0, 300.0]  # estimate
+# Tension-independent friction summed along the sheath (N).
+coulomb_n = [0.8, 0.8, 0.8, 0.8]  # estimate
+
+[catheter]
+# Bending section (10 Fr AcuNav-type): the plant's true values, unknown to the controller.
+# Length l0 (mm).
+length_mm = 60.3  # estimate
+# Bending stiffness about x and y (N*m^2).
+kb_nm2 = [2.1e-4, 1.9e-4]  # estimate
+# Tendon offsets from the central axis (mm): nominally 1.2 mm at 0/90/180/270 degrees.
+offset_x_mm = [1.22, 0.02, -1.17, -0.03]  # estimate
+offset_y_mm = [0.03, 1.18, -0.02, -1.23]  # estimate
+# Stiffening with bend (1/rad^2): moment = Kb q (1 + s t^2), t the total bending angle.
+stiffening_per_rad2 = 0.04  # estimate
+
+[tracker]
+# 6-DoF EM sensor at the tip (NDI Aurora-like).
+rate_hz = 40.0
+# RMS of the 3-D position error (mm) and of the orientation error's angle (deg).
+position_rms_mm = 0.5
+orientation_rms_deg = 0.3
+# Seed of the noise generator.
+seed = 42
+"##;
+
+impl PlantConfig {
+    /// Parses and validates a plant file's text; `file` names it in error messages.
+    pub fn from_toml_str(text: &str, file: &str) -> Result<Self, PlantConfigError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| PlantConfigError::Parse {
+            file: file.to_owned(),
+            message: e.to_string().trim_end().to_owned(),
+        })?;
+        cfg.validate().map_err(|error| PlantConfigError::Invalid {
+            file: file.to_owned(),
+            error,
+        })?;
+        Ok(cfg)
+    }
+
+    /// Reads, parses and validates a plant file.
+    pub fn load(path: &Path) -> Result<Self, PlantConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| PlantConfigError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &file)
+    }
+
+    /// The file text for this configuration (without comments).
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        toml::to_string(self)
+    }
+
+    /// Checks every value; the error names the first offending key.
+    pub fn validate(&self) -> Result<(), InvalidValue> {
+        let s = &self.sim;
+        at_least("sim.substep_hz", s.substep_hz, MIN_SUBSTEP_HZ)?;
+
+        let m = &self.motors;
+        positive("motors.stroke_mm", m.stroke_mm)?;
+        positive("motors.rod_mass_g", m.rod_mass_g)?;
+        positive("motors.force_continuous_n", m.force_continuous_n)?;
+        positive("motors.force_peak_n", m.force_peak_n)?;
+        if m.force_continuous_n > m.force_peak_n {
+            return Err(invalid(
+                "motors.force_continuous_n",
+                "must be <= motors.force_peak_n",
+            ));
+        }
+        positive("motors.thermal_time_constant_s", m.thermal_time_constant_s)?;
+        positive("motors.speed_max_m_per_s", m.speed_max_m_per_s)?;
+        positive("motors.accel_max_m_per_s2", m.accel_max_m_per_s2)?;
+        positive("motors.position_gain_per_s", m.position_gain_per_s)?;
+        positive("motors.velocity_bandwidth_hz", m.velocity_bandwidth_hz)?;
+        if m.velocity_bandwidth_hz * 2.0 * std::f64::consts::PI > 0.2 * s.substep_hz {
+            return Err(invalid(
+                "motors.velocity_bandwidth_hz",
+                "is too high for sim.substep_hz (2 pi f must be <= 0.2 substep_hz)",
+            ));
+        }
+        if m.position_gain_per_s > 0.5 * m.velocity_bandwidth_hz * 2.0 * std::f64::consts::PI {
+            return Err(invalid(
+                "motors.position_gain_per_s",
+                "must be <= pi * motors.velocity_bandwidth_hz (loop stability)",
+            ));
+        }
+        non_negative("motors.viscous_damping_n_s_per_m", m.viscous_damping_n_s_per_m)?;
+        positive("motors.encoder_resolution_um", m.encoder_resolution_um)?;
+        non_negative("motors.force_noise_n", m.force_noise_n)?;
+        for (i, g) in m.contact_gap_mm.iter().enumerate() {
+            let key = format!("motors.contact_gap_mm[{i}]");
+            positive(&key, *g)?;
+            if *g >= 0.5 * m.stroke_mm {
+                return Err(invalid(&key, "must be < half of motors.stroke_mm"));
+            }
+        }
+        non_negative("motors.magnet_force_n", m.magnet_force_n)?;
+        positive("motors.magnet_range_mm", m.magnet_range_mm)?;
+
+        positive("spools.ratio", self.spools.ratio)?;
+
+        let t = &self.tendons;
+        each(&t.length_m, "tendons.length_m", positive)?;
+        each(&t.axial_stiffness_n, "tendons.axial_stiffness_n", positive)?;
+        each(&t.slack_mm, "tendons.slack_mm", non_negative)?;
+        if !(2..=MAX_FRICTION_NODES).contains(&t.friction_nodes) {
+            return Err(invalid(
+                "tendons.friction_nodes",
+                &format!("must be in 2 ..= {MAX_FRICTION_NODES}"),
+            ));
+        }
+
+        let sh = &self.sheath;
+        each(&sh.friction_coefficient, "sheath.friction_coefficient", non_negative)?;
+        each(&sh.wrap_angle_deg, "sheath.wrap_angle_deg", non_negative)?;
+        each(&sh.coulomb_n, "sheath.coulomb_n", non_negative)?;
+        for (i, (mu, wrap)) in sh
+            .friction_coefficient
+            .iter()
+            .zip(sh.wrap_angle_deg.iter())
+            .enumerate()
+        {
+            // Each node's capstan factor mu * wrap / nodes must stay below 1, or a node could
+            // hold any tension difference.
+            if mu * wrap.to_radians() / f64::from(t.friction_nodes) >= 1.0 {
+                return Err(invalid(
+                    &format!("sheath.friction_coefficient[{i}]"),
+                    "times sheath.wrap_angle_deg (rad) / tendons.friction_nodes must be < 1",
+                ));
+            }
+        }
+
+        let c = &self.catheter;
+        positive("catheter.length_mm", c.length_mm)?;
+        each(&c.kb_nm2, "catheter.kb_nm2", positive)?;
+        each(&c.offset_x_mm, "catheter.offset_x_mm", finite)?;
+        each(&c.offset_y_mm, "catheter.offset_y_mm", finite)?;
+        non_negative("catheter.stiffening_per_rad2", c.stiffening_per_rad2)?;
+        let mut minor: f64 = 0.0;
+        let mut scale: f64 = 0.0;
+        for (i, (xi, yi)) in c.offset_x_mm.iter().zip(c.offset_y_mm.iter()).enumerate() {
+            scale = scale.max(xi.hypot(*yi));
+            for (xj, yj) in c.offset_x_mm.iter().zip(c.offset_y_mm.iter()).skip(i + 1) {
+                minor = minor.max((xi * yj - yi * xj).abs());
+            }
+        }
+        if !(scale > 0.0 && minor > 1e-6 * scale * scale) {
+            return Err(invalid(
+                "catheter.offset_x_mm",
+                "and catheter.offset_y_mm must span both bending axes",
+            ));
+        }
+
+        let tr = &self.tracker;
+        positive("tracker.rate_hz", tr.rate_hz)?;
+        if tr.rate_hz > s.substep_hz {
+            return Err(invalid("tracker.rate_hz", "must be <= sim.substep_hz"));
+        }
+        non_negative("tracker.position_rms_mm", tr.position_rms_mm)?;
+        non_negative("tracker.orientation_rms_deg", tr.orientation_rms_deg)?;
+        Ok(())
+    }
+}
+
+fn invalid(key: &str, rule: &str) -> InvalidValue {
+    InvalidValue {
+        key: key.to_owned(),
+        rule: rule.to_owned(),
+    }
+}
+
+fn finite(key: &str, v: f64) -> Result<(), InvalidValue> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(key, "must be finite"))
+    }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), InvalidValue> {
+    finite(key, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, "must be > 0"))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> Result<(), InvalidValue> {
+    finite(key, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, "must be >= 0"))
+    }
+}
+
+fn at_least(key: &str, v: f64, min: f64) -> Result<(), InvalidValue> {
+    finite(key, v)?;
+    if v >= min {
+        Ok(())
+    } else {
+        Err(invalid(key, &format!("must be >= {min}")))
+    }
+}
+
+fn each(
+    list: &[f64],
+    key: &str,
+    check: fn(&str, f64) -> Result<(), InvalidValue>,
+) -> Result<(), InvalidValue> {
+    for (i, v) in list.iter().enumerate() {
+        check(&format!("{key}[{i}]"), *v)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,438 @@
+//! The simulated plant: the world the firmware cannot see.
+//!
+//! ```text
+//! drivers (cascade position loops) -> rods -> magnets -> 3:1 spools
+//!   -> elastic tendons with slack, in sheaths with stick-slip friction (hysteresis)
+//!   -> bending section (quasi-static moment balance, true parameters) -> tip pose
+//!   -> EM tracker (noisy, 40 Hz; a separate device)
+//! ```
+//!
+//! [`Plant::step`] advances one substep (at least 10 kHz): each driver computes its force from
+//! the encoder, each rod moves under driver force, tendon load and magnet attraction, each
+//! tendon's friction nodes relax to their stick-slip equilibrium (one Gauss-Seidel sweep), the
+//! bending section solves its moment balance, and the tracker samples when due.
+//!
+//! The firmware reaches the plant only through [`crate::hal::Motors`] (implemented by
+//! [`Plant`] and by the borrowed [`MotorPort`]); the tracker and the truth accessors are for
+//! the host, evaluation and tests.
+//!
+//! Every value comes from a [`PlantConfig`] (a TOML file, see [`default_toml`]).
+
+pub mod catheter;
+pub mod config;
+pub mod motor;
+pub mod tendon;
+pub mod tracker;
+
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use rand_xoshiro::Xoshiro256PlusPlus;
+use zeroslack_core::geometry::{TipPose, tip_pose};
+
+use crate::hal::Motors;
+use catheter::Bending;
+pub use config::{
+    InvalidValue, PlantConfig, PlantConfigError, TENDONS, default_toml,
+};
+use motor::{Motor, MotorParams};
+use tendon::{Tendon, TendonParams};
+pub use tracker::TrackerSample;
+use tracker::Tracker;
+
+/// Why a plant call was refused. Nothing changes when one is returned.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlantError {
+    /// The configuration has an invalid value.
+    #[error("plant configuration: {0}")]
+    Config(#[from] InvalidValue),
+    /// A time step is NaN, infinite, not positive, or longer than one substep.
+    #[error("time step {dt_s} s must be finite, > 0 and <= the substep {max_s} s")]
+    Step {
+        /// The step asked for (s).
+        dt_s: f64,
+        /// The substep (s).
+        max_s: f64,
+    },
+    /// A duration is NaN, infinite or negative.
+    #[error("duration {0} s must be finite and >= 0")]
+    Duration(f64),
+}
+
+/// The simulated motors, spools, tendons, sheaths, bending section and tracker.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    config: PlantConfig,
+    substep: f64,
+    time: f64,
+    substeps: u64,
+    ratio: f64,
+    motor_params: MotorParams,
+    motors: [Motor; TENDONS],
+    tendon_params: [TendonParams; TENDONS],
+    tendons: [Tendon; TENDONS],
+    segment_k: [f64; TENDONS],
+    bending: Bending,
+    tracker: Tracker,
+    force_noise: f64,
+    noise_rng: Xoshiro256PlusPlus,
+    force_readings: [f64; TENDONS],
+}
+
+impl Default for Plant {
+    /// The default plant ([`PlantConfig::default`], which is valid: tested).
+    fn default() -> Self {
+        Self::build(PlantConfig::default())
+    }
+}
+
+impl Plant {
+    /// Validates `config` and builds the plant at rest: rods retracted at 0, drivers
+    /// disabled, tendons unloaded (slack), bending section straight, time 0.
+    pub fn new(config: PlantConfig) -> Result<Self, PlantError> {
+        config.validate()?;
+        Ok(Self::build(config))
+    }
+
+    fn build(config: PlantConfig) -> Self {
+        let m = &config.motors;
+        let mass = m.rod_mass_g * 1e-3;
+        let w = 2.0 * std::f64::consts::PI * m.velocity_bandwidth_hz;
+        let kv = mass * w;
+        let motor_params = MotorParams {
+            stroke: m.stroke_mm * 1e-3,
+            mass,
+            force_continuous: m.force_continuous_n,
+            force_peak: m.force_peak_n,
+            thermal_tau: m.thermal_time_constant_s,
+            speed_max: m.speed_max_m_per_s,
+            accel_max: m.accel_max_m_per_s2,
+            kp: m.position_gain_per_s,
+            kv,
+            ki: kv * w / 4.0,
+            damping: m.viscous_damping_n_s_per_m,
+            resolution: m.encoder_resolution_um * 1e-6,
+            magnet_force: m.magnet_force_n,
+            magnet_range: m.magnet_range_mm * 1e-3,
+        };
+        let motors = m.contact_gap_mm.map(|g| Motor::new(g * 1e-3));
+        let t = &config.tendons;
+        let sh = &config.sheath;
+        let n = t.friction_nodes.max(1);
+        let nf = f64::from(n);
+        let mut tendon_params = [0usize; TENDONS].map(|_| TendonParams {
+            k: 1.0,
+            slack: 0.0,
+            a: 0.0,
+            f: 0.0,
+        });
+        for (i, tp) in tendon_params.iter_mut().enumerate() {
+            let get = |a: &[f64; TENDONS]| a.get(i).copied().unwrap_or(0.0);
+            *tp = TendonParams {
+                k: (nf + 1.0) * get(&t.axial_stiffness_n) / get(&t.length_m),
+                slack: get(&t.slack_mm) * 1e-3,
+                a: 0.5 * get(&sh.friction_coefficient) * get(&sh.wrap_angle_deg).to_radians()
+                    / nf,
+                f: get(&sh.coulomb_n) / nf,
+            };
+        }
+        let segment_k = tendon_params.each_ref().map(|p| p.k);
+        let tendons = [0usize; TENDONS].map(|_| Tendon::new(n as usize));
+        let c = &config.catheter;
+        let mut arms = [[0.0; 2]; TENDONS];
+        for (d, (x, y)) in arms
+            .iter_mut()
+            .zip(c.offset_x_mm.iter().zip(c.offset_y_mm.iter()))
+        {
+            *d = [-y * 1e-3, x * 1e-3];
+        }
+        let bending = Bending {
+            l0: c.length_mm * 1e-3,
+            kb: c.kb_nm2,
+            arms,
+            stiffening: c.stiffening_per_rad2,
+            q: [0.0; 2],
+        };
+        let tr = &config.tracker;
+        let tracker = Tracker::new(
+            tr.rate_hz,
+            tr.position_rms_mm * 1e-3,
+            tr.orientation_rms_deg.to_radians(),
+            tr.seed,
+        );
+        Self {
+            substep: 1.0 / config.sim.substep_hz,
+            time: 0.0,
+            substeps: 0,
+            ratio: config.spools.ratio,
+            motor_params,
+            motors,
+            tendon_params,
+            tendons,
+            segment_k,
+            bending,
+            tracker,
+            force_noise: m.force_noise_n,
+            noise_rng: Xoshiro256PlusPlus::seed_from_u64(m.noise_seed),
+            force_readings: [0.0; TENDONS],
+            config,
+        }
+    }
+
+    /// The configuration the plant was built from.
+    pub fn config(&self) -> &PlantConfig {
+        &self.config
+    }
+
+    /// The substep (s): `1 / sim.substep_hz`.
+    pub fn substep_s(&self) -> f64 {
+        self.substep
+    }
+
+    /// Plant time (s) since it was built.
+    pub fn time_s(&self) -> f64 {
+        self.time
+    }
+
+    /// Substeps taken since it was built.
+    pub fn substeps(&self) -> u64 {
+        self.substeps
+    }
+
+    /// Advances the plant by `dt` (s), at most one substep.
+    pub fn step(&mut self, dt: f64) -> Result<(), PlantError> {
+        if !(dt.is_finite() && dt > 0.0 && dt <= self.substep * (1.0 + 1e-9)) {
+            return Err(PlantError::Step {
+                dt_s: dt,
+                max_s: self.substep,
+            });
+        }
+        self.substep_unchecked(dt);
+        Ok(())
+    }
+
+    /// Advances the plant by `duration` (s) in equal substeps no longer than the configured
+    /// one (a 1 ms advance at 10 kHz is exactly 10 substeps).
+    pub fn advance(&mut self, duration: f64) -> Result<(), PlantError> {
+        if !(duration.is_finite() && duration >= 0.0) {
+            return Err(PlantError::Duration(duration));
+        }
+        if duration == 0.0 {
+            return Ok(());
+        }
+        let steps = (duration / self.substep - 1e-9).ceil().max(1.0);
+        let dt = duration / steps;
+        // `steps` is finite and >= 1; durations beyond u64 substeps are not meaningful.
+        let n = steps.min(u64::MAX as f64) as u64;
+        for _ in 0..n {
+            self.substep_unchecked(dt);
+        }
+        Ok(())
+    }
+
+    fn substep_unchecked(&mut self, dt: f64) {
+        let ratio = self.ratio;
+        let ends = self.bending.tendon_ends();
+        // 1. Drivers and rods under the present tendon loads.
+        for ((m, t), tp) in self
+            .motors
+            .iter_mut()
+            .zip(self.tendons.iter())
+            .zip(self.tendon_params.iter())
+        {
+            let tension = t.proximal_tension(m.tendon_end(ratio), tp);
+            m.step(dt, tension, ratio, &self.motor_params);
+        }
+        // 2. Force estimates: the applied driver force plus sensor noise.
+        if self.force_noise > 0.0 {
+            for (r, m) in self.force_readings.iter_mut().zip(self.motors.iter()) {
+                let n: f64 = self.noise_rng.sample(StandardNormal);
+                *r = m.force + self.force_noise * n;
+            }
+        } else {
+            for (r, m) in self.force_readings.iter_mut().zip(self.motors.iter()) {
+                *r = m.force;
+            }
+        }
+        // 3. Tendon friction nodes relax given the new proximal and present distal ends.
+        let mut last = [0.0; TENDONS];
+        for ((((t, tp), m), w), z) in self
+            .tendons
+            .iter_mut()
+            .zip(self.tendon_params.iter())
+            .zip(self.motors.iter())
+            .zip(ends.iter())
+            .zip(last.iter_mut())
+        {
+            t.relax(m.tendon_end(ratio), *w, tp);
+            *z = t.last_node();
+        }
+        // 4. Bending section moment balance.
+        self.bending.solve(&last, &self.segment_k);
+        self.time += dt;
+        self.substeps += 1;
+        // 5. Tracker.
+        if self.time + 1e-12 >= self.tracker.next_due()
+            && let Ok(pose) = self.tip_pose()
+        {
+            self.tracker.observe(self.time, &pose);
+        }
+    }
+
+    /// A borrowed handle through which firmware drives the motors and nothing else.
+    pub fn motor_port(&mut self) -> MotorPort<'_> {
+        MotorPort { plant: self }
+    }
+
+    /// The oldest tracker sample not yet collected (the tracker runs at `tracker.rate_hz`
+    /// and keeps up to [`tracker::QUEUE_CAPACITY`] samples).
+    pub fn tracker_sample(&mut self) -> Option<TrackerSample> {
+        self.tracker.pop().map(|(s, _)| s)
+    }
+
+    /// Like [`Self::tracker_sample`], with the noiseless pose the sample measured (for tests
+    /// and evaluation of the tracker itself, never for control).
+    pub fn tracker_sample_with_truth(&mut self) -> Option<(TrackerSample, TipPose)> {
+        self.tracker.pop()
+    }
+
+    /// Tracker samples dropped because nobody collected them.
+    pub fn tracker_dropped(&self) -> u64 {
+        self.tracker.dropped()
+    }
+
+    /// True curvature `[kx, ky]` of the bending section (1/m).
+    pub fn curvature(&self) -> [f64; 2] {
+        self.bending.q
+    }
+
+    /// True per-axis bending angles `[ap, rl] = l0 q` (rad).
+    pub fn bending_angles(&self) -> [f64; 2] {
+        [self.bending.q[0] * self.bending.l0, self.bending.q[1] * self.bending.l0]
+    }
+
+    /// True tip pose (noiseless).
+    pub fn tip_pose(&self) -> Result<TipPose, zeroslack_core::geometry::GeometryError> {
+        tip_pose(self.bending.q, self.bending.l0)
+    }
+
+    /// True rod positions (m), unquantised.
+    pub fn rod_positions(&self) -> [f64; TENDONS] {
+        self.motors.each_ref().map(|m| m.x)
+    }
+
+    /// True rod velocities (m/s).
+    pub fn rod_velocities(&self) -> [f64; TENDONS] {
+        self.motors.each_ref().map(|m| m.v)
+    }
+
+    /// Forces the drivers apply (N), noiseless.
+    pub fn driver_forces(&self) -> [f64; TENDONS] {
+        self.motors.each_ref().map(|m| m.force)
+    }
+
+    /// Whether each rod is magnetically latched to its anchor.
+    pub fn latched(&self) -> [bool; TENDONS] {
+        self.motors.each_ref().map(|m| m.latched)
+    }
+
+    /// Rod positions (m) of magnetic contact (truth).
+    pub fn contact_positions(&self) -> [f64; TENDONS] {
+        self.motors.each_ref().map(|m| m.contact)
+    }
+
+    /// Tension of each tendon's proximal segment (N): what the spool carries.
+    pub fn proximal_tensions(&self) -> [f64; TENDONS] {
+        let mut out = [0.0; TENDONS];
+        for (((o, t), tp), m) in out
+            .iter_mut()
+            .zip(self.tendons.iter())
+            .zip(self.tendon_params.iter())
+            .zip(self.motors.iter())
+        {
+            *o = t.proximal_tension(m.tendon_end(self.ratio), tp);
+        }
+        out
+    }
+
+    /// Tension of each tendon's distal segment (N): what pulls on the bending section.
+    pub fn distal_tensions(&self) -> [f64; TENDONS] {
+        let ends = self.bending.tendon_ends();
+        let mut out = [0.0; TENDONS];
+        for (((o, t), tp), w) in out
+            .iter_mut()
+            .zip(self.tendons.iter())
+            .zip(self.tendon_params.iter())
+            .zip(ends.iter())
+        {
+            *o = t.distal_tension(*w, tp);
+        }
+        out
+    }
+
+    /// Every segment's tension (N) of tendon `i`, proximal first (`None` past the last
+    /// tendon).
+    pub fn segment_tensions(&self, i: usize) -> Option<Vec<f64>> {
+        let t = self.tendons.get(i)?;
+        let tp = self.tendon_params.get(i)?;
+        let m = self.motors.get(i)?;
+        let w = self.bending.tendon_ends().get(i).copied()?;
+        Some(t.segment_tensions(m.tendon_end(self.ratio), w, tp))
+    }
+
+    /// Tendon displacements at the spool (m of tendon): `(x - contact) / ratio` once latched.
+    pub fn tendon_proximal_displacements(&self) -> [f64; TENDONS] {
+        self.motors.each_ref().map(|m| m.tendon_end(self.ratio))
+    }
+
+    fn set_enabled_all(&mut self, enabled: bool) {
+        for m in self.motors.iter_mut() {
+            m.set_enabled(enabled, &self.motor_params);
+        }
+    }
+
+    fn set_setpoints(&mut self, setpoints: &[f64; TENDONS]) {
+        for (m, sp) in self.motors.iter_mut().zip(setpoints.iter()) {
+            m.set_setpoint(*sp, &self.motor_params);
+        }
+    }
+
+    fn encoder_positions(&self) -> [f64; TENDONS] {
+        self.motors.each_ref().map(|m| m.encoder(&self.motor_params))
+    }
+}
+
+/// The firmware's view of the plant: four motor drivers, nothing else.
+#[derive(Debug)]
+pub struct MotorPort<'a> {
+    plant: &'a mut Plant,
+}
+
+impl Motors<TENDONS> for MotorPort<'_> {
+    fn set_enabled(&mut self, enabled: bool) {
+        self.plant.set_enabled_all(enabled);
+    }
+    fn set_positions(&mut self, setpoints: &[f64; TENDONS]) {
+        self.plant.set_setpoints(setpoints);
+    }
+    fn positions(&self) -> [f64; TENDONS] {
+        self.plant.encoder_positions()
+    }
+    fn forces(&self) -> [f64; TENDONS] {
+        self.plant.force_readings
+    }
+}
+
+impl Motors<TENDONS> for Plant {
+    fn set_enabled(&mut self, enabled: bool) {
+        self.set_enabled_all(enabled);
+    }
+    fn set_positions(&mut self, setpoints: &[f64; TENDONS]) {
+        self.set_setpoints(setpoints);
+    }
+    fn positions(&self) -> [f64; TENDONS] {
+        self.encoder_positions()
+    }
+    fn forces(&self) -> [f64; TENDONS] {
+        self.force_readings
+    }
+}
