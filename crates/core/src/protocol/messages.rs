@@ -103,6 +103,10 @@ pub enum HostMsg {
     },
     /// Change the run-time configuration.
     Configure(BoardConfig),
+    /// No more points follow the queued ones: when the last is reached, hold there (state
+    /// holding) without reporting an underrun, and stop expecting motion frames (the watchdog
+    /// rests until the next trajectory).
+    EndTrajectory,
 }
 
 /// The board's safety state machine's states.
