@@ -1,1 +1,51 @@
-//! Python bindings (work in progress).
+//! # zeroslack-py
+//!
+//! The native module `zeroslack._native` of the Python package `zeroslack`: a thin pyo3 layer
+//! over `zeroslack-core`. Nothing here models, allocates or plans; every value comes from the
+//! core, and this crate only converts numpy arrays to rows and back, picks the tendon count
+//! `N` at run time (3 to 8) and turns the core's typed errors into Python exceptions.
+//!
+//! Batches (arrays of shape `(M, ...)`) are one call into Rust that releases the GIL.
+//!
+//! The Python API is documented in `python/zeroslack/_native.pyi`.
+
+mod arrays;
+mod compensate;
+mod dispatch;
+mod errors;
+mod geometry;
+mod model;
+mod params;
+mod trajectory;
+
+use pyo3::prelude::*;
+
+/// The native module: classes and functions re-exported by `zeroslack/__init__.py`.
+#[pymodule]
+mod _native {
+    use pyo3::prelude::*;
+
+    #[pymodule_export]
+    use crate::compensate::{PyDirectionalShift, PyNoCompensation};
+    #[pymodule_export]
+    use crate::geometry::{angles_from_curvature, curvature_from_angles, tip_pose};
+    #[pymodule_export]
+    use crate::model::PyModel;
+    #[pymodule_export]
+    use crate::params::PyCatheterParams;
+    #[pymodule_export]
+    use crate::trajectory::{PyMinJerk, PySinusoid};
+
+    #[pymodule_init]
+    fn init(m: &Bound<'_, PyModule>) -> PyResult<()> {
+        let py = m.py();
+        m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+        m.add(
+            "InfeasibleError",
+            py.get_type::<crate::errors::InfeasibleError>(),
+        )?;
+        m.add("MIN_TENDONS", crate::dispatch::MIN_TENDONS)?;
+        m.add("MAX_TENDONS", crate::dispatch::MAX_TENDONS)?;
+        Ok(())
+    }
+}

@@ -1,0 +1,42 @@
+"""zeroslack: the zero-slack separable ICE catheter manipulator from Python.
+
+The model of the paper (eqs 1-3), the minimum-energy tension allocation, the constant-curvature
+tip pose, the hysteresis compensators and the bending-angle trajectories, all computed by the
+Rust crate ``zeroslack-core`` through the native module ``zeroslack._native``. Units are SI
+(m, N, N*m, rad, s); curvature ``q = [kx, ky]`` is in 1/m.
+
+Every function that takes rows accepts one row, shape ``(W,)``, or a batch, shape ``(M, W)``,
+and returns the matching shape; a batch is one call into Rust with the GIL released.
+"""
+
+from ._native import (
+    MAX_TENDONS,
+    MIN_TENDONS,
+    CatheterParams,
+    DirectionalShift,
+    InfeasibleError,
+    MinJerk,
+    Model,
+    NoCompensation,
+    Sinusoid,
+    __version__,
+    angles_from_curvature,
+    curvature_from_angles,
+    tip_pose,
+)
+
+__all__ = [
+    "MAX_TENDONS",
+    "MIN_TENDONS",
+    "CatheterParams",
+    "DirectionalShift",
+    "InfeasibleError",
+    "MinJerk",
+    "Model",
+    "NoCompensation",
+    "Sinusoid",
+    "__version__",
+    "angles_from_curvature",
+    "curvature_from_angles",
+    "tip_pose",
+]

@@ -1,0 +1,296 @@
+"""Type stub of the native module ``zeroslack._native`` (hand-written, checked by
+``mypy.stubtest`` against the built module).
+
+Units are SI: m, N, N*m, rad, s; curvature ``q = [kx, ky]`` in 1/m.
+
+Row functions accept one row, shape ``(W,)``, or a batch, shape ``(M, W)``, of anything numpy
+converts to float64, and return float64 arrays of the matching shape. A batch is one call into
+Rust with the GIL released. Errors:
+
+- ``ValueError`` for invalid input: a wrong shape (the message names the expected shape), NaN
+  or infinity (never silent NaN output), invalid parameters (the core's reason);
+- ``InfeasibleError`` (a ``ValueError``) when no tensions within ``[tmin, tmax]`` hold the
+  requested curvature.
+
+In a batch the message starts with the offending row: ``"row 17: q = [0.0, 400.0]: ..."``.
+"""
+
+from collections.abc import Mapping
+from typing import Any, Literal, final
+
+import numpy as np
+import numpy.typing as npt
+from typing_extensions import Self, TypeAlias
+
+_FloatArray: TypeAlias = npt.NDArray[np.float64]
+
+__all__ = [
+    "MAX_TENDONS",
+    "MIN_TENDONS",
+    "CatheterParams",
+    "DirectionalShift",
+    "InfeasibleError",
+    "MinJerk",
+    "Model",
+    "NoCompensation",
+    "Sinusoid",
+    "__version__",
+    "angles_from_curvature",
+    "curvature_from_angles",
+    "tip_pose",
+]
+
+__version__: str
+#: Smallest supported number of tendons.
+MIN_TENDONS: int
+#: Largest supported number of tendons.
+MAX_TENDONS: int
+
+class InfeasibleError(ValueError):
+    """The requested curvature needs tendon tensions outside [tmin, tmax]."""
+
+@final
+class CatheterParams:
+    """The controller's calibration of one catheter with N tendons (3 <= N <= 8), in SI units.
+
+    Validated by the core when built (``ValueError`` with the core's reason) and immutable;
+    use ``replace`` for a changed copy. Per-tendon values (``dx``, ``dy``, ``lt``, ``kt``) are
+    sequences of one entry per tendon; ``kb`` is a float (both axes) or a pair
+    ``[kb_x, kb_y]``. Keyword-only values left as ``None`` take the core's defaults (80 mm
+    stroke, 10 N motor force, 160 degree envelope).
+    """
+
+    def __new__(
+        cls,
+        l0: float,
+        kb: float | npt.ArrayLike,
+        dx: npt.ArrayLike,
+        dy: npt.ArrayLike,
+        lt: npt.ArrayLike,
+        kt: npt.ArrayLike,
+        tmin: float,
+        tmax: float,
+        spool_ratio: float = 3.0,
+        *,
+        stroke: float | None = None,
+        motor_force_max: float | None = None,
+        max_bending_angle: float | None = None,
+    ) -> Self: ...
+    @staticmethod
+    def default() -> CatheterParams:
+        """The paper's robot: four tendons at 0/90/180/270 degrees on a 1.2 mm radius, a
+        60 mm bending section, tmin 0.5 N, tmax 30 N, a 3:1 spool."""
+    @staticmethod
+    def symmetric(n_tendons: int, radius: float) -> CatheterParams:
+        """``n_tendons`` tendons evenly spaced on a circle of ``radius`` (m), the first at +x,
+        everything else at the defaults."""
+    @property
+    def n_tendons(self) -> int:
+        """Number of tendons N."""
+    @property
+    def l0(self) -> float:
+        """Length of the bending section (m)."""
+    @property
+    def kb(self) -> tuple[float, float]:
+        """Bending stiffness about x and y (N*m^2)."""
+    @property
+    def dx(self) -> tuple[float, ...]:
+        """x offset of each tendon from the central axis (m)."""
+    @property
+    def dy(self) -> tuple[float, ...]:
+        """y offset of each tendon from the central axis (m)."""
+    @property
+    def lt(self) -> tuple[float, ...]:
+        """Unstretched length of each tendon (m)."""
+    @property
+    def kt(self) -> tuple[float, ...]:
+        """Length-normalised stiffness E*A of each tendon (N)."""
+    @property
+    def tmin(self) -> float:
+        """Minimum tension of every tendon (N): the zero-slack bound."""
+    @property
+    def tmax(self) -> float:
+        """Maximum tension of every tendon (N)."""
+    @property
+    def spool_ratio(self) -> float:
+        """Motor displacement per unit tendon displacement (the paper's 3:1 spool)."""
+    @property
+    def stroke(self) -> float:
+        """Usable motor stroke (m)."""
+    @property
+    def motor_force_max(self) -> float:
+        """Largest motor force the drive may command (N)."""
+    @property
+    def max_bending_angle(self) -> float:
+        """Largest bending angle the envelope allows in any plane (rad)."""
+    def to_dict(self) -> dict[str, Any]:
+        """Every field as floats and lists of floats (JSON-ready); ``kb`` is a pair."""
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> CatheterParams:
+        """Parameters from a dict like ``to_dict()``'s. Unknown or missing keys raise
+        ``ValueError`` naming the key; optional keys take the defaults."""
+    def replace(self, **changes: Any) -> CatheterParams:
+        """A validated copy with some fields changed: ``p.replace(tmin=1.0)``."""
+    def __eq__(self, value: object, /) -> bool: ...
+    def __reduce__(self) -> tuple[Any, tuple[dict[str, Any]]]: ...
+
+@final
+class Model:
+    """The paper's model, eqs (1)-(3), and the minimum-energy tension allocation:
+    ``K q = D tau``, ``y = G tau``, ``q = K^-1 D G^-1 y``, with
+    ``tau = argmin 0.5 |tau|^2`` subject to ``D tau = K q`` and ``tmin <= tau <= tmax``."""
+
+    def __new__(cls, params: CatheterParams) -> Self: ...
+    @property
+    def params(self) -> CatheterParams:
+        """The parameters the model was built from."""
+    @property
+    def n_tendons(self) -> int:
+        """Number of tendons N."""
+    @property
+    def K(self) -> _FloatArray:
+        """Bending stiffness ``diag(kb_x, kb_y)`` (N*m^2), shape (2, 2)."""
+    @property
+    def D(self) -> _FloatArray:
+        """Moment arms (m), shape (2, N): column i is ``[-dy_i, dx_i]``."""
+    @property
+    def G(self) -> _FloatArray:
+        """Compliance ``D^T l0 K^-1 D + diag(lt / kt)`` (m/N), shape (N, N)."""
+    def forward(self, y: npt.ArrayLike) -> _FloatArray:
+        """Curvature ``q = K^-1 D G^-1 y`` (1/m) from tendon displacements ``y`` (m):
+        (N,) -> (2,), (M, N) -> (M, 2)."""
+    def allocate(self, q: npt.ArrayLike) -> _FloatArray:
+        """Minimum-energy tensions (N) holding curvature ``q`` (1/m): (2,) -> (N,),
+        (M, 2) -> (M, N). Raises ``InfeasibleError`` naming the row when no tensions in
+        ``[tmin, tmax]`` do."""
+    def inverse(self, q: npt.ArrayLike) -> _FloatArray:
+        """Tendon displacements ``y = G tau(q)`` (m) for curvature ``q`` (1/m):
+        (2,) -> (N,), (M, 2) -> (M, N). ``forward(inverse(q)) == q``."""
+    def motor_positions(self, q: npt.ArrayLike) -> _FloatArray:
+        """Motor positions ``spool_ratio * y`` (m from the zero-tension contact) for
+        curvature ``q`` (1/m): (2,) -> (N,), (M, 2) -> (M, N). Stroke limits are not checked
+        here (the control step does)."""
+
+def tip_pose(q: npt.ArrayLike, l0: float) -> tuple[Any, _FloatArray]:
+    """Constant-curvature tip pose ``(bending_angle_rad, position_m)`` for curvature ``q``
+    (1/m) and section length ``l0`` (m): ``t = |q| l0``,
+    ``p = [ky (1 - cos t), -kx (1 - cos t), k sin t] / k^2`` (continuous through k = 0).
+
+    ``q`` of shape (M, 2) gives arrays of shapes (M,) and (M, 3); one row, shape (2,), gives
+    a float and an array of shape (3,).
+    """
+
+def angles_from_curvature(q: npt.ArrayLike, l0: float) -> _FloatArray:
+    """Per-axis bending angles ``[ap, rl] = l0 q`` (rad) for curvature ``q`` (1/m):
+    (2,) -> (2,), (M, 2) -> (M, 2)."""
+
+def curvature_from_angles(angles: npt.ArrayLike, l0: float) -> _FloatArray:
+    """Curvature ``q = [ap, rl] / l0`` (1/m) for per-axis bending angles (rad):
+    (2,) -> (2,), (M, 2) -> (M, 2)."""
+
+@final
+class DirectionalShift:
+    """The paper's hysteresis compensator on one axis: ``commanded = desired + s`` with
+    ``s -> +width/2`` while the desired angle rises and ``-width/2`` while it falls, the
+    direction decided by a play operator of width ``deadband`` (rad; ``None``: the paper's
+    0.5 degree) and the shift swinging over ``ramp_s`` seconds (0: a step). Stateful."""
+
+    def __new__(cls, width: float, deadband: float | None = None, ramp_s: float = 0.0) -> Self: ...
+    @staticmethod
+    def paper() -> DirectionalShift:
+        """The paper's +-10 degree step (width 20 degrees) with a 0.5 degree deadband."""
+    @property
+    def width(self) -> float:
+        """Backlash width (rad); the shift is +-width/2."""
+    @property
+    def deadband(self) -> float:
+        """Reversal (rad) of the desired angle that flips the direction of motion."""
+    @property
+    def ramp_s(self) -> float:
+        """Time (s) for the shift to swing from -width/2 to +width/2."""
+    @property
+    def direction(self) -> float:
+        """Current direction of motion: +1 rising, -1 falling, 0 not yet known."""
+    def compensate(self, desired: float, dt: float) -> float:
+        """The angle to command (rad) for ``desired`` (rad), ``dt`` (s, finite, >= 0) after
+        the previous call."""
+    def apply(self, desired: npt.ArrayLike, dt: float) -> _FloatArray:
+        """``compensate`` over a sequence ``desired`` (rad, shape (M,)) sampled every ``dt``
+        (s), continuing from the current state; returns shape (M,). On an error (naming the
+        row) the state is unchanged."""
+    def reset(self) -> None:
+        """Forgets the direction of motion, as at power-up."""
+
+@final
+class NoCompensation:
+    """Commands the desired angle unchanged (the same interface as ``DirectionalShift``)."""
+
+    def __new__(cls) -> Self: ...
+    def compensate(self, desired: float, dt: float) -> float:
+        """``desired`` itself (rad)."""
+    def apply(self, desired: npt.ArrayLike, dt: float) -> _FloatArray:
+        """``desired`` (rad, shape (M,)) itself, checked to be finite."""
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+@final
+class Sinusoid:
+    """``offset + amplitude e(t) sin(2 pi (t - ease) / period)`` (rad) on one axis, the
+    envelope ``e`` easing in over the first ``ease`` seconds and out over the last, with
+    ``cycles`` full-amplitude cycles between: the paper's validation target."""
+
+    def __new__(
+        cls,
+        axis: Literal["ap", "rl", "AP", "RL"],
+        amplitude: float,
+        period: float,
+        cycles: float,
+        offset: float = 0.0,
+        ease: float = 0.0,
+    ) -> Self: ...
+    @property
+    def axis(self) -> Literal["ap", "rl"]:
+        """The axis that moves: ``"ap"`` (about x, kx) or ``"rl"`` (about y, ky)."""
+    @property
+    def amplitude(self) -> float:
+        """Amplitude (rad)."""
+    @property
+    def period(self) -> float:
+        """Period (s)."""
+    @property
+    def cycles(self) -> float:
+        """Number of full-amplitude cycles."""
+    @property
+    def offset(self) -> float:
+        """Centre angle (rad)."""
+    @property
+    def ease(self) -> float:
+        """Ease-in and ease-out time (s)."""
+    @property
+    def duration(self) -> float:
+        """Total length (s): ``cycles * period + 2 * ease``."""
+    @property
+    def window(self) -> tuple[float, float]:
+        """Start and end (s) of the full-amplitude cycles."""
+    @property
+    def peak(self) -> float:
+        """Largest absolute angle (rad) reached."""
+    def sample(self, t: float | npt.ArrayLike) -> _FloatArray:
+        """Target ``[ap, rl]`` (rad) at time ``t`` (s): a float gives shape (2,), shape (M,)
+        gives (M, 2). Held at the ends outside ``[0, duration]``."""
+
+@final
+class MinJerk:
+    """Rest-to-rest minimum-jerk segments (``10 s^3 - 15 s^4 + 6 s^5``) through waypoints,
+    given as rows ``[t_s, ap_rad, rl_rad]`` with strictly increasing times."""
+
+    def __new__(cls, waypoints: npt.ArrayLike) -> Self: ...
+    @property
+    def waypoints(self) -> _FloatArray:
+        """The waypoints, shape (K, 3)."""
+    @property
+    def duration(self) -> float:
+        """Time (s) from the first waypoint to the last."""
+    def sample(self, t: float | npt.ArrayLike) -> _FloatArray:
+        """Target ``[ap, rl]`` (rad) at time ``t`` (s, measured on the waypoints' clock): a
+        float gives shape (2,), shape (M,) gives (M, 2). Held outside the waypoints."""

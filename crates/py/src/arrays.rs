@@ -1,0 +1,178 @@
+//! numpy in and out: array-likes become row-major `f64` rows of a fixed width, results go back
+//! as float64 arrays of the matching shape, and batches run in Rust with the GIL released.
+//!
+//! numpy arrays are row-major whatever their strides; the values are copied out in logical
+//! (C) order while the GIL is held, so no Python thread can change them during a batch, and the
+//! core's column-major nalgebra matrices never see numpy's layout.
+
+use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::PyDict;
+
+use crate::errors::{CoreError, RowError};
+
+/// Values read from an array-like, row-major.
+#[derive(Debug, Clone)]
+pub struct Rows {
+    /// `count * width` values.
+    pub data: Vec<f64>,
+    /// Number of rows (1 for a single row).
+    pub count: usize,
+    /// Values per row.
+    pub width: usize,
+    /// Whether the input had a batch axis: shape `(M, width)` rather than `(width,)`.
+    pub batched: bool,
+}
+
+/// `obj` as a float64 numpy array: numpy arrays of float64 as they are, anything else through
+/// `numpy.asarray(obj, dtype="float64")` (so lists, tuples, integer arrays and scalars work,
+/// with numpy's own conversion rules and errors).
+pub fn as_f64_array<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    if let Ok(array) = obj.cast::<PyArrayDyn<f64>>() {
+        return Ok(array.clone());
+    }
+    static ASARRAY: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
+    let py = obj.py();
+    let asarray = ASARRAY.get_or_try_init(py, || -> PyResult<Py<PyAny>> {
+        Ok(py.import("numpy")?.getattr("asarray")?.unbind())
+    })?;
+    let kwargs = PyDict::new(py);
+    kwargs.set_item("dtype", "float64")?;
+    let converted = asarray.bind(py).call((obj,), Some(&kwargs))?;
+    Ok(converted.cast_into::<PyArrayDyn<f64>>()?)
+}
+
+/// Formats a shape as numpy prints it: `(3,)`, `(4, 2)`, `()`.
+pub fn shape_text(shape: &[usize]) -> String {
+    match shape {
+        [one] => format!("({one},)"),
+        _ => {
+            let parts: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+            format!("({})", parts.join(", "))
+        }
+    }
+}
+
+/// Copies the values of `array` out in logical row-major order.
+fn values_of(array: &Bound<'_, PyArrayDyn<f64>>) -> PyResult<Vec<f64>> {
+    let readonly = array.try_readonly()?;
+    let view = readonly.as_array();
+    Ok(match view.as_slice() {
+        Some(slice) => slice.to_vec(),
+        None => view.iter().copied().collect(),
+    })
+}
+
+/// Reads `obj` as one row of `width` values, shape `(width,)`, or a batch, shape
+/// `(M, width)`; `name` is the argument's name for the error message.
+pub fn read_rows(obj: &Bound<'_, PyAny>, name: &str, width: usize) -> PyResult<Rows> {
+    let array = as_f64_array(obj)?;
+    let (count, batched) = match *array.shape() {
+        [w] if w == width => (1, false),
+        [m, w] if w == width => (m, true),
+        ref other => {
+            return Err(PyValueError::new_err(format!(
+                "{name}: expected shape ({width},) or (M, {width}), got {}",
+                shape_text(other)
+            )));
+        }
+    };
+    Ok(Rows {
+        data: values_of(&array)?,
+        count,
+        width,
+        batched,
+    })
+}
+
+/// Reads `obj` as a scalar (shape `()`, returned with `batched = false`) or a vector (shape
+/// `(M,)`, `batched = true`), one value per row.
+pub fn read_scalars(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Rows> {
+    let array = as_f64_array(obj)?;
+    let (count, batched) = match *array.shape() {
+        [] => (1, false),
+        [m] => (m, true),
+        ref other => {
+            return Err(PyValueError::new_err(format!(
+                "{name}: expected a float or shape (M,), got {}",
+                shape_text(other)
+            )));
+        }
+    };
+    Ok(Rows {
+        data: values_of(&array)?,
+        count,
+        width: 1,
+        batched,
+    })
+}
+
+/// Reads `obj` as a vector of shape `(M,)` only.
+pub fn read_vector(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
+    let array = as_f64_array(obj)?;
+    match *array.shape() {
+        [_] => values_of(&array),
+        ref other => Err(PyValueError::new_err(format!(
+            "{name}: expected shape (M,), got {}",
+            shape_text(other)
+        ))),
+    }
+}
+
+/// `data` as a float64 array of shape `(count, width)` when `batched`, else `(width,)`.
+pub fn to_array<'py>(
+    py: Python<'py>,
+    data: Vec<f64>,
+    count: usize,
+    width: usize,
+    batched: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let flat = PyArray1::from_vec(py, data);
+    if batched {
+        Ok(flat.reshape([count, width])?.into_any())
+    } else {
+        Ok(flat.into_any())
+    }
+}
+
+/// Applies `f` to each row of `rows` in Rust with the GIL released and returns the results,
+/// row-major, `O` values per row. The first failing row stops the batch; a result that is not
+/// finite is a failure too, so NaN never comes back silently.
+pub fn map_rows<const I: usize, const O: usize, F>(
+    py: Python<'_>,
+    rows: &Rows,
+    name: &'static str,
+    mut f: F,
+) -> PyResult<Vec<f64>>
+where
+    F: FnMut([f64; I]) -> Result<[f64; O], CoreError> + Send,
+{
+    if rows.width != I {
+        return Err(PyValueError::new_err(format!(
+            "{name}: rows of {} values where {I} are expected",
+            rows.width
+        )));
+    }
+    let data = rows.data.as_slice();
+    let result = py.detach(|| {
+        let mut out = Vec::with_capacity(data.len() / I.max(1) * O);
+        for (row, chunk) in data.chunks_exact(I).enumerate() {
+            let fail = |input: [f64; I], error| RowError {
+                row,
+                input: format!("{name} = {input:?}"),
+                error,
+            };
+            let mut input = [0.0; I];
+            input.copy_from_slice(chunk);
+            let value = f(input).map_err(|e| fail(input, e))?;
+            if !value.iter().all(|v| v.is_finite()) {
+                return Err(fail(input, CoreError::NonFinite("the result")));
+            }
+            out.extend_from_slice(&value);
+        }
+        Ok(out)
+    });
+    result.map_err(|e| e.into_pyerr(rows.batched))
+}
