@@ -1,4 +1,6 @@
 //! firmware-sim: the motor board's firmware loop and the simulated plant it drives.
 
+pub mod firmware;
 pub mod hal;
 pub mod plant;
+pub mod sim;

@@ -1,0 +1,66 @@
+//! The firmware's fixed settings (what a real board keeps in flash), separate from the
+//! run-time [`BoardConfig`] the host sends.
+
+use zeroslack_core::compensate::CompensatorConfig;
+use zeroslack_core::protocol::{BoardConfig, DriveMode};
+
+/// Firmware constants. Units in the names; every default says where it comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FirmwareConfig {
+    /// Control rate (Hz). Default 1 kHz (issue 3).
+    pub tick_hz: u32,
+    /// Rod speed while searching for magnetic contact (m/s). Default 20 mm/s.
+    pub engage_speed_m_per_s: f64,
+    /// Travel past the start without contact after which engaging fails (m). Default 15 mm.
+    pub engage_travel_m: f64,
+    /// Force dip (N, pulling toward the anchor) that marks the magnets' snap-in. Default
+    /// 0.25 N: well above the force estimate's noise, below the attraction at contact.
+    pub contact_dip_n: f64,
+    /// Largest rod speed while pretensioning (m/s). Default 5 mm/s.
+    pub pretension_speed_m_per_s: f64,
+    /// Pretension force loop gain (m/s per N of tension error). Default 2 mm/s per N.
+    pub pretension_gain_m_per_s_per_n: f64,
+    /// Relative tension band around `tmin` that counts as taut. Default 10 %.
+    pub pretension_tolerance: f64,
+    /// Consecutive ticks within the band that prove a tendon taut. Default 200 ms.
+    pub pretension_settle_ticks: u32,
+    /// Ticks after which pretensioning fails. Default 10 s.
+    pub pretension_timeout_ticks: u32,
+    /// Largest allowed |position - setpoint| (m) ... Default 2 mm.
+    pub following_error_m: f64,
+    /// ... for this many consecutive ticks before it faults. Default 50 ms.
+    pub following_error_ticks: u32,
+    /// Ticks a guard's violation must last before it faults (filters sensor noise).
+    /// Default 5 ms.
+    pub guard_ticks: u32,
+    /// Duration of the ramp of `Stop` back to the straight, `tmin` pose (s). Default 1 s.
+    pub stop_ramp_s: f64,
+    /// Run-time configuration at boot.
+    pub boot_config: BoardConfig,
+}
+
+impl Default for FirmwareConfig {
+    fn default() -> Self {
+        Self {
+            tick_hz: 1000,
+            engage_speed_m_per_s: 0.02,
+            engage_travel_m: 0.015,
+            contact_dip_n: 0.25,
+            pretension_speed_m_per_s: 0.005,
+            pretension_gain_m_per_s_per_n: 0.002,
+            pretension_tolerance: 0.1,
+            pretension_settle_ticks: 200,
+            pretension_timeout_ticks: 10_000,
+            following_error_m: 0.002,
+            following_error_ticks: 50,
+            guard_ticks: 5,
+            stop_ramp_s: 1.0,
+            boot_config: BoardConfig {
+                compensator: CompensatorConfig::None,
+                telemetry_every_ticks: 1,
+                watchdog_ms: 100,
+                drive: DriveMode::ZeroSlack,
+            },
+        }
+    }
+}

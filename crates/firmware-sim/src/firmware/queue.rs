@@ -1,0 +1,151 @@
+//! The board's setpoint queue: time-stamped bending-angle targets, interpolated linearly at
+//! every tick.
+
+use heapless::Deque;
+use zeroslack_core::protocol::TrajPoint;
+
+/// Points the queue holds: 1 s at 1 kHz with one point per tick.
+pub const QUEUE_CAPACITY: usize = 1024;
+
+/// What the queue yields at a tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Sample {
+    /// The interpolated target `[ap, rl]` (rad).
+    Target([f64; 2]),
+    /// The queue ran dry: the last target (rad) has passed and nothing follows it.
+    Drained([f64; 2]),
+}
+
+/// Setpoint queue with the point the interpolation starts from.
+#[derive(Debug, Clone)]
+pub struct SetpointQueue {
+    points: Deque<TrajPoint, QUEUE_CAPACITY>,
+    /// The point before the front: `(tick, [ap, rl] rad)`.
+    from: (u32, [f64; 2]),
+}
+
+/// Wrapping tick order: `a` is before `b`.
+pub fn tick_before(a: u32, b: u32) -> bool {
+    let d = b.wrapping_sub(a);
+    d != 0 && d < 0x8000_0000
+}
+
+impl SetpointQueue {
+    /// An empty queue resting at `angles` (rad) from `tick`.
+    pub fn new(tick: u32, angles: [f64; 2]) -> Self {
+        Self {
+            points: Deque::new(),
+            from: (tick, angles),
+        }
+    }
+
+    /// Points waiting.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether no point waits.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// Room for this many more points.
+    pub fn room(&self) -> usize {
+        QUEUE_CAPACITY - self.points.len()
+    }
+
+    /// Tick of the last queued point, or of the interpolation start when empty.
+    pub fn last_tick(&self) -> u32 {
+        self.points.back().map_or(self.from.0, |p| p.tick)
+    }
+
+    /// Forgets every point and rests at `angles` from `tick`.
+    pub fn clear(&mut self, tick: u32, angles: [f64; 2]) {
+        self.points.clear();
+        self.from = (tick, angles);
+    }
+
+    /// Appends points already checked to be in time order after [`Self::last_tick`]; returns
+    /// false (and appends nothing) if they do not fit.
+    pub fn extend(&mut self, points: &[TrajPoint]) -> bool {
+        if points.len() > self.room() {
+            return false;
+        }
+        for p in points {
+            if self.points.push_back(*p).is_err() {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// The target at `now`: pops the points whose time has come and interpolates linearly
+    /// between the last passed point and the next one.
+    pub fn sample(&mut self, now: u32) -> Sample {
+        while let Some(front) = self.points.front() {
+            if tick_before(now, front.tick) {
+                let (t0, a0) = self.from;
+                let span = front.tick.wrapping_sub(t0) as f64;
+                let s = if span > 0.0 {
+                    (now.wrapping_sub(t0) as f64 / span).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
+                let a1 = [f64::from(front.ap_rad), f64::from(front.rl_rad)];
+                return Sample::Target([a0[0] + (a1[0] - a0[0]) * s, a0[1] + (a1[1] - a0[1]) * s]);
+            }
+            let p = *front;
+            self.points.pop_front();
+            self.from = (p.tick, [f64::from(p.ap_rad), f64::from(p.rl_rad)]);
+        }
+        if now == self.from.0 {
+            Sample::Target(self.from.1)
+        } else {
+            Sample::Drained(self.from.1)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn pt(tick: u32, ap: f32) -> TrajPoint {
+        TrajPoint {
+            tick,
+            ap_rad: ap,
+            rl_rad: 0.0,
+        }
+    }
+
+    #[test]
+    fn interpolates_and_drains() {
+        let mut q = SetpointQueue::new(0, [0.0, 0.0]);
+        assert!(q.extend(&[pt(10, 1.0), pt(20, 0.0)]));
+        assert_eq!(q.sample(5), Sample::Target([0.5, 0.0]));
+        assert_eq!(q.sample(10), Sample::Target([1.0, 0.0]));
+        assert_eq!(q.sample(15), Sample::Target([0.5, 0.0]));
+        assert_eq!(q.sample(20), Sample::Target([0.0, 0.0]));
+        assert_eq!(q.sample(21), Sample::Drained([0.0, 0.0]));
+    }
+
+    #[test]
+    fn wraps_around_the_tick_counter() {
+        let start = u32::MAX - 4;
+        let mut q = SetpointQueue::new(start, [0.0, 0.0]);
+        assert!(q.extend(&[pt(start.wrapping_add(10), 1.0)]));
+        assert_eq!(q.sample(start.wrapping_add(5)), Sample::Target([0.5, 0.0]));
+        assert!(tick_before(u32::MAX, 3));
+    }
+
+    #[test]
+    fn refuses_what_does_not_fit() {
+        let mut q = SetpointQueue::new(0, [0.0, 0.0]);
+        let many: std::vec::Vec<_> = (1..=QUEUE_CAPACITY as u32 + 1)
+            .map(|t| pt(t, 0.0))
+            .collect();
+        assert!(!q.extend(&many));
+        assert!(q.is_empty());
+    }
+}

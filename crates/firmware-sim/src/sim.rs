@@ -1,0 +1,181 @@
+//! The in-process simulator: the firmware and the plant on one simulated clock, talking to the
+//! host through the real byte protocol over an in-memory pipe, as fast as the machine allows.
+//!
+//! Each [`Simulator::tick`] is one board tick: the firmware reads the link and the motors and
+//! commands new setpoints, then the plant integrates one tick (at its substep rate, at least
+//! 10 kHz) and the clock advances.
+
+use std::collections::VecDeque;
+
+use zeroslack_core::control::ConfigError;
+use zeroslack_core::params::CatheterParams;
+
+use crate::firmware::{Firmware, FirmwareConfig};
+use crate::hal::{Clock, Link};
+use crate::plant::{Plant, PlantConfig, PlantError, TENDONS, TrackerSample};
+
+/// Why a simulator could not be built or advanced.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// The plant refused its configuration or a step.
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    /// The firmware refused its calibration or configuration.
+    #[error("firmware: {0}")]
+    Firmware(ConfigError),
+}
+
+/// The board's tick counter in simulation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SimClock {
+    ticks: u32,
+    hz: u32,
+}
+
+impl Clock for SimClock {
+    fn ticks(&self) -> u32 {
+        self.ticks
+    }
+    fn tick_hz(&self) -> u32 {
+        self.hz
+    }
+}
+
+/// The board's end of an in-memory byte pipe.
+#[derive(Debug, Default)]
+struct BoardEnd<'a> {
+    rx: Option<&'a mut VecDeque<u8>>,
+    tx: Option<&'a mut VecDeque<u8>>,
+}
+
+impl Link for BoardEnd<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> usize {
+        let Some(rx) = self.rx.as_deref_mut() else {
+            return 0;
+        };
+        let mut n = 0;
+        for slot in buf.iter_mut() {
+            match rx.pop_front() {
+                Some(b) => {
+                    *slot = b;
+                    n += 1;
+                }
+                None => break,
+            }
+        }
+        n
+    }
+    fn write(&mut self, bytes: &[u8]) -> usize {
+        match self.tx.as_deref_mut() {
+            Some(tx) => {
+                tx.extend(bytes);
+                bytes.len()
+            }
+            None => 0,
+        }
+    }
+}
+
+/// Firmware and plant in one process.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    firmware: Firmware<TENDONS>,
+    plant: Plant,
+    clock: SimClock,
+    to_board: VecDeque<u8>,
+    to_host: VecDeque<u8>,
+    tick_s: f64,
+}
+
+impl Simulator {
+    /// A simulator of the plant `plant` driven by firmware with calibration `cal` and
+    /// constants `fw`, at tick 0 with the board in boot.
+    pub fn new(
+        plant: PlantConfig,
+        cal: CatheterParams<TENDONS>,
+        fw: FirmwareConfig,
+    ) -> Result<Self, SimError> {
+        let plant = Plant::new(plant)?;
+        let firmware = Firmware::new(cal, fw).map_err(SimError::Firmware)?;
+        let hz = fw.tick_hz.max(1);
+        Ok(Self {
+            firmware,
+            plant,
+            clock: SimClock { ticks: 0, hz },
+            to_board: VecDeque::new(),
+            to_host: VecDeque::new(),
+            tick_s: 1.0 / f64::from(hz),
+        })
+    }
+
+    /// The default plant and the controller's default calibration.
+    pub fn with_defaults() -> Result<Self, SimError> {
+        Self::new(
+            PlantConfig::default(),
+            CatheterParams::default(),
+            FirmwareConfig::default(),
+        )
+    }
+
+    /// Bytes from the host to the board (they arrive at the next tick).
+    pub fn host_write(&mut self, bytes: &[u8]) {
+        self.to_board.extend(bytes);
+    }
+
+    /// Moves every byte the board has sent into `out`.
+    pub fn host_read(&mut self, out: &mut Vec<u8>) {
+        out.extend(self.to_host.drain(..));
+    }
+
+    /// One board tick: firmware, then the plant over the tick.
+    pub fn tick(&mut self) -> Result<(), SimError> {
+        let mut link = BoardEnd {
+            rx: Some(&mut self.to_board),
+            tx: Some(&mut self.to_host),
+        };
+        let clock = self.clock;
+        self.firmware.tick(&mut self.plant, &clock, &mut link);
+        self.plant.advance(self.tick_s)?;
+        self.clock.ticks = self.clock.ticks.wrapping_add(1);
+        Ok(())
+    }
+
+    /// `n` ticks.
+    pub fn run_ticks(&mut self, n: u32) -> Result<(), SimError> {
+        for _ in 0..n {
+            self.tick()?;
+        }
+        Ok(())
+    }
+
+    /// The next board tick (the one the next [`Self::tick`] runs).
+    pub fn board_tick(&self) -> u32 {
+        self.clock.ticks
+    }
+
+    /// Tick rate (Hz).
+    pub fn tick_hz(&self) -> u32 {
+        self.clock.hz
+    }
+
+    /// Simulated time (s).
+    pub fn time_s(&self) -> f64 {
+        self.plant.time_s()
+    }
+
+    /// The EM tracker's samples since the last call (a separate device: never through the
+    /// board's protocol). Sample times are on the same clock as the board's ticks.
+    pub fn tracker_samples(&mut self) -> Vec<TrackerSample> {
+        std::iter::from_fn(|| self.plant.tracker_sample()).collect()
+    }
+
+    /// The firmware (for tests and status displays).
+    pub fn firmware(&self) -> &Firmware<TENDONS> {
+        &self.firmware
+    }
+
+    /// The plant's truth (for tests and evaluation, never for control).
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+}
