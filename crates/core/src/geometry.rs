@@ -132,14 +132,14 @@ pub fn angles_from_direction(direction: [f64; 3]) -> Result<[f64; 2], GeometryEr
         return Err(GeometryError::ZeroDirection);
     }
     let t = libm::atan2(lateral, z);
-    // Rotation vector components: t / sin t * [-y, x] / |dir|, via t/lateral (well defined
-    // for lateral -> 0 since t ~ lateral / z there).
-    let scale = if lateral > 0.0 {
-        t / lateral
+    // Rotation vector components: t / sin t * [-y, x] / |dir| = t * [-y, x] / lateral. The
+    // unit vector [-y, x] / lateral is formed first, so nothing overflows however small the
+    // lateral part is (a tip pointing straight back, t = pi, keeps its plane).
+    if lateral > 0.0 {
+        Ok([t * (-y / lateral), t * (x / lateral)])
     } else {
-        1.0 / z.abs()
-    };
-    Ok([-y * scale, x * scale])
+        Ok([0.0, 0.0])
+    }
 }
 
 /// Angle (rad) between two direction vectors, in [0, pi]; robust for nearly equal vectors.
@@ -147,6 +147,12 @@ pub fn angle_between(a: [f64; 3], b: [f64; 3]) -> Result<f64, GeometryError> {
     if !all_finite(&a) || !all_finite(&b) {
         return Err(GeometryError::NonFinite);
     }
+    // Scale both to a largest component of 1 so the products cannot overflow or underflow.
+    let unit = |v: [f64; 3]| {
+        let s = v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        if s > 0.0 { v.map(|x| x / s) } else { v }
+    };
+    let (a, b) = (unit(a), unit(b));
     let cross = [
         a[1] * b[2] - a[2] * b[1],
         a[2] * b[0] - a[0] * b[2],

@@ -64,7 +64,8 @@ impl<const N: usize> Model<N> {
         let chol = Cholesky::new(g).ok_or(ParamError::SingularCompliance)?;
         // K^-1 D G^-1 = (G^-1 D^T K^-1)^T, G symmetric.
         let forward = (chol.solve(&(d.transpose() * k_inv))).transpose();
-        if !all_finite(forward.as_slice()) {
+        // A subnormal kt or a huge offset makes G overflow even for finite parameters.
+        if !all_finite(forward.as_slice()) || !all_finite(g.as_slice()) {
             return Err(ParamError::SingularCompliance);
         }
         Ok(Self {
