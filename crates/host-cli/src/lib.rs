@@ -1,1 +1,26 @@
-//! host-cli (work in progress).
+//! # host-cli
+//!
+//! The host side of the zero-slack ICE manipulator: the `zeroslack` command line as a
+//! library, so that the Python package and the tests call the same code.
+//!
+//! - [`ticks`]: board time on the host (the `u32` tick extended to 64 bits);
+//! - [`log`]: MCAP logs (JSON channels with JSON schemas, Foxglove 3D messages);
+//! - [`metrics`]: the paper's Table 1 and hysteresis loop widths from aligned samples;
+//! - [`report`]: `zeroslack report LOG.mcap`, Table 1 and Fig. 2 from a log alone;
+//! - [`plot`]: the paper's Fig. 2 as a PNG;
+//! - [`trajectory_csv`]: trajectory files for `zeroslack stream`;
+//! - [`cli`]: the command-line arguments;
+//! - [`error`]: errors shown to a person, with their exit codes.
+#![cfg_attr(
+    test,
+    allow(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
+)]
+
+pub mod log;
+pub mod pose;
+pub mod ticks;

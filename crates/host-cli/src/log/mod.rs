@@ -1,0 +1,39 @@
+//! MCAP logs: one JSON channel per message type with `jsonschema` schemas, so Foxglove plots
+//! them without plugins, plus Foxglove's `FrameTransform` and `SceneUpdate` for the 3D view.
+//!
+//! Log time is board time (ns): the board's `u32` tick extended to 64 bits by
+//! [`crate::ticks::BoardClock`]. Chunks are zstd-compressed. See [`writer`] for flushing and
+//! for what a failure or a kill leaves on disk, [`records`] for the channels' fields and
+//! units, [`round`] for the precision kept.
+//!
+//! | topic             | record                  | schema                    | rate          |
+//! |-------------------|-------------------------|---------------------------|---------------|
+//! | `/target`         | [`TargetRecord`]        | `zeroslack.Target`        | telemetry     |
+//! | `/motors`         | [`MotorsRecord`]        | `zeroslack.Motors`        | telemetry     |
+//! | `/tendons`        | [`TendonsRecord`]       | `zeroslack.Tendons`       | telemetry     |
+//! | `/board/state`    | [`StateRecord`]         | `zeroslack.BoardState`    | telemetry     |
+//! | `/board/events`   | [`EventRecord`]         | `zeroslack.BoardEvent`    | on event      |
+//! | `/board/status`   | [`StatusRecord`]        | `zeroslack.BoardStatus`   | on request    |
+//! | `/tip/measured`   | [`TipMeasuredRecord`]   | `zeroslack.TipMeasured`   | tracker       |
+//! | `/tip/model`      | [`TipModelRecord`]      | `zeroslack.TipModel`      | tracker       |
+//! | `/experiment/run` | [`RunMarker`]           | `zeroslack.RunMarker`     | run start/end |
+//! | `/transforms`     | [`FrameTransform`]      | `foxglove.FrameTransform` | tracker       |
+//! | `/scene`          | [`SceneUpdate`]         | `foxglove.SceneUpdate`    | e.g. 50 Hz    |
+
+pub mod foxglove;
+pub mod read;
+pub mod records;
+pub mod round;
+pub mod schema;
+pub mod synthetic;
+pub mod topics;
+pub mod writer;
+
+pub use foxglove::{FrameTransform, SceneUpdate};
+pub use read::{Log, ReadError};
+pub use records::{
+    EventRecord, MotorsRecord, RunMarker, RunPhase, StateRecord, StatusRecord, TargetRecord,
+    TendonsRecord, TipMeasuredRecord, TipModelRecord,
+};
+pub use topics::{Record, Topic};
+pub use writer::{LogError, LogOptions, LogSummary, LogWriter};

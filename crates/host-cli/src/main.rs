@@ -1,0 +1,3 @@
+//! `zeroslack`: the host command line (see the `host_cli` library).
+
+fn main() {}

@@ -1,0 +1,82 @@
+#!/usr/bin/env python3
+"""Independent check of zeroslack MCAP logs with the Python `mcap` and `jsonschema` packages.
+
+Reads every message of each file given, decodes it as JSON and validates it against its
+channel's `jsonschema` schema. Exits 1 on the first file with a problem, printing the file,
+topic, message index and the validation error.
+
+Usage: check_mcap.py [--partial] FILE.mcap...
+
+--partial: the files may lack their summary and end (a killed run's `.partial` file); they
+are read with the non-seeking reader up to their last complete record.
+"""
+
+import json
+import sys
+from collections import Counter
+
+import jsonschema
+from mcap.reader import NonSeekingReader, make_reader
+
+
+def check(path: str, partial: bool) -> str | None:
+    validators: dict[int, jsonschema.protocols.Validator] = {}
+    counts: Counter[str] = Counter()
+    with open(path, "rb") as f:
+        reader = NonSeekingReader(f, validate_crcs=True) if partial else make_reader(f)
+        messages = reader.iter_messages(log_time_order=False)
+        while True:
+            try:
+                schema, channel, message = next(messages)
+            except StopIteration:
+                break
+            except Exception as e:  # a killed run's file ends in a cut-off record
+                if partial:
+                    break
+                return f"{path}: cannot read: {e!r}"
+            topic = channel.topic
+            if schema is None or schema.encoding != "jsonschema":
+                return f"{path}: {topic}: no jsonschema schema"
+            if channel.message_encoding != "json":
+                return f"{path}: {topic}: encoding {channel.message_encoding!r}, expected json"
+            if channel.id not in validators:
+                schema_json = json.loads(schema.data)
+                cls = jsonschema.validators.validator_for(schema_json)
+                cls.check_schema(schema_json)
+                validators[channel.id] = cls(schema_json)
+            try:
+                doc = json.loads(message.data)
+            except ValueError as e:
+                return f"{path}: {topic} message {counts[topic]}: not JSON: {e}"
+            errors = sorted(validators[channel.id].iter_errors(doc), key=lambda e: e.path)
+            if errors:
+                where = "/".join(str(p) for p in errors[0].absolute_path)
+                return (
+                    f"{path}: {topic} message {counts[topic]} at {message.log_time} ns: "
+                    f"{where}: {errors[0].message}"
+                )
+            counts[topic] += 1
+    if not counts:
+        return f"{path}: no messages"
+    total = sum(counts.values())
+    summary = ", ".join(f"{t} {n}" for t, n in sorted(counts.items()))
+    print(f"{path}: {total} messages valid against their schemas ({summary})")
+    return None
+
+
+def main(argv: list[str]) -> int:
+    partial = "--partial" in argv
+    files = [a for a in argv if a != "--partial"]
+    if not files:
+        print(__doc__, file=sys.stderr)
+        return 2
+    for path in files:
+        problem = check(path, partial)
+        if problem:
+            print(problem, file=sys.stderr)
+            return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
