@@ -137,42 +137,133 @@ pub fn to_array<'py>(
     }
 }
 
-/// Applies `f` to each row of `rows` in Rust with the GIL released and returns the results,
-/// row-major, `O` values per row. The first failing row stops the batch; a result that is not
-/// finite is a failure too, so NaN never comes back silently.
+/// Batches of at least this many rows per thread are split across threads.
+const ROWS_PER_THREAD_MIN: usize = 16_384;
+
+/// Threads a batch may use: `ZEROSLACK_NUM_THREADS` when set to a positive integer, else the
+/// cores available to this process.
+pub fn thread_budget() -> usize {
+    std::env::var("ZEROSLACK_NUM_THREADS")
+        .ok()
+        .and_then(|v| v.trim().parse::<usize>().ok())
+        .filter(|n| *n > 0)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// Runs `f` over consecutive rows of `input` (`I` values each, the first being row
+/// `first_row` of the batch) into `out` (`O` values each), stopping at the first failure.
+fn run_rows<const I: usize, const O: usize, F>(
+    input: &[f64],
+    out: &mut [f64],
+    first_row: usize,
+    name: &'static str,
+    mut f: F,
+) -> Result<(), RowError>
+where
+    F: FnMut([f64; I]) -> Result<[f64; O], CoreError>,
+{
+    for (i, (chunk, slot)) in input
+        .chunks_exact(I)
+        .zip(out.chunks_exact_mut(O))
+        .enumerate()
+    {
+        let mut row = [0.0; I];
+        row.copy_from_slice(chunk);
+        let fail = |error| RowError {
+            row: first_row + i,
+            input: format!("{name} = {row:?}"),
+            error,
+        };
+        let value = f(row).map_err(fail)?;
+        if !value.iter().all(|v| v.is_finite()) {
+            return Err(fail(CoreError::NonFinite("the result")));
+        }
+        slot.copy_from_slice(&value);
+    }
+    Ok(())
+}
+
+fn check_width<const I: usize>(rows: &Rows, name: &str) -> PyResult<()> {
+    if rows.width == I {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{name}: rows of {} values where {I} are expected",
+            rows.width
+        )))
+    }
+}
+
+/// Applies `f` to each row of `rows` in order, in Rust with the GIL released, and returns the
+/// results row-major, `O` values per row. The first failing row stops the batch; a result
+/// that is not finite is a failure too, so NaN never comes back silently. For stateful maps
+/// (compensators); stateless ones use [`map_rows_parallel`].
 pub fn map_rows<const I: usize, const O: usize, F>(
     py: Python<'_>,
     rows: &Rows,
     name: &'static str,
-    mut f: F,
+    f: F,
 ) -> PyResult<Vec<f64>>
 where
     F: FnMut([f64; I]) -> Result<[f64; O], CoreError> + Send,
 {
-    if rows.width != I {
-        return Err(PyValueError::new_err(format!(
-            "{name}: rows of {} values where {I} are expected",
-            rows.width
-        )));
-    }
-    let data = rows.data.as_slice();
+    check_width::<I>(rows, name)?;
+    let input = rows.data.as_slice();
+    let mut out = vec![0.0; rows.count * O];
+    py.detach(|| run_rows(input, &mut out, 0, name, f))
+        .map_err(|e| e.into_pyerr(rows.batched))?;
+    Ok(out)
+}
+
+/// As [`map_rows`] for a stateless `f`: a large batch is split into contiguous blocks of rows
+/// run on [`thread_budget`] threads. The result and the error (the lowest failing row) are
+/// the same as one thread would give.
+pub fn map_rows_parallel<const I: usize, const O: usize, F>(
+    py: Python<'_>,
+    rows: &Rows,
+    name: &'static str,
+    f: F,
+) -> PyResult<Vec<f64>>
+where
+    F: Fn([f64; I]) -> Result<[f64; O], CoreError> + Sync,
+{
+    check_width::<I>(rows, name)?;
+    let threads = thread_budget().min(rows.count / ROWS_PER_THREAD_MIN).max(1);
+    let input = rows.data.as_slice();
+    let mut out = vec![0.0; rows.count * O];
+    let per_thread = rows.count.div_ceil(threads).max(1);
     let result = py.detach(|| {
-        let mut out = Vec::with_capacity(data.len() / I.max(1) * O);
-        for (row, chunk) in data.chunks_exact(I).enumerate() {
-            let fail = |input: [f64; I], error| RowError {
-                row,
-                input: format!("{name} = {input:?}"),
-                error,
-            };
-            let mut input = [0.0; I];
-            input.copy_from_slice(chunk);
-            let value = f(input).map_err(|e| fail(input, e))?;
-            if !value.iter().all(|v| v.is_finite()) {
-                return Err(fail(input, CoreError::NonFinite("the result")));
-            }
-            out.extend_from_slice(&value);
+        if threads == 1 {
+            return run_rows(input, &mut out, 0, name, &f);
         }
-        Ok(out)
+        let f = &f;
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = input
+                .chunks(per_thread * I)
+                .zip(out.chunks_mut(per_thread * O))
+                .enumerate()
+                .map(|(block, (input, out))| {
+                    scope.spawn(move || run_rows(input, out, block * per_thread, name, f))
+                })
+                .collect();
+            // Join every thread, then report the failure of the lowest block.
+            let results: Vec<_> = handles.into_iter().map(|h| h.join()).collect();
+            for result in results {
+                match result {
+                    Ok(Ok(())) => {}
+                    Ok(Err(e)) => return Err(e),
+                    Err(_) => {
+                        return Err(RowError {
+                            row: 0,
+                            input: format!("{name} batch"),
+                            error: CoreError::Internal("a worker thread panicked"),
+                        });
+                    }
+                }
+            }
+            Ok(())
+        })
     });
-    result.map_err(|e| e.into_pyerr(rows.batched))
+    result.map_err(|e| e.into_pyerr(rows.batched))?;
+    Ok(out)
 }

@@ -59,6 +59,8 @@ pub enum CoreError {
     /// The binding found a NaN or infinite value (an input the core does not check itself, or
     /// a result that overflowed).
     NonFinite(&'static str),
+    /// A failure of the binding itself (a worker thread that did not finish).
+    Internal(&'static str),
 }
 
 impl CoreError {
@@ -81,6 +83,7 @@ impl fmt::Display for CoreError {
             Self::Compensator(e) => e.fmt(f),
             Self::Params(e) => write!(f, "invalid catheter parameters: {e}"),
             Self::NonFinite(what) => write!(f, "{what} is NaN or infinite"),
+            Self::Internal(what) => write!(f, "internal error: {what}"),
         }
     }
 }

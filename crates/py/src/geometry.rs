@@ -4,7 +4,7 @@
 use pyo3::prelude::*;
 use zeroslack_core::geometry;
 
-use crate::arrays::{map_rows, read_rows, to_array};
+use crate::arrays::{map_rows_parallel, read_rows, to_array};
 use crate::errors::CoreError;
 
 /// Checks `l0` through the core (finite, > 0) so that an empty batch is refused too.
@@ -27,7 +27,7 @@ pub fn tip_pose<'py>(
     let py = q.py();
     check_length(l0)?;
     let rows = read_rows(q, "q", 2)?;
-    let out = map_rows::<2, 4, _>(py, &rows, "q", |q| {
+    let out = map_rows_parallel::<2, 4, _>(py, &rows, "q", |q| {
         let pose = geometry::tip_pose(q, l0)?;
         let [x, y, z] = pose.position;
         Ok([pose.bending_angle, x, y, z])
@@ -55,7 +55,7 @@ pub fn angles_from_curvature<'py>(q: &Bound<'py, PyAny>, l0: f64) -> PyResult<Bo
     let py = q.py();
     check_length(l0)?;
     let rows = read_rows(q, "q", 2)?;
-    let out = map_rows::<2, 2, _>(py, &rows, "q", |q| {
+    let out = map_rows_parallel::<2, 2, _>(py, &rows, "q", |q| {
         Ok(geometry::angles_from_curvature(q, l0)?)
     })?;
     to_array(py, out, rows.count, 2, rows.batched)
@@ -71,7 +71,7 @@ pub fn curvature_from_angles<'py>(
     let py = angles.py();
     check_length(l0)?;
     let rows = read_rows(angles, "angles", 2)?;
-    let out = map_rows::<2, 2, _>(py, &rows, "angles", |a| {
+    let out = map_rows_parallel::<2, 2, _>(py, &rows, "angles", |a| {
         Ok(geometry::curvature_from_angles(a, l0)?)
     })?;
     to_array(py, out, rows.count, 2, rows.batched)

@@ -10,7 +10,7 @@ use nalgebra::SMatrix;
 use pyo3::prelude::*;
 use zeroslack_core::{Allocator, Model};
 
-use crate::arrays::{map_rows, read_rows, to_array};
+use crate::arrays::{map_rows_parallel, read_rows, to_array};
 use crate::dispatch::dispatch;
 use crate::errors::CoreError;
 use crate::params::{AnyParams, PyCatheterParams};
@@ -63,28 +63,28 @@ impl<const N: usize> Kernel<N> {
     fn forward<'py>(&self, y: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let py = y.py();
         let rows = read_rows(y, "y", N)?;
-        let out = map_rows::<N, 2, _>(py, &rows, "y", |y| Ok(self.model.forward(&y)?))?;
+        let out = map_rows_parallel::<N, 2, _>(py, &rows, "y", |y| Ok(self.model.forward(&y)?))?;
         to_array(py, out, rows.count, 2, rows.batched)
     }
 
     fn allocate<'py>(&self, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let py = q.py();
         let rows = read_rows(q, "q", 2)?;
-        let out = map_rows::<2, N, _>(py, &rows, "q", |q| self.tensions(q))?;
+        let out = map_rows_parallel::<2, N, _>(py, &rows, "q", |q| self.tensions(q))?;
         to_array(py, out, rows.count, N, rows.batched)
     }
 
     fn inverse<'py>(&self, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let py = q.py();
         let rows = read_rows(q, "q", 2)?;
-        let out = map_rows::<2, N, _>(py, &rows, "q", |q| self.displacements(q))?;
+        let out = map_rows_parallel::<2, N, _>(py, &rows, "q", |q| self.displacements(q))?;
         to_array(py, out, rows.count, N, rows.batched)
     }
 
     fn motor_positions<'py>(&self, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let py = q.py();
         let rows = read_rows(q, "q", 2)?;
-        let out = map_rows::<2, N, _>(py, &rows, "q", |q| {
+        let out = map_rows_parallel::<2, N, _>(py, &rows, "q", |q| {
             Ok(self.model.motor_from_tendon(&self.displacements(q)?))
         })?;
         to_array(py, out, rows.count, N, rows.batched)

@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::trajectory::{self, Trajectory, Waypoint};
 
-use crate::arrays::{map_rows, read_rows, read_scalars, to_array};
+use crate::arrays::{map_rows_parallel, read_rows, read_scalars, to_array};
 use crate::errors::CoreError;
 
 /// `trajectory` at the times `t` (s): a float gives shape (2,), shape (M,) gives (M, 2).
@@ -16,7 +16,7 @@ fn sample_at<'py, T: Trajectory + Sync>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let py = t.py();
     let rows = read_scalars(t, "t")?;
-    let out = map_rows::<1, 2, _>(py, &rows, "t", |[t]| {
+    let out = map_rows_parallel::<1, 2, _>(py, &rows, "t", |[t]| {
         if !t.is_finite() {
             return Err(CoreError::NonFinite("the time"));
         }
