@@ -3,4 +3,6 @@
 pub mod firmware;
 pub mod hal;
 pub mod plant;
+pub mod server;
 pub mod sim;
+pub mod tracker_server;

@@ -11,7 +11,7 @@ use zeroslack_core::control::ConfigError;
 use zeroslack_core::params::CatheterParams;
 
 use crate::firmware::{Firmware, FirmwareConfig};
-use crate::hal::{Clock, Link};
+use crate::hal::{Clock, Link, Motors};
 use crate::plant::{Plant, PlantConfig, PlantError, TENDONS, TrackerSample};
 
 /// Why a simulator could not be built or advanced.
@@ -76,6 +76,46 @@ impl Link for BoardEnd<'_> {
     }
 }
 
+/// Faults of the board's sensors, between the plant and the firmware: what a loose
+/// connector or a drifting current-sense amplifier does on a real bench. The firmware cannot
+/// tell them from the truth; the plant is not affected.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SensorFaults {
+    /// Added to each driver's force estimate (N).
+    pub force_offset_n: [f64; TENDONS],
+    /// Added to each encoder's position (m).
+    pub position_offset_m: [f64; TENDONS],
+}
+
+/// The plant's motors as the firmware senses them, with [`SensorFaults`] applied.
+struct Sensed<'a> {
+    plant: &'a mut Plant,
+    faults: &'a SensorFaults,
+}
+
+impl Motors<TENDONS> for Sensed<'_> {
+    fn set_enabled(&mut self, enabled: bool) {
+        Motors::set_enabled(self.plant, enabled);
+    }
+    fn set_positions(&mut self, setpoints: &[f64; TENDONS]) {
+        Motors::set_positions(self.plant, setpoints);
+    }
+    fn positions(&self) -> [f64; TENDONS] {
+        let mut p = Motors::positions(self.plant);
+        for (v, o) in p.iter_mut().zip(self.faults.position_offset_m.iter()) {
+            *v += o;
+        }
+        p
+    }
+    fn forces(&self) -> [f64; TENDONS] {
+        let mut f = Motors::forces(self.plant);
+        for (v, o) in f.iter_mut().zip(self.faults.force_offset_n.iter()) {
+            *v += o;
+        }
+        f
+    }
+}
+
 /// Firmware and plant in one process.
 #[derive(Debug, Clone)]
 pub struct Simulator {
@@ -85,6 +125,8 @@ pub struct Simulator {
     to_board: VecDeque<u8>,
     to_host: VecDeque<u8>,
     tick_s: f64,
+    faults: SensorFaults,
+    sensor_faults_on: bool,
 }
 
 impl Simulator {
@@ -105,6 +147,8 @@ impl Simulator {
             to_board: VecDeque::new(),
             to_host: VecDeque::new(),
             tick_s: 1.0 / f64::from(hz),
+            faults: SensorFaults::default(),
+            sensor_faults_on: false,
         })
     }
 
@@ -134,7 +178,15 @@ impl Simulator {
             tx: Some(&mut self.to_host),
         };
         let clock = self.clock;
-        self.firmware.tick(&mut self.plant, &clock, &mut link);
+        if self.sensor_faults_on {
+            let mut motors = Sensed {
+                plant: &mut self.plant,
+                faults: &self.faults,
+            };
+            self.firmware.tick(&mut motors, &clock, &mut link);
+        } else {
+            self.firmware.tick(&mut self.plant, &clock, &mut link);
+        }
         self.plant.advance(self.tick_s)?;
         self.clock.ticks = self.clock.ticks.wrapping_add(1);
         Ok(())
@@ -146,6 +198,23 @@ impl Simulator {
             self.tick()?;
         }
         Ok(())
+    }
+
+    /// Injects sensor faults (replacing any present ones); `SensorFaults::default()` removes
+    /// them.
+    pub fn set_sensor_faults(&mut self, faults: SensorFaults) {
+        self.faults = faults;
+        self.sensor_faults_on = faults != SensorFaults::default();
+    }
+
+    /// The sensor faults in effect.
+    pub fn sensor_faults(&self) -> &SensorFaults {
+        &self.faults
+    }
+
+    /// Bytes written by the host that the board has not read yet.
+    pub fn pending_to_board(&self) -> usize {
+        self.to_board.len()
     }
 
     /// The next board tick (the one the next [`Self::tick`] runs).

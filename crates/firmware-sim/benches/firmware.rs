@@ -1,0 +1,191 @@
+//! Throughput of the firmware and the plant in one process: simulated seconds per wall-clock
+//! second while tracking, with the 1 kHz board tick, the 10 kHz plant substep, telemetry
+//! every tick, and a host that streams 32-point trajectory batches through the core's
+//! reliable sender and decodes every byte the board sends.
+//!
+//! Run: `cargo bench -p firmware-sim --bench firmware`. Criterion reports the time for one
+//! simulated second (1000 ticks, 10 000 plant substeps); the bench also prints the real-time
+//! factor (1 s divided by that time) by wall clock and by this thread's CPU time. Target:
+//! at least 1000x real time.
+#![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use firmware_sim::firmware::FirmwareConfig;
+use firmware_sim::plant::PlantConfig;
+use firmware_sim::sim::Simulator;
+use zeroslack_core::params::CatheterParams;
+use zeroslack_core::protocol::{
+    BoardMsg, BoardState, FrameDecoder, HostMsg, ReliableSender, TRAJ_POINTS_MAX, TrajPoint,
+};
+
+/// The host side of the run: reliable sender, decoder and the stream's progress.
+struct Host {
+    sim: Simulator,
+    sender: ReliableSender,
+    decoder: FrameDecoder,
+    rx: Vec<u8>,
+    next_tick: u32,
+    telemetry: u64,
+}
+
+impl Host {
+    fn now_us(&self) -> u64 {
+        u64::from(self.sim.board_tick()) * 1000
+    }
+
+    fn pump(&mut self) {
+        self.rx.clear();
+        self.sim.host_read(&mut self.rx);
+        for b in &self.rx {
+            if let Some(Ok((_, msg))) = self.decoder.push_msg::<BoardMsg>(*b) {
+                if matches!(msg, BoardMsg::Telemetry(_)) {
+                    self.telemetry += 1;
+                }
+                let _ = self.sender.on_board_msg(&msg);
+            }
+        }
+        let now = self.now_us();
+        while let Some(f) = self.sender.poll(now) {
+            let f = f.to_vec();
+            self.sim.host_write(&f);
+        }
+    }
+
+    fn send(&mut self, msg: &HostMsg) {
+        let now = self.now_us();
+        let (_, f) = self.sender.send(msg, now).expect("send");
+        let f = f.to_vec();
+        self.sim.host_write(&f);
+    }
+
+    fn tick(&mut self) {
+        self.sim.tick().unwrap();
+        self.pump();
+    }
+
+    /// One simulated second of tracking a 30 degree, 0.5 Hz sinusoid in both planes,
+    /// keeping ~64 ms of points queued ahead of the board.
+    fn one_second(&mut self) {
+        for _ in 0..1000 {
+            let now = self.sim.board_tick();
+            if self.next_tick < now + 64 && self.sender.in_flight() < 4 {
+                let mut points = heapless::Vec::new();
+                for _ in 0..TRAJ_POINTS_MAX {
+                    let t = f64::from(self.next_tick) * 1e-3;
+                    let a = 30f64.to_radians();
+                    let w = std::f64::consts::PI;
+                    let _ = points.push(TrajPoint {
+                        tick: self.next_tick,
+                        ap_rad: (a * (w * t).sin()) as f32,
+                        rl_rad: (a * (w * t).cos() - a) as f32,
+                    });
+                    self.next_tick += 1;
+                }
+                self.send(&HostMsg::Trajectory { points });
+            }
+            self.tick();
+        }
+    }
+}
+
+/// The plant of the run. The default plant's sheath friction currently drops the paying-out
+/// tendon below `tmin / 2` (a TensionLow fault) while the plant calibration is being
+/// reconciled; until then the bench runs with a tenth of the friction so that it measures
+/// tracking, not a board sitting in fault. The cost per substep does not depend on it.
+fn bench_plant() -> PlantConfig {
+    let mut p = PlantConfig::default();
+    for v in p.sheath.friction_coefficient.iter_mut() {
+        *v *= 0.1;
+    }
+    for v in p.sheath.coulomb_n.iter_mut() {
+        *v *= 0.1;
+    }
+    for v in p.sheath.viscous_n_s_per_m.iter_mut() {
+        *v *= 0.05;
+    }
+    p
+}
+
+fn ready_host() -> Host {
+    let sim = Simulator::new(
+        bench_plant(),
+        CatheterParams::default(),
+        FirmwareConfig::default(),
+    )
+    .unwrap();
+    let mut h = Host {
+        sim,
+        sender: ReliableSender::new(0, 20_000),
+        decoder: FrameDecoder::new(),
+        rx: Vec::new(),
+        next_tick: 0,
+        telemetry: 0,
+    };
+    h.tick();
+    h.send(&HostMsg::hello(1));
+    for _ in 0..5 {
+        h.tick();
+    }
+    h.send(&HostMsg::Engage);
+    for _ in 0..20_000 {
+        h.tick();
+        if h.sim.firmware().state() == BoardState::Ready {
+            break;
+        }
+    }
+    assert_eq!(h.sim.firmware().state(), BoardState::Ready);
+    h.next_tick = h.sim.board_tick() + 10;
+    h
+}
+
+fn bench(c: &mut Criterion) {
+    let mut host = ready_host();
+    host.one_second();
+    assert_eq!(host.sim.firmware().state(), BoardState::Tracking);
+    c.bench_function("firmware + plant: 1 simulated second of tracking", |b| {
+        b.iter(|| black_box(&mut host).one_second())
+    });
+    assert_eq!(
+        host.sim.firmware().state(),
+        BoardState::Tracking,
+        "the run must still be tracking: {:?}",
+        host.sim.firmware().fault()
+    );
+
+    let seconds = 20;
+    let telemetry0 = host.telemetry;
+    let start = Instant::now();
+    let cpu0 = cpu_time_s();
+    for _ in 0..seconds {
+        host.one_second();
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let cpu = cpu_time_s().zip(cpu0).map(|(a, b)| a - b);
+    assert_eq!(host.sim.firmware().state(), BoardState::Tracking);
+    let telemetry = host.telemetry - telemetry0;
+    println!(
+        "firmware + plant: {seconds} simulated s in {wall:.3} s wall: {:.0}x real time \
+         ({:.2} us per 1 ms tick; {telemetry} telemetry frames decoded)",
+        f64::from(seconds) / wall,
+        wall / f64::from(seconds) * 1e3,
+    );
+    if let Some(cpu) = cpu {
+        println!(
+            "firmware + plant: by this thread's CPU time {cpu:.3} s: {:.0}x real time",
+            f64::from(seconds) / cpu
+        );
+    }
+}
+
+/// This thread's CPU time (s) from /proc (Linux), if available.
+fn cpu_time_s() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

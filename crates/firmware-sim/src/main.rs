@@ -1,0 +1,126 @@
+//! `firmware-sim`: the standalone simulated board (firmware + plant) for a host to connect to.
+//!
+//! ```text
+//! firmware-sim --listen 127.0.0.1:7373            board on TCP, tracker on port + 1
+//! firmware-sim --pty --tracker-pty                board and tracker on pseudo-terminals
+//! firmware-sim --listen 127.0.0.1:7373 --speed 10 ten times real time
+//! firmware-sim --plant my-plant.toml              another world
+//! firmware-sim --print-default-plant              the default plant file
+//! ```
+//!
+//! See [`firmware_sim::server`] for pacing and hosts, [`firmware_sim::tracker_server`] for the
+//! tracker's line format. Exit status: 0 on a clean stop, 1 when the server fails, 2 for bad
+//! arguments or a bad plant file.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use firmware_sim::plant::{PlantConfig, default_toml};
+use firmware_sim::server::{BoardPort, Pty, Server, ServerConfig};
+use firmware_sim::tracker_server::TrackerPort;
+
+/// The simulated motor board of the zero-slack ICE manipulator, served to one host at a time.
+#[derive(Debug, Parser)]
+#[command(name = "firmware-sim", version)]
+struct Args {
+    /// Serve the board over TCP at this address (loopback unless another address is given).
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:7373")]
+    listen: String,
+    /// Serve the board on a new pseudo-terminal instead of TCP; its path is printed.
+    #[arg(long)]
+    pty: bool,
+    /// Serve the EM tracker over TCP at this address (default: the board's port + 1).
+    #[arg(long, value_name = "ADDR")]
+    tracker_listen: Option<String>,
+    /// Serve the EM tracker on a new pseudo-terminal; its path is printed.
+    #[arg(long, conflicts_with = "tracker_listen")]
+    tracker_pty: bool,
+    /// Simulated seconds per wall-clock second (1 = real time).
+    #[arg(long, value_name = "FACTOR", default_value_t = 1.0)]
+    speed: f64,
+    /// The plant file (TOML); default: the built-in plant (`--print-default-plant`).
+    #[arg(long, value_name = "FILE")]
+    plant: Option<PathBuf>,
+    /// Print the default plant file and exit.
+    #[arg(long)]
+    print_default_plant: bool,
+}
+
+/// The tracker's default address: the board's host with the port + 1.
+fn tracker_default(board: &str) -> Result<String, String> {
+    let addr: SocketAddr = board
+        .parse()
+        .map_err(|e| format!("--listen {board}: {e} (give IP:PORT)"))?;
+    let port = addr
+        .port()
+        .checked_add(1)
+        .ok_or_else(|| format!("--listen {board}: no port after {}", addr.port()))?;
+    Ok(SocketAddr::new(addr.ip(), port).to_string())
+}
+
+fn run(args: Args) -> Result<(), (u8, String)> {
+    let usage = |m: String| (2u8, m);
+    let failed = |m: String| (1u8, m);
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        return Err(usage(format!(
+            "--speed {}: must be a number > 0",
+            args.speed
+        )));
+    }
+    let plant = match &args.plant {
+        Some(path) => PlantConfig::load(path).map_err(|e| usage(e.to_string()))?,
+        None => PlantConfig::default(),
+    };
+    let config = ServerConfig {
+        plant,
+        speed: args.speed,
+        ..ServerConfig::default()
+    };
+    let board = if args.pty {
+        BoardPort::Pty(Pty::open().map_err(|e| failed(format!("cannot open a pty: {e}")))?)
+    } else {
+        BoardPort::bind(&args.listen)
+            .map_err(|e| failed(format!("cannot listen on {}: {e}", args.listen)))?
+    };
+    let tracker = if args.tracker_pty {
+        TrackerPort::pty().map_err(|e| failed(format!("cannot open a pty: {e}")))?
+    } else {
+        let addr = match &args.tracker_listen {
+            Some(a) => a.clone(),
+            None => tracker_default(&args.listen).map_err(usage)?,
+        };
+        TrackerPort::bind(&addr)
+            .map_err(|e| failed(format!("cannot listen on {addr} (tracker): {e}")))?
+    };
+    let server = Server::new(config, board, tracker).map_err(|e| usage(e.to_string()))?;
+    match (server.local_addr(), server.pty_path()) {
+        (Some(a), _) => println!("firmware-sim: board on tcp://{a}"),
+        (None, Some(p)) => println!("firmware-sim: board on {}", p.display()),
+        (None, None) => {}
+    }
+    match (server.tracker().local_addr(), server.tracker().pty_path()) {
+        (Some(a), _) => println!("firmware-sim: tracker on tcp://{a}"),
+        (None, Some(p)) => println!("firmware-sim: tracker on {}", p.display()),
+        (None, None) => {}
+    }
+    println!("firmware-sim: speed {}x real time", args.speed);
+    server.run().map_err(|e| failed(e.to_string()))?;
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    if args.print_default_plant {
+        print!("{}", default_toml());
+        return ExitCode::SUCCESS;
+    }
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err((code, message)) => {
+            eprintln!("firmware-sim: {message}");
+            ExitCode::from(code)
+        }
+    }
+}

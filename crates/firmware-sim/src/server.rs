@@ -1,0 +1,556 @@
+//! The standalone board: the firmware and the plant served to one host at a time over TCP or a
+//! pseudo-terminal, paced by the wall clock, with the EM tracker on its own port.
+//!
+//! **Pacing.** Tick `n` runs when `n / (tick_hz * speed)` seconds of wall time have passed
+//! since the server started (`speed` simulated seconds per wall second, 1 = real time). The
+//! schedule is absolute, so a slow iteration is caught up by running the ticks that are due
+//! (at most [`MAX_BURST`] between two polls of the links) and the simulated clock never
+//! drifts from the wall clock; a machine too slow for `speed` runs flat out and falls behind.
+//!
+//! **Hosts.** The board keeps running and keeps its state whether a host is connected or
+//! not, like a real board when its cable is pulled: the next host finds it as the last one
+//! left it (holding after the watchdog fired, say). Over TCP one host is served at a time; a
+//! second host that connects while one is connected is **refused**: its connection is
+//! accepted and closed at once, so it reads end-of-file before any byte. A pty is a device,
+//! not a connection: whoever opens it talks to the board, and output nobody reads is
+//! discarded once the pty's buffer is full (a host should open a session with `Hello`, which
+//! is answered with its own session id, and ignore what arrives before).
+//!
+//! **Output.** What the board sends while no host is connected is discarded (a UART with
+//! nobody listening). A host that does not read fast enough loses whole chunks of output
+//! beyond [`TX_BACKLOG`] bytes; telemetry is lossy by design and the reliable sender recovers
+//! lost answers.
+//!
+//! The tracker is a separate device ([`crate::tracker_server`]), never reached through the
+//! board's protocol.
+//!
+//! In-process use (the host CLI's tests): [`spawn`] runs a [`Server`] on its own thread and
+//! returns a [`ServerHandle`] that stops it.
+
+use std::fs::File;
+use std::io::{self, ErrorKind, Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::os::fd::OwnedFd;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use zeroslack_core::params::CatheterParams;
+use zeroslack_core::protocol::{BoardState, FaultKind};
+
+use crate::firmware::FirmwareConfig;
+use crate::plant::{PlantConfig, TENDONS};
+use crate::sim::{SimError, Simulator};
+use crate::tracker_server::TrackerPort;
+
+/// Most ticks run between two polls of the links when catching up.
+pub const MAX_BURST: u32 = 50;
+/// Bytes of board output kept for a host that does not read fast enough.
+pub const TX_BACKLOG: usize = 256 * 1024;
+
+/// What the server simulates and how fast.
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    /// The plant (the world).
+    pub plant: PlantConfig,
+    /// The controller's calibration at boot.
+    pub calibration: CatheterParams<TENDONS>,
+    /// The firmware's constants.
+    pub firmware: FirmwareConfig,
+    /// Simulated seconds per wall-clock second: 1 = real time, 10 = ten times faster.
+    pub speed: f64,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        Self {
+            plant: PlantConfig::default(),
+            calibration: CatheterParams::default(),
+            firmware: FirmwareConfig::default(),
+            speed: 1.0,
+        }
+    }
+}
+
+/// Why the server stopped or could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum ServerError {
+    /// The simulator refused its configuration or a step.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// A socket or the pty failed.
+    #[error("{0}")]
+    Io(#[from] io::Error),
+    /// `speed` is not a finite number > 0.
+    #[error("speed {0} must be a finite number > 0")]
+    Speed(f64),
+    /// The server thread panicked (a bug).
+    #[error("the server thread panicked")]
+    Panicked,
+}
+
+/// A pseudo-terminal in raw mode: the board holds the master, a host opens [`Pty::path`] as
+/// it would a USB or UART board.
+#[derive(Debug)]
+pub struct Pty {
+    master: File,
+    // Kept open so the pty stays configured (raw) and never hangs up between hosts.
+    slave: OwnedFd,
+    path: PathBuf,
+}
+
+impl Pty {
+    /// Opens a new pty (raw mode, non-blocking master).
+    pub fn open() -> io::Result<Self> {
+        use nix::fcntl::{FcntlArg, OFlag, fcntl};
+        use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
+        let pty = nix::pty::openpty(None, None).map_err(io::Error::from)?;
+        let mut t = tcgetattr(&pty.slave).map_err(io::Error::from)?;
+        cfmakeraw(&mut t);
+        tcsetattr(&pty.slave, SetArg::TCSANOW, &t).map_err(io::Error::from)?;
+        let path = nix::unistd::ttyname(&pty.slave).map_err(io::Error::from)?;
+        fcntl(&pty.master, FcntlArg::F_SETFL(OFlag::O_NONBLOCK)).map_err(io::Error::from)?;
+        Ok(Self {
+            master: File::from(pty.master),
+            slave: pty.slave,
+            path,
+        })
+    }
+
+    /// The device a host opens (`/dev/pts/N`).
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Discards what was written to the host but not read (nobody is reading).
+    fn discard_unread(&self) {
+        let _ = nix::sys::termios::tcflush(&self.slave, nix::sys::termios::FlushArg::TCIFLUSH);
+    }
+
+    /// Writes one line whole; when the pty's buffer is full (nobody reads), discards what
+    /// is unread, this line included, so a reader never sees part of a line.
+    pub(crate) fn write_line(&self, line: &[u8]) {
+        let mut written = 0;
+        while written < line.len() {
+            match (&self.master).write(line.get(written..).unwrap_or(&[])) {
+                Ok(0) => break,
+                Ok(n) => written += n,
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(_) => {
+                    self.discard_unread();
+                    break;
+                }
+            }
+        }
+    }
+}
+
+/// Where the board meets its host.
+#[derive(Debug)]
+pub enum BoardPort {
+    /// A TCP listener: one host at a time.
+    Tcp(TcpListener),
+    /// A pseudo-terminal.
+    Pty(Pty),
+}
+
+impl BoardPort {
+    /// Binds a TCP listener at `addr` (non-blocking).
+    pub fn bind(addr: &str) -> io::Result<Self> {
+        let l = TcpListener::bind(addr)?;
+        l.set_nonblocking(true)?;
+        Ok(Self::Tcp(l))
+    }
+
+    /// The TCP address, if it is a listener.
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        match self {
+            Self::Tcp(l) => l.local_addr().ok(),
+            Self::Pty(_) => None,
+        }
+    }
+
+    /// The pty's path, if it is one.
+    pub fn pty_path(&self) -> Option<&Path> {
+        match self {
+            Self::Tcp(_) => None,
+            Self::Pty(p) => Some(p.path()),
+        }
+    }
+}
+
+/// The board's link to its host: the port and the connected host, if any.
+#[derive(Debug)]
+struct HostLink {
+    port: BoardPort,
+    host: Option<TcpStream>,
+    backlog: Vec<u8>,
+    hosts_served: u64,
+    hosts_refused: u64,
+    dropped_bytes: u64,
+}
+
+fn would_block(e: &io::Error) -> bool {
+    matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut)
+}
+
+impl HostLink {
+    fn new(port: BoardPort) -> io::Result<Self> {
+        if let BoardPort::Tcp(l) = &port {
+            l.set_nonblocking(true)?;
+        }
+        Ok(Self {
+            port,
+            host: None,
+            backlog: Vec::new(),
+            hosts_served: 0,
+            hosts_refused: 0,
+            dropped_bytes: 0,
+        })
+    }
+
+    /// Accepts a waiting host (or refuses it when one is connected).
+    fn accept(&mut self) {
+        let BoardPort::Tcp(listener) = &self.port else {
+            return;
+        };
+        loop {
+            match listener.accept() {
+                Ok((stream, _)) => {
+                    if self.host.is_some() {
+                        // Refused: closed at once (the host reads end-of-file).
+                        self.hosts_refused += 1;
+                        drop(stream);
+                        continue;
+                    }
+                    if stream.set_nonblocking(true).is_err() {
+                        continue;
+                    }
+                    let _ = stream.set_nodelay(true);
+                    self.host = Some(stream);
+                    self.backlog.clear();
+                    self.hosts_served += 1;
+                }
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(_) => break,
+            }
+        }
+    }
+
+    /// Moves what the host sent into the board.
+    fn receive(&mut self, sim: &mut Simulator) {
+        let mut buf = [0u8; 4096];
+        let mut gone = false;
+        for _ in 0..16 {
+            let r = match (&self.port, self.host.as_mut()) {
+                (BoardPort::Pty(p), _) => (&p.master).read(&mut buf),
+                (BoardPort::Tcp(_), Some(s)) => s.read(&mut buf),
+                (BoardPort::Tcp(_), None) => return,
+            };
+            match r {
+                Ok(0) => {
+                    gone = matches!(self.port, BoardPort::Tcp(_));
+                    break;
+                }
+                Ok(n) => sim.host_write(buf.get(..n).unwrap_or(&[])),
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(e) if would_block(&e) => break,
+                Err(_) => {
+                    gone = matches!(self.port, BoardPort::Tcp(_));
+                    break;
+                }
+            }
+        }
+        if gone {
+            self.disconnect();
+        }
+    }
+
+    fn disconnect(&mut self) {
+        self.host = None;
+        self.backlog.clear();
+    }
+
+    /// Sends what the board wrote, keeping up to [`TX_BACKLOG`] bytes for a slow host.
+    fn send(&mut self, out: &[u8]) {
+        let connected = match self.port {
+            BoardPort::Tcp(_) => self.host.is_some(),
+            BoardPort::Pty(_) => true,
+        };
+        if !connected {
+            return;
+        }
+        if self.backlog.len() + out.len() <= TX_BACKLOG {
+            self.backlog.extend_from_slice(out);
+        } else {
+            self.dropped_bytes += out.len() as u64;
+        }
+        let mut written = 0;
+        let mut gone = false;
+        while written < self.backlog.len() {
+            let rest = self.backlog.get(written..).unwrap_or(&[]);
+            let r = match (&self.port, self.host.as_mut()) {
+                (BoardPort::Pty(p), _) => (&p.master).write(rest),
+                (BoardPort::Tcp(_), Some(s)) => s.write(rest),
+                (BoardPort::Tcp(_), None) => break,
+            };
+            match r {
+                Ok(0) => break,
+                Ok(n) => written += n,
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(e) if would_block(&e) => {
+                    if let BoardPort::Pty(p) = &self.port {
+                        // The pty's buffer is full: nobody reads it. Start afresh.
+                        p.discard_unread();
+                        self.dropped_bytes += self.backlog.len() as u64;
+                        written = self.backlog.len();
+                    }
+                    break;
+                }
+                Err(_) => {
+                    gone = true;
+                    break;
+                }
+            }
+        }
+        self.backlog.drain(..written.min(self.backlog.len()));
+        if gone {
+            self.disconnect();
+        }
+    }
+}
+
+/// What the server shares with its handle while it runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Snapshot {
+    /// The board's state.
+    pub state: BoardState,
+    /// The latched fault, if any.
+    pub fault: Option<FaultKind>,
+    /// The next board tick.
+    pub tick: u32,
+    /// Whether a host is connected (TCP; always false for a pty).
+    pub host_connected: bool,
+    /// Hosts served since the start.
+    pub hosts_served: u64,
+    /// Hosts refused because another was connected.
+    pub hosts_refused: u64,
+}
+
+/// The board, its links and its clock.
+#[derive(Debug)]
+pub struct Server {
+    sim: Simulator,
+    link: HostLink,
+    tracker: TrackerPort,
+    speed: f64,
+    stop: Arc<AtomicBool>,
+    snapshot: Arc<Mutex<Snapshot>>,
+}
+
+impl Server {
+    /// A server of `config` on `board`, with the tracker on `tracker`.
+    pub fn new(
+        config: ServerConfig,
+        board: BoardPort,
+        tracker: TrackerPort,
+    ) -> Result<Self, ServerError> {
+        if !(config.speed.is_finite() && config.speed > 0.0) {
+            return Err(ServerError::Speed(config.speed));
+        }
+        let sim = Simulator::new(config.plant, config.calibration, config.firmware)?;
+        let snapshot = Snapshot {
+            state: sim.firmware().state(),
+            fault: None,
+            tick: 0,
+            host_connected: false,
+            hosts_served: 0,
+            hosts_refused: 0,
+        };
+        Ok(Self {
+            sim,
+            link: HostLink::new(board)?,
+            tracker,
+            speed: config.speed,
+            stop: Arc::new(AtomicBool::new(false)),
+            snapshot: Arc::new(Mutex::new(snapshot)),
+        })
+    }
+
+    /// The board's TCP address, if it listens on one.
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        self.link.port.local_addr()
+    }
+
+    /// The board's pty, if it is on one.
+    pub fn pty_path(&self) -> Option<&Path> {
+        self.link.port.pty_path()
+    }
+
+    /// The tracker's port.
+    pub fn tracker(&self) -> &TrackerPort {
+        &self.tracker
+    }
+
+    /// Set to true to make [`Self::run`] return.
+    pub fn stop_flag(&self) -> Arc<AtomicBool> {
+        Arc::clone(&self.stop)
+    }
+
+    /// The state shared with a [`ServerHandle`].
+    pub fn snapshot(&self) -> Arc<Mutex<Snapshot>> {
+        Arc::clone(&self.snapshot)
+    }
+
+    fn publish(&self) {
+        let s = Snapshot {
+            state: self.sim.firmware().state(),
+            fault: self.sim.firmware().fault(),
+            tick: self.sim.board_tick(),
+            host_connected: self.link.host.is_some(),
+            hosts_served: self.link.hosts_served,
+            hosts_refused: self.link.hosts_refused,
+        };
+        *self.snapshot.lock().unwrap_or_else(PoisonError::into_inner) = s;
+    }
+
+    /// Runs until the stop flag is set; returns the simulator as it was left.
+    pub fn run(mut self) -> Result<Simulator, ServerError> {
+        let start = Instant::now();
+        let hz = f64::from(self.sim.tick_hz());
+        let ticks_per_s = hz * self.speed;
+        let mut done: u64 = 0;
+        let mut out = Vec::new();
+        while !self.stop.load(Ordering::Relaxed) {
+            self.link.accept();
+            self.tracker.accept();
+            self.link.receive(&mut self.sim);
+            let due = (start.elapsed().as_secs_f64() * ticks_per_s) as u64;
+            let mut burst = 0;
+            while done < due && burst < MAX_BURST {
+                self.sim.tick()?;
+                done += 1;
+                burst += 1;
+            }
+            out.clear();
+            self.sim.host_read(&mut out);
+            self.link.send(&out);
+            self.tracker.send(&self.sim.tracker_samples());
+            if burst > 0 {
+                self.publish();
+            }
+            if done >= due {
+                // Sleep until the next tick is due, but poll the links at least every ms.
+                let next = Duration::from_secs_f64((done + 1) as f64 / ticks_per_s);
+                let wait = next.saturating_sub(start.elapsed());
+                std::thread::sleep(wait.min(Duration::from_millis(1)));
+            }
+        }
+        self.publish();
+        Ok(self.sim)
+    }
+}
+
+/// A server running on its own thread.
+#[derive(Debug)]
+pub struct ServerHandle {
+    stop: Arc<AtomicBool>,
+    snapshot: Arc<Mutex<Snapshot>>,
+    addr: Option<SocketAddr>,
+    pty: Option<PathBuf>,
+    tracker_addr: Option<SocketAddr>,
+    tracker_pty: Option<PathBuf>,
+    thread: Option<JoinHandle<Result<Simulator, ServerError>>>,
+}
+
+impl ServerHandle {
+    /// The board's TCP address, if any.
+    pub fn addr(&self) -> Option<SocketAddr> {
+        self.addr
+    }
+
+    /// The board's pty, if any.
+    pub fn pty_path(&self) -> Option<&Path> {
+        self.pty.as_deref()
+    }
+
+    /// The tracker's TCP address, if any.
+    pub fn tracker_addr(&self) -> Option<SocketAddr> {
+        self.tracker_addr
+    }
+
+    /// The tracker's pty, if any.
+    pub fn tracker_pty_path(&self) -> Option<&Path> {
+        self.tracker_pty.as_deref()
+    }
+
+    /// The board's state as of its last tick.
+    pub fn snapshot(&self) -> Snapshot {
+        *self.snapshot.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Stops the server and returns the simulator as it was left.
+    pub fn stop(mut self) -> Result<Simulator, ServerError> {
+        self.stop.store(true, Ordering::Relaxed);
+        match self.thread.take() {
+            Some(t) => t.join().map_err(|_| ServerError::Panicked)?,
+            None => Err(ServerError::Panicked),
+        }
+    }
+}
+
+impl Drop for ServerHandle {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Runs `server` on a new thread.
+pub fn spawn(server: Server) -> io::Result<ServerHandle> {
+    let stop = server.stop_flag();
+    let snapshot = server.snapshot();
+    let addr = server.local_addr();
+    let pty = server.pty_path().map(Path::to_path_buf);
+    let tracker_addr = server.tracker().local_addr();
+    let tracker_pty = server.tracker().pty_path().map(Path::to_path_buf);
+    let thread = std::thread::Builder::new()
+        .name("firmware-sim board".to_owned())
+        .spawn(move || server.run())?;
+    Ok(ServerHandle {
+        stop,
+        snapshot,
+        addr,
+        pty,
+        tracker_addr,
+        tracker_pty,
+        thread: Some(thread),
+    })
+}
+
+/// Serves `config` on the TCP `listener` with the tracker on `tracker` until the process
+/// ends (the blocking form of [`spawn`], for the binary).
+pub fn serve(
+    config: ServerConfig,
+    listener: TcpListener,
+    tracker: TrackerPort,
+) -> Result<Simulator, ServerError> {
+    Server::new(config, BoardPort::Tcp(listener), tracker)?.run()
+}
+
+/// Binds the board at `board_addr` and the tracker at `tracker_addr` (both TCP; port 0 picks
+/// a free port) and runs the server on a thread: the in-process form the host CLI's tests
+/// use.
+pub fn spawn_tcp(
+    config: ServerConfig,
+    board_addr: &str,
+    tracker_addr: &str,
+) -> Result<ServerHandle, ServerError> {
+    let board = BoardPort::bind(board_addr)?;
+    let tracker = TrackerPort::bind(tracker_addr)?;
+    Ok(spawn(Server::new(config, board, tracker)?)?)
+}

@@ -1,0 +1,191 @@
+//! The EM tracker as a device of its own, beside the standalone board: a TCP port or a pty
+//! that streams every sample as one JSON object per line (never through the board's
+//! protocol):
+//!
+//! ```text
+//! {"seq":12,"time_s":0.3,"position_m":[0.001,-0.002,0.061],"quaternion":[1.0,0.0,0.0,0.0]}
+//! ```
+//!
+//! `seq` counts samples from 0 (a gap means samples were lost), `time_s` is the sample's time
+//! on the board's clock (board tick = `time_s * tick_hz`), `position_m` the measured tip
+//! position (m) in the frame at the base of the bending section, `quaternion` the measured
+//! orientation `[w, x, y, z]`. Every TCP client gets every line; a client that does not read
+//! fast enough loses whole lines, never parts of one. On a pty, lines nobody reads are
+//! discarded once the pty's buffer is full.
+
+use std::io::{self, ErrorKind, Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::path::Path;
+
+use crate::plant::TrackerSample;
+use crate::server::Pty;
+
+/// Most tracker clients connected at once over TCP; more are refused (closed at once).
+pub const MAX_CLIENTS: usize = 8;
+/// Bytes kept per TCP client that does not read fast enough.
+const CLIENT_BACKLOG: usize = 64 * 1024;
+
+/// One sample as a JSON line (with the final `\n`).
+pub fn sample_line(s: &TrackerSample) -> String {
+    let v = serde_json::json!({
+        "seq": s.seq,
+        "time_s": s.time_s,
+        "position_m": s.position_m,
+        "quaternion": s.quaternion,
+    });
+    let mut line = v.to_string();
+    line.push('\n');
+    line
+}
+
+#[derive(Debug)]
+struct Client {
+    stream: TcpStream,
+    backlog: Vec<u8>,
+}
+
+impl Client {
+    /// Queues `line` (whole or not at all) and writes what the socket takes; false when the
+    /// client is gone.
+    fn send(&mut self, line: &[u8]) -> bool {
+        if self.backlog.len() + line.len() <= CLIENT_BACKLOG {
+            self.backlog.extend_from_slice(line);
+        }
+        let mut written = 0;
+        let mut alive = true;
+        while written < self.backlog.len() {
+            match self
+                .stream
+                .write(self.backlog.get(written..).unwrap_or(&[]))
+            {
+                Ok(0) => break,
+                Ok(n) => written += n,
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                    break;
+                }
+                Err(_) => {
+                    alive = false;
+                    break;
+                }
+            }
+        }
+        self.backlog.drain(..written.min(self.backlog.len()));
+        alive
+    }
+
+    /// Drains (and ignores) what the client sent; false when it closed the connection.
+    fn drain_input(&mut self) -> bool {
+        let mut buf = [0u8; 256];
+        loop {
+            match self.stream.read(&mut buf) {
+                Ok(0) => return false,
+                Ok(_) => {}
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                    return true;
+                }
+                Err(_) => return false,
+            }
+        }
+    }
+}
+
+/// Where the tracker streams its samples.
+#[derive(Debug)]
+pub enum TrackerPort {
+    /// Nowhere (samples are discarded).
+    None,
+    /// A TCP listener with its connected clients.
+    Tcp {
+        /// The listener (non-blocking).
+        listener: TcpListener,
+        /// Connected clients.
+        clients: Vec<TcpStreamClient>,
+    },
+    /// A pseudo-terminal.
+    Pty(Pty),
+}
+
+/// A connected tracker client (opaque).
+#[derive(Debug)]
+pub struct TcpStreamClient(Client);
+
+impl TrackerPort {
+    /// Binds a TCP listener at `addr` (non-blocking).
+    pub fn bind(addr: &str) -> io::Result<Self> {
+        let listener = TcpListener::bind(addr)?;
+        listener.set_nonblocking(true)?;
+        Ok(Self::Tcp {
+            listener,
+            clients: Vec::new(),
+        })
+    }
+
+    /// Opens a pty for the tracker.
+    pub fn pty() -> io::Result<Self> {
+        Ok(Self::Pty(Pty::open()?))
+    }
+
+    /// The TCP address, if it is a listener.
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        match self {
+            Self::Tcp { listener, .. } => listener.local_addr().ok(),
+            _ => None,
+        }
+    }
+
+    /// The pty's path, if it is one.
+    pub fn pty_path(&self) -> Option<&Path> {
+        match self {
+            Self::Pty(p) => Some(p.path()),
+            _ => None,
+        }
+    }
+
+    /// Accepts waiting clients (up to [`MAX_CLIENTS`]) and forgets those that left.
+    pub fn accept(&mut self) {
+        let Self::Tcp { listener, clients } = self else {
+            return;
+        };
+        loop {
+            match listener.accept() {
+                Ok((stream, _)) => {
+                    if clients.len() >= MAX_CLIENTS || stream.set_nonblocking(true).is_err() {
+                        continue;
+                    }
+                    let _ = stream.set_nodelay(true);
+                    clients.push(TcpStreamClient(Client {
+                        stream,
+                        backlog: Vec::new(),
+                    }));
+                }
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(_) => break,
+            }
+        }
+        clients.retain_mut(|c| c.0.drain_input());
+    }
+
+    /// Streams `samples` to whoever listens.
+    pub fn send(&mut self, samples: &[TrackerSample]) {
+        if samples.is_empty() {
+            return;
+        }
+        match self {
+            Self::None => {}
+            Self::Tcp { clients, .. } => {
+                for s in samples {
+                    let line = sample_line(s);
+                    clients.retain_mut(|c| c.0.send(line.as_bytes()));
+                }
+            }
+            Self::Pty(p) => {
+                for s in samples {
+                    let line = sample_line(s);
+                    p.write_line(line.as_bytes());
+                }
+            }
+        }
+    }
+}
