@@ -22,5 +22,7 @@
 )]
 
 pub mod log;
+pub mod metrics;
 pub mod pose;
 pub mod ticks;
+pub mod trajectory_csv;
