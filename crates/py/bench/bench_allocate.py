@@ -16,6 +16,7 @@ Prints the figures; with ``--check`` it exits 1 when a target is missed.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -40,16 +41,18 @@ def curvatures(
 
 def time_batch(
     model: zs.Model, q: npt.NDArray[np.float64], repeats: int
-) -> tuple[list[float], npt.NDArray[np.float64]]:
-    """Wall times (s) of `repeats` calls of `model.allocate(q)`, and the last result."""
+) -> tuple[list[float], list[float], npt.NDArray[np.float64]]:
+    """Wall and CPU times (s, CPU summed over threads) of `repeats` calls of
+    `model.allocate(q)`, and the last result."""
     model.allocate(q[:1000])  # warm up caches and page in the code
-    times = []
+    wall, cpu = [], []
     tau = np.empty((0, model.n_tendons))
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         tau = model.allocate(q)
-        times.append(time.perf_counter() - start)
-    return times, tau
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    return wall, cpu, tau
 
 
 def time_clarabel(
@@ -96,7 +99,7 @@ def main() -> int:
     rng = np.random.default_rng(args.seed)
     q = curvatures(params, args.rows, rng)
 
-    times, tau = time_batch(model, q, args.repeats)
+    times, cpu, tau = time_batch(model, q, args.repeats)
     best, median = min(times), statistics.median(times)
     per_row_ours = median / args.rows
 
@@ -109,13 +112,19 @@ def main() -> int:
         return 1
     ratio = per_row_reference / per_row_ours
 
-    print(f"zeroslack {zs.__version__}, {model.n_tendons} tendons (the paper's catheter)")
+    threads = os.environ.get("ZEROSLACK_NUM_THREADS", f"all ({os.cpu_count()} cores)")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(
+        f"zeroslack {zs.__version__}, {model.n_tendons} tendons (the paper's catheter); "
+        f"threads: {threads}; load average {load:.1f}"
+    )
     print(
         f"Model.allocate, ({args.rows}, 2) batch, {args.repeats} calls: "
         f"best {best * 1e3:.1f} ms, median {median * 1e3:.1f} ms "
         f"({per_row_ours * 1e9:.0f} ns per row)   target <= {BATCH_TARGET_S * 1e3:.0f} ms"
         f" for 1e6 rows"
     )
+    print(f"  CPU time per call (all threads): median {statistics.median(cpu) * 1e3:.1f} ms")
     print(
         f"clarabel {len(sample)} rows, one solve each: {reference_s * 1e3:.1f} ms "
         f"({per_row_reference * 1e6:.1f} us per row); max |tau difference| {diff:.2g} N"

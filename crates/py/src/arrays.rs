@@ -267,3 +267,39 @@ where
     result.map_err(|e| e.into_pyerr(rows.batched))?;
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::indexing_slicing)]
+
+    use super::*;
+
+    #[test]
+    fn shapes_print_like_numpy() {
+        assert_eq!(shape_text(&[]), "()");
+        assert_eq!(shape_text(&[3]), "(3,)");
+        assert_eq!(shape_text(&[4, 2]), "(4, 2)");
+    }
+
+    #[test]
+    fn rows_are_mapped_in_order_and_the_first_failure_is_named() {
+        let input = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+        let mut out = [0.0; 3];
+        run_rows::<2, 1, _>(&input, &mut out, 0, "q", |[a, b]| Ok([a + b])).unwrap();
+        assert_eq!(out, [3.0, 7.0, 11.0]);
+        // Row numbers count from the block's first row; a non-finite result is a failure.
+        let err = run_rows::<2, 1, _>(&input, &mut out, 10, "q", |[a, b]| {
+            Ok([if a > 2.0 { f64::INFINITY } else { b }])
+        })
+        .unwrap_err();
+        assert_eq!(err.row, 11);
+        assert_eq!(err.input, "q = [3.0, 4.0]");
+        assert_eq!(err.error, CoreError::NonFinite("the result"));
+        let err = run_rows::<2, 1, _>(&input, &mut out, 0, "y", |_| {
+            Err(CoreError::Alloc(zeroslack_core::AllocError::Infeasible))
+        })
+        .unwrap_err();
+        assert_eq!(err.row, 0);
+        assert_eq!(err.error.kind(), crate::errors::ErrorKind::Infeasible);
+    }
+}

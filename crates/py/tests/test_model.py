@@ -268,3 +268,24 @@ def test_agrees_with_clarabel(rng: np.random.Generator) -> None:
             np.testing.assert_allclose(tau, reference, atol=2e-5)
             # Ours is exactly feasible, so it can be no worse than the reference's energy.
             assert 0.5 * tau @ tau <= 0.5 * reference @ reference + 1e-8
+
+
+def test_threads_do_not_change_results_or_errors(
+    model: zs.Model, rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # 100_000 rows are split across threads (blocks of at least 16_384 rows each).
+    q = curvatures_in_envelope(model.params, 100_000, rng)
+    monkeypatch.setenv("ZEROSLACK_NUM_THREADS", "1")
+    one = model.allocate(q)
+    for threads in ("2", "5"):
+        monkeypatch.setenv("ZEROSLACK_NUM_THREADS", threads)
+        np.testing.assert_array_equal(model.allocate(q), one)
+        angle, position = zs.tip_pose(q, 0.06)
+        assert angle.shape == (100_000,) and position.shape == (100_000, 3)
+        # The lowest failing row is reported, whichever block it is in.
+        bad = q.copy()
+        bad[[95_000, 60_123, 70_000], 0] = np.nan
+        with pytest.raises(ValueError, match="^row 60123: "):
+            model.allocate(bad)
+    monkeypatch.setenv("ZEROSLACK_NUM_THREADS", "not a number")
+    np.testing.assert_array_equal(model.allocate(q), one)
