@@ -37,12 +37,7 @@ fn bench(c: &mut Criterion) {
         for _ in 0..1000 {
             k += 1;
             let s = (k as f64 * 1e-3 * std::f64::consts::TAU / 8.0).sin();
-            let sp = [
-                base[0] + 1.5e-3 * s,
-                base[1],
-                base[2] - 1.5e-3 * s,
-                base[3],
-            ];
+            let sp = [base[0] + 1.5e-3 * s, base[1], base[2] - 1.5e-3 * s, base[3]];
             plant.set_positions(&sp);
             plant.advance(1e-3).unwrap();
             while plant.tracker_sample().is_some() {}
@@ -52,17 +47,36 @@ fn bench(c: &mut Criterion) {
         b.iter(|| one_second(black_box(&mut plant)))
     });
 
+    // The same figure by wall clock and by this thread's CPU time (Linux schedstat), which
+    // does not count time the machine spent on other work.
     let start = Instant::now();
+    let cpu0 = cpu_time_s();
     let seconds = 20;
     for _ in 0..seconds {
         one_second(&mut plant);
     }
     let wall = start.elapsed().as_secs_f64();
+    let substeps = seconds as f64 * 1e4;
     println!(
-        "plant alone: {:.0}x real time, {:.0} ns per 10 kHz substep",
+        "plant alone, wall clock: {:.0}x real time, {:.0} ns per 10 kHz substep",
         seconds as f64 / wall,
-        wall / (seconds as f64 * 1e4) * 1e9
+        wall / substeps * 1e9
     );
+    if let (Some(a), Some(b)) = (cpu0, cpu_time_s()) {
+        let cpu = b - a;
+        println!(
+            "plant alone, CPU time:   {:.0}x real time, {:.0} ns per 10 kHz substep",
+            seconds as f64 / cpu,
+            cpu / substeps * 1e9
+        );
+    }
+}
+
+/// CPU time (s) this thread has run, from `/proc/thread-self/schedstat` (Linux only).
+fn cpu_time_s() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
 }
 
 criterion_group!(benches, bench);

@@ -87,7 +87,11 @@ impl Bending {
             let dq1 = (j00 * r[1] - j10 * r[0]) / det;
             q[0] -= dq0;
             q[1] -= dq1;
-            if dq0.abs().max(dq1.abs()) < 1e-10 * (1.0 + q[0].abs().max(q[1].abs())) {
+            // Newton's error after a step is quadratic in the step (the tensions are piecewise
+            // linear, the stiffening smooth); from the previous substep's solution one step of
+            // less than 1e-3 1/m (6e-5 rad over 60 mm) leaves an error far below any noise,
+            // and the next substep starts from it.
+            if dq0.abs().max(dq1.abs()) < 1e-3 {
                 break;
             }
         }

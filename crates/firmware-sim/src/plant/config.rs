@@ -130,14 +130,15 @@ pub struct TendonConfig {
     /// Slack (mm of tendon) when the rod makes magnetic contact: the tendon pays out this much
     /// before it carries tension.
     pub slack_mm: [f64; TENDONS],
-    /// Lumped friction nodes per tendon along its sheath (2 ..= 64); the tendon is
+    /// Lumped friction nodes per tendon along its sheath (1 ..= 64); the tendon is
     /// `friction_nodes + 1` elastic segments between them.
     pub friction_nodes: u32,
 }
 
 /// Friction of each tendon in its sheath: at each of the `friction_nodes` nodes a Coulomb
 /// element that holds a tension difference up to `mu (wrap / nodes) (T_left + T_right) / 2 +
-/// coulomb / nodes` (the capstan law, discretised, plus a tension-independent part).
+/// coulomb / nodes` (the capstan law, discretised, plus a tension-independent part) and, while
+/// it slides, a viscous drag. See [`super::tendon`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SheathConfig {
@@ -147,6 +148,10 @@ pub struct SheathConfig {
     pub wrap_angle_deg: [f64; TENDONS],
     /// Tension-independent friction summed along the sheath, per tendon (N).
     pub coulomb_n: [f64; TENDONS],
+    /// Viscous drag of the lubricated tendon-sheath contact, summed along the sheath, per
+    /// tendon (N*s/m): a sliding node feels `viscous_n_s_per_m / friction_nodes` times its
+    /// speed on top of its Coulomb capacity.
+    pub viscous_n_s_per_m: [f64; TENDONS],
 }
 
 /// The bending section: the plant's true values of eq (1) and what the linear model lacks.
@@ -202,7 +207,9 @@ pub struct PlantConfig {
 
 impl Default for SimConfig {
     fn default() -> Self {
-        Self { substep_hz: 10_000.0 }
+        Self {
+            substep_hz: 10_000.0,
+        }
     }
 }
 
@@ -241,7 +248,7 @@ impl Default for TendonConfig {
             length_m: [1.0; TENDONS],
             axial_stiffness_n: [6150.0, 6450.0, 6050.0, 6600.0],
             slack_mm: [0.35, 0.25, 0.45, 0.30],
-            friction_nodes: 8,
+            friction_nodes: 2,
         }
     }
 }
@@ -249,9 +256,10 @@ impl Default for TendonConfig {
 impl Default for SheathConfig {
     fn default() -> Self {
         Self {
-            friction_coefficient: [0.15, 0.15, 0.15, 0.15],
+            friction_coefficient: [0.05, 0.055, 0.045, 0.05],
             wrap_angle_deg: [300.0, 300.0, 300.0, 300.0],
-            coulomb_n: [0.8, 0.8, 0.8, 0.8],
+            coulomb_n: [0.2, 0.22, 0.18, 0.2],
+            viscous_n_s_per_m: [1100.0, 1050.0, 1150.0, 1100.0],
         }
     }
 }
@@ -259,8 +267,8 @@ impl Default for SheathConfig {
 impl Default for CatheterConfig {
     fn default() -> Self {
         Self {
-            length_mm: 60.3,
-            kb_nm2: [2.1e-4, 1.9e-4],
+            length_mm: 62.0,
+            kb_nm2: [1.8e-4, 1.7e-4],
             offset_x_mm: [1.22, 0.02, -1.17, -0.03],
             offset_y_mm: [0.03, 1.18, -0.02, -1.23],
             stiffening_per_rad2: 0.04,
@@ -338,24 +346,27 @@ length_m = [1.0, 1.0, 1.0, 1.0]  # estimate
 axial_stiffness_n = [6150.0, 6450.0, 6050.0, 6600.0]  # estimate
 # Slack at magnetic contact (mm of tendon), taken up before the tendon carries tension.
 slack_mm = [0.35, 0.25, 0.45, 0.30]  # estimate
-# Lumped Coulomb friction nodes along each sheath (2 ..= 64).
-friction_nodes = 8
+# Lumped friction nodes along each sheath (1 ..= 64); more cost more time per substep.
+friction_nodes = 2
 
 [sheath]
 # Tendon-sheath friction. Each node holds a tension difference up to
 # mu * (wrap / nodes) * T + coulomb / nodes (capstan law plus a tension-independent part).
-friction_coefficient = [0.15, 0.15, 0.15, 0.15]  # estimate
+friction_coefficient = [0.05, 0.055, 0.045, 0.05]  # estimate
 # Total angle the sheath's path turns through (deg).
 wrap_angle_deg = [300.0, 300.0, 300.0, 300.0]  # estimate
 # Tension-independent friction summed along the sheath (N).
-coulomb_n = [0.8, 0.8, 0.8, 0.8]  # estimate
+coulomb_n = [0.2, 0.22, 0.18, 0.2]  # estimate
+# Viscous drag of the lubricated contact, summed along the sheath (N*s/m): sliding nodes
+# feel it times their speed on top of the Coulomb part.
+viscous_n_s_per_m = [1100.0, 1050.0, 1150.0, 1100.0]  # estimate
 
 [catheter]
 # Bending section (10 Fr AcuNav-type): the plant's true values, unknown to the controller.
 # Length l0 (mm).
-length_mm = 60.3  # estimate
+length_mm = 62.0  # estimate
 # Bending stiffness about x and y (N*m^2).
-kb_nm2 = [2.1e-4, 1.9e-4]  # estimate
+kb_nm2 = [1.8e-4, 1.7e-4]  # estimate
 # Tendon offsets from the central axis (mm): nominally 1.2 mm at 0/90/180/270 degrees.
 offset_x_mm = [1.22, 0.02, -1.17, -0.03]  # estimate
 offset_y_mm = [0.03, 1.18, -0.02, -1.23]  # estimate
@@ -401,6 +412,23 @@ impl PlantConfig {
         toml::to_string(self)
     }
 
+    /// The plant's true bending-section and tendon values as the controller's parameter type
+    /// (tension bounds and actuator limits at their defaults). For tests and analysis only:
+    /// the controller is calibrated separately and never reads the plant.
+    pub fn true_catheter_params(&self) -> zeroslack_core::params::CatheterParams<TENDONS> {
+        zeroslack_core::params::CatheterParams::<TENDONS> {
+            l0: self.catheter.length_mm * 1e-3,
+            kb: self.catheter.kb_nm2,
+            dx: self.catheter.offset_x_mm.map(|v| v * 1e-3),
+            dy: self.catheter.offset_y_mm.map(|v| v * 1e-3),
+            lt: self.tendons.length_m,
+            kt: self.tendons.axial_stiffness_n,
+            spool_ratio: self.spools.ratio,
+            stroke: self.motors.stroke_mm * 1e-3,
+            ..zeroslack_core::params::CatheterParams::<TENDONS>::default()
+        }
+    }
+
     /// Checks every value; the error names the first offending key.
     pub fn validate(&self) -> Result<(), InvalidValue> {
         let s = &self.sim;
@@ -434,7 +462,10 @@ impl PlantConfig {
                 "must be <= pi * motors.velocity_bandwidth_hz (loop stability)",
             ));
         }
-        non_negative("motors.viscous_damping_n_s_per_m", m.viscous_damping_n_s_per_m)?;
+        non_negative(
+            "motors.viscous_damping_n_s_per_m",
+            m.viscous_damping_n_s_per_m,
+        )?;
         positive("motors.encoder_resolution_um", m.encoder_resolution_um)?;
         non_negative("motors.force_noise_n", m.force_noise_n)?;
         for (i, g) in m.contact_gap_mm.iter().enumerate() {
@@ -453,17 +484,26 @@ impl PlantConfig {
         each(&t.length_m, "tendons.length_m", positive)?;
         each(&t.axial_stiffness_n, "tendons.axial_stiffness_n", positive)?;
         each(&t.slack_mm, "tendons.slack_mm", non_negative)?;
-        if !(2..=MAX_FRICTION_NODES).contains(&t.friction_nodes) {
+        if !(1..=MAX_FRICTION_NODES).contains(&t.friction_nodes) {
             return Err(invalid(
                 "tendons.friction_nodes",
-                &format!("must be in 2 ..= {MAX_FRICTION_NODES}"),
+                &format!("must be in 1 ..= {MAX_FRICTION_NODES}"),
             ));
         }
 
         let sh = &self.sheath;
-        each(&sh.friction_coefficient, "sheath.friction_coefficient", non_negative)?;
+        each(
+            &sh.friction_coefficient,
+            "sheath.friction_coefficient",
+            non_negative,
+        )?;
         each(&sh.wrap_angle_deg, "sheath.wrap_angle_deg", non_negative)?;
         each(&sh.coulomb_n, "sheath.coulomb_n", non_negative)?;
+        each(
+            &sh.viscous_n_s_per_m,
+            "sheath.viscous_n_s_per_m",
+            non_negative,
+        )?;
         for (i, (mu, wrap)) in sh
             .friction_coefficient
             .iter()

@@ -31,13 +31,11 @@ use zeroslack_core::geometry::{TipPose, tip_pose};
 
 use crate::hal::Motors;
 use catheter::Bending;
-pub use config::{
-    InvalidValue, PlantConfig, PlantConfigError, TENDONS, default_toml,
-};
+pub use config::{InvalidValue, PlantConfig, PlantConfigError, TENDONS, default_toml};
 use motor::{Motor, MotorParams};
-use tendon::{Tendon, TendonParams};
-pub use tracker::TrackerSample;
+use tendon::{TendonParams, Tendons};
 use tracker::Tracker;
+pub use tracker::TrackerSample;
 
 /// Why a plant call was refused. Nothing changes when one is returned.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -68,14 +66,12 @@ pub struct Plant {
     ratio: f64,
     motor_params: MotorParams,
     motors: [Motor; TENDONS],
-    tendon_params: [TendonParams; TENDONS],
-    tendons: [Tendon; TENDONS],
-    segment_k: [f64; TENDONS],
+    tendon_params: TendonParams,
+    tendons: Tendons,
     bending: Bending,
     tracker: Tracker,
     force_noise: f64,
-    noise_rng: Xoshiro256PlusPlus,
-    force_readings: [f64; TENDONS],
+    noise_seed: u64,
 }
 
 impl Default for Plant {
@@ -111,6 +107,9 @@ impl Plant {
             ki: kv * w / 4.0,
             damping: m.viscous_damping_n_s_per_m,
             resolution: m.encoder_resolution_um * 1e-6,
+            inv_mass: 1.0 / mass,
+            inv_resolution: 1.0 / (m.encoder_resolution_um * 1e-6),
+            inv_thermal_tau: 1.0 / m.thermal_time_constant_s,
             magnet_force: m.magnet_force_n,
             magnet_range: m.magnet_range_mm * 1e-3,
         };
@@ -119,24 +118,19 @@ impl Plant {
         let sh = &config.sheath;
         let n = t.friction_nodes.max(1);
         let nf = f64::from(n);
-        let mut tendon_params = [0usize; TENDONS].map(|_| TendonParams {
-            k: 1.0,
-            slack: 0.0,
-            a: 0.0,
-            f: 0.0,
-        });
-        for (i, tp) in tendon_params.iter_mut().enumerate() {
-            let get = |a: &[f64; TENDONS]| a.get(i).copied().unwrap_or(0.0);
-            *tp = TendonParams {
-                k: (nf + 1.0) * get(&t.axial_stiffness_n) / get(&t.length_m),
-                slack: get(&t.slack_mm) * 1e-3,
-                a: 0.5 * get(&sh.friction_coefficient) * get(&sh.wrap_angle_deg).to_radians()
-                    / nf,
-                f: get(&sh.coulomb_n) / nf,
-            };
-        }
-        let segment_k = tendon_params.each_ref().map(|p| p.k);
-        let tendons = [0usize; TENDONS].map(|_| Tendon::new(n as usize));
+        let tendon_params = TendonParams {
+            k: std::array::from_fn(|i| {
+                (nf + 1.0) * lane(&t.axial_stiffness_n, i) / lane(&t.length_m, i)
+            }),
+            slack: t.slack_mm.map(|v| v * 1e-3),
+            a: std::array::from_fn(|i| {
+                0.5 * lane(&sh.friction_coefficient, i) * lane(&sh.wrap_angle_deg, i).to_radians()
+                    / nf
+            }),
+            f: sh.coulomb_n.map(|v| v / nf),
+            cv: sh.viscous_n_s_per_m.map(|v| v / nf),
+        };
+        let tendons = Tendons::new(n as usize);
         let c = &config.catheter;
         let mut arms = [[0.0; 2]; TENDONS];
         for (d, (x, y)) in arms
@@ -168,12 +162,10 @@ impl Plant {
             motors,
             tendon_params,
             tendons,
-            segment_k,
             bending,
             tracker,
             force_noise: m.force_noise_n,
-            noise_rng: Xoshiro256PlusPlus::seed_from_u64(m.noise_seed),
-            force_readings: [0.0; TENDONS],
+            noise_seed: m.noise_seed,
             config,
         }
     }
@@ -230,47 +222,23 @@ impl Plant {
     }
 
     fn substep_unchecked(&mut self, dt: f64) {
-        let ratio = self.ratio;
-        let ends = self.bending.tendon_ends();
+        let inv_ratio = 1.0 / self.ratio;
         // 1. Drivers and rods under the present tendon loads.
-        for ((m, t), tp) in self
-            .motors
-            .iter_mut()
-            .zip(self.tendons.iter())
-            .zip(self.tendon_params.iter())
-        {
-            let tension = t.proximal_tension(m.tendon_end(ratio), tp);
-            m.step(dt, tension, ratio, &self.motor_params);
+        let u0 = self.motors.each_ref().map(|m| m.tendon_end_inv(inv_ratio));
+        let tensions = self.tendons.proximal_tensions(&u0, &self.tendon_params);
+        for (m, t) in self.motors.iter_mut().zip(tensions.iter()) {
+            m.step(dt, *t, inv_ratio, &self.motor_params);
         }
-        // 2. Force estimates: the applied driver force plus sensor noise.
-        if self.force_noise > 0.0 {
-            for (r, m) in self.force_readings.iter_mut().zip(self.motors.iter()) {
-                let n: f64 = self.noise_rng.sample(StandardNormal);
-                *r = m.force + self.force_noise * n;
-            }
-        } else {
-            for (r, m) in self.force_readings.iter_mut().zip(self.motors.iter()) {
-                *r = m.force;
-            }
-        }
-        // 3. Tendon friction nodes relax given the new proximal and present distal ends.
-        let mut last = [0.0; TENDONS];
-        for ((((t, tp), m), w), z) in self
-            .tendons
-            .iter_mut()
-            .zip(self.tendon_params.iter())
-            .zip(self.motors.iter())
-            .zip(ends.iter())
-            .zip(last.iter_mut())
-        {
-            t.relax(m.tendon_end(ratio), *w, tp);
-            *z = t.last_node();
-        }
-        // 4. Bending section moment balance.
-        self.bending.solve(&last, &self.segment_k);
+        // 2. Tendon friction nodes relax given the new proximal and present distal ends.
+        let u0 = self.motors.each_ref().map(|m| m.tendon_end_inv(inv_ratio));
+        let ends = self.bending.tendon_ends();
+        self.tendons.relax(&u0, &ends, dt, &self.tendon_params);
+        // 3. Bending section moment balance.
+        self.bending
+            .solve(&self.tendons.last_nodes(), &self.tendon_params.k);
         self.time += dt;
         self.substeps += 1;
-        // 5. Tracker.
+        // 4. Tracker.
         if self.time + 1e-12 >= self.tracker.next_due()
             && let Ok(pose) = self.tip_pose()
         {
@@ -307,7 +275,10 @@ impl Plant {
 
     /// True per-axis bending angles `[ap, rl] = l0 q` (rad).
     pub fn bending_angles(&self) -> [f64; 2] {
-        [self.bending.q[0] * self.bending.l0, self.bending.q[1] * self.bending.l0]
+        [
+            self.bending.q[0] * self.bending.l0,
+            self.bending.q[1] * self.bending.l0,
+        ]
     }
 
     /// True tip pose (noiseless).
@@ -342,41 +313,31 @@ impl Plant {
 
     /// Tension of each tendon's proximal segment (N): what the spool carries.
     pub fn proximal_tensions(&self) -> [f64; TENDONS] {
-        let mut out = [0.0; TENDONS];
-        for (((o, t), tp), m) in out
-            .iter_mut()
-            .zip(self.tendons.iter())
-            .zip(self.tendon_params.iter())
-            .zip(self.motors.iter())
-        {
-            *o = t.proximal_tension(m.tendon_end(self.ratio), tp);
-        }
-        out
+        let u0 = self.tendon_proximal_displacements();
+        self.tendons.proximal_tensions(&u0, &self.tendon_params)
     }
 
     /// Tension of each tendon's distal segment (N): what pulls on the bending section.
     pub fn distal_tensions(&self) -> [f64; TENDONS] {
-        let ends = self.bending.tendon_ends();
-        let mut out = [0.0; TENDONS];
-        for (((o, t), tp), w) in out
-            .iter_mut()
-            .zip(self.tendons.iter())
-            .zip(self.tendon_params.iter())
-            .zip(ends.iter())
-        {
-            *o = t.distal_tension(*w, tp);
-        }
-        out
+        self.tendons
+            .distal_tensions(&self.bending.tendon_ends(), &self.tendon_params)
     }
 
     /// Every segment's tension (N) of tendon `i`, proximal first (`None` past the last
     /// tendon).
     pub fn segment_tensions(&self, i: usize) -> Option<Vec<f64>> {
-        let t = self.tendons.get(i)?;
-        let tp = self.tendon_params.get(i)?;
         let m = self.motors.get(i)?;
         let w = self.bending.tendon_ends().get(i).copied()?;
-        Some(t.segment_tensions(m.tendon_end(self.ratio), w, tp))
+        Some(
+            self.tendons
+                .segment_tensions(i, m.tendon_end(self.ratio), w, &self.tendon_params),
+        )
+    }
+
+    /// Friction-node displacements (m) of tendon `i`, proximal first (`None` past the last
+    /// tendon).
+    pub fn tendon_nodes(&self, i: usize) -> Option<Vec<f64>> {
+        (i < TENDONS).then(|| self.tendons.nodes(i))
     }
 
     /// Tendon displacements at the spool (m of tendon): `(x - contact) / ratio` once latched.
@@ -396,9 +357,36 @@ impl Plant {
         }
     }
 
-    fn encoder_positions(&self) -> [f64; TENDONS] {
-        self.motors.each_ref().map(|m| m.encoder(&self.motor_params))
+    /// The drivers' force estimates (N): the applied force plus Gaussian noise of
+    /// `motors.force_noise_n`. The noise of substep `n` is drawn from a generator seeded with
+    /// `(motors.noise_seed, n)`, so a reading is a pure function of the plant's state (two
+    /// reads in one substep agree) and costs nothing unless read.
+    pub fn force_readings(&self) -> [f64; TENDONS] {
+        let mut out = self.driver_forces();
+        if self.force_noise > 0.0 {
+            let key = self
+                .noise_seed
+                .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                .rotate_left(29)
+                ^ self.substeps;
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(key);
+            for o in out.iter_mut() {
+                let n: f64 = rng.sample(StandardNormal);
+                *o += self.force_noise * n;
+            }
+        }
+        out
     }
+
+    fn encoder_positions(&self) -> [f64; TENDONS] {
+        self.motors
+            .each_ref()
+            .map(|m| m.encoder(&self.motor_params))
+    }
+}
+
+fn lane(v: &[f64; TENDONS], i: usize) -> f64 {
+    v.get(i).copied().unwrap_or(0.0)
 }
 
 /// The firmware's view of the plant: four motor drivers, nothing else.
@@ -418,7 +406,7 @@ impl Motors<TENDONS> for MotorPort<'_> {
         self.plant.encoder_positions()
     }
     fn forces(&self) -> [f64; TENDONS] {
-        self.plant.force_readings
+        self.plant.force_readings()
     }
 }
 
@@ -433,6 +421,6 @@ impl Motors<TENDONS> for Plant {
         self.encoder_positions()
     }
     fn forces(&self) -> [f64; TENDONS] {
-        self.force_readings
+        self.force_readings()
     }
 }

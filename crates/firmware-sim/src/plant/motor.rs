@@ -45,6 +45,12 @@ pub struct MotorParams {
     pub damping: f64,
     /// Encoder resolution (m).
     pub resolution: f64,
+    /// `1 / mass` (1/kg).
+    pub inv_mass: f64,
+    /// `1 / resolution` (1/m).
+    pub inv_resolution: f64,
+    /// `1 / thermal_tau` (1/s).
+    pub inv_thermal_tau: f64,
     /// Magnetic attraction at contact (N).
     pub magnet_force: f64,
     /// Attraction decay length (m).
@@ -95,7 +101,11 @@ impl Motor {
 
     /// Encoder reading (m): the position quantised to the resolution.
     pub fn encoder(&self, p: &MotorParams) -> f64 {
-        (self.x / p.resolution).round() * p.resolution
+        // Round half away from zero through a saturating integer cast (no libm call); rod
+        // positions are within the stroke, far inside i64's range.
+        let v = self.x * p.inv_resolution;
+        let n = (v + 0.5_f64.copysign(v)) as i64;
+        n as f64 * p.resolution
     }
 
     /// Enables or disables the driver; enabling holds the present position.
@@ -129,6 +139,16 @@ impl Motor {
         }
     }
 
+    /// [`Self::tendon_end`] with `1 / ratio` precomputed.
+    #[inline]
+    pub fn tendon_end_inv(&self, inv_ratio: f64) -> f64 {
+        if self.latched {
+            (self.x - self.contact) * inv_ratio
+        } else {
+            0.0
+        }
+    }
+
     /// The present force limit (N): peak, or continuous while the I^2 t estimate is over.
     pub fn force_limit(&self, p: &MotorParams) -> f64 {
         if self.heat > p.force_continuous * p.force_continuous {
@@ -139,35 +159,40 @@ impl Motor {
     }
 
     /// Advances driver and rod by `dt` (s) under the tendon tension `tension` (N) at the
-    /// spool's tendon side.
-    pub fn step(&mut self, dt: f64, tension: f64, ratio: f64, p: &MotorParams) {
+    /// spool's tendon side, through a spool of `1 / inv_ratio`.
+    #[inline]
+    pub fn step(&mut self, dt: f64, tension: f64, inv_ratio: f64, p: &MotorParams) {
         if self.enabled {
             let e = self.setpoint - self.encoder(p);
-            let v_cmd = (p.kp * e).clamp(-p.speed_max, p.speed_max);
+            let v_cmd = limit_abs(p.kp * e, p.speed_max);
             let dv = p.accel_max * dt;
-            self.v_ref += (v_cmd - self.v_ref).clamp(-dv, dv);
+            self.v_ref += limit_abs(v_cmd - self.v_ref, dv);
             let ev = self.v_ref - self.v;
             let limit = self.force_limit(p);
             let integral = self.integral + p.ki * ev * dt;
             let unsat = p.kv * ev + integral;
-            self.force = unsat.clamp(-limit, limit);
+            self.force = limit_abs(unsat, limit);
             // Conditional integration (anti-windup): keep the integral only while the output
             // is not saturated, or when it unwinds.
             if unsat == self.force || (integral.abs() < self.integral.abs()) {
-                self.integral = integral.clamp(-limit, limit);
+                self.integral = limit_abs(integral, limit);
             }
         } else {
             self.force = 0.0;
         }
-        self.heat += (self.force * self.force - self.heat) * (dt / p.thermal_tau).min(1.0);
+        self.heat += (self.force * self.force - self.heat) * (dt * p.inv_thermal_tau).min(1.0);
 
-        let magnet = if self.latched {
+        let magnet = if self.latched || p.magnet_force == 0.0 {
             0.0
         } else {
             p.magnet_force * (-(self.contact - self.x).max(0.0) / p.magnet_range).exp()
         };
-        let load = if self.latched { tension / ratio } else { 0.0 };
-        let a = (self.force - load + magnet - p.damping * self.v) / p.mass;
+        let load = if self.latched {
+            tension * inv_ratio
+        } else {
+            0.0
+        };
+        let a = (self.force - load + magnet - p.damping * self.v) * p.inv_mass;
         self.v += a * dt;
         self.x += self.v * dt;
         if self.x <= 0.0 {
@@ -181,4 +206,12 @@ impl Motor {
             self.latched = true;
         }
     }
+}
+
+/// `x` limited to `[-limit, limit]` (`limit >= 0`), by plain comparisons (one `minsd` and
+/// one `maxsd`: `f64::clamp` and `f64::max` add NaN handling and a panic check here).
+#[inline(always)]
+fn limit_abs(x: f64, limit: f64) -> f64 {
+    let x = if x < limit { x } else { limit };
+    if x > -limit { x } else { -limit }
 }

@@ -8,139 +8,275 @@
 //! so a tendon paid out past its unloaded length goes slack. `p_0 = -slack` models the slack
 //! between spool and sheath at magnetic contact; the other segments start unloaded.
 //!
-//! Each node is massless and held by Coulomb friction against the sheath. Where the sheath
-//! turns through `phi = wrap / n`, the capstan law `dT/ds = -mu T dphi/ds` gives a node a
-//! friction capacity proportional to the local tension; with a tension-independent part `f`
-//! (seals, the sheath's own preload) a node sticks while
+//! Each node is massless and held by friction against the sheath. Where the sheath turns
+//! through `phi = wrap / n`, the capstan law `dT/ds = -mu T dphi/ds` gives a node a Coulomb
+//! capacity proportional to the local tension; with a tension-independent part `f` (seals,
+//! the sheath's own preload) a node sticks while
 //!
 //! ```text
 //! |T_left - T_right| <= a (T_left + T_right) + f,   a = mu phi / 2,  f = coulomb / n
 //! ```
 //!
-//! and slides otherwise, to the position where the inequality holds with equality. This is
-//! the discretised capstan-friction model of tendon-sheath transmission (Kaneko et al. 1991;
-//! Do et al. 2015): friction grows with tension, the distal end lags the proximal one on
-//! pulling and leads it on release, and the lost motion on a reversal makes a backlash-like
-//! hysteresis loop that widens with load. It is quasi-static and rate-independent: each
-//! substep makes one Gauss-Seidel sweep over the nodes, moving each to its exact local
-//! equilibrium (a closed form, since tensions are piecewise linear in the node's position).
+//! and otherwise slides, against that capacity plus a viscous drag `c_v u'` of the lubricated
+//! contact (a rate-dependent part: tendon-sheath friction grows with sliding speed):
+//!
+//! ```text
+//! T_left - T_right = sign(u') (a (T_left + T_right) + f) + c_v u'
+//! ```
+//!
+//! This is the discretised capstan-friction model of tendon-sheath transmission (Kaneko et
+//! al. 1991; Do et al. 2015), with viscous drag: friction grows with tension and speed, the
+//! distal end lags the proximal one on pulling and leads it on release, and the lost motion
+//! on each reversal makes the hysteresis loop. Each substep makes one Gauss-Seidel sweep over
+//! the nodes and moves each to its exact local equilibrium, implicit in time
+//! (`u' = (u - u_prev) / dt`); tensions are piecewise linear in the node's position, so the
+//! equilibrium is closed form.
+//!
+//! The four tendons are stored node-major ([`Tendons`]: node `j` of every tendon side by side)
+//! and node `j` of all four is updated together, so the four independent chains overlap in
+//! the processor (one chain alone is latency-bound).
 
-/// Fixed values of one tendon in SI units.
+use super::config::TENDONS;
+
+/// Lanes: one value per tendon.
+pub type Lanes = [f64; TENDONS];
+
+/// Fixed values of the tendons in SI units, one lane per tendon.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TendonParams {
     /// Segment stiffness `k = (n + 1) EA / L` (N/m).
-    pub k: f64,
+    pub k: Lanes,
     /// Slack at contact (m of tendon).
-    pub slack: f64,
+    pub slack: Lanes,
     /// Capstan factor per node `a = mu phi / 2`.
-    pub a: f64,
+    pub a: Lanes,
     /// Tension-independent friction per node (N).
-    pub f: f64,
+    pub f: Lanes,
+    /// Viscous drag per node (N*s/m).
+    pub cv: Lanes,
 }
 
-/// The state of one tendon: its node displacements (m).
+/// One tendon's constants for the sweep at one time step: its parameters, the drag
+/// `c = c_v / dt` and the reciprocals of every piece's slope, so the sweep has no division.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct LaneCoeffs {
+    k: f64,
+    a: f64,
+    f: f64,
+    /// `c = c_v / dt` (N/m).
+    c: f64,
+    /// `1 / (2 k + c)`.
+    both: f64,
+    /// `1 / (k (1 - a) + c)`.
+    minus: f64,
+    /// `1 / (k (1 + a) + c)`.
+    plus: f64,
+}
+
+/// Every tendon's [`LaneCoeffs`], for time step `dt`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Coeffs {
+    /// Time step (s) they were computed for; NaN before the first sweep.
+    dt: f64,
+    lanes: [LaneCoeffs; TENDONS],
+}
+
+impl Coeffs {
+    const UNSET: Self = Self {
+        dt: f64::NAN,
+        lanes: [LaneCoeffs {
+            k: 0.0,
+            a: 0.0,
+            f: 0.0,
+            c: 0.0,
+            both: 0.0,
+            minus: 0.0,
+            plus: 0.0,
+        }; TENDONS],
+    };
+
+    fn new(dt: f64, p: &TendonParams) -> Self {
+        let mut co = Self::UNSET;
+        co.dt = dt;
+        for (l, lc) in co.lanes.iter_mut().enumerate() {
+            let (k, a, f, cv) = (lane(&p.k, l), lane(&p.a, l), lane(&p.f, l), lane(&p.cv, l));
+            let c = cv / dt;
+            *lc = LaneCoeffs {
+                k,
+                a,
+                f,
+                c,
+                both: 1.0 / (2.0 * k + c),
+                minus: 1.0 / (k * (1.0 - a) + c),
+                plus: 1.0 / (k * (1.0 + a) + c),
+            };
+        }
+        co
+    }
+}
+
+/// `max(x, 0)` by one comparison (a single `maxsd`; `f64::max` adds NaN handling).
+#[inline(always)]
+pub fn positive_part(x: f64) -> f64 {
+    if x > 0.0 { x } else { 0.0 }
+}
+
+fn lane(v: &Lanes, l: usize) -> f64 {
+    v.get(l).copied().unwrap_or(0.0)
+}
+
+/// The state of the four tendons: node displacements (m), node-major.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Tendon {
-    nodes: Vec<f64>,
+pub struct Tendons {
+    nodes: Vec<Lanes>,
+    coeffs: Coeffs,
 }
 
-impl Tendon {
-    /// An unloaded tendon with `n` friction nodes (`n >= 1`).
+impl Tendons {
+    /// Unloaded tendons with `n` friction nodes each (`n >= 1`).
     pub fn new(n: usize) -> Self {
         Self {
-            nodes: vec![0.0; n.max(1)],
+            nodes: vec![[0.0; TENDONS]; n.max(1)],
+            coeffs: Coeffs::UNSET,
         }
     }
 
-    /// Node displacements (m), proximal first.
-    pub fn nodes(&self) -> &[f64] {
-        &self.nodes
+    /// Displacements (m) of every friction node of tendon `i`, proximal first.
+    pub fn nodes(&self, i: usize) -> Vec<f64> {
+        self.nodes.iter().map(|n| lane(n, i)).collect()
     }
 
-    /// Tension (N) of the proximal segment for a proximal-end displacement `u0` (m): what the
-    /// spool (and through it the motor) feels.
-    pub fn proximal_tension(&self, u0: f64, p: &TendonParams) -> f64 {
-        let first = self.nodes.first().copied().unwrap_or(0.0);
-        p.k * (u0 - first - p.slack).max(0.0)
+    /// Displacements (m) of the first friction node of every tendon.
+    pub fn first_nodes(&self) -> Lanes {
+        self.nodes.first().copied().unwrap_or([0.0; TENDONS])
     }
 
-    /// Displacement (m) of the last friction node, where the distal segment starts.
-    pub fn last_node(&self) -> f64 {
-        self.nodes.last().copied().unwrap_or(0.0)
+    /// Displacements (m) of the last friction node of every tendon, where the distal segment
+    /// starts.
+    pub fn last_nodes(&self) -> Lanes {
+        self.nodes.last().copied().unwrap_or([0.0; TENDONS])
     }
 
-    /// Tension (N) of the distal segment for a distal-end displacement `w` (m): what pulls on
-    /// the bending section.
-    pub fn distal_tension(&self, w: f64, p: &TendonParams) -> f64 {
-        p.k * (self.last_node() - w).max(0.0)
-    }
-
-    /// Tensions (N) of every segment, proximal first, for end displacements `u0` and `w`.
-    pub fn segment_tensions(&self, u0: f64, w: f64, p: &TendonParams) -> Vec<f64> {
-        let mut out = Vec::with_capacity(self.nodes.len() + 1);
-        let mut left = u0 - p.slack;
-        for u in &self.nodes {
-            out.push(p.k * (left - u).max(0.0));
-            left = *u;
+    /// Tensions (N) of the proximal segments for proximal-end displacements `u0` (m): what the
+    /// spools (and through them the motors) feel. `T = k max(u0 - u_1 - slack, 0)`.
+    pub fn proximal_tensions(&self, u0: &Lanes, p: &TendonParams) -> Lanes {
+        let mut out = self.first_nodes();
+        for (((o, u), k), s) in out.iter_mut().zip(u0).zip(&p.k).zip(&p.slack) {
+            *o = k * positive_part(u - *o - s);
         }
-        out.push(p.k * (left - w).max(0.0));
         out
     }
 
-    /// One Gauss-Seidel sweep, proximal to distal: each node moves to its local stick-slip
+    /// Tensions (N) of the distal segments for distal-end displacements `w` (m): what pulls
+    /// on the bending section. `T = k max(u_n - w, 0)`.
+    pub fn distal_tensions(&self, w: &Lanes, p: &TendonParams) -> Lanes {
+        let mut out = self.last_nodes();
+        for ((o, w), k) in out.iter_mut().zip(w).zip(&p.k) {
+            *o = k * positive_part(*o - w);
+        }
+        out
+    }
+
+    /// Tensions (N) of every segment of tendon `i`, proximal first, for end displacements
+    /// `u0` and `w` (m).
+    pub fn segment_tensions(&self, i: usize, u0: f64, w: f64, p: &TendonParams) -> Vec<f64> {
+        let k = lane(&p.k, i);
+        let mut out = Vec::with_capacity(self.nodes.len() + 1);
+        let mut left = u0 - lane(&p.slack, i);
+        for n in &self.nodes {
+            let u = lane(n, i);
+            out.push(k * positive_part(left - u));
+            left = u;
+        }
+        out.push(k * positive_part(left - w));
+        out
+    }
+
+    /// One Gauss-Seidel sweep over `dt` (s), proximal to distal: each node moves to its local
     /// equilibrium given its neighbours, the ends at `u0` (proximal) and `w` (distal) (m).
-    pub fn relax(&mut self, u0: f64, w: f64, p: &TendonParams) {
+    pub fn relax(&mut self, u0: &Lanes, w: &Lanes, dt: f64, p: &TendonParams) {
+        if self.coeffs.dt != dt {
+            self.coeffs = Coeffs::new(dt, p);
+        }
+        let co = &self.coeffs;
+        // The proximal neighbour, with the first segment's prestretch (slack).
+        let mut left = *u0;
+        for (l, s) in left.iter_mut().zip(&p.slack) {
+            *l -= s;
+        }
         let n = self.nodes.len();
-        // A = left neighbour + prestretch of the segment between (slack on the first).
-        let mut left = u0 - p.slack;
         for j in 0..n {
-            let right = if j + 1 < n {
-                self.nodes.get(j + 1).copied().unwrap_or(w)
-            } else {
-                w
-            };
+            let right = self.nodes.get(j + 1).copied().unwrap_or(*w);
             if let Some(u) = self.nodes.get_mut(j) {
-                *u = node_equilibrium(*u, left, right, p);
+                *u = node_equilibrium(u, &left, &right, co);
                 left = *u;
             }
         }
     }
 }
 
-/// New position of a node at `u` between segments ending at `left` (proximal, prestretch
-/// included) and `right` (distal), both of stiffness `k`: unchanged while friction holds it,
-/// else the point where the tension difference equals the friction capacity.
+/// New positions of one node of every tendon, now at `u`, between segments ending at `left`
+/// (proximal, prestretch included) and `right` (distal), both of stiffness `k`.
 ///
-/// With `T_l = k max(left - u, 0)`, `T_r = k max(u - right, 0)`, `net = T_l - T_r` falls with
-/// `u` and the slide conditions `(1 - a) T_l - (1 + a) T_r = f` (sliding proximally) and
-/// `(1 - a) T_r - (1 + a) T_l = f` (distally) each have one root, found per linear piece.
-fn node_equilibrium(u: f64, left: f64, right: f64, p: &TendonParams) -> f64 {
-    let k = p.k;
-    let a = p.a;
-    let f = p.f;
-    let tl = k * (left - u).max(0.0);
-    let tr = k * (u - right).max(0.0);
-    let net = tl - tr;
-    let cap = a * (tl + tr) + f;
-    if net > cap {
-        // Slides toward the motor; the root lies above u.
-        let c1 = left - f / ((1.0 - a) * k);
-        if c1 <= right {
-            c1
-        } else {
-            0.5 * ((1.0 - a) * left + (1.0 + a) * right) - f / (2.0 * k)
-        }
-    } else if -net > cap {
-        // Slides toward the tip; the root lies below u.
-        let c1 = right + f / ((1.0 - a) * k);
-        if c1 >= left {
-            c1
-        } else {
-            0.5 * ((1.0 + a) * left + (1.0 - a) * right) + f / (2.0 * k)
-        }
-    } else {
-        u
+/// With `T_l = k max(left - u, 0)` and `T_r = k max(u - right, 0)`: a node stays while
+/// `|T_l - T_r| <= a (T_l + T_r) + f`; otherwise, with `s = sign(T_l - T_r)`, it moves to the
+/// root of `h(u') = T_l - T_r - s (a (T_l + T_r) + f) - c (u' - u)` (`c = c_v / dt`), which
+/// is decreasing (`a < 1/2`) and linear on each piece (both segments taut, one slack): the
+/// piece whose root is consistent holds it. (Where both are slack `h = -s f - c (u' - u)`
+/// keeps the sign it has past `u`, so the root is never there.) Every candidate is computed
+/// and the right one selected, so the lanes run without data-dependent branches.
+#[inline]
+fn node_equilibrium(u: &Lanes, left: &Lanes, right: &Lanes, co: &Coeffs) -> Lanes {
+    let mut out = *u;
+    for (((o, lc), l), r) in out
+        .iter_mut()
+        .zip(co.lanes.iter())
+        .zip(left.iter())
+        .zip(right.iter())
+    {
+        *o = node_lane(*o, *l, *r, lc);
     }
+    out
+}
+
+/// [`node_equilibrium`] for one tendon.
+#[inline(always)]
+fn node_lane(u: f64, left: f64, right: f64, lc: &LaneCoeffs) -> f64 {
+    let LaneCoeffs {
+        k,
+        a,
+        f,
+        c,
+        both,
+        minus,
+        plus,
+    } = *lc;
+    let tl = k * positive_part(left - u);
+    let tr = k * positive_part(u - right);
+    let net = tl - tr;
+    if net.abs() <= a * (tl + tr) + f {
+        return u;
+    }
+    let pos = net > 0.0;
+    let s = if pos { 1.0 } else { -1.0 };
+    let cu = c * u - s * f;
+    // Both taut: a (T_l + T_r) = a k (left - right) does not depend on u'.
+    let b = (k * (left + right) - s * a * k * (left - right) + cu) * both;
+    if b <= left && b >= right {
+        return b;
+    }
+    // Only the proximal segment taut (u' <= left, u' <= right): slope k (1 - s a) + c.
+    let lo = (k * (1.0 - s * a) * left + cu) * if pos { minus } else { plus };
+    if lo <= left && lo <= right {
+        return lo;
+    }
+    // Only the distal segment taut (u' >= left, u' >= right): slope k (1 + s a) + c.
+    let ro = (k * (1.0 + s * a) * right + cu) * if pos { plus } else { minus };
+    if ro >= left && ro >= right {
+        return ro;
+    }
+    // Unreachable for consistent inputs; stay put rather than jump.
+    u
 }
 
 #[cfg(test)]
@@ -148,41 +284,56 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::indexing_slicing)]
     use super::*;
 
+    /// Node update of lane 0 with drag `c_v / dt = c`.
+    fn node(u: f64, left: f64, right: f64, c: f64, p: &TendonParams) -> f64 {
+        let mut q = p.clone();
+        q.cv = [c * 1e-4; TENDONS];
+        let co = Coeffs::new(1e-4, &q);
+        node_equilibrium(&[u; TENDONS], &[left; TENDONS], &[right; TENDONS], &co)[0]
+    }
+
     fn params(a: f64, f: f64) -> TendonParams {
         TendonParams {
-            k: 1000.0,
-            slack: 0.0,
-            a,
-            f,
+            k: [1000.0; TENDONS],
+            slack: [0.0; TENDONS],
+            a: [a; TENDONS],
+            f: [f; TENDONS],
+            cv: [0.0; TENDONS],
         }
     }
+
+    const K: f64 = 1000.0;
 
     #[test]
     fn frictionless_node_sits_midway() {
         let p = params(0.0, 0.0);
-        assert!((node_equilibrium(0.0, 2e-3, 0.0, &p) - 1e-3).abs() < 1e-15);
+        assert!((node(0.0, 2e-3, 0.0, 0.0, &p) - 1e-3).abs() < 1e-15);
     }
 
     #[test]
-    fn sticking_node_holds_the_friction_capacity() {
+    fn sliding_node_holds_the_friction_capacity() {
         let p = params(0.1, 0.2);
         // Left pulled by 1 mm: T_l = 1 N at u = 0 > cap = 0.1 + 0.2; slides.
-        let u = node_equilibrium(0.0, 1e-3, 0.0, &p);
-        let tl = p.k * (1e-3 - u);
-        let tr = p.k * u;
+        let u = node(0.0, 1e-3, 0.0, 0.0, &p);
+        let tl = K * (1e-3 - u);
+        let tr = K * u;
         assert!(((tl - tr) - (0.1 * (tl + tr) + 0.2)).abs() < 1e-12);
         // Then it sticks where it is.
-        assert_eq!(node_equilibrium(u, 1e-3, 0.0, &p), u);
+        assert_eq!(node(u, 1e-3, 0.0, 0.0, &p), u);
         // Left moved back a little: still stuck.
-        assert_eq!(node_equilibrium(u, 0.9e-3, 0.0, &p), u);
+        assert_eq!(node(u, 0.9e-3, 0.0, 0.0, &p), u);
     }
 
     #[test]
     fn slack_side_slides_until_friction_balances_one_tension() {
         let p = params(0.0, 0.3);
-        // Right end far away (slack), left pulled: node slides until T_l = f.
-        let u = node_equilibrium(0.0, 1e-3, -5e-3, &p);
-        assert!((p.k * (1e-3 - u) - 0.3).abs() < 1e-12);
+        // Distal segment slack (its end beyond the node), proximal pulled by 1 N: the node
+        // slides until T_l = f.
+        let u = node(0.0, 1e-3, 5e-3, 0.0, &p);
+        assert!((K * (1e-3 - u) - 0.3).abs() < 1e-12);
+        // The mirror case: pulled distally with the proximal segment slack.
+        let u = node(0.0, -5e-3, -1e-3, 0.0, &p);
+        assert!((K * (u + 1e-3) - 0.3).abs() < 1e-12);
     }
 
     #[test]
@@ -190,9 +341,61 @@ mod tests {
         // Pure capstan friction: sliding proximal, T_r / T_l = (1 - a) / (1 + a).
         let a = 0.05;
         let p = params(a, 0.0);
-        let u = node_equilibrium(0.0, 2e-3, 0.0, &p);
-        let tl = p.k * (2e-3 - u);
-        let tr = p.k * u;
+        let u = node(0.0, 2e-3, 0.0, 0.0, &p);
+        let tl = K * (2e-3 - u);
+        let tr = K * u;
         assert!((tr / tl - (1.0 - a) / (1.0 + a)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn viscous_drag_balances_the_excess_force() {
+        let p = params(0.0, 0.2);
+        let c = 0.5 / 1e-4;
+        let u = node(0.0, 1e-3, 0.0, c, &p);
+        // T_l - T_r - f = c_v (u - 0) / dt.
+        let net = K * (1e-3 - u) - K * u;
+        assert!((net - 0.2 - c * u).abs() < 1e-12);
+        // Drag slows it: less motion than without.
+        let u0 = node(0.0, 1e-3, 0.0, 0.0, &p);
+        assert!(u > 0.0 && u < u0);
+        // Between two slack segments a node feels nothing and stays.
+        assert_eq!(node(0.0, -1e-3, 1e-3, c, &params(0.0, 0.1)), 0.0);
+        // Pulled distally out of that gap: it stops where the distal tension equals
+        // f + drag, inside the distal-only piece.
+        let u = node(2e-3, 0.0, 1e-3, c, &params(0.0, 0.1));
+        let tr = K * (u - 1e-3);
+        assert!(u > 1e-3 && u < 2e-3);
+        assert!((tr - 0.1 - c * (2e-3 - u)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn relaxation_converges_to_the_static_profile() {
+        // Pulled 2 mm against a fixed distal end, frictionless: uniform stretch.
+        let p = params(0.0, 0.0);
+        let mut t = Tendons::new(4);
+        for _ in 0..500 {
+            t.relax(&[2e-3; TENDONS], &[0.0; TENDONS], 1e-4, &p);
+        }
+        let tensions = t.segment_tensions(2, 2e-3, 0.0, &p);
+        for v in &tensions {
+            assert!((v - K * 2e-3 / 5.0).abs() < 1e-9, "{tensions:?}");
+        }
+        assert!((t.proximal_tensions(&[2e-3; TENDONS], &p)[1] - 0.4).abs() < 1e-9);
+        assert!((t.distal_tensions(&[0.0; TENDONS], &p)[3] - 0.4).abs() < 1e-9);
+    }
+
+    #[test]
+    fn slack_tendon_carries_nothing() {
+        let mut p = params(0.0, 0.0);
+        p.slack = [1e-3; TENDONS];
+        let mut t = Tendons::new(3);
+        for _ in 0..200 {
+            t.relax(&[0.8e-3; TENDONS], &[0.0; TENDONS], 1e-4, &p);
+        }
+        assert!(
+            t.segment_tensions(0, 0.8e-3, 0.0, &p)
+                .iter()
+                .all(|v| *v == 0.0)
+        );
     }
 }
