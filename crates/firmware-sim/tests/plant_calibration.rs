@@ -102,3 +102,21 @@ fn without_friction_the_loop_closes() {
     println!("frictionless: loop width {:.2} deg", width_max / DEG);
     assert!(width_max < 2.0 * DEG, "{}", width_max / DEG);
 }
+
+#[test]
+fn solving_the_quasi_static_parts_every_substep_changes_nothing_visible() {
+    let mut every = PlantConfig::default();
+    every.sim.quasi_static_every = 1;
+    let a = run_zero_slack(every, Axis::Ap, CompensatorConfig::None);
+    let b = run_zero_slack(PlantConfig::default(), Axis::Ap, CompensatorConfig::None);
+    let (wa, wb) = (a.loop_width(AMPLITUDE).0, b.loop_width(AMPLITUDE).0);
+    println!(
+        "every substep: width {:.2} deg, MAE {:.3} deg; default: {:.2} deg, {:.3} deg",
+        wa / DEG,
+        a.angle_mae() / DEG,
+        wb / DEG,
+        b.angle_mae() / DEG
+    );
+    assert!((wa - wb).abs() < 0.5 * DEG);
+    assert!((a.angle_mae() - b.angle_mae()).abs() < 0.02 * a.angle_mae());
+}

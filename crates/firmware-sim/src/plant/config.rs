@@ -67,8 +67,13 @@ pub struct InvalidValue {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
-    /// Plant substep rate (Hz); at least 10 kHz.
+    /// Plant substep rate (Hz); at least 10 kHz. Rods and drivers advance every substep.
     pub substep_hz: f64,
+    /// The quasi-static parts (tendon friction nodes and the bending section's moment
+    /// balance) are solved every this many substeps (1 ..= 10), over the time since the last
+    /// solve; the rods in between feel the proximal segment's tension from their own fresh
+    /// position and the latest node positions.
+    pub quasi_static_every: u32,
 }
 
 /// The four linear motors (Faulhaber LM 1483-080-11-C) with their drivers' position loops,
@@ -209,6 +214,7 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             substep_hz: 10_000.0,
+            quasi_static_every: 2,
         }
     }
 }
@@ -301,6 +307,9 @@ const DEFAULT_TOML: &str = r##"# zeroslack simulated plant: the world the firmwa
 [sim]
 # Plant integration rate (Hz); at least 10 kHz.
 substep_hz = 10000.0
+# Solve the quasi-static parts (tendon friction, bending section) every this many substeps
+# (1 ..= 10); the rods and drivers always advance every substep.
+quasi_static_every = 2
 
 [motors]
 # Faulhaber LM 1483-080-11-C linear motors with their drivers' position loops.
@@ -433,6 +442,9 @@ impl PlantConfig {
     pub fn validate(&self) -> Result<(), InvalidValue> {
         let s = &self.sim;
         at_least("sim.substep_hz", s.substep_hz, MIN_SUBSTEP_HZ)?;
+        if !(1..=10).contains(&s.quasi_static_every) {
+            return Err(invalid("sim.quasi_static_every", "must be in 1 ..= 10"));
+        }
 
         let m = &self.motors;
         positive("motors.stroke_mm", m.stroke_mm)?;

@@ -72,6 +72,11 @@ pub struct Plant {
     tracker: Tracker,
     force_noise: f64,
     noise_seed: u64,
+    /// Solve the quasi-static parts every this many substeps.
+    qs_every: u32,
+    /// Substeps and time (s) since the last quasi-static solve.
+    qs_count: u32,
+    qs_elapsed: f64,
 }
 
 impl Default for Plant {
@@ -166,6 +171,9 @@ impl Plant {
             tracker,
             force_noise: m.force_noise_n,
             noise_seed: m.noise_seed,
+            qs_every: config.sim.quasi_static_every.max(1),
+            qs_count: 0,
+            qs_elapsed: 0.0,
             config,
         }
     }
@@ -229,13 +237,21 @@ impl Plant {
         for (m, t) in self.motors.iter_mut().zip(tensions.iter()) {
             m.step(dt, *t, inv_ratio, &self.motor_params);
         }
-        // 2. Tendon friction nodes relax given the new proximal and present distal ends.
-        let u0 = self.motors.each_ref().map(|m| m.tendon_end_inv(inv_ratio));
-        let ends = self.bending.tendon_ends();
-        self.tendons.relax(&u0, &ends, dt, &self.tendon_params);
-        // 3. Bending section moment balance.
-        self.bending
-            .solve(&self.tendons.last_nodes(), &self.tendon_params.k);
+        // 2. Tendon friction nodes relax given the new proximal and present distal ends, and
+        // 3. the bending section's moment balance: every `quasi_static_every` substeps, over
+        // the time since the last solve (the drag is implicit in that step).
+        self.qs_count += 1;
+        self.qs_elapsed += dt;
+        if self.qs_count >= self.qs_every {
+            let h = self.qs_elapsed;
+            self.qs_count = 0;
+            self.qs_elapsed = 0.0;
+            let u0 = self.motors.each_ref().map(|m| m.tendon_end_inv(inv_ratio));
+            let ends = self.bending.tendon_ends();
+            self.tendons.relax(&u0, &ends, h, &self.tendon_params);
+            self.bending
+                .solve(&self.tendons.last_nodes(), &self.tendon_params.k);
+        }
         self.time += dt;
         self.substeps += 1;
         // 4. Tracker.
