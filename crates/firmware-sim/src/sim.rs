@@ -83,7 +83,8 @@ impl Link for BoardEnd<'_> {
 pub struct SensorFaults {
     /// Added to each driver's force estimate (N).
     pub force_offset_n: [f64; TENDONS],
-    /// Added to each encoder's position (m).
+    /// Added to each encoder's position (m), as the firmware and the drivers' position loops
+    /// see it (the drivers servo the faulty reading to the setpoint).
     pub position_offset_m: [f64; TENDONS],
 }
 
@@ -98,7 +99,12 @@ impl Motors<TENDONS> for Sensed<'_> {
         Motors::set_enabled(self.plant, enabled);
     }
     fn set_positions(&mut self, setpoints: &[f64; TENDONS]) {
-        Motors::set_positions(self.plant, setpoints);
+        // The drivers' position loops run on the same (faulty) encoders.
+        let mut sp = *setpoints;
+        for (v, o) in sp.iter_mut().zip(self.faults.position_offset_m.iter()) {
+            *v -= o;
+        }
+        Motors::set_positions(self.plant, &sp);
     }
     fn positions(&self) -> [f64; TENDONS] {
         let mut p = Motors::positions(self.plant);

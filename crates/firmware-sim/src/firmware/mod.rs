@@ -24,7 +24,7 @@ pub use config::FirmwareConfig;
 pub use queue::{QUEUE_CAPACITY, SetpointQueue};
 
 use heapless::Vec;
-use zeroslack_core::control::{ConfigError, ControlStep, Setpoint};
+use zeroslack_core::control::{ConfigError, ControlStep};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{
     BoardConfig, BoardMsg, BoardState, DriveMode, EventKind, FaultKind, FrameDecoder, HostMsg,
@@ -99,6 +99,8 @@ pub struct Firmware<const N: usize = 4> {
     offsets: Option<[f64; N]>,
     /// Motor positions where every tendon was proven taut at `tmin`.
     taut: Option<[f64; N]>,
+    /// The `tmin` (N) of the calibration in use when `taut` was measured.
+    taut_tmin: f64,
     procedure: Procedure<N>,
     ramp: Ramp,
     guards: Guards<N>,
@@ -137,6 +139,7 @@ impl<const N: usize> Firmware<N> {
             setpoints: [0.0; N],
             offsets: None,
             taut: None,
+            taut_tmin: 0.0,
             procedure: Procedure::new(0, [0.0; N]),
             ramp: Ramp {
                 start: 0,
@@ -432,8 +435,10 @@ impl<const N: usize> Firmware<N> {
                         self.transition(S::Stopping);
                     }
                     S::Boot | S::Idle | S::Engaging | S::Pretensioning => {
+                        // Stop where the rods are. Pretensioning keeps the contacts found
+                        // (so `Pretension` resumes); engaging forgets its partial search.
                         self.setpoints = self.pos;
-                        if self.state == S::Pretensioning || self.state == S::Engaging {
+                        if self.state == S::Engaging {
                             self.offsets = None;
                         }
                         self.transition(S::Stopped);
@@ -442,10 +447,10 @@ impl<const N: usize> Firmware<N> {
                 }
                 Ok(())
             }
+            // A new calibration moves the motors for the same bend: only while straight.
             HostMsg::LoadCalibration { cal, checksum } => match self.state {
-                S::Idle | S::Ready | S::Holding | S::Stopped | S::Boot => {
-                    self.load_calibration(cal, *checksum)
-                }
+                S::Idle | S::Ready | S::Stopped | S::Boot => self.load_calibration(cal, *checksum),
+                S::Holding if self.is_straight() => self.load_calibration(cal, *checksum),
                 _ => Err(NackReason::WrongState),
             },
             HostMsg::Configure(board) => self.configure(board),
@@ -461,9 +466,10 @@ impl<const N: usize> Firmware<N> {
         if !matches!(self.state, S::Ready | S::Tracking | S::Holding) {
             return Err(NackReason::WrongState);
         }
-        // The batch is checked whole before anything is queued.
+        // The batch is checked whole before anything is queued. Every point must lie after
+        // the present tick and, while tracking, after the last queued point.
         let tracking = self.state == S::Tracking;
-        let mut prev = if tracking {
+        let mut prev = if tracking && tick_before(self.now, self.queue.last_tick()) {
             self.queue.last_tick()
         } else {
             self.now
@@ -476,10 +482,8 @@ impl<const N: usize> Firmware<N> {
             self.control
                 .check_target(a)
                 .map_err(|_| NackReason::OutOfEnvelope)?;
-            if self.board.drive == DriveMode::ZeroSlack {
-                self.control
-                    .plan(a, a)
-                    .map_err(|_| NackReason::Infeasible)?;
+            if !self.reachable(a) {
+                return Err(NackReason::Infeasible);
             }
             if !tick_before(prev, p.tick) {
                 return Err(NackReason::TimeInPast);
@@ -501,6 +505,34 @@ impl<const N: usize> Firmware<N> {
             self.transition(S::Tracking);
         }
         Ok(())
+    }
+
+    /// Whether the bend `a` (rad), uncompensated, has a tension allocation within
+    /// `[tmin, tmax]` whose absolute motor setpoints (offset + relative) lie in the stroke
+    /// `[0, stroke]` (zero-slack drive); under the knob drive, whether the pair motion stays
+    /// in the stroke.
+    fn reachable(&self, a: [f64; 2]) -> bool {
+        let off = self.offsets.unwrap_or([0.0; N]);
+        let stroke = self.cal.stroke;
+        let in_stroke = |x: f64| (0.0..=stroke).contains(&x);
+        match self.board.drive {
+            DriveMode::ZeroSlack => match self.control.plan(a, a) {
+                Ok(sp) => sp
+                    .motor
+                    .iter()
+                    .zip(off.iter())
+                    .all(|(m, o)| in_stroke(m + o)),
+                Err(_) => false,
+            },
+            DriveMode::Knob => {
+                let ratio = self.cal.spool_ratio;
+                self.cal
+                    .moment_arms()
+                    .iter()
+                    .zip(off.iter())
+                    .all(|(arm, o)| in_stroke(o + ratio * (arm[0] * a[0] + arm[1] * a[1])))
+            }
+        }
     }
 
     fn clear_fault(&mut self) -> Result<(), NackReason> {
@@ -536,9 +568,10 @@ impl<const N: usize> Firmware<N> {
         let control = ControlStep::new(params, &self.board.compensator)
             .map_err(|_| NackReason::BadCalibration)?;
         let offsets = match (self.board.drive, self.taut) {
-            (DriveMode::ZeroSlack, Some(taut)) => {
-                Some(Self::offsets_from_taut(&control, &taut).ok_or(NackReason::BadCalibration)?)
-            }
+            (DriveMode::ZeroSlack, Some(taut)) => Some(
+                Self::offsets_from_taut(&control, &taut, self.taut_tmin)
+                    .ok_or(NackReason::BadCalibration)?,
+            ),
             _ => self.offsets,
         };
         self.cal = params;
@@ -602,13 +635,18 @@ impl<const N: usize> Firmware<N> {
         self.transition(BoardState::Pretensioning);
     }
 
-    fn offsets_from_taut(control: &ControlStep<N>, taut: &[f64; N]) -> Option<[f64; N]> {
-        let zero: Setpoint<N> = control.plan([0.0; 2], [0.0; 2]).ok()?;
+    /// Each motor's zero-tension position (m): the taut position `taut` (m), where every
+    /// tendon carried `tmin` (N), less the motor travel that stretches the tendons to `tmin`
+    /// under `control`'s model: `offset = taut - ratio * G * [tmin; N]` (eq 2).
+    fn offsets_from_taut(control: &ControlStep<N>, taut: &[f64; N], tmin: f64) -> Option<[f64; N]> {
+        let model = control.model();
+        let stretch = model.tendon_displacement(&[tmin; N]).ok()?;
+        let motor = model.motor_from_tendon(&stretch);
         let mut off = *taut;
-        for (o, m) in off.iter_mut().zip(zero.motor.iter()) {
+        for (o, m) in off.iter_mut().zip(motor.iter()) {
             *o -= m;
         }
-        Some(off)
+        off.iter().all(|o| o.is_finite()).then_some(off)
     }
 
     fn advance(&mut self) {
@@ -705,9 +743,10 @@ impl<const N: usize> Firmware<N> {
             .all(|s| *s >= self.cfg.pretension_settle_ticks)
         {
             let taut = self.pos;
-            match Self::offsets_from_taut(&self.control, &taut) {
+            match Self::offsets_from_taut(&self.control, &taut, tmin) {
                 Some(off) => {
                     self.taut = Some(taut);
+                    self.taut_tmin = tmin;
                     self.offsets = Some(off);
                     self.setpoints = taut;
                     self.desired = [0.0; 2];
@@ -765,10 +804,11 @@ impl<const N: usize> Firmware<N> {
     }
 
     fn track_step(&mut self) {
-        let watchdog_ticks = u32::from(self.board.watchdog_ms) * self.cfg.tick_hz.max(1) / 1000;
+        let watchdog_ticks =
+            u64::from(self.board.watchdog_ms) * u64::from(self.cfg.tick_hz.max(1)) / 1000;
         if !self.end_of_stream
             && self.board.watchdog_ms > 0
-            && self.now.wrapping_sub(self.last_motion_tick) > watchdog_ticks
+            && u64::from(self.now.wrapping_sub(self.last_motion_tick)) > watchdog_ticks
         {
             self.hold();
             self.event(EventKind::WatchdogHold);
