@@ -72,6 +72,8 @@ pub struct Plant {
     tracker: Tracker,
     force_noise: f64,
     noise_seed: u64,
+    /// Displacement (m) of each tendon's proximal end, as of the last substep.
+    tendon_ends: [f64; TENDONS],
     /// Solve the quasi-static parts every this many substeps.
     qs_every: u32,
     /// Substeps and time (s) since the last quasi-static solve.
@@ -115,6 +117,7 @@ impl Plant {
             inv_mass: 1.0 / mass,
             inv_resolution: 1.0 / (m.encoder_resolution_um * 1e-6),
             inv_thermal_tau: 1.0 / m.thermal_time_constant_s,
+            force_continuous_sq: m.force_continuous_n * m.force_continuous_n,
             magnet_force: m.magnet_force_n,
             magnet_range: m.magnet_range_mm * 1e-3,
         };
@@ -171,6 +174,7 @@ impl Plant {
             tracker,
             force_noise: m.force_noise_n,
             noise_seed: m.noise_seed,
+            tendon_ends: [0.0; TENDONS],
             qs_every: config.sim.quasi_static_every.max(1),
             qs_count: 0,
             qs_elapsed: 0.0,
@@ -232,10 +236,17 @@ impl Plant {
     fn substep_unchecked(&mut self, dt: f64) {
         let inv_ratio = 1.0 / self.ratio;
         // 1. Drivers and rods under the present tendon loads.
-        let u0 = self.motors.each_ref().map(|m| m.tendon_end_inv(inv_ratio));
-        let tensions = self.tendons.proximal_tensions(&u0, &self.tendon_params);
-        for (m, t) in self.motors.iter_mut().zip(tensions.iter()) {
+        let tensions = self
+            .tendons
+            .proximal_tensions(&self.tendon_ends, &self.tendon_params);
+        for ((m, t), u) in self
+            .motors
+            .iter_mut()
+            .zip(tensions.iter())
+            .zip(self.tendon_ends.iter_mut())
+        {
             m.step(dt, *t, inv_ratio, &self.motor_params);
+            *u = m.tendon_end_inv(inv_ratio);
         }
         // 2. Tendon friction nodes relax given the new proximal and present distal ends, and
         // 3. the bending section's moment balance: every `quasi_static_every` substeps, over
@@ -246,9 +257,9 @@ impl Plant {
             let h = self.qs_elapsed;
             self.qs_count = 0;
             self.qs_elapsed = 0.0;
-            let u0 = self.motors.each_ref().map(|m| m.tendon_end_inv(inv_ratio));
             let ends = self.bending.tendon_ends();
-            self.tendons.relax(&u0, &ends, h, &self.tendon_params);
+            self.tendons
+                .relax(&self.tendon_ends, &ends, h, &self.tendon_params);
             self.bending
                 .solve(&self.tendons.last_nodes(), &self.tendon_params.k);
         }

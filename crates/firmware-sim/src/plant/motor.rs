@@ -51,6 +51,8 @@ pub struct MotorParams {
     pub inv_resolution: f64,
     /// `1 / thermal_tau` (1/s).
     pub inv_thermal_tau: f64,
+    /// `force_continuous^2` (N^2).
+    pub force_continuous_sq: f64,
     /// Magnetic attraction at contact (N).
     pub magnet_force: f64,
     /// Attraction decay length (m).
@@ -151,7 +153,7 @@ impl Motor {
 
     /// The present force limit (N): peak, or continuous while the I^2 t estimate is over.
     pub fn force_limit(&self, p: &MotorParams) -> f64 {
-        if self.heat > p.force_continuous * p.force_continuous {
+        if self.heat > p.force_continuous_sq {
             p.force_continuous
         } else {
             p.force_peak
@@ -180,7 +182,9 @@ impl Motor {
         } else {
             self.force = 0.0;
         }
-        self.heat += (self.force * self.force - self.heat) * (dt * p.inv_thermal_tau).min(1.0);
+        let alpha = dt * p.inv_thermal_tau;
+        let alpha = if alpha < 1.0 { alpha } else { 1.0 };
+        self.heat += (self.force * self.force - self.heat) * alpha;
 
         let magnet = if self.latched || p.magnet_force == 0.0 {
             0.0
