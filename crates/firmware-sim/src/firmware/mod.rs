@@ -549,9 +549,18 @@ impl<const N: usize> Firmware<N> {
         self.guards = Guards::new();
         self.control.reset();
         self.event(EventKind::FaultCleared);
-        if self.offsets.is_some() {
-            self.queue.clear(self.now, self.desired);
+        // Back to holding only where tracking was allowed (engaged and, under zero-slack
+        // drive, proven taut); engaged but not taut: stopped, whence `Pretension`; else idle.
+        let engaged = match self.board.drive {
+            DriveMode::ZeroSlack => self.taut.is_some() && self.offsets.is_some(),
+            DriveMode::Knob => self.offsets.is_some(),
+        };
+        self.queue.clear(self.now, self.desired);
+        self.end_of_stream = false;
+        if engaged {
             self.transition(BoardState::Holding);
+        } else if self.offsets.is_some() {
+            self.transition(BoardState::Stopped);
         } else {
             self.transition(BoardState::Idle);
         }

@@ -1,0 +1,354 @@
+//! Every fault kind, each caused physically through the plant (or, for the clear-fault rules
+//! in every state, by a sensor fault between the plant and the board), and the rules of
+//! `ClearFault`: refused while the cause persists, accepted once it is gone.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+mod support;
+
+use firmware_sim::firmware::FirmwareConfig;
+use firmware_sim::sim::SensorFaults;
+use support::{TestHost, points, quiet_plant};
+use zeroslack_core::params::CatheterParams;
+use zeroslack_core::protocol::{BoardState as S, EventKind, FaultKind, HostMsg, NackReason};
+
+fn deg(d: f64) -> f64 {
+    d.to_radians()
+}
+
+/// Runs until the board faults (at most `max` ticks); returns the fault and the state it
+/// faulted from.
+fn until_fault(host: &mut TestHost, max: u32) -> (FaultKind, S) {
+    assert!(
+        host.run_until(S::Fault, max),
+        "no fault: {:?} {:?}",
+        host.state(),
+        host.events
+    );
+    host.run(2);
+    let kind = host.sim.firmware().fault().unwrap();
+    assert_eq!(host.faults().last(), Some(&kind), "fault event");
+    let from = host
+        .transitions()
+        .iter()
+        .rev()
+        .find(|(_, to)| *to == S::Fault)
+        .map(|(from, _)| *from)
+        .unwrap();
+    let status = host.get_status();
+    assert_eq!((status.state, status.fault), (S::Fault, Some(kind)));
+    (kind, from)
+}
+
+/// Sends a linear ramp from straight to `target` (rad) over `ms` ticks in one frame of 32
+/// points, with the watchdog off (no further frames follow).
+fn one_frame_ramp(host: &mut TestHost, target: [f64; 2], ms: u32) {
+    let cfg = zeroslack_core::protocol::BoardConfig {
+        watchdog_ms: 0,
+        ..*host.sim.firmware().board_config()
+    };
+    host.request(HostMsg::Configure(cfg)).unwrap();
+    let step = ms / 31;
+    let dur = f64::from(step * 31) / 1000.0;
+    let t0 = host.tick() + 5;
+    host.batch(points(t0, step, 32, |t| {
+        [target[0] * t / dur, target[1] * t / dur]
+    }))
+    .unwrap();
+}
+
+fn engage(host: &mut TestHost) {
+    host.run(2);
+    host.hello();
+    host.request(HostMsg::Engage).unwrap();
+}
+
+/// In fault everything but ClearFault, GetStatus and Hello is refused as Faulted.
+fn refuses_while_faulted(host: &mut TestHost) {
+    for msg in [
+        HostMsg::Engage,
+        HostMsg::Pretension,
+        HostMsg::Hold,
+        HostMsg::Stop,
+        HostMsg::EndTrajectory,
+        HostMsg::Trajectory {
+            points: points(host.tick() + 10, 1, 3, |_| [0.0, 0.0]),
+        },
+    ] {
+        assert_eq!(host.request(msg), Err(NackReason::Faulted));
+    }
+    assert_eq!(host.state(), S::Fault);
+}
+
+#[test]
+fn a_sticky_rod_guide_on_a_weak_driver_is_a_following_error_cleared_at_once() {
+    // Viscous friction of 5000 N*s/m in the rod guides, on drivers limited to 5 N (below
+    // the calibration's 10 N limit): the rods creep at 1 mm/s, twenty times slower than the
+    // engaging search, and fall behind their setpoints.
+    let mut plant = quiet_plant();
+    plant.motors.viscous_damping_n_s_per_m = 5000.0;
+    plant.motors.force_peak_n = 5.0;
+    plant.motors.force_continuous_n = 3.6;
+    let mut host = TestHost::with_plant(plant);
+    engage(&mut host);
+    let (kind, from) = until_fault(&mut host, 2000);
+    assert!(matches!(kind, FaultKind::FollowingError { .. }), "{kind:?}");
+    assert_eq!(from, S::Engaging);
+    refuses_while_faulted(&mut host);
+    // The fault holds the rods where they are: the error is gone at once, so the fault
+    // clears, to idle (not engaged).
+    host.request(HostMsg::ClearFault).unwrap();
+    assert_eq!(host.state(), S::Idle);
+    assert!(
+        host.events
+            .iter()
+            .any(|(_, e)| *e == EventKind::FaultCleared)
+    );
+    assert_eq!(host.get_status().fault, None);
+}
+
+#[test]
+fn viscous_drag_on_a_paying_out_tendon_is_tension_low() {
+    // Tendon 1 (at +y) pays out when bending toward +AP. With 3000 N*s/m of sheath drag it
+    // loses 0.3 N at 0.1 mm/s: its spool tension falls below tmin / 2.
+    let mut plant = quiet_plant();
+    plant.sheath.viscous_n_s_per_m[1] = 3000.0;
+    let mut host = TestHost::with_plant(plant);
+    host.ready();
+    let t0 = host.tick() + 5;
+    host.batch(points(t0, 10, 32, |t| [deg(30.0) * t / 0.31, 0.0]))
+        .unwrap();
+    let (kind, from) = until_fault(&mut host, 400);
+    assert_eq!(kind, FaultKind::TensionLow { motor: 1 });
+    assert_eq!(from, S::Tracking);
+    assert!(host.sim.plant().proximal_tensions()[1] < 0.25 + 0.05);
+    // Held still, the drag vanishes and the tension recovers; until then the clear is
+    // refused.
+    let mut refused = 0;
+    let mut cleared = false;
+    for _ in 0..100 {
+        match host.request(HostMsg::ClearFault) {
+            Err(NackReason::Faulted) => {
+                refused += 1;
+                host.run(20);
+            }
+            Ok(()) => {
+                cleared = true;
+                break;
+            }
+            Err(e) => panic!("{e:?}"),
+        }
+    }
+    assert!(
+        cleared && refused > 0,
+        "refused {refused}, cleared {cleared}"
+    );
+    assert_eq!(host.state(), S::Holding);
+    for t in host.sim.plant().proximal_tensions() {
+        assert!(t > 0.25, "tension {t} N after the clear");
+    }
+}
+
+#[test]
+fn tendons_stiffer_than_their_calibration_are_tension_high() {
+    // The calibration allows 3 N. The tendons are three times stiffer than calibrated: the
+    // stretch the controller plans for ~1.5 N above tmin on the pulled tendon takes ~4.5 N.
+    let mut plant = quiet_plant();
+    for k in plant.tendons.axial_stiffness_n.iter_mut() {
+        *k *= 3.0;
+    }
+    let cal = CatheterParams {
+        tmax: 3.0,
+        ..CatheterParams::default()
+    };
+    let mut host = TestHost::with(plant, cal, FirmwareConfig::default());
+    host.ready();
+    one_frame_ramp(&mut host, [0.0, deg(35.0)], 800);
+    let (kind, from) = until_fault(&mut host, 1200);
+    assert_eq!(kind, FaultKind::TensionHigh { motor: 0 });
+    assert!(matches!(from, S::Tracking | S::Holding), "{from:?}");
+    // Latched where the pulled tendon crossed tmax (plant truth at the spool), well before
+    // the end of the ramp.
+    let t = host.sim.plant().proximal_tensions()[0];
+    assert!(t > 2.8, "tension {t} N");
+    assert!(host.sim.firmware().target().0[1] < deg(30.0));
+}
+
+#[test]
+fn a_stroke_shorter_than_the_way_to_the_anchors_is_a_stroke_limit() {
+    // The calibration says the stroke is 3 mm; three anchors lie further (3.2 to 4.1 mm).
+    let cal = CatheterParams {
+        stroke: 3.0e-3,
+        ..CatheterParams::default()
+    };
+    let mut host = TestHost::with(quiet_plant(), cal, FirmwareConfig::default());
+    engage(&mut host);
+    let (kind, from) = until_fault(&mut host, 1000);
+    assert_eq!(kind, FaultKind::StrokeLimit { motor: 0 });
+    assert_eq!(from, S::Engaging);
+    // Refused at once: no setpoint past 3 mm ever reached the drivers.
+    for x in host.sim.plant().rod_positions() {
+        assert!(x <= 3.0e-3 + 1e-4, "rod at {x} m");
+    }
+}
+
+#[test]
+fn a_sticky_rod_guide_on_a_strong_driver_is_a_force_limit() {
+    // The same sticky guides on drivers that may push 20 N: trying to follow, they push
+    // more than the calibration's 10 N limit before they fall 2 mm behind.
+    let mut plant = quiet_plant();
+    plant.motors.viscous_damping_n_s_per_m = 5000.0;
+    plant.motors.force_peak_n = 20.0;
+    plant.motors.force_continuous_n = 20.0;
+    let mut host = TestHost::with_plant(plant);
+    engage(&mut host);
+    let (kind, from) = until_fault(&mut host, 2000);
+    assert!(matches!(kind, FaultKind::ForceLimit { .. }), "{kind:?}");
+    assert_eq!(from, S::Engaging);
+}
+
+#[test]
+fn an_anchor_beyond_the_engage_travel_is_engage_failed() {
+    let mut plant = quiet_plant();
+    plant.motors.contact_gap_mm[2] = 30.0;
+    let mut host = TestHost::with_plant(plant);
+    engage(&mut host);
+    let (kind, from) = until_fault(&mut host, 2000);
+    assert_eq!(kind, FaultKind::EngageFailed { motor: 2 });
+    assert_eq!(from, S::Engaging);
+    // 15 mm of travel at 20 mm/s: it gave up after about 0.75 s.
+    let engaged_at = host.event_ticks(EventKind::StateChanged {
+        from: S::Idle,
+        to: S::Engaging,
+    })[0];
+    let failed_at = host.event_ticks(EventKind::Fault(kind))[0];
+    assert!(
+        (740..=770).contains(&(failed_at - engaged_at)),
+        "{failed_at} {engaged_at}"
+    );
+    // Nothing persists: cleared to idle, and a retry fails the same way.
+    host.request(HostMsg::ClearFault).unwrap();
+    assert_eq!(host.state(), S::Idle);
+}
+
+#[test]
+fn a_tendon_too_slack_to_take_up_in_time_is_pretension_failed() {
+    // 20 mm of slack on tendon 3 (60 mm of rod travel at the 3:1 spool) cannot be taken
+    // up before the 4 s timeout at the pretension loop's speed.
+    let mut plant = quiet_plant();
+    plant.tendons.slack_mm[3] = 20.0;
+    let fw = FirmwareConfig {
+        pretension_timeout_ticks: 4000,
+        ..FirmwareConfig::default()
+    };
+    let mut host = TestHost::with(plant, CatheterParams::default(), fw);
+    engage(&mut host);
+    let (kind, from) = until_fault(&mut host, 6000);
+    assert_eq!(kind, FaultKind::PretensionFailed { motor: 3 });
+    assert_eq!(from, S::Pretensioning);
+    // Engaged but not taut: the clear leads to stopped, whence Pretension may retry.
+    host.request(HostMsg::ClearFault).unwrap();
+    assert_eq!(host.state(), S::Stopped);
+    assert_eq!(
+        host.request(HostMsg::Trajectory {
+            points: points(host.tick() + 10, 1, 3, |_| [0.0, 0.0])
+        }),
+        Err(NackReason::WrongState)
+    );
+}
+
+/// Brings a fresh board to `state` (quiet plant, default calibration).
+fn board_in(state: S) -> TestHost {
+    let mut host = TestHost::quiet();
+    host.run(2);
+    host.hello();
+    match state {
+        S::Idle => {}
+        S::Engaging => {
+            host.request(HostMsg::Engage).unwrap();
+        }
+        S::Pretensioning => {
+            host.request(HostMsg::Engage).unwrap();
+            assert!(host.run_until(S::Pretensioning, 2000));
+            host.run(50);
+        }
+        S::Ready => host.ready(),
+        S::Tracking => {
+            host.ready();
+            let t0 = host.tick() + 5;
+            host.batch(points(t0, 10, 32, |t| [deg(10.0) * t / 0.31, 0.0]))
+                .unwrap();
+            host.run(20);
+        }
+        S::Holding => {
+            host.ready();
+            host.bend_to([deg(10.0), deg(5.0)], 300);
+        }
+        S::Stopping => {
+            host.ready();
+            host.bend_to([deg(15.0), 0.0], 300);
+            host.request(HostMsg::Stop).unwrap();
+            host.run(20);
+        }
+        S::Stopped => {
+            host.ready();
+            host.request(HostMsg::Stop).unwrap();
+            assert!(host.run_until(S::Stopped, 1200));
+        }
+        S::Boot | S::Fault => unreachable!(),
+    }
+    assert_eq!(host.state(), state);
+    host
+}
+
+#[test]
+fn every_state_faults_and_clears_only_once_the_cause_is_gone() {
+    // A current-sense fault reads 15 N on motor 0's driver (beyond the 10 N limit) in every
+    // state the board can be in after boot.
+    for (state, after_clear) in [
+        (S::Idle, S::Idle),
+        (S::Engaging, S::Idle),
+        (S::Pretensioning, S::Stopped),
+        (S::Ready, S::Holding),
+        (S::Tracking, S::Holding),
+        (S::Holding, S::Holding),
+        (S::Stopping, S::Holding),
+        (S::Stopped, S::Holding),
+    ] {
+        let mut host = board_in(state);
+        let mut faults = SensorFaults::default();
+        faults.force_offset_n[0] = 15.0;
+        host.sim.set_sensor_faults(faults);
+        let (kind, from) = until_fault(&mut host, 200);
+        assert_eq!(kind, FaultKind::ForceLimit { motor: 0 }, "in {state:?}");
+        assert_eq!(from, state);
+        // The motors hold where they were.
+        let held = host.sim.plant().rod_positions();
+        host.run(50);
+        for (a, b) in host.sim.plant().rod_positions().iter().zip(held.iter()) {
+            assert!((a - b).abs() < 20e-6, "in {state:?}: rod moved {b} -> {a}");
+        }
+        // While the fault persists the clear is refused, and nothing else is allowed.
+        assert_eq!(host.request(HostMsg::ClearFault), Err(NackReason::Faulted));
+        assert_eq!(host.state(), S::Fault);
+        refuses_while_faulted(&mut host);
+        // Once it is gone (and the force filter has settled) the clear is accepted.
+        host.sim.set_sensor_faults(SensorFaults::default());
+        host.run(100);
+        host.request(HostMsg::ClearFault).unwrap();
+        assert_eq!(host.state(), after_clear, "cleared from {state:?}");
+        // A clear with no fault latched is a no-op.
+        host.request(HostMsg::ClearFault).unwrap();
+        assert_eq!(host.state(), after_clear);
+        if after_clear == S::Holding {
+            // Tracking resumes.
+            let t0 = host.tick() + 5;
+            host.batch(points(t0, 10, 5, |_| [0.0, 0.0])).unwrap();
+            assert_eq!(host.state(), S::Tracking);
+        }
+    }
+}
