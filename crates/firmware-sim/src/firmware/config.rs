@@ -33,6 +33,9 @@ pub struct FirmwareConfig {
     /// Ticks a guard's violation must last before it faults (filters sensor noise).
     /// Default 5 ms.
     pub guard_ticks: u32,
+    /// Ticks the spool-side tension must stay below `tmin / 2` at rest before it faults.
+    /// Default 500 ms: longer than the creep of the sheath friction after a move.
+    pub tension_low_ticks: u32,
     /// Duration of the ramp of `Stop` back to the straight, `tmin` pose (s). Default 1 s.
     pub stop_ramp_s: f64,
     /// Run-time configuration at boot.
@@ -54,6 +57,7 @@ impl Default for FirmwareConfig {
             following_error_m: 0.002,
             following_error_ticks: 50,
             guard_ticks: 5,
+            tension_low_ticks: 500,
             stop_ramp_s: 1.0,
             boot_config: BoardConfig {
                 compensator: CompensatorConfig::None,

@@ -43,13 +43,15 @@ impl<const N: usize> Guards<N> {
 
     /// Updates the counters with this tick's readings; the first fault due, if any.
     ///
-    /// `tension_guard` enables the `[tmin / 2, tmax]` check (zero-slack drive once taut).
+    /// `tension_guard` enables the `t <= tmax` check (zero-slack drive once taut) and
+    /// `low_guard` the `t >= tmin / 2` one (the same, at rest: see `Firmware::low_tension_guard`).
     /// Forces (N) are the filtered motor forces; tensions are `spool_ratio` times them.
     pub fn check(
         &mut self,
         cfg: &FirmwareConfig,
         cal: &CatheterParams<N>,
         tension_guard: bool,
+        low_guard: bool,
         pos: &[f64; N],
         setpoints: &[f64; N],
         force: &[f64; N],
@@ -74,7 +76,9 @@ impl<const N: usize> Guards<N> {
                 Some(FaultKind::ForceLimit { motor })
             } else if count(high, tension_guard && !(t <= cal.tmax)) >= persist {
                 Some(FaultKind::TensionHigh { motor })
-            } else if count(low, tension_guard && !(t >= 0.5 * cal.tmin)) >= persist {
+            } else if count(low, low_guard && !(t >= 0.5 * cal.tmin))
+                >= cfg.tension_low_ticks.max(1)
+            {
                 Some(FaultKind::TensionLow { motor })
             } else if count(following, !((p - sp).abs() <= cfg.following_error_m))
                 >= cfg.following_error_ticks.max(1)

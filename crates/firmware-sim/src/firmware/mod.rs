@@ -876,15 +876,31 @@ impl<const N: usize> Firmware<N> {
             )
     }
 
+    /// The `tension >= tmin / 2` guard watches the tendons at rest (ready, holding, stopped).
+    /// While the tendons move, sheath friction unloads the spool side of every tendon being
+    /// paid out: its spool-side tension (all the board can measure) drops by up to the
+    /// sheath's friction while the tension along the sheath and at the tip stays up, so a low
+    /// reading then says nothing about slack in the catheter. At rest it reveals a tendon that
+    /// has gone slack, detached or broken. (Lead's decision, from the plant calibration: with
+    /// the default plant a ~20 degree loop needs sheath friction that unloads the spool side
+    /// below tmin / 2 for seconds during every sinusoid, so a guard during motion would fault
+    /// every run of the paper's experiment. Tests of TensionLow must use a tendon at rest.)
+    fn low_tension_guard(&self) -> bool {
+        use BoardState as S;
+        self.guarded_tension() && matches!(self.state, S::Ready | S::Holding | S::Stopped)
+    }
+
     fn check_guards(&mut self) {
         if self.state == BoardState::Fault || self.state == BoardState::Boot {
             return;
         }
+        let low = self.low_tension_guard();
         let tension = self.guarded_tension();
         if let Some(kind) = self.guards.check(
             &self.cfg,
             &self.cal,
             tension,
+            low,
             &self.pos,
             &self.setpoints,
             &self.force,
