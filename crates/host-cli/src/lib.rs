@@ -21,8 +21,11 @@
     )
 )]
 
+pub mod board;
+pub mod experiment;
 pub mod log;
 pub mod metrics;
 pub mod pose;
+pub mod recorder;
 pub mod ticks;
 pub mod trajectory_csv;

@@ -1,0 +1,52 @@
+//! The in-process simulator as a transport: the real byte protocol over an in-memory pipe,
+//! one board tick per poll, as fast as the machine allows.
+
+use std::io;
+
+use firmware_sim::plant::TrackerSample;
+use firmware_sim::sim::Simulator;
+
+use super::transport::Transport;
+
+/// A simulator owned by the host.
+#[derive(Debug)]
+pub struct InProcess {
+    sim: Simulator,
+}
+
+impl InProcess {
+    /// Wraps `sim`.
+    pub fn new(sim: Simulator) -> Self {
+        Self { sim }
+    }
+
+    /// The simulator (for tests and the plant's truth).
+    pub fn sim(&self) -> &Simulator {
+        &self.sim
+    }
+}
+
+impl Transport for InProcess {
+    fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
+        self.sim.host_write(bytes);
+        Ok(())
+    }
+
+    fn poll(&mut self, out: &mut Vec<u8>) -> io::Result<()> {
+        self.sim.tick().map_err(io::Error::other)?;
+        self.sim.host_read(out);
+        Ok(())
+    }
+
+    fn now_us(&self) -> u64 {
+        u64::from(self.sim.board_tick()) * 1_000_000 / u64::from(self.sim.tick_hz().max(1))
+    }
+
+    fn tracker(&mut self) -> io::Result<Vec<TrackerSample>> {
+        Ok(self.sim.tracker_samples())
+    }
+
+    fn describe(&self) -> String {
+        "in-process simulator".to_owned()
+    }
+}

@@ -1,0 +1,281 @@
+//! Transports to a standalone board: TCP (`--connect HOST:PORT`) or a serial port / pty
+//! (`--serial PATH`). The bench's EM tracker is read from its own channel: a TCP port or a
+//! serial device streaming one JSON object per line,
+//! `{"seq":N,"time_s":T,"position_m":[x,y,z],"quaternion":[w,x,y,z]}` (board clock).
+
+use std::fs::{File, OpenOptions};
+use std::io::{self, ErrorKind, Read, Write};
+use std::net::TcpStream;
+use std::os::fd::AsFd;
+use std::time::{Duration, Instant};
+
+use firmware_sim::plant::TrackerSample;
+
+use super::transport::Transport;
+
+/// Reads newline-delimited JSON tracker samples from a non-blocking byte source.
+struct TrackerLink {
+    source: Box<dyn Read + Send>,
+    pending: Vec<u8>,
+    name: String,
+}
+
+impl std::fmt::Debug for TrackerLink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TrackerLink")
+            .field("name", &self.name)
+            .finish()
+    }
+}
+
+/// Parses one tracker line.
+pub fn parse_tracker_line(line: &str) -> Result<TrackerSample, String> {
+    let v: serde_json::Value = serde_json::from_str(line).map_err(|e| e.to_string())?;
+    let num = |key: &str| v.get(key).and_then(serde_json::Value::as_f64);
+    let arr = |key: &str, n: usize| -> Result<Vec<f64>, String> {
+        let a = v
+            .get(key)
+            .and_then(serde_json::Value::as_array)
+            .ok_or_else(|| format!("missing `{key}`"))?;
+        let out: Vec<f64> = a.iter().filter_map(serde_json::Value::as_f64).collect();
+        if out.len() == n {
+            Ok(out)
+        } else {
+            Err(format!("`{key}` must hold {n} numbers"))
+        }
+    };
+    let p = arr("position_m", 3)?;
+    let q = arr("quaternion", 4)?;
+    let (Some(time_s), [px, py, pz], [qw, qx, qy, qz]) =
+        (num("time_s"), p.as_slice(), q.as_slice())
+    else {
+        return Err("missing `time_s`".to_owned());
+    };
+    Ok(TrackerSample {
+        seq: num("seq").unwrap_or(0.0) as u64,
+        time_s,
+        position_m: [*px, *py, *pz],
+        quaternion: [*qw, *qx, *qy, *qz],
+    })
+}
+
+impl TrackerLink {
+    fn samples(&mut self) -> io::Result<Vec<TrackerSample>> {
+        let mut buf = [0u8; 4096];
+        loop {
+            match self.source.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => self.pending.extend_from_slice(buf.get(..n).unwrap_or(&[])),
+                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => break,
+                Err(e) if e.kind() == ErrorKind::Interrupted => continue,
+                Err(e) => return Err(e),
+            }
+        }
+        let mut out = Vec::new();
+        while let Some(end) = self.pending.iter().position(|b| *b == b'\n') {
+            let line: Vec<u8> = self.pending.drain(..=end).collect();
+            let text = String::from_utf8_lossy(&line);
+            let text = text.trim();
+            if text.is_empty() {
+                continue;
+            }
+            match parse_tracker_line(text) {
+                Ok(s) => out.push(s),
+                Err(e) => {
+                    return Err(io::Error::new(
+                        ErrorKind::InvalidData,
+                        format!("tracker {}: bad sample: {e}", self.name),
+                    ));
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// A board over TCP.
+#[derive(Debug)]
+pub struct Tcp {
+    stream: TcpStream,
+    tracker: Option<TrackerLink>,
+    start: Instant,
+    addr: String,
+}
+
+impl Tcp {
+    /// Connects to the board at `addr` and, if given, its tracker at `tracker_addr`.
+    pub fn connect(addr: &str, tracker_addr: Option<&str>) -> io::Result<Self> {
+        let stream = TcpStream::connect(addr)?;
+        stream.set_nodelay(true)?;
+        stream.set_read_timeout(Some(Duration::from_millis(1)))?;
+        let tracker = match tracker_addr {
+            Some(t) => {
+                let s = TcpStream::connect(t)?;
+                s.set_nonblocking(true)?;
+                Some(TrackerLink {
+                    source: Box::new(s),
+                    pending: Vec::new(),
+                    name: t.to_owned(),
+                })
+            }
+            None => None,
+        };
+        Ok(Self {
+            stream,
+            tracker,
+            start: Instant::now(),
+            addr: addr.to_owned(),
+        })
+    }
+}
+
+fn read_available(source: &mut impl Read, out: &mut Vec<u8>) -> io::Result<()> {
+    let mut buf = [0u8; 8192];
+    loop {
+        match source.read(&mut buf) {
+            Ok(0) => {
+                return Err(io::Error::new(
+                    ErrorKind::UnexpectedEof,
+                    "the board closed the connection",
+                ));
+            }
+            Ok(n) => {
+                out.extend_from_slice(buf.get(..n).unwrap_or(&[]));
+                if n < buf.len() {
+                    return Ok(());
+                }
+            }
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                return Ok(());
+            }
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+}
+
+impl Transport for Tcp {
+    fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
+        self.stream.write_all(bytes)
+    }
+    fn poll(&mut self, out: &mut Vec<u8>) -> io::Result<()> {
+        read_available(&mut self.stream, out)
+    }
+    fn now_us(&self) -> u64 {
+        self.start.elapsed().as_micros() as u64
+    }
+    fn tracker(&mut self) -> io::Result<Vec<TrackerSample>> {
+        self.tracker
+            .as_mut()
+            .map_or(Ok(Vec::new()), TrackerLink::samples)
+    }
+    fn describe(&self) -> String {
+        format!("tcp {}", self.addr)
+    }
+}
+
+/// A board on a serial port or pseudo-terminal, in raw mode.
+#[derive(Debug)]
+pub struct Serial {
+    port: File,
+    tracker: Option<TrackerLink>,
+    start: Instant,
+    path: String,
+}
+
+fn open_raw(path: &str) -> io::Result<File> {
+    use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
+    let file = OpenOptions::new().read(true).write(true).open(path)?;
+    let mut attrs = tcgetattr(file.as_fd()).map_err(io::Error::from)?;
+    cfmakeraw(&mut attrs);
+    tcsetattr(file.as_fd(), SetArg::TCSANOW, &attrs).map_err(io::Error::from)?;
+    Ok(file)
+}
+
+fn set_nonblocking(file: &File) -> io::Result<()> {
+    use nix::fcntl::{FcntlArg, OFlag, fcntl};
+    let flags = fcntl(file.as_fd(), FcntlArg::F_GETFL).map_err(io::Error::from)?;
+    let flags = OFlag::from_bits_truncate(flags) | OFlag::O_NONBLOCK;
+    fcntl(file.as_fd(), FcntlArg::F_SETFL(flags)).map_err(io::Error::from)?;
+    Ok(())
+}
+
+impl Serial {
+    /// Opens the board's device at `path` (raw mode) and, if given, the tracker's device or
+    /// TCP address (`HOST:PORT` when it contains a colon and is not a path).
+    pub fn open(path: &str, tracker: Option<&str>) -> io::Result<Self> {
+        let port = open_raw(path)?;
+        set_nonblocking(&port)?;
+        let tracker = match tracker {
+            Some(t) if t.starts_with('/') => {
+                let f = open_raw(t)?;
+                set_nonblocking(&f)?;
+                Some(TrackerLink {
+                    source: Box::new(f),
+                    pending: Vec::new(),
+                    name: t.to_owned(),
+                })
+            }
+            Some(t) => {
+                let s = TcpStream::connect(t)?;
+                s.set_nonblocking(true)?;
+                Some(TrackerLink {
+                    source: Box::new(s),
+                    pending: Vec::new(),
+                    name: t.to_owned(),
+                })
+            }
+            None => None,
+        };
+        Ok(Self {
+            port,
+            tracker,
+            start: Instant::now(),
+            path: path.to_owned(),
+        })
+    }
+}
+
+impl Transport for Serial {
+    fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
+        let mut rest = bytes;
+        while !rest.is_empty() {
+            match self.port.write(rest) {
+                Ok(n) => rest = rest.get(n..).unwrap_or(&[]),
+                Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                    std::thread::sleep(Duration::from_micros(200));
+                }
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(())
+    }
+    fn poll(&mut self, out: &mut Vec<u8>) -> io::Result<()> {
+        use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
+        let mut fds = [PollFd::new(self.port.as_fd(), PollFlags::POLLIN)];
+        // Wait up to one millisecond for bytes, like one board tick.
+        let _ = poll(&mut fds, PollTimeout::from(1u8));
+        let mut buf = [0u8; 8192];
+        loop {
+            match self.port.read(&mut buf) {
+                Ok(0) => return Ok(()),
+                Ok(n) => out.extend_from_slice(buf.get(..n).unwrap_or(&[])),
+                Err(e) if e.kind() == ErrorKind::WouldBlock => return Ok(()),
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
+    }
+    fn now_us(&self) -> u64 {
+        self.start.elapsed().as_micros() as u64
+    }
+    fn tracker(&mut self) -> io::Result<Vec<TrackerSample>> {
+        self.tracker
+            .as_mut()
+            .map_or(Ok(Vec::new()), TrackerLink::samples)
+    }
+    fn describe(&self) -> String {
+        format!("serial {}", self.path)
+    }
+}

@@ -1,0 +1,23 @@
+//! Byte transports between the host and a board: the in-process simulator (an in-memory
+//! pipe), TCP, or a serial port (a pseudo-terminal in simulation). The EM tracker is a
+//! separate device and has its own channel ([`Transport::tracker`]).
+
+use std::io;
+
+use firmware_sim::plant::TrackerSample;
+
+/// A byte link to a board and, beside it, the bench's EM tracker.
+pub trait Transport {
+    /// Sends `bytes` to the board.
+    fn send(&mut self, bytes: &[u8]) -> io::Result<()>;
+    /// Appends to `out` what has arrived from the board, after letting about one board tick
+    /// pass: a real board is waited for (up to ~1 ms), the in-process simulator runs one tick.
+    fn poll(&mut self, out: &mut Vec<u8>) -> io::Result<()>;
+    /// The host's clock (us) for timeouts and retransmission: board time in process, wall
+    /// time otherwise.
+    fn now_us(&self) -> u64;
+    /// EM tracker samples since the last call, with times on the board's clock (s).
+    fn tracker(&mut self) -> io::Result<Vec<TrackerSample>>;
+    /// A short description for messages (`in-process simulator`, `tcp 127.0.0.1:7373`, ...).
+    fn describe(&self) -> String;
+}

@@ -1,0 +1,338 @@
+//! The paper's validation (`zeroslack experiment`): engage and pretension, then for each axis
+//! and trial follow an eased sinusoid of bending angle without and then with hysteresis
+//! compensation, with the EM tracker as ground truth, logging everything; then Table 1.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use zeroslack_core::compensate::CompensatorConfig;
+use zeroslack_core::geometry::Axis;
+use zeroslack_core::params::CatheterParams;
+use zeroslack_core::protocol::{BoardConfig, BoardState, DriveMode, HostMsg};
+use zeroslack_core::trajectory::{Sinusoid, Trajectory, TrajectoryError};
+
+use crate::board::{Board, BoardError, Transport};
+use crate::log::records::{RunMarker, RunPhase, axis_name};
+use crate::log::{LogError, LogWriter};
+use crate::metrics::{self, MetricsError, Table1};
+use crate::recorder::Recorder;
+
+/// What one experiment does.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// Sinusoid amplitude (rad). Default 60 degrees.
+    pub amplitude: f64,
+    /// Period (s). Default 8 s.
+    pub period_s: f64,
+    /// Full-amplitude cycles per trial. Default 2 (the paper).
+    pub cycles: f64,
+    /// Trials per axis and condition. Default 3 (the paper).
+    pub trials: u32,
+    /// Axes, in order. Default AP then RL.
+    pub axes: Vec<Axis>,
+    /// The compensation of the compensated runs. Default the paper's +-10 degrees.
+    pub compensator: CompensatorConfig,
+    /// Ease-in and ease-out of each sinusoid (s). Default 2 s.
+    pub ease_s: f64,
+    /// How far ahead of the board the trajectory is streamed (ticks). Default 60.
+    pub lead_ticks: u32,
+}
+
+impl Default for Plan {
+    fn default() -> Self {
+        Self {
+            amplitude: 60f64.to_radians(),
+            period_s: 8.0,
+            cycles: 2.0,
+            trials: 3,
+            axes: vec![Axis::Ap, Axis::Rl],
+            compensator: CompensatorConfig::paper(),
+            ease_s: 2.0,
+            lead_ticks: 60,
+        }
+    }
+}
+
+impl Plan {
+    /// The sinusoid of one run.
+    pub fn sinusoid(&self, axis: Axis) -> Result<Sinusoid, TrajectoryError> {
+        Sinusoid::new(
+            axis,
+            self.amplitude,
+            self.period_s,
+            self.cycles,
+            0.0,
+            self.ease_s,
+        )
+    }
+
+    /// Number of runs: axes x trials x 2 conditions.
+    pub fn runs(&self) -> u32 {
+        self.axes.len() as u32 * self.trials * 2
+    }
+
+    /// Board ticks of all runs' trajectories at `tick_hz`.
+    pub fn total_ticks(&self, tick_hz: u32) -> u64 {
+        let per_run = self
+            .sinusoid(Axis::Ap)
+            .map_or(0.0, |s| s.duration() * f64::from(tick_hz));
+        (per_run * f64::from(self.runs())) as u64
+    }
+}
+
+/// Why the experiment stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    /// Talking to the board failed.
+    #[error(transparent)]
+    Board(#[from] BoardError),
+    /// The log could not be written.
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// A trajectory setting is invalid.
+    #[error("trajectory: {0}")]
+    Trajectory(#[from] TrajectoryError),
+    /// The evaluation failed.
+    #[error(transparent)]
+    Metrics(#[from] MetricsError),
+    /// Ctrl-C: the board was held and stopped, the log finished.
+    #[error("interrupted: the board was held and stopped; the log holds what ran")]
+    Interrupted,
+}
+
+/// What the experiment measured.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// Table 1 and the per-run results.
+    pub table: Table1,
+    /// Board time the experiment took (s).
+    pub simulated_s: f64,
+    /// Host wall-clock time (s).
+    pub wall_s: f64,
+    /// Board ticks the runs' telemetry covered.
+    pub ticks: u64,
+}
+
+/// Moves everything the board and the tracker reported into the log; tracker samples also
+/// into `tracker` for the evaluation.
+fn drain<T: Transport>(
+    board: &mut Board<T>,
+    rec: &mut Recorder,
+    log: &mut LogWriter,
+    tracker: &mut Vec<metrics::TrackerSample>,
+) -> Result<(), ExperimentError> {
+    while let Some((tick, t)) = board.inbox.telemetry.pop_front() {
+        rec.telemetry(log, tick, &t)?;
+    }
+    while let Some((tick, e)) = board.inbox.events.pop_front() {
+        rec.event(log, tick, &e)?;
+    }
+    let samples = board
+        .transport_mut()
+        .tracker()
+        .map_err(|source| BoardError::Io {
+            what: "reading the EM tracker".to_owned(),
+            source,
+        })?;
+    for s in &samples {
+        rec.tracker(log, s)?;
+        tracker.push(metrics::TrackerSample {
+            t_s: s.time_s,
+            position: s.position_m,
+            quaternion_wxyz: s.quaternion,
+        });
+    }
+    Ok(())
+}
+
+/// Brings the board to `ready` (or leaves it holding): configure, load the calibration,
+/// engage and pretension as needed.
+pub fn prepare<T: Transport>(
+    board: &mut Board<T>,
+    cal: &CatheterParams<4>,
+    drive: DriveMode,
+) -> Result<(), ExperimentError> {
+    board.status()?;
+    match board.state() {
+        Some(BoardState::Fault) => {
+            return Err(BoardError::State(
+                "the board is in a latched fault: clear it first (zeroslack status shows it)"
+                    .to_owned(),
+            )
+            .into());
+        }
+        Some(BoardState::Tracking | BoardState::Stopping) => {
+            board.request(HostMsg::Hold)?;
+            board.wait_for(BoardState::Holding, 2_000)?;
+        }
+        _ => {}
+    }
+    board.request(HostMsg::Configure(BoardConfig {
+        compensator: CompensatorConfig::None,
+        telemetry_every_ticks: 1,
+        watchdog_ms: 100,
+        drive,
+    }))?;
+    let load = HostMsg::load_calibration(cal).map_err(|e| BoardError::Send {
+        what: "load-calibration".to_owned(),
+        reason: e.to_string(),
+    })?;
+    board.request(load)?;
+    if matches!(board.state(), Some(BoardState::Idle | BoardState::Boot)) {
+        board.request(HostMsg::Engage)?;
+        board.wait_for(BoardState::Ready, 30_000)?;
+    } else if board.state() == Some(BoardState::Stopped) {
+        board.request(HostMsg::Pretension)?;
+        board.wait_for(BoardState::Ready, 30_000)?;
+    }
+    Ok(())
+}
+
+/// Runs the plan on a prepared board (see [`prepare`]), logging into `log`. `progress` gets
+/// (ticks done, ticks total); `stop` is polled every tick (Ctrl-C): when set, the board is held
+/// and stopped and [`ExperimentError::Interrupted`] returned.
+pub fn run<T: Transport>(
+    board: &mut Board<T>,
+    plan: &Plan,
+    cal: &CatheterParams<4>,
+    log: &mut LogWriter,
+    progress: &mut dyn FnMut(u64, u64),
+    stop: &AtomicBool,
+) -> Result<Outcome, ExperimentError> {
+    let wall = Instant::now();
+    let hz = board.tick_hz();
+    let mut rec = Recorder::new(hz, cal.l0);
+    let total = plan.total_ticks(hz);
+    let start_tick = board.board_tick().unwrap_or(0);
+    let mut done = 0u64;
+    let mut runs = Vec::new();
+    let mut index = 0u32;
+    for &axis in &plan.axes {
+        for trial in 1..=plan.trials {
+            for compensated in [false, true] {
+                let compensator = if compensated {
+                    plan.compensator
+                } else {
+                    CompensatorConfig::None
+                };
+                board.request(HostMsg::Configure(BoardConfig {
+                    compensator,
+                    telemetry_every_ticks: 1,
+                    watchdog_ms: 100,
+                    drive: DriveMode::ZeroSlack,
+                }))?;
+                let sinus = plan.sinusoid(axis)?;
+                let n = (sinus.duration() * f64::from(hz)).round() as usize + 1;
+                let targets: Vec<[f64; 2]> = (0..n)
+                    .map(|k| sinus.sample(k as f64 / f64::from(hz)))
+                    .collect();
+                let (w0, w1) = sinus.window();
+                let first = board.board_tick().unwrap_or(0) + u64::from(plan.lead_ticks);
+                let t_first = first as f64 / f64::from(hz);
+                let marker = |phase, wall_s| RunMarker {
+                    phase,
+                    run: index,
+                    axis,
+                    trial,
+                    compensated,
+                    compensator: describe(&compensator),
+                    amplitude_deg: plan.amplitude.to_degrees(),
+                    period_s: plan.period_s,
+                    cycles: plan.cycles,
+                    l0_mm: cal.l0 * 1e3,
+                    eval_start_s: t_first + w0,
+                    eval_end_s: t_first + w1,
+                    wall_s,
+                };
+                let run_wall = Instant::now();
+                log.write(rec.ns(first), &marker(RunPhase::Start, None))?;
+                let _ = rec.take_desired();
+                let mut tracker = Vec::new();
+                let mut failure = None;
+                let streamed = board.stream(&targets, plan.lead_ticks, |b| {
+                    if let Err(e) = drain(b, &mut rec, log, &mut tracker) {
+                        failure = Some(e);
+                        return false;
+                    }
+                    let now = b.board_tick().unwrap_or(start_tick);
+                    progress(done + now.saturating_sub(first), total);
+                    !stop.load(Ordering::Relaxed)
+                });
+                if let Some(e) = failure {
+                    return Err(e);
+                }
+                let streamed_first = streamed?;
+                debug_assert_eq!(streamed_first, first);
+                if stop.load(Ordering::Relaxed) {
+                    return interrupt(board, &mut rec, log);
+                }
+                // Let the board reach the last point and hold there.
+                board.wait_for(BoardState::Holding, 5_000 + (plan.lead_ticks as u64))?;
+                drain(board, &mut rec, log, &mut tracker)?;
+                let end = board.board_tick().unwrap_or(first);
+                log.write(
+                    rec.ns(end),
+                    &marker(RunPhase::End, Some(run_wall.elapsed().as_secs_f64())),
+                )?;
+                done += n as u64;
+                runs.push(metrics::Run {
+                    axis,
+                    trial,
+                    compensated,
+                    l0: cal.l0,
+                    window_s: (t_first + w0, t_first + w1),
+                    desired: rec.take_desired(),
+                    tracker,
+                });
+                index += 1;
+            }
+        }
+    }
+    progress(total, total);
+    let end_tick = board.board_tick().unwrap_or(start_tick);
+    let status = board.status()?;
+    rec.status(log, end_tick, &status, board.retransmissions())?;
+    let table = metrics::table1(&runs)?;
+    Ok(Outcome {
+        table,
+        simulated_s: end_tick.saturating_sub(start_tick) as f64 / f64::from(hz),
+        wall_s: wall.elapsed().as_secs_f64(),
+        ticks: end_tick.saturating_sub(start_tick),
+    })
+}
+
+/// Ctrl-C: hold, then stop (tensions ramp to tmin), log what came, and report.
+fn interrupt<T: Transport>(
+    board: &mut Board<T>,
+    rec: &mut Recorder,
+    log: &mut LogWriter,
+) -> Result<Outcome, ExperimentError> {
+    let mut sink = Vec::new();
+    board.request(HostMsg::Hold)?;
+    board.request(HostMsg::Stop)?;
+    let stopped = board.wait_for(BoardState::Stopped, 5_000);
+    drain(board, rec, log, &mut sink)?;
+    stopped?;
+    Err(ExperimentError::Interrupted)
+}
+
+/// `none`, or `directional width=20deg deadband=0.5deg ramp=0s`.
+pub fn describe(c: &CompensatorConfig) -> String {
+    match c {
+        CompensatorConfig::None => "none".to_owned(),
+        CompensatorConfig::Directional {
+            width,
+            deadband,
+            ramp_s,
+        } => format!(
+            "directional width={:.3}deg deadband={:.3}deg ramp={ramp_s}s",
+            width.to_degrees(),
+            deadband.to_degrees()
+        ),
+    }
+}
+
+/// `ap` / `rl`.
+pub fn axis_label(axis: Axis) -> &'static str {
+    axis_name::as_str(axis)
+}

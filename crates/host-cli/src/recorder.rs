@@ -1,0 +1,196 @@
+//! What a board session puts in the log: each telemetry frame, event and status report of the
+//! board, and each EM tracker sample, as the log's records (see [`crate::log::records`]).
+//! Shared by `zeroslack experiment` and `zeroslack stream`.
+
+use firmware_sim::plant::TrackerSample;
+use zeroslack_core::protocol::{BoardState, EventKind, StatusReport, Telemetry};
+
+use crate::log::foxglove::{self, FrameTransform, SceneUpdate};
+use crate::log::records::{
+    EventRecord, MotorsRecord, StateRecord, StatusRecord, TargetRecord, TendonsRecord,
+    TipMeasuredRecord, TipModelRecord,
+};
+use crate::log::{LogError, LogWriter};
+use crate::metrics;
+use crate::pose;
+use crate::ticks::{s_to_ns, ticks_to_ns};
+
+/// Rate of the 3D scene (`SceneUpdate` of the bending section), Hz.
+pub const SCENE_HZ: u32 = 50;
+
+/// Writes a session's messages into a log.
+#[derive(Debug)]
+pub struct Recorder {
+    tick_hz: u32,
+    l0: f64,
+    scene_every: u64,
+    last_state: Option<BoardState>,
+    last_measured: Option<[f64; 2]>,
+    /// Desired angles `(t s, [ap, rl] rad)` of the telemetry seen, for the tracker's model
+    /// comparison and the evaluation.
+    desired: Vec<(f64, [f64; 2])>,
+}
+
+fn f64s(v: &[f32]) -> Vec<f64> {
+    v.iter().map(|x| f64::from(*x)).collect()
+}
+
+impl Recorder {
+    /// A recorder for a board at `tick_hz` whose controller has section length `l0` (m).
+    pub fn new(tick_hz: u32, l0: f64) -> Self {
+        Self {
+            tick_hz: tick_hz.max(1),
+            l0,
+            scene_every: u64::from((tick_hz / SCENE_HZ).max(1)),
+            last_state: None,
+            last_measured: None,
+            desired: Vec::new(),
+        }
+    }
+
+    /// Log time (ns) of a 64-bit board tick.
+    pub fn ns(&self, tick: u64) -> u64 {
+        ticks_to_ns(tick, self.tick_hz)
+    }
+
+    /// Takes the desired series gathered since the last call.
+    pub fn take_desired(&mut self) -> Vec<(f64, [f64; 2])> {
+        std::mem::take(&mut self.desired)
+    }
+
+    /// One telemetry frame at the 64-bit board tick `tick`.
+    pub fn telemetry(
+        &mut self,
+        log: &mut LogWriter,
+        tick: u64,
+        t: &Telemetry,
+    ) -> Result<(), LogError> {
+        let ns = self.ns(tick);
+        let desired = t.desired_rad.map(f64::from);
+        let commanded = t.commanded_rad.map(f64::from);
+        self.desired.push((ns as f64 * 1e-9, desired));
+        log.write(ns, &TargetRecord::from_rad(desired, commanded))?;
+        log.write(
+            ns,
+            &MotorsRecord::from_si(
+                &f64s(&t.motor_setpoint_m),
+                &f64s(&t.motor_pos_m),
+                &f64s(&t.motor_force_n),
+            ),
+        )?;
+        log.write(
+            ns,
+            &TendonsRecord {
+                tension_n: f64s(&t.tension_n),
+            },
+        )?;
+        if self.last_state != Some(t.state) {
+            self.last_state = Some(t.state);
+            log.write(
+                ns,
+                &StateRecord {
+                    state: t.state.name().to_owned(),
+                    tick: t.tick,
+                },
+            )?;
+        }
+        if tick % self.scene_every == 0
+            && let Ok(scene) =
+                SceneUpdate::bending_section(ns, self.l0, desired, self.last_measured)
+        {
+            log.write(ns, &scene)?;
+        }
+        Ok(())
+    }
+
+    /// One board event.
+    pub fn event(
+        &mut self,
+        log: &mut LogWriter,
+        tick: u64,
+        kind: &EventKind,
+    ) -> Result<(), LogError> {
+        let (name, detail) = match kind {
+            EventKind::StateChanged { from, to } => {
+                ("state_changed", format!("{} -> {}", from.name(), to.name()))
+            }
+            EventKind::Fault(f) => ("fault", format!("{f:?}")),
+            EventKind::FaultCleared => ("fault_cleared", String::new()),
+            EventKind::Underrun => ("underrun", String::new()),
+            EventKind::WatchdogHold => ("watchdog_hold", String::new()),
+            EventKind::CalibrationLoaded { checksum } => {
+                ("calibration_loaded", format!("checksum {checksum:#010x}"))
+            }
+            EventKind::Configured => ("configured", String::new()),
+        };
+        log.write(
+            self.ns(tick),
+            &EventRecord {
+                tick: tick as u32,
+                kind: name.to_owned(),
+                detail,
+            },
+        )
+    }
+
+    /// One status report, with the host's retransmission count.
+    pub fn status(
+        &mut self,
+        log: &mut LogWriter,
+        tick: u64,
+        s: &StatusReport,
+        retransmissions: u32,
+    ) -> Result<(), LogError> {
+        let c = &s.counters;
+        log.write(
+            self.ns(tick),
+            &StatusRecord {
+                state: s.state.name().to_owned(),
+                tick: s.tick,
+                queue_depth: u32::from(s.queue_depth),
+                frames_ok: c.frames_ok,
+                crc_errors: c.crc_errors,
+                malformed: c.malformed,
+                nacks: c.nacks,
+                duplicates: c.duplicates,
+                out_of_order: c.out_of_order,
+                retransmissions,
+                fault: s.fault.map(|f| format!("{f:?}")).unwrap_or_default(),
+            },
+        )
+    }
+
+    /// One EM tracker sample (time on the board's clock), with the model tip of the desired
+    /// angles at that time when the telemetry around it has arrived.
+    pub fn tracker(&mut self, log: &mut LogWriter, s: &TrackerSample) -> Result<(), LogError> {
+        let ns = s_to_ns(s.time_s);
+        let desired = metrics::desired_at(&self.desired, s.time_s);
+        let Ok(measured) = TipMeasuredRecord::from_pose(s.position_m, s.quaternion) else {
+            return Ok(());
+        };
+        self.last_measured = Some([measured.ap_deg.to_radians(), measured.rl_deg.to_radians()]);
+        log.write(ns, &measured)?;
+        log.write(
+            ns,
+            &FrameTransform::in_base(ns, foxglove::TIP_MEASURED_FRAME, s.position_m, s.quaternion),
+        )?;
+        if let Some(d) = desired
+            && let (Ok(model), Ok(tip)) = (
+                TipModelRecord::compare(d, self.l0, &measured),
+                pose::model_tip(d, self.l0),
+            )
+        {
+            log.write(ns, &model)?;
+            log.write(
+                ns,
+                &FrameTransform::in_base(
+                    ns,
+                    foxglove::TIP_MODEL_FRAME,
+                    tip.position,
+                    tip.quaternion,
+                ),
+            )?;
+        }
+        Ok(())
+    }
+}
