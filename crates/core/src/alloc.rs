@@ -15,13 +15,30 @@
 //! where `lambda` is not (fewer than two independent free tendons); those cases are checked
 //! exactly too.
 //!
-//! The solver runs a primal-dual active-set iteration (semismooth Newton on the dual) from the
-//! unconstrained minimum-norm solution, or from a caller's hint such as the previous tick's
-//! active set; it usually confirms optimality on the first or second candidate. Should it not
-//! within `N + 8` candidates, an exact test on the zonotope `D [tmin, tmax]^N` decides
-//! feasibility, and a feasible request falls back to enumerating all `3^N` active sets. The
-//! work is therefore bounded (at most `N + 8 + 3^N` candidates of `O(N)` each), needs no heap,
-//! and an infeasible request is always reported as [`AllocError::Infeasible`], never clipped.
+//! The solver first runs a primal-dual active-set iteration (semismooth Newton on the dual,
+//! without line search). Its first candidate frees the tendons that pull along the
+//! unconstrained minimum-norm multiplier `lambda_0 = (D W^-1 D^T)^-1 m` (`d_i . lambda_0 > 0`)
+//! and puts the others at `tmin`: for the paper's symmetric layout that is the closed form (the
+//! slack side of each antagonistic pair at `tmin`), and in general layouts it is usually optimal
+//! at once. A caller's hint, such as the previous tick's active set, replaces that guess. A
+//! rejected candidate with two independent free tendons hands its multiplier to the next
+//! classification; one whose free tendons cannot make the moment (rank below 2) releases the
+//! bound tendons that pull toward the missing moment.
+//!
+//! That iteration can overshoot and cycle, so after `FAST_CANDIDATES` candidates the solver
+//! switches to a globally convergent ascent on the concave, piecewise-quadratic dual: Newton
+//! steps on the current piece (or, where fewer than two free tendons are independent, a climb
+//! along the direction in which the dual is linear) with an exact line search over the at most
+//! `2N` breakpoints of the ray. On seeded random layouts with N = 3..8 it confirms the optimum
+//! within 9 candidates in every case seen. Should it still not settle within
+//! `ASCENT_ITERATIONS`, an exact test on the zonotope `D [tmin, tmax]^N` decides feasibility,
+//! and a feasible request falls back to enumerating all `3^N` active sets. The work is
+//! therefore bounded (at most `FAST_CANDIDATES + ASCENT_ITERATIONS + 3^N` candidates of
+//! `O(N)` to `O(N^2)` each), needs no heap, and an infeasible request is always reported as
+//! [`AllocError::Infeasible`], never clipped.
+//!
+//! Every per-tendon constant the candidates need (`d_i d_i^T / w_i`, the moments at the bounds,
+//! the dual thresholds) is precomputed in [`Allocator::with_weights`].
 
 use crate::num::{all_finite, hypot};
 use crate::params::{CatheterParams, ParamError};
@@ -79,28 +96,68 @@ impl std::error::Error for AllocError {}
 /// Relative tolerance of the optimality checks.
 const TOL: f64 = 1e-10;
 
+/// Candidates the fast primal-dual active-set iteration may try before the robust one.
+const FAST_CANDIDATES: u32 = 3;
+
+/// Iterations of the robust dual ascent before the exhaustive fallback; per iteration one
+/// candidate and one exact line search over at most `2N` breakpoints.
+const ASCENT_ITERATIONS: u32 = 24;
+
+/// One tendon's constants for the solver.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Tendon {
+    /// Moment arm `d_i = [-dy_i, dx_i]` (m), column `i` of D.
+    d: [f64; 2],
+    /// Energy weight `w_i` and its inverse.
+    w: f64,
+    winv: f64,
+    /// Tension bounds (N).
+    lo: f64,
+    hi: f64,
+    /// `d_i d_i^T / w_i` as `[a, b, c]` of `[[a, b], [b, c]]`.
+    dd: [f64; 3],
+    /// Moments at the bounds, `d_i lo` and `d_i hi` (N*m).
+    m_lo: [f64; 2],
+    m_hi: [f64; 2],
+    /// Dual thresholds with tolerance: a tendon at `tmin` needs `d_i . lambda <= lo_edge`, one
+    /// at `tmax` needs `d_i . lambda >= hi_edge`.
+    lo_edge: f64,
+    hi_edge: f64,
+    /// `|d_i|` (m).
+    arm: f64,
+}
+
 /// The tension allocator for one catheter: `D`, `W`, the bounds and `K`, with the
-/// unconstrained solution's 2x2 inverse precomputed.
+/// unconstrained solution's 2x2 inverse and every per-tendon constant precomputed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Allocator<const N: usize> {
-    arms: [[f64; 2]; N],
-    w: [f64; N],
-    winv: [f64; N],
-    lo: [f64; N],
-    hi: [f64; N],
+    tendons: [Tendon; N],
     kb: [f64; 2],
     /// Inverse of `sum_i d_i d_i^T / w_i` as `[a, b, c]` of `[[a, b], [b, c]]`.
     m_all_inv: [f64; 3],
-    /// Scale of tensions (N) and of moments (N*m) for the tolerances.
-    tau_scale: f64,
+    /// Absolute tolerance on tensions (N): `TOL * tmax`.
+    tol_t: f64,
+    /// Absolute tolerance on moments (N*m).
     moment_tol: f64,
+}
+
+/// What a rejected candidate suggests trying next.
+#[derive(Debug, Clone, Copy)]
+enum Next {
+    /// Classify the tendons by these multipliers.
+    Lambda([f64; 2]),
+    /// The free tendons cannot make this part of the moment (N*m): release bound tendons that
+    /// pull toward it.
+    Release([f64; 2]),
 }
 
 /// One active set, evaluated.
 struct Candidate<const N: usize> {
     tau: [f64; N],
-    lambda: [f64; 2],
     optimal: bool,
+    next: Next,
+    /// The free tendons' 2x2 system was ill-conditioned or singular: refine the answer.
+    refine: bool,
 }
 
 fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -123,31 +180,60 @@ impl<const N: usize> Allocator<N> {
         if weights.iter().any(|w| *w <= 0.0) {
             return Err(ParamError::NotPositive("weights"));
         }
+        let (lo, hi) = (params.tmin, params.tmax);
+        let tol_t = TOL * hi.max(1e-300);
         let arms = params.moment_arms();
-        let winv = weights.map(|w| 1.0 / w);
+        let mut tendons = [Tendon {
+            d: [0.0; 2],
+            w: 1.0,
+            winv: 1.0,
+            lo,
+            hi,
+            dd: [0.0; 3],
+            m_lo: [0.0; 2],
+            m_hi: [0.0; 2],
+            lo_edge: 0.0,
+            hi_edge: 0.0,
+            arm: 0.0,
+        }; N];
         let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
         let mut arm_scale: f64 = 0.0;
-        for (d, wi) in arms.iter().zip(winv.iter()) {
-            a += wi * d[0] * d[0];
-            b += wi * d[0] * d[1];
-            c += wi * d[1] * d[1];
-            arm_scale = arm_scale.max(hypot(d[0], d[1]));
+        for (t, (d, w)) in tendons.iter_mut().zip(arms.iter().zip(weights.iter())) {
+            let winv = 1.0 / w;
+            let dd = [d[0] * d[0] * winv, d[0] * d[1] * winv, d[1] * d[1] * winv];
+            a += dd[0];
+            b += dd[1];
+            c += dd[2];
+            let arm = hypot(d[0], d[1]);
+            arm_scale = arm_scale.max(arm);
+            *t = Tendon {
+                d: *d,
+                w: *w,
+                winv,
+                lo,
+                hi,
+                dd,
+                m_lo: [d[0] * lo, d[1] * lo],
+                m_hi: [d[0] * hi, d[1] * hi],
+                lo_edge: w * (lo + tol_t),
+                hi_edge: w * (hi - tol_t),
+                arm,
+            };
         }
         let det = a * c - b * b;
         if det.is_nan() || det <= 0.0 || det.is_infinite() {
             return Err(ParamError::RankDeficient);
         }
-        let tau_scale = params.tmax.max(1e-300);
+        let m_all_inv = [c / det, -b / det, a / det];
+        if !all_finite(&m_all_inv) {
+            return Err(ParamError::RankDeficient);
+        }
         Ok(Self {
-            arms,
-            w: weights,
-            winv,
-            lo: [params.tmin; N],
-            hi: [params.tmax; N],
+            tendons,
             kb: params.kb,
-            m_all_inv: [c / det, -b / det, a / det],
-            tau_scale,
-            moment_tol: TOL * arm_scale * tau_scale * (N as f64),
+            m_all_inv,
+            tol_t,
+            moment_tol: TOL * arm_scale * hi * (N as f64),
         })
     }
 
@@ -178,28 +264,29 @@ impl<const N: usize> Allocator<N> {
         }
         let mut set = match hint {
             Some(h) => *h,
-            None => {
-                let [a, b, c] = self.m_all_inv;
-                self.classify([a * m[0] + b * m[1], b * m[0] + c * m[1]])
-            }
+            None => self.first_guess(m),
         };
         let mut candidates = 0u32;
-        let limit = N as u32 + 8;
-        while candidates < limit {
+        // Fast path: the primal-dual active-set iteration, which usually confirms its first or
+        // second candidate.
+        while candidates < FAST_CANDIDATES {
             candidates += 1;
             let cand = self.evaluate(m, &set);
             if cand.optimal {
-                return Ok(Allocation {
-                    tension: cand.tau,
-                    active: set,
-                    candidates,
-                });
+                return Ok(self.finish(m, set, cand.tau, cand.refine, candidates));
             }
-            let next = self.classify(cand.lambda);
+            let next = match cand.next {
+                Next::Lambda(lambda) => self.classify(lambda),
+                Next::Release(r) => Self::release(&self.tendons, &set, r),
+            };
             if next == set {
                 break;
             }
             set = next;
+        }
+        // Robust path: Newton ascent on the dual with exact line search.
+        if let Some(found) = self.dual_ascent(m, &mut candidates) {
+            return Ok(found);
         }
         if !self.is_feasible(m) {
             return Err(AllocError::Infeasible);
@@ -207,21 +294,221 @@ impl<const N: usize> Allocator<N> {
         self.enumerate(m, candidates)
     }
 
-    /// The active set that multipliers `lambda` imply: each tension's unconstrained value
-    /// `d_i . lambda / w_i` against its bounds.
-    fn classify(&self, lambda: [f64; 2]) -> [Bound; N] {
-        let mut set = [Bound::Free; N];
-        for (s, (((d, wi), lo), hi)) in set.iter_mut().zip(
-            self.arms
+    /// The optimal candidate as an [`Allocation`], after (where the candidate's 2x2 system was
+    /// ill-conditioned or singular) one step of iterative refinement of the free tensions: the
+    /// residual `m - D tau` is computed as it stands and taken up by the free tendons through
+    /// the same 2x2 system (its least-squares solution when they are not independent). Where two free arms are nearly parallel the 2x2 solve loses digits; this
+    /// brings `D tau = m` back to rounding level, which `forward(inverse(q)) = q` to 1e-12
+    /// relies on. The change is of the order of that loss, far inside the tolerances.
+    #[inline]
+    fn finish(
+        &self,
+        m: [f64; 2],
+        set: [Bound; N],
+        tau: [f64; N],
+        refine: bool,
+        candidates: u32,
+    ) -> Allocation<N> {
+        Allocation {
+            tension: if refine {
+                self.refine(m, &set, tau)
+            } else {
+                tau
+            },
+            active: set,
+            candidates,
+        }
+    }
+
+    /// The refinement step of [`Self::finish`].
+    #[inline(never)]
+    fn refine(&self, m: [f64; 2], set: &[Bound; N], mut tau: [f64; N]) -> [f64; N] {
+        let mut res = m;
+        let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+        for (t, (s, x)) in self.tendons.iter().zip(set.iter().zip(tau.iter())) {
+            res[0] -= t.d[0] * x;
+            res[1] -= t.d[1] * x;
+            if *s == Bound::Free {
+                a += t.dd[0];
+                b += t.dd[1];
+                c += t.dd[2];
+            }
+        }
+        let trace = a + c;
+        let det = a * c - b * b;
+        let delta = if det > 1e-14 * trace * trace {
+            Some([
+                (c * res[0] - b * res[1]) / det,
+                (a * res[1] - b * res[0]) / det,
+            ])
+        } else if trace > 0.0 {
+            let u = if a >= c { [a, b] } else { [b, c] };
+            let nu = hypot(u[0], u[1]);
+            let ur = (u[0] * res[0] + u[1] * res[1]) / (nu * nu * trace);
+            Some([u[0] * ur, u[1] * ur])
+        } else {
+            None
+        };
+        if let Some(dl) = delta {
+            let mut refined = tau;
+            for (t, (s, x)) in self.tendons.iter().zip(set.iter().zip(refined.iter_mut())) {
+                if *s == Bound::Free {
+                    *x += dot(t.d, dl) * t.winv;
+                }
+            }
+            if all_finite(&refined) {
+                tau = refined;
+            }
+        }
+        tau
+    }
+
+    /// Maximises the dual function `h(lambda) = m . lambda - sum_i phi_i(d_i . lambda)`, where
+    /// `phi_i(s) = max over tau in [lo, hi] of (s tau - w_i tau^2 / 2)`: concave, continuously
+    /// differentiable and piecewise quadratic, with gradient `m - sum_i d_i tau_i(lambda)` and
+    /// `tau_i(lambda) = clamp(d_i . lambda / w_i, lo, hi)`. Each iteration evaluates the
+    /// active set `lambda` implies (returning it if optimal), steps along the Newton direction
+    /// of that piece (where fewer than two free tendons are independent: along the direction
+    /// in which the piece is linear, or the pseudo-inverse Newton step once that is level) and
+    /// lands on the exact maximiser along that ray.
+    /// `None` when the iteration stalls, when the dual is unbounded along the ray (then the
+    /// request is infeasible, which the caller confirms exactly) or after
+    /// `ASCENT_ITERATIONS` candidates.
+    #[cold]
+    #[inline(never)]
+    fn dual_ascent(&self, m: [f64; 2], candidates: &mut u32) -> Option<Allocation<N>> {
+        let [ia, ib, ic] = self.m_all_inv;
+        let mut lambda = [ia * m[0] + ib * m[1], ib * m[0] + ic * m[1]];
+        // The scale of sum_i d_i d_i^T / w_i, for gradient steps.
+        let scale: f64 = self.tendons.iter().map(|t| t.dd[0] + t.dd[2]).sum();
+        for _ in 0..ASCENT_ITERATIONS {
+            let set = self.classify(lambda);
+            *candidates = candidates.saturating_add(1);
+            let cand = self.evaluate(m, &set);
+            if cand.optimal {
+                return Some(self.finish(m, set, cand.tau, cand.refine, *candidates));
+            }
+            // Gradient r = m - sum d_i tau_i(lambda) and the piece's Hessian J (negated).
+            let mut r = m;
+            let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+            for (t, s) in self.tendons.iter().zip(set.iter()) {
+                let tau = (dot(t.d, lambda) * t.winv).clamp(t.lo, t.hi);
+                r[0] -= t.d[0] * tau;
+                r[1] -= t.d[1] * tau;
+                if *s == Bound::Free {
+                    a += t.dd[0];
+                    b += t.dd[1];
+                    c += t.dd[2];
+                }
+            }
+            let trace = a + c;
+            let det = a * c - b * b;
+            let step = if det > 1e-8 * trace * trace {
+                // Newton: the piece's own optimum.
+                [(c * r[0] - b * r[1]) / det, (a * r[1] - b * r[0]) / det]
+            } else if trace > 0.0 {
+                // One independent free direction u (J = trace u u^T): the dual is linear along
+                // the null direction n, so first climb along n out of this piece, then Newton
+                // along u.
+                let u = if a >= c { [a, b] } else { [b, c] };
+                let nu = hypot(u[0], u[1]);
+                let u = [u[0] / nu, u[1] / nu];
+                let n = [-u[1], u[0]];
+                let (rn, ru) = (dot(n, r), dot(u, r));
+                if rn.abs() > 1e-9 * hypot(r[0], r[1]) {
+                    [n[0] * rn / scale, n[1] * rn / scale]
+                } else {
+                    [u[0] * ru / trace, u[1] * ru / trace]
+                }
+            } else {
+                // No free tendon: the dual is linear here; climb along the gradient.
+                [r[0] / scale, r[1] / scale]
+            };
+            let t = self.line_search(m, lambda, step)?;
+            if t.is_nan() || t <= 0.0 {
+                return None;
+            }
+            lambda = [lambda[0] + t * step[0], lambda[1] + t * step[1]];
+            if !all_finite(&lambda) {
+                return None;
+            }
+        }
+        None
+    }
+
+    /// The maximiser `t >= 0` of the dual along `lambda + t step`: where the directional
+    /// derivative `m . step - sum_i (d_i . step) tau_i(lambda + t step)`, a non-increasing
+    /// piecewise-linear function of `t` with breakpoints where a tension reaches a bound,
+    /// crosses zero. `None` if it stays positive past the last breakpoint (the dual is unbounded
+    /// along the ray) or is not positive at 0.
+    fn line_search(&self, m: [f64; 2], lambda: [f64; 2], step: [f64; 2]) -> Option<f64> {
+        let slope = |t: f64| {
+            let x = [lambda[0] + t * step[0], lambda[1] + t * step[1]];
+            let mut s = dot(m, step);
+            for tendon in self.tendons.iter() {
+                let tau = (dot(tendon.d, x) * tendon.winv).clamp(tendon.lo, tendon.hi);
+                s -= dot(tendon.d, step) * tau;
+            }
+            s
+        };
+        // Breakpoints: t where d_i . (lambda + t step) = w_i lo or w_i hi.
+        let mut lo_bp = [f64::INFINITY; N];
+        let mut hi_bp = [f64::INFINITY; N];
+        for (t, (l, h)) in self
+            .tendons
+            .iter()
+            .zip(lo_bp.iter_mut().zip(hi_bp.iter_mut()))
+        {
+            let alpha = dot(t.d, lambda);
+            let beta = dot(t.d, step);
+            if beta != 0.0 {
+                let tl = (t.w * t.lo - alpha) / beta;
+                let th = (t.w * t.hi - alpha) / beta;
+                if tl > 0.0 {
+                    *l = tl;
+                }
+                if th > 0.0 {
+                    *h = th;
+                }
+            }
+        }
+        let (mut t_prev, mut s_prev) = (0.0, slope(0.0));
+        if s_prev.is_nan() || s_prev <= 0.0 {
+            return None;
+        }
+        // Visit the breakpoints in increasing order (at most 2N of them).
+        for _ in 0..(2 * N) {
+            let next = lo_bp
                 .iter()
-                .zip(self.winv.iter())
-                .zip(self.lo.iter())
-                .zip(self.hi.iter()),
-        ) {
-            let t = dot(*d, lambda) * wi;
-            *s = if t < *lo {
+                .chain(hi_bp.iter())
+                .copied()
+                .filter(|t| *t > t_prev)
+                .fold(f64::INFINITY, f64::min);
+            if !next.is_finite() {
+                return None;
+            }
+            let s_next = slope(next);
+            if s_next <= 0.0 {
+                // Linear between the two breakpoints: interpolate the zero.
+                return Some(t_prev + (next - t_prev) * s_prev / (s_prev - s_next));
+            }
+            (t_prev, s_prev) = (next, s_next);
+        }
+        None
+    }
+
+    /// The first active set without a hint: with `lambda_0` the unconstrained minimum-norm
+    /// multiplier, tendons with `d_i . lambda_0 <= 0` (the slack side) at `tmin`, those whose
+    /// unconstrained tension exceeds `tmax` at `tmax`, the others free.
+    fn first_guess(&self, m: [f64; 2]) -> [Bound; N] {
+        let [a, b, c] = self.m_all_inv;
+        let lambda = [a * m[0] + b * m[1], b * m[0] + c * m[1]];
+        let mut set = [Bound::Free; N];
+        for (s, t) in set.iter_mut().zip(self.tendons.iter()) {
+            let g = dot(t.d, lambda);
+            *s = if g <= 0.0 {
                 Bound::Lower
-            } else if t > *hi {
+            } else if g * t.winv > t.hi {
                 Bound::Upper
             } else {
                 Bound::Free
@@ -230,120 +517,182 @@ impl<const N: usize> Allocator<N> {
         set
     }
 
+    /// The active set that multipliers `lambda` imply: each tension's unconstrained value
+    /// `d_i . lambda / w_i` against its bounds.
+    fn classify(&self, lambda: [f64; 2]) -> [Bound; N] {
+        let mut set = [Bound::Free; N];
+        for (s, t) in set.iter_mut().zip(self.tendons.iter()) {
+            let v = dot(t.d, lambda) * t.winv;
+            *s = if v < t.lo {
+                Bound::Lower
+            } else if v > t.hi {
+                Bound::Upper
+            } else {
+                Bound::Free
+            };
+        }
+        set
+    }
+
+    /// Frees the bound tendons whose release moves the moment toward the missing part `r`:
+    /// those at `tmin` with `d_i . r > 0` and those at `tmax` with `d_i . r < 0`.
+    fn release(tendons: &[Tendon; N], set: &[Bound; N], r: [f64; 2]) -> [Bound; N] {
+        let mut next = *set;
+        for (s, t) in next.iter_mut().zip(tendons.iter()) {
+            let p = dot(t.d, r);
+            if (*s == Bound::Lower && p > 0.0) || (*s == Bound::Upper && p < 0.0) {
+                *s = Bound::Free;
+            }
+        }
+        next
+    }
+
     /// Solves the equality-constrained problem of one active set and checks its KKT conditions.
     fn evaluate(&self, m: [f64; 2], set: &[Bound; N]) -> Candidate<N> {
-        let mut tau = [0.0; N];
         let mut r = m;
         let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
-        for ((t, s), ((d, wi), (lo, hi))) in tau.iter_mut().zip(set.iter()).zip(
-            self.arms
-                .iter()
-                .zip(self.winv.iter())
-                .zip(self.lo.iter().zip(self.hi.iter())),
-        ) {
+        for (t, s) in self.tendons.iter().zip(set.iter()) {
             match s {
                 Bound::Free => {
-                    a += wi * d[0] * d[0];
-                    b += wi * d[0] * d[1];
-                    c += wi * d[1] * d[1];
+                    a += t.dd[0];
+                    b += t.dd[1];
+                    c += t.dd[2];
                 }
-                Bound::Lower | Bound::Upper => {
-                    *t = if *s == Bound::Lower { *lo } else { *hi };
-                    r[0] -= d[0] * *t;
-                    r[1] -= d[1] * *t;
+                Bound::Lower => {
+                    r[0] -= t.m_lo[0];
+                    r[1] -= t.m_lo[1];
+                }
+                Bound::Upper => {
+                    r[0] -= t.m_hi[0];
+                    r[1] -= t.m_hi[1];
                 }
             }
         }
         let trace = a + c;
         let det = a * c - b * b;
-        let rejected = |lambda| Candidate {
-            tau,
-            lambda,
-            optimal: false,
-        };
-        // lambda = lambda_p + s * n, s free when fewer than two free tendons are independent.
-        let (lambda_p, null) = if det > 1e-12 * trace * trace {
-            (
-                [(c * r[0] - b * r[1]) / det, (a * r[1] - b * r[0]) / det],
-                None,
-            )
-        } else if trace > 0.0 {
-            // Rank one: M = trace * u u^T.
-            let u = if a >= c { [a, b] } else { [b, c] };
-            let nu = hypot(u[0], u[1]);
-            let u = [u[0] / nu, u[1] / nu];
-            let ur = dot(u, r);
-            let lp = [u[0] * ur / trace, u[1] * ur / trace];
-            if hypot(r[0] - u[0] * ur, r[1] - u[1] * ur) > self.moment_tol {
-                return rejected(lp);
+        if det > 1e-12 * trace * trace {
+            // Two independent free tendons: lambda is unique.
+            let lambda = [(c * r[0] - b * r[1]) / det, (a * r[1] - b * r[0]) / det];
+            let mut tau = [0.0; N];
+            let mut ok = true;
+            for (tau_i, (t, s)) in tau.iter_mut().zip(self.tendons.iter().zip(set.iter())) {
+                let g = dot(t.d, lambda);
+                match s {
+                    Bound::Free => {
+                        let v = g * t.winv;
+                        *tau_i = v;
+                        ok &= v >= t.lo - self.tol_t && v <= t.hi + self.tol_t;
+                    }
+                    Bound::Lower => {
+                        *tau_i = t.lo;
+                        ok &= g <= t.lo_edge;
+                    }
+                    Bound::Upper => {
+                        *tau_i = t.hi;
+                        ok &= g >= t.hi_edge;
+                    }
+                }
             }
-            (lp, Some([-u[1], u[0]]))
-        } else {
+            return Candidate {
+                tau,
+                optimal: ok && all_finite(&tau),
+                next: Next::Lambda(lambda),
+                // The solve loses about log10(trace^2 / det) digits.
+                refine: det < 1e-4 * trace * trace,
+            };
+        }
+        self.evaluate_deficient(set, r, [a, b, c])
+    }
+
+    /// The rest of [`Self::evaluate`] when fewer than two free tendons are independent:
+    /// `lambda = lambda_p + s n` with `s` free along the null direction `n`, constrained by the
+    /// bound tendons' multiplier signs.
+    fn evaluate_deficient(&self, set: &[Bound; N], r: [f64; 2], abc: [f64; 3]) -> Candidate<N> {
+        let [a, b, c] = abc;
+        let trace = a + c;
+        let mut tau = [0.0; N];
+        for (tau_i, (t, s)) in tau.iter_mut().zip(self.tendons.iter().zip(set.iter())) {
+            match s {
+                Bound::Lower => *tau_i = t.lo,
+                Bound::Upper => *tau_i = t.hi,
+                Bound::Free => {}
+            }
+        }
+        if trace.is_nan() || trace <= 0.0 {
+            // No free tendon can pull: the bound tensions alone must make the moment.
             if hypot(r[0], r[1]) > self.moment_tol {
-                return rejected([0.0, 0.0]);
+                return Candidate {
+                    tau,
+                    optimal: false,
+                    next: Next::Release(r),
+                    refine: true,
+                };
             }
             return match self.bound_multipliers(set) {
                 Some(lambda) => Candidate {
                     tau,
-                    lambda,
-                    optimal: true,
+                    optimal: all_finite(&tau),
+                    next: Next::Lambda(lambda),
+                    refine: true,
                 },
-                None => rejected([0.0, 0.0]),
+                None => Candidate {
+                    tau,
+                    optimal: false,
+                    next: Next::Lambda([0.0, 0.0]),
+                    refine: true,
+                },
             };
-        };
-        // Free tensions within bounds; bound ones with multipliers of the right sign.
-        let tol_t = TOL * self.tau_scale;
+        }
+        // Rank one: M = trace * u u^T.
+        let u = if a >= c { [a, b] } else { [b, c] };
+        let nu = hypot(u[0], u[1]);
+        let u = [u[0] / nu, u[1] / nu];
+        let ur = dot(u, r);
+        let lp = [u[0] * ur / trace, u[1] * ur / trace];
+        let off = [r[0] - u[0] * ur, r[1] - u[1] * ur];
+        if hypot(off[0], off[1]) > self.moment_tol {
+            return Candidate {
+                tau,
+                optimal: false,
+                next: Next::Release(off),
+                refine: true,
+            };
+        }
+        let n = [-u[1], u[0]];
+        // Free tensions within bounds; bound ones with multipliers of the right sign, which
+        // bounds s to [s_min, s_max].
         let (mut s_min, mut s_max) = (f64::NEG_INFINITY, f64::INFINITY);
         let mut ok = true;
-        for ((t, s), ((d, (w, wi)), (lo, hi))) in tau.iter_mut().zip(set.iter()).zip(
-            self.arms
-                .iter()
-                .zip(self.w.iter().zip(self.winv.iter()))
-                .zip(self.lo.iter().zip(self.hi.iter())),
-        ) {
-            let g = dot(*d, lambda_p);
-            match s {
+        for (tau_i, (t, s)) in tau.iter_mut().zip(self.tendons.iter().zip(set.iter())) {
+            let g = dot(t.d, lp);
+            let (sign, slack) = match s {
                 Bound::Free => {
-                    *t = g * wi;
-                    ok &= *t >= lo - tol_t && *t <= hi + tol_t;
+                    let v = g * t.winv;
+                    *tau_i = v;
+                    ok &= v >= t.lo - self.tol_t && v <= t.hi + self.tol_t;
+                    continue;
                 }
-                Bound::Lower | Bound::Upper => {
-                    // Lower: d.lambda <= w lo; Upper: d.lambda >= w hi, i.e. -d.lambda <= -w hi.
-                    let (sign, edge) = if *s == Bound::Lower {
-                        (1.0, *lo)
-                    } else {
-                        (-1.0, *hi)
-                    };
-                    let slack = sign * (w * edge - g) + w * tol_t;
-                    match null {
-                        None => ok &= slack >= 0.0,
-                        Some(n) => {
-                            let dn = sign * dot(*d, n);
-                            if dn.abs() <= 1e-12 * hypot(d[0], d[1]) {
-                                ok &= slack >= 0.0;
-                            } else if dn > 0.0 {
-                                s_max = s_max.min(slack / dn);
-                            } else {
-                                s_min = s_min.max(slack / dn);
-                            }
-                        }
-                    }
-                }
+                // Lower: d.lambda <= lo_edge; Upper: d.lambda >= hi_edge.
+                Bound::Lower => (1.0, t.lo_edge - g),
+                Bound::Upper => (-1.0, g - t.hi_edge),
+            };
+            let dn = sign * dot(t.d, n);
+            if dn.abs() <= 1e-12 * t.arm {
+                ok &= slack >= 0.0;
+            } else if dn > 0.0 {
+                s_max = s_max.min(slack / dn);
+            } else {
+                s_min = s_min.max(slack / dn);
             }
         }
-        let lambda = match null {
-            None => lambda_p,
-            Some(n) => {
-                ok &= s_min <= s_max;
-                let s = if s_min > 0.0 { s_min } else { s_max.min(0.0) };
-                let s = if s.is_finite() { s } else { 0.0 };
-                [lambda_p[0] + s * n[0], lambda_p[1] + s * n[1]]
-            }
-        };
+        ok &= s_min <= s_max;
+        let s = if s_min > 0.0 { s_min } else { s_max.min(0.0) };
+        let s = if s.is_finite() { s } else { 0.0 };
         Candidate {
             tau,
-            lambda,
             optimal: ok && all_finite(&tau),
+            next: Next::Lambda([lp[0] + s * n[0], lp[1] + s * n[1]]),
+            refine: true,
         }
     }
 
@@ -352,13 +701,11 @@ impl<const N: usize> Allocator<N> {
     /// such `lambda` is a polygon; when it is not empty it contains the origin, a vertex (two
     /// constraint lines meeting) or, when all arms are parallel, a point of a constraint line.
     fn bound_multipliers(&self, set: &[Bound; N]) -> Option<[f64; 2]> {
-        let tol_t = TOL * self.tau_scale;
         let half_plane = |i: usize| -> Option<([f64; 2], f64)> {
-            let d = *self.arms.get(i)?;
-            let w = *self.w.get(i)?;
+            let t = self.tendons.get(i)?;
             match set.get(i)? {
-                Bound::Lower => Some((d, w * (self.lo.get(i)? + tol_t))),
-                Bound::Upper => Some(([-d[0], -d[1]], -w * (self.hi.get(i)? - tol_t))),
+                Bound::Lower => Some((t.d, t.lo_edge)),
+                Bound::Upper => Some(([-t.d[0], -t.d[1]], -t.hi_edge)),
                 Bound::Free => None,
             }
         };
@@ -404,18 +751,18 @@ impl<const N: usize> Allocator<N> {
 
     /// Whether some `tau` in the box makes `D tau = m`: `m` must lie in the zonotope
     /// `D [lo, hi]^N`, whose facet normals in 2D are the arms turned by 90 degrees.
+    #[inline(never)]
     fn is_feasible(&self, m: [f64; 2]) -> bool {
-        self.arms.iter().all(|d| {
-            let n = [-d[1], d[0]];
+        self.tendons.iter().all(|ti| {
+            let n = [-ti.d[1], ti.d[0]];
             [1.0, -1.0].iter().all(|sign| {
                 let v = [sign * n[0], sign * n[1]];
                 let support: f64 = self
-                    .arms
+                    .tendons
                     .iter()
-                    .zip(self.lo.iter().zip(self.hi.iter()))
-                    .map(|(dj, (lo, hi))| {
-                        let p = dot(v, *dj);
-                        (p * lo).max(p * hi)
+                    .map(|tj| {
+                        let p = dot(v, tj.d);
+                        (p * tj.lo).max(p * tj.hi)
                     })
                     .sum();
                 dot(v, m) <= support + self.moment_tol * hypot(v[0], v[1])
@@ -424,6 +771,8 @@ impl<const N: usize> Allocator<N> {
     }
 
     /// Tries every active set: the bounded fallback when the iteration does not settle.
+    #[cold]
+    #[inline(never)]
     fn enumerate(&self, m: [f64; 2], mut candidates: u32) -> Result<Allocation<N>, AllocError> {
         let total = 3u32.saturating_pow(N as u32);
         for code in 0..total {
@@ -437,14 +786,10 @@ impl<const N: usize> Allocator<N> {
                 };
                 rest /= 3;
             }
-            candidates += 1;
+            candidates = candidates.saturating_add(1);
             let cand = self.evaluate(m, &set);
             if cand.optimal {
-                return Ok(Allocation {
-                    tension: cand.tau,
-                    active: set,
-                    candidates,
-                });
+                return Ok(self.finish(m, set, cand.tau, cand.refine, candidates));
             }
         }
         Err(AllocError::Infeasible)
@@ -562,5 +907,50 @@ mod tests {
             .unwrap();
         assert!(even.tension[5] > 0.5 && heavy.tension[5] < 0.5 * even.tension[5]);
         assert!(Allocator::with_weights(&p, [0.0; 6]).is_err());
+    }
+
+    /// The two slow paths, on their own, agree with the fast one: the robust dual ascent and
+    /// the exhaustive enumeration (which the seeded problems of the reference tests almost
+    /// never reach).
+    #[test]
+    fn ascent_and_enumeration_agree_with_the_iteration() {
+        let mut p = CatheterParams::<5>::symmetric(1.1e-3);
+        for (i, (deg, r)) in [
+            (5.0_f64, 1.2e-3),
+            (80.0, 0.9e-3),
+            (150.0, 1.3e-3),
+            (230.0, 1.0e-3),
+            (300.0, 1.1e-3),
+        ]
+        .iter()
+        .enumerate()
+        {
+            p.dx[i] = r * deg.to_radians().cos();
+            p.dy[i] = r * deg.to_radians().sin();
+        }
+        let alloc = Allocator::with_weights(&p, [1.0, 2.0, 0.5, 1.5, 1.0]).unwrap();
+        let mut checked = 0;
+        for k in 0..400 {
+            let angle = k as f64 * 0.7;
+            let size = 0.05 * (k % 20) as f64;
+            let m = [size * 1e-2 * angle.cos(), size * 1e-2 * angle.sin()];
+            let Ok(fast) = alloc.allocate_moment(m, None) else {
+                assert!(alloc.enumerate(m, 0).is_err());
+                continue;
+            };
+            let mut n = 0;
+            let ascent = alloc.dual_ascent(m, &mut n).unwrap();
+            let all = alloc.enumerate(m, 0).unwrap();
+            for ((a, b), c) in fast
+                .tension
+                .iter()
+                .zip(ascent.tension.iter())
+                .zip(all.tension.iter())
+            {
+                assert!((a - b).abs() <= 1e-9 * p.tmax && (a - c).abs() <= 1e-9 * p.tmax);
+            }
+            checked += 1;
+        }
+        assert!(checked > 200);
     }
 }

@@ -140,6 +140,9 @@ fn run<const N: usize>(seed: u64, count: usize, kind: Layout, clarabel: bool) ->
     assert!(tally.infeasible >= count / 10, "{tally:?}");
     // Polishing must succeed nearly always, or the clarabel comparison is hollow.
     assert!(tally.polish_failed * 100 <= count, "{tally:?}");
+    // Speed, deterministically: on these seeds the iteration settles within a few candidates
+    // and never needs the exhaustive fallback (3^N candidates).
+    assert!(tally.max_candidates <= 16, "{tally:?}");
     tally
 }
 

@@ -48,7 +48,19 @@ fn params<const N: usize>() -> impl Strategy<Value = CatheterParams<N>> {
             p.tmax = tmin + span;
             p
         })
-        .prop_filter("rank 2", |p| p.validate().is_ok())
+        .prop_filter("rank 2, well conditioned", |p| {
+            // Some pair of arms at least ~12 degrees apart: a layout with every tendon on one
+            // line is valid but so ill-conditioned that 1e-12 says nothing about the code.
+            let arms = p.moment_arms();
+            let spread = arms
+                .iter()
+                .flat_map(|a| arms.iter().map(move |b| (a, b)))
+                .map(|(a, b)| {
+                    (a[0] * b[1] - a[1] * b[0]).abs() / (a[0].hypot(a[1]) * b[0].hypot(b[1]))
+                })
+                .fold(0.0, f64::max);
+            p.validate().is_ok() && spread > 0.2
+        })
 }
 
 /// A random tension vector inside the box: its moment is a feasible request.
