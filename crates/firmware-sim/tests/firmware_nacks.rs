@@ -1,0 +1,408 @@
+//! Every nack reason the board can give, over the byte protocol, and that a refused message
+//! changes nothing: a twin board that never got the refused frame moves identically.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+mod support;
+
+use firmware_sim::firmware::{FirmwareConfig, QUEUE_CAPACITY};
+use support::{TestHost, points, quiet_plant};
+use zeroslack_core::compensate::CompensatorConfig;
+use zeroslack_core::params::CatheterParams;
+use zeroslack_core::protocol::{
+    BoardConfig, BoardMsg, BoardState as S, FrameDecoder, HostMsg, NackReason, PROTOCOL_VERSION,
+    SCHEMA_HASH, TrajPoint, WireCalibration, encode_frame,
+};
+
+fn deg(d: f64) -> f64 {
+    d.to_radians()
+}
+
+fn pt(tick: u32, ap: f64, rl: f64) -> TrajPoint {
+    TrajPoint {
+        tick,
+        ap_rad: ap as f32,
+        rl_rad: rl as f32,
+    }
+}
+
+fn batch(pts: &[TrajPoint]) -> HostMsg {
+    HostMsg::Trajectory {
+        points: heapless::Vec::from_slice(pts).unwrap(),
+    }
+}
+
+/// Sends `msg` to `host` and expects `reason`; a twin copy of the board that never got the
+/// frame must then move exactly as `host` does for `ticks` ticks (same setpoints, same
+/// plant, same state, same queue).
+fn refused_changes_nothing(host: &mut TestHost, msg: HostMsg, reason: NackReason, ticks: u32) {
+    let mut twin = host.clone();
+    let nacks = host.get_status().counters.nacks;
+    twin.get_status();
+    assert_eq!(host.request(msg.clone()), Err(reason), "{msg:?}");
+    twin.run(1);
+    // Both have now run the same ticks.
+    let lag = host.tick() - twin.tick();
+    twin.run(lag);
+    assert_eq!(host.tick(), twin.tick());
+    for _ in 0..ticks {
+        assert_eq!(host.state(), twin.state());
+        assert_eq!(
+            host.sim.firmware().setpoints(),
+            twin.sim.firmware().setpoints()
+        );
+        assert_eq!(
+            host.sim.firmware().queue_depth(),
+            twin.sim.firmware().queue_depth()
+        );
+        assert_eq!(
+            host.sim.plant().rod_positions(),
+            twin.sim.plant().rod_positions()
+        );
+        host.run(1);
+        twin.run(1);
+    }
+    // Counted.
+    assert!(host.get_status().counters.nacks > nacks);
+}
+
+fn ready() -> TestHost {
+    let mut host = TestHost::quiet();
+    host.ready();
+    host
+}
+
+/// A board tracking a slow ramp (20 deg over 0.62 s, points every 20 ticks), watchdog off.
+fn tracking() -> TestHost {
+    let mut host = ready();
+    let cfg = BoardConfig {
+        watchdog_ms: 0,
+        ..*host.sim.firmware().board_config()
+    };
+    host.request(HostMsg::Configure(cfg)).unwrap();
+    let t0 = host.tick() + 5;
+    host.batch(points(t0, 20, 32, |t| [deg(20.0) * t / 0.62, 0.0]))
+        .unwrap();
+    host.run(50);
+    assert_eq!(host.state(), S::Tracking);
+    host
+}
+
+#[test]
+fn non_finite_targets_are_refused_without_motion() {
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        let mut host = ready();
+        let t = host.tick() + 10;
+        let msg = batch(&[pt(t, 0.1, 0.0), pt(t + 5, bad, 0.0), pt(t + 10, 0.1, 0.0)]);
+        refused_changes_nothing(&mut host, msg, NackReason::NonFiniteTarget, 100);
+        assert_eq!(host.state(), S::Ready);
+        let mut host = tracking();
+        let t = host.tick() + 700;
+        let msg = batch(&[pt(t, 0.0, bad)]);
+        refused_changes_nothing(&mut host, msg, NackReason::NonFiniteTarget, 100);
+    }
+}
+
+#[test]
+fn targets_past_the_envelope_are_refused_without_motion() {
+    let mut host = ready();
+    // 170 degrees in AP; then 120 + 120 degrees combined (past 160).
+    for (ap, rl) in [(170.0, 0.0), (0.0, -170.0), (120.0, 120.0)] {
+        let t = host.tick() + 10;
+        let msg = batch(&[pt(t, 0.0, 0.0), pt(t + 10, deg(ap), deg(rl))]);
+        refused_changes_nothing(&mut host, msg, NackReason::OutOfEnvelope, 50);
+    }
+    let mut host = tracking();
+    let t = host.tick() + 700;
+    let msg = batch(&[pt(t, deg(-161.0), 0.0)]);
+    refused_changes_nothing(&mut host, msg, NackReason::OutOfEnvelope, 100);
+}
+
+#[test]
+fn infeasible_targets_are_refused_without_motion() {
+    // Tensions: with tmax = 2 N, a 60 degree bend needs more than tmax.
+    let cal = CatheterParams {
+        tmax: 2.0,
+        ..CatheterParams::default()
+    };
+    let mut host = TestHost::with(quiet_plant(), cal, FirmwareConfig::default());
+    host.ready();
+    let t = host.tick() + 10;
+    let msg = batch(&[pt(t, 0.0, deg(60.0))]);
+    refused_changes_nothing(&mut host, msg, NackReason::Infeasible, 50);
+    // Stroke: paying out 1.2 mm of tendon per radian, a 90 degree AP bend needs motor 1 to
+    // pay out ~5.6 mm, more than its ~3.4 mm from the retracted end to its zero.
+    let mut host = tracking();
+    let t = host.tick() + 700;
+    let msg = batch(&[pt(t, deg(90.0), 0.0)]);
+    refused_changes_nothing(&mut host, msg, NackReason::Infeasible, 100);
+}
+
+#[test]
+fn a_batch_past_the_queue_room_is_refused_whole() {
+    let mut host = ready();
+    let cfg = BoardConfig {
+        watchdog_ms: 0,
+        ..*host.sim.firmware().board_config()
+    };
+    host.request(HostMsg::Configure(cfg)).unwrap();
+    // Points 100 ticks apart: nothing leaves the queue while it fills.
+    let mut t = host.tick() + 500;
+    let mut sent = 0;
+    while sent < QUEUE_CAPACITY {
+        let pts: Vec<TrajPoint> = (0..32).map(|k| pt(t + 100 * k, 0.0, 0.0)).collect();
+        host.request(batch(&pts)).unwrap();
+        t += 3200;
+        sent += 32;
+    }
+    assert_eq!(host.get_status().queue_depth as usize, QUEUE_CAPACITY);
+    let msg = batch(&[pt(t, 0.0, 0.0)]);
+    refused_changes_nothing(&mut host, msg, NackReason::QueueFull, 50);
+    assert_eq!(host.sim.firmware().queue_depth(), QUEUE_CAPACITY);
+}
+
+#[test]
+fn points_in_the_past_or_out_of_order_are_refused() {
+    let mut host = ready();
+    let now = host.tick();
+    // At or before the present tick, and ticks not increasing within a batch.
+    for pts in [
+        vec![pt(now, 0.0, 0.0)],
+        vec![pt(now.wrapping_sub(100), 0.0, 0.0)],
+        vec![pt(now + 10, 0.0, 0.0), pt(now + 10, 0.1, 0.0)],
+        vec![pt(now + 20, 0.0, 0.0), pt(now + 15, 0.1, 0.0)],
+    ] {
+        refused_changes_nothing(&mut host, batch(&pts), NackReason::TimeInPast, 20);
+    }
+    // While tracking: before the last queued point.
+    let mut host = tracking();
+    let last = host.tick() + 500;
+    refused_changes_nothing(
+        &mut host,
+        batch(&[pt(last, 0.0, 0.0)]),
+        NackReason::TimeInPast,
+        50,
+    );
+}
+
+#[test]
+fn commands_in_the_wrong_state_are_refused() {
+    let mut host = TestHost::quiet();
+    host.run(2);
+    host.hello();
+    let t = host.tick() + 10;
+    for msg in [
+        batch(&[pt(t, 0.0, 0.0)]),
+        HostMsg::Pretension,
+        HostMsg::Hold,
+        HostMsg::EndTrajectory,
+    ] {
+        refused_changes_nothing(&mut host, msg, NackReason::WrongState, 20);
+    }
+    assert_eq!(host.state(), S::Idle);
+    let mut host = tracking();
+    let cal = WireCalibration::from_params(&CatheterParams::<4>::default());
+    let checksum = cal.checksum().unwrap();
+    let config = *host.sim.firmware().board_config();
+    for msg in [
+        HostMsg::Engage,
+        HostMsg::Pretension,
+        HostMsg::Configure(config),
+        HostMsg::LoadCalibration { cal, checksum },
+    ] {
+        refused_changes_nothing(&mut host, msg, NackReason::WrongState, 50);
+    }
+    // The drive mode only changes before engaging.
+    let mut host = ready();
+    let knob = BoardConfig {
+        drive: zeroslack_core::protocol::DriveMode::Knob,
+        ..config
+    };
+    refused_changes_nothing(
+        &mut host,
+        HostMsg::Configure(knob),
+        NackReason::WrongState,
+        20,
+    );
+}
+
+#[test]
+fn calibrations_with_a_bad_checksum_or_bad_values_are_refused() {
+    let mut host = ready();
+    let good = CatheterParams::<4>::default();
+    let cal = WireCalibration::from_params(&good);
+    let checksum = cal.checksum().unwrap();
+    refused_changes_nothing(
+        &mut host,
+        HostMsg::LoadCalibration {
+            cal: cal.clone(),
+            checksum: checksum ^ 1,
+        },
+        NackReason::BadChecksum,
+        20,
+    );
+    // A negative length, and three tendons for a four-tendon board, with right checksums.
+    let mut negative = cal.clone();
+    negative.l0_m = -0.06;
+    let mut three = cal.clone();
+    three.dx_m.pop();
+    three.dy_m.pop();
+    three.lt_m.pop();
+    three.kt_n.pop();
+    for bad in [negative, three] {
+        let checksum = bad.checksum().unwrap();
+        let msg = HostMsg::LoadCalibration { cal: bad, checksum };
+        refused_changes_nothing(&mut host, msg, NackReason::BadCalibration, 20);
+    }
+    // A compensator the control step refuses.
+    let config = BoardConfig {
+        compensator: CompensatorConfig::Directional {
+            width: f64::NAN,
+            deadband: 0.0,
+            ramp_s: 0.0,
+        },
+        ..*host.sim.firmware().board_config()
+    };
+    refused_changes_nothing(
+        &mut host,
+        HostMsg::Configure(config),
+        NackReason::BadCalibration,
+        20,
+    );
+    // The good one loads.
+    host.request(HostMsg::LoadCalibration { cal, checksum })
+        .unwrap();
+}
+
+#[test]
+fn in_fault_commands_are_refused_as_faulted() {
+    let mut host = ready();
+    let mut faults = firmware_sim::sim::SensorFaults::default();
+    faults.force_offset_n[2] = -12.0;
+    host.sim.set_sensor_faults(faults);
+    assert!(host.run_until(S::Fault, 100));
+    let t = host.tick() + 10;
+    refused_changes_nothing(
+        &mut host,
+        batch(&[pt(t, 0.1, 0.0)]),
+        NackReason::Faulted,
+        20,
+    );
+    refused_changes_nothing(&mut host, HostMsg::ClearFault, NackReason::Faulted, 20);
+}
+
+/// Decodes every board message in `bytes`.
+fn decode(bytes: &[u8]) -> Vec<(u16, BoardMsg)> {
+    let mut d = FrameDecoder::new();
+    bytes
+        .iter()
+        .filter_map(|b| d.push_msg::<BoardMsg>(*b))
+        .filter_map(Result::ok)
+        .collect()
+}
+
+fn raw_frame(seq: u16, msg: &HostMsg) -> Vec<u8> {
+    let mut buf = [0u8; zeroslack_core::protocol::MAX_FRAME];
+    encode_frame(seq, msg, &mut buf).unwrap().to_vec()
+}
+
+#[test]
+fn commands_before_hello_need_a_handshake() {
+    let mut host = TestHost::quiet();
+    host.run(2);
+    let before = host.sim.plant().rod_positions();
+    let mut out = Vec::new();
+    host.sim.host_read(&mut out);
+    for (seq, msg) in [(0u16, HostMsg::Engage), (1, HostMsg::GetStatus)] {
+        host.raw(&raw_frame(seq, &msg));
+        host.sim.run_ticks(2).unwrap();
+        out.clear();
+        host.sim.host_read(&mut out);
+        let answers: Vec<_> = decode(&out)
+            .into_iter()
+            .filter_map(|(_, m)| match m {
+                BoardMsg::Nack { seq, reason } => Some((seq, reason)),
+                BoardMsg::Ack { .. } | BoardMsg::Status(_) => panic!("answered {m:?}"),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(answers, vec![(seq, NackReason::HandshakeRequired)]);
+    }
+    assert_eq!(host.state(), S::Idle);
+    for (a, b) in host.sim.plant().rod_positions().iter().zip(before.iter()) {
+        assert!((a - b).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn a_hello_of_another_version_or_schema_is_refused() {
+    let mut host = TestHost::quiet();
+    host.run(2);
+    for (version, hash, reason) in [
+        (
+            PROTOCOL_VERSION + 1,
+            SCHEMA_HASH,
+            NackReason::VersionMismatch,
+        ),
+        (
+            PROTOCOL_VERSION,
+            SCHEMA_HASH ^ 0xff,
+            NackReason::SchemaMismatch,
+        ),
+        (0, 0, NackReason::VersionMismatch),
+    ] {
+        let hello = HostMsg::Hello {
+            protocol_version: version,
+            schema_hash: hash,
+            session_id: 99,
+        };
+        assert_eq!(host.request(hello), Err(reason));
+        // No session was opened: the next command needs a handshake.
+        host.raw(&raw_frame(500, &HostMsg::Engage));
+        host.run(2);
+        assert_eq!(host.state(), S::Idle);
+    }
+    // A good hello then works.
+    host.hello();
+    host.request(HostMsg::Engage).unwrap();
+    assert_eq!(host.state(), S::Engaging);
+}
+
+#[test]
+fn unparsable_payloads_and_gaps_are_nacked() {
+    let mut host = TestHost::quiet();
+    host.run(2);
+    host.hello();
+    // The session expects seq 1 next (the hello was seq 0).
+    let mut out = Vec::new();
+    host.sim.host_read(&mut out);
+    // A good CRC around a payload that is no host message: Malformed.
+    let mut buf = [0u8; 64];
+    let frame = encode_frame(1, &[0xffu8, 0xff, 0xff, 0x7f][..], &mut buf)
+        .unwrap()
+        .to_vec();
+    // (A byte slice serialises with its length first; variant 4 bytes long is no message.)
+    host.raw(&frame);
+    // Then seq 5 while 2 is expected: OutOfOrder.
+    host.raw(&raw_frame(5, &HostMsg::GetStatus));
+    host.sim.run_ticks(2).unwrap();
+    out.clear();
+    host.sim.host_read(&mut out);
+    let nacks: Vec<_> = decode(&out)
+        .into_iter()
+        .filter_map(|(_, m)| match m {
+            BoardMsg::Nack { seq, reason } => Some((seq, reason)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        nacks,
+        vec![(1, NackReason::Malformed), (5, NackReason::OutOfOrder)]
+    );
+    let c = host.sim.firmware().status().counters;
+    assert_eq!((c.malformed, c.out_of_order, c.nacks), (1, 1, 2));
+}
