@@ -11,6 +11,7 @@ use std::time::Duration;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use host_cli::log::LogWriter;
 use host_cli::log::synthetic::{self, SyntheticRun};
+use zeroslack_core::geometry::Axis;
 
 const RUNS: u32 = 12;
 const RUN_S: f64 = 20.0;
@@ -24,6 +25,8 @@ fn log_experiment(path: &std::path::Path) -> (u64, u64, u64) {
         let run = SyntheticRun {
             duration_s: RUN_S,
             compensation_deg: if i % 2 == 0 { 0.0 } else { 20.0 },
+            axis: if i < RUNS / 2 { Axis::Ap } else { Axis::Rl },
+            trial: (i % (RUNS / 2)) / 2 + 1,
             seed: u64::from(i) + 1,
             ..SyntheticRun::default()
         };

@@ -22,10 +22,15 @@
 )]
 
 pub mod board;
+pub mod cli;
+pub mod error;
 pub mod experiment;
 pub mod log;
 pub mod metrics;
+pub mod output;
+pub mod plot;
 pub mod pose;
 pub mod recorder;
+pub mod report;
 pub mod ticks;
 pub mod trajectory_csv;

@@ -1,7 +1,16 @@
 //! Tip poses on the host: the constant-curvature model of a desired bending angle, and the
 //! direction and bending angles of a measured (EM tracker) pose.
 
-use zeroslack_core::geometry::{self, GeometryError, TipPose};
+use zeroslack_core::geometry::{self, Axis, GeometryError, TipPose};
+
+/// The component of a per-axis pair `[ap, rl]` for `axis`.
+pub fn on_axis(pair: [f64; 2], axis: Axis) -> f64 {
+    let [ap, rl] = pair;
+    match axis {
+        Axis::Ap => ap,
+        Axis::Rl => rl,
+    }
+}
 
 /// The tip pose the constant-curvature model predicts for per-axis bending angles
 /// `angles = [ap, rl]` (rad) on a section of length `l0` (m): `q = angles / l0`, then

@@ -28,6 +28,9 @@ pub enum ReadError {
         /// Why.
         source: std::io::Error,
     },
+    /// The file does not start with the MCAP magic.
+    #[error("{0}: not a readable MCAP file: it does not start with the MCAP magic bytes")]
+    NotMcap(PathBuf),
     /// The file is not MCAP or is damaged.
     #[error("{path}: not a readable MCAP file: {source}")]
     Mcap {
@@ -72,6 +75,9 @@ pub fn raw_messages(path: &Path) -> Result<(Vec<RawMessage>, bool), ReadError> {
         path: path.to_path_buf(),
         source,
     })?;
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(ReadError::NotMcap(path.to_path_buf()));
+    }
     let complete = bytes.ends_with(mcap::MAGIC);
     let mcap_err = |source| ReadError::Mcap {
         path: path.to_path_buf(),

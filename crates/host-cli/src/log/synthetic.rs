@@ -69,7 +69,11 @@ pub struct SyntheticRun {
     pub tracker_hz: f64,
     /// 3D scene rate (Hz): `/scene`.
     pub scene_hz: f64,
-    /// Sinusoid amplitude (deg) on AP.
+    /// Axis of the sinusoid.
+    pub axis: Axis,
+    /// Trial number written in the run markers.
+    pub trial: u32,
+    /// Sinusoid amplitude (deg).
     pub amplitude_deg: f64,
     /// Sinusoid period (s).
     pub period_s: f64,
@@ -90,6 +94,8 @@ impl Default for SyntheticRun {
             tick_hz: 1000.0,
             tracker_hz: 40.0,
             scene_hz: 50.0,
+            axis: Axis::Ap,
+            trial: 1,
             amplitude_deg: 45.0,
             period_s: 8.0,
             backlash_deg: 20.0,
@@ -115,7 +121,7 @@ fn play(out: f64, input: f64, w: f64) -> f64 {
 }
 
 /// Writes `run` starting at log time `t0_ns`, bracketed by `/experiment/run` markers (run
-/// index `index`, trial `index + 1`). Returns the counts and the log time just after the run.
+/// index `index`). Returns the counts and the log time just after the run.
 pub fn write_run(
     log: &mut LogWriter,
     run: &SyntheticRun,
@@ -132,8 +138,8 @@ pub fn write_run(
     let marker = |phase, wall_s| RunMarker {
         phase,
         run: index,
-        axis: Axis::Ap,
-        trial: index + 1,
+        axis: run.axis,
+        trial: run.trial,
         compensated: run.compensation_deg > 0.0,
         compensator: if run.compensation_deg > 0.0 {
             format!("directional width={}deg", run.compensation_deg)
@@ -147,6 +153,10 @@ pub fn write_run(
         eval_start_s: t0_s,
         eval_end_s: t0_s + run.duration_s,
         wall_s,
+    };
+    let on_axis = |v: f64| match run.axis {
+        Axis::Ap => [v, 0.0],
+        Axis::Rl => [0.0, v],
     };
     let mut w = Written::default();
     log.write(t0_ns, &marker(RunPhase::Start, None))?;
@@ -170,7 +180,7 @@ pub fn write_run(
         tip_angle = play(tip_angle, commanded, back);
         log.write(
             ns,
-            &TargetRecord::from_rad([desired, 0.0], [commanded, 0.0]),
+            &TargetRecord::from_rad(on_axis(desired), on_axis(commanded)),
         )?;
         // Tendon i at angle 90 i degrees: displacement r * theta * cos(phi_i), 3:1 spool.
         let mut setpoint = Vec::with_capacity(run.tendons);
@@ -179,7 +189,8 @@ pub fn write_run(
         let mut tension = Vec::with_capacity(run.tendons);
         for i in 0..run.tendons {
             let phi = 2.0 * core::f64::consts::PI * i as f64 / run.tendons as f64;
-            let lift = -phi.sin() * commanded;
+            let [cap, crl] = on_axis(commanded);
+            let lift = -phi.sin() * cap + phi.cos() * crl;
             let sp_mm = offset_mm + 3.0 * r_mm * lift + 0.3;
             let pos_mm = ((sp_mm + 0.004 * noise.normal()) * 1e3).round() / 1e3;
             let tau = (0.5 + 4.0 * lift.max(0.0) + 0.2 * commanded.abs()) + 0.005 * noise.normal();
@@ -199,18 +210,21 @@ pub fn write_run(
         )?;
         w.messages += 4;
         if k % tracker_every == 0 {
-            let noisy = [
-                tip_angle + 0.3f64.to_radians() * noise.normal(),
+            let mut noisy = [
+                0.3f64.to_radians() * noise.normal(),
                 0.3f64.to_radians() * noise.normal(),
             ];
+            if let Some(a) = noisy.get_mut(run.axis.index()) {
+                *a += tip_angle;
+            }
             let p = pose::model_tip(noisy, l0)?;
             let pos = p
                 .position
                 .map(|v| v + 0.5e-3 / 3f64.sqrt() * noise.normal());
             let measured = TipMeasuredRecord::from_pose(pos, p.quaternion)?;
             measured_angles = [measured.ap_deg.to_radians(), measured.rl_deg.to_radians()];
-            let model = TipModelRecord::compare([desired, 0.0], l0, &measured)?;
-            let mp = pose::model_tip([desired, 0.0], l0)?;
+            let model = TipModelRecord::compare(on_axis(desired), l0, &measured)?;
+            let mp = pose::model_tip(on_axis(desired), l0)?;
             log.write(ns, &measured)?;
             log.write(ns, &model)?;
             log.write(
@@ -225,7 +239,7 @@ pub fn write_run(
         }
         if k % scene_every == 0 {
             let scene =
-                SceneUpdate::bending_section(ns, l0, [desired, 0.0], Some(measured_angles))?;
+                SceneUpdate::bending_section(ns, l0, on_axis(desired), Some(measured_angles))?;
             log.write(ns, &scene)?;
             w.messages += 1;
         }

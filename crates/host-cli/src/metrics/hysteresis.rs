@@ -114,7 +114,7 @@ pub fn loop_width(input: &[f64], output: &[f64]) -> Result<LoopWidth, LoopError>
     let lo = input.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = input.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let span = hi - lo;
-    if !(span > 0.0) {
+    if span.is_nan() || span <= 0.0 {
         return Err(LoopError::NoLoop);
     }
     let (a, b) = (lo + 0.25 * span, hi - 0.25 * span);

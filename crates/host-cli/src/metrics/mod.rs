@@ -207,9 +207,15 @@ pub fn evaluate(run: &Run) -> Result<RunResult, MetricsError> {
     let none = || MetricsError::NoSamples(run.label());
     let pos: Vec<f64> = samples.iter().map(|s| s.position_error).collect();
     let ang: Vec<f64> = samples.iter().map(|s| s.angle_error).collect();
-    let i = run.axis.index();
-    let input: Vec<f64> = samples.iter().map(|s| s.desired[i]).collect();
-    let output: Vec<f64> = samples.iter().map(|s| s.measured[i]).collect();
+    let axis = run.axis;
+    let input: Vec<f64> = samples
+        .iter()
+        .map(|s| pose::on_axis(s.desired, axis))
+        .collect();
+    let output: Vec<f64> = samples
+        .iter()
+        .map(|s| pose::on_axis(s.measured, axis))
+        .collect();
     Ok(RunResult {
         axis: run.axis,
         trial: run.trial,

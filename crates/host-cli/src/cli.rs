@@ -1,0 +1,504 @@
+//! The command line: `zeroslack experiment | stream | status | report`.
+//!
+//! Flags carry their unit in their name (`--amplitude-deg`, `--period-s`). Numbers are checked
+//! as they are parsed (finite, positive where it matters), so a bad flag ends with clap's usage
+//! error (exit code 2) naming the flag, before anything runs.
+
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use zeroslack_core::compensate::CompensatorConfig;
+use zeroslack_core::geometry::Axis;
+
+use crate::error::CliError;
+use crate::report::ReportOptions;
+
+const ABOUT: &str = "Host command line of the zero-slack separable ICE catheter manipulator";
+
+const LONG_ABOUT: &str = "Host command line of the zero-slack separable ICE catheter \
+manipulator (DeBuys et al.): runs the paper's validation against a board (the in-process \
+simulator by default, or a standalone board over TCP or a serial port), streams trajectories, \
+shows a board's status, and recomputes the paper's Table 1 and Fig. 2 from MCAP logs.";
+
+const EXAMPLES: &str = "\
+Examples:
+  zeroslack experiment                       the paper's validation in process, Table 1
+  zeroslack stream traj.csv --connect 127.0.0.1:7878
+  zeroslack status --json
+  zeroslack report runs/experiment.mcap --plot fig2.png --json table.json";
+
+/// `zeroslack`.
+#[derive(Debug, Clone, PartialEq, Parser)]
+#[command(name = "zeroslack", version, about = ABOUT, long_about = LONG_ABOUT, after_help = EXAMPLES)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Clone, PartialEq, Subcommand)]
+pub enum Command {
+    /// Run the paper's validation: per axis and trial a sinusoidal bending-angle target for
+    /// some cycles, without and then with hysteresis compensation, EM tracker as ground
+    /// truth; print Table 1 beside the paper's.
+    #[command(after_help = "\
+Examples:
+  zeroslack experiment
+  zeroslack experiment --axes ap --trials 1 --amplitude-deg 45 --out runs/ap.mcap --json ap.json
+  zeroslack experiment --connect 127.0.0.1:7878 --calibration cal.toml")]
+    Experiment(ExperimentArgs),
+    /// Stream a trajectory file (columns t_s, ap_deg, rl_deg) to the board, logging
+    /// everything and showing a live progress line.
+    #[command(after_help = "\
+Trajectory file: a header naming t_s, ap_deg, rl_deg (any order), then one row per target;
+times in seconds from the start, strictly increasing; lines starting with # are comments.
+
+Examples:
+  zeroslack stream traj.csv
+  zeroslack stream traj.csv --serial /dev/ttyACM0 --out runs/traj.mcap")]
+    Stream(StreamArgs),
+    /// Show a board's state and counters (frames, CRC errors, nacks, retransmissions, queue).
+    #[command(after_help = "\
+Examples:
+  zeroslack status
+  zeroslack status --connect 127.0.0.1:7878 --json")]
+    Status(StatusArgs),
+    /// Recompute Table 1 and the hysteresis loops from a log alone; optionally draw the
+    /// paper's Fig. 2 and write the table as JSON.
+    #[command(after_help = "\
+Examples:
+  zeroslack report runs/experiment.mcap
+  zeroslack report runs/experiment.mcap --plot fig2.png --plot-axis rl --plot-trial 2
+  zeroslack report runs/experiment.mcap --json table.json")]
+    Report(ReportArgs),
+}
+
+/// How to reach the board, shared by the commands that talk to one. With neither
+/// `--connect` nor `--serial`, the in-process simulator is used.
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct BoardArgs {
+    /// Talk to a standalone board over TCP (for example firmware-sim listening on a port).
+    #[arg(long, value_name = "HOST:PORT", value_parser = parse_host_port, conflicts_with = "serial")]
+    pub connect: Option<String>,
+    /// Talk to a standalone board over a serial port (or a pty in simulation).
+    #[arg(long, value_name = "PATH")]
+    pub serial: Option<PathBuf>,
+    /// Plant file (TOML) of the in-process simulator: the simulated catheter, tendons,
+    /// motors and tracker. Only without --connect and --serial.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["connect", "serial"])]
+    pub plant: Option<PathBuf>,
+    /// Controller calibration (TOML) to load into the board; default: the paper's defaults.
+    #[arg(long, value_name = "FILE")]
+    pub calibration: Option<PathBuf>,
+}
+
+/// Where the board is.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum BoardTarget {
+    /// The in-process simulator, with an optional plant file.
+    InProcess {
+        /// Plant file.
+        plant: Option<PathBuf>,
+    },
+    /// A standalone board over TCP.
+    Tcp(String),
+    /// A standalone board over a serial port.
+    Serial(PathBuf),
+}
+
+impl BoardArgs {
+    /// Which board these flags select.
+    pub fn target(&self) -> BoardTarget {
+        match (&self.connect, &self.serial) {
+            (Some(addr), _) => BoardTarget::Tcp(addr.clone()),
+            (None, Some(path)) => BoardTarget::Serial(path.clone()),
+            (None, None) => BoardTarget::InProcess {
+                plant: self.plant.clone(),
+            },
+        }
+    }
+}
+
+/// Hysteresis compensator kinds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CompensatorKind {
+    /// The paper's directional shift: +- width/2 in the direction of motion.
+    Directional,
+    /// No compensation.
+    None,
+}
+
+/// The compensator of the compensated runs (experiment) or of the stream.
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct CompensatorArgs {
+    /// Compensator [default: directional for experiment, none for stream].
+    #[arg(long, value_enum)]
+    pub compensator: Option<CompensatorKind>,
+    /// Backlash width of the directional compensator; the shift is +- half of it.
+    #[arg(long, value_name = "DEG", default_value_t = 20.0, value_parser = non_negative, allow_negative_numbers = true)]
+    pub comp_width_deg: f64,
+    /// Reversal of the desired angle needed to flip the direction of motion.
+    #[arg(long, value_name = "DEG", default_value_t = 0.5, value_parser = non_negative, allow_negative_numbers = true)]
+    pub comp_deadband_deg: f64,
+    /// Time for the shift to swing from one side to the other (0: a step, as in the paper).
+    #[arg(long, value_name = "S", default_value_t = 0.0, value_parser = non_negative, allow_negative_numbers = true)]
+    pub comp_ramp_s: f64,
+}
+
+impl CompensatorArgs {
+    /// The compensator configuration, `default` when `--compensator` is not given.
+    pub fn config(&self, default: CompensatorKind) -> CompensatorConfig {
+        match self.compensator.unwrap_or(default) {
+            CompensatorKind::None => CompensatorConfig::None,
+            CompensatorKind::Directional => CompensatorConfig::Directional {
+                width: self.comp_width_deg.to_radians(),
+                deadband: self.comp_deadband_deg.to_radians(),
+                ramp_s: self.comp_ramp_s,
+            },
+        }
+    }
+}
+
+/// `zeroslack experiment`.
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct ExperimentArgs {
+    /// The board.
+    #[command(flatten)]
+    pub board: BoardArgs,
+    /// Amplitude of the sinusoidal bending-angle target.
+    #[arg(long, value_name = "DEG", default_value_t = 60.0, value_parser = positive, allow_negative_numbers = true)]
+    pub amplitude_deg: f64,
+    /// Period of the sinusoid.
+    #[arg(long, value_name = "S", default_value_t = 8.0, value_parser = positive, allow_negative_numbers = true)]
+    pub period_s: f64,
+    /// Full-amplitude cycles per trial (the paper: 2).
+    #[arg(long, value_name = "N", default_value_t = 2.0, value_parser = positive, allow_negative_numbers = true)]
+    pub cycles: f64,
+    /// Trials per axis and condition (the paper: 3).
+    #[arg(long, value_name = "N", default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub trials: u32,
+    /// Axes to bend, in order, comma separated.
+    #[arg(long, value_name = "AXES", value_delimiter = ',', default_values = ["ap", "rl"], value_parser = parse_axis)]
+    pub axes: Vec<Axis>,
+    /// Ease-in and ease-out of each sinusoid, so no motor sees a step.
+    #[arg(long, value_name = "S", default_value_t = 2.0, value_parser = non_negative, allow_negative_numbers = true)]
+    pub ease_s: f64,
+    /// The compensation of the compensated runs.
+    #[command(flatten)]
+    pub compensation: CompensatorArgs,
+    /// MCAP log to write [default: runs/experiment-<time>.mcap].
+    #[arg(long, value_name = "FILE.mcap")]
+    pub out: Option<PathBuf>,
+    /// Also write Table 1 as JSON (keys no_comp, comp, reduction_pct, hysteresis_width_deg,
+    /// simulated_s, wall_s).
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+impl ExperimentArgs {
+    /// The compensator of the compensated runs (default: the paper's +- 10 degrees).
+    pub fn compensator(&self) -> CompensatorConfig {
+        self.compensation.config(CompensatorKind::Directional)
+    }
+
+    /// The log path: `--out` or a fresh name under `runs/`.
+    pub fn out_path(&self) -> PathBuf {
+        self.out
+            .clone()
+            .unwrap_or_else(|| default_log_path("experiment"))
+    }
+}
+
+/// `zeroslack stream`.
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct StreamArgs {
+    /// Trajectory file (CSV with header t_s,ap_deg,rl_deg).
+    #[arg(value_name = "TRAJ.csv")]
+    pub trajectory: PathBuf,
+    /// The board.
+    #[command(flatten)]
+    pub board: BoardArgs,
+    /// Compensation while streaming.
+    #[command(flatten)]
+    pub compensation: CompensatorArgs,
+    /// MCAP log to write [default: runs/stream-<time>.mcap].
+    #[arg(long, value_name = "FILE.mcap")]
+    pub out: Option<PathBuf>,
+    /// No progress line.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+impl StreamArgs {
+    /// The compensator (default: none).
+    pub fn compensator(&self) -> CompensatorConfig {
+        self.compensation.config(CompensatorKind::None)
+    }
+
+    /// The log path: `--out` or a fresh name under `runs/`.
+    pub fn out_path(&self) -> PathBuf {
+        self.out
+            .clone()
+            .unwrap_or_else(|| default_log_path("stream"))
+    }
+}
+
+/// `zeroslack status`.
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct StatusArgs {
+    /// The board.
+    #[command(flatten)]
+    pub board: BoardArgs,
+    /// Print one JSON object: `state` (the state name, e.g. holding) and the counters.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `zeroslack report`.
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct ReportArgs {
+    /// The log of a `zeroslack experiment`.
+    #[arg(value_name = "LOG.mcap")]
+    pub log: PathBuf,
+    /// Write Table 1 as JSON (the keys of `experiment --json`, plus one line per run).
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Draw the paper's Fig. 2 (time and input-output plots of one run pair) as a PNG.
+    #[arg(long, value_name = "FILE.png")]
+    pub plot: Option<PathBuf>,
+    /// Axis of the run pair to plot.
+    #[arg(long, value_name = "AXIS", default_value = "ap", value_parser = parse_axis)]
+    pub plot_axis: Axis,
+    /// Trial of the run pair to plot.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub plot_trial: u32,
+}
+
+impl ReportArgs {
+    /// Checks the output paths before anything is computed: their directories exist and the
+    /// plot is a `.png`.
+    pub fn options(&self) -> Result<ReportOptions, CliError> {
+        if let Some(p) = &self.json {
+            check_output("--json", p)?;
+        }
+        if let Some(p) = &self.plot {
+            check_output("--plot", p)?;
+            let png = p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png"));
+            if !png {
+                return Err(CliError::input(format!(
+                    "--plot {}: the file name must end in .png",
+                    p.display()
+                )));
+            }
+        }
+        Ok(ReportOptions {
+            log: self.log.clone(),
+            json: self.json.clone(),
+            plot: self.plot.clone(),
+            plot_axis: self.plot_axis,
+            plot_trial: self.plot_trial,
+        })
+    }
+}
+
+/// Checks that `path` can be created: it names a file in an existing directory.
+pub fn check_output(flag: &str, path: &Path) -> Result<(), CliError> {
+    if path.file_name().is_none() || path.is_dir() {
+        return Err(CliError::input(format!(
+            "{flag} {}: not a file name",
+            path.display()
+        )));
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(CliError::input(format!(
+            "{flag} {}: directory {} does not exist",
+            path.display(),
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
+/// `runs/<prefix>-<unix seconds>.mcap` (the `runs/` directory is git-ignored).
+pub fn default_log_path(prefix: &str) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    PathBuf::from("runs").join(format!("{prefix}-{secs}.mcap"))
+}
+
+fn parse_number(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("not a number: '{s}'"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("must be finite, got '{s}'"))
+    }
+}
+
+fn positive(s: &str) -> Result<f64, String> {
+    let v = parse_number(s)?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("must be greater than 0, got {v}"))
+    }
+}
+
+fn non_negative(s: &str) -> Result<f64, String> {
+    let v = parse_number(s)?;
+    if v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("must be 0 or more, got {v}"))
+    }
+}
+
+fn parse_axis(s: &str) -> Result<Axis, String> {
+    crate::log::records::axis_name::parse(s.trim())
+        .ok_or_else(|| format!("'{s}' is not an axis (ap or rl)"))
+}
+
+/// `HOST:PORT` with a non-empty host and a port in 1..=65535 (IPv6 as `[::1]:7878`).
+pub fn parse_host_port(s: &str) -> Result<String, String> {
+    let Some((host, port)) = s.rsplit_once(':') else {
+        return Err(format!("'{s}' is not HOST:PORT"));
+    };
+    if host.is_empty() {
+        return Err(format!("'{s}': the host is empty"));
+    }
+    match port.parse::<u16>() {
+        Ok(p) if p > 0 => Ok(s.to_owned()),
+        _ => Err(format!("'{s}': the port must be a number from 1 to 65535")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    fn parse(args: &[&str]) -> Result<Cli, clap::Error> {
+        Cli::try_parse_from(std::iter::once("zeroslack").chain(args.iter().copied()))
+    }
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn experiment_defaults_are_the_papers() {
+        let Command::Experiment(a) = parse(&["experiment"]).unwrap().command else {
+            panic!()
+        };
+        assert_eq!(a.trials, 3);
+        assert_eq!(a.cycles, 2.0);
+        assert_eq!(a.axes, vec![Axis::Ap, Axis::Rl]);
+        assert_eq!(a.compensator(), CompensatorConfig::paper());
+        assert_eq!(a.board.target(), BoardTarget::InProcess { plant: None });
+        assert!(a.out_path().starts_with("runs"));
+        let Command::Experiment(a) = parse(&[
+            "experiment",
+            "--axes",
+            "rl",
+            "--compensator",
+            "none",
+            "--connect",
+            "127.0.0.1:7878",
+        ])
+        .unwrap()
+        .command
+        else {
+            panic!()
+        };
+        assert_eq!(a.axes, vec![Axis::Rl]);
+        assert_eq!(a.compensator(), CompensatorConfig::None);
+        assert_eq!(a.board.target(), BoardTarget::Tcp("127.0.0.1:7878".into()));
+    }
+
+    #[test]
+    fn bad_flags_are_usage_errors_naming_the_flag() {
+        for (args, needle) in [
+            (
+                &["experiment", "--amplitude-deg", "x"][..],
+                "--amplitude-deg",
+            ),
+            (&["experiment", "--period-s", "-1"][..], "greater than 0"),
+            (&["experiment", "--period-s", "inf"][..], "finite"),
+            (
+                &["experiment", "--axes", "ap,xy"][..],
+                "'xy' is not an axis",
+            ),
+            (&["experiment", "--trials", "0"][..], "--trials"),
+            (&["status", "--connect", "localhost"][..], "HOST:PORT"),
+            (&["status", "--connect", "h:99999"][..], "port"),
+            (
+                &["status", "--connect", "h:1", "--serial", "/dev/x"][..],
+                "--serial",
+            ),
+            (
+                &["stream", "t.csv", "--plant", "p.toml", "--serial", "/dev/x"][..],
+                "--plant",
+            ),
+            (&["report"][..], "LOG.mcap"),
+        ] {
+            let e = parse(args).unwrap_err();
+            assert_eq!(e.exit_code(), 2, "{args:?}");
+            let text = e.to_string();
+            assert!(text.contains(needle), "{args:?}: {text}");
+        }
+    }
+
+    #[test]
+    fn every_command_has_an_example() {
+        let mut cmd = Cli::command();
+        for sub in ["experiment", "stream", "status", "report"] {
+            let help = cmd
+                .find_subcommand_mut(sub)
+                .unwrap()
+                .render_long_help()
+                .to_string();
+            assert!(
+                help.contains("Examples:") && help.contains(&format!("zeroslack {sub}")),
+                "{sub}"
+            );
+        }
+    }
+
+    #[test]
+    fn report_outputs_are_checked_first() {
+        let Command::Report(a) = parse(&["report", "x.mcap", "--plot", "/no/dir/f.png"])
+            .unwrap()
+            .command
+        else {
+            panic!()
+        };
+        let e = a.options().unwrap_err();
+        assert_eq!(e.code, 2);
+        assert!(e.message.contains("/no/dir does not exist"), "{e}");
+        let Command::Report(a) = parse(&["report", "x.mcap", "--plot", "f.jpg"])
+            .unwrap()
+            .command
+        else {
+            panic!()
+        };
+        assert!(
+            a.options()
+                .unwrap_err()
+                .message
+                .contains("must end in .png")
+        );
+    }
+}
