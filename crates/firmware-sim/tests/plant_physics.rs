@@ -28,9 +28,17 @@ fn hold(plant: &mut Plant, y: [f64; 4], seconds: f64) {
     plant.set_enabled(true);
     let c = plant.contact_positions();
     let r = plant.config().spools.ratio;
-    // Reach contact first so the magnets latch, then pull.
-    plant.set_positions(&c.map(|v| v + 0.2e-3));
+    // Come close at full speed, creep to contact so the magnets latch without a jerk on the
+    // tendon, then pull.
+    plant.set_positions(&c.map(|v| v - 3e-3));
     plant.advance(0.5).unwrap();
+    for k in 1..=640 {
+        // 3.2 mm at 5 mm/s.
+        let d = -3e-3 + 3.2e-3 * f64::from(k) / 640.0;
+        plant.set_positions(&c.map(|v| v + d));
+        plant.advance(1e-3).unwrap();
+    }
+    plant.advance(0.3).unwrap();
     plant.set_positions(&std::array::from_fn(|i| c[i] + r * y[i]));
     plant.advance(seconds).unwrap();
 }
@@ -186,7 +194,8 @@ fn magnetic_contact_shows_in_force_and_position() {
     let mut sp = plant.positions();
     let mut min_force = [0.0_f64; 4];
     let mut latched_at = [None; 4];
-    for _ in 0..4000 {
+    // 2 mm/s for 8 s: past every contact gap (at most 13.1 mm from the start, 16 mm travel).
+    for _ in 0..8000 {
         for s in sp.iter_mut() {
             *s += 2e-3 * 1e-3; // 2 mm/s
         }

@@ -235,7 +235,7 @@ impl Default for MotorConfig {
             encoder_resolution_um: 1.0,
             force_noise_n: 0.01,
             noise_seed: 7,
-            contact_gap_mm: [3.2, 2.6, 4.1, 3.5],
+            contact_gap_mm: [12.2, 11.6, 13.1, 12.5],
             magnet_force_n: 0.8,
             magnet_range_mm: 0.4,
         }
@@ -337,7 +337,9 @@ encoder_resolution_um = 1.0  # estimate
 force_noise_n = 0.01  # estimate
 noise_seed = 7
 # Travel (mm) from the retracted rod to magnetic contact with the tendon anchor, per motor.
-contact_gap_mm = [3.2, 2.6, 4.1, 3.5]  # estimate
+# The rods meet the anchors ~12 mm into the stroke, so a paid-out tendon can follow the
+# full +-160 degree envelope (3.4 mm of tendon, 10 mm of rod) without reaching the retracted end.
+contact_gap_mm = [12.2, 11.6, 13.1, 12.5]  # estimate
 # Magnetic attraction just before contact (N) and its decay length (mm):
 # F = magnet_force_n * exp(-gap / magnet_range_mm).
 magnet_force_n = 0.8  # estimate
