@@ -191,6 +191,11 @@ impl<const N: usize> Firmware<N> {
         (self.desired, self.commanded)
     }
 
+    /// The setpoint queue (the points waiting, oldest first, for tests and displays).
+    pub fn queue(&self) -> &SetpointQueue {
+        &self.queue
+    }
+
     /// Trajectory points waiting.
     pub fn queue_depth(&self) -> usize {
         self.queue.len()

@@ -39,6 +39,11 @@ impl SetpointQueue {
         }
     }
 
+    /// The points waiting, oldest first.
+    pub fn iter(&self) -> impl Iterator<Item = &TrajPoint> {
+        self.points.iter()
+    }
+
     /// Points waiting.
     pub fn len(&self) -> usize {
         self.points.len()
