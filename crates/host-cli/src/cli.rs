@@ -91,6 +91,10 @@ pub struct BoardArgs {
     /// Controller calibration (TOML) to load into the board; default: the paper's defaults.
     #[arg(long, value_name = "FILE")]
     pub calibration: Option<PathBuf>,
+    /// The bench's EM tracker: HOST:PORT or a device path [default with --connect: the
+    /// board's port + 1].
+    #[arg(long, value_name = "HOST:PORT|PATH", conflicts_with = "plant")]
+    pub tracker: Option<String>,
 }
 
 /// Where the board is.

@@ -10,7 +10,11 @@
 //! - [`plot`]: the paper's Fig. 2 as a PNG;
 //! - [`trajectory_csv`]: trajectory files for `zeroslack stream`;
 //! - [`cli`]: the command-line arguments;
-//! - [`error`]: errors shown to a person, with their exit codes.
+//! - [`error`]: errors shown to a person, with their exit codes;
+//! - [`output`]: output files written whole or not at all;
+//! - [`pose`]: model and measured tip poses on the host;
+//! - [`board`], [`recorder`], [`experiment`]: board sessions, what they log, and the
+//!   paper's experiment.
 #![cfg_attr(
     test,
     allow(
@@ -22,6 +26,7 @@
 )]
 
 pub mod board;
+pub mod calibration_file;
 pub mod cli;
 pub mod error;
 pub mod experiment;
@@ -32,5 +37,7 @@ pub mod plot;
 pub mod pose;
 pub mod recorder;
 pub mod report;
+pub mod status;
+pub mod stream;
 pub mod ticks;
 pub mod trajectory_csv;

@@ -3,6 +3,7 @@
 //! (2 for bad input, as clap does for usage errors).
 
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::Parser;
 use host_cli::cli::{Cli, Command};
@@ -19,13 +20,33 @@ fn run(cli: Cli) -> Result<(), CliError> {
             )?;
             Ok(())
         }
-        // TODO(lead): wire `experiment` to host_cli::experiment.
-        Command::Experiment(_) => Err(CliError::failure("experiment: not yet implemented")),
-        // TODO(lead): wire `stream` to the board session and trajectory_csv.
-        Command::Stream(_) => Err(CliError::failure("stream: not yet implemented")),
-        // TODO(lead): wire `status` to host_cli::board.
-        Command::Status(_) => Err(CliError::failure("status: not yet implemented")),
+        Command::Experiment(args) => {
+            let stop = ctrl_c();
+            let report = host_cli::experiment::run_report(&args, !args.no_progress, stop)?;
+            print!("{}", report.text);
+            if let Some(path) = &args.json {
+                println!("JSON written to {}", path.display());
+            }
+            Ok(())
+        }
+        Command::Stream(args) => {
+            let stop = ctrl_c();
+            print!("{}", host_cli::stream::run(&args, !args.no_progress, stop)?);
+            Ok(())
+        }
+        Command::Status(args) => {
+            print!("{}", host_cli::status::run(&args)?);
+            Ok(())
+        }
     }
+}
+
+/// A flag set by Ctrl-C: the commands then hold and stop the board and finish the log.
+fn ctrl_c() -> &'static AtomicBool {
+    static STOP: AtomicBool = AtomicBool::new(false);
+    // If the handler cannot be installed, Ctrl-C simply ends the process.
+    let _ = ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed));
+    &STOP
 }
 
 fn main() -> ExitCode {

@@ -3,6 +3,7 @@
 
 mod inproc;
 mod net;
+pub mod open;
 mod transport;
 
 pub use inproc::InProcess;

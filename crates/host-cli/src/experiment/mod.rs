@@ -2,6 +2,10 @@
 //! and trial follow an eased sinusoid of bending angle without and then with hysteresis
 //! compensation, with the EM tracker as ground truth, logging everything; then Table 1.
 
+mod command;
+
+pub use command::{ExperimentReport, plan, run_command, run_report};
+
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 

@@ -1,0 +1,152 @@
+//! `zeroslack experiment` as one call, for the binary and the Python package alike.
+
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use zeroslack_core::protocol::DriveMode;
+
+use super::{ExperimentError, Plan, prepare, run};
+use crate::board::open;
+use crate::cli::{ExperimentArgs, check_output};
+use crate::error::CliError;
+use crate::log::LogWriter;
+use crate::report::{format_table, table_json};
+
+/// What `zeroslack experiment` produced.
+#[derive(Debug, Clone)]
+pub struct ExperimentReport {
+    /// The `--json` document.
+    pub json: serde_json::Value,
+    /// Table 1 beside the paper's figures, as printed.
+    pub text: String,
+}
+
+fn failure(e: ExperimentError) -> CliError {
+    match e {
+        ExperimentError::Trajectory(t) => CliError::input(format!("trajectory: {t}")),
+        other => CliError::failure(other),
+    }
+}
+
+/// The plan the flags describe.
+pub fn plan(args: &ExperimentArgs) -> Plan {
+    Plan {
+        amplitude: args.amplitude_deg.to_radians(),
+        period_s: args.period_s,
+        cycles: args.cycles,
+        trials: args.trials,
+        axes: args.axes.clone(),
+        compensator: args.compensator(),
+        ease_s: args.ease_s,
+        ..Plan::default()
+    }
+}
+
+/// Runs the experiment the flags describe: opens the board, prepares it, runs every trial,
+/// finishes the log (also after Ctrl-C, which `stop` signals), writes `--json` if asked.
+pub fn run_report(
+    args: &ExperimentArgs,
+    show_progress: bool,
+    stop: &AtomicBool,
+) -> Result<ExperimentReport, CliError> {
+    let wall = Instant::now();
+    let cal = open::calibration(&args.board)?;
+    let plan = plan(args);
+    let total_bend = plan.amplitude;
+    if total_bend > cal.max_bending_angle {
+        return Err(CliError::input(format!(
+            "--amplitude-deg {}: past the catheter's bending envelope of {:.1} deg",
+            args.amplitude_deg,
+            cal.max_bending_angle.to_degrees()
+        )));
+    }
+    plan.sinusoid(zeroslack_core::geometry::Axis::Ap)
+        .map_err(|e| CliError::input(format!("trajectory: {e}")))?;
+    let out = args.out_path();
+    if args.out.is_none()
+        && let Some(dir) = out.parent()
+    {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| CliError::input(format!("{}: {e}", dir.display())))?;
+    }
+    check_output("--out", &out)?;
+    if let Some(json) = &args.json {
+        check_output("--json", json)?;
+    }
+    let mut board = open::open(&args.board, &cal)?;
+    let mut log = LogWriter::create(&out)
+        .map_err(|e| CliError::input(format!("--out {}: {e}", out.display())))?;
+    let bar = if show_progress {
+        let bar = ProgressBar::new(plan.total_ticks(board.tick_hz()));
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{spinner} experiment [{bar:32}] {percent:>3}% board time {msg} ({elapsed})",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        Some(bar)
+    } else {
+        None
+    };
+    let hz = f64::from(board.tick_hz());
+    let result = prepare(&mut board, &cal, DriveMode::ZeroSlack).and_then(|()| {
+        run(
+            &mut board,
+            &plan,
+            &cal,
+            &mut log,
+            &mut |done, total| {
+                if let Some(b) = &bar {
+                    b.set_length(total);
+                    b.set_position(done);
+                    b.set_message(format!("{:.1} s", done as f64 / hz));
+                }
+            },
+            stop,
+        )
+    });
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    // The log is finished whatever happened, so it keeps what ran.
+    let summary = log.finish().map_err(CliError::failure)?;
+    let outcome = result.map_err(failure)?;
+    let wall_s = wall.elapsed().as_secs_f64();
+    let mut json = serde_json::to_value(table_json(&outcome.table, outcome.simulated_s, Some(wall_s)))
+        .map_err(CliError::failure)?;
+    if let Some(obj) = json.as_object_mut() {
+        obj.insert("log".to_owned(), summary.path.display().to_string().into());
+        obj.insert("log_bytes".to_owned(), summary.bytes.into());
+        let per_tick = summary.bytes as f64 / (outcome.ticks.max(1) as f64);
+        obj.insert("log_bytes_per_tick".to_owned(), per_tick.into());
+        obj.insert("board".to_owned(), board.transport().describe().into());
+    }
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&json).map_err(CliError::failure)?;
+        crate::output::write_bytes_atomic(path, format!("{text}\n").as_bytes())
+            .map_err(|e| CliError::input(format!("--json {}: cannot write: {e}", path.display())))?;
+    }
+    let text = format!(
+        "{}\n{} runs on {}: {:.1} s of board time in {:.2} s of wall time\nlog: {} ({} bytes, {:.0} bytes per tick)\n",
+        format_table(&outcome.table),
+        outcome.table.runs.len(),
+        board.transport().describe(),
+        outcome.simulated_s,
+        wall_s,
+        summary.path.display(),
+        summary.bytes,
+        summary.bytes as f64 / (outcome.ticks.max(1) as f64),
+    );
+    Ok(ExperimentReport { json, text })
+}
+
+/// Runs the experiment and returns its `--json` document (what `zeroslack.run_experiment`
+/// returns in Python).
+pub fn run_command(
+    args: &ExperimentArgs,
+    show_progress: bool,
+    stop: &AtomicBool,
+) -> Result<serde_json::Value, CliError> {
+    run_report(args, show_progress, stop).map(|r| r.json)
+}

@@ -1,0 +1,60 @@
+//! `zeroslack status`: the board's state and counters.
+
+use crate::board::open;
+use crate::cli::StatusArgs;
+use crate::error::CliError;
+
+/// Reads the status; returns what to print (one JSON object with `--json`).
+pub fn run(args: &StatusArgs) -> Result<String, CliError> {
+    let cal = open::calibration(&args.board)?;
+    let mut board = open::open(&args.board, &cal)?;
+    let s = board
+        .status()
+        .map_err(|e| CliError::failure(format!("{}: {e}", board.transport().describe())))?;
+    let c = &s.counters;
+    let fault = s.fault.map(|f| format!("{f:?}"));
+    if args.json {
+        let v = serde_json::json!({
+            "state": s.state.name(),
+            "tick": s.tick,
+            "frames": c.frames_ok,
+            "crc_errors": c.crc_errors,
+            "malformed": c.malformed,
+            "nacks": c.nacks,
+            "duplicates": c.duplicates,
+            "out_of_order": c.out_of_order,
+            "retransmissions": board.retransmissions(),
+            "queue_depth": s.queue_depth,
+            "fault": fault,
+            "motor_pos_mm": s.motor_pos_m.iter().map(|v| f64::from(*v) * 1e3).collect::<Vec<_>>(),
+            "motor_force_n": s.motor_force_n.iter().map(|v| f64::from(*v)).collect::<Vec<_>>(),
+            "tension_n": s.tension_n.iter().map(|v| f64::from(*v)).collect::<Vec<_>>(),
+            "board": board.transport().describe(),
+        });
+        return Ok(format!("{v}\n"));
+    }
+    let list = |v: &[f32], k: f64| {
+        v.iter()
+            .map(|x| format!("{:.3}", f64::from(*x) * k))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    Ok(format!(
+        "board: {}\nstate: {}{}\ntick: {}\nmotor positions (mm): {}\nmotor forces (N): {}\ntensions (N): {}\nqueue depth: {}\nframes {} | crc errors {} | malformed {} | nacks {} | duplicates {} | out of order {} | retransmissions {}\n",
+        board.transport().describe(),
+        s.state.name(),
+        fault.map(|f| format!(" ({f})")).unwrap_or_default(),
+        s.tick,
+        list(&s.motor_pos_m, 1e3),
+        list(&s.motor_force_n, 1.0),
+        list(&s.tension_n, 1.0),
+        s.queue_depth,
+        c.frames_ok,
+        c.crc_errors,
+        c.malformed,
+        c.nacks,
+        c.duplicates,
+        c.out_of_order,
+        board.retransmissions(),
+    ))
+}
