@@ -1,0 +1,94 @@
+#!/usr/bin/env bash
+# The one command that runs every test of the workspace (and the one that .ci/run calls):
+#
+#   1. cargo test --workspace             unit, property, reference and end-to-end tests
+#   2. cargo clippy --workspace ...       lints, warnings are errors
+#   3. zeroslack-core for thumbv7em       the no_std build the firmware needs (skipped, with a
+#                                         message, where the target cannot be installed)
+#   4. nostd-guard                        fails if std leaks into zeroslack-core
+#   5. scripts/test-python.sh             the Python package (when the script exists)
+#
+# Every step runs even when an earlier one fails; the script prints a summary and exits
+# non-zero if any step failed.
+#
+#   bash scripts/test-all.sh
+#   ZEROSLACK_SKIP_CLIPPY=1 ZEROSLACK_SKIP_PYTHON=1 bash scripts/test-all.sh   # quicker loop
+set -uo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+
+THUMB=thumbv7em-none-eabihf
+passed=()
+failed=()
+skipped=()
+
+section() { printf '\n==== %s ====\n' "$*"; }
+
+# run NAME CMD...: runs CMD, records NAME as passed or failed.
+run() {
+    local name="$1"
+    shift
+    section "$name"
+    printf '+ %s\n' "$*"
+    local start=$SECONDS
+    if "$@"; then
+        printf -- '-- PASS: %s (%ds)\n' "$name" $((SECONDS - start))
+        passed+=("$name")
+    else
+        printf -- '-- FAIL: %s (exit %d, %ds)\n' "$name" "$?" $((SECONDS - start))
+        failed+=("$name")
+    fi
+}
+
+skip() {
+    section "$1"
+    printf 'SKIPPED: %s\n' "$2"
+    skipped+=("$1")
+}
+
+# Whether the standard library for the thumb target is present in the active toolchain.
+thumb_installed() {
+    local sysroot
+    sysroot="$(rustc --print sysroot 2>/dev/null)" || return 1
+    [ -d "$sysroot/lib/rustlib/$THUMB/lib" ]
+}
+
+run "cargo test --workspace" cargo test --workspace
+
+if [ "${ZEROSLACK_SKIP_CLIPPY:-0}" = 1 ]; then
+    skip "cargo clippy --workspace" "ZEROSLACK_SKIP_CLIPPY=1"
+else
+    run "cargo clippy --workspace" cargo clippy --workspace --all-targets -- -D warnings
+fi
+
+section "rustup target add $THUMB"
+if ! thumb_installed && command -v rustup >/dev/null 2>&1; then
+    rustup target add "$THUMB" || echo "(rustup could not add $THUMB)"
+fi
+if thumb_installed; then
+    echo "$THUMB is installed"
+    run "zeroslack-core no_std for $THUMB" \
+        cargo build -p zeroslack-core --no-default-features --target "$THUMB"
+else
+    skip "zeroslack-core no_std for $THUMB" "thumbv7em target unavailable"
+fi
+
+# Built on its own: a workspace-wide build would unify zeroslack-core's std feature in.
+run "nostd-guard (std must not leak into zeroslack-core)" \
+    cargo build -p nostd-guard --features guard
+
+if [ "${ZEROSLACK_SKIP_PYTHON:-0}" = 1 ]; then
+    skip "python package" "ZEROSLACK_SKIP_PYTHON=1"
+elif [ -f scripts/test-python.sh ]; then
+    run "python package (scripts/test-python.sh)" bash scripts/test-python.sh
+else
+    skip "python package" "scripts/test-python.sh does not exist"
+fi
+
+section "summary"
+for s in "${passed[@]+"${passed[@]}"}"; do echo "  pass  $s"; done
+for s in "${skipped[@]+"${skipped[@]}"}"; do echo "  skip  $s"; done
+for s in "${failed[@]+"${failed[@]}"}"; do echo "  FAIL  $s"; done
+echo "steps: ${#passed[@]} passed, ${#failed[@]} failed, ${#skipped[@]} skipped"
+[ "${#failed[@]}" -eq 0 ]
