@@ -112,45 +112,57 @@ fn a_sticky_rod_guide_on_a_weak_driver_is_a_following_error_cleared_at_once() {
 }
 
 #[test]
-fn viscous_drag_on_a_paying_out_tendon_is_tension_low() {
-    // Tendon 1 (at +y) pays out when bending toward +AP. With 3000 N*s/m of sheath drag it
-    // loses 0.3 N at 0.1 mm/s: its spool tension falls below tmin / 2.
+fn a_tendon_binding_in_its_sheath_is_tension_low_at_rest() {
+    // Tendon 1 (at +y) pays out when bending toward +AP. With 1.5 N of Coulomb friction in
+    // its sheath it stays put while its spool end pays out: at rest the spool side reads
+    // (nearly) slack. The tmin/2 guard watches tendons at rest only, for 500 ms.
     let mut plant = quiet_plant();
-    plant.sheath.viscous_n_s_per_m[1] = 3000.0;
+    plant.sheath.coulomb_n[1] = 1.5;
     let mut host = TestHost::with_plant(plant);
     host.ready();
-    let t0 = host.tick() + 5;
-    host.batch(points(t0, 10, 32, |t| [deg(30.0) * t / 0.31, 0.0]))
-        .unwrap();
-    let (kind, from) = until_fault(&mut host, 400);
+    one_frame_ramp(&mut host, [deg(20.0), 0.0], 400);
+    host.request(HostMsg::EndTrajectory).unwrap();
+    assert!(host.run_until(S::Holding, 600), "{:?}", host.events);
+    let held_at = host.event_ticks(EventKind::StateChanged {
+        from: S::Tracking,
+        to: S::Holding,
+    })[0];
+    let (kind, from) = until_fault(&mut host, 1000);
     assert_eq!(kind, FaultKind::TensionLow { motor: 1 });
-    assert_eq!(from, S::Tracking);
-    assert!(host.sim.plant().proximal_tensions()[1] < 0.25 + 0.05);
-    // Held still, the drag vanishes and the tension recovers; until then the clear is
-    // refused.
-    let mut refused = 0;
-    let mut cleared = false;
-    for _ in 0..100 {
-        match host.request(HostMsg::ClearFault) {
-            Err(NackReason::Faulted) => {
-                refused += 1;
-                host.run(20);
-            }
-            Ok(()) => {
-                cleared = true;
-                break;
-            }
-            Err(e) => panic!("{e:?}"),
-        }
-    }
+    assert_eq!(from, S::Holding);
+    let faulted_at = host.event_ticks(EventKind::Fault(kind))[0];
     assert!(
-        cleared && refused > 0,
-        "refused {refused}, cleared {cleared}"
+        faulted_at - held_at >= 499,
+        "after {} ticks at rest",
+        faulted_at - held_at
     );
-    assert_eq!(host.state(), S::Holding);
-    for t in host.sim.plant().proximal_tensions() {
-        assert!(t > 0.25, "tension {t} N after the clear");
+    assert!(host.sim.plant().proximal_tensions()[1] < 0.25);
+    // The friction holds the tendon: the cause persists and the clear is refused.
+    host.run(300);
+    assert_eq!(host.request(HostMsg::ClearFault), Err(NackReason::Faulted));
+    assert_eq!(host.state(), S::Fault);
+}
+
+#[test]
+fn sheath_friction_while_moving_is_no_tension_low() {
+    // Viscous drag (the default plant's 1100 N*s/m on tendon 1) unloads the spool side of a
+    // tendon paying out quickly, below tmin / 2 while it moves; the tension along the
+    // sheath stays up, so the board does not fault, and at rest the reading recovers.
+    let mut plant = quiet_plant();
+    plant.sheath.viscous_n_s_per_m[1] = 1100.0;
+    let mut host = TestHost::with_plant(plant);
+    host.ready();
+    let mut lowest = f64::MAX;
+    one_frame_ramp(&mut host, [deg(30.0), 0.0], 310);
+    for _ in 0..320 {
+        host.run(1);
+        lowest = lowest.min(host.sim.plant().proximal_tensions()[1]);
     }
+    assert!(lowest < 0.25, "spool-side tension fell to {lowest} N only");
+    assert_eq!(host.state(), S::Holding);
+    host.run(1000);
+    assert_eq!(host.state(), S::Holding, "{:?}", host.faults());
+    assert!(host.sim.plant().proximal_tensions()[1] > 0.25);
 }
 
 #[test]

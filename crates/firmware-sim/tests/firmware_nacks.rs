@@ -78,7 +78,12 @@ fn ready() -> TestHost {
 
 /// A board tracking a slow ramp (20 deg over 0.62 s, points every 20 ticks), watchdog off.
 fn tracking() -> TestHost {
-    let mut host = ready();
+    tracking_with(quiet_plant())
+}
+
+fn tracking_with(plant: firmware_sim::plant::PlantConfig) -> TestHost {
+    let mut host = TestHost::with_plant(plant);
+    host.ready();
     let cfg = BoardConfig {
         watchdog_ms: 0,
         ..*host.sim.firmware().board_config()
@@ -134,9 +139,12 @@ fn infeasible_targets_are_refused_without_motion() {
     let t = host.tick() + 10;
     let msg = batch(&[pt(t, 0.0, deg(60.0))]);
     refused_changes_nothing(&mut host, msg, NackReason::Infeasible, 50);
-    // Stroke: paying out 1.2 mm of tendon per radian, a 90 degree AP bend needs motor 1 to
-    // pay out ~5.6 mm, more than its ~3.4 mm from the retracted end to its zero.
-    let mut host = tracking();
+    // Stroke: with motor 1's anchor 3 mm from its retracted end, a 90 degree AP bend (which
+    // pays out 1.2 mm of tendon per radian, ~5.6 mm of rod at the 3:1 spool) would take its
+    // rod past the end of its stroke.
+    let mut plant = quiet_plant();
+    plant.motors.contact_gap_mm[1] = 3.0;
+    let mut host = tracking_with(plant);
     let t = host.tick() + 700;
     let msg = batch(&[pt(t, deg(90.0), 0.0)]);
     refused_changes_nothing(&mut host, msg, NackReason::Infeasible, 100);

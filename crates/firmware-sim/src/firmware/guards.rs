@@ -10,6 +10,17 @@ use zeroslack_core::protocol::FaultKind;
 
 use super::FirmwareConfig;
 
+/// One tick's readings and commands, per motor.
+#[derive(Debug, Clone, Copy)]
+pub struct Readings<'a, const N: usize> {
+    /// Measured positions (m).
+    pub pos: &'a [f64; N],
+    /// Commanded positions (m).
+    pub setpoints: &'a [f64; N],
+    /// Filtered motor forces (N).
+    pub force: &'a [f64; N],
+}
+
 /// Consecutive-violation counters per motor.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Guards<const N: usize> {
@@ -52,10 +63,13 @@ impl<const N: usize> Guards<N> {
         cal: &CatheterParams<N>,
         tension_guard: bool,
         low_guard: bool,
-        pos: &[f64; N],
-        setpoints: &[f64; N],
-        force: &[f64; N],
+        readings: Readings<'_, N>,
     ) -> Option<FaultKind> {
+        let Readings {
+            pos,
+            setpoints,
+            force,
+        } = readings;
         let mut fault = None;
         let persist = cfg.guard_ticks.max(1);
         for (i, (((p, sp), f), c)) in pos

@@ -906,9 +906,11 @@ impl<const N: usize> Firmware<N> {
             &self.cal,
             tension,
             low,
-            &self.pos,
-            &self.setpoints,
-            &self.force,
+            guards::Readings {
+                pos: &self.pos,
+                setpoints: &self.setpoints,
+                force: &self.force,
+            },
         ) {
             self.latch(kind);
         }
