@@ -87,8 +87,9 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
         });
     let mut log_error = None;
     if result.is_ok() {
-        let first = board.board_tick().unwrap_or(0) + 60;
-        let streamed = board.stream(&targets, 60, |b| {
+        let lead = board.transport().min_lead_ticks().max(60);
+        let first = board.board_tick().unwrap_or(0) + u64::from(lead);
+        let streamed = board.stream(&targets, lead, |b| {
             while let Some((tick, t)) = b.inbox.telemetry.pop_front() {
                 if let Err(e) = rec.telemetry(&mut log, tick, &t) {
                     log_error = Some(e);
@@ -113,12 +114,16 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
             }
             log_error.is_none() && !stop.load(Ordering::Relaxed)
         });
-        result = streamed.map(|_| ()).map_err(|e| CliError::failure(e.to_string()));
+        result = streamed
+            .map(|_| ())
+            .map_err(|e| CliError::failure(e.to_string()));
         if result.is_ok() && stop.load(Ordering::Relaxed) {
             // Ctrl-C: the stream was cut with a hold; now stop, tensions ramping to tmin.
             let _ = board.request(HostMsg::Stop);
             let _ = board.wait_for(BoardState::Stopped, 5_000);
-            result = Err(CliError::failure("interrupted: the board was held and stopped"));
+            result = Err(CliError::failure(
+                "interrupted: the board was held and stopped",
+            ));
         } else if result.is_ok() {
             result = board
                 .wait_for(BoardState::Holding, 5_000)
@@ -156,8 +161,14 @@ mod tests {
     #[test]
     fn resamples_linearly_at_the_tick_rate() {
         let pts = [
-            TrajectoryPoint { t_s: 0.0, angles: [0.0, 0.0] },
-            TrajectoryPoint { t_s: 0.004, angles: [0.4, -0.4] },
+            TrajectoryPoint {
+                t_s: 0.0,
+                angles: [0.0, 0.0],
+            },
+            TrajectoryPoint {
+                t_s: 0.004,
+                angles: [0.4, -0.4],
+            },
         ];
         let r = resample(&pts, 1000);
         assert_eq!(r.len(), 5);

@@ -13,6 +13,10 @@ use firmware_sim::plant::TrackerSample;
 
 use super::transport::Transport;
 
+/// Ticks queued ahead of a standalone board: 250 ms at 1 kHz in real time, enough for
+/// scheduling jitter of the host and the link (and for boards run faster than real time).
+const REMOTE_LEAD_TICKS: u32 = 250;
+
 /// Reads newline-delimited JSON tracker samples from a non-blocking byte source.
 struct TrackerLink {
     source: Box<dyn Read + Send>,
@@ -169,6 +173,9 @@ impl Transport for Tcp {
             .as_mut()
             .map_or(Ok(Vec::new()), TrackerLink::samples)
     }
+    fn min_lead_ticks(&self) -> u32 {
+        REMOTE_LEAD_TICKS
+    }
     fn describe(&self) -> String {
         format!("tcp {}", self.addr)
     }
@@ -274,6 +281,9 @@ impl Transport for Serial {
         self.tracker
             .as_mut()
             .map_or(Ok(Vec::new()), TrackerLink::samples)
+    }
+    fn min_lead_ticks(&self) -> u32 {
+        REMOTE_LEAD_TICKS
     }
     fn describe(&self) -> String {
         format!("serial {}", self.path)

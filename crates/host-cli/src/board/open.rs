@@ -29,6 +29,9 @@ impl Transport for DynTransport {
     fn tracker(&mut self) -> io::Result<Vec<TrackerSample>> {
         (**self).tracker()
     }
+    fn min_lead_ticks(&self) -> u32 {
+        (**self).min_lead_ticks()
+    }
     fn describe(&self) -> String {
         (**self).describe()
     }
@@ -72,7 +75,10 @@ pub fn open(args: &BoardArgs, cal: &CatheterParams<4>) -> Result<Board<DynTransp
         }
         BoardTarget::Serial(path) => Box::new(
             Serial::open(&path.to_string_lossy(), args.tracker.as_deref()).map_err(|e| {
-                CliError::input(format!("--serial {}: cannot open the board: {e}", path.display()))
+                CliError::input(format!(
+                    "--serial {}: cannot open the board: {e}",
+                    path.display()
+                ))
             })?,
         ),
     };

@@ -113,8 +113,12 @@ pub fn run_report(
     let summary = log.finish().map_err(CliError::failure)?;
     let outcome = result.map_err(failure)?;
     let wall_s = wall.elapsed().as_secs_f64();
-    let mut json = serde_json::to_value(table_json(&outcome.table, outcome.simulated_s, Some(wall_s)))
-        .map_err(CliError::failure)?;
+    let mut json = serde_json::to_value(table_json(
+        &outcome.table,
+        outcome.simulated_s,
+        Some(wall_s),
+    ))
+    .map_err(CliError::failure)?;
     if let Some(obj) = json.as_object_mut() {
         obj.insert("log".to_owned(), summary.path.display().to_string().into());
         obj.insert("log_bytes".to_owned(), summary.bytes.into());
@@ -124,8 +128,9 @@ pub fn run_report(
     }
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&json).map_err(CliError::failure)?;
-        crate::output::write_bytes_atomic(path, format!("{text}\n").as_bytes())
-            .map_err(|e| CliError::input(format!("--json {}: cannot write: {e}", path.display())))?;
+        crate::output::write_bytes_atomic(path, format!("{text}\n").as_bytes()).map_err(|e| {
+            CliError::input(format!("--json {}: cannot write: {e}", path.display()))
+        })?;
     }
     let text = format!(
         "{}\n{} runs on {}: {:.1} s of board time in {:.2} s of wall time\nlog: {} ({} bytes, {:.0} bytes per tick)\n",

@@ -205,6 +205,7 @@ pub fn run<T: Transport>(
 ) -> Result<Outcome, ExperimentError> {
     let wall = Instant::now();
     let hz = board.tick_hz();
+    let lead = plan.lead_ticks.max(board.transport().min_lead_ticks());
     let mut rec = Recorder::new(hz, cal.l0);
     let total = plan.total_ticks(hz);
     let start_tick = board.board_tick().unwrap_or(0);
@@ -231,7 +232,7 @@ pub fn run<T: Transport>(
                     .map(|k| sinus.sample(k as f64 / f64::from(hz)))
                     .collect();
                 let (w0, w1) = sinus.window();
-                let first = board.board_tick().unwrap_or(0) + u64::from(plan.lead_ticks);
+                let first = board.board_tick().unwrap_or(0) + u64::from(lead);
                 let t_first = first as f64 / f64::from(hz);
                 let marker = |phase, wall_s| RunMarker {
                     phase,
@@ -253,7 +254,7 @@ pub fn run<T: Transport>(
                 let _ = rec.take_desired();
                 let mut tracker = Vec::new();
                 let mut failure = None;
-                let streamed = board.stream(&targets, plan.lead_ticks, |b| {
+                let streamed = board.stream(&targets, lead, |b| {
                     if let Err(e) = drain(b, &mut rec, log, &mut tracker) {
                         failure = Some(e);
                         return false;
@@ -271,7 +272,7 @@ pub fn run<T: Transport>(
                     return interrupt(board, &mut rec, log);
                 }
                 // Let the board reach the last point and hold there.
-                board.wait_for(BoardState::Holding, 5_000 + (plan.lead_ticks as u64))?;
+                board.wait_for(BoardState::Holding, 5_000 + u64::from(lead))?;
                 drain(board, &mut rec, log, &mut tracker)?;
                 let end = board.board_tick().unwrap_or(first);
                 log.write(
