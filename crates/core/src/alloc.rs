@@ -164,6 +164,15 @@ fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
     a[0] * b[0] + a[1] * b[1]
 }
 
+/// `v / |v|` for a non-zero `v`, scaled first so that the squares can neither overflow nor
+/// underflow (cheaper than `hypot`, and as accurate for this use).
+fn unit(v: [f64; 2]) -> [f64; 2] {
+    let k = v[0].abs().max(v[1].abs());
+    let w = [v[0] / k, v[1] / k];
+    let n = libm::sqrt(w[0] * w[0] + w[1] * w[1]);
+    [w[0] / n, w[1] / n]
+}
+
 impl<const N: usize> Allocator<N> {
     /// The allocator of the paper: `W = I`, bounds `[tmin, tmax]` for every tendon.
     pub fn new(params: &CatheterParams<N>) -> Result<Self, ParamError> {
@@ -275,10 +284,18 @@ impl<const N: usize> Allocator<N> {
             if cand.optimal {
                 return Ok(self.finish(m, set, cand.tau, cand.refine, candidates));
             }
-            let next = match cand.next {
+            let mut next = match cand.next {
                 Next::Lambda(lambda) => self.classify(lambda),
                 Next::Release(r) => Self::release(&self.tendons, &set, r),
             };
+            if candidates == 1 && hint.is_some() {
+                // A stale hint (the active set changed since the last tick): the first guess
+                // is usually right at once, where iterating from the stale set may not be.
+                let guess = self.first_guess(m);
+                if guess != set {
+                    next = guess;
+                }
+            }
             if next == set {
                 break;
             }
@@ -620,12 +637,12 @@ impl<const N: usize> Allocator<N> {
         }
         if trace.is_nan() || trace <= 0.0 {
             // No free tendon can pull: the bound tensions alone must make the moment.
-            if hypot(r[0], r[1]) > self.moment_tol {
+            if r[0] * r[0] + r[1] * r[1] > self.moment_tol * self.moment_tol {
                 return Candidate {
                     tau,
                     optimal: false,
                     next: Next::Release(r),
-                    refine: true,
+                    refine: false,
                 };
             }
             return match self.bound_multipliers(set) {
@@ -633,29 +650,28 @@ impl<const N: usize> Allocator<N> {
                     tau,
                     optimal: all_finite(&tau),
                     next: Next::Lambda(lambda),
-                    refine: true,
+                    refine: false,
                 },
                 None => Candidate {
                     tau,
                     optimal: false,
                     next: Next::Lambda([0.0, 0.0]),
-                    refine: true,
+                    refine: false,
                 },
             };
         }
         // Rank one: M = trace * u u^T.
-        let u = if a >= c { [a, b] } else { [b, c] };
-        let nu = hypot(u[0], u[1]);
-        let u = [u[0] / nu, u[1] / nu];
+        let u = unit(if a >= c { [a, b] } else { [b, c] });
         let ur = dot(u, r);
         let lp = [u[0] * ur / trace, u[1] * ur / trace];
         let off = [r[0] - u[0] * ur, r[1] - u[1] * ur];
-        if hypot(off[0], off[1]) > self.moment_tol {
+        let off2 = off[0] * off[0] + off[1] * off[1];
+        if off2 > self.moment_tol * self.moment_tol {
             return Candidate {
                 tau,
                 optimal: false,
                 next: Next::Release(off),
-                refine: true,
+                refine: false,
             };
         }
         let n = [-u[1], u[0]];
@@ -692,7 +708,8 @@ impl<const N: usize> Allocator<N> {
             tau,
             optimal: ok && all_finite(&tau),
             next: Next::Lambda([lp[0] + s * n[0], lp[1] + s * n[1]]),
-            refine: true,
+            // Accepted with a moment left over (nearly parallel free arms): refine.
+            refine: off2 > 1e-26 * (r[0] * r[0] + r[1] * r[1]),
         }
     }
 
