@@ -91,31 +91,8 @@ impl Host {
     }
 }
 
-/// The plant of the run. The default plant's sheath friction currently drops the paying-out
-/// tendon below `tmin / 2` (a TensionLow fault) while the plant calibration is being
-/// reconciled; until then the bench runs with a tenth of the friction so that it measures
-/// tracking, not a board sitting in fault. The cost per substep does not depend on it.
-fn bench_plant() -> PlantConfig {
-    let mut p = PlantConfig::default();
-    for v in p.sheath.friction_coefficient.iter_mut() {
-        *v *= 0.1;
-    }
-    for v in p.sheath.coulomb_n.iter_mut() {
-        *v *= 0.1;
-    }
-    for v in p.sheath.viscous_n_s_per_m.iter_mut() {
-        *v *= 0.05;
-    }
-    p
-}
-
-fn ready_host() -> Host {
-    let sim = Simulator::new(
-        bench_plant(),
-        CatheterParams::default(),
-        FirmwareConfig::default(),
-    )
-    .unwrap();
+fn ready_host(fw: FirmwareConfig) -> Host {
+    let sim = Simulator::new(PlantConfig::default(), CatheterParams::default(), fw).unwrap();
     let mut h = Host {
         sim,
         sender: ReliableSender::new(0, 20_000),
@@ -142,7 +119,7 @@ fn ready_host() -> Host {
 }
 
 fn bench(c: &mut Criterion) {
-    let mut host = ready_host();
+    let mut host = ready_host(FirmwareConfig::default());
     host.one_second();
     assert_eq!(host.sim.firmware().state(), BoardState::Tracking);
     c.bench_function("firmware + plant: 1 simulated second of tracking", |b| {
@@ -155,6 +132,17 @@ fn bench(c: &mut Criterion) {
         host.sim.firmware().fault()
     );
 
+    report(&mut host, "telemetry every tick");
+    // The same run without telemetry: the share of the run the telemetry stream costs.
+    let mut fw = FirmwareConfig::default();
+    fw.boot_config.telemetry_every_ticks = 0;
+    let mut quiet = ready_host(fw);
+    quiet.one_second();
+    report(&mut quiet, "telemetry off");
+}
+
+/// Runs 20 simulated seconds and prints the real-time factor by wall clock and CPU time.
+fn report(host: &mut Host, what: &str) {
     let seconds = 20;
     let telemetry0 = host.telemetry;
     let start = Instant::now();
@@ -164,17 +152,22 @@ fn bench(c: &mut Criterion) {
     }
     let wall = start.elapsed().as_secs_f64();
     let cpu = cpu_time_s().zip(cpu0).map(|(a, b)| a - b);
-    assert_eq!(host.sim.firmware().state(), BoardState::Tracking);
+    assert_eq!(
+        host.sim.firmware().state(),
+        BoardState::Tracking,
+        "{:?}",
+        host.sim.firmware().fault()
+    );
     let telemetry = host.telemetry - telemetry0;
     println!(
-        "firmware + plant: {seconds} simulated s in {wall:.3} s wall: {:.0}x real time \
-         ({:.2} us per 1 ms tick; {telemetry} telemetry frames decoded)",
+        "firmware + plant ({what}): {seconds} simulated s in {wall:.3} s wall: {:.0}x real \
+         time ({:.2} us per 1 ms tick; {telemetry} telemetry frames decoded)",
         f64::from(seconds) / wall,
         wall / f64::from(seconds) * 1e3,
     );
     if let Some(cpu) = cpu {
         println!(
-            "firmware + plant: by this thread's CPU time {cpu:.3} s: {:.0}x real time",
+            "firmware + plant ({what}): by this thread's CPU time {cpu:.3} s: {:.0}x real time",
             f64::from(seconds) / cpu
         );
     }

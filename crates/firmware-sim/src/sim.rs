@@ -42,37 +42,29 @@ impl Clock for SimClock {
 }
 
 /// The board's end of an in-memory byte pipe.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct BoardEnd<'a> {
-    rx: Option<&'a mut VecDeque<u8>>,
-    tx: Option<&'a mut VecDeque<u8>>,
+    rx: &'a mut VecDeque<u8>,
+    tx: &'a mut Vec<u8>,
 }
 
 impl Link for BoardEnd<'_> {
     fn read(&mut self, buf: &mut [u8]) -> usize {
-        let Some(rx) = self.rx.as_deref_mut() else {
-            return 0;
-        };
-        let mut n = 0;
-        for slot in buf.iter_mut() {
-            match rx.pop_front() {
-                Some(b) => {
-                    *slot = b;
-                    n += 1;
-                }
-                None => break,
-            }
+        let n = buf.len().min(self.rx.len());
+        let (a, b) = self.rx.as_slices();
+        let from_a = n.min(a.len());
+        let (head, tail) = buf.split_at_mut(from_a);
+        head.copy_from_slice(a.get(..from_a).unwrap_or(&[]));
+        let rest = n - from_a;
+        if let (Some(dst), Some(src)) = (tail.get_mut(..rest), b.get(..rest)) {
+            dst.copy_from_slice(src);
         }
+        self.rx.drain(..n);
         n
     }
     fn write(&mut self, bytes: &[u8]) -> usize {
-        match self.tx.as_deref_mut() {
-            Some(tx) => {
-                tx.extend(bytes);
-                bytes.len()
-            }
-            None => 0,
-        }
+        self.tx.extend_from_slice(bytes);
+        bytes.len()
     }
 }
 
@@ -129,7 +121,7 @@ pub struct Simulator {
     plant: Plant,
     clock: SimClock,
     to_board: VecDeque<u8>,
-    to_host: VecDeque<u8>,
+    to_host: Vec<u8>,
     tick_s: f64,
     faults: SensorFaults,
     sensor_faults_on: bool,
@@ -151,7 +143,7 @@ impl Simulator {
             plant,
             clock: SimClock { ticks: 0, hz },
             to_board: VecDeque::new(),
-            to_host: VecDeque::new(),
+            to_host: Vec::new(),
             tick_s: 1.0 / f64::from(hz),
             faults: SensorFaults::default(),
             sensor_faults_on: false,
@@ -174,14 +166,18 @@ impl Simulator {
 
     /// Moves every byte the board has sent into `out`.
     pub fn host_read(&mut self, out: &mut Vec<u8>) {
-        out.extend(self.to_host.drain(..));
+        if out.is_empty() {
+            std::mem::swap(out, &mut self.to_host);
+        } else {
+            out.append(&mut self.to_host);
+        }
     }
 
     /// One board tick: firmware, then the plant over the tick.
     pub fn tick(&mut self) -> Result<(), SimError> {
         let mut link = BoardEnd {
-            rx: Some(&mut self.to_board),
-            tx: Some(&mut self.to_host),
+            rx: &mut self.to_board,
+            tx: &mut self.to_host,
         };
         let clock = self.clock;
         if self.sensor_faults_on {
