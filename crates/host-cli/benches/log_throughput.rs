@@ -3,21 +3,24 @@
 //! 50 Hz), JSON + zstd into a file. Target: well under 5 s of wall time for all of it.
 //!
 //! `cargo bench -p host-cli --bench log_throughput`
+//!
+//! (zstd on a worker thread, `LogOptions::compression_threads = 1`, was slower on this
+//! 2-core machine: 2.7 s against 1.9 s under the same load.)
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
 
 use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use host_cli::log::LogWriter;
 use host_cli::log::synthetic::{self, SyntheticRun};
+use host_cli::log::{LogOptions, LogWriter};
 use zeroslack_core::geometry::Axis;
 
 const RUNS: u32 = 12;
 const RUN_S: f64 = 20.0;
 
-fn log_experiment(path: &std::path::Path) -> (u64, u64, u64) {
-    let mut log = LogWriter::create(path).unwrap();
+fn log_experiment(path: &std::path::Path, options: &LogOptions) -> (u64, u64, u64) {
+    let mut log = LogWriter::create_with(path, options.clone()).unwrap();
     let mut t = 0;
     let mut ticks = 0;
     let mut messages = 0;
@@ -43,7 +46,8 @@ fn bench(c: &mut Criterion) {
     let dir = std::env::temp_dir().join(format!("zeroslack-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("experiment.mcap");
-    let (ticks, messages, bytes) = log_experiment(&path);
+    let default = LogOptions::default();
+    let (ticks, messages, bytes) = log_experiment(&path, &default);
     println!(
         "paper experiment log: {RUNS} runs x {RUN_S} s at 1 kHz = {ticks} ticks, {messages} \
          messages, {bytes} bytes, {:.1} bytes/tick",
@@ -54,7 +58,7 @@ fn bench(c: &mut Criterion) {
     g.measurement_time(Duration::from_secs(20));
     g.throughput(Throughput::Elements(messages));
     g.bench_function("paper_experiment_12x20s_1kHz", |b| {
-        b.iter(|| black_box(log_experiment(&path)))
+        b.iter(|| black_box(log_experiment(&path, &default)))
     });
     g.finish();
     std::fs::remove_dir_all(&dir).ok();

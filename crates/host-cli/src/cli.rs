@@ -191,7 +191,7 @@ pub struct ExperimentArgs {
     /// The compensation of the compensated runs.
     #[command(flatten)]
     pub compensation: CompensatorArgs,
-    /// MCAP log to write [default: runs/experiment-<time>.mcap].
+    /// MCAP log to write [default: runs/experiment-UNIXTIME.mcap].
     #[arg(long, value_name = "FILE.mcap")]
     pub out: Option<PathBuf>,
     /// Also write Table 1 as JSON (keys no_comp, comp, reduction_pct, hysteresis_width_deg,
@@ -229,7 +229,7 @@ pub struct StreamArgs {
     /// Compensation while streaming.
     #[command(flatten)]
     pub compensation: CompensatorArgs,
-    /// MCAP log to write [default: runs/stream-<time>.mcap].
+    /// MCAP log to write [default: runs/stream-UNIXTIME.mcap].
     #[arg(long, value_name = "FILE.mcap")]
     pub out: Option<PathBuf>,
     /// No progress line.

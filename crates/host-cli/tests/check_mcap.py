@@ -48,8 +48,9 @@ def check(path: str, partial: bool) -> str | None:
                 doc = json.loads(message.data)
             except ValueError as e:
                 return f"{path}: {topic} message {counts[topic]}: not JSON: {e}"
-            errors = sorted(validators[channel.id].iter_errors(doc), key=lambda e: e.path)
-            if errors:
+            validator = validators[channel.id]
+            if not validator.is_valid(doc):
+                errors = sorted(validator.iter_errors(doc), key=lambda e: e.path)
                 where = "/".join(str(p) for p in errors[0].absolute_path)
                 return (
                     f"{path}: {topic} message {counts[topic]} at {message.log_time} ns: "

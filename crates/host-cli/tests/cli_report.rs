@@ -7,17 +7,15 @@
     clippy::panic
 )]
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use host_cli::log::LogWriter;
 use host_cli::log::synthetic::{self, SyntheticRun};
 
-fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("zeroslack-cli-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use common::{python_check, tmp_dir};
 
 fn zeroslack(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_zeroslack"))
@@ -32,7 +30,8 @@ fn experiment_log(path: &Path, kill: bool) -> PathBuf {
     let mut t = 0;
     for i in 0..4u32 {
         let run = SyntheticRun {
-            duration_s: 16.0,
+            duration_s: 8.0,
+            period_s: 4.0,
             compensation_deg: if i % 2 == 0 { 0.0 } else { 20.0 },
             trial: i / 2 + 1,
             seed: u64::from(i) + 11,
@@ -61,8 +60,9 @@ fn files_in(dir: &Path) -> Vec<String> {
 
 #[test]
 fn report_prints_table_and_writes_json_and_plot() {
-    let dir = tmp_dir("ok");
+    let dir = tmp_dir("cli-ok");
     let log = experiment_log(&dir.join("exp.mcap"), false);
+    python_check(&[&log], &[]);
     let json = dir.join("table.json");
     let png = dir.join("fig2.png");
     let out = zeroslack(&[
@@ -114,8 +114,9 @@ fn report_prints_table_and_writes_json_and_plot() {
 
 #[test]
 fn a_killed_runs_log_still_reports_with_a_warning() {
-    let dir = tmp_dir("killed");
+    let dir = tmp_dir("cli-killed");
     let partial = experiment_log(&dir.join("exp.mcap"), true);
+    python_check(&[&partial], &["--partial"]);
     let out = zeroslack(&["report", partial.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
@@ -128,7 +129,7 @@ fn a_killed_runs_log_still_reports_with_a_warning() {
 
 #[test]
 fn bad_input_exits_2_with_one_message_and_no_output() {
-    let dir = tmp_dir("bad");
+    let dir = tmp_dir("cli-bad");
     let json = dir.join("t.json");
     let missing = dir.join("nope.mcap");
     let out = zeroslack(&[
@@ -152,6 +153,7 @@ fn bad_input_exits_2_with_one_message_and_no_output() {
     };
     synthetic::write_run(&mut log, &run, 0, 0).unwrap();
     log.finish().unwrap();
+    python_check(&[&path], &[]);
     let out = zeroslack(&[
         "report",
         path.to_str().unwrap(),

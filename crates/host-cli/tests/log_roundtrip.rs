@@ -8,41 +8,16 @@
     clippy::panic
 )]
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+
+use std::path::Path;
+
+use common::{python_check, tmp_dir};
 
 use host_cli::log::synthetic::{self, SyntheticRun};
 use host_cli::log::{
     EventRecord, Log, LogOptions, LogWriter, StatusRecord, TipMeasuredRecord, Topic,
 };
-
-fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("zeroslack-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// Runs `tests/check_mcap.py` on `files` with `ZEROSLACK_PYTHON`, or says why not.
-fn python_check(files: &[&Path], extra: &[&str]) {
-    let Ok(python) = std::env::var("ZEROSLACK_PYTHON") else {
-        println!("skipped: set ZEROSLACK_PYTHON to a python with `mcap` and `jsonschema`");
-        return;
-    };
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/check_mcap.py");
-    let out = Command::new(&python)
-        .arg(&script)
-        .args(extra)
-        .args(files)
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run {python}: {e}"));
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    println!("{stdout}{stderr}");
-    assert!(
-        out.status.success(),
-        "check_mcap.py failed:\n{stdout}\n{stderr}"
-    );
-}
 
 fn write_all_channels(path: &Path, run: &SyntheticRun) -> u64 {
     let mut log = LogWriter::create(path).unwrap();
