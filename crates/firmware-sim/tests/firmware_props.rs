@@ -408,3 +408,123 @@ proptest! {
         host.sim = sim;
     }
 }
+
+/// Motors whose readings are whatever the test says (NaN, infinity, huge), recording what
+/// the firmware commands.
+struct HostileMotors {
+    readings: Vec<([f64; 4], [f64; 4])>,
+    at: usize,
+    commanded: Vec<[f64; 4]>,
+}
+
+impl firmware_sim::hal::Motors<4> for HostileMotors {
+    fn set_enabled(&mut self, _: bool) {}
+    fn set_positions(&mut self, setpoints: &[f64; 4]) {
+        self.commanded.push(*setpoints);
+        self.at += 1;
+    }
+    fn positions(&self) -> [f64; 4] {
+        self.readings[self.at % self.readings.len()].0
+    }
+    fn forces(&self) -> [f64; 4] {
+        self.readings[self.at % self.readings.len()].1
+    }
+}
+
+struct HostileClock(u32);
+
+impl firmware_sim::hal::Clock for HostileClock {
+    fn ticks(&self) -> u32 {
+        self.0
+    }
+    fn tick_hz(&self) -> u32 {
+        1000
+    }
+}
+
+/// A link that delivers the given bytes in the given chunk sizes and drops what is sent.
+struct HostileLink {
+    bytes: Vec<u8>,
+    at: usize,
+    chunk: usize,
+}
+
+impl firmware_sim::hal::Link for HostileLink {
+    fn read(&mut self, buf: &mut [u8]) -> usize {
+        let n = buf.len().min(self.chunk).min(self.bytes.len() - self.at);
+        buf[..n].copy_from_slice(&self.bytes[self.at..self.at + n]);
+        self.at += n;
+        n
+    }
+    fn write(&mut self, bytes: &[u8]) -> usize {
+        bytes.len() / 2
+    }
+}
+
+fn reading() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        4 => -0.01f64..0.09,
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+        1 => Just(f64::NEG_INFINITY),
+        1 => any::<f64>(),
+    ]
+}
+
+/// Valid frames of random messages, to get past the decoder into the state machine.
+fn frames_of(msgs: &[(u16, HostMsg)]) -> Vec<u8> {
+    let mut out = Vec::new();
+    let mut buf = [0u8; zeroslack_core::protocol::MAX_FRAME];
+    for (seq, m) in msgs {
+        if let Ok(f) = zeroslack_core::protocol::encode_frame(*seq, m, &mut buf) {
+            out.extend_from_slice(f);
+        }
+    }
+    out
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// The firmware loop alone against hostile hardware: random (also non-finite) encoder
+    /// and force readings, a clock that jumps and wraps, a link that delivers valid frames
+    /// of random messages mixed with garbage and accepts half of what is sent. It never
+    /// panics and never commands a non-finite setpoint.
+    #[test]
+    fn the_firmware_loop_survives_hostile_hardware(
+        readings in prop::collection::vec(
+            (prop::array::uniform4(reading()), prop::array::uniform4(reading())), 1..16),
+        start in any::<u32>(),
+        steps in prop::collection::vec(prop_oneof![8 => Just(1u32), 1 => any::<u32>()], 1..200),
+        msgs in prop::collection::vec((any::<u16>(), any_msg()), 0..12),
+        garbage in prop::collection::vec(any::<u8>(), 0..300),
+        chunk in 1usize..600,
+    ) {
+        let mut fw = firmware_sim::firmware::Firmware::<4>::new(
+            CatheterParams::default(),
+            firmware_sim::firmware::FirmwareConfig::default(),
+        ).unwrap();
+        let mut motors = HostileMotors { readings, at: 0, commanded: Vec::new() };
+        // A hello first, so that the messages reach the state machine.
+        let mut all = vec![(0u16, HostMsg::hello(1))];
+        all.extend(msgs.into_iter().enumerate().map(|(i, (seq, m))| {
+            // Mostly in sequence, sometimes anything.
+            (if seq % 4 == 0 { seq } else { i as u16 + 1 }, m)
+        }));
+        let mut bytes = frames_of(&all);
+        let split = garbage.len() / 2;
+        bytes.splice(0..0, garbage[..split].iter().copied());
+        bytes.extend_from_slice(&garbage[split..]);
+        let mut link = HostileLink { bytes, at: 0, chunk };
+        let mut clock = HostileClock(start);
+        for step in steps {
+            fw.tick(&mut motors, &clock, &mut link);
+            clock.0 = clock.0.wrapping_add(step);
+        }
+        for sp in &motors.commanded {
+            prop_assert!(sp.iter().all(|v| v.is_finite()), "setpoint {:?}", sp);
+        }
+        let s = fw.status();
+        prop_assert_eq!(s.fault.is_some(), s.state == BoardState::Fault);
+    }
+}

@@ -95,6 +95,8 @@ pub struct Firmware<const N: usize = 4> {
     commanded: [f64; 2],
     /// Absolute motor setpoints (m along the stroke).
     setpoints: [f64; N],
+    /// Absolute motor setpoints (m) last sent to the drivers (always finite).
+    sent: [f64; N],
     /// Absolute motor position of each motor's zero (the model's zero-tension contact).
     offsets: Option<[f64; N]>,
     /// Motor positions where every tendon was proven taut at `tmin`.
@@ -137,6 +139,7 @@ impl<const N: usize> Firmware<N> {
             desired: [0.0; 2],
             commanded: [0.0; 2],
             setpoints: [0.0; N],
+            sent: [0.0; N],
             offsets: None,
             taut: None,
             taut_tmin: 0.0,
@@ -227,8 +230,10 @@ impl<const N: usize> Firmware<N> {
         self.force_raw = motors.forces();
         if !self.booted {
             self.booted = true;
-            self.force = self.force_raw;
-            self.setpoints = self.pos;
+            self.force = self.force_raw.map(|f| if f.is_finite() { f } else { 0.0 });
+            self.sent = self.pos.map(|p| if p.is_finite() { p } else { 0.0 });
+            self.setpoints = self.sent;
+            self.hold_here();
             motors.set_enabled(true);
             self.transition(BoardState::Idle);
         }
@@ -242,6 +247,15 @@ impl<const N: usize> Firmware<N> {
         self.receive(link);
         self.advance();
         self.check_guards();
+        // Never a non-finite setpoint to a driver: a motor whose setpoint is not finite (the
+        // guards latched a fault for it) keeps the last one sent.
+        for (sp, last) in self.setpoints.iter_mut().zip(self.sent.iter_mut()) {
+            if sp.is_finite() {
+                *last = *sp;
+            } else {
+                *sp = *last;
+            }
+        }
         motors.set_positions(&self.setpoints);
         self.send_telemetry();
         self.flush(link);
@@ -442,7 +456,7 @@ impl<const N: usize> Firmware<N> {
                     S::Boot | S::Idle | S::Engaging | S::Pretensioning => {
                         // Stop where the rods are. Pretensioning keeps the contacts found
                         // (so `Pretension` resumes); engaging forgets its partial search.
-                        self.setpoints = self.pos;
+                        self.hold_here();
                         if self.state == S::Engaging {
                             self.offsets = None;
                         }
@@ -545,7 +559,7 @@ impl<const N: usize> Firmware<N> {
             return Ok(());
         }
         // The cause must be gone: every instantaneous guard passes on present readings.
-        self.setpoints = self.pos;
+        self.hold_here();
         if let Some(kind) = self.instant_violation() {
             self.fault = Some(kind);
             return Err(NackReason::Faulted);
@@ -618,6 +632,16 @@ impl<const N: usize> Firmware<N> {
 
     // ---------------------------------------------------------------- state machine
 
+    /// Commands every motor to stay where it is; a motor whose encoder reads NaN or
+    /// infinity keeps its previous setpoint (never a non-finite setpoint to a driver).
+    fn hold_here(&mut self) {
+        for (sp, p) in self.setpoints.iter_mut().zip(self.pos.iter()) {
+            if p.is_finite() {
+                *sp = *p;
+            }
+        }
+    }
+
     fn transition(&mut self, to: BoardState) {
         if to != self.state {
             let from = self.state;
@@ -631,7 +655,7 @@ impl<const N: usize> Firmware<N> {
             return;
         }
         self.fault = Some(kind);
-        self.setpoints = self.pos;
+        self.hold_here();
         self.queue.clear(self.now, self.desired);
         self.event(EventKind::Fault(kind));
         self.transition(BoardState::Fault);
@@ -645,7 +669,7 @@ impl<const N: usize> Firmware<N> {
 
     fn begin_pretension(&mut self) {
         self.procedure = Procedure::new(self.now, self.pos);
-        self.setpoints = self.pos;
+        self.hold_here();
         self.transition(BoardState::Pretensioning);
     }
 
