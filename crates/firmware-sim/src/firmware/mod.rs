@@ -15,6 +15,27 @@
 //! `Engage` runs engaging and, under zero-slack drive, pretensioning right after it;
 //! `Pretension` repeats pretensioning from a straight, stopped or ready catheter. Under the
 //! knob-style drive there is no pretension: the zero of each motor is its contact position.
+//!
+//! Rules the tests pin down:
+//! - A trajectory batch is checked whole before anything is queued: every point finite
+//!   (`NonFiniteTarget`), inside the bending envelope (`OutOfEnvelope`), with a tension
+//!   allocation in `[tmin, tmax]` whose absolute motor setpoints stay in `[0, stroke]`
+//!   (`Infeasible`), after the present tick and, while tracking, after the last queued point
+//!   (`TimeInPast`), and fitting in the queue (`QueueFull`). A refused batch changes nothing.
+//!   An empty batch while tracking only resets the watchdog (a keep-alive).
+//! - `Hold` (or an underrun, reported as `Underrun`, or the watchdog, reported as
+//!   `WatchdogHold`) drops the queue and holds the present target; `EndTrajectory` makes the
+//!   end of the queue a hold without an underrun and rests the watchdog until the next batch.
+//! - `Stop` from ready, tracking or holding ramps the bend to straight (quintic, `stop_ramp_s`)
+//!   so the tensions fall smoothly to `tmin`; from boot, idle, engaging or pretensioning it
+//!   stops the rods where they are (pretensioning keeps the contacts found).
+//! - A fault holds every motor where it is. `ClearFault` is refused (`Faulted`) while any
+//!   instantaneous guard still fails; accepted, it leads to holding when engaged and taut,
+//!   to stopped when engaged but not taut (then `Pretension`), else to idle.
+//! - `LoadCalibration` only while the catheter is straight (idle, ready, stopped, or holding
+//!   straight): a new calibration moves the motors for the same bend. `Configure` never while
+//!   moving; the drive mode only before engaging.
+//! - No driver ever gets a non-finite setpoint, whatever the encoders read.
 
 mod config;
 mod guards;
