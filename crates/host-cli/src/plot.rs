@@ -101,7 +101,7 @@ where
             run.samples
                 .iter()
                 .map(|s| (s.t_s - t0, deg(on_axis(s.desired, axis)))),
-            INPUT.stroke_width(1),
+            INPUT.stroke_width(2),
         ))
         .map_err(err(path))?
         .label("input (desired)")
