@@ -7,15 +7,22 @@
 //!
 //! Batches (arrays of shape `(M, ...)`) are one call into Rust that releases the GIL.
 //!
+//! Logs are read by host-cli's MCAP reader (`read_mcap`) and experiments run by host-cli's
+//! experiment command (`run_experiment`); this crate only converts their results.
+//!
 //! The Python API is documented in `python/zeroslack/_native.pyi`.
 
 mod arrays;
+mod columns;
 mod compensate;
 mod dispatch;
 mod errors;
+mod experiment;
 mod geometry;
+mod json;
 mod model;
 mod params;
+mod read_log;
 mod trajectory;
 
 use pyo3::prelude::*;
@@ -28,11 +35,15 @@ mod _native {
     #[pymodule_export]
     use crate::compensate::{PyDirectionalShift, PyNoCompensation};
     #[pymodule_export]
+    use crate::experiment::run_experiment;
+    #[pymodule_export]
     use crate::geometry::{angles_from_curvature, curvature_from_angles, tip_pose};
     #[pymodule_export]
     use crate::model::PyModel;
     #[pymodule_export]
     use crate::params::PyCatheterParams;
+    #[pymodule_export]
+    use crate::read_log::read_mcap;
     #[pymodule_export]
     use crate::trajectory::{PyMinJerk, PySinusoid};
 

@@ -7,6 +7,10 @@ Rust crate ``zeroslack-core`` through the native module ``zeroslack._native``. U
 
 Every function that takes rows accepts one row, shape ``(W,)``, or a batch, shape ``(M, W)``,
 and returns the matching shape; a batch is one call into Rust with the GIL released.
+
+The paper's validation runs through the host command line's library: ``run_experiment``
+(``zeroslack experiment``), ``read_mcap`` (its MCAP logs as numpy columns) and
+``zeroslack.plot.figure2`` (Fig. 2 with matplotlib, an optional dependency).
 """
 
 from ._native import (
@@ -22,6 +26,8 @@ from ._native import (
     __version__,
     angles_from_curvature,
     curvature_from_angles,
+    read_mcap,
+    run_experiment,
     tip_pose,
 )
 
@@ -38,5 +44,7 @@ __all__ = [
     "__version__",
     "angles_from_curvature",
     "curvature_from_angles",
+    "read_mcap",
+    "run_experiment",
     "tip_pose",
 ]

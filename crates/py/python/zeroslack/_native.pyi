@@ -15,7 +15,8 @@ Rust with the GIL released. Errors:
 In a batch the message starts with the offending row: ``"row 17: q = [0.0, 400.0]: ..."``.
 """
 
-from collections.abc import Mapping
+import os
+from collections.abc import Mapping, Sequence
 from typing import Any, Literal, final
 
 import numpy as np
@@ -23,6 +24,7 @@ import numpy.typing as npt
 from typing_extensions import Self, TypeAlias
 
 _FloatArray: TypeAlias = npt.NDArray[np.float64]
+_Path: TypeAlias = str | os.PathLike[str]
 
 __all__ = [
     "MAX_TENDONS",
@@ -37,6 +39,8 @@ __all__ = [
     "__version__",
     "angles_from_curvature",
     "curvature_from_angles",
+    "read_mcap",
+    "run_experiment",
     "tip_pose",
 ]
 
@@ -294,3 +298,83 @@ class MinJerk:
     def sample(self, t: float | npt.ArrayLike) -> _FloatArray:
         """Target ``[ap, rl]`` (rad) at time ``t`` (s, measured on the waypoints' clock): a
         float gives shape (2,), shape (M,) gives (M, 2). Held outside the waypoints."""
+
+def read_mcap(path: _Path) -> dict[str, dict[str, npt.NDArray[Any]]]:
+    """A zeroslack MCAP log as numpy columns: ``{topic: {column: array}}``, read and decoded by
+    the Rust reader of ``zeroslack report`` (each message checked against its record type).
+
+    Every topic that has messages in the file (``/target``, ``/tip/measured``,
+    ``/tip/model``, ``/motors``, ``/tendons``, ``/board/state``, ``/board/events``,
+    ``/board/status``, ``/experiment/run``, ``/transforms``, ``/scene``) maps to its columns,
+    one entry per message in file order:
+
+    - ``log_time_s``: the message's log time (board time, s), float64;
+    - one column per JSON field of the record, named as in the log (units in the names:
+      ``desired_ap_deg``, ``position_mm``, ``tension_n``): numbers (integers such as ``tick``
+      or ``run`` included) as float64, with NaN where a message lacks the field (``wall_s``
+      on ``start`` markers); fixed-length number lists as float64 arrays of shape (M, k)
+      (``position_mm`` (M, 3), ``quaternion_wxyz`` (M, 4), per-tendon lists (M, N));
+      strings as numpy str arrays; booleans as bool;
+    - nested objects flattened with dotted names: the Foxglove ``/transforms`` give
+      ``translation.x``, ``rotation.w``, ``timestamp.sec``, ... as float64;
+    - anything else (``/scene``'s ``entities``, lists of objects or of varying length) as a
+      numpy object array of the JSON values as dicts and lists.
+
+    Channels of other topics are skipped. A killed run's file without its end is read up to
+    its last complete chunk.
+
+    Raises ``OSError`` (``FileNotFoundError``, ``IsADirectoryError``, ... with the path as
+    ``filename``) when the file cannot be read, and ``ValueError`` naming the file (and the
+    topic and time of the message) when it is not MCAP, is damaged, or has a message that
+    does not decode as its record.
+    """
+
+def run_experiment(
+    *,
+    connect: str | None = None,
+    serial: _Path | None = None,
+    plant: _Path | None = None,
+    calibration: _Path | None = None,
+    tracker: str | _Path | None = None,
+    amplitude_deg: float = 60.0,
+    period_s: float = 8.0,
+    cycles: float = 2.0,
+    trials: int = 3,
+    axes: str | Sequence[str] = ("ap", "rl"),
+    ease_s: float = 2.0,
+    compensator: Literal["directional", "none"] | None = None,
+    comp_width_deg: float = 20.0,
+    comp_deadband_deg: float = 0.5,
+    comp_ramp_s: float = 0.0,
+    out: _Path | None = None,
+    json: _Path | None = None,
+    no_progress: bool = False,
+) -> dict[str, Any]:
+    """Runs ``zeroslack experiment`` (the paper's validation: per axis and trial an eased
+    sinusoid of bending angle without and then with hysteresis compensation, the EM tracker
+    as ground truth, everything logged to MCAP) and returns the dictionary that
+    ``zeroslack experiment --json`` writes.
+
+    The keyword arguments are the command line's options, named by their flags with ``_``
+    for ``-`` (``amplitude_deg=45`` is ``--amplitude-deg 45``), with its defaults: the
+    in-process simulator unless ``connect`` or ``serial`` names a standalone board, and a log
+    at ``runs/experiment-UNIXTIME.mcap`` (relative to the working directory) unless ``out``
+    is given. ``None`` leaves an option out; ``no_progress=True`` is the bare flag; ``axes``
+    is a comma-separated str or a sequence of ``"ap"``/``"rl"``. The command line's parser
+    checks them, so its rules and messages apply.
+
+    The result has the keys ``no_comp`` and ``comp`` (each ``position_mae_mm``,
+    ``position_std_mm``, ``angle_mae_deg``, ``angle_std_deg``), ``reduction_pct``
+    (``position``, ``angle``), ``hysteresis_width_deg`` and ``hysteresis_width_comp_deg``
+    (``None`` when not measurable), ``simulated_s`` (board time), ``wall_s``, ``runs`` (one
+    dict per run), ``log``, ``log_bytes``, ``log_bytes_per_tick`` and ``board``.
+
+    Runs with the GIL released. Ctrl-C (``KeyboardInterrupt``) holds and stops the board and
+    finishes the log, as on the command line, then raises.
+
+    Raises ``TypeError`` for an unknown option or a value of the wrong kind (a bool for a
+    valued option, a list for a single value), ``ValueError`` with the command line's
+    message for bad input (an invalid value, conflicting options, an amplitude past the
+    envelope, an output directory that does not exist, an unreadable calibration), and
+    ``RuntimeError`` when the board, the link or the log fails.
+    """

@@ -1,0 +1,164 @@
+//! `zeroslack.read_mcap(path)`: a zeroslack MCAP log as numpy columns, read and decoded by
+//! host-cli's reader ([`host_cli::log::Log`]), so each message is checked against its record
+//! type exactly as `zeroslack report` checks it.
+//!
+//! The result maps each topic present in the file (`/target`, `/tip/measured`, ...) to a dict
+//! of columns: `log_time_s` (board time, s, float64) and one column per JSON field of the
+//! record (see [`crate::columns`] for the types; nested objects such as the Foxglove
+//! `/transforms` poses are flattened to `translation.x`, ...; `/scene`'s entity lists are a
+//! numpy object column of lists of dicts). Messages are in file order. Channels this reader
+//! does not know are skipped; a killed run's file without its end is read up to its last
+//! complete chunk.
+
+use std::io;
+use std::path::{Path, PathBuf};
+
+use host_cli::log::{Log, ReadError, Topic};
+use host_cli::ticks::ns_to_s;
+use numpy::PyArray1;
+use pyo3::exceptions::{PyOSError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use serde::Serialize;
+
+use crate::arrays::to_array;
+use crate::columns::{Column, columns};
+use crate::json::to_python;
+
+/// Column name of the log time (s).
+pub const LOG_TIME: &str = "log_time_s";
+
+/// The columns of one topic.
+#[derive(Debug, Clone)]
+struct Table {
+    topic: &'static str,
+    log_time_s: Vec<f64>,
+    columns: Vec<(String, Column)>,
+}
+
+fn table<T: Serialize>(topic: Topic, rows: &[(u64, T)]) -> Result<Option<Table>, String> {
+    if rows.is_empty() {
+        return Ok(None);
+    }
+    let values = rows
+        .iter()
+        .map(|(_, r)| serde_json::to_value(r))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| format!("{}: {e}", topic.name()))?;
+    Ok(Some(Table {
+        topic: topic.name(),
+        log_time_s: rows.iter().map(|(t, _)| ns_to_s(*t)).collect(),
+        columns: columns(&values),
+    }))
+}
+
+/// The topics of `log` that have messages, in channel order.
+fn tables(log: &Log) -> Result<Vec<Table>, String> {
+    let mut out = Vec::new();
+    for topic in Topic::ALL {
+        let t = match topic {
+            Topic::Target => table(topic, &log.targets),
+            Topic::TipMeasured => table(topic, &log.tip_measured),
+            Topic::TipModel => table(topic, &log.tip_model),
+            Topic::Motors => table(topic, &log.motors),
+            Topic::Tendons => table(topic, &log.tendons),
+            Topic::BoardState => table(topic, &log.states),
+            Topic::BoardEvents => table(topic, &log.events),
+            Topic::BoardStatus => table(topic, &log.statuses),
+            Topic::ExperimentRun => table(topic, &log.runs),
+            Topic::Transforms => table(topic, &log.transforms),
+            Topic::Scene => table(topic, &log.scenes),
+        }?;
+        out.extend(t);
+    }
+    Ok(out)
+}
+
+/// Why reading failed, as the Python exception it becomes.
+enum Failure {
+    Read(ReadError),
+    Convert(PathBuf, String),
+}
+
+/// `OSError(errno, strerror, filename)`, which Python turns into its subclass for the errno
+/// (`FileNotFoundError`, `PermissionError`, `IsADirectoryError`, ...).
+fn os_error(path: &Path, source: &io::Error, message: String) -> PyErr {
+    match source.raw_os_error() {
+        Some(code) => {
+            let text = source.to_string();
+            let strerror = text
+                .strip_suffix(&format!(" (os error {code})"))
+                .unwrap_or(&text)
+                .to_owned();
+            PyOSError::new_err((
+                code,
+                format!("cannot read MCAP log: {strerror}"),
+                path.display().to_string(),
+            ))
+        }
+        None => PyOSError::new_err(message),
+    }
+}
+
+impl From<Failure> for PyErr {
+    fn from(f: Failure) -> Self {
+        match f {
+            Failure::Read(e) => {
+                let message = e.to_string();
+                match &e {
+                    ReadError::Open { path, source } => os_error(path, source, message),
+                    _ => PyValueError::new_err(message),
+                }
+            }
+            Failure::Convert(path, reason) => {
+                PyValueError::new_err(format!("{}: {reason}", path.display()))
+            }
+        }
+    }
+}
+
+fn column<'py>(py: Python<'py>, rows: usize, column: Column) -> PyResult<Bound<'py, PyAny>> {
+    Ok(match column {
+        Column::Float(v) => PyArray1::from_vec(py, v).into_any(),
+        Column::Rows { width, data } => to_array(py, data, rows, width, true)?,
+        Column::Bool(v) => PyArray1::from_vec(py, v).into_any(),
+        Column::Str(v) => {
+            let kwargs = PyDict::new(py);
+            kwargs.set_item("dtype", "str")?;
+            py.import("numpy")?
+                .getattr("asarray")?
+                .call((PyList::new(py, v)?,), Some(&kwargs))?
+        }
+        Column::Object(v) => {
+            let objects = v
+                .iter()
+                .map(|value| to_python(py, value).map(Bound::unbind))
+                .collect::<PyResult<Vec<Py<PyAny>>>>()?;
+            PyArray1::from_vec(py, objects).into_any()
+        }
+    })
+}
+
+/// Reads the zeroslack MCAP log at `path` (str or os.PathLike) into
+/// `{topic: {column: numpy array}}`; see the module docs for the columns. A missing or
+/// unreadable file raises `OSError` (its subclass for the errno) with the path as
+/// `filename`; a file that is not MCAP, is damaged or has a message that does not decode
+/// raises `ValueError` naming the file (and the topic and time of the message).
+#[pyfunction]
+pub fn read_mcap<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
+    let tables = py.detach(|| -> Result<Vec<Table>, Failure> {
+        let log = Log::read(&path).map_err(Failure::Read)?;
+        tables(&log).map_err(|reason| Failure::Convert(path.clone(), reason))
+    })?;
+    let out = PyDict::new(py);
+    for t in tables {
+        let rows = t.log_time_s.len();
+        let columns = PyDict::new(py);
+        columns.set_item(LOG_TIME, PyArray1::from_vec(py, t.log_time_s))?;
+        for (name, c) in t.columns {
+            columns.set_item(name, column(py, rows, c)?)?;
+        }
+        out.set_item(t.topic, columns)?;
+    }
+    Ok(out)
+}
