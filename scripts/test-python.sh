@@ -31,9 +31,10 @@ PY="$VENV/bin/python"
 export PATH="$VENV/bin:$PATH"
 "$PY" --version
 
-section "test dependencies (maturin, numpy, pytest, mypy, clarabel, mcap)"
-"$PY" -m pip install --quiet "maturin>=1.9,<2" numpy pytest mypy clarabel mcap
-"$PY" -m pip list --format=freeze 2>/dev/null | grep -iE '^(maturin|numpy|pytest|mypy|clarabel|mcap)==' || true
+section "test dependencies (maturin, numpy, pytest, mypy, clarabel, mcap, matplotlib)"
+# matplotlib: zeroslack.plot (an optional dependency of the package, tested with Agg).
+"$PY" -m pip install --quiet "maturin>=1.9,<2" numpy pytest mypy clarabel mcap matplotlib
+"$PY" -m pip list --format=freeze 2>/dev/null | grep -iE '^(maturin|numpy|pytest|mypy|clarabel|mcap|matplotlib)==' || true
 
 section "build and install zeroslack (pip install ./$PY_DIR: maturin wheel, release)"
 # maturin is preinstalled above, so skip pip's isolated build environment; --force-reinstall
@@ -55,7 +56,8 @@ section "mypy: tests and benchmark type-check against the stub"
 
 section "pytest ($PY_DIR/tests, warnings are errors)"
 set +e
-"$PY" -m pytest "$PY_DIR/tests" -p no:cacheprovider -W error
+# Agg: no display needed (the plot tests select it too).
+MPLBACKEND=Agg "$PY" -m pytest "$PY_DIR/tests" -p no:cacheprovider -W error
 rc=$?
 set -e
 if [ "$rc" -eq 5 ]; then

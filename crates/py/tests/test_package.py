@@ -7,6 +7,7 @@ import os
 import pathlib
 import subprocess
 import sys
+import types
 
 import pytest
 
@@ -17,10 +18,23 @@ HERE = pathlib.Path(__file__).resolve().parent
 
 
 def test_public_names() -> None:
-    for name in zs.__all__:
+    # Everything of the native module, plus the pure-Python plotting module.
+    assert set(zs.__all__) == set(native.__all__) | {"plot"}
+    for name in native.__all__:
         assert getattr(zs, name) is getattr(native, name)
-    assert set(zs.__all__) == set(native.__all__)
+    assert isinstance(zs.plot, types.ModuleType) and zs.plot.__name__ == "zeroslack.plot"
+    assert callable(zs.plot.figure2)
+    assert set(zs.plot.__all__) == {"RunSamples", "figure2", "run_samples"}
     assert (zs.MIN_TENDONS, zs.MAX_TENDONS) == (3, 8)
+    assert callable(zs.read_mcap) and callable(zs.run_experiment)
+
+
+def test_importing_the_package_does_not_import_matplotlib() -> None:
+    # matplotlib is optional: `import zeroslack` (plot included) must not need it.
+    code = "import sys, zeroslack, zeroslack.plot; print('matplotlib' in sys.modules)"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "False"
 
 
 def test_version_matches_the_distribution() -> None:

@@ -30,6 +30,7 @@ from ._native import (
     run_experiment,
     tip_pose,
 )
+from . import plot
 
 __all__ = [
     "MAX_TENDONS",
@@ -44,6 +45,7 @@ __all__ = [
     "__version__",
     "angles_from_curvature",
     "curvature_from_angles",
+    "plot",
     "read_mcap",
     "run_experiment",
     "tip_pose",
