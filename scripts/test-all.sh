@@ -5,7 +5,8 @@
 #   2. cargo clippy --workspace ...       lints, warnings are errors
 #   3. zeroslack-core for thumbv7em       the no_std build the firmware needs (skipped, with a
 #                                         message, where the target cannot be installed)
-#   4. nostd-guard                        fails if std leaks into zeroslack-core
+#   4. nostd-guard                        fails if std leaks into zeroslack-core, and its
+#                                         self-check, which leaks std on purpose in a copy
 #   5. scripts/test-python.sh             the Python package (when the script exists)
 #
 # Every step runs even when an earlier one fails; the script prints a summary and exits
@@ -77,6 +78,8 @@ fi
 # Built on its own: a workspace-wide build would unify zeroslack-core's std feature in.
 run "nostd-guard (std must not leak into zeroslack-core)" \
     cargo build -p nostd-guard --features guard
+# ...and the guard itself is tested: a core with std leaked in must be refused.
+run "nostd-guard self-check (a leak is caught)" bash crates/nostd-guard/self-check.sh
 
 if [ "${ZEROSLACK_SKIP_PYTHON:-0}" = 1 ]; then
     skip "python package" "ZEROSLACK_SKIP_PYTHON=1"
