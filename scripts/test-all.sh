@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The one command that runs every test of the workspace (and the one that .ci/run calls):
 #
-#   1. cargo test --workspace             unit, property, reference and end-to-end tests
+#   1. cargo test --workspace             unit, property, reference and end-to-end tests (every
+#                                         MCAP log read back by the Python mcap package)
 #   2. cargo clippy --workspace ...       lints, warnings are errors
 #   3. zeroslack-core for thumbv7em       the no_std build the firmware needs (skipped, with a
 #                                         message, where the target cannot be installed)
@@ -54,6 +55,22 @@ thumb_installed() {
     sysroot="$(rustc --print sysroot 2>/dev/null)" || return 1
     [ -d "$sysroot/lib/rustlib/$THUMB/lib" ]
 }
+
+# The Rust tests read every MCAP log they write back with the Python `mcap` package and check
+# each message against its JSON schema (crates/host-cli/tests/check_mcap.py); they use the
+# interpreter named by ZEROSLACK_PYTHON and say they skipped that check when it is unset.
+section "python venv for the MCAP log checks"
+VENV="${ZEROSLACK_VENV:-$ROOT/.venv}"
+if [ -z "${ZEROSLACK_PYTHON:-}" ]; then
+    if { [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"; } &&
+        "$VENV/bin/python" -m pip install -q mcap jsonschema; then
+        export ZEROSLACK_PYTHON="$VENV/bin/python"
+        echo "ZEROSLACK_PYTHON=$ZEROSLACK_PYTHON"
+    else
+        echo "SKIPPED: no python venv with mcap and jsonschema; the log checks will say they skipped"
+        skipped+=("python log checks")
+    fi
+fi
 
 run "cargo test --workspace" cargo test --workspace
 
