@@ -210,8 +210,8 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
             .map_err(|_| StepError::NonFinite)?;
         let motor = self.model.motor_from_tendon(&tendon);
         let stroke = self.model.params().stroke;
-        // Written so that a NaN position is refused too.
-        if let Some(i) = motor.iter().position(|m| !(m.abs() <= stroke)) {
+        // A NaN position is refused too.
+        if let Some(i) = motor.iter().position(|m| m.is_nan() || m.abs() > stroke) {
             return Err(StepError::Stroke(i as u8));
         }
         Ok(Setpoint {

@@ -64,6 +64,24 @@ pub fn parse_tracker_line(line: &str) -> Result<TrackerSample, String> {
 }
 
 impl TrackerLink {
+    /// The tracker at `spec`: a device path (starting with `/`, opened raw) or `HOST:PORT`.
+    fn open(spec: &str) -> io::Result<Self> {
+        let source: Box<dyn Read + Send> = if spec.starts_with('/') {
+            let f = open_raw(spec)?;
+            set_nonblocking(&f)?;
+            Box::new(f)
+        } else {
+            let s = TcpStream::connect(spec)?;
+            s.set_nonblocking(true)?;
+            Box::new(s)
+        };
+        Ok(Self {
+            source,
+            pending: Vec::new(),
+            name: spec.to_owned(),
+        })
+    }
+
     fn samples(&mut self) -> io::Result<Vec<TrackerSample>> {
         let mut buf = [0u8; 4096];
         loop {
@@ -107,23 +125,13 @@ pub struct Tcp {
 }
 
 impl Tcp {
-    /// Connects to the board at `addr` and, if given, its tracker at `tracker_addr`.
+    /// Connects to the board at `addr` and, if given, its tracker at `tracker_addr` (see
+    /// [`Serial::open`] for the forms it takes).
     pub fn connect(addr: &str, tracker_addr: Option<&str>) -> io::Result<Self> {
         let stream = TcpStream::connect(addr)?;
         stream.set_nodelay(true)?;
         stream.set_read_timeout(Some(Duration::from_millis(1)))?;
-        let tracker = match tracker_addr {
-            Some(t) => {
-                let s = TcpStream::connect(t)?;
-                s.set_nonblocking(true)?;
-                Some(TrackerLink {
-                    source: Box::new(s),
-                    pending: Vec::new(),
-                    name: t.to_owned(),
-                })
-            }
-            None => None,
-        };
+        let tracker = tracker_addr.map(TrackerLink::open).transpose()?;
         Ok(Self {
             stream,
             tracker,
@@ -213,27 +221,7 @@ impl Serial {
     pub fn open(path: &str, tracker: Option<&str>) -> io::Result<Self> {
         let port = open_raw(path)?;
         set_nonblocking(&port)?;
-        let tracker = match tracker {
-            Some(t) if t.starts_with('/') => {
-                let f = open_raw(t)?;
-                set_nonblocking(&f)?;
-                Some(TrackerLink {
-                    source: Box::new(f),
-                    pending: Vec::new(),
-                    name: t.to_owned(),
-                })
-            }
-            Some(t) => {
-                let s = TcpStream::connect(t)?;
-                s.set_nonblocking(true)?;
-                Some(TrackerLink {
-                    source: Box::new(s),
-                    pending: Vec::new(),
-                    name: t.to_owned(),
-                })
-            }
-            None => None,
-        };
+        let tracker = tracker.map(TrackerLink::open).transpose()?;
         Ok(Self {
             port,
             tracker,
