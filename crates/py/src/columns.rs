@@ -37,112 +37,200 @@ pub enum Column {
 /// Name of the column of a record that is not a JSON object.
 pub const VALUE: &str = "value";
 
-fn flatten<'a>(name: String, value: &'a Value, out: &mut Vec<(String, &'a Value)>) {
-    match value {
-        Value::Object(map) if !map.is_empty() => {
-            for (key, item) in map {
-                flatten(format!("{name}.{key}"), item, out);
+/// Calls `f(name, value)` for each field of `record`, nested objects flattened (`a.b`), in
+/// the record's order. `name` is one buffer reused for every field.
+fn visit<'a>(record: &'a Value, name: &mut String, f: &mut impl FnMut(&str, &'a Value)) {
+    fn walk<'a>(name: &mut String, value: &'a Value, f: &mut impl FnMut(&str, &'a Value)) {
+        match value {
+            Value::Object(map) if !map.is_empty() => {
+                let len = name.len();
+                for (key, item) in map {
+                    name.truncate(len);
+                    name.push('.');
+                    name.push_str(key);
+                    walk(name, item, f);
+                }
+                name.truncate(len);
             }
+            _ => f(name, value),
         }
-        _ => out.push((name, value)),
     }
-}
-
-/// The fields of one record, flattened, in the record's order.
-fn fields<'a>(record: &'a Value, out: &mut Vec<(String, &'a Value)>) {
     match record {
         Value::Object(map) => {
             for (key, item) in map {
-                flatten(key.clone(), item, out);
+                name.clear();
+                name.push_str(key);
+                walk(name, item, f);
             }
         }
-        _ => out.push((VALUE.to_owned(), record)),
+        _ => f(VALUE, record),
     }
 }
 
-fn number_rows(cells: &[Option<&Value>]) -> Option<Column> {
-    let width = cells.first().copied().flatten()?.as_array()?.len();
-    if width == 0 {
-        return None;
-    }
-    let mut data = Vec::with_capacity(cells.len() * width);
-    for cell in cells {
-        let items = cell.and_then(Value::as_array)?;
-        if items.len() != width {
-            return None;
+/// [`visit`] with the values mutable, so that they can be moved out.
+fn visit_mut(record: &mut Value, name: &mut String, f: &mut impl FnMut(&str, &mut Value)) {
+    fn walk(name: &mut String, value: &mut Value, f: &mut impl FnMut(&str, &mut Value)) {
+        match value {
+            Value::Object(map) if !map.is_empty() => {
+                let len = name.len();
+                for (key, item) in map.iter_mut() {
+                    name.truncate(len);
+                    name.push('.');
+                    name.push_str(key);
+                    walk(name, item, f);
+                }
+                name.truncate(len);
+            }
+            _ => f(name, value),
         }
-        for item in items {
-            data.push(item.as_f64()?);
+    }
+    match record {
+        Value::Object(map) => {
+            for (key, item) in map.iter_mut() {
+                name.clear();
+                name.push_str(key);
+                walk(name, item, f);
+            }
+        }
+        _ => f(VALUE, record),
+    }
+}
+
+/// What the values of one field seen so far allow.
+#[derive(Debug, Clone, Copy)]
+struct Seen {
+    /// Records that have the field.
+    rows: usize,
+    /// The last record that had it (a field counts once per record).
+    last: usize,
+    /// Every value is a number or null.
+    float: bool,
+    /// Every value is a boolean.
+    boolean: bool,
+    /// Every value is a string.
+    string: bool,
+    /// Every value is an array of this many (>= 1) numbers.
+    width: Option<usize>,
+}
+
+fn number_array_len(value: &Value) -> Option<usize> {
+    let items = value.as_array()?;
+    (!items.is_empty() && items.iter().all(Value::is_number)).then_some(items.len())
+}
+
+impl Seen {
+    fn new(row: usize, value: &Value) -> Self {
+        Self {
+            rows: 1,
+            last: row,
+            float: value.is_number() || value.is_null(),
+            boolean: value.is_boolean(),
+            string: value.is_string(),
+            width: number_array_len(value),
         }
     }
-    Some(Column::Rows { width, data })
+
+    fn update(&mut self, row: usize, value: &Value) {
+        if row != self.last {
+            self.rows += 1;
+            self.last = row;
+        }
+        self.float &= value.is_number() || value.is_null();
+        self.boolean &= value.is_boolean();
+        self.string &= value.is_string();
+        if self.width.is_some() && number_array_len(value) != self.width {
+            self.width = None;
+        }
+    }
+
+    /// The column for `count` records, with its entries at their defaults.
+    fn column(&self, count: usize) -> Column {
+        let all = self.rows == count;
+        match (self.float, self.width) {
+            (true, _) => Column::Float(vec![f64::NAN; count]),
+            _ if all && self.boolean => Column::Bool(vec![false; count]),
+            _ if all && self.string => Column::Str(vec![String::new(); count]),
+            (_, Some(width)) if all => Column::Rows {
+                width,
+                data: vec![0.0; count * width],
+            },
+            _ => Column::Object(vec![Value::Null; count]),
+        }
+    }
 }
 
-/// The column of `cells` (one per record, `None` where the record lacks the field).
-fn classify(cells: &[Option<&Value>]) -> Column {
-    let numbers = cells.iter().flatten().all(|v| v.is_number() || v.is_null());
-    if numbers {
-        return Column::Float(
-            cells
-                .iter()
-                .map(|c| c.and_then(Value::as_f64).unwrap_or(f64::NAN))
-                .collect(),
-        );
+impl Column {
+    /// Stores `value` (moved out, `null` left behind) as entry `row`. `value` is of the kind
+    /// the column was chosen for.
+    fn set(&mut self, row: usize, value: &mut Value) {
+        match self {
+            Self::Float(v) => {
+                if let (Some(slot), Some(x)) = (v.get_mut(row), value.as_f64()) {
+                    *slot = x;
+                }
+            }
+            Self::Bool(v) => {
+                if let (Some(slot), Some(b)) = (v.get_mut(row), value.as_bool()) {
+                    *slot = b;
+                }
+            }
+            Self::Str(v) => {
+                if let (Some(slot), Value::String(s)) = (v.get_mut(row), value) {
+                    *slot = std::mem::take(s);
+                }
+            }
+            Self::Rows { width, data } => {
+                let slots = data.get_mut(row * *width..(row + 1) * *width);
+                if let (Some(slots), Some(items)) = (slots, value.as_array()) {
+                    for (slot, item) in slots.iter_mut().zip(items) {
+                        *slot = item.as_f64().unwrap_or(f64::NAN);
+                    }
+                }
+            }
+            Self::Object(v) => {
+                if let Some(slot) = v.get_mut(row) {
+                    *slot = value.take();
+                }
+            }
+        }
     }
-    if let Some(flags) = cells
-        .iter()
-        .map(|c| c.and_then(Value::as_bool))
-        .collect::<Option<Vec<bool>>>()
-    {
-        return Column::Bool(flags);
-    }
-    if let Some(texts) = cells
-        .iter()
-        .map(|c| c.and_then(Value::as_str).map(str::to_owned))
-        .collect::<Option<Vec<String>>>()
-    {
-        return Column::Str(texts);
-    }
-    if let Some(rows) = number_rows(cells) {
-        return rows;
-    }
-    Column::Object(
-        cells
-            .iter()
-            .map(|c| c.cloned().unwrap_or(Value::Null))
-            .collect(),
-    )
 }
 
-/// The columns of `records`, named by field, in the order the fields first appear.
-pub fn columns(records: &[Value]) -> Vec<(String, Column)> {
+/// The columns of `records`, named by field, in the order the fields first appear. The
+/// records are consumed: strings and JSON values move into the columns.
+pub fn columns(mut records: Vec<Value>) -> Vec<(String, Column)> {
     let count = records.len();
     let mut names: Vec<String> = Vec::new();
     let mut index: HashMap<String, usize> = HashMap::new();
-    let mut cells: Vec<Vec<Option<&Value>>> = Vec::new();
-    let mut scratch = Vec::new();
+    let mut seen: Vec<Seen> = Vec::new();
+    let mut name = String::new();
     for (row, record) in records.iter().enumerate() {
-        scratch.clear();
-        fields(record, &mut scratch);
-        for (name, value) in scratch.drain(..) {
-            let column = match index.get(&name) {
-                Some(&j) => j,
-                None => {
-                    index.insert(name.clone(), names.len());
-                    names.push(name);
-                    cells.push(vec![None; count]);
-                    names.len() - 1
+        visit(
+            record,
+            &mut name,
+            &mut |field, value| match index.get(field) {
+                Some(&j) => {
+                    if let Some(s) = seen.get_mut(j) {
+                        s.update(row, value);
+                    }
                 }
-            };
-            if let Some(cell) = cells.get_mut(column).and_then(|c| c.get_mut(row)) {
-                *cell = Some(value);
-            }
-        }
+                None => {
+                    index.insert(field.to_owned(), names.len());
+                    names.push(field.to_owned());
+                    seen.push(Seen::new(row, value));
+                }
+            },
+        );
     }
-    names
-        .into_iter()
-        .zip(cells.iter().map(|c| classify(c)))
-        .collect()
+    let mut columns: Vec<Column> = seen.iter().map(|s| s.column(count)).collect();
+    for (row, record) in records.iter_mut().enumerate() {
+        visit_mut(record, &mut name, &mut |field, value| {
+            if let Some(c) = index.get(field).and_then(|&j| columns.get_mut(j)) {
+                c.set(row, value);
+            }
+        });
+    }
+    names.into_iter().zip(columns).collect()
 }
 
 #[cfg(test)]
@@ -163,7 +251,7 @@ mod tests {
             json!({"a": 1.5, "n": 3, "ok": true, "s": "x", "v": [1, 2.5], "t": {"sec": 1, "nsec": 5}, "wall_s": 0.25}),
             json!({"a": -2.0, "n": 4, "ok": false, "s": "yz", "v": [3, 4], "t": {"sec": 2, "nsec": 0}}),
         ];
-        let cols = columns(&records);
+        let cols = columns(records.to_vec());
         let names: Vec<&str> = cols.iter().map(|(n, _)| n.as_str()).collect();
         for name in ["a", "n", "ok", "s", "v", "t.sec", "t.nsec", "wall_s"] {
             assert!(names.contains(&name), "{name} in {names:?}");
@@ -194,7 +282,7 @@ mod tests {
             json!({"v": [1, 2], "e": [{"id": "a"}], "m": "x", "b": true, "z": []}),
             json!({"v": [1, 2, 3], "e": [], "m": 2, "z": []}),
         ];
-        let cols = columns(&records);
+        let cols = columns(records.to_vec());
         assert_eq!(
             get(&cols, "v"),
             &Column::Object(vec![json!([1, 2]), json!([1, 2, 3])])
@@ -214,11 +302,11 @@ mod tests {
 
     #[test]
     fn records_that_are_not_objects_are_one_column() {
-        let cols = columns(&[json!(1), json!(2)]);
+        let cols = columns(vec![json!(1), json!(2)]);
         assert_eq!(
             cols,
             vec![(VALUE.to_owned(), Column::Float(vec![1.0, 2.0]))]
         );
-        assert!(columns(&[]).is_empty());
+        assert!(columns(Vec::new()).is_empty());
     }
 }

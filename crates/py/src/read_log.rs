@@ -12,6 +12,7 @@
 
 use std::io;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use host_cli::log::{Log, ReadError, Topic};
 use host_cli::ticks::ns_to_s;
@@ -21,7 +22,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use serde::Serialize;
 
-use crate::arrays::to_array;
+use crate::arrays::{thread_budget, to_array};
 use crate::columns::{Column, columns};
 use crate::json::to_python;
 
@@ -48,30 +49,84 @@ fn table<T: Serialize>(topic: Topic, rows: &[(u64, T)]) -> Result<Option<Table>,
     Ok(Some(Table {
         topic: topic.name(),
         log_time_s: rows.iter().map(|(t, _)| ns_to_s(*t)).collect(),
-        columns: columns(&values),
+        columns: columns(values),
     }))
 }
 
-/// The topics of `log` that have messages, in channel order.
-fn tables(log: &Log) -> Result<Vec<Table>, String> {
+fn topic_table(log: &Log, topic: Topic) -> Result<Option<Table>, String> {
+    match topic {
+        Topic::Target => table(topic, &log.targets),
+        Topic::TipMeasured => table(topic, &log.tip_measured),
+        Topic::TipModel => table(topic, &log.tip_model),
+        Topic::Motors => table(topic, &log.motors),
+        Topic::Tendons => table(topic, &log.tendons),
+        Topic::BoardState => table(topic, &log.states),
+        Topic::BoardEvents => table(topic, &log.events),
+        Topic::BoardStatus => table(topic, &log.statuses),
+        Topic::ExperimentRun => table(topic, &log.runs),
+        Topic::Transforms => table(topic, &log.transforms),
+        Topic::Scene => table(topic, &log.scenes),
+    }
+}
+
+/// The tables of `topics` that have messages in `log`, in the order of `topics`, built on
+/// up to [`thread_budget`] threads (one topic per task).
+fn tables(log: &Log, topics: &[Topic]) -> Result<Vec<Table>, String> {
+    let threads = thread_budget().min(topics.len()).max(1);
+    let next = AtomicUsize::new(0);
+    let work = || {
+        let mut done = Vec::new();
+        loop {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            let Some(&topic) = topics.get(i) else {
+                return done;
+            };
+            done.push((i, topic_table(log, topic)));
+        }
+    };
+    let mut results: Vec<(usize, Result<Option<Table>, String>)> = if threads == 1 {
+        work()
+    } else {
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..threads).map(|_| scope.spawn(work)).collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join()
+                        .unwrap_or_else(|_| vec![(0, Err("a worker thread panicked".to_owned()))])
+                })
+                .collect::<Vec<_>>()
+                .concat()
+        })
+    };
+    results.sort_by_key(|(i, _)| *i);
     let mut out = Vec::new();
-    for topic in Topic::ALL {
-        let t = match topic {
-            Topic::Target => table(topic, &log.targets),
-            Topic::TipMeasured => table(topic, &log.tip_measured),
-            Topic::TipModel => table(topic, &log.tip_model),
-            Topic::Motors => table(topic, &log.motors),
-            Topic::Tendons => table(topic, &log.tendons),
-            Topic::BoardState => table(topic, &log.states),
-            Topic::BoardEvents => table(topic, &log.events),
-            Topic::BoardStatus => table(topic, &log.statuses),
-            Topic::ExperimentRun => table(topic, &log.runs),
-            Topic::Transforms => table(topic, &log.transforms),
-            Topic::Scene => table(topic, &log.scenes),
-        }?;
-        out.extend(t);
+    for (_, t) in results {
+        out.extend(t?);
     }
     Ok(out)
+}
+
+/// The topics named by `names` (every topic for `None`); an unknown name is a `ValueError`
+/// listing the topics.
+fn select(names: Option<Vec<String>>) -> PyResult<Vec<Topic>> {
+    let Some(names) = names else {
+        return Ok(Topic::ALL.to_vec());
+    };
+    let mut topics = Vec::new();
+    for name in names {
+        let topic = Topic::from_name(&name).ok_or_else(|| {
+            let known: Vec<&str> = Topic::ALL.iter().map(|t| t.name()).collect();
+            PyValueError::new_err(format!(
+                "topics: unknown topic '{name}' (topics: {})",
+                known.join(", ")
+            ))
+        })?;
+        if !topics.contains(&topic) {
+            topics.push(topic);
+        }
+    }
+    Ok(topics)
 }
 
 /// Why reading failed, as the Python exception it becomes.
@@ -140,15 +195,22 @@ fn column<'py>(py: Python<'py>, rows: usize, column: Column) -> PyResult<Bound<'
 }
 
 /// Reads the zeroslack MCAP log at `path` (str or os.PathLike) into
-/// `{topic: {column: numpy array}}`; see the module docs for the columns. A missing or
+/// `{topic: {column: numpy array}}`; see the module docs for the columns. `topics` (topic
+/// names) limits what is decoded and returned; `None` is every topic. A missing or
 /// unreadable file raises `OSError` (its subclass for the errno) with the path as
 /// `filename`; a file that is not MCAP, is damaged or has a message that does not decode
 /// raises `ValueError` naming the file (and the topic and time of the message).
 #[pyfunction]
-pub fn read_mcap<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
+#[pyo3(signature = (path, topics = None))]
+pub fn read_mcap<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    topics: Option<Vec<String>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let topics = select(topics)?;
     let tables = py.detach(|| -> Result<Vec<Table>, Failure> {
-        let log = Log::read(&path).map_err(Failure::Read)?;
-        tables(&log).map_err(|reason| Failure::Convert(path.clone(), reason))
+        let log = Log::read_topics(&path, &topics).map_err(Failure::Read)?;
+        tables(&log, &topics).map_err(|reason| Failure::Convert(path.clone(), reason))
     })?;
     let out = PyDict::new(py);
     for t in tables {

@@ -125,6 +125,17 @@ def test_paths_may_be_str_or_pathlike(experiment: Experiment) -> None:
         zs.read_mcap(3)  # type: ignore[arg-type]
 
 
+def test_topics_limit_what_is_read(experiment: Experiment) -> None:
+    some = zs.read_mcap(experiment.log_path, topics=["/tip/measured", "/experiment/run", "/tip/measured"])
+    assert list(some) == ["/tip/measured", "/experiment/run"]
+    np.testing.assert_array_equal(some["/tip/measured"]["ap_deg"], experiment.log["/tip/measured"]["ap_deg"])
+    assert zs.read_mcap(experiment.log_path, topics=[]) == {}
+    with pytest.raises(ValueError, match=r"^topics: unknown topic '/tip' \(topics: /target, "):
+        zs.read_mcap(experiment.log_path, topics=["/target", "/tip"])
+    with pytest.raises(TypeError):
+        zs.read_mcap(experiment.log_path, topics="/target")
+
+
 def test_a_missing_file_is_an_os_error_naming_it(tmp_path: pathlib.Path) -> None:
     path = tmp_path / "nothing.mcap"
     with pytest.raises(FileNotFoundError) as e:

@@ -299,14 +299,18 @@ class MinJerk:
         """Target ``[ap, rl]`` (rad) at time ``t`` (s, measured on the waypoints' clock): a
         float gives shape (2,), shape (M,) gives (M, 2). Held outside the waypoints."""
 
-def read_mcap(path: _Path) -> dict[str, dict[str, npt.NDArray[Any]]]:
+def read_mcap(
+    path: _Path, topics: Sequence[str] | None = None
+) -> dict[str, dict[str, npt.NDArray[Any]]]:
     """A zeroslack MCAP log as numpy columns: ``{topic: {column: array}}``, read and decoded by
     the Rust reader of ``zeroslack report`` (each message checked against its record type).
 
-    Every topic that has messages in the file (``/target``, ``/tip/measured``,
+    Every topic of ``topics`` (default: all of ``/target``, ``/tip/measured``,
     ``/tip/model``, ``/motors``, ``/tendons``, ``/board/state``, ``/board/events``,
-    ``/board/status``, ``/experiment/run``, ``/transforms``, ``/scene``) maps to its columns,
-    one entry per message in file order:
+    ``/board/status``, ``/experiment/run``, ``/transforms``, ``/scene``) that has messages in
+    the file maps to its columns, one entry per message in file order (naming fewer topics
+    decodes less: ``/scene`` is the slowest to convert). An unknown topic name is a
+    ``ValueError``. The columns:
 
     - ``log_time_s``: the message's log time (board time, s), float64;
     - one column per JSON field of the record, named as in the log (units in the names:

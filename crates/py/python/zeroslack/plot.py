@@ -185,7 +185,8 @@ def figure2(
     panels also show the input; the loop panels the line output = input. All four share one
     angle range (deg).
 
-    ``log`` is a dict from ``zeroslack.read_mcap`` or the path of an MCAP log; ``axis`` and
+    ``log`` is a dict from ``zeroslack.read_mcap`` or the path of an MCAP log (of which only
+    ``/experiment/run``, ``/target`` and ``/tip/measured`` are read); ``axis`` and
     ``trial`` pick the run pair. With ``save``, the figure is also written there (the format
     from the file name's extension, at ``dpi``).
 
@@ -204,7 +205,7 @@ def figure2(
     source = None
     if isinstance(log, (str, os.PathLike)):
         source = os.fspath(log)
-        log = read_mcap(log)
+        log = read_mcap(log, topics=[_RUNS, _TARGET, _MEASURED])
     if isinstance(trial, bool) or int(trial) != trial:
         raise ValueError(f"trial must be an integer, got {trial!r}")
     off = run_samples(log, axis, int(trial), compensated=False)
