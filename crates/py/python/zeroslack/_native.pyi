@@ -373,7 +373,8 @@ def run_experiment(
     (``None`` when not measurable), ``simulated_s`` (board time), ``wall_s``, ``runs`` (one
     dict per run), ``log``, ``log_bytes``, ``log_bytes_per_tick`` and ``board``.
 
-    Runs with the GIL released. Ctrl-C (``KeyboardInterrupt``) holds and stops the board and
+    The progress bar (``no_progress=False``) is drawn on stderr only when stderr is a
+    terminal, as on the command line. Runs with the GIL released. Ctrl-C (``KeyboardInterrupt``) holds and stops the board and
     finishes the log, as on the command line, then raises.
 
     Raises ``TypeError`` for an unknown option or a value of the wrong kind (a bool for a
