@@ -7,6 +7,12 @@
 //! simulated second (1000 ticks, 10 000 plant substeps); the bench also prints the real-time
 //! factor (1 s divided by that time) by wall clock and by this thread's CPU time. Target:
 //! at least 1000x real time.
+//!
+//! The host is not part of firmware + plant, so the bench also measures the board alone: the
+//! bytes the host wrote at every tick of a recorded run are replayed, at the same ticks, into
+//! a simulator in the same starting state (the run is deterministic, and the replay is
+//! checked to end in the same plant state), and the board's output is encoded into the pipe
+//! as before but not decoded. Both figures are printed.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::hint::black_box;
@@ -29,6 +35,9 @@ struct Host {
     rx: Vec<u8>,
     next_tick: u32,
     telemetry: u64,
+    /// When recording: the bytes written to the board before each tick, one entry per tick.
+    recorded: Option<Vec<Vec<u8>>>,
+    pending: Vec<u8>,
 }
 
 impl Host {
@@ -50,7 +59,14 @@ impl Host {
         let now = self.now_us();
         while let Some(f) = self.sender.poll(now) {
             let f = f.to_vec();
-            self.sim.host_write(&f);
+            self.write(&f);
+        }
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        self.sim.host_write(bytes);
+        if self.recorded.is_some() {
+            self.pending.extend_from_slice(bytes);
         }
     }
 
@@ -58,10 +74,13 @@ impl Host {
         let now = self.now_us();
         let (_, f) = self.sender.send(msg, now).expect("send");
         let f = f.to_vec();
-        self.sim.host_write(&f);
+        self.write(&f);
     }
 
     fn tick(&mut self) {
+        if let Some(r) = self.recorded.as_mut() {
+            r.push(std::mem::take(&mut self.pending));
+        }
         self.sim.tick().unwrap();
         self.pump();
     }
@@ -100,6 +119,8 @@ fn ready_host(fw: FirmwareConfig) -> Host {
         rx: Vec::new(),
         next_tick: 0,
         telemetry: 0,
+        recorded: None,
+        pending: Vec::new(),
     };
     h.tick();
     h.send(&HostMsg::hello(1));
@@ -139,6 +160,69 @@ fn bench(c: &mut Criterion) {
     let mut quiet = ready_host(fw);
     quiet.one_second();
     report(&mut quiet, "telemetry off");
+
+    board_alone(c);
+}
+
+/// The board alone: a recorded host's bytes replayed into the simulator at the same ticks;
+/// the board encodes its answers and telemetry into the pipe, nobody decodes them.
+fn board_alone(c: &mut Criterion) {
+    let seconds = 21;
+    let mut host = ready_host(FirmwareConfig::default());
+    let start = host.sim.clone();
+    host.recorded = Some(Vec::new());
+    for _ in 0..seconds {
+        host.one_second();
+    }
+    let script = host.recorded.take().unwrap();
+    assert_eq!(script.len(), seconds * 1000);
+
+    let mut sink = Vec::new();
+    // The replay reproduces the recorded run exactly.
+    let mut check = start.clone();
+    replay(&mut check, &script, &mut sink);
+    assert_eq!(
+        check.plant().rod_positions(),
+        host.sim.plant().rod_positions()
+    );
+    assert_eq!(check.firmware().state(), BoardState::Tracking);
+
+    // Criterion: the first tracking second, from a fresh copy of the start each time.
+    let first = script.get(..1000).unwrap();
+    c.bench_function(
+        "firmware + plant + board encoding (host replayed): 1 simulated second",
+        |b| {
+            b.iter_batched_ref(
+                || start.clone(),
+                |sim| replay(black_box(sim), first, &mut sink),
+                criterion::BatchSize::LargeInput,
+            )
+        },
+    );
+
+    // All 21 recorded seconds, by wall clock and CPU time.
+    let mut sim = start.clone();
+    let t0 = Instant::now();
+    let cpu0 = cpu_time_s();
+    replay(&mut sim, &script, &mut sink);
+    let wall = t0.elapsed().as_secs_f64();
+    let cpu = cpu_time_s().zip(cpu0).map(|(a, b)| a - b);
+    assert_eq!(sim.firmware().state(), BoardState::Tracking);
+    let s = seconds as f64;
+    println!(
+        "firmware + plant + board encoding (host replayed, telemetry every tick): {seconds} \
+         simulated s in {wall:.3} s wall: {:.0}x real time ({:.2} us per 1 ms tick)",
+        s / wall,
+        wall / s * 1e3,
+    );
+    if let Some(cpu) = cpu {
+        println!(
+            "firmware + plant + board encoding (host replayed): by this thread's CPU time \
+             {cpu:.3} s: {:.0}x real time ({:.2} us per tick)",
+            s / cpu,
+            cpu / s * 1e3
+        );
+    }
 }
 
 /// Runs 20 simulated seconds and prints the real-time factor by wall clock and CPU time.
@@ -170,6 +254,17 @@ fn report(host: &mut Host, what: &str) {
             "firmware + plant ({what}): by this thread's CPU time {cpu:.3} s: {:.0}x real time",
             f64::from(seconds) / cpu
         );
+    }
+}
+
+/// Writes each tick's recorded bytes to the board and runs the tick; the board's output is
+/// moved out of the pipe and dropped.
+fn replay(sim: &mut Simulator, chunks: &[Vec<u8>], sink: &mut Vec<u8>) {
+    for bytes in chunks {
+        sim.host_write(bytes);
+        sim.tick().unwrap();
+        sink.clear();
+        sim.host_read(sink);
     }
 }
 

@@ -16,12 +16,14 @@
 
 use core::fmt;
 
-use crc::{CRC_32_ISO_HDLC, Crc};
+use crc::{CRC_32_ISO_HDLC, Crc, Table};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-/// The frame CRC (and the calibration checksum): CRC-32/ISO-HDLC.
-pub(crate) const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
+/// The frame CRC (and the calibration checksum): CRC-32/ISO-HDLC, computed slice-by-16 (a
+/// 16 KiB table built at compile time; 16 bytes per step instead of one, same values). A
+/// `static`, so every use shares the one table.
+pub(crate) static CRC32: Crc<u32, Table<16>> = Crc::<u32, Table<16>>::new(&CRC_32_ISO_HDLC);
 
 /// Bytes of the sequence number at the start of a decoded frame.
 pub const SEQ_LEN: usize = 2;
@@ -94,9 +96,84 @@ pub fn encode_frame<'o, M: Serialize + ?Sized>(
     let src = raw
         .get(..crc_at + CRC_LEN)
         .ok_or(EncodeError::PayloadTooLarge)?;
-    let n = cobs::try_encode(src, out).map_err(|_| EncodeError::BufferTooSmall)?;
+    let n = cobs_encode(src, out).ok_or(EncodeError::BufferTooSmall)?;
     *out.get_mut(n).ok_or(EncodeError::BufferTooSmall)? = SYNC;
     out.get(..=n).ok_or(EncodeError::BufferTooSmall)
+}
+
+/// COBS-encodes `src` into `out`; returns the encoded length (no sync byte), or `None` if
+/// `out` is too short. The same bytes as `cobs::encode` (the frames are pinned by golden
+/// tests): each block is a code byte `1 + run` followed by a run of up to 254 non-zero bytes;
+/// a zero ends a block, a run of 254 ends one with code `0xFF` and no zero, and input that
+/// ends right after such a block adds no empty one. Runs are found eight bytes at a time and
+/// copied whole (frame payloads are mostly long zero-free runs).
+fn cobs_encode(src: &[u8], out: &mut [u8]) -> Option<usize> {
+    let (mut r, mut w) = (0usize, 0usize);
+    loop {
+        let rest = src.get(r..)?;
+        let limit = rest.len().min(254);
+        let block = rest.get(..limit)?;
+        let run = first_zero(block).unwrap_or(limit);
+        *out.get_mut(w)? = run as u8 + 1;
+        out.get_mut(w + 1..w + 1 + run)?
+            .copy_from_slice(block.get(..run)?);
+        w += run + 1;
+        r += run;
+        if run < limit {
+            // A zero ends the block; it is implied by the code byte.
+            r += 1;
+        } else if run < 254 || r == src.len() {
+            // The end of the input (after a full block: no empty block).
+            return Some(w);
+        }
+    }
+}
+
+/// Index of the first zero byte of `bytes`, eight bytes per step (the classic "has a zero
+/// byte" test: `(v - 0x01..) & !v & 0x80..` marks the first zero's high bit exactly).
+#[inline]
+fn first_zero(bytes: &[u8]) -> Option<usize> {
+    const LO: u64 = 0x0101_0101_0101_0101;
+    const HI: u64 = 0x8080_8080_8080_8080;
+    let mut chunks = bytes.chunks_exact(8);
+    let mut base = 0;
+    for c in &mut chunks {
+        let mut word = [0u8; 8];
+        word.copy_from_slice(c);
+        let v = u64::from_le_bytes(word);
+        let z = v.wrapping_sub(LO) & !v & HI;
+        if z != 0 {
+            return Some(base + (z.trailing_zeros() / 8) as usize);
+        }
+        base += 8;
+    }
+    chunks
+        .remainder()
+        .iter()
+        .position(|&b| b == 0)
+        .map(|i| base + i)
+}
+
+/// Decodes a COBS block sequence in place (`buf` holds no zero byte: the frame decoder splits
+/// at the sync byte); returns the decoded length, or `None` where a code byte runs past the
+/// end. The same result as `cobs::decode_in_place_report` with every byte parsed.
+fn cobs_decode_in_place(buf: &mut [u8]) -> Option<usize> {
+    let len = buf.len();
+    let (mut s, mut d) = (0usize, 0usize);
+    while s < len {
+        let code = usize::from(*buf.get(s)?);
+        if code == 0 || s + code > len {
+            return None;
+        }
+        buf.copy_within(s + 1..s + code, d);
+        d += code - 1;
+        s += code;
+        if code != 0xFF && s < len {
+            *buf.get_mut(d)? = 0;
+            d += 1;
+        }
+    }
+    Some(d)
 }
 
 /// Why a frame was refused. Every error is counted in [`FrameStats`].
@@ -245,12 +322,25 @@ impl FrameDecoder {
 
     /// Takes one byte; at a sync byte that ends a non-empty frame, returns that frame or why it
     /// was refused.
+    ///
+    /// Inlined: a data byte only stores itself; the end of a frame is handled out of line.
+    #[inline]
     pub fn push(&mut self, byte: u8) -> Option<Result<RawFrame<'_>, FrameError>> {
+        if self.take_data(byte) {
+            return None;
+        }
+        self.end_frame()
+    }
+
+    /// Counts `byte` and, unless it is the sync byte, stores it (or notes the overflow);
+    /// returns whether it was a data byte.
+    #[inline(always)]
+    fn take_data(&mut self, byte: u8) -> bool {
         self.stats.bytes = self.stats.bytes.wrapping_add(1);
-        if byte != SYNC {
-            if self.overflow {
-                return None;
-            }
+        if byte == SYNC {
+            return false;
+        }
+        if !self.overflow {
             match self.buf.get_mut(self.len) {
                 Some(slot) => {
                     *slot = byte;
@@ -258,8 +348,12 @@ impl FrameDecoder {
                 }
                 None => self.overflow = true,
             }
-            return None;
         }
+        true
+    }
+
+    /// The sync byte: the frame so far, or why it was refused (`None` if empty).
+    fn end_frame(&mut self) -> Option<Result<RawFrame<'_>, FrameError>> {
         let len = core::mem::replace(&mut self.len, 0);
         if core::mem::replace(&mut self.overflow, false) {
             self.stats.oversize = self.stats.oversize.wrapping_add(1);
@@ -277,9 +371,9 @@ impl FrameDecoder {
             stats.oversize = stats.oversize.wrapping_add(1);
             return Err(FrameError::Oversize);
         };
-        let n = match cobs::decode_in_place_report(encoded) {
-            Ok(r) if r.parsed_size() == len => r.frame_size(),
-            _ => {
+        let n = match cobs_decode_in_place(encoded) {
+            Some(n) => n,
+            None => {
                 stats.cobs_errors = stats.cobs_errors.wrapping_add(1);
                 return Err(FrameError::Cobs);
             }
@@ -313,11 +407,20 @@ impl FrameDecoder {
 
     /// Takes one byte; at the end of a frame, returns its sequence number and message, or why
     /// it was refused. Unparsable payloads are counted in [`FrameStats::malformed`].
+    #[inline]
     pub fn push_msg<M: DeserializeOwned>(
         &mut self,
         byte: u8,
     ) -> Option<Result<(u16, M), FrameError>> {
-        let result = match self.push(byte)? {
+        if self.take_data(byte) {
+            return None;
+        }
+        self.end_msg()
+    }
+
+    /// [`Self::push_msg`] at a sync byte.
+    fn end_msg<M: DeserializeOwned>(&mut self) -> Option<Result<(u16, M), FrameError>> {
+        let result = match self.end_frame()? {
             Ok(frame) => frame.parse::<M>().map(|m| (frame.seq, m)),
             Err(e) => return Some(Err(e)),
         };
@@ -365,5 +468,95 @@ impl<M: DeserializeOwned> Iterator for Feed<'_, '_, M> {
             }
         }
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::indexing_slicing)]
+    use super::*;
+
+    /// The frame encoder's COBS agrees byte for byte with the `cobs` crate's, on empty input,
+    /// zeros, runs around the 254-byte block length and pseudo-random frames.
+    #[test]
+    fn cobs_encode_matches_the_cobs_crate() {
+        let mut inputs: std::vec::Vec<std::vec::Vec<u8>> = vec![vec![], vec![0], vec![0, 0]];
+        for n in [1, 253, 254, 255, 256, 507, 508, 509] {
+            inputs.push(vec![7; n]);
+            let mut v = vec![7; n];
+            v.push(0);
+            inputs.push(v);
+            let mut v = vec![0];
+            v.extend(std::iter::repeat_n(9u8, n));
+            inputs.push(v);
+        }
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        for len in 0..MAX_RAW_FRAME {
+            let v = (0..len)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    // Zeros about one byte in eight, and long zero-free stretches.
+                    if x % 8 == 0 && len % 3 != 0 {
+                        0
+                    } else {
+                        (x >> 8) as u8 | 1
+                    }
+                })
+                .collect();
+            inputs.push(v);
+        }
+        for src in &inputs {
+            let mut ours = [0xAAu8; MAX_ENCODED + 8];
+            let mut theirs = [0xAAu8; MAX_ENCODED + 8];
+            let n = cobs_encode(src, &mut ours).unwrap();
+            let m = cobs::try_encode(src, &mut theirs).unwrap();
+            assert_eq!(n, m, "length of {} bytes", src.len());
+            assert_eq!(ours[..n], theirs[..m], "{src:?}");
+            // And back: the decoder agrees with the crate's.
+            let mut a = ours[..n].to_vec();
+            assert_eq!(cobs_decode_in_place(&mut a), Some(src.len()));
+            assert_eq!(&a[..src.len()], &src[..]);
+            // Too short a buffer is refused, never a panic.
+            if n > 0 {
+                assert_eq!(cobs_encode(src, &mut ours[..n - 1]), None);
+            }
+        }
+    }
+
+    /// On any zero-free input, valid or not, the decoder gives what the `cobs` crate's does
+    /// (an error where it errs or leaves bytes unparsed).
+    #[test]
+    fn cobs_decode_matches_the_cobs_crate() {
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for len in 1..600 {
+            for _ in 0..4 {
+                let src: std::vec::Vec<u8> = (0..len)
+                    .map(|_| {
+                        x ^= x << 13;
+                        x ^= x >> 7;
+                        x ^= x << 17;
+                        // Small codes often (short blocks, overruns), any byte but zero.
+                        if x % 4 == 0 {
+                            (x >> 8) as u8 % 12 + 1
+                        } else {
+                            (x >> 8) as u8 | 1
+                        }
+                    })
+                    .collect();
+                let mut ours = src.clone();
+                let mut theirs = src.clone();
+                let expected = match cobs::decode_in_place_report(&mut theirs) {
+                    Ok(r) if r.parsed_size() == len => Some(r.frame_size()),
+                    _ => None,
+                };
+                let got = cobs_decode_in_place(&mut ours);
+                assert_eq!(got, expected, "{src:?}");
+                if let Some(n) = got {
+                    assert_eq!(ours[..n], theirs[..n]);
+                }
+            }
+        }
     }
 }
