@@ -70,6 +70,26 @@ fn bench(c: &mut Criterion) {
             cpu / substeps * 1e9
         );
     }
+    print_digest();
+}
+
+/// The state after 5 simulated seconds of the benched motion from a fresh plant, printed in
+/// full precision: an optimisation that keeps the arithmetic keeps these digits.
+fn print_digest() {
+    let mut plant = loaded_plant();
+    let base = plant.rod_positions();
+    for k in 1..=5000u64 {
+        let s = (k as f64 * 1e-3 * std::f64::consts::TAU / 8.0).sin();
+        let sp = [base[0] + 1.5e-3 * s, base[1], base[2] - 1.5e-3 * s, base[3]];
+        plant.set_positions(&sp);
+        plant.advance(1e-3).unwrap();
+    }
+    println!(
+        "plant state digest: rods {:?} curvature {:?} distal tensions {:?}",
+        plant.rod_positions(),
+        plant.curvature(),
+        plant.distal_tensions()
+    );
 }
 
 /// CPU time (s) this thread has run, from `/proc/thread-self/schedstat` (Linux only).
