@@ -77,6 +77,40 @@ impl CalibrationFile {
     }
 }
 
+impl From<&CatheterParams<4>> for CalibrationFile {
+    /// Every key set from `p` (the bending envelope in degrees, the rest in SI units).
+    fn from(p: &CatheterParams<4>) -> Self {
+        Self {
+            l0_m: Some(p.l0),
+            kb_nm2: Some(p.kb),
+            dx_m: Some(p.dx),
+            dy_m: Some(p.dy),
+            lt_m: Some(p.lt),
+            kt_n: Some(p.kt),
+            tmin_n: Some(p.tmin),
+            tmax_n: Some(p.tmax),
+            spool_ratio: Some(p.spool_ratio),
+            stroke_m: Some(p.stroke),
+            motor_force_max_n: Some(p.motor_force_max),
+            max_bending_angle_deg: Some(p.max_bending_angle.to_degrees()),
+        }
+    }
+}
+
+/// The text of a calibration file holding every value of `params` (the keys [`load`] reads),
+/// after a `#` comment line per line of `header`.
+pub fn to_toml(params: &CatheterParams<4>, header: &str) -> Result<String, CliError> {
+    let body = toml::to_string(&CalibrationFile::from(params)).map_err(CliError::failure)?;
+    let mut text = String::new();
+    for line in header.lines() {
+        text.push_str("# ");
+        text.push_str(line);
+        text.push('\n');
+    }
+    text.push_str(&body);
+    Ok(text)
+}
+
 /// Reads and validates a calibration file; errors name the file and the key.
 pub fn load(path: &Path) -> Result<CatheterParams<4>, CliError> {
     let name = path.display();
@@ -107,6 +141,26 @@ mod tests {
     }
 
     #[test]
+    fn written_files_load_back_to_the_same_parameters() {
+        let mut p = CatheterParams::<4> {
+            kb: [1.234_567_890_123e-4, 2.5e-4],
+            ..CatheterParams::default()
+        };
+        p.dx[1] = 1.0e-5;
+        let text = to_toml(&p, "made by a test\nsecond line").unwrap();
+        assert!(
+            text.starts_with("# made by a test\n# second line\n"),
+            "{text}"
+        );
+        let f: CalibrationFile = toml::from_str(&text).unwrap();
+        let q = f.params();
+        assert_eq!(q.kb, p.kb);
+        assert_eq!(q.dx, p.dx);
+        assert_eq!(q.dy, p.dy);
+        assert!((q.max_bending_angle - p.max_bending_angle).abs() < 1e-12);
+    }
+
+    #[test]
     fn invalid_values_name_the_file_and_key() {
         let dir = std::env::temp_dir().join(format!("zs-cal-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -114,7 +168,11 @@ mod tests {
         std::fs::write(&path, "l0_m = -1.0\n").unwrap();
         let e = load(&path).unwrap_err();
         assert_eq!(e.code, 2);
-        assert!(e.message.contains("cal.toml") && e.message.contains("l0"), "{}", e.message);
+        assert!(
+            e.message.contains("cal.toml") && e.message.contains("l0"),
+            "{}",
+            e.message
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

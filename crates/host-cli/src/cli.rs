@@ -1,4 +1,4 @@
-//! The command line: `zeroslack experiment | stream | status | report`.
+//! The command line: `zeroslack experiment | calibrate | stream | status | report`.
 //!
 //! Flags carry their unit in their name (`--amplitude-deg`, `--period-s`). Numbers are checked
 //! as they are parsed (finite, positive where it matters), so a bad flag ends with clap's usage
@@ -23,6 +23,7 @@ shows a board's status, and recomputes the paper's Table 1 and Fig. 2 from MCAP 
 const EXAMPLES: &str = "\
 Examples:
   zeroslack experiment                       the paper's validation in process, Table 1
+  zeroslack calibrate --write-calibration cal.toml   identify K and D, then --calibration cal.toml
   zeroslack stream traj.csv --connect 127.0.0.1:7878
   zeroslack status --json
   zeroslack report runs/experiment.mcap --plot fig2.png --json table.json";
@@ -48,6 +49,16 @@ Examples:
   zeroslack experiment --axes ap --trials 1 --amplitude-deg 45 --out runs/ap.mcap --json ap.json
   zeroslack experiment --connect 127.0.0.1:7878 --calibration cal.toml")]
     Experiment(ExperimentArgs),
+    /// Identify the controller's bending stiffnesses K and tendon layout D (the paper's
+    /// calibration loop): per iteration one sinusoid per axis without compensation, the
+    /// measured gain and cross-coupling fitted against the desired angle, K and D updated,
+    /// until the parameters converge; then write them as a calibration file.
+    #[command(after_help = "\
+Examples:
+  zeroslack calibrate --write-calibration cal.toml
+  zeroslack calibrate --connect 127.0.0.1:7878 --iterations 8 --tolerance 0.005 --write-calibration cal.toml
+  zeroslack experiment --calibration cal.toml")]
+    Calibrate(CalibrateArgs),
     /// Stream a trajectory file (columns t_s, ap_deg, rl_deg) to the board, logging
     /// everything and showing a live progress line.
     #[command(after_help = "\
@@ -214,6 +225,47 @@ impl ExperimentArgs {
         self.out
             .clone()
             .unwrap_or_else(|| default_log_path("experiment"))
+    }
+}
+
+/// `zeroslack calibrate`.
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct CalibrateArgs {
+    /// The board (`--calibration` is the initial guess; default the paper's defaults).
+    #[command(flatten)]
+    pub board: BoardArgs,
+    /// Most calibration iterations (each runs one sinusoid per axis).
+    #[arg(long, value_name = "N", default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=100))]
+    pub iterations: u32,
+    /// Stop when every parameter's relative change in an iteration is below this.
+    #[arg(long, value_name = "REL", default_value_t = 0.01, value_parser = positive, allow_negative_numbers = true)]
+    pub tolerance: f64,
+    /// Amplitude of the sinusoidal bending-angle target.
+    #[arg(long, value_name = "DEG", default_value_t = 45.0, value_parser = positive, allow_negative_numbers = true)]
+    pub amplitude_deg: f64,
+    /// Period of the sinusoid.
+    #[arg(long, value_name = "S", default_value_t = 8.0, value_parser = positive, allow_negative_numbers = true)]
+    pub period_s: f64,
+    /// Full-amplitude cycles per calibration run.
+    #[arg(long, value_name = "N", default_value_t = 1.0, value_parser = positive, allow_negative_numbers = true)]
+    pub cycles: f64,
+    /// Ease-in and ease-out of each sinusoid.
+    #[arg(long, value_name = "S", default_value_t = 2.0, value_parser = non_negative, allow_negative_numbers = true)]
+    pub ease_s: f64,
+    /// MCAP log to write [default: runs/calibrate-UNIXTIME.mcap].
+    #[arg(long, value_name = "FILE.mcap")]
+    pub out: Option<PathBuf>,
+    /// Calibration file (TOML) to write with the identified parameters.
+    #[arg(long, value_name = "FILE.toml", required = true)]
+    pub write_calibration: PathBuf,
+}
+
+impl CalibrateArgs {
+    /// The log path: `--out` or a fresh name under `runs/`.
+    pub fn out_path(&self) -> PathBuf {
+        self.out
+            .clone()
+            .unwrap_or_else(|| default_log_path("calibrate"))
     }
 }
 
@@ -468,7 +520,7 @@ mod tests {
     #[test]
     fn every_command_has_an_example() {
         let mut cmd = Cli::command();
-        for sub in ["experiment", "stream", "status", "report"] {
+        for sub in ["experiment", "calibrate", "stream", "status", "report"] {
             let help = cmd
                 .find_subcommand_mut(sub)
                 .unwrap()

@@ -14,7 +14,8 @@
 //! - [`output`]: output files written whole or not at all;
 //! - [`pose`]: model and measured tip poses on the host;
 //! - [`board`], [`recorder`], [`experiment`]: board sessions, what they log, and the
-//!   paper's experiment.
+//!   paper's experiment;
+//! - [`calibrate`]: the paper's parameter identification (K and D) as `zeroslack calibrate`.
 #![cfg_attr(
     test,
     allow(
@@ -26,6 +27,7 @@
 )]
 
 pub mod board;
+pub mod calibrate;
 pub mod calibration_file;
 pub mod cli;
 pub mod error;

@@ -29,6 +29,14 @@ fn run(cli: Cli) -> Result<(), CliError> {
             }
             Ok(())
         }
+        Command::Calibrate(args) => {
+            let stop = ctrl_c();
+            let report = host_cli::calibrate::run_report(&args, stop, &mut |line| {
+                println!("{line}");
+            })?;
+            print!("{}", report.text);
+            Ok(())
+        }
         Command::Stream(args) => {
             let stop = ctrl_c();
             print!("{}", host_cli::stream::run(&args, !args.no_progress, stop)?);

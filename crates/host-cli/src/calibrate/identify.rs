@@ -1,0 +1,218 @@
+//! The arithmetic of the calibration loop: fitting gain and cross-coupling to one run's
+//! aligned samples, and the parameter update that drives the gains to 1 and the coupling to 0.
+//! See the parent module's docs for the equations.
+
+use zeroslack_core::geometry::Axis;
+use zeroslack_core::params::CatheterParams;
+
+use crate::metrics::AlignedSample;
+use crate::pose::on_axis;
+
+/// Least-squares fit of one run on `axis`: measured against desired angle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisFit {
+    /// Slope of the measured angle on the run's axis against the desired one (1: the
+    /// controller bends as far as asked).
+    pub gain: f64,
+    /// Slope of the measured angle on the other axis against the desired one (rad per rad).
+    pub coupling: f64,
+    /// Samples fitted.
+    pub samples: usize,
+}
+
+/// Slope of `y` on `x` with an intercept: `cov(x, y) / var(x)`; `None` when `x` does not vary.
+fn slope(x: &[f64], y: &[f64]) -> Option<f64> {
+    let n = x.len().min(y.len());
+    if n < 2 {
+        return None;
+    }
+    let nf = n as f64;
+    let mx = x.iter().take(n).sum::<f64>() / nf;
+    let my = y.iter().take(n).sum::<f64>() / nf;
+    let (mut sxx, mut sxy) = (0.0, 0.0);
+    for (a, b) in x.iter().zip(y.iter()) {
+        sxx += (a - mx) * (a - mx);
+        sxy += (a - mx) * (b - my);
+    }
+    let s = sxy / sxx;
+    (sxx > 0.0 && s.is_finite()).then_some(s)
+}
+
+/// The other axis.
+pub fn other(axis: Axis) -> Axis {
+    match axis {
+        Axis::Ap => Axis::Rl,
+        Axis::Rl => Axis::Ap,
+    }
+}
+
+/// Fits gain and coupling of a run on `axis` (see the module docs); `None` when the
+/// desired angle does not vary over the samples or a slope is not finite.
+pub fn fit_axis(samples: &[AlignedSample], axis: Axis) -> Option<AxisFit> {
+    let d: Vec<f64> = samples.iter().map(|s| on_axis(s.desired, axis)).collect();
+    let m: Vec<f64> = samples.iter().map(|s| on_axis(s.measured, axis)).collect();
+    let o: Vec<f64> = samples
+        .iter()
+        .map(|s| on_axis(s.measured, other(axis)))
+        .collect();
+    Some(AxisFit {
+        gain: slope(&d, &m)?,
+        coupling: slope(&d, &o)?,
+        samples: samples.len(),
+    })
+}
+
+/// The layout rotation (rad) that cancels the coupling of the AP and RL fits:
+/// `atan2((c_ap - c_rl) / 2, (g_ap + g_rl) / 2)`.
+pub fn rotation_error(ap: &AxisFit, rl: &AxisFit) -> f64 {
+    (0.5 * (ap.coupling - rl.coupling)).atan2(0.5 * (ap.gain + rl.gain))
+}
+
+/// `params` with the tendon layout `(dx_i, dy_i)` of `base` rotated by `angle` (rad)
+/// about the catheter axis (counter-clockwise from +x towards +y).
+pub fn rotated(
+    base: &CatheterParams<4>,
+    params: &CatheterParams<4>,
+    angle: f64,
+) -> CatheterParams<4> {
+    let (s, c) = angle.sin_cos();
+    let mut out = *params;
+    for ((x, y), (bx, by)) in out
+        .dx
+        .iter_mut()
+        .zip(out.dy.iter_mut())
+        .zip(base.dx.iter().zip(base.dy.iter()))
+    {
+        *x = c * bx - s * by;
+        *y = s * bx + c * by;
+    }
+    out
+}
+
+/// The model's sensitivity of the commanded tendon displacement to `Kb` at fixed curvature,
+/// `d ln y / d ln Kb = Kb c_t / (l0 r^2 + Kb c_t)`, with `c_t` the mean tendon compliance
+/// `lt / kt` (m/N) and `r^2` the mean squared tendon offset (m^2): the first slope of the
+/// gain's secant. Clamped to `[0.05, 1]`.
+pub fn model_sensitivity(p: &CatheterParams<4>, kb: f64) -> f64 {
+    let ct =
+        p.lt.iter()
+            .zip(p.kt.iter())
+            .map(|(l, k)| l / k)
+            .sum::<f64>()
+            / 4.0;
+    let r2 =
+        p.dx.iter()
+            .zip(p.dy.iter())
+            .map(|(x, y)| x * x + y * y)
+            .sum::<f64>()
+            / 4.0;
+    let s = kb * ct / (p.l0 * r2 + kb * ct);
+    if s.is_finite() {
+        s.clamp(0.05, 1.0)
+    } else {
+        0.5
+    }
+}
+
+/// Largest change of `ln Kb` in one iteration: a factor of 2.
+const MAX_LOG_STEP: f64 = std::f64::consts::LN_2;
+
+/// The secant on `ln g(ln Kb)` for one axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GainSecant {
+    /// Current slope `d ln g / d ln Kb`.
+    pub sensitivity: f64,
+    last: Option<(f64, f64)>,
+}
+
+impl GainSecant {
+    /// A secant starting from `sensitivity`.
+    pub fn new(sensitivity: f64) -> Self {
+        Self {
+            sensitivity,
+            last: None,
+        }
+    }
+
+    /// The next `Kb` (N m^2) after measuring `gain` with `kb`: `ln Kb' = ln Kb - ln g / s`,
+    /// `s` the secant slope through the last two measurements when they are far enough
+    /// apart (|d ln Kb| > 0.5 %) and the slope is plausible (0.05 ..= 2), else the previous
+    /// one; the step is at most a factor of 2. `None` when `gain` is not positive.
+    pub fn next(&mut self, kb: f64, gain: f64) -> Option<f64> {
+        if !(gain > 0.0 && kb > 0.0 && gain.is_finite()) {
+            return None;
+        }
+        let (lk, lg) = (kb.ln(), gain.ln());
+        if let Some((pk, pg)) = self.last
+            && (lk - pk).abs() > 5e-3
+        {
+            let s = (lg - pg) / (lk - pk);
+            if (0.05..=2.0).contains(&s) {
+                self.sensitivity = s;
+            }
+        }
+        self.last = Some((lk, lg));
+        let step = (-lg / self.sensitivity).clamp(-MAX_LOG_STEP, MAX_LOG_STEP);
+        Some((lk + step).exp())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn samples(axis: Axis, gain: f64, coupling: f64) -> Vec<AlignedSample> {
+        (0..200)
+            .map(|k| {
+                let d = (k as f64 * 0.1).sin() * 0.8;
+                let mut desired = [0.0; 2];
+                let mut measured = [0.0; 2];
+                desired[axis.index()] = d;
+                measured[axis.index()] = gain * d + 0.01;
+                measured[other(axis).index()] = coupling * d - 0.02;
+                AlignedSample {
+                    t_s: k as f64,
+                    desired,
+                    measured,
+                    position_error: 0.0,
+                    angle_error: 0.0,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fit_recovers_gain_and_coupling_despite_offsets() {
+        let f = fit_axis(&samples(Axis::Rl, 0.87, -0.04), Axis::Rl).unwrap();
+        assert!((f.gain - 0.87).abs() < 1e-12 && (f.coupling + 0.04).abs() < 1e-12);
+        assert!(fit_axis(&samples(Axis::Ap, 1.0, 0.0)[..1], Axis::Ap).is_none());
+    }
+
+    #[test]
+    fn a_rotated_plant_gives_the_rotation_back() {
+        // measured = g R(phi) desired: AP run couples +g sin(phi), RL run -g sin(phi).
+        let (g, phi) = (0.9f64, 0.07f64);
+        let ap = fit_axis(&samples(Axis::Ap, g * phi.cos(), g * phi.sin()), Axis::Ap).unwrap();
+        let rl = fit_axis(&samples(Axis::Rl, g * phi.cos(), -g * phi.sin()), Axis::Rl).unwrap();
+        assert!((rotation_error(&ap, &rl) - phi).abs() < 1e-12);
+        let base = CatheterParams::<4>::default();
+        let r = rotated(&base, &base, std::f64::consts::FRAC_PI_2);
+        assert!((r.dx[0] - base.dx[3]).abs() < 1e-15 && (r.dy[0] - base.dy[1]).abs() < 1e-15);
+    }
+
+    #[test]
+    fn secant_converges_on_a_power_law_plant() {
+        // g = (Kb / 3e-4)^0.4: the gain is 1 at Kb = 3e-4.
+        let plant = |kb: f64| (kb / 3e-4f64).powf(0.4);
+        let mut sec = GainSecant::new(0.27);
+        let mut kb = 2e-4;
+        for _ in 0..6 {
+            kb = sec.next(kb, plant(kb)).unwrap();
+        }
+        assert!((kb / 3e-4 - 1.0).abs() < 1e-6, "{kb}");
+        assert!((sec.sensitivity - 0.4).abs() < 1e-6);
+        assert!(sec.next(kb, 0.0).is_none());
+        let s = model_sensitivity(&CatheterParams::default(), 2e-4);
+        assert!((0.2..0.35).contains(&s), "{s}");
+    }
+}
