@@ -56,7 +56,7 @@ use self::identify::{AxisFit, GainSecant, fit_axis, model_sensitivity, rotated, 
 use crate::board::{Board, BoardError, Transport, open};
 use crate::cli::{CalibrateArgs, check_output};
 use crate::error::CliError;
-use crate::experiment::{ExperimentError, prepare};
+use crate::experiment::{ExperimentError, drain, prepare};
 use crate::log::records::{RunMarker, RunPhase};
 use crate::log::{LogError, LogWriter};
 use crate::metrics::{self, MetricsError};
@@ -198,38 +198,6 @@ pub struct Outcome {
     pub params: CatheterParams<4>,
     /// Whether the last change was below the tolerance.
     pub converged: bool,
-}
-
-/// Moves what the board and the tracker reported into the log; tracker samples also into
-/// `tracker`.
-fn drain<T: Transport>(
-    board: &mut Board<T>,
-    rec: &mut Recorder,
-    log: &mut LogWriter,
-    tracker: &mut Vec<metrics::TrackerSample>,
-) -> Result<(), ExperimentError> {
-    while let Some((tick, t)) = board.inbox.telemetry.pop_front() {
-        rec.telemetry(log, tick, &t)?;
-    }
-    while let Some((tick, e)) = board.inbox.events.pop_front() {
-        rec.event(log, tick, &e)?;
-    }
-    let samples = board
-        .transport_mut()
-        .tracker()
-        .map_err(|source| BoardError::Io {
-            what: "reading the EM tracker".to_owned(),
-            source,
-        })?;
-    for s in &samples {
-        rec.tracker(log, s)?;
-        tracker.push(metrics::TrackerSample {
-            t_s: s.time_s,
-            position: s.position_m,
-            quaternion_wxyz: s.quaternion,
-        });
-    }
-    Ok(())
 }
 
 /// Ctrl-C: hold, then stop (tensions ramp to tmin), log what came.

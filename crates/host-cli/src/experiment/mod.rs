@@ -119,7 +119,7 @@ pub struct Outcome {
 
 /// Moves everything the board and the tracker reported into the log; tracker samples also
 /// into `tracker` for the evaluation.
-fn drain<T: Transport>(
+pub(crate) fn drain<T: Transport>(
     board: &mut Board<T>,
     rec: &mut Recorder,
     log: &mut LogWriter,
