@@ -19,7 +19,9 @@ pub trait Compensator {
 }
 
 /// How to compensate, as configured from the host or a file.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, postcard_schema::Schema,
+)]
 pub enum CompensatorConfig {
     /// Command the desired angle unchanged.
     None,

@@ -187,8 +187,8 @@ fn handshake_check() {
 
 #[test]
 fn compensator_schema_matches_its_serde_shape() {
-    // A derived mirror of `CompensatorConfig`: same variant and field names, same types. Its
-    // schema hash must equal the hand-written one, and its postcard bytes the real ones.
+    // A mirror of `CompensatorConfig`: same variant and field names, same types. Its schema
+    // hash must equal the real one, and its postcard bytes the real ones.
     #[derive(serde::Serialize, postcard_schema::Schema)]
     #[allow(dead_code)]
     enum Mirror {

@@ -7,47 +7,11 @@
 //! the frame's payload limit. Any change to a message changes the hash, so peers built from
 //! different message tables refuse each other at `Hello` instead of misparsing frames.
 
-use postcard_schema::Schema;
 use postcard_schema::key::Key;
-use postcard_schema::schema::{
-    DataModelType, DataModelVariant, NamedType, NamedValue, NamedVariant,
-};
 
 use super::frame::MAX_PAYLOAD;
 use super::messages::{BoardMsg, HostMsg, TRAJ_POINTS_MAX};
 use crate::MAX_TENDONS;
-use crate::compensate::CompensatorConfig;
-
-// `CompensatorConfig` lives in `compensate` (serde there); its schema is written out here to
-// match its derive. The round-trip tests check that the schema and serde agree.
-impl Schema for CompensatorConfig {
-    const SCHEMA: &'static NamedType = &NamedType {
-        name: "CompensatorConfig",
-        ty: &DataModelType::Enum(&[
-            &NamedVariant {
-                name: "None",
-                ty: &DataModelVariant::UnitVariant,
-            },
-            &NamedVariant {
-                name: "Directional",
-                ty: &DataModelVariant::StructVariant(&[
-                    &NamedValue {
-                        name: "width",
-                        ty: f64::SCHEMA,
-                    },
-                    &NamedValue {
-                        name: "deadband",
-                        ty: f64::SCHEMA,
-                    },
-                    &NamedValue {
-                        name: "ramp_s",
-                        ty: f64::SCHEMA,
-                    },
-                ]),
-            },
-        ]),
-    };
-}
 
 const FNV_PRIME: u64 = 0x0000_0100_0000_01b3;
 
