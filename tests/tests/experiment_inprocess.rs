@@ -18,6 +18,8 @@ use zeroslack_core::geometry::Axis;
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::DriveMode;
 
+mod common;
+
 #[test]
 fn compensation_reduces_the_errors_in_process() {
     let cal = CatheterParams::default();
@@ -49,5 +51,6 @@ fn compensation_reduces_the_errors_in_process() {
     );
     assert!(t.reduction_pct.angle >= 30.0);
     assert!(t.reduction_pct.position >= 20.0);
+    common::python_check(&[&path]);
     let _ = std::fs::remove_file(&path);
 }

@@ -9,13 +9,15 @@
 )]
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::atomic::AtomicBool;
 
 use clap::Parser;
 use firmware_sim::server::{self, BoardPort, Pty, Server, ServerConfig};
 use firmware_sim::tracker_server::TrackerPort;
 use host_cli::cli::{Cli, Command as Sub};
+
+mod common;
+use common::python_check;
 
 /// Simulated seconds per wall second of the standalone board.
 const SPEED: f64 = 5.0;
@@ -51,27 +53,6 @@ fn experiment(board: &[&str], out: &Path) -> serde_json::Value {
         panic!("not an experiment");
     };
     host_cli::experiment::run_command(&args, false, &AtomicBool::new(false)).unwrap()
-}
-
-fn python_check(files: &[&Path]) {
-    let Ok(python) = std::env::var("ZEROSLACK_PYTHON") else {
-        println!("skipped the Python mcap check: ZEROSLACK_PYTHON is not set");
-        return;
-    };
-    let script =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../crates/host-cli/tests/check_mcap.py");
-    let out = Command::new(&python)
-        .arg(&script)
-        .args(files)
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    println!("{text}");
-    assert!(out.status.success(), "check_mcap.py failed:\n{text}");
 }
 
 fn mae(v: &serde_json::Value, row: &str, key: &str) -> f64 {

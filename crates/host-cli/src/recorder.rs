@@ -2,6 +2,8 @@
 //! board, and each EM tracker sample, as the log's records (see [`crate::log::records`]).
 //! Shared by `zeroslack experiment` and `zeroslack stream`.
 
+use std::collections::VecDeque;
+
 use firmware_sim::plant::TrackerSample;
 use zeroslack_core::protocol::{BoardState, EventKind, StatusReport, Telemetry};
 
@@ -26,6 +28,8 @@ pub struct Recorder {
     scene_every: u64,
     last_state: Option<BoardState>,
     last_measured: Option<[f64; 2]>,
+    /// Tracker samples whose model tip waits for the telemetry of their time.
+    pending: VecDeque<(TrackerSample, TipMeasuredRecord)>,
     /// Desired angles `(t s, [ap, rl] rad)` of the telemetry seen, for the tracker's model
     /// comparison and the evaluation.
     desired: Vec<(f64, [f64; 2])>,
@@ -44,6 +48,7 @@ impl Recorder {
             scene_every: u64::from((tick_hz / SCENE_HZ).max(1)),
             last_state: None,
             last_measured: None,
+            pending: VecDeque::new(),
             desired: Vec::new(),
         }
     }
@@ -69,6 +74,7 @@ impl Recorder {
         let desired = t.desired_rad.map(f64::from);
         let commanded = t.commanded_rad.map(f64::from);
         self.desired.push((ns as f64 * 1e-9, desired));
+        self.write_models(log)?;
         log.write(ns, &TargetRecord::from_rad(desired, commanded))?;
         log.write(
             ns,
@@ -160,11 +166,10 @@ impl Recorder {
         )
     }
 
-    /// One EM tracker sample (time on the board's clock), with the model tip of the desired
-    /// angles at that time when the telemetry around it has arrived.
+    /// One EM tracker sample (time on the board's clock). The model tip of the desired
+    /// angles at the sample's time follows once the telemetry around that time has arrived.
     pub fn tracker(&mut self, log: &mut LogWriter, s: &TrackerSample) -> Result<(), LogError> {
         let ns = s_to_ns(s.time_s);
-        let desired = metrics::desired_at(&self.desired, s.time_s);
         let Ok(measured) = TipMeasuredRecord::from_pose(s.position_m, s.quaternion) else {
             return Ok(());
         };
@@ -174,22 +179,40 @@ impl Recorder {
             ns,
             &FrameTransform::in_base(ns, foxglove::TIP_MEASURED_FRAME, s.position_m, s.quaternion),
         )?;
-        if let Some(d) = desired
-            && let (Ok(model), Ok(tip)) = (
-                TipModelRecord::compare(d, self.l0, &measured),
-                pose::model_tip(d, self.l0),
-            )
-        {
-            log.write(ns, &model)?;
-            log.write(
-                ns,
-                &FrameTransform::in_base(
+        self.pending.push_back((*s, measured));
+        self.write_models(log)
+    }
+
+    /// Writes the model tip for every pending tracker sample the desired series now covers;
+    /// samples before the series (between runs) get none.
+    fn write_models(&mut self, log: &mut LogWriter) -> Result<(), LogError> {
+        let Some(&(last_t, _)) = self.desired.last() else {
+            self.pending.clear();
+            return Ok(());
+        };
+        while let Some((s, measured)) = self.pending.front() {
+            if s.time_s > last_t {
+                break;
+            }
+            let ns = s_to_ns(s.time_s);
+            if let Some(d) = metrics::desired_at(&self.desired, s.time_s)
+                && let (Ok(model), Ok(tip)) = (
+                    TipModelRecord::compare(d, self.l0, measured),
+                    pose::model_tip(d, self.l0),
+                )
+            {
+                log.write(ns, &model)?;
+                log.write(
                     ns,
-                    foxglove::TIP_MODEL_FRAME,
-                    tip.position,
-                    tip.quaternion,
-                ),
-            )?;
+                    &FrameTransform::in_base(
+                        ns,
+                        foxglove::TIP_MODEL_FRAME,
+                        tip.position,
+                        tip.quaternion,
+                    ),
+                )?;
+            }
+            self.pending.pop_front();
         }
         Ok(())
     }
