@@ -50,13 +50,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{BoardState, DriveMode, HostMsg};
-use zeroslack_core::trajectory::{Sinusoid, Trajectory, TrajectoryError};
+use zeroslack_core::trajectory::{Sinusoid, TrajectoryError};
 
 use self::identify::{AxisFit, GainSecant, fit_axis, model_sensitivity, rotated, rotation_error};
 use crate::board::{Board, BoardError, Transport, open};
 use crate::cli::{CalibrateArgs, check_output};
 use crate::error::CliError;
-use crate::experiment::{ExperimentError, drain, prepare};
+use crate::experiment::{ExperimentError, drain, per_tick, prepare};
 use crate::log::records::{RunMarker, RunPhase};
 use crate::log::{LogError, LogWriter};
 use crate::metrics::{self, MetricsError};
@@ -243,10 +243,7 @@ fn run_axis<T: Transport>(
     let hz = board.tick_hz();
     let lead = plan.lead_ticks.max(board.transport().min_lead_ticks());
     let sinus = plan.sinusoid(id.axis)?;
-    let n = (sinus.duration() * f64::from(hz)).round() as usize + 1;
-    let targets: Vec<[f64; 2]> = (0..n)
-        .map(|k| sinus.sample(k as f64 / f64::from(hz)))
-        .collect();
+    let targets = per_tick(&sinus, hz);
     let (w0, w1) = sinus.window();
     let first = board.board_tick().unwrap_or(0) + u64::from(lead);
     let t_first = first as f64 / f64::from(hz);

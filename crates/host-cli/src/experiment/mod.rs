@@ -84,6 +84,14 @@ impl Plan {
     }
 }
 
+/// The targets `[ap, rl]` (rad) of `trajectory`, one per board tick at `tick_hz`, from its
+/// start to its end.
+pub fn per_tick(trajectory: &impl Trajectory, tick_hz: u32) -> Vec<[f64; 2]> {
+    let hz = f64::from(tick_hz.max(1));
+    let n = (trajectory.duration() * hz).round() as usize + 1;
+    (0..n).map(|k| trajectory.sample(k as f64 / hz)).collect()
+}
+
 /// Why the experiment stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
@@ -227,10 +235,8 @@ pub fn run<T: Transport>(
                     drive: DriveMode::ZeroSlack,
                 }))?;
                 let sinus = plan.sinusoid(axis)?;
-                let n = (sinus.duration() * f64::from(hz)).round() as usize + 1;
-                let targets: Vec<[f64; 2]> = (0..n)
-                    .map(|k| sinus.sample(k as f64 / f64::from(hz)))
-                    .collect();
+                let targets = per_tick(&sinus, hz);
+                let n = targets.len();
                 let (w0, w1) = sinus.window();
                 let first = board.board_tick().unwrap_or(0) + u64::from(lead);
                 let t_first = first as f64 / f64::from(hz);
