@@ -465,10 +465,10 @@ impl Link {
     }
 
     fn take(&mut self) -> Vec<u8> {
-        if self.faults.is_empty() {
-            if let Some(d) = self.delayed.take() {
-                self.wire.extend_from_slice(&d);
-            }
+        if self.faults.is_empty()
+            && let Some(d) = self.delayed.take()
+        {
+            self.wire.extend_from_slice(&d);
         }
         std::mem::take(&mut self.wire)
     }
@@ -530,7 +530,7 @@ impl Board {
                 Received::Ignore => {}
             }
         }
-        if tick % 7 == 0 {
+        if tick.is_multiple_of(7) {
             self.telemetry_sent += 1;
             let t = BoardMsg::Event {
                 tick,

@@ -373,8 +373,8 @@ proptest! {
             }
             down.flush(&mut passed);
             for b in &passed {
-                if let Some(Ok((_, m))) = decoder.push_msg::<BoardMsg>(*b) {
-                    if let Some(o) = sender.on_board_msg(&m) {
+                if let Some(Ok((_, m))) = decoder.push_msg::<BoardMsg>(*b)
+                    && let Some(o) = sender.on_board_msg(&m) {
                         if !hello_done {
                             prop_assert_eq!(o.result, Ok(()));
                             hello_done = true;
@@ -382,7 +382,6 @@ proptest! {
                             outcomes.push(o);
                         }
                     }
-                }
             }
             while let Some(f) = sender.poll(now_us(&sim)) {
                 let f = f.to_vec();

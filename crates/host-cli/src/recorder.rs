@@ -100,7 +100,7 @@ impl Recorder {
                 },
             )?;
         }
-        if tick % self.scene_every == 0
+        if tick.is_multiple_of(self.scene_every)
             && let Ok(scene) =
                 SceneUpdate::bending_section(ns, self.l0, desired, self.last_measured)
         {

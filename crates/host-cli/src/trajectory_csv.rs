@@ -201,17 +201,17 @@ pub fn parse_with(
         if t_s < 0.0 {
             return Err(err(n, Some("t_s"), format!("{t_s} is before 0")));
         }
-        if let Some(prev) = points.last() {
-            if t_s <= prev.t_s {
-                return Err(err(
-                    n,
-                    Some("t_s"),
-                    format!(
-                        "{t_s} is not after {} (line {last_line}): times must strictly increase",
-                        prev.t_s
-                    ),
-                ));
-            }
+        if let Some(prev) = points.last()
+            && t_s <= prev.t_s
+        {
+            return Err(err(
+                n,
+                Some("t_s"),
+                format!(
+                    "{t_s} is not after {} (line {last_line}): times must strictly increase",
+                    prev.t_s
+                ),
+            ));
         }
         let angles = [ap_deg.to_radians(), rl_deg.to_radians()];
         envelope(t_s, angles).map_err(|why| err(n, None, why))?;

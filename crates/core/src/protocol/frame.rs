@@ -498,7 +498,7 @@ mod tests {
                     x ^= x >> 7;
                     x ^= x << 17;
                     // Zeros about one byte in eight, and long zero-free stretches.
-                    if x % 8 == 0 && len % 3 != 0 {
+                    if x.is_multiple_of(8) && len % 3 != 0 {
                         0
                     } else {
                         (x >> 8) as u8 | 1
@@ -538,7 +538,7 @@ mod tests {
                         x ^= x >> 7;
                         x ^= x << 17;
                         // Small codes often (short blocks, overruns), any byte but zero.
-                        if x % 4 == 0 {
+                        if x.is_multiple_of(4) {
                             (x >> 8) as u8 % 12 + 1
                         } else {
                             (x >> 8) as u8 | 1

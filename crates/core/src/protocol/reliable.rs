@@ -199,12 +199,13 @@ impl ReliableReceiver {
     pub fn receive(&mut self, seq: u16, msg: Option<HostMsg>) -> Received {
         if let Some(HostMsg::Hello { session_id, .. }) = &msg {
             let id = *session_id;
-            if let Some(s) = &self.session {
-                if s.id == id && s.hello_seq == seq {
-                    // The same Hello again (its answer was lost): answer again, reset nothing.
-                    self.stats.duplicates = self.stats.duplicates.wrapping_add(1);
-                    return self.apply(seq, msg);
-                }
+            if let Some(s) = &self.session
+                && s.id == id
+                && s.hello_seq == seq
+            {
+                // The same Hello again (its answer was lost): answer again, reset nothing.
+                self.stats.duplicates = self.stats.duplicates.wrapping_add(1);
+                return self.apply(seq, msg);
             }
             let mut s = Session {
                 id,

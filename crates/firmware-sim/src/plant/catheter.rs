@@ -15,7 +15,7 @@
 //! iterations; the Jacobian is
 //! `diag(Kb)(1 + s t^2) + 2 s l0^2 (Kb q) q^T + l0 sum_(taut i) k_i d_i d_i^T`.
 
-use super::config::TENDONS;
+use super::lanes::Lanes;
 
 /// The bending section's true values (SI) and its present curvature.
 #[derive(Debug, Clone, PartialEq)]
@@ -24,8 +24,10 @@ pub struct Bending {
     pub l0: f64,
     /// Bending stiffness `[Kb_x, Kb_y]` (N*m^2).
     pub kb: [f64; 2],
-    /// Moment arms `d_i = [-y_i, x_i]` (m).
-    pub arms: [[f64; 2]; TENDONS],
+    /// Moment arms `d_i = [-y_i, x_i]` (m): first components, one lane per tendon.
+    pub arm_x: Lanes,
+    /// Second components of the moment arms (m).
+    pub arm_y: Lanes,
     /// Stiffening coefficient `s` (1/rad^2).
     pub stiffening: f64,
     /// Present curvature `[kx, ky]` (1/m).
@@ -35,12 +37,24 @@ pub struct Bending {
 /// Newton iterations per solve at most.
 const MAX_ITER: usize = 8;
 
+/// `v[0] + v[1] + v[2] + v[3]` added to `acc` in lane order.
+#[inline(always)]
+fn add_lanes(acc: f64, v: Lanes) -> f64 {
+    v.to_array().iter().fold(acc, |s, x| s + x)
+}
+
+/// `acc - v[0] - v[1] - v[2] - v[3]` in lane order.
+#[inline(always)]
+fn sub_lanes(acc: f64, v: Lanes) -> f64 {
+    v.to_array().iter().fold(acc, |s, x| s - x)
+}
+
 impl Bending {
     /// Distal-end displacement of every tendon at the present curvature, `w_i = l0 d_i . q`
     /// (m).
-    pub fn tendon_ends(&self) -> [f64; TENDONS] {
-        self.arms
-            .map(|d| self.l0 * (d[0] * self.q[0] + d[1] * self.q[1]))
+    #[inline(always)]
+    pub fn tendon_ends(&self) -> Lanes {
+        self.l0 * (self.arm_x * self.q[0] + self.arm_y * self.q[1])
     }
 
     /// Elastic moment `diag(Kb) q (1 + s t^2)` (N*m) at curvature `q`.
@@ -52,33 +66,38 @@ impl Bending {
 
     /// Solves the moment balance for the tendons' last nodes `z` (m) and segment stiffnesses
     /// `k` (N/m), starting from the present curvature.
-    pub fn solve(&mut self, z: &[f64; TENDONS], k: &[f64; TENDONS]) {
+    #[inline]
+    pub fn solve(&mut self, z: Lanes, k: Lanes) {
         let l0 = self.l0;
+        let (dx, dy) = (self.arm_x, self.arm_y);
+        // Each taut tendon's Jacobian term is `l0 k_i d_i d_i^T`.
+        let s = k * l0;
+        let (sxx, sxy, syx, syy) = (s * dx * dx, s * dx * dy, s * dy * dx, s * dy * dy);
+        let zero = Lanes::splat(0.0);
         let mut q = self.q;
         for _ in 0..MAX_ITER {
             let m = self.elastic_moment(q);
             let t2 = l0 * l0 * (q[0] * q[0] + q[1] * q[1]);
             let g = 1.0 + self.stiffening * t2;
-            let mut r = m;
             // Jacobian [[j00, j01], [j10, j11]].
             let c = 2.0 * self.stiffening * l0 * l0;
-            let mut j00 = self.kb[0] * g + c * self.kb[0] * q[0] * q[0];
-            let mut j01 = c * self.kb[0] * q[0] * q[1];
-            let mut j10 = c * self.kb[1] * q[1] * q[0];
-            let mut j11 = self.kb[1] * g + c * self.kb[1] * q[1] * q[1];
-            for ((d, zi), ki) in self.arms.iter().zip(z.iter()).zip(k.iter()) {
-                let stretch = zi - l0 * (d[0] * q[0] + d[1] * q[1]);
-                if stretch > 0.0 {
-                    let t = ki * stretch;
-                    r[0] -= d[0] * t;
-                    r[1] -= d[1] * t;
-                    let s = ki * l0;
-                    j00 += s * d[0] * d[0];
-                    j01 += s * d[0] * d[1];
-                    j10 += s * d[1] * d[0];
-                    j11 += s * d[1] * d[1];
-                }
-            }
+            let stretch = z - l0 * (dx * q[0] + dy * q[1]);
+            let taut = stretch.gt(zero);
+            let t = k * stretch;
+            let r = [
+                sub_lanes(m[0], taut.select(dx * t, zero)),
+                sub_lanes(m[1], taut.select(dy * t, zero)),
+            ];
+            let j00 = add_lanes(
+                self.kb[0] * g + c * self.kb[0] * q[0] * q[0],
+                taut.select(sxx, zero),
+            );
+            let j01 = add_lanes(c * self.kb[0] * q[0] * q[1], taut.select(sxy, zero));
+            let j10 = add_lanes(c * self.kb[1] * q[1] * q[0], taut.select(syx, zero));
+            let j11 = add_lanes(
+                self.kb[1] * g + c * self.kb[1] * q[1] * q[1],
+                taut.select(syy, zero),
+            );
             let det = j00 * j11 - j01 * j10;
             if !(det.is_finite() && det > 0.0) {
                 break;

@@ -20,6 +20,7 @@
 
 pub mod catheter;
 pub mod config;
+pub mod lanes;
 pub mod motor;
 pub mod tendon;
 pub mod tracker;
@@ -32,7 +33,8 @@ use zeroslack_core::geometry::{TipPose, tip_pose};
 use crate::hal::Motors;
 use catheter::Bending;
 pub use config::{InvalidValue, PlantConfig, PlantConfigError, TENDONS, default_toml};
-use motor::{Motor, MotorParams};
+use lanes::Lanes;
+use motor::{Drives, MotorParams};
 use tendon::{TendonParams, Tendons};
 use tracker::Tracker;
 pub use tracker::TrackerSample;
@@ -65,7 +67,7 @@ pub struct Plant {
     substeps: u64,
     ratio: f64,
     motor_params: MotorParams,
-    motors: [Motor; TENDONS],
+    drives: Drives,
     tendon_params: TendonParams,
     tendons: Tendons,
     bending: Bending,
@@ -73,7 +75,7 @@ pub struct Plant {
     force_noise: f64,
     noise_seed: u64,
     /// Displacement (m) of each tendon's proximal end, as of the last substep.
-    tendon_ends: [f64; TENDONS],
+    tendon_ends: Lanes,
     /// Solve the quasi-static parts every this many substeps.
     qs_every: u32,
     /// Substeps and time (s) since the last quasi-static solve.
@@ -121,36 +123,30 @@ impl Plant {
             magnet_force: m.magnet_force_n,
             magnet_range: m.magnet_range_mm * 1e-3,
         };
-        let motors = m.contact_gap_mm.map(|g| Motor::new(g * 1e-3));
+        let drives = Drives::new(m.contact_gap_mm.map(|g| g * 1e-3));
         let t = &config.tendons;
         let sh = &config.sheath;
         let n = t.friction_nodes.max(1);
         let nf = f64::from(n);
         let tendon_params = TendonParams {
-            k: std::array::from_fn(|i| {
+            k: Lanes::new(std::array::from_fn(|i| {
                 (nf + 1.0) * lane(&t.axial_stiffness_n, i) / lane(&t.length_m, i)
-            }),
-            slack: t.slack_mm.map(|v| v * 1e-3),
-            a: std::array::from_fn(|i| {
+            })),
+            slack: Lanes::new(t.slack_mm.map(|v| v * 1e-3)),
+            a: Lanes::new(std::array::from_fn(|i| {
                 0.5 * lane(&sh.friction_coefficient, i) * lane(&sh.wrap_angle_deg, i).to_radians()
                     / nf
-            }),
-            f: sh.coulomb_n.map(|v| v / nf),
-            cv: sh.viscous_n_s_per_m.map(|v| v / nf),
+            })),
+            f: Lanes::new(sh.coulomb_n.map(|v| v / nf)),
+            cv: Lanes::new(sh.viscous_n_s_per_m.map(|v| v / nf)),
         };
         let tendons = Tendons::new(n as usize);
         let c = &config.catheter;
-        let mut arms = [[0.0; 2]; TENDONS];
-        for (d, (x, y)) in arms
-            .iter_mut()
-            .zip(c.offset_x_mm.iter().zip(c.offset_y_mm.iter()))
-        {
-            *d = [-y * 1e-3, x * 1e-3];
-        }
         let bending = Bending {
             l0: c.length_mm * 1e-3,
             kb: c.kb_nm2,
-            arms,
+            arm_x: Lanes::new(c.offset_y_mm.map(|y| -y * 1e-3)),
+            arm_y: Lanes::new(c.offset_x_mm.map(|x| x * 1e-3)),
             stiffening: c.stiffening_per_rad2,
             q: [0.0; 2],
         };
@@ -167,14 +163,14 @@ impl Plant {
             substeps: 0,
             ratio: config.spools.ratio,
             motor_params,
-            motors,
+            drives,
             tendon_params,
             tendons,
             bending,
             tracker,
             force_noise: m.force_noise_n,
             noise_seed: m.noise_seed,
-            tendon_ends: [0.0; TENDONS],
+            tendon_ends: Lanes::splat(0.0),
             qs_every: config.sim.quasi_static_every.max(1),
             qs_count: 0,
             qs_elapsed: 0.0,
@@ -238,16 +234,10 @@ impl Plant {
         // 1. Drivers and rods under the present tendon loads.
         let tensions = self
             .tendons
-            .proximal_tensions(&self.tendon_ends, &self.tendon_params);
-        for ((m, t), u) in self
-            .motors
-            .iter_mut()
-            .zip(tensions.iter())
-            .zip(self.tendon_ends.iter_mut())
-        {
-            m.step(dt, *t, inv_ratio, &self.motor_params);
-            *u = m.tendon_end_inv(inv_ratio);
-        }
+            .proximal_tensions(self.tendon_ends, &self.tendon_params);
+        self.drives
+            .step(dt, tensions, inv_ratio, &self.motor_params);
+        self.tendon_ends = self.drives.tendon_ends(inv_ratio);
         // 2. Tendon friction nodes relax given the new proximal and present distal ends, and
         // 3. the bending section's moment balance: every `quasi_static_every` substeps, over
         // the time since the last solve (the drag is implicit in that step).
@@ -259,9 +249,9 @@ impl Plant {
             self.qs_elapsed = 0.0;
             let ends = self.bending.tendon_ends();
             self.tendons
-                .relax(&self.tendon_ends, &ends, h, &self.tendon_params);
+                .relax(self.tendon_ends, ends, h, &self.tendon_params);
             self.bending
-                .solve(&self.tendons.last_nodes(), &self.tendon_params.k);
+                .solve(self.tendons.last_nodes(), self.tendon_params.k);
         }
         self.time += dt;
         self.substeps += 1;
@@ -315,50 +305,50 @@ impl Plant {
 
     /// True rod positions (m), unquantised.
     pub fn rod_positions(&self) -> [f64; TENDONS] {
-        self.motors.each_ref().map(|m| m.x)
+        self.drives.x.to_array()
     }
 
     /// True rod velocities (m/s).
     pub fn rod_velocities(&self) -> [f64; TENDONS] {
-        self.motors.each_ref().map(|m| m.v)
+        self.drives.v.to_array()
     }
 
     /// Forces the drivers apply (N), noiseless.
     pub fn driver_forces(&self) -> [f64; TENDONS] {
-        self.motors.each_ref().map(|m| m.force)
+        self.drives.force.to_array()
     }
 
     /// Whether each rod is magnetically latched to its anchor.
     pub fn latched(&self) -> [bool; TENDONS] {
-        self.motors.each_ref().map(|m| m.latched)
+        self.drives.latched.to_array()
     }
 
     /// Rod positions (m) of magnetic contact (truth).
     pub fn contact_positions(&self) -> [f64; TENDONS] {
-        self.motors.each_ref().map(|m| m.contact)
+        self.drives.contact.to_array()
     }
 
     /// Tension of each tendon's proximal segment (N): what the spool carries.
     pub fn proximal_tensions(&self) -> [f64; TENDONS] {
-        let u0 = self.tendon_proximal_displacements();
-        self.tendons.proximal_tensions(&u0, &self.tendon_params)
+        let u0 = Lanes::new(self.tendon_proximal_displacements());
+        self.tendons
+            .proximal_tensions(u0, &self.tendon_params)
+            .to_array()
     }
 
     /// Tension of each tendon's distal segment (N): what pulls on the bending section.
     pub fn distal_tensions(&self) -> [f64; TENDONS] {
         self.tendons
-            .distal_tensions(&self.bending.tendon_ends(), &self.tendon_params)
+            .distal_tensions(self.bending.tendon_ends(), &self.tendon_params)
+            .to_array()
     }
 
     /// Every segment's tension (N) of tendon `i`, proximal first (`None` past the last
     /// tendon).
     pub fn segment_tensions(&self, i: usize) -> Option<Vec<f64>> {
-        let m = self.motors.get(i)?;
-        let w = self.bending.tendon_ends().get(i).copied()?;
-        Some(
-            self.tendons
-                .segment_tensions(i, m.tendon_end(self.ratio), w, &self.tendon_params),
-        )
+        let u0 = self.drives.tendon_end(i, self.ratio)?;
+        let w = self.bending.tendon_ends().get(i)?;
+        Some(self.tendons.segment_tensions(i, u0, w, &self.tendon_params))
     }
 
     /// Friction-node displacements (m) of tendon `i`, proximal first (`None` past the last
@@ -369,19 +359,15 @@ impl Plant {
 
     /// Tendon displacements at the spool (m of tendon): `(x - contact) / ratio` once latched.
     pub fn tendon_proximal_displacements(&self) -> [f64; TENDONS] {
-        self.motors.each_ref().map(|m| m.tendon_end(self.ratio))
+        std::array::from_fn(|i| self.drives.tendon_end(i, self.ratio).unwrap_or(0.0))
     }
 
     fn set_enabled_all(&mut self, enabled: bool) {
-        for m in self.motors.iter_mut() {
-            m.set_enabled(enabled, &self.motor_params);
-        }
+        self.drives.set_enabled(enabled, &self.motor_params);
     }
 
     fn set_setpoints(&mut self, setpoints: &[f64; TENDONS]) {
-        for (m, sp) in self.motors.iter_mut().zip(setpoints.iter()) {
-            m.set_setpoint(*sp, &self.motor_params);
-        }
+        self.drives.set_setpoints(setpoints, &self.motor_params);
     }
 
     /// The drivers' force estimates (N): the applied force plus Gaussian noise of
@@ -406,9 +392,7 @@ impl Plant {
     }
 
     fn encoder_positions(&self) -> [f64; TENDONS] {
-        self.motors
-            .each_ref()
-            .map(|m| m.encoder(&self.motor_params))
+        self.drives.encoder(&self.motor_params).to_array()
     }
 }
 

@@ -18,6 +18,9 @@
 //! `F_m` just before contact (the snap-in signature); once `x >= c` the magnets latch and the
 //! anchor moves with the rod: the tendon's proximal end is displaced by `(x - c) / ratio`.
 
+use super::config::TENDONS;
+use super::lanes::{Lanes, Mask};
+
 /// A motor's fixed values in SI units.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MotorParams {
@@ -59,163 +62,175 @@ pub struct MotorParams {
     pub magnet_range: f64,
 }
 
-/// State of one motor and its driver.
+/// State of the four motors and their drivers, one lane per motor.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Motor {
-    /// Rod position (m), 0 retracted.
-    pub x: f64,
-    /// Rod velocity (m/s).
-    pub v: f64,
-    /// Position setpoint (m).
-    pub setpoint: f64,
-    /// Position where the rod meets its anchor (m).
-    pub contact: f64,
+pub struct Drives {
+    /// Rod positions (m), 0 retracted.
+    pub x: Lanes,
+    /// Rod velocities (m/s).
+    pub v: Lanes,
+    /// Position setpoints (m).
+    pub setpoint: Lanes,
+    /// Positions where the rods meet their anchors (m).
+    pub contact: Lanes,
     /// Whether rod and anchor are magnetically latched.
-    pub latched: bool,
-    /// Driver enabled.
-    pub enabled: bool,
-    /// Force the driver applies (N).
-    pub force: f64,
-    /// Profile velocity (m/s).
-    v_ref: f64,
-    /// Velocity-loop integral (N).
-    integral: f64,
-    /// I^2 t estimate (N^2).
-    heat: f64,
+    pub latched: Mask,
+    /// Drivers enabled.
+    pub enabled: Mask,
+    /// Forces the drivers apply (N).
+    pub force: Lanes,
+    /// Profile velocities (m/s).
+    v_ref: Lanes,
+    /// Velocity-loop integrals (N).
+    integral: Lanes,
+    /// I^2 t estimates (N^2).
+    heat: Lanes,
 }
 
-impl Motor {
-    /// A retracted, disabled motor whose rod meets its anchor at `contact` (m).
-    pub fn new(contact: f64) -> Self {
+/// `2^52`: from there on every `f64` is an integer.
+const TWO_52: f64 = 4_503_599_627_370_496.0;
+
+impl Drives {
+    /// Retracted, disabled motors whose rods meet their anchors at `contact` (m).
+    pub fn new(contact: [f64; TENDONS]) -> Self {
+        let zero = Lanes::splat(0.0);
         Self {
-            x: 0.0,
-            v: 0.0,
-            setpoint: 0.0,
-            contact,
-            latched: false,
-            enabled: false,
-            force: 0.0,
-            v_ref: 0.0,
-            integral: 0.0,
-            heat: 0.0,
+            x: zero,
+            v: zero,
+            setpoint: zero,
+            contact: Lanes::new(contact),
+            latched: Mask::splat(false),
+            enabled: Mask::splat(false),
+            force: zero,
+            v_ref: zero,
+            integral: zero,
+            heat: zero,
         }
     }
 
-    /// Encoder reading (m): the position quantised to the resolution.
-    pub fn encoder(&self, p: &MotorParams) -> f64 {
-        // Round half away from zero through a saturating integer cast (no libm call); rod
-        // positions are within the stroke, far inside i64's range.
+    /// Encoder readings (m): the positions quantised to the resolution, rounded half away
+    /// from zero.
+    ///
+    /// `floor(|v| + 0.5)` by the `2^52` trick (below `2^52`, `t + 2^52 - 2^52` is `t`
+    /// rounded to the nearest integer; one less where that rounded up), which stays in
+    /// packed floating point where an integer cast would not; `+ 0.0` turns the `-0.0` of
+    /// `copysign` into the `0.0` an integer round trip gives.
+    #[inline(always)]
+    pub fn encoder(&self, p: &MotorParams) -> Lanes {
         let v = self.x * p.inv_resolution;
-        let n = (v + 0.5_f64.copysign(v)) as i64;
-        n as f64 * p.resolution
+        let t = v.abs() + 0.5;
+        let r = (t + TWO_52) - TWO_52;
+        let floor = r.gt(t).select(r - 1.0, r);
+        let n = t.lt(Lanes::splat(TWO_52)).select(floor, t);
+        let n = n.copysign(v) + 0.0;
+        n * p.resolution
     }
 
-    /// Enables or disables the driver; enabling holds the present position.
+    /// Enables or disables every driver; enabling holds the present positions.
     pub fn set_enabled(&mut self, enabled: bool, p: &MotorParams) {
-        if enabled && !self.enabled {
-            self.setpoint = self.encoder(p);
-            self.v_ref = self.v;
-            self.integral = 0.0;
-        }
+        let enc = self.encoder(p);
+        let start = Mask::splat(enabled) & !self.enabled;
+        self.setpoint = start.select(enc, self.setpoint);
+        self.v_ref = start.select(self.v, self.v_ref);
+        let zero = Lanes::splat(0.0);
+        self.integral = start.select(zero, self.integral);
         if !enabled {
-            self.force = 0.0;
-            self.integral = 0.0;
+            self.force = zero;
+            self.integral = zero;
         }
-        self.enabled = enabled;
+        self.enabled = Mask::splat(enabled);
     }
 
-    /// New setpoint (m), clamped to the stroke; a non-finite one is ignored.
-    pub fn set_setpoint(&mut self, sp: f64, p: &MotorParams) {
-        if sp.is_finite() {
-            self.setpoint = sp.clamp(0.0, p.stroke);
-        }
-    }
-
-    /// Displacement (m) of the tendon's proximal end through a spool of `ratio`: zero until
-    /// the magnets latch, `(x - c) / ratio` after.
-    pub fn tendon_end(&self, ratio: f64) -> f64 {
-        if self.latched {
-            (self.x - self.contact) / ratio
-        } else {
-            0.0
-        }
-    }
-
-    /// [`Self::tendon_end`] with `1 / ratio` precomputed.
-    #[inline]
-    pub fn tendon_end_inv(&self, inv_ratio: f64) -> f64 {
-        if self.latched {
-            (self.x - self.contact) * inv_ratio
-        } else {
-            0.0
-        }
-    }
-
-    /// The present force limit (N): peak, or continuous while the I^2 t estimate is over.
-    pub fn force_limit(&self, p: &MotorParams) -> f64 {
-        if self.heat > p.force_continuous_sq {
-            p.force_continuous
-        } else {
-            p.force_peak
-        }
-    }
-
-    /// Advances driver and rod by `dt` (s) under the tendon tension `tension` (N) at the
-    /// spool's tendon side, through a spool of `1 / inv_ratio`.
-    #[inline]
-    pub fn step(&mut self, dt: f64, tension: f64, inv_ratio: f64, p: &MotorParams) {
-        if self.enabled {
-            let e = self.setpoint - self.encoder(p);
-            let v_cmd = limit_abs(p.kp * e, p.speed_max);
-            let dv = p.accel_max * dt;
-            self.v_ref += limit_abs(v_cmd - self.v_ref, dv);
-            let ev = self.v_ref - self.v;
-            let limit = self.force_limit(p);
-            let integral = self.integral + p.ki * ev * dt;
-            let unsat = p.kv * ev + integral;
-            self.force = limit_abs(unsat, limit);
-            // Conditional integration (anti-windup): keep the integral only while the output
-            // is not saturated, or when it unwinds.
-            if unsat == self.force || (integral.abs() < self.integral.abs()) {
-                self.integral = limit_abs(integral, limit);
+    /// New setpoints (m), clamped to the stroke; a non-finite one is ignored.
+    pub fn set_setpoints(&mut self, setpoints: &[f64; TENDONS], p: &MotorParams) {
+        let mut current = self.setpoint.to_array();
+        for (s, sp) in current.iter_mut().zip(setpoints) {
+            if sp.is_finite() {
+                *s = sp.clamp(0.0, p.stroke);
             }
-        } else {
-            self.force = 0.0;
         }
+        self.setpoint = Lanes::new(current);
+    }
+
+    /// Displacements (m) of the tendons' proximal ends through a spool of `1 / inv_ratio`:
+    /// zero until the magnets latch, `(x - c) / ratio` after.
+    #[inline(always)]
+    pub fn tendon_ends(&self, inv_ratio: f64) -> Lanes {
+        self.latched
+            .select((self.x - self.contact) * inv_ratio, Lanes::splat(0.0))
+    }
+
+    /// [`Self::tendon_ends`] of one motor, dividing by `ratio` (`None` past the last).
+    pub fn tendon_end(&self, i: usize, ratio: f64) -> Option<f64> {
+        let (x, c) = (self.x.get(i)?, self.contact.get(i)?);
+        Some(if self.latched.get(i)? {
+            (x - c) / ratio
+        } else {
+            0.0
+        })
+    }
+
+    /// Advances drivers and rods by `dt` (s) under the tendon tensions `tension` (N) at the
+    /// spools' tendon side, through spools of `1 / inv_ratio`.
+    #[inline(always)]
+    pub fn step(&mut self, dt: f64, tension: Lanes, inv_ratio: f64, p: &MotorParams) {
+        // Cascade loop (position P, acceleration limit, velocity PI), in every lane; the
+        // disabled lanes keep their state.
+        let e = self.setpoint - self.encoder(p);
+        let v_cmd = (p.kp * e).limit_abs(Lanes::splat(p.speed_max));
+        let dv = Lanes::splat(p.accel_max * dt);
+        let v_ref = self.v_ref + (v_cmd - self.v_ref).limit_abs(dv);
+        let ev = v_ref - self.v;
+        let limit = self
+            .heat
+            .gt(Lanes::splat(p.force_continuous_sq))
+            .select(Lanes::splat(p.force_continuous), Lanes::splat(p.force_peak));
+        let integral = self.integral + p.ki * ev * dt;
+        let unsat = p.kv * ev + integral;
+        let force = unsat.limit_abs(limit);
+        // Conditional integration (anti-windup): keep the integral only while the output is
+        // not saturated, or when it unwinds.
+        let keep = unsat.eq(force) | integral.abs().lt(self.integral.abs());
+        let on = self.enabled;
+        self.v_ref = on.select(v_ref, self.v_ref);
+        self.integral = (on & keep).select(integral.limit_abs(limit), self.integral);
+        self.force = on.select(force, Lanes::splat(0.0));
+
         let alpha = dt * p.inv_thermal_tau;
         let alpha = if alpha < 1.0 { alpha } else { 1.0 };
-        self.heat += (self.force * self.force - self.heat) * alpha;
+        self.heat = self.heat + (self.force * self.force - self.heat) * alpha;
 
-        let magnet = if self.latched || p.magnet_force == 0.0 {
-            0.0
-        } else {
-            p.magnet_force * (-(self.contact - self.x).max(0.0) / p.magnet_range).exp()
-        };
-        let load = if self.latched {
-            tension * inv_ratio
-        } else {
-            0.0
-        };
+        let magnet = self.magnet(p);
+        let load = self.latched.select(tension * inv_ratio, Lanes::splat(0.0));
         let a = (self.force - load + magnet - p.damping * self.v) * p.inv_mass;
-        self.v += a * dt;
-        self.x += self.v * dt;
-        if self.x <= 0.0 {
-            self.x = 0.0;
-            self.v = self.v.max(0.0);
-        } else if self.x >= p.stroke {
-            self.x = p.stroke;
-            self.v = self.v.min(0.0);
-        }
-        if !self.latched && self.x >= self.contact {
-            self.latched = true;
-        }
+        let v = self.v + a * dt;
+        let x = self.x + v * dt;
+        let stroke = Lanes::splat(p.stroke);
+        let low = x.le(Lanes::splat(0.0));
+        let high = !low & x.ge(stroke);
+        self.x = low.select(Lanes::splat(0.0), high.select(stroke, x));
+        self.v = low.select(v.positive_part(), high.select(v.min(Lanes::splat(0.0)), v));
+        self.latched = self.latched | self.x.ge(self.contact);
     }
-}
 
-/// `x` limited to `[-limit, limit]` (`limit >= 0`), by plain comparisons (one `minsd` and
-/// one `maxsd`: `f64::clamp` and `f64::max` add NaN handling and a panic check here).
-#[inline(always)]
-fn limit_abs(x: f64, limit: f64) -> f64 {
-    let x = if x < limit { x } else { limit };
-    if x > -limit { x } else { -limit }
+    /// The magnets' attraction on each rod not yet latched (N):
+    /// `F_m exp(-max(c - x, 0) / r_m)`. Latched rods (all of them once engaged) cost nothing.
+    #[inline(always)]
+    fn magnet(&self, p: &MotorParams) -> Lanes {
+        if self.latched.all() || p.magnet_force == 0.0 {
+            return Lanes::splat(0.0);
+        }
+        let mut out = [0.0; TENDONS];
+        for (((o, latched), c), x) in out
+            .iter_mut()
+            .zip(self.latched.to_array())
+            .zip(self.contact.to_array())
+            .zip(self.x.to_array())
+        {
+            if !latched {
+                *o = p.magnet_force * (-(c - x).max(0.0) / p.magnet_range).exp();
+            }
+        }
+        Lanes::new(out)
+    }
 }

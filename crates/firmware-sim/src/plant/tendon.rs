@@ -36,10 +36,7 @@
 //! and node `j` of all four is updated together, so the four independent chains overlap in
 //! the processor (one chain alone is latency-bound).
 
-use super::config::TENDONS;
-
-/// Lanes: one value per tendon.
-pub type Lanes = [f64; TENDONS];
+use super::lanes::Lanes;
 
 /// Fixed values of the tendons in SI units, one lane per tendon.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,62 +53,50 @@ pub struct TendonParams {
     pub cv: Lanes,
 }
 
-/// One tendon's constants for the sweep at one time step: its parameters, the drag
+/// The tendons' constants for the sweep at one time step: their parameters, the drag
 /// `c = c_v / dt` and the reciprocals of every piece's slope, so the sweep has no division.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-struct LaneCoeffs {
-    k: f64,
-    a: f64,
-    f: f64,
-    /// `c = c_v / dt` (N/m).
-    c: f64,
-    /// `1 / (2 k + c)`.
-    both: f64,
-    /// `1 / (k (1 - a) + c)`.
-    minus: f64,
-    /// `1 / (k (1 + a) + c)`.
-    plus: f64,
-}
-
-/// Every tendon's [`LaneCoeffs`], for time step `dt`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Coeffs {
     /// Time step (s) they were computed for; NaN before the first sweep.
     dt: f64,
-    lanes: [LaneCoeffs; TENDONS],
+    k: Lanes,
+    a: Lanes,
+    f: Lanes,
+    /// `c = c_v / dt` (N/m).
+    c: Lanes,
+    /// `1 / (2 k + c)`.
+    both: Lanes,
+    /// `1 / (k (1 - a) + c)`.
+    minus: Lanes,
+    /// `1 / (k (1 + a) + c)`.
+    plus: Lanes,
 }
 
 impl Coeffs {
     const UNSET: Self = Self {
         dt: f64::NAN,
-        lanes: [LaneCoeffs {
-            k: 0.0,
-            a: 0.0,
-            f: 0.0,
-            c: 0.0,
-            both: 0.0,
-            minus: 0.0,
-            plus: 0.0,
-        }; TENDONS],
+        k: Lanes::splat(0.0),
+        a: Lanes::splat(0.0),
+        f: Lanes::splat(0.0),
+        c: Lanes::splat(0.0),
+        both: Lanes::splat(0.0),
+        minus: Lanes::splat(0.0),
+        plus: Lanes::splat(0.0),
     };
 
     fn new(dt: f64, p: &TendonParams) -> Self {
-        let mut co = Self::UNSET;
-        co.dt = dt;
-        for (l, lc) in co.lanes.iter_mut().enumerate() {
-            let (k, a, f, cv) = (lane(&p.k, l), lane(&p.a, l), lane(&p.f, l), lane(&p.cv, l));
-            let c = cv / dt;
-            *lc = LaneCoeffs {
-                k,
-                a,
-                f,
-                c,
-                both: 1.0 / (2.0 * k + c),
-                minus: 1.0 / (k * (1.0 - a) + c),
-                plus: 1.0 / (k * (1.0 + a) + c),
-            };
+        let (k, a, c) = (p.k, p.a, p.cv.map(|cv| cv / dt));
+        let one = Lanes::splat(1.0);
+        Self {
+            dt,
+            k,
+            a,
+            f: p.f,
+            c,
+            both: one / (2.0 * k + c),
+            minus: one / (k * (1.0 - a) + c),
+            plus: one / (k * (1.0 + a) + c),
         }
-        co
     }
 }
 
@@ -122,7 +107,7 @@ pub fn positive_part(x: f64) -> f64 {
 }
 
 fn lane(v: &Lanes, l: usize) -> f64 {
-    v.get(l).copied().unwrap_or(0.0)
+    v.get(l).unwrap_or(0.0)
 }
 
 /// The state of the four tendons: node displacements (m), node-major.
@@ -136,7 +121,7 @@ impl Tendons {
     /// Unloaded tendons with `n` friction nodes each (`n >= 1`).
     pub fn new(n: usize) -> Self {
         Self {
-            nodes: vec![[0.0; TENDONS]; n.max(1)],
+            nodes: vec![Lanes::splat(0.0); n.max(1)],
             coeffs: Coeffs::UNSET,
         }
     }
@@ -148,33 +133,26 @@ impl Tendons {
 
     /// Displacements (m) of the first friction node of every tendon.
     pub fn first_nodes(&self) -> Lanes {
-        self.nodes.first().copied().unwrap_or([0.0; TENDONS])
+        self.nodes.first().copied().unwrap_or_default()
     }
 
     /// Displacements (m) of the last friction node of every tendon, where the distal segment
     /// starts.
     pub fn last_nodes(&self) -> Lanes {
-        self.nodes.last().copied().unwrap_or([0.0; TENDONS])
+        self.nodes.last().copied().unwrap_or_default()
     }
 
     /// Tensions (N) of the proximal segments for proximal-end displacements `u0` (m): what the
     /// spools (and through them the motors) feel. `T = k max(u0 - u_1 - slack, 0)`.
-    pub fn proximal_tensions(&self, u0: &Lanes, p: &TendonParams) -> Lanes {
-        let mut out = self.first_nodes();
-        for (((o, u), k), s) in out.iter_mut().zip(u0).zip(&p.k).zip(&p.slack) {
-            *o = k * positive_part(u - *o - s);
-        }
-        out
+    #[inline(always)]
+    pub fn proximal_tensions(&self, u0: Lanes, p: &TendonParams) -> Lanes {
+        p.k * (u0 - self.first_nodes() - p.slack).positive_part()
     }
 
     /// Tensions (N) of the distal segments for distal-end displacements `w` (m): what pulls
     /// on the bending section. `T = k max(u_n - w, 0)`.
-    pub fn distal_tensions(&self, w: &Lanes, p: &TendonParams) -> Lanes {
-        let mut out = self.last_nodes();
-        for ((o, w), k) in out.iter_mut().zip(w).zip(&p.k) {
-            *o = k * positive_part(*o - w);
-        }
-        out
+    pub fn distal_tensions(&self, w: Lanes, p: &TendonParams) -> Lanes {
+        p.k * (self.last_nodes() - w).positive_part()
     }
 
     /// Tensions (N) of every segment of tendon `i`, proximal first, for end displacements
@@ -194,21 +172,19 @@ impl Tendons {
 
     /// One Gauss-Seidel sweep over `dt` (s), proximal to distal: each node moves to its local
     /// equilibrium given its neighbours, the ends at `u0` (proximal) and `w` (distal) (m).
-    pub fn relax(&mut self, u0: &Lanes, w: &Lanes, dt: f64, p: &TendonParams) {
+    #[inline]
+    pub fn relax(&mut self, u0: Lanes, w: Lanes, dt: f64, p: &TendonParams) {
         if self.coeffs.dt != dt {
             self.coeffs = Coeffs::new(dt, p);
         }
         let co = &self.coeffs;
         // The proximal neighbour, with the first segment's prestretch (slack).
-        let mut left = *u0;
-        for (l, s) in left.iter_mut().zip(&p.slack) {
-            *l -= s;
-        }
+        let mut left = u0 - p.slack;
         let n = self.nodes.len();
         for j in 0..n {
-            let right = self.nodes.get(j + 1).copied().unwrap_or(*w);
+            let right = self.nodes.get(j + 1).copied().unwrap_or(w);
             if let Some(u) = self.nodes.get_mut(j) {
-                *u = node_equilibrium(u, &left, &right, co);
+                *u = node_equilibrium(*u, left, right, co);
                 left = *u;
             }
         }
@@ -224,25 +200,10 @@ impl Tendons {
 /// is decreasing (`a < 1/2`) and linear on each piece (both segments taut, one slack): the
 /// piece whose root is consistent holds it. (Where both are slack `h = -s f - c (u' - u)`
 /// keeps the sign it has past `u`, so the root is never there.) Every candidate is computed
-/// and the right one selected, so the lanes run without data-dependent branches.
-#[inline]
-fn node_equilibrium(u: &Lanes, left: &Lanes, right: &Lanes, co: &Coeffs) -> Lanes {
-    let mut out = *u;
-    for (((o, lc), l), r) in out
-        .iter_mut()
-        .zip(co.lanes.iter())
-        .zip(left.iter())
-        .zip(right.iter())
-    {
-        *o = node_lane(*o, *l, *r, lc);
-    }
-    out
-}
-
-/// [`node_equilibrium`] for one tendon.
+/// in every lane and the first consistent one selected, so there is no branch.
 #[inline(always)]
-fn node_lane(u: f64, left: f64, right: f64, lc: &LaneCoeffs) -> f64 {
-    let LaneCoeffs {
+fn node_equilibrium(u: Lanes, left: Lanes, right: Lanes, co: &Coeffs) -> Lanes {
+    let Coeffs {
         k,
         a,
         f,
@@ -250,33 +211,29 @@ fn node_lane(u: f64, left: f64, right: f64, lc: &LaneCoeffs) -> f64 {
         both,
         minus,
         plus,
-    } = *lc;
-    let tl = k * positive_part(left - u);
-    let tr = k * positive_part(u - right);
+        ..
+    } = *co;
+    let tl = k * (left - u).positive_part();
+    let tr = k * (u - right).positive_part();
     let net = tl - tr;
-    if net.abs() <= a * (tl + tr) + f {
-        return u;
-    }
-    let pos = net > 0.0;
-    let s = if pos { 1.0 } else { -1.0 };
+    let stuck = net.abs().le(a * (tl + tr) + f);
+    let pos = net.gt(Lanes::splat(0.0));
+    let s = pos.select(Lanes::splat(1.0), Lanes::splat(-1.0));
     let cu = c * u - s * f;
     // Both taut: a (T_l + T_r) = a k (left - right) does not depend on u'.
     let b = (k * (left + right) - s * a * k * (left - right) + cu) * both;
-    if b <= left && b >= right {
-        return b;
-    }
+    let b_fits = b.le(left) & b.ge(right);
     // Only the proximal segment taut (u' <= left, u' <= right): slope k (1 - s a) + c.
-    let lo = (k * (1.0 - s * a) * left + cu) * if pos { minus } else { plus };
-    if lo <= left && lo <= right {
-        return lo;
-    }
+    let lo = (k * (1.0 - s * a) * left + cu) * pos.select(minus, plus);
+    let lo_fits = lo.le(left) & lo.le(right);
     // Only the distal segment taut (u' >= left, u' >= right): slope k (1 + s a) + c.
-    let ro = (k * (1.0 + s * a) * right + cu) * if pos { plus } else { minus };
-    if ro >= left && ro >= right {
-        return ro;
-    }
-    // Unreachable for consistent inputs; stay put rather than jump.
-    u
+    let ro = (k * (1.0 + s * a) * right + cu) * pos.select(plus, minus);
+    let ro_fits = ro.ge(left) & ro.ge(right);
+    // No consistent piece is unreachable for consistent inputs; then it stays put.
+    let moved = ro_fits.select(ro, u);
+    let moved = lo_fits.select(lo, moved);
+    let moved = b_fits.select(b, moved);
+    stuck.select(u, moved)
 }
 
 #[cfg(test)]
@@ -287,18 +244,19 @@ mod tests {
     /// Node update of lane 0 with drag `c_v / dt = c`.
     fn node(u: f64, left: f64, right: f64, c: f64, p: &TendonParams) -> f64 {
         let mut q = p.clone();
-        q.cv = [c * 1e-4; TENDONS];
+        q.cv = Lanes::splat(c * 1e-4);
         let co = Coeffs::new(1e-4, &q);
-        node_equilibrium(&[u; TENDONS], &[left; TENDONS], &[right; TENDONS], &co)[0]
+        let s = Lanes::splat;
+        node_equilibrium(s(u), s(left), s(right), &co).to_array()[0]
     }
 
     fn params(a: f64, f: f64) -> TendonParams {
         TendonParams {
-            k: [1000.0; TENDONS],
-            slack: [0.0; TENDONS],
-            a: [a; TENDONS],
-            f: [f; TENDONS],
-            cv: [0.0; TENDONS],
+            k: Lanes::splat(1000.0),
+            slack: Lanes::splat(0.0),
+            a: Lanes::splat(a),
+            f: Lanes::splat(f),
+            cv: Lanes::splat(0.0),
         }
     }
 
@@ -374,23 +332,23 @@ mod tests {
         let p = params(0.0, 0.0);
         let mut t = Tendons::new(4);
         for _ in 0..500 {
-            t.relax(&[2e-3; TENDONS], &[0.0; TENDONS], 1e-4, &p);
+            t.relax(Lanes::splat(2e-3), Lanes::splat(0.0), 1e-4, &p);
         }
         let tensions = t.segment_tensions(2, 2e-3, 0.0, &p);
         for v in &tensions {
             assert!((v - K * 2e-3 / 5.0).abs() < 1e-9, "{tensions:?}");
         }
-        assert!((t.proximal_tensions(&[2e-3; TENDONS], &p)[1] - 0.4).abs() < 1e-9);
-        assert!((t.distal_tensions(&[0.0; TENDONS], &p)[3] - 0.4).abs() < 1e-9);
+        assert!((t.proximal_tensions(Lanes::splat(2e-3), &p).to_array()[1] - 0.4).abs() < 1e-9);
+        assert!((t.distal_tensions(Lanes::splat(0.0), &p).to_array()[3] - 0.4).abs() < 1e-9);
     }
 
     #[test]
     fn slack_tendon_carries_nothing() {
         let mut p = params(0.0, 0.0);
-        p.slack = [1e-3; TENDONS];
+        p.slack = Lanes::splat(1e-3);
         let mut t = Tendons::new(3);
         for _ in 0..200 {
-            t.relax(&[0.8e-3; TENDONS], &[0.0; TENDONS], 1e-4, &p);
+            t.relax(Lanes::splat(0.8e-3), Lanes::splat(0.0), 1e-4, &p);
         }
         assert!(
             t.segment_tensions(0, 0.8e-3, 0.0, &p)

@@ -337,10 +337,10 @@ impl Run {
                 if x.abs() > 0.5 * amplitude {
                     continue;
                 }
-                if let (Some(y0), Some(y1)) = (b[i], b[i + 1]) {
-                    if (y1 - y0) / DEG < 0.25 {
-                        span += DEG;
-                    }
+                if let (Some(y0), Some(y1)) = (b[i], b[i + 1])
+                    && (y1 - y0) / DEG < 0.25
+                {
+                    span += DEG;
                 }
             }
             worst = worst.max(span);
