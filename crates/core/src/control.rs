@@ -13,7 +13,7 @@
 use crate::alloc::{AllocError, Allocator, Bound};
 use crate::compensate::{AnyCompensator, Compensator, CompensatorConfig, CompensatorError};
 use crate::model::Model;
-use crate::num::{all_finite, hypot};
+use crate::num::all_finite;
 use crate::params::{CatheterParams, ParamError};
 
 /// Everything one control step computed.
@@ -170,7 +170,10 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
         if desired[1].abs() > limit {
             return Err(StepError::OutOfEnvelope(1));
         }
-        if hypot(desired[0], desired[1]) > limit {
+        // Squares, not libm's hypot: both angles are within the limit here, so nothing can
+        // overflow, and hypot's scaling made it the dearest part of a check that runs for
+        // every queued point and every tick.
+        if desired[0] * desired[0] + desired[1] * desired[1] > limit * limit {
             return Err(StepError::OutOfEnvelope(2));
         }
         Ok(())

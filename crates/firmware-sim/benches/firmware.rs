@@ -5,7 +5,8 @@
 //!
 //! Run: `cargo bench -p firmware-sim --bench firmware`. Criterion reports the time for one
 //! simulated second (1000 ticks, 10 000 plant substeps); the bench also prints the real-time
-//! factor (1 s divided by that time) by wall clock and by this thread's CPU time. Target:
+//! factor (1 s divided by that time) of the fastest and the median of repeated runs: this
+//! machine is a VM whose cores are shared, and single runs vary by tens of percent. Target:
 //! at least 1000x real time.
 //!
 //! The host is not part of firmware + plant, so the bench also measures the board alone: the
@@ -16,7 +17,7 @@
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::hint::black_box;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use firmware_sim::firmware::FirmwareConfig;
@@ -187,74 +188,96 @@ fn board_alone(c: &mut Criterion) {
     );
     assert_eq!(check.firmware().state(), BoardState::Tracking);
 
-    // Criterion: the first tracking second, from a fresh copy of the start each time.
-    let first = script.get(..1000).unwrap();
+    // Criterion: consecutive simulated seconds of the recorded run, as an experiment runs
+    // them (the state carries over; after the last recorded second the run starts again from
+    // a copy of the start, outside the timing). Timing fresh copies instead would measure a
+    // board whose state is not in the cache, which no run is.
     c.bench_function(
         "firmware + plant + board encoding (host replayed): 1 simulated second",
         |b| {
-            b.iter_batched_ref(
-                || start.clone(),
-                |sim| replay(black_box(sim), first, &mut sink),
-                criterion::BatchSize::LargeInput,
-            )
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                let mut sim = start.clone();
+                let mut chunks = script.chunks(1000);
+                for _ in 0..iters {
+                    let chunk = match chunks.next() {
+                        Some(c) => c,
+                        None => {
+                            sim = start.clone();
+                            chunks = script.chunks(1000);
+                            chunks.next().unwrap()
+                        }
+                    };
+                    let t0 = Instant::now();
+                    replay(black_box(&mut sim), chunk, &mut sink);
+                    total += t0.elapsed();
+                }
+                total
+            })
         },
     );
 
-    // All 21 recorded seconds, by wall clock and CPU time.
-    let mut sim = start.clone();
-    let t0 = Instant::now();
-    let cpu0 = cpu_time_s();
-    replay(&mut sim, &script, &mut sink);
-    let wall = t0.elapsed().as_secs_f64();
-    let cpu = cpu_time_s().zip(cpu0).map(|(a, b)| a - b);
-    assert_eq!(sim.firmware().state(), BoardState::Tracking);
-    let s = seconds as f64;
-    println!(
-        "firmware + plant + board encoding (host replayed, telemetry every tick): {seconds} \
-         simulated s in {wall:.3} s wall: {:.0}x real time ({:.2} us per 1 ms tick)",
-        s / wall,
-        wall / s * 1e3,
-    );
-    if let Some(cpu) = cpu {
-        println!(
-            "firmware + plant + board encoding (host replayed): by this thread's CPU time \
-             {cpu:.3} s: {:.0}x real time ({:.2} us per tick)",
-            s / cpu,
-            cpu / s * 1e3
-        );
+    // All 21 recorded seconds, replayed in 7 runs of 3 s each from the matching recorded
+    // state, 5 times over: the fastest run is what the machine can do, the median what it
+    // did (this VM shares its cores, so single runs vary by tens of percent).
+    let mut starts = vec![start.clone()];
+    for chunk in script.chunks(3000).take(6) {
+        let mut next = starts.last().cloned().unwrap();
+        replay(&mut next, chunk, &mut sink);
+        starts.push(next);
     }
+    let mut runs = Vec::new();
+    for _ in 0..5 {
+        for (from, chunk) in starts.iter().zip(script.chunks(3000)) {
+            let mut sim = from.clone();
+            let t0 = Instant::now();
+            replay(&mut sim, chunk, &mut sink);
+            runs.push(t0.elapsed().as_secs_f64() / chunk.len() as f64);
+            assert_eq!(sim.firmware().state(), BoardState::Tracking);
+        }
+    }
+    runs.sort_by(f64::total_cmp);
+    let best = runs.first().copied().unwrap();
+    let median = runs.get(runs.len() / 2).copied().unwrap();
+    println!(
+        "firmware + plant + board encoding (host replayed, telemetry every tick), {} runs of \
+         3 simulated s: best {:.3} us per 1 ms tick ({:.0}x real time), median {:.3} us \
+         ({:.0}x)",
+        runs.len(),
+        best * 1e6,
+        1e-3 / best,
+        median * 1e6,
+        1e-3 / median,
+    );
 }
 
-/// Runs 20 simulated seconds and prints the real-time factor by wall clock and CPU time.
+/// Runs 20 simulated seconds, one at a time, and prints the fastest and the median second.
 fn report(host: &mut Host, what: &str) {
-    let seconds = 20;
     let telemetry0 = host.telemetry;
-    let start = Instant::now();
-    let cpu0 = cpu_time_s();
-    for _ in 0..seconds {
+    let mut runs = Vec::new();
+    for _ in 0..20 {
+        let t0 = Instant::now();
         host.one_second();
+        runs.push(t0.elapsed().as_secs_f64());
     }
-    let wall = start.elapsed().as_secs_f64();
-    let cpu = cpu_time_s().zip(cpu0).map(|(a, b)| a - b);
     assert_eq!(
         host.sim.firmware().state(),
         BoardState::Tracking,
         "{:?}",
         host.sim.firmware().fault()
     );
-    let telemetry = host.telemetry - telemetry0;
+    runs.sort_by(f64::total_cmp);
+    let best = runs.first().copied().unwrap();
+    let median = runs.get(runs.len() / 2).copied().unwrap();
     println!(
-        "firmware + plant ({what}): {seconds} simulated s in {wall:.3} s wall: {:.0}x real \
-         time ({:.2} us per 1 ms tick; {telemetry} telemetry frames decoded)",
-        f64::from(seconds) / wall,
-        wall / f64::from(seconds) * 1e3,
+        "firmware + plant + host ({what}; {} telemetry frames decoded), 20 simulated s: best \
+         {:.3} us per 1 ms tick ({:.0}x real time), median {:.3} us ({:.0}x)",
+        host.telemetry - telemetry0,
+        best * 1e3,
+        1.0 / best,
+        median * 1e3,
+        1.0 / median,
     );
-    if let Some(cpu) = cpu {
-        println!(
-            "firmware + plant ({what}): by this thread's CPU time {cpu:.3} s: {:.0}x real time",
-            f64::from(seconds) / cpu
-        );
-    }
 }
 
 /// Writes each tick's recorded bytes to the board and runs the tick; the board's output is
@@ -266,13 +289,6 @@ fn replay(sim: &mut Simulator, chunks: &[Vec<u8>], sink: &mut Vec<u8>) {
         sink.clear();
         sim.host_read(sink);
     }
-}
-
-/// This thread's CPU time (s) from /proc (Linux), if available.
-fn cpu_time_s() -> Option<f64> {
-    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
-    Some(ns * 1e-9)
 }
 
 criterion_group!(benches, bench);

@@ -3,7 +3,8 @@
 //!
 //! Run: `cargo bench -p firmware-sim --bench plant`. Criterion reports the time for one
 //! simulated second (10 000 substeps); the real-time factor is 1 s divided by it, and the
-//! cost per substep is that time / 10 000. The bench also prints both figures.
+//! cost per substep is that time / 10 000. The bench also prints both figures for the fastest
+//! and the median of 20 runs of one simulated second.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
 
 use std::hint::black_box;
@@ -47,29 +48,25 @@ fn bench(c: &mut Criterion) {
         b.iter(|| one_second(black_box(&mut plant)))
     });
 
-    // The same figure by wall clock and by this thread's CPU time (Linux schedstat), which
-    // does not count time the machine spent on other work.
-    let start = Instant::now();
-    let cpu0 = cpu_time_s();
-    let seconds = 20;
-    for _ in 0..seconds {
+    // The fastest and the median of 20 simulated seconds, one at a time (this VM shares its
+    // cores: single runs vary by tens of percent).
+    let mut runs = Vec::new();
+    for _ in 0..20 {
+        let t0 = Instant::now();
         one_second(&mut plant);
+        runs.push(t0.elapsed().as_secs_f64());
     }
-    let wall = start.elapsed().as_secs_f64();
-    let substeps = seconds as f64 * 1e4;
+    runs.sort_by(f64::total_cmp);
+    let best = runs.first().copied().unwrap();
+    let median = runs.get(runs.len() / 2).copied().unwrap();
     println!(
-        "plant alone, wall clock: {:.0}x real time, {:.0} ns per 10 kHz substep",
-        seconds as f64 / wall,
-        wall / substeps * 1e9
+        "plant alone, 20 simulated s: best {:.1} ns per 10 kHz substep ({:.0}x real time), \
+         median {:.1} ns ({:.0}x)",
+        best * 1e5,
+        1.0 / best,
+        median * 1e5,
+        1.0 / median
     );
-    if let (Some(a), Some(b)) = (cpu0, cpu_time_s()) {
-        let cpu = b - a;
-        println!(
-            "plant alone, CPU time:   {:.0}x real time, {:.0} ns per 10 kHz substep",
-            seconds as f64 / cpu,
-            cpu / substeps * 1e9
-        );
-    }
     print_digest();
 }
 
@@ -90,13 +87,6 @@ fn print_digest() {
         plant.curvature(),
         plant.distal_tensions()
     );
-}
-
-/// CPU time (s) this thread has run, from `/proc/thread-self/schedstat` (Linux only).
-fn cpu_time_s() -> Option<f64> {
-    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
-    Some(ns * 1e-9)
 }
 
 criterion_group!(benches, bench);

@@ -6,7 +6,7 @@ use heapless::Vec;
 use postcard_schema::Schema;
 use serde::{Deserialize, Serialize};
 
-use super::frame::{CRC32, MAX_PAYLOAD};
+use super::frame::{MAX_PAYLOAD, crc32};
 use crate::MAX_TENDONS;
 use crate::params::{CatheterParams, ParamError};
 
@@ -158,7 +158,7 @@ impl WireCalibration {
     pub fn checksum(&self) -> Result<u32, CalibrationError> {
         let mut buf = [0u8; MAX_PAYLOAD];
         let bytes = postcard::to_slice(self, &mut buf).map_err(|_| CalibrationError::TooLarge)?;
-        Ok(CRC32.checksum(bytes))
+        Ok(crc32(bytes))
     }
 
     /// True when `checksum` is this calibration's [`Self::checksum`].

@@ -16,14 +16,15 @@
 
 use core::fmt;
 
-use crc::{CRC_32_ISO_HDLC, Crc, Table};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-/// The frame CRC (and the calibration checksum): CRC-32/ISO-HDLC, computed slice-by-16 (a
-/// 16 KiB table built at compile time; 16 bytes per step instead of one, same values). A
-/// `static`, so every use shares the one table.
-pub(crate) static CRC32: Crc<u32, Table<16>> = Crc::<u32, Table<16>>::new(&CRC_32_ISO_HDLC);
+/// The frame CRC (and the calibration checksum): CRC-32/ISO-HDLC (zlib's), by `crc32fast`:
+/// folded with the carry-less multiply where the processor has it (detected at run time with
+/// the `std` feature), slice-by-16 tables otherwise, the same values either way.
+pub(crate) fn crc32(bytes: &[u8]) -> u32 {
+    crc32fast::hash(bytes)
+}
 
 /// Bytes of the sequence number at the start of a decoded frame.
 pub const SEQ_LEN: usize = 2;
@@ -77,19 +78,29 @@ pub fn encode_frame<'o, M: Serialize + ?Sized>(
     msg: &M,
     out: &'o mut [u8],
 ) -> Result<&'o [u8], EncodeError> {
+    encode_frame_with(seq, out, |body| match postcard::to_slice(msg, body) {
+        Ok(p) => Ok(p.len()),
+        Err(postcard::Error::SerializeBufferFull) => Err(EncodeError::PayloadTooLarge),
+        Err(_) => Err(EncodeError::Serialize),
+    })
+}
+
+/// Frames the payload that `write` puts at the start of the buffer it is given (at most
+/// [`MAX_PAYLOAD`] bytes; it returns their number) with sequence number `seq` into `out`.
+pub(crate) fn encode_frame_with(
+    seq: u16,
+    out: &mut [u8],
+    write: impl FnOnce(&mut [u8]) -> Result<usize, EncodeError>,
+) -> Result<&[u8], EncodeError> {
     let mut raw = [0u8; MAX_RAW_FRAME];
     let (head, rest) = raw.split_at_mut(SEQ_LEN);
     head.copy_from_slice(&seq.to_le_bytes());
     let body = rest
         .get_mut(..MAX_PAYLOAD)
         .ok_or(EncodeError::PayloadTooLarge)?;
-    let payload_len = match postcard::to_slice(msg, body) {
-        Ok(p) => p.len(),
-        Err(postcard::Error::SerializeBufferFull) => return Err(EncodeError::PayloadTooLarge),
-        Err(_) => return Err(EncodeError::Serialize),
-    };
+    let payload_len = write(body)?;
     let crc_at = SEQ_LEN + payload_len;
-    let crc = CRC32.checksum(raw.get(..crc_at).ok_or(EncodeError::PayloadTooLarge)?);
+    let crc = crc32(raw.get(..crc_at).ok_or(EncodeError::PayloadTooLarge)?);
     raw.get_mut(crc_at..crc_at + CRC_LEN)
         .ok_or(EncodeError::PayloadTooLarge)?
         .copy_from_slice(&crc.to_le_bytes());
@@ -391,7 +402,7 @@ impl FrameDecoder {
         }
         let mut crc = [0u8; CRC_LEN];
         crc.copy_from_slice(crc_bytes);
-        if CRC32.checksum(body) != u32::from_le_bytes(crc) {
+        if crc32(body) != u32::from_le_bytes(crc) {
             stats.crc_errors = stats.crc_errors.wrapping_add(1);
             return Err(FrameError::Crc);
         }

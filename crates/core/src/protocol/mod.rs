@@ -8,6 +8,8 @@
 //!   [`ReliableReceiver`] (board): sequence numbers, acks, retransmission on timeout,
 //!   go-back-N after a gap, duplicates answered but never applied twice;
 //! - [`calibration`]: [`WireCalibration`], the wire form of [`crate::CatheterParams`];
+//! - [`telemetry`]: [`encode_telemetry_frame`], the board's per-tick telemetry frame without
+//!   serde (the same bytes as [`encode_frame`]);
 //! - the handshake: `Hello{protocol_version, schema_hash, session_id}` is answered by
 //!   `HelloAck` when [`check_hello`] passes, else by a nack with the reason.
 //!
@@ -19,6 +21,7 @@ pub mod frame;
 pub mod messages;
 pub mod reliable;
 mod schema;
+pub mod telemetry;
 
 pub use calibration::{CalibrationError, WireCalibration};
 pub use frame::{
@@ -31,6 +34,7 @@ pub use messages::{
 };
 pub use reliable::{GapCounter, ReliableReceiver, ReliableSender, SeqCounter};
 pub use schema::SCHEMA_HASH;
+pub use telemetry::encode_telemetry_frame;
 
 /// Version of the protocol. Bump it with every change to the message table or the framing.
 pub const PROTOCOL_VERSION: u16 = 1;

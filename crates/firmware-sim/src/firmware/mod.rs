@@ -44,13 +44,13 @@ mod queue;
 pub use config::FirmwareConfig;
 pub use queue::{QUEUE_CAPACITY, SetpointQueue};
 
-use heapless::Vec;
 use zeroslack_core::control::{ConfigError, ControlStep};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{
     BoardConfig, BoardMsg, BoardState, DriveMode, EventKind, FaultKind, FrameDecoder, HostMsg,
-    MAX_FRAME, NackReason, PROTOCOL_VERSION, PerTendon, ReliableReceiver, SCHEMA_HASH, SeqCounter,
+    NackReason, PROTOCOL_VERSION, PerTendon, ReliableReceiver, SCHEMA_HASH, SeqCounter,
     StatusReport, Telemetry, TrajPoint, WireCalibration, check_hello, encode_frame,
+    encode_telemetry_frame, frame::EncodeError,
 };
 use zeroslack_core::trajectory::smoothstep5;
 
@@ -106,7 +106,7 @@ pub struct Firmware<const N: usize = 4> {
     decoder: FrameDecoder,
     receiver: ReliableReceiver,
     tx_seq: SeqCounter,
-    tx: Vec<u8, TX_CAPACITY>,
+    tx: TxBuffer,
     tx_dropped: u32,
     queue: SetpointQueue,
     end_of_stream: bool,
@@ -136,6 +136,46 @@ pub struct Firmware<const N: usize = 4> {
     telemetry_countdown: u16,
 }
 
+/// The frames queued for this tick's write to the link.
+#[derive(Clone)]
+struct TxBuffer {
+    buf: [u8; TX_CAPACITY],
+    len: usize,
+}
+
+impl core::fmt::Debug for TxBuffer {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "TxBuffer({} bytes)", self.len)
+    }
+}
+
+impl TxBuffer {
+    fn new() -> Self {
+        Self {
+            buf: [0; TX_CAPACITY],
+            len: 0,
+        }
+    }
+
+    /// The free space after the queued bytes.
+    fn spare(&mut self) -> &mut [u8] {
+        self.buf.get_mut(self.len..).unwrap_or(&mut [])
+    }
+
+    /// Counts `n` more bytes of [`Self::spare`] as queued.
+    fn commit(&mut self, n: usize) {
+        self.len = self.len.saturating_add(n).min(TX_CAPACITY);
+    }
+
+    fn as_slice(&self) -> &[u8] {
+        self.buf.get(..self.len).unwrap_or(&[])
+    }
+
+    fn clear(&mut self) {
+        self.len = 0;
+    }
+}
+
 impl<const N: usize> Firmware<N> {
     /// Firmware with calibration `cal` and constants `cfg`, in state boot.
     pub fn new(cal: CatheterParams<N>, cfg: FirmwareConfig) -> Result<Self, ConfigError> {
@@ -152,7 +192,7 @@ impl<const N: usize> Firmware<N> {
             decoder: FrameDecoder::new(),
             receiver: ReliableReceiver::new(),
             tx_seq: SeqCounter::new(),
-            tx: Vec::new(),
+            tx: TxBuffer::new(),
             tx_dropped: 0,
             queue: SetpointQueue::new(0, [0.0; 2]),
             end_of_stream: false,
@@ -285,14 +325,19 @@ impl<const N: usize> Firmware<N> {
     // ---------------------------------------------------------------- outgoing messages
 
     fn send(&mut self, msg: &BoardMsg) {
-        let mut buf = [0u8; MAX_FRAME];
+        self.push_frame(|seq, buf| encode_frame(seq, msg, buf));
+    }
+
+    /// Queues the frame `encode` writes with the next sequence number.
+    fn push_frame(
+        &mut self,
+        encode: impl for<'b> FnOnce(u16, &'b mut [u8]) -> Result<&'b [u8], EncodeError>,
+    ) {
+        // Straight into the transmit buffer: a frame that does not fit in what is left of it
+        // is dropped (and counted), as a full UART FIFO would drop it.
         let seq = self.tx_seq.next_seq();
-        match encode_frame(seq, msg, &mut buf) {
-            Ok(bytes) => {
-                if self.tx.extend_from_slice(bytes).is_err() {
-                    self.tx_dropped = self.tx_dropped.wrapping_add(1);
-                }
-            }
+        match encode(seq, self.tx.spare()).map(<[u8]>::len) {
+            Ok(n) => self.tx.commit(n),
             Err(_) => self.tx_dropped = self.tx_dropped.wrapping_add(1),
         }
     }
@@ -305,9 +350,10 @@ impl<const N: usize> Firmware<N> {
     }
 
     fn flush<L: Link>(&mut self, link: &mut L) {
-        if !self.tx.is_empty() {
-            let n = link.write(&self.tx);
-            if n < self.tx.len() {
+        let bytes = self.tx.as_slice();
+        if !bytes.is_empty() {
+            let n = link.write(bytes);
+            if n < bytes.len() {
                 self.tx_dropped = self.tx_dropped.wrapping_add(1);
             }
             self.tx.clear();
@@ -351,7 +397,7 @@ impl<const N: usize> Firmware<N> {
             tension_n: Self::per_tendon(&self.tensions()),
             state: self.state,
         };
-        self.send(&BoardMsg::Telemetry(t));
+        self.push_frame(|seq, buf| encode_telemetry_frame(seq, &t, buf));
     }
 
     /// The status report of this tick.

@@ -32,6 +32,10 @@ pub struct Bending {
     pub stiffening: f64,
     /// Present curvature `[kx, ky]` (1/m).
     pub q: [f64; 2],
+    /// Stiffness of each tendon's distal segment `k_i` (N/m).
+    k: Lanes,
+    /// Each taut tendon's Jacobian term `l0 k_i d_i d_i^T`, entries `[xx, xy, yx, yy]`.
+    terms: [Lanes; 4],
 }
 
 /// Newton iterations per solve at most.
@@ -50,6 +54,24 @@ fn sub_lanes(acc: f64, v: Lanes) -> f64 {
 }
 
 impl Bending {
+    /// A straight bending section of length `l0` (m), stiffness `kb` (N*m^2), moment arms
+    /// `[arm_x, arm_y]` (m), stiffening `stiffening` (1/rad^2), pulled by tendons whose distal
+    /// segments have stiffness `k` (N/m).
+    pub fn new(l0: f64, kb: [f64; 2], arms: [Lanes; 2], stiffening: f64, k: Lanes) -> Self {
+        let [dx, dy] = arms;
+        let s = k * l0;
+        Self {
+            l0,
+            kb,
+            arm_x: dx,
+            arm_y: dy,
+            stiffening,
+            q: [0.0; 2],
+            k,
+            terms: [s * dx * dx, s * dx * dy, s * dy * dx, s * dy * dy],
+        }
+    }
+
     /// Distal-end displacement of every tendon at the present curvature, `w_i = l0 d_i . q`
     /// (m).
     #[inline(always)]
@@ -64,15 +86,13 @@ impl Bending {
         [self.kb[0] * q[0] * g, self.kb[1] * q[1] * g]
     }
 
-    /// Solves the moment balance for the tendons' last nodes `z` (m) and segment stiffnesses
-    /// `k` (N/m), starting from the present curvature.
+    /// Solves the moment balance for the tendons' last nodes `z` (m), starting from the
+    /// present curvature.
     #[inline]
-    pub fn solve(&mut self, z: Lanes, k: Lanes) {
+    pub fn solve(&mut self, z: Lanes) {
         let l0 = self.l0;
-        let (dx, dy) = (self.arm_x, self.arm_y);
-        // Each taut tendon's Jacobian term is `l0 k_i d_i d_i^T`.
-        let s = k * l0;
-        let (sxx, sxy, syx, syy) = (s * dx * dx, s * dx * dy, s * dy * dx, s * dy * dy);
+        let (dx, dy, k) = (self.arm_x, self.arm_y, self.k);
+        let [sxx, sxy, syx, syy] = self.terms;
         let zero = Lanes::splat(0.0);
         let mut q = self.q;
         for _ in 0..MAX_ITER {

@@ -165,6 +165,13 @@ impl Mask {
         Lanes(self.0.bitselect(yes.0, no.0))
     }
 
+    /// Lane `i` of `v` where lane `i` of the mask is set, else `0.0`: `select(v, 0)` by
+    /// one bitwise and.
+    #[inline(always)]
+    pub fn keep(self, v: Lanes) -> Lanes {
+        Lanes(self.0 & v.0)
+    }
+
     /// Whether any lane is set.
     #[inline(always)]
     pub fn any(self) -> bool {
@@ -275,6 +282,7 @@ mod tests {
         let m = Mask::splat(true) & !a.gt(b) | a.eq(Lanes::splat(1.5));
         assert_eq!(m.to_array(), [true, true, false, true]);
         assert_eq!(m.select(a, b).to_array(), [1.5, -2.0, -1.0, 3.25]);
+        assert_eq!(m.keep(a).to_array(), [1.5, -2.0, 0.0, 3.25]);
         assert!(m.any() && !m.all() && Mask::splat(true).all() && !Mask::splat(false).any());
         assert_eq!(m.get(2), Some(false));
     }

@@ -142,14 +142,16 @@ impl Plant {
         };
         let tendons = Tendons::new(n as usize);
         let c = &config.catheter;
-        let bending = Bending {
-            l0: c.length_mm * 1e-3,
-            kb: c.kb_nm2,
-            arm_x: Lanes::new(c.offset_y_mm.map(|y| -y * 1e-3)),
-            arm_y: Lanes::new(c.offset_x_mm.map(|x| x * 1e-3)),
-            stiffening: c.stiffening_per_rad2,
-            q: [0.0; 2],
-        };
+        let bending = Bending::new(
+            c.length_mm * 1e-3,
+            c.kb_nm2,
+            [
+                Lanes::new(c.offset_y_mm.map(|y| -y * 1e-3)),
+                Lanes::new(c.offset_x_mm.map(|x| x * 1e-3)),
+            ],
+            c.stiffening_per_rad2,
+            tendon_params.k,
+        );
         let tr = &config.tracker;
         let tracker = Tracker::new(
             tr.rate_hz,
@@ -250,8 +252,7 @@ impl Plant {
             let ends = self.bending.tendon_ends();
             self.tendons
                 .relax(self.tendon_ends, ends, h, &self.tendon_params);
-            self.bending
-                .solve(self.tendons.last_nodes(), self.tendon_params.k);
+            self.bending.solve(self.tendons.last_nodes());
         }
         self.time += dt;
         self.substeps += 1;

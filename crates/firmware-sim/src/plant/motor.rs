@@ -156,8 +156,7 @@ impl Drives {
     /// zero until the magnets latch, `(x - c) / ratio` after.
     #[inline(always)]
     pub fn tendon_ends(&self, inv_ratio: f64) -> Lanes {
-        self.latched
-            .select((self.x - self.contact) * inv_ratio, Lanes::splat(0.0))
+        self.latched.keep((self.x - self.contact) * inv_ratio)
     }
 
     /// [`Self::tendon_ends`] of one motor, dividing by `ratio` (`None` past the last).
@@ -194,21 +193,23 @@ impl Drives {
         let on = self.enabled;
         self.v_ref = on.select(v_ref, self.v_ref);
         self.integral = (on & keep).select(integral.limit_abs(limit), self.integral);
-        self.force = on.select(force, Lanes::splat(0.0));
+        self.force = on.keep(force);
 
         let alpha = dt * p.inv_thermal_tau;
         let alpha = if alpha < 1.0 { alpha } else { 1.0 };
         self.heat = self.heat + (self.force * self.force - self.heat) * alpha;
 
         let magnet = self.magnet(p);
-        let load = self.latched.select(tension * inv_ratio, Lanes::splat(0.0));
+        let load = self.latched.keep(tension * inv_ratio);
         let a = (self.force - load + magnet - p.damping * self.v) * p.inv_mass;
         let v = self.v + a * dt;
         let x = self.x + v * dt;
         let stroke = Lanes::splat(p.stroke);
+        // Hard stops at 0 and the stroke (> 0): the rod stops there and loses the velocity
+        // into the stop.
         let low = x.le(Lanes::splat(0.0));
-        let high = !low & x.ge(stroke);
-        self.x = low.select(Lanes::splat(0.0), high.select(stroke, x));
+        let high = x.ge(stroke);
+        self.x = x.positive_part().min(stroke);
         self.v = low.select(v.positive_part(), high.select(v.min(Lanes::splat(0.0)), v));
         self.latched = self.latched | self.x.ge(self.contact);
     }
