@@ -88,7 +88,7 @@ impl Bending {
 
     /// Solves the moment balance for the tendons' last nodes `z` (m), starting from the
     /// present curvature.
-    #[inline]
+    #[inline(always)]
     pub fn solve(&mut self, z: Lanes) {
         let l0 = self.l0;
         let (dx, dy, k) = (self.arm_x, self.arm_y, self.k);
@@ -105,18 +105,18 @@ impl Bending {
             let taut = stretch.gt(zero);
             let t = k * stretch;
             let r = [
-                sub_lanes(m[0], taut.select(dx * t, zero)),
-                sub_lanes(m[1], taut.select(dy * t, zero)),
+                sub_lanes(m[0], taut.keep(dx * t)),
+                sub_lanes(m[1], taut.keep(dy * t)),
             ];
             let j00 = add_lanes(
                 self.kb[0] * g + c * self.kb[0] * q[0] * q[0],
-                taut.select(sxx, zero),
+                taut.keep(sxx),
             );
-            let j01 = add_lanes(c * self.kb[0] * q[0] * q[1], taut.select(sxy, zero));
-            let j10 = add_lanes(c * self.kb[1] * q[1] * q[0], taut.select(syx, zero));
+            let j01 = add_lanes(c * self.kb[0] * q[0] * q[1], taut.keep(sxy));
+            let j10 = add_lanes(c * self.kb[1] * q[1] * q[0], taut.keep(syx));
             let j11 = add_lanes(
                 self.kb[1] * g + c * self.kb[1] * q[1] * q[1],
-                taut.select(syy, zero),
+                taut.keep(syy),
             );
             let det = j00 * j11 - j01 * j10;
             if !(det.is_finite() && det > 0.0) {

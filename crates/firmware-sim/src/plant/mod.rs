@@ -225,12 +225,34 @@ impl Plant {
         let dt = duration / steps;
         // `steps` is finite and >= 1; durations beyond u64 substeps are not meaningful.
         let n = steps.min(u64::MAX as f64) as u64;
-        for _ in 0..n {
-            self.substep_unchecked(dt);
-        }
+        self.substeps_n(n, dt);
         Ok(())
     }
 
+    fn substeps_n(&mut self, n: u64, dt: f64) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            #[allow(unsafe_code)]
+            // SAFETY: the processor has AVX2 (checked just above).
+            unsafe {
+                self.substeps_avx2(n, dt)
+            };
+            return;
+        }
+        for _ in 0..n {
+            self.substep_unchecked(dt);
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn substeps_avx2(&mut self, n: u64, dt: f64) {
+        for _ in 0..n {
+            self.substep_unchecked(dt);
+        }
+    }
+
+    #[inline(always)]
     fn substep_unchecked(&mut self, dt: f64) {
         let inv_ratio = 1.0 / self.ratio;
         // 1. Drivers and rods under the present tendon loads.
@@ -306,7 +328,7 @@ impl Plant {
 
     /// True rod positions (m), unquantised.
     pub fn rod_positions(&self) -> [f64; TENDONS] {
-        self.drives.x.to_array()
+        self.drives.positions().to_array()
     }
 
     /// True rod velocities (m/s).

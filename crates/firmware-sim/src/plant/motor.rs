@@ -65,8 +65,8 @@ pub struct MotorParams {
 /// State of the four motors and their drivers, one lane per motor.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Drives {
-    /// Rod positions (m), 0 retracted.
-    pub x: Lanes,
+    /// Rod positions (m), 0 retracted; only [`Self::step`] moves them, within `[0, stroke]`.
+    x: Lanes,
     /// Rod velocities (m/s).
     pub v: Lanes,
     /// Position setpoints (m).
@@ -109,21 +109,23 @@ impl Drives {
     }
 
     /// Encoder readings (m): the positions quantised to the resolution, rounded half away
-    /// from zero.
+    /// from zero (the positions are never negative: the rods stop at 0).
     ///
-    /// `floor(|v| + 0.5)` by the `2^52` trick (below `2^52`, `t + 2^52 - 2^52` is `t`
-    /// rounded to the nearest integer; one less where that rounded up), which stays in
-    /// packed floating point where an integer cast would not; `+ 0.0` turns the `-0.0` of
-    /// `copysign` into the `0.0` an integer round trip gives.
+    /// `floor(v + 0.5)` by the `2^52` trick (below `2^52`, `t + 2^52 - 2^52` is `t` rounded
+    /// to the nearest integer; one less where that rounded up), which stays in packed floating
+    /// point where an integer cast would not.
     #[inline(always)]
     pub fn encoder(&self, p: &MotorParams) -> Lanes {
-        let v = self.x * p.inv_resolution;
-        let t = v.abs() + 0.5;
+        let t = self.x * p.inv_resolution + 0.5;
         let r = (t + TWO_52) - TWO_52;
-        let floor = r.gt(t).select(r - 1.0, r);
+        let floor = r - r.gt(t).keep(Lanes::splat(1.0));
         let n = t.lt(Lanes::splat(TWO_52)).select(floor, t);
-        let n = n.copysign(v) + 0.0;
         n * p.resolution
+    }
+
+    /// Rod positions (m), in `[0, stroke]`.
+    pub fn positions(&self) -> Lanes {
+        self.x
     }
 
     /// Enables or disables every driver; enabling holds the present positions.
@@ -180,28 +182,42 @@ impl Drives {
         let dv = Lanes::splat(p.accel_max * dt);
         let v_ref = self.v_ref + (v_cmd - self.v_ref).limit_abs(dv);
         let ev = v_ref - self.v;
-        let limit = self
-            .heat
-            .gt(Lanes::splat(p.force_continuous_sq))
-            .select(Lanes::splat(p.force_continuous), Lanes::splat(p.force_peak));
+        let hot = self.heat.gt(Lanes::splat(p.force_continuous_sq));
+        let limit = if hot.any() {
+            hot.select(Lanes::splat(p.force_continuous), Lanes::splat(p.force_peak))
+        } else {
+            Lanes::splat(p.force_peak)
+        };
         let integral = self.integral + p.ki * ev * dt;
         let unsat = p.kv * ev + integral;
         let force = unsat.limit_abs(limit);
         // Conditional integration (anti-windup): keep the integral only while the output is
-        // not saturated, or when it unwinds.
-        let keep = unsat.eq(force) | integral.abs().lt(self.integral.abs());
+        // not saturated, or when it unwinds. Usually every driver is on and none saturated.
+        let unsaturated = unsat.eq(force);
         let on = self.enabled;
-        self.v_ref = on.select(v_ref, self.v_ref);
-        self.integral = (on & keep).select(integral.limit_abs(limit), self.integral);
-        self.force = on.keep(force);
+        if (on & unsaturated).all() {
+            self.v_ref = v_ref;
+            self.integral = integral.limit_abs(limit);
+            self.force = force;
+        } else {
+            let keep = unsaturated | integral.abs().lt(self.integral.abs());
+            self.v_ref = on.select(v_ref, self.v_ref);
+            self.integral = (on & keep).select(integral.limit_abs(limit), self.integral);
+            self.force = on.keep(force);
+        }
 
         let alpha = dt * p.inv_thermal_tau;
         let alpha = if alpha < 1.0 { alpha } else { 1.0 };
         self.heat = self.heat + (self.force * self.force - self.heat) * alpha;
 
-        let magnet = self.magnet(p);
-        let load = self.latched.keep(tension * inv_ratio);
-        let a = (self.force - load + magnet - p.damping * self.v) * p.inv_mass;
+        // Once engaged every rod is latched: the whole tension, no magnet force.
+        let engaged = self.latched.all();
+        let a = if engaged {
+            (self.force - tension * inv_ratio - p.damping * self.v) * p.inv_mass
+        } else {
+            let load = self.latched.keep(tension * inv_ratio);
+            (self.force - load + self.magnet(p) - p.damping * self.v) * p.inv_mass
+        };
         let v = self.v + a * dt;
         let x = self.x + v * dt;
         let stroke = Lanes::splat(p.stroke);
@@ -210,15 +226,21 @@ impl Drives {
         let low = x.le(Lanes::splat(0.0));
         let high = x.ge(stroke);
         self.x = x.positive_part().min(stroke);
-        self.v = low.select(v.positive_part(), high.select(v.min(Lanes::splat(0.0)), v));
-        self.latched = self.latched | self.x.ge(self.contact);
+        self.v = if (low | high).any() {
+            low.select(v.positive_part(), high.select(v.min(Lanes::splat(0.0)), v))
+        } else {
+            v
+        };
+        if !engaged {
+            self.latched = self.latched | self.x.ge(self.contact);
+        }
     }
 
     /// The magnets' attraction on each rod not yet latched (N):
-    /// `F_m exp(-max(c - x, 0) / r_m)`. Latched rods (all of them once engaged) cost nothing.
+    /// `F_m exp(-max(c - x, 0) / r_m)`.
     #[inline(always)]
     fn magnet(&self, p: &MotorParams) -> Lanes {
-        if self.latched.all() || p.magnet_force == 0.0 {
+        if p.magnet_force == 0.0 {
             return Lanes::splat(0.0);
         }
         let mut out = [0.0; TENDONS];

@@ -172,7 +172,7 @@ impl Tendons {
 
     /// One Gauss-Seidel sweep over `dt` (s), proximal to distal: each node moves to its local
     /// equilibrium given its neighbours, the ends at `u0` (proximal) and `w` (distal) (m).
-    #[inline]
+    #[inline(always)]
     pub fn relax(&mut self, u0: Lanes, w: Lanes, dt: f64, p: &TendonParams) {
         if self.coeffs.dt != dt {
             self.coeffs = Coeffs::new(dt, p);
@@ -199,8 +199,9 @@ impl Tendons {
 /// root of `h(u') = T_l - T_r - s (a (T_l + T_r) + f) - c (u' - u)` (`c = c_v / dt`), which
 /// is decreasing (`a < 1/2`) and linear on each piece (both segments taut, one slack): the
 /// piece whose root is consistent holds it. (Where both are slack `h = -s f - c (u' - u)`
-/// keeps the sign it has past `u`, so the root is never there.) Every candidate is computed
-/// in every lane and the first consistent one selected, so there is no branch.
+/// keeps the sign it has past `u`, so the root is never there.) Each candidate is computed in
+/// every lane and the first consistent one selected; the one-segment candidates only when some
+/// lane is neither stuck nor both-taut.
 #[inline(always)]
 fn node_equilibrium(u: Lanes, left: Lanes, right: Lanes, co: &Coeffs) -> Lanes {
     let Coeffs {
@@ -217,12 +218,20 @@ fn node_equilibrium(u: Lanes, left: Lanes, right: Lanes, co: &Coeffs) -> Lanes {
     let tr = k * (u - right).positive_part();
     let net = tl - tr;
     let stuck = net.abs().le(a * (tl + tr) + f);
+    if stuck.all() {
+        return u;
+    }
     let pos = net.gt(Lanes::splat(0.0));
     let s = pos.select(Lanes::splat(1.0), Lanes::splat(-1.0));
     let cu = c * u - s * f;
     // Both taut: a (T_l + T_r) = a k (left - right) does not depend on u'.
     let b = (k * (left + right) - s * a * k * (left - right) + cu) * both;
     let b_fits = b.le(left) & b.ge(right);
+    // Under zero-slack control every segment is taut, so every lane is usually settled
+    // here; the one-segment pieces are for slack tendons.
+    if (stuck | b_fits).all() {
+        return stuck.select(u, b);
+    }
     // Only the proximal segment taut (u' <= left, u' <= right): slope k (1 - s a) + c.
     let lo = (k * (1.0 - s * a) * left + cu) * pos.select(minus, plus);
     let lo_fits = lo.le(left) & lo.le(right);
