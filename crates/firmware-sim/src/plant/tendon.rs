@@ -218,20 +218,24 @@ fn node_equilibrium(u: Lanes, left: Lanes, right: Lanes, co: &Coeffs) -> Lanes {
     let tr = k * (u - right).positive_part();
     let net = tl - tr;
     let stuck = net.abs().le(a * (tl + tr) + f);
-    if stuck.all() {
-        return u;
-    }
     let pos = net.gt(Lanes::splat(0.0));
-    let s = pos.select(Lanes::splat(1.0), Lanes::splat(-1.0));
-    let cu = c * u - s * f;
-    // Both taut: a (T_l + T_r) = a k (left - right) does not depend on u'.
-    let b = (k * (left + right) - s * a * k * (left - right) + cu) * both;
+    // Both taut: a (T_l + T_r) = a k (left - right) does not depend on u', and the root is
+    // `(k (left + right) - s a k (left - right) + c u - s f) / (2 k + c)`. It is computed for
+    // both signs before the sign is known, which takes the sign's wait off the node's chain
+    // of dependent operations; `s = +-1` only flips signs, so these are the IEEE values of
+    // the formula with `s` multiplied in.
+    let kp = k * (left + right);
+    let akd = a * k * (left - right);
+    let cu = c * u;
+    let b = pos.select((kp - akd + (cu - f)) * both, (kp + akd + (cu + f)) * both);
     let b_fits = b.le(left) & b.ge(right);
     // Under zero-slack control every segment is taut, so every lane is usually settled
     // here; the one-segment pieces are for slack tendons.
     if (stuck | b_fits).all() {
         return stuck.select(u, b);
     }
+    let s = pos.select(Lanes::splat(1.0), Lanes::splat(-1.0));
+    let cu = cu - s * f;
     // Only the proximal segment taut (u' <= left, u' <= right): slope k (1 - s a) + c.
     let lo = (k * (1.0 - s * a) * left + cu) * pos.select(minus, plus);
     let lo_fits = lo.le(left) & lo.le(right);
