@@ -160,6 +160,7 @@ struct Candidate<const N: usize> {
     refine: bool,
 }
 
+#[inline]
 fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
     a[0] * b[0] + a[1] * b[1]
 }
