@@ -97,6 +97,10 @@ struct Ramp {
 #[derive(Debug, Clone)]
 pub struct Firmware<const N: usize = 4> {
     cfg: FirmwareConfig,
+    /// The tick (s): `1 / cfg.tick_hz`.
+    tick_s: f64,
+    /// The force filter's gain per tick: `min(tick_s / 10 ms, 1)`.
+    force_alpha: f64,
     board: BoardConfig,
     cal: CatheterParams<N>,
     cal_checksum: u32,
@@ -181,8 +185,11 @@ impl<const N: usize> Firmware<N> {
     pub fn new(cal: CatheterParams<N>, cfg: FirmwareConfig) -> Result<Self, ConfigError> {
         let control = ControlStep::new(cal, &cfg.boot_config.compensator)?;
         let checksum = WireCalibration::from_params(&cal).checksum().unwrap_or(0);
+        let tick_s = 1.0 / f64::from(cfg.tick_hz.max(1));
         Ok(Self {
             cfg,
+            tick_s,
+            force_alpha: (tick_s / 0.010).min(1.0),
             board: cfg.boot_config,
             cal,
             cal_checksum: checksum,
@@ -271,7 +278,7 @@ impl<const N: usize> Firmware<N> {
     }
 
     fn dt(&self) -> f64 {
-        1.0 / f64::from(self.cfg.tick_hz.max(1))
+        self.tick_s
     }
 
     /// Tension estimates (N): the spool ratio times the filtered motor forces.
@@ -299,7 +306,7 @@ impl<const N: usize> Firmware<N> {
             self.transition(BoardState::Idle);
         }
         // First-order low pass with a 10 ms time constant at 1 kHz.
-        let alpha = (self.dt() / 0.010).min(1.0);
+        let alpha = self.force_alpha;
         for (f, raw) in self.force.iter_mut().zip(self.force_raw.iter()) {
             if raw.is_finite() {
                 *f += alpha * (raw - *f);
