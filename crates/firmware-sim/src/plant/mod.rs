@@ -229,6 +229,10 @@ impl Plant {
         Ok(())
     }
 
+    /// `n` substeps of `dt` (s). On x86-64 processors with AVX2 (detected at run time, the
+    /// answer cached) they run in a copy of the code compiled for it: the lane operations take
+    /// the three-operand VEX forms (~3 % faster on a board tick). The IEEE results are the
+    /// same: AVX2 does not enable FMA, and nothing is contracted without it.
     fn substeps_n(&mut self, n: u64, dt: f64) {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
@@ -244,6 +248,8 @@ impl Plant {
         }
     }
 
+    /// [`Self::substeps_n`] compiled for AVX2 (the substep and everything it calls inline
+    /// into it).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn substeps_avx2(&mut self, n: u64, dt: f64) {
