@@ -361,6 +361,16 @@ impl ReportArgs {
     }
 }
 
+/// Checks the `--out` log path `out` of a command: when `--out` was not given (`explicit`
+/// false) its default folder is created first; then [`check_output`].
+pub fn prepare_log_output(explicit: bool, out: &Path) -> Result<(), CliError> {
+    if !explicit && let Some(dir) = out.parent() {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| CliError::input(format!("{}: {e}", dir.display())))?;
+    }
+    check_output("--out", out)
+}
+
 /// Checks that `path` can be created: it names a file in an existing directory.
 pub fn check_output(flag: &str, path: &Path) -> Result<(), CliError> {
     if path.file_name().is_none() || path.is_dir() {

@@ -9,6 +9,7 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 use zeroslack_core::geometry::Axis;
@@ -53,6 +54,25 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     }
     let pad = ((hi - lo) * 0.05).max(1e-6);
     (lo - pad, hi + pad)
+}
+
+/// Draws the series labels of `chart` at `position`, the same style in every panel.
+fn legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    position: SeriesLabelPosition,
+    path: &Path,
+) -> Result<(), CliError>
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 16))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(position)
+        .draw()
+        .map_err(err(path))
 }
 
 const INPUT: RGBColor = RGBColor(31, 119, 180);
@@ -106,15 +126,7 @@ where
         .map_err(err(path))?
         .label("input (desired)")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], INPUT.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .label_font((FONT, 16))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(err(path))?;
-    Ok(())
+    legend(&mut chart, SeriesLabelPosition::UpperRight, path)
 }
 
 fn loop_panel<DB: DrawingBackend>(
@@ -168,15 +180,7 @@ where
         .map_err(err(path))?
         .label("measured")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], OUTPUT.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .label_font((FONT, 16))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperLeft)
-        .draw()
-        .map_err(err(path))?;
-    Ok(())
+    legend(&mut chart, SeriesLabelPosition::UpperLeft, path)
 }
 
 /// Picks the runs of `axis` and `trial` without and with compensation.

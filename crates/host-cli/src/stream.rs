@@ -7,7 +7,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use zeroslack_core::protocol::{BoardConfig, BoardState, DriveMode, HostMsg};
 
 use crate::board::open;
-use crate::cli::{StreamArgs, check_output};
+use crate::cli::{StreamArgs, prepare_log_output};
 use crate::error::CliError;
 use crate::experiment::prepare;
 use crate::log::LogWriter;
@@ -52,13 +52,7 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
     let points = trajectory_csv::read_with(&args.trajectory, &envelope)
         .map_err(|e| CliError::input(e.to_string()))?;
     let out = args.out_path();
-    if args.out.is_none()
-        && let Some(dir) = out.parent()
-    {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| CliError::input(format!("{}: {e}", dir.display())))?;
-    }
-    check_output("--out", &out)?;
+    prepare_log_output(args.out.is_some(), &out)?;
     let mut board = open::open(&args.board, &cal)?;
     let mut log = LogWriter::create(&out)
         .map_err(|e| CliError::input(format!("--out {}: {e}", out.display())))?;

@@ -115,12 +115,38 @@ impl TrackerLink {
     }
 }
 
+/// What a remote board's transports share: the host's clock since connecting and the
+/// tracker, a separate device.
+#[derive(Debug)]
+struct Remote {
+    tracker: Option<TrackerLink>,
+    start: Instant,
+}
+
+impl Remote {
+    fn open(tracker: Option<&str>) -> io::Result<Self> {
+        Ok(Self {
+            tracker: tracker.map(TrackerLink::open).transpose()?,
+            start: Instant::now(),
+        })
+    }
+
+    fn now_us(&self) -> u64 {
+        self.start.elapsed().as_micros() as u64
+    }
+
+    fn tracker(&mut self) -> io::Result<Vec<TrackerSample>> {
+        self.tracker
+            .as_mut()
+            .map_or(Ok(Vec::new()), TrackerLink::samples)
+    }
+}
+
 /// A board over TCP.
 #[derive(Debug)]
 pub struct Tcp {
     stream: TcpStream,
-    tracker: Option<TrackerLink>,
-    start: Instant,
+    remote: Remote,
     addr: String,
 }
 
@@ -131,11 +157,9 @@ impl Tcp {
         let stream = TcpStream::connect(addr)?;
         stream.set_nodelay(true)?;
         stream.set_read_timeout(Some(Duration::from_millis(1)))?;
-        let tracker = tracker_addr.map(TrackerLink::open).transpose()?;
         Ok(Self {
             stream,
-            tracker,
-            start: Instant::now(),
+            remote: Remote::open(tracker_addr)?,
             addr: addr.to_owned(),
         })
     }
@@ -174,12 +198,10 @@ impl Transport for Tcp {
         read_available(&mut self.stream, out)
     }
     fn now_us(&self) -> u64 {
-        self.start.elapsed().as_micros() as u64
+        self.remote.now_us()
     }
     fn tracker(&mut self) -> io::Result<Vec<TrackerSample>> {
-        self.tracker
-            .as_mut()
-            .map_or(Ok(Vec::new()), TrackerLink::samples)
+        self.remote.tracker()
     }
     fn min_lead_ticks(&self) -> u32 {
         REMOTE_LEAD_TICKS
@@ -193,8 +215,7 @@ impl Transport for Tcp {
 #[derive(Debug)]
 pub struct Serial {
     port: File,
-    tracker: Option<TrackerLink>,
-    start: Instant,
+    remote: Remote,
     path: String,
 }
 
@@ -221,11 +242,9 @@ impl Serial {
     pub fn open(path: &str, tracker: Option<&str>) -> io::Result<Self> {
         let port = open_raw(path)?;
         set_nonblocking(&port)?;
-        let tracker = tracker.map(TrackerLink::open).transpose()?;
         Ok(Self {
             port,
-            tracker,
-            start: Instant::now(),
+            remote: Remote::open(tracker)?,
             path: path.to_owned(),
         })
     }
@@ -263,12 +282,10 @@ impl Transport for Serial {
         }
     }
     fn now_us(&self) -> u64 {
-        self.start.elapsed().as_micros() as u64
+        self.remote.now_us()
     }
     fn tracker(&mut self) -> io::Result<Vec<TrackerSample>> {
-        self.tracker
-            .as_mut()
-            .map_or(Ok(Vec::new()), TrackerLink::samples)
+        self.remote.tracker()
     }
     fn min_lead_ticks(&self) -> u32 {
         REMOTE_LEAD_TICKS

@@ -54,7 +54,7 @@ use zeroslack_core::trajectory::{Sinusoid, TrajectoryError};
 
 use self::identify::{AxisFit, GainSecant, fit_axis, model_sensitivity, rotated, rotation_error};
 use crate::board::{Board, BoardError, Transport, open};
-use crate::cli::{CalibrateArgs, check_output};
+use crate::cli::{CalibrateArgs, check_output, prepare_log_output};
 use crate::error::CliError;
 use crate::experiment::{ExperimentError, drain, per_tick, prepare};
 use crate::log::records::{RunMarker, RunPhase};
@@ -448,13 +448,7 @@ pub fn run_report(
         .map_err(|e| CliError::input(format!("trajectory: {e}")))?;
     check_writable("--write-calibration", &args.write_calibration)?;
     let out = args.out_path();
-    if args.out.is_none()
-        && let Some(dir) = out.parent()
-    {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| CliError::input(format!("{}: {e}", dir.display())))?;
-    }
-    check_output("--out", &out)?;
+    prepare_log_output(args.out.is_some(), &out)?;
     let mut board = open::open(&args.board, &initial)?;
     let mut log = LogWriter::create(&out)
         .map_err(|e| CliError::input(format!("--out {}: {e}", out.display())))?;

@@ -8,7 +8,7 @@ use zeroslack_core::protocol::DriveMode;
 
 use super::{ExperimentError, Plan, prepare, run};
 use crate::board::open;
-use crate::cli::{ExperimentArgs, check_output};
+use crate::cli::{ExperimentArgs, check_output, prepare_log_output};
 use crate::error::CliError;
 use crate::log::LogWriter;
 use crate::report::{format_table, table_json};
@@ -64,13 +64,7 @@ pub fn run_report(
     plan.sinusoid(zeroslack_core::geometry::Axis::Ap)
         .map_err(|e| CliError::input(format!("trajectory: {e}")))?;
     let out = args.out_path();
-    if args.out.is_none()
-        && let Some(dir) = out.parent()
-    {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| CliError::input(format!("{}: {e}", dir.display())))?;
-    }
-    check_output("--out", &out)?;
+    prepare_log_output(args.out.is_some(), &out)?;
     if let Some(json) = &args.json {
         check_output("--json", json)?;
     }
