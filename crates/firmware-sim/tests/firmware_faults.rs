@@ -173,6 +173,8 @@ fn tendons_stiffer_than_their_calibration_are_tension_high() {
     for k in plant.tendons.axial_stiffness_n.iter_mut() {
         *k *= 3.0;
     }
+    // A section that does not shorten under the load, so the stretch is all the tendons'.
+    plant.catheter.axial_stiffness_n = 1e12;
     let cal = CatheterParams {
         tmax: 3.0,
         ..CatheterParams::default()

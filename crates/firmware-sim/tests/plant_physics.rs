@@ -11,9 +11,13 @@ use firmware_sim::hal::Motors;
 use firmware_sim::plant::{Plant, PlantConfig, PlantError};
 use zeroslack_core::model::Model;
 
-/// The default plant without friction, stiffening, slack or sensor noise.
+/// The default plant without friction (sheath and lumens), stiffening, gravity, axial
+/// compression, slack or sensor noise.
 fn ideal() -> PlantConfig {
     let mut c = PlantConfig::default();
+    c.catheter.lumen_friction_coefficient = [0.0; 4];
+    c.catheter.gravity_m_per_s2 = [0.0; 3];
+    c.catheter.axial_stiffness_n = 1e12;
     c.sheath.friction_coefficient = [0.0; 4];
     c.sheath.coulomb_n = [0.0; 4];
     c.sheath.viscous_n_s_per_m = [0.0; 4];
@@ -97,6 +101,8 @@ fn slack_tendons_carry_nothing_and_tension_is_never_negative() {
     let mut cfg = PlantConfig::default();
     cfg.motors.force_noise_n = 0.0;
     let slack = cfg.tendons.slack_mm.map(|v| v * 1e-3);
+    // Without gravity: a drooping section stretches its upper tendon by ~0.08 mm.
+    cfg.catheter.gravity_m_per_s2 = [0.0; 3];
     let mut plant = Plant::new(cfg).unwrap();
     // Pull each tendon by 80 % of its slack: nothing is taut.
     hold(&mut plant, slack.map(|s| 0.8 * s), 1.0);

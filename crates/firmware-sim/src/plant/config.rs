@@ -159,21 +159,39 @@ pub struct SheathConfig {
     pub viscous_n_s_per_m: [f64; TENDONS],
 }
 
-/// The bending section: the plant's true values of eq (1) and what the linear model lacks.
+/// The bending section: its true length and stiffnesses, tendon layout, the friction of the
+/// tendons in its lumens, its weight and the orientation of its base in the room. See
+/// [`super::catheter`] for the statics these values enter.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CatheterConfig {
-    /// Length of the bending section `l0` (mm).
+    /// Length of the bending section `L` (mm).
     pub length_mm: f64,
-    /// Bending stiffness `[Kb_x, Kb_y]` (N*m^2).
+    /// Bending stiffness `[Kb_x, Kb_y]` (N*m^2) at small curvature.
     pub kb_nm2: [f64; 2],
+    /// Torsional stiffness `GJ` (N*m^2) (the Cosserat reference's; the per-step model has no
+    /// torsion).
+    pub torsional_stiffness_nm2: f64,
+    /// Axial stiffness `EA` of the section (N): the tendons' load shortens it by
+    /// `sum T * length / EA`.
+    pub axial_stiffness_n: f64,
     /// x offset of each tendon from the central axis (mm).
     pub offset_x_mm: [f64; TENDONS],
     /// y offset of each tendon from the central axis (mm).
     pub offset_y_mm: [f64; TENDONS],
-    /// Stiffening with bend: the moment is `Kb q (1 + s t^2)`, `t` the total bending angle
-    /// (1/rad^2).
+    /// Stiffening with curvature: the moment is `Kb u (1 + s (L |u|)^2)` at local curvature
+    /// `u` (1/rad^2).
     pub stiffening_per_rad2: f64,
+    /// Friction coefficient of each tendon in its lumen along the section (capstan:
+    /// `T(anchor) = T(base) exp(-mu phi)` while pulled, `phi` the section's bend).
+    pub lumen_friction_coefficient: [f64; TENDONS],
+    /// Mass per length of the section (g/m).
+    pub mass_per_length_g_per_m: f64,
+    /// Mass at the tip, the transducer (g).
+    pub tip_mass_g: f64,
+    /// Gravity in the frame of the section's base (m/s^2; x, y, z with z along the straight
+    /// section): the orientation of the base in the room. `[0, 0, 0]` turns gravity off.
+    pub gravity_m_per_s2: [f64; 3],
 }
 
 /// The 6-DoF electromagnetic tracker at the tip (NDI Aurora-like).
@@ -275,9 +293,15 @@ impl Default for CatheterConfig {
         Self {
             length_mm: 62.0,
             kb_nm2: [1.8e-4, 1.7e-4],
+            torsional_stiffness_nm2: 1.2e-4,
+            axial_stiffness_n: 5000.0,
             offset_x_mm: [1.22, 0.02, -1.17, -0.03],
             offset_y_mm: [0.03, 1.18, -0.02, -1.23],
             stiffening_per_rad2: 0.04,
+            lumen_friction_coefficient: [0.08, 0.09, 0.07, 0.08],
+            mass_per_length_g_per_m: 12.0,
+            tip_mass_g: 0.4,
+            gravity_m_per_s2: [0.0, -9.81, 0.0],
         }
     }
 }
@@ -373,16 +397,42 @@ coulomb_n = [0.2, 0.22, 0.18, 0.2]  # estimate
 viscous_n_s_per_m = [1100.0, 1050.0, 1150.0, 1100.0]  # estimate
 
 [catheter]
-# Bending section (10 Fr AcuNav-type): the plant's true values, unknown to the controller.
-# Length l0 (mm).
+# Bending section of a 10 Fr (3.3 mm) AcuNav-type ICE catheter: the plant's true values,
+# unknown to the controller (whose nominal is 60 mm and 2.0e-4 N*m^2).
+# Length (mm): DESIGN.md's ~60 mm, 2 mm longer than the controller's nominal.
 length_mm = 62.0  # estimate
-# Bending stiffness about x and y (N*m^2).
+# Bending stiffness about x and y at small curvature (N*m^2): 160 degrees each way at
+# ~9 N of tendon tension difference (1.2 mm arms, stiffening included), unequal in the
+# two planes.
 kb_nm2 = [1.8e-4, 1.7e-4]  # estimate
-# Tendon offsets from the central axis (mm): nominally 1.2 mm at 0/90/180/270 degrees.
+# Torsional stiffness GJ (N*m^2): EI / (1 + nu) of an isotropic tube, nu ~ 0.45 (polymer).
+# Only the Cosserat reference solve has torsion.
+torsional_stiffness_nm2 = 1.2e-4  # estimate
+# Axial stiffness EA (N): the jacket alone (E = kb / I of a 3.3 mm section, ~31 MPa) gives
+# ~270 N; a coil or cut-tube spine, which steerable sections have to carry the tendons' load,
+# about an order of magnitude more. 4 N of tendon load shortens the section by 0.05 mm.
+axial_stiffness_n = 5000.0  # estimate
+# Tendon offsets from the central axis (mm): nominally 1.2 mm at 0/90/180/270 degrees
+# (DESIGN.md), each off by a few hundredths.
 offset_x_mm = [1.22, 0.02, -1.17, -0.03]  # estimate
 offset_y_mm = [0.03, 1.18, -0.02, -1.23]  # estimate
-# Stiffening with bend (1/rad^2): moment = Kb q (1 + s t^2), t the total bending angle.
+# Stiffening with curvature (1/rad^2): moment = Kb u (1 + s (L |u|)^2) (with Kb_x = Kb_y;
+# the law is hyperelastic, see the catheter module), u the local
+# curvature; 4 % stiffer at 1 rad (57 degrees) of bend.
 stiffening_per_rad2 = 0.04  # estimate
+# Friction of each steel tendon in its PTFE-lined lumen along the section: PTFE on steel
+# is 0.04-0.10 dry (polymer handbooks); capstan along the section's bend.
+lumen_friction_coefficient = [0.08, 0.09, 0.07, 0.08]  # estimate
+# Mass per length (g/m): 8.6 mm^2 of section, polymer at 1.1-1.4 g/cm^3 with four steel
+# tendons and the array's cable.
+mass_per_length_g_per_m = 12.0  # estimate
+# Mass at the tip (g): the transducer and its housing, ~10 mm of the 3.3 mm shaft.
+tip_mass_g = 0.4  # estimate
+# Gravity in the frame of the section's base (m/s^2): the base's orientation in the room.
+# On the bench the section lies horizontal with the base's +y up, so gravity bends it in
+# the AP plane. [0, 0, -9.81] hangs it tip up, [0, 0, 0] turns gravity off (a section in a
+# liquid of its own density).
+gravity_m_per_s2 = [0.0, -9.81, 0.0]  # estimate
 
 [tracker]
 # 6-DoF EM sensor at the tip (NDI Aurora-like).
@@ -540,6 +590,30 @@ impl PlantConfig {
         each(&c.offset_x_mm, "catheter.offset_x_mm", finite)?;
         each(&c.offset_y_mm, "catheter.offset_y_mm", finite)?;
         non_negative("catheter.stiffening_per_rad2", c.stiffening_per_rad2)?;
+        positive(
+            "catheter.torsional_stiffness_nm2",
+            c.torsional_stiffness_nm2,
+        )?;
+        positive("catheter.axial_stiffness_n", c.axial_stiffness_n)?;
+        for (i, mu) in c.lumen_friction_coefficient.iter().enumerate() {
+            let key = format!("catheter.lumen_friction_coefficient[{i}]");
+            non_negative(&key, *mu)?;
+            if *mu > 1.0 {
+                return Err(invalid(&key, "must be <= 1"));
+            }
+        }
+        non_negative(
+            "catheter.mass_per_length_g_per_m",
+            c.mass_per_length_g_per_m,
+        )?;
+        non_negative("catheter.tip_mass_g", c.tip_mass_g)?;
+        each(&c.gravity_m_per_s2, "catheter.gravity_m_per_s2", finite)?;
+        if c.gravity_m_per_s2.iter().map(|g| g * g).sum::<f64>() > 100.0 * 100.0 {
+            return Err(invalid(
+                "catheter.gravity_m_per_s2",
+                "must be at most 100 m/s^2 in magnitude",
+            ));
+        }
         let mut minor: f64 = 0.0;
         let mut scale: f64 = 0.0;
         for (i, (xi, yi)) in c.offset_x_mm.iter().zip(c.offset_y_mm.iter()).enumerate() {

@@ -28,10 +28,10 @@ pub mod tracker;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
-use zeroslack_core::geometry::{TipPose, tip_pose};
 
 use crate::hal::Motors;
-use catheter::Bending;
+pub use catheter::TipPose;
+use catheter::{Bending, Section};
 pub use config::{InvalidValue, PlantConfig, PlantConfigError, TENDONS, default_toml};
 use lanes::Lanes;
 use motor::{Drives, MotorParams};
@@ -141,16 +141,10 @@ impl Plant {
             cv: Lanes::new(sh.viscous_n_s_per_m.map(|v| v / nf)),
         };
         let tendons = Tendons::new(n as usize);
-        let c = &config.catheter;
         let bending = Bending::new(
-            c.length_mm * 1e-3,
-            c.kb_nm2,
-            [
-                Lanes::new(c.offset_y_mm.map(|y| -y * 1e-3)),
-                Lanes::new(c.offset_x_mm.map(|x| x * 1e-3)),
-            ],
-            c.stiffening_per_rad2,
+            Section::from_config(&config.catheter),
             tendon_params.k,
+            t.axial_stiffness_n,
         );
         let tr = &config.tracker;
         let tracker = Tracker::new(
@@ -285,9 +279,8 @@ impl Plant {
         self.time += dt;
         self.substeps += 1;
         // 4. Tracker.
-        if self.time + 1e-12 >= self.tracker.next_due()
-            && let Ok(pose) = self.tip_pose()
-        {
+        if self.time + 1e-12 >= self.tracker.next_due() {
+            let pose = self.tip_pose();
             self.tracker.observe(self.time, &pose);
         }
     }
@@ -314,22 +307,27 @@ impl Plant {
         self.tracker.dropped()
     }
 
-    /// True curvature `[kx, ky]` of the bending section (1/m).
+    /// True mean curvature `[kx, ky]` of the bending section (1/m): the bend that shortens
+    /// tendon `i`'s path by `L d_i . q` (its curvature varies along the section under gravity
+    /// and lumen friction; see [`catheter`]).
     pub fn curvature(&self) -> [f64; 2] {
-        self.bending.q
+        self.bending.mean_curvature()
     }
 
-    /// True per-axis bending angles `[ap, rl] = l0 q` (rad).
+    /// True per-axis bending angles `[ap, rl]` (rad) of the tip, as the EM sensor sees them:
+    /// its tangent read as one constant-curvature bend ([`TipPose::angles`]).
     pub fn bending_angles(&self) -> [f64; 2] {
-        [
-            self.bending.q[0] * self.bending.l0,
-            self.bending.q[1] * self.bending.l0,
-        ]
+        self.tip_pose().angles()
     }
 
-    /// True tip pose (noiseless).
-    pub fn tip_pose(&self) -> Result<TipPose, zeroslack_core::geometry::GeometryError> {
-        tip_pose(self.bending.q, self.bending.l0)
+    /// True tip pose (noiseless), in the frame of the bending section's base.
+    pub fn tip_pose(&self) -> TipPose {
+        self.bending.tip_pose()
+    }
+
+    /// The bending section's state (segment curvatures, lumen friction, compression).
+    pub fn bending(&self) -> &Bending {
+        &self.bending
     }
 
     /// True rod positions (m), unquantised.

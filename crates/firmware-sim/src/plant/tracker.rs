@@ -6,14 +6,14 @@
 //! rotation `exp(e)` with `e` isotropic Gaussian of per-axis `sigma_r = rms_r / sqrt(3)`, so
 //! the RMS of the error's rotation angle `|e|` is `rms_r`. The measured orientation is
 //! `exp(e) * q_true`. Positions are in the frame at the base of the bending section (z along
-//! the straight section), as [`zeroslack_core::geometry::tip_pose`] gives them.
+//! the straight section), as [`super::catheter::Bending::tip_pose`] gives them.
 
 use std::collections::VecDeque;
 
+use super::catheter::TipPose;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
-use zeroslack_core::geometry::TipPose;
 
 /// One tracker measurement.
 #[derive(Debug, Clone, Copy, PartialEq)]

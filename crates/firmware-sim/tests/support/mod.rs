@@ -33,6 +33,9 @@ pub fn quiet_plant() -> PlantConfig {
     for v in p.sheath.viscous_n_s_per_m.iter_mut() {
         *v *= 0.05;
     }
+    for v in p.catheter.lumen_friction_coefficient.iter_mut() {
+        *v *= 0.1;
+    }
     p
 }
 
