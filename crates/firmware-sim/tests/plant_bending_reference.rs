@@ -6,11 +6,28 @@
 //! Measured (`cargo test -p firmware-sim --test plant_bending_reference -- --nocapture` prints
 //! the table):
 //!
-//! POSES_TABLE
+//! | pose (base tensions)             | angle  | tip mm  | tip deg |
+//! | -------------------------------- | ------ | ------- | ------- |
+//! | straight, pretensioned, gravity  |    4.3 |   0.064 |   0.023 |
+//! | AP +40 deg                       |   45.4 |   0.023 |   0.002 |
+//! | AP +40 deg, gravity              |   48.3 |   0.071 |   0.012 |
+//! | AP -40 deg, gravity              |   39.8 |   0.033 |   0.019 |
+//! | RL +40 deg                       |   47.6 |   0.024 |   0.002 |
+//! | RL +40 deg, gravity              |   47.7 |   0.054 |   0.006 |
+//! | combined 60 deg                  |   75.0 |   0.049 |   0.006 |
+//! | combined 60 deg, gravity         |   76.3 |   0.073 |   0.067 |
+//! | RL +140 deg, gravity             |  139.2 |   0.162 |   0.271 |
+//! | AP -140 deg, gravity             |  128.1 |   0.082 |   0.022 |
 //!
-//! The differences come from the 4 segments' midpoint rule (the curvature varies along the
-//! section under gravity and friction; a uniform bend is exact), the gravity torsion and the
-//! tendons' lateral tangent the step model drops. The bounds asserted below are these figures
+//! ("angle" is the reference's tip angle; gravity is the default `[0, -9.81, 0]`, so AP bends
+//! in the vertical plane and RL out of it.) Worst: 0.16 mm and 0.27 degrees, at the largest
+//! bend out of the vertical plane. Without the gravity twist `uz = G_z / GJ` in the step model
+//! that pose differed by 1.6 mm and 2.5 degrees; with a torsionally rigid reference every pose
+//! agrees within 0.09 mm and 0.023 degrees.
+//!
+//! The differences left come from the 4 segments' midpoint rule (the curvature varies along
+//! the section under gravity and friction; a uniform bend is exact) and the tendons' torsion
+//! and lateral tangent, which the step model drops. The bounds asserted below are these figures
 //! with a margin.
 #![allow(
     missing_docs,
@@ -121,19 +138,26 @@ fn step_model_against_the_cosserat_reference() {
         let da = cos.clamp(-1.0, 1.0).acos().to_degrees();
         let angle = reference.tip.bending_angle.to_degrees();
         rows.push(format!(
-            "//! | {:<26} | {:>6.1} | {:>7.3} | {:>7.3} |",
+            "//! | {:<32} | {:>6.1} | {:>7.3} | {:>7.3} |",
             pose.name, angle, dp, da
         ));
+        if !pose.gravity {
+            // A bend without gravity varies along the section only by the lumen friction.
+            assert!(dp < 0.06 && da < 0.01, "{}: {dp} mm, {da} deg", pose.name);
+        }
         worst_mm = worst_mm.max(dp);
         worst_deg = worst_deg.max(da);
     }
-    println!("//! | pose                       | angle  | tip mm  | tip deg |");
-    println!("//! | -------------------------- | ------ | ------- | ------- |");
+    println!("//! | pose (base tensions)             | angle  | tip mm  | tip deg |");
+    println!("//! | -------------------------------- | ------ | ------- | ------- |");
     for r in &rows {
         println!("{r}");
     }
     println!("worst: {worst_mm:.3} mm, {worst_deg:.3} deg");
-    assert!(worst_mm < 10.0 && worst_deg < 10.0);
+    assert!(
+        worst_mm < 0.25 && worst_deg < 0.4,
+        "{worst_mm} mm, {worst_deg} deg"
+    );
 }
 
 /// The reference itself converges: doubling its RK4 steps moves the tip by less than 1e-9 m

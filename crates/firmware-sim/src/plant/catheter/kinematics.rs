@@ -124,22 +124,41 @@ pub fn rotation(phi: Vec3) -> Mat3 {
     ]
 }
 
-/// A piece of reference length `h` (m) at constant curvature `u = [ux, uy]` (1/m), shortened
-/// by the axial strain `1 - vz`: its rotation `exp(h [u, 0]x)` and the position of its end in
-/// its start frame,
+/// `(x - sin x) / x^3`, exact through 0.
+#[inline(always)]
+pub fn cubic_sinc(x: f64) -> f64 {
+    if x.abs() < 1e-3 {
+        1.0 / 6.0 - x * x / 120.0
+    } else {
+        (x - x.sin()) / (x * x * x)
+    }
+}
+
+/// A piece of reference length `h` (m) at constant curvature and twist `u = [ux, uy, uz]`
+/// (1/m), shortened by the axial strain `1 - vz`: its rotation `exp(h [u]x)` and the position
+/// of its end in its start frame, the integral of `exp(s [u]x) e_z vz` over the piece,
 ///
 /// ```text
-/// vz [uy (1 - cos t) / k^2, -ux (1 - cos t) / k^2, sin t / k],   k = |u|, t = k h,
+/// vz (h e_z + h^2 V [u]x e_z + h^3 W [u]x^2 e_z),   V = (1 - cos t) / t^2,
+/// W = (t - sin t) / t^3,   t = h |u|,
 /// ```
 ///
-/// the integral of `R(s) e_z vz` over the piece, written through [`sinc`] and [`versinc`] so
-/// that it is smooth through `k = 0`.
-pub fn arc(u: [f64; 2], h: f64, vz: f64) -> (Mat3, Vec3) {
-    let [ux, uy] = u;
-    let t = h * ux.hypot(uy);
-    let b = versinc(t) * h * h;
-    let r = rotation([h * ux, h * uy, 0.0]);
-    (r, [vz * uy * b, -vz * ux * b, vz * h * sinc(t)])
+/// with `[u]x e_z = [uy, -ux, 0]` and `[u]x^2 e_z = [ux uz, uy uz, uz^2 - |u|^2]`. Without twist
+/// this is `vz [uy (1 - cos t) / k^2, -ux (1 - cos t) / k^2, sin t / k]`; it is smooth through
+/// `u = 0`.
+pub fn arc(u: Vec3, h: f64, vz: f64) -> (Mat3, Vec3) {
+    let [ux, uy, uz] = u;
+    let k2 = dot(u, u);
+    let t = h * k2.sqrt();
+    let v = versinc(t) * h * h;
+    let w = cubic_sinc(t) * h * h * h;
+    let r = rotation(scale(h, u));
+    let p = [
+        v * uy + w * ux * uz,
+        -v * ux + w * uy * uz,
+        h + w * (uz * uz - k2),
+    ];
+    (r, scale(vz, p))
 }
 
 /// The unit quaternion `[w, x, y, z]` (w >= 0) of a rotation matrix (Shepperd's method: the
@@ -255,15 +274,31 @@ mod tests {
             p = add(p, scale(h / n as f64, z_axis(&mid)));
             r = mat_mul(&r, &step);
         }
-        let (ra, pa) = arc(u, h, 1.0);
+        let (ra, pa) = arc([u[0], u[1], 0.0], h, 1.0);
         assert!(close(pa, p, 1e-10), "{pa:?} vs {p:?}");
         for (a, b) in ra.iter().zip(r.iter()) {
             assert!(close(*a, *b, 1e-12));
         }
         // Straight and nearly straight agree.
-        let (_, p0) = arc([0.0, 0.0], h, 1.0);
-        let (_, p1) = arc([1e-9, 0.0], h, 1.0);
+        let (_, p0) = arc([0.0, 0.0, 0.0], h, 1.0);
+        let (_, p1) = arc([1e-9, 0.0, 0.0], h, 1.0);
         assert!(close(p0, [0.0, 0.0, h], 0.0) && close(p0, p1, 1e-12));
+    }
+
+    #[test]
+    fn twisted_arc_matches_a_fine_polygon() {
+        let (u, h) = ([12.0, -20.0, 7.0], 0.03);
+        let n = 20_000;
+        let (mut r, mut p) = (IDENTITY, [0.0; 3]);
+        let step = rotation(scale(h / n as f64, u));
+        let half = rotation(scale(0.5 * h / n as f64, u));
+        for _ in 0..n {
+            let mid = mat_mul(&r, &half);
+            p = add(p, scale(h / n as f64, z_axis(&mid)));
+            r = mat_mul(&r, &step);
+        }
+        let (_, pa) = arc(u, h, 1.0);
+        assert!(close(pa, p, 1e-10), "{pa:?} vs {p:?}");
     }
 
     #[test]

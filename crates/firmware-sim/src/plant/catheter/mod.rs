@@ -43,8 +43,10 @@
 //! step is `SEGMENTS` 2x2 solves and one 2x2 Schur complement). The friction factors and the
 //! gravity moments are evaluated at the previous solution (a fixed-point iteration that the
 //! next solve continues: its contraction factor is about `rho_l g L^3 / Kb` ~ 0.1 for gravity
-//! and `mu phi` for friction). Torsion and shear are neglected here; the reference Cosserat-rod
-//! solve ([`cosserat`]) carries them, and `tests/plant_bending_reference.rs` states the
+//! and `mu phi` for friction). The gravity torque twists each segment by `uz = G_z / GJ`
+//! (it matters where the section bends out of the vertical plane); the tendons' own torsion
+//! (their tangent's lateral part `uz r`) and shear are neglected. The reference Cosserat-rod
+//! solve ([`cosserat`]) carries all of it, and `tests/plant_bending_reference.rs` states the
 //! difference.
 
 pub mod cosserat;
@@ -198,6 +200,8 @@ pub struct Bending {
     /// Gravity moments in each segment's frame at its midpoint (N*m).
     gx: Seg,
     gy: Seg,
+    /// Each segment's twist `uz = G_z / GJ` (1/m) under the gravity torque.
+    uz: Seg,
 }
 
 impl Bending {
@@ -225,6 +229,7 @@ impl Bending {
             compression: 0.0,
             gx: Seg::ZERO,
             gy: Seg::ZERO,
+            uz: Seg::ZERO,
         };
         // Tendons unloaded: the section hangs in its own weight.
         let _ = b.settle_for_tensions([0.0; TENDONS], [0.0; TENDONS]);
@@ -587,12 +592,18 @@ impl Bending {
     fn chain(&self, mut visit: impl FnMut(usize, Vec3, &Mat3, f64)) -> (Vec3, Mat3) {
         let half = 0.5 * self.section.length / SEGMENTS as f64;
         let n = self.axial_loads().to_array();
-        let (ux, uy) = (self.ux.to_array(), self.uy.to_array());
+        let (ux, uy, uz) = (self.ux.to_array(), self.uy.to_array(), self.uz.to_array());
         let mut p = [0.0; 3];
         let mut r = IDENTITY;
-        for (j, ((x, y), n)) in ux.iter().zip(uy.iter()).zip(n.iter()).enumerate() {
+        for (j, (((x, y), z), n)) in ux
+            .iter()
+            .zip(uy.iter())
+            .zip(uz.iter())
+            .zip(n.iter())
+            .enumerate()
+        {
             let vz = 1.0 - n / self.section.ea;
-            let (rh, ph) = arc([*x, *y], half, vz);
+            let (rh, ph) = arc([*x, *y, *z], half, vz);
             p = add(p, mat_vec(&r, ph));
             r = mat_mul(&r, &rh);
             visit(j, p, &r, vz);
@@ -604,14 +615,15 @@ impl Bending {
 
     /// Gravity moments at every segment's midpoint, in its frame: each segment's weight at its
     /// midpoint, the distal half of the segment itself at a quarter segment along its tangent,
-    /// the tip's weight at the tip. (Exact for the straight pose; the moment's axial component,
-    /// a torsion, is dropped.)
+    /// the tip's weight at the tip (exact for the straight pose). The moment's axial component
+    /// twists the segment by `uz = G_z / GJ`.
     fn update_gravity(&mut self) {
         let sec = &self.section;
         let g = sec.gravity;
         if g == [0.0; 3] || (sec.mass_per_length == 0.0 && sec.tip_mass == 0.0) {
             self.gx = Seg::ZERO;
             self.gy = Seg::ZERO;
+            self.uz = Seg::ZERO;
             return;
         }
         let h = sec.length / SEGMENTS as f64;
@@ -631,6 +643,7 @@ impl Bending {
         });
         let mut gx = [0.0; SEGMENTS];
         let mut gy = [0.0; SEGMENTS];
+        let mut gz = [0.0; SEGMENTS];
         // Distal segments' midpoints, summed from the tip down.
         let mut distal_sum = [0.0; 3];
         let mut distal_count = 0.0;
@@ -645,15 +658,17 @@ impl Bending {
                 cross(sub(tip, *p), w_tip),
             );
             let body = mat_t_vec(r, m);
-            if let (Some(x), Some(y)) = (gx.get_mut(j), gy.get_mut(j)) {
+            if let (Some(x), Some(y), Some(z)) = (gx.get_mut(j), gy.get_mut(j), gz.get_mut(j)) {
                 *x = body[0];
                 *y = body[1];
+                *z = body[2];
             }
             distal_sum = add(distal_sum, *p);
             distal_count += 1.0;
         }
         self.gx = Seg::new(gx);
         self.gy = Seg::new(gy);
+        self.uz = Seg::new(gz) / Seg::splat(self.section.gj);
     }
 }
 
