@@ -41,7 +41,7 @@ fn bench(c: &mut Criterion) {
         t += DT;
         b.solve(nodes(t));
     }
-    let mut run = |b: &mut Bending, t: &mut f64| {
+    let run = |b: &mut Bending, t: &mut f64| {
         for _ in 0..1000 {
             *t += DT;
             b.solve(black_box(nodes(*t)));

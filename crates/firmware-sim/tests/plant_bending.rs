@@ -486,10 +486,7 @@ fn plant_does_not_use_the_controllers_model_or_geometry() {
             let rest = &text[at..];
             let end = rest.find(';').unwrap_or(rest.len()).min(400);
             let path: String = rest[..end].chars().filter(|c| !c.is_whitespace()).collect();
-            let path = path
-                .split(|c: char| c == '(' || c == '>')
-                .next()
-                .unwrap_or("");
+            let path = path.split(['(', '>']).next().unwrap_or("");
             for banned in ["model", "geometry"] {
                 assert!(
                     !path.split([':', '{', ',', '}']).any(|seg| seg == banned),

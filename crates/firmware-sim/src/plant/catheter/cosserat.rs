@@ -129,7 +129,7 @@ impl Rod<'_> {
             let f = g * g * g - g * g - c;
             let d = 3.0 * g * g - 2.0 * g;
             let next = g - f / d;
-            if !(next < g) {
+            if next >= g || next.is_nan() {
                 break;
             }
             g = next;
@@ -156,7 +156,7 @@ impl Rod<'_> {
             let change = norm(add(next, scale(-1.0, u))) + (next_vz - vz).abs();
             u = next;
             vz = next_vz;
-            if !(change > 1e-15 * (1.0 + norm(u))) {
+            if change <= 1e-15 * (1.0 + norm(u)) || change.is_nan() {
                 break;
             }
         }
@@ -293,7 +293,7 @@ pub fn solve(
         }
     }
     let residual = norm(f);
-    if !(residual <= tol.max(1e-14)) {
+    if residual > tol.max(1e-14) || residual.is_nan() {
         return Err(CosseratError::NotConverged {
             residual_nm: residual,
             iterations,

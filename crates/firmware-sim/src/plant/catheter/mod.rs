@@ -535,7 +535,7 @@ impl Bending {
                 let by = (m10 * v0 - m00 * v1) / det;
                 *sk = l * (dx * bx + dy * by);
             }
-            if !(step >= STEP_TOL) {
+            if step < STEP_TOL || step.is_nan() {
                 break;
             }
         }
