@@ -3,14 +3,14 @@
 //! ```text
 //! drivers (cascade position loops) -> rods -> magnets -> 3:1 spools
 //!   -> elastic tendons with slack, in sheaths with stick-slip friction (hysteresis)
-//!   -> bending section (quasi-static moment balance, true parameters) -> tip pose
+//!   -> bending section (its own statics, pieces of constant curvature) -> tip pose
 //!   -> EM tracker (noisy, 40 Hz; a separate device)
 //! ```
 //!
 //! [`Plant::step`] advances one substep (at least 10 kHz): each driver computes its force from
 //! the encoder, each rod moves under driver force, tendon load and magnet attraction, each
 //! tendon's friction nodes relax to their stick-slip equilibrium (one Gauss-Seidel sweep), the
-//! bending section solves its moment balance, and the tracker samples when due.
+//! bending section solves its statics, and the tracker samples when due.
 //!
 //! The firmware reaches the plant only through [`crate::hal::Motors`] (implemented by
 //! [`Plant`] and by the borrowed [`MotorPort`]); the tracker and the truth accessors are for
