@@ -4,9 +4,10 @@
 #   1. cargo test --workspace             unit, property, reference and end-to-end tests (every
 #                                         MCAP log read back by the Python mcap package)
 #   2. cargo clippy --workspace ...       lints, warnings are errors
-#   3. zeroslack-core for thumbv7em       the no_std build the firmware needs (skipped, with a
-#                                         message, where the target cannot be installed)
-#   4. nostd-guard                        fails if std leaks into zeroslack-core, and its
+#   3. zeroslack-core and                 the no_std builds the board needs (skipped, with a
+#      zeroslack-firmware for thumbv7em   message, where the target cannot be installed)
+#   4. nostd-guard                        fails if std leaks into zeroslack-core or
+#                                         zeroslack-firmware, and its
 #                                         self-check, which leaks std on purpose in a copy
 #   5. scripts/test-python.sh             the Python package (when the script exists)
 #
@@ -88,8 +89,11 @@ if thumb_installed; then
     echo "$THUMB is installed"
     run "zeroslack-core no_std for $THUMB" \
         cargo build -p zeroslack-core --no-default-features --target "$THUMB"
+    run "zeroslack-firmware no_std for $THUMB" \
+        cargo build -p zeroslack-firmware --target "$THUMB"
 else
     skip "zeroslack-core no_std for $THUMB" "thumbv7em target unavailable"
+    skip "zeroslack-firmware no_std for $THUMB" "thumbv7em target unavailable"
 fi
 
 # Built on its own: a workspace-wide build would unify zeroslack-core's std feature in.

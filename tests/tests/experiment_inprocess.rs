@@ -8,7 +8,6 @@
 
 use std::sync::atomic::AtomicBool;
 
-use firmware_sim::firmware::FirmwareConfig;
 use firmware_sim::plant::PlantConfig;
 use firmware_sim::sim::Simulator;
 use host_cli::board::{Board, InProcess};
@@ -17,6 +16,7 @@ use host_cli::log::LogWriter;
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::DriveMode;
+use zeroslack_firmware::FirmwareConfig;
 
 mod common;
 

@@ -20,13 +20,13 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use firmware_sim::firmware::FirmwareConfig;
 use firmware_sim::plant::PlantConfig;
 use firmware_sim::sim::Simulator;
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{
     BoardMsg, BoardState, FrameDecoder, HostMsg, ReliableSender, TRAJ_POINTS_MAX, TrajPoint,
 };
+use zeroslack_firmware::FirmwareConfig;
 
 /// The host side of the run: reliable sender, decoder and the stream's progress.
 struct Host {

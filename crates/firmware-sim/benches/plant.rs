@@ -11,8 +11,8 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use firmware_sim::hal::Motors;
 use firmware_sim::plant::Plant;
+use zeroslack_firmware::hal::Motors;
 
 /// A plant with every rod latched and every tendon pulled taut, bent toward tendon 0.
 fn loaded_plant() -> Plant {

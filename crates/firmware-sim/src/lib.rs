@@ -1,7 +1,7 @@
-//! firmware-sim: the motor board's firmware loop and the simulated plant it drives.
+//! firmware-sim: the simulated plant the motor board's firmware ([`zeroslack_firmware`])
+//! drives, the in-process simulator and the standalone board servers.
 
-pub mod firmware;
-pub mod hal;
+pub mod board_hal;
 pub mod plant;
 pub mod server;
 pub mod sim;

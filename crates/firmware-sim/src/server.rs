@@ -40,10 +40,10 @@ use std::time::{Duration, Instant};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{BoardState, FaultKind};
 
-use crate::firmware::FirmwareConfig;
 use crate::plant::{PlantConfig, TENDONS};
 use crate::sim::{SimError, Simulator};
 use crate::tracker_server::TrackerPort;
+use zeroslack_firmware::FirmwareConfig;
 
 /// Most ticks run between two polls of the links when catching up.
 pub const MAX_BURST: u32 = 50;

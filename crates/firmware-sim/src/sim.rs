@@ -10,9 +10,9 @@ use std::collections::VecDeque;
 use zeroslack_core::control::ConfigError;
 use zeroslack_core::params::CatheterParams;
 
-use crate::firmware::{Firmware, FirmwareConfig};
-use crate::hal::{Clock, Link, Motors};
 use crate::plant::{Plant, PlantConfig, PlantError, TENDONS, TrackerSample};
+use zeroslack_firmware::hal::{Clock, Link, Motors};
+use zeroslack_firmware::{Firmware, FirmwareConfig};
 
 /// Why a simulator could not be built or advanced.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

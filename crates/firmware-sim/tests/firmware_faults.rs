@@ -10,11 +10,11 @@
 
 mod support;
 
-use firmware_sim::firmware::FirmwareConfig;
 use firmware_sim::sim::SensorFaults;
 use support::{TestHost, points, quiet_plant};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{BoardState as S, EventKind, FaultKind, HostMsg, NackReason};
+use zeroslack_firmware::FirmwareConfig;
 
 fn deg(d: f64) -> f64 {
     d.to_radians()

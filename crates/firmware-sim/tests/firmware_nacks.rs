@@ -9,7 +9,6 @@
 
 mod support;
 
-use firmware_sim::firmware::{FirmwareConfig, QUEUE_CAPACITY};
 use support::{TestHost, points, quiet_plant};
 use zeroslack_core::compensate::CompensatorConfig;
 use zeroslack_core::params::CatheterParams;
@@ -17,6 +16,7 @@ use zeroslack_core::protocol::{
     BoardConfig, BoardMsg, BoardState as S, FrameDecoder, HostMsg, NackReason, PROTOCOL_VERSION,
     SCHEMA_HASH, TrajPoint, WireCalibration, encode_frame,
 };
+use zeroslack_firmware::{FirmwareConfig, QUEUE_CAPACITY};
 
 fn deg(d: f64) -> f64 {
     d.to_radians()

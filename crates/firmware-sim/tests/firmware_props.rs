@@ -46,7 +46,7 @@ fn idle_board() -> Simulator {
     let mut sim = Simulator::new(
         quiet_plant(),
         CatheterParams::default(),
-        firmware_sim::firmware::FirmwareConfig::default(),
+        zeroslack_firmware::FirmwareConfig::default(),
     )
     .unwrap();
     sim.tick().unwrap();
@@ -205,7 +205,7 @@ proptest! {
             let s = host.sim.firmware().status();
             prop_assert_eq!(s.state, host.state());
             prop_assert_eq!(s.fault.is_some(), s.state == BoardState::Fault);
-            prop_assert!(usize::from(s.queue_depth) <= firmware_sim::firmware::QUEUE_CAPACITY);
+            prop_assert!(usize::from(s.queue_depth) <= zeroslack_firmware::QUEUE_CAPACITY);
         }
         prop_assert_eq!(host.outcomes.len(), 0, "answers to frames never waited for");
     }
@@ -416,7 +416,7 @@ struct HostileMotors {
     commanded: Vec<[f64; 4]>,
 }
 
-impl firmware_sim::hal::Motors<4> for HostileMotors {
+impl zeroslack_firmware::hal::Motors<4> for HostileMotors {
     fn set_enabled(&mut self, _: bool) {}
     fn set_positions(&mut self, setpoints: &[f64; 4]) {
         self.commanded.push(*setpoints);
@@ -432,7 +432,7 @@ impl firmware_sim::hal::Motors<4> for HostileMotors {
 
 struct HostileClock(u32);
 
-impl firmware_sim::hal::Clock for HostileClock {
+impl zeroslack_firmware::hal::Clock for HostileClock {
     fn ticks(&self) -> u32 {
         self.0
     }
@@ -448,7 +448,7 @@ struct HostileLink {
     chunk: usize,
 }
 
-impl firmware_sim::hal::Link for HostileLink {
+impl zeroslack_firmware::hal::Link for HostileLink {
     fn read(&mut self, buf: &mut [u8]) -> usize {
         let n = buf.len().min(self.chunk).min(self.bytes.len() - self.at);
         buf[..n].copy_from_slice(&self.bytes[self.at..self.at + n]);
@@ -499,9 +499,9 @@ proptest! {
         garbage in prop::collection::vec(any::<u8>(), 0..300),
         chunk in 1usize..600,
     ) {
-        let mut fw = firmware_sim::firmware::Firmware::<4>::new(
+        let mut fw = zeroslack_firmware::Firmware::<4>::new(
             CatheterParams::default(),
-            firmware_sim::firmware::FirmwareConfig::default(),
+            zeroslack_firmware::FirmwareConfig::default(),
         ).unwrap();
         let mut motors = HostileMotors { readings, at: 0, commanded: Vec::new() };
         // A hello first, so that the messages reach the state machine.

@@ -108,11 +108,11 @@ fn hold_stops_following_the_queue() {
     host.request(HostMsg::Hold).unwrap();
     assert_eq!(host.state(), S::Holding);
     let (held, _) = host.sim.firmware().target();
-    let sp = *host.sim.firmware().setpoints();
+    let sp = host.sim.firmware().setpoints();
     host.run(300);
     // The queued rest of the ramp was dropped: the target and the motors stay put.
     assert_eq!(host.sim.firmware().target().0, held);
-    assert_eq!(*host.sim.firmware().setpoints(), sp);
+    assert_eq!(host.sim.firmware().setpoints(), sp);
     assert_eq!(host.get_status().queue_depth, 0);
     assert!(
         held[0] > deg(5.0) && held[0] < deg(20.0),
@@ -354,7 +354,7 @@ fn simulators_with_the_same_inputs_agree() {
         let sim = Simulator::new(
             quiet_plant(),
             CatheterParams::default(),
-            firmware_sim::firmware::FirmwareConfig::default(),
+            zeroslack_firmware::FirmwareConfig::default(),
         )
         .unwrap();
         let mut host = TestHost::new(sim);

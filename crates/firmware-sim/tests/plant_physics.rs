@@ -7,9 +7,9 @@
     clippy::indexing_slicing
 )]
 
-use firmware_sim::hal::Motors;
 use firmware_sim::plant::{Plant, PlantConfig, PlantError};
 use zeroslack_core::model::Model;
+use zeroslack_firmware::hal::Motors;
 
 /// The default plant without friction, stiffening, slack or sensor noise.
 fn ideal() -> PlantConfig {

@@ -6,9 +6,9 @@
     clippy::indexing_slicing
 )]
 
-use firmware_sim::hal::Motors;
 use firmware_sim::plant::tracker::quat_angle;
 use firmware_sim::plant::{Plant, PlantConfig};
+use zeroslack_firmware::hal::Motors;
 
 /// A bent, resting plant (so the pose is not the trivial one).
 fn bent_plant(cfg: PlantConfig) -> Plant {

@@ -12,9 +12,10 @@
 //! tendon's friction nodes relax to their stick-slip equilibrium (one Gauss-Seidel sweep), the
 //! bending section solves its moment balance, and the tracker samples when due.
 //!
-//! The firmware reaches the plant only through [`crate::hal::Motors`] (implemented by
-//! [`Plant`] and by the borrowed [`MotorPort`]); the tracker and the truth accessors are for
-//! the host, evaluation and tests.
+//! The firmware reaches the plant only through the drivers' commands and readings
+//! ([`Plant::set_enabled_all`], [`Plant::set_setpoints`], [`Plant::encoder_positions`],
+//! [`Plant::force_readings`]); the tracker and the truth accessors are for the host,
+//! evaluation and tests.
 //!
 //! Every value comes from a [`PlantConfig`] (a TOML file, see [`default_toml`]).
 
@@ -30,7 +31,6 @@ use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use zeroslack_core::geometry::{TipPose, tip_pose};
 
-use crate::hal::Motors;
 use catheter::Bending;
 pub use config::{InvalidValue, PlantConfig, PlantConfigError, TENDONS, default_toml};
 use lanes::Lanes;
@@ -292,11 +292,6 @@ impl Plant {
         }
     }
 
-    /// A borrowed handle through which firmware drives the motors and nothing else.
-    pub fn motor_port(&mut self) -> MotorPort<'_> {
-        MotorPort { plant: self }
-    }
-
     /// The oldest tracker sample not yet collected (the tracker runs at `tracker.rate_hz`
     /// and keeps up to [`tracker::QUEUE_CAPACITY`] samples).
     pub fn tracker_sample(&mut self) -> Option<TrackerSample> {
@@ -391,11 +386,13 @@ impl Plant {
         std::array::from_fn(|i| self.drives.tendon_end(i, self.ratio).unwrap_or(0.0))
     }
 
-    fn set_enabled_all(&mut self, enabled: bool) {
+    /// Enables or disables every driver; a disabled driver holds no force.
+    pub fn set_enabled_all(&mut self, enabled: bool) {
         self.drives.set_enabled(enabled, &self.motor_params);
     }
 
-    fn set_setpoints(&mut self, setpoints: &[f64; TENDONS]) {
+    /// New position setpoints (m along the stroke) for the drivers' position loops.
+    pub fn set_setpoints(&mut self, setpoints: &[f64; TENDONS]) {
         self.drives.set_setpoints(setpoints, &self.motor_params);
     }
 
@@ -420,47 +417,12 @@ impl Plant {
         out
     }
 
-    fn encoder_positions(&self) -> [f64; TENDONS] {
+    /// The encoders' rod positions (m along the stroke), as the drivers and the board read them.
+    pub fn encoder_positions(&self) -> [f64; TENDONS] {
         self.drives.encoder(&self.motor_params).to_array()
     }
 }
 
 fn lane(v: &[f64; TENDONS], i: usize) -> f64 {
     v.get(i).copied().unwrap_or(0.0)
-}
-
-/// The firmware's view of the plant: four motor drivers, nothing else.
-#[derive(Debug)]
-pub struct MotorPort<'a> {
-    plant: &'a mut Plant,
-}
-
-impl Motors<TENDONS> for MotorPort<'_> {
-    fn set_enabled(&mut self, enabled: bool) {
-        self.plant.set_enabled_all(enabled);
-    }
-    fn set_positions(&mut self, setpoints: &[f64; TENDONS]) {
-        self.plant.set_setpoints(setpoints);
-    }
-    fn positions(&self) -> [f64; TENDONS] {
-        self.plant.encoder_positions()
-    }
-    fn forces(&self) -> [f64; TENDONS] {
-        self.plant.force_readings()
-    }
-}
-
-impl Motors<TENDONS> for Plant {
-    fn set_enabled(&mut self, enabled: bool) {
-        self.set_enabled_all(enabled);
-    }
-    fn set_positions(&mut self, setpoints: &[f64; TENDONS]) {
-        self.set_setpoints(setpoints);
-    }
-    fn positions(&self) -> [f64; TENDONS] {
-        self.encoder_positions()
-    }
-    fn forces(&self) -> [f64; TENDONS] {
-        self.force_readings()
-    }
 }

@@ -12,13 +12,13 @@
     clippy::panic
 )]
 
-use firmware_sim::hal::Motors;
 use firmware_sim::plant::{Plant, PlantConfig};
 use zeroslack_core::compensate::CompensatorConfig;
 use zeroslack_core::control::ControlStep;
 use zeroslack_core::geometry::{Axis, angles_from_direction, curvature_from_angles, tip_pose};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::trajectory::{Sinusoid, Trajectory};
+use zeroslack_firmware::hal::Motors;
 
 pub const TICK: f64 = 1e-3;
 pub const DEG: f64 = std::f64::consts::PI / 180.0;

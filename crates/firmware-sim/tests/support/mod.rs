@@ -8,7 +8,6 @@
     clippy::indexing_slicing
 )]
 
-use firmware_sim::firmware::FirmwareConfig;
 use firmware_sim::plant::PlantConfig;
 use firmware_sim::sim::Simulator;
 use zeroslack_core::params::CatheterParams;
@@ -17,6 +16,7 @@ use zeroslack_core::protocol::{
     BoardMsg, BoardState, EventKind, FaultKind, FrameDecoder, HostMsg, NackReason, ReliableSender,
     StatusReport, TRAJ_POINTS_MAX, Telemetry, TrajPoint,
 };
+use zeroslack_firmware::FirmwareConfig;
 
 /// The default plant with a tenth of its sheath friction (and a twentieth of its viscous
 /// drag): the default plant's friction currently drops the paying-out tendon below

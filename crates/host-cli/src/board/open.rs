@@ -4,10 +4,10 @@
 use std::io;
 use std::path::Path;
 
-use firmware_sim::firmware::FirmwareConfig;
 use firmware_sim::plant::{PlantConfig, TrackerSample};
 use firmware_sim::sim::Simulator;
 use zeroslack_core::params::CatheterParams;
+use zeroslack_firmware::FirmwareConfig;
 
 use super::{Board, InProcess, Serial, Tcp, Transport};
 use crate::cli::{BoardArgs, BoardTarget};

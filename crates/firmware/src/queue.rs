@@ -147,9 +147,7 @@ mod tests {
     #[test]
     fn refuses_what_does_not_fit() {
         let mut q = SetpointQueue::new(0, [0.0, 0.0]);
-        let many: std::vec::Vec<_> = (1..=QUEUE_CAPACITY as u32 + 1)
-            .map(|t| pt(t, 0.0))
-            .collect();
+        let many: [TrajPoint; QUEUE_CAPACITY + 1] = core::array::from_fn(|i| pt(i as u32 + 1, 0.0));
         assert!(!q.extend(&many));
         assert!(q.is_empty());
     }

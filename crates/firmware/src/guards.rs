@@ -1,0 +1,172 @@
+//! The firmware's guards: conditions that latch a fault. Each must persist for a number of
+//! ticks (so sensor noise cannot trip it), except a setpoint outside the stroke, which is
+//! refused at once.
+//!
+//! Comparisons are written `!(x <= limit)` on purpose: a NaN reading violates the guard.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+use zeroslack_core::params::CatheterParams;
+use zeroslack_core::protocol::{BoardState, DriveMode, FaultKind};
+
+use crate::{Firmware, FirmwareConfig, TendonState};
+
+/// One motor's consecutive-violation counters (ticks).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct Counters {
+    following: u32,
+    force: u32,
+    low: u32,
+    high: u32,
+    stroke: u32,
+}
+
+/// Consecutive-violation counters per motor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Guards<const N: usize> {
+    counters: [Counters; N],
+}
+
+fn count(counter: &mut u32, violated: bool) -> u32 {
+    *counter = if violated {
+        counter.saturating_add(1)
+    } else {
+        0
+    };
+    *counter
+}
+
+impl<const N: usize> Guards<N> {
+    /// Counters at zero.
+    pub(crate) fn new() -> Self {
+        Self {
+            counters: [Counters::default(); N],
+        }
+    }
+
+    /// Updates the counters with this tick's readings and commands; the first fault due, if
+    /// any.
+    ///
+    /// `tension_guard` enables the `t <= tmax` check (zero-slack drive once taut) and
+    /// `low_guard` the `t >= tmin / 2` one (the same, at rest: see `Firmware::low_tension_guard`).
+    /// Forces (N) are the filtered motor forces; tensions are `spool_ratio` times them.
+    pub(crate) fn check(
+        &mut self,
+        cfg: &FirmwareConfig,
+        cal: &CatheterParams<N>,
+        tension_guard: bool,
+        low_guard: bool,
+        tendons: &[TendonState; N],
+    ) -> Option<FaultKind> {
+        let mut fault = None;
+        let persist = cfg.guard_ticks.max(1);
+        for (i, (tendon, c)) in tendons.iter().zip(self.counters.iter_mut()).enumerate() {
+            let motor = i as u8;
+            let (p, sp, f) = (tendon.pos, tendon.setpoint, tendon.force);
+            let t = f * cal.spool_ratio;
+            let setpoint_out = !(sp.is_finite() && sp >= 0.0 && sp <= cal.stroke);
+            let position_out = !(p.is_finite() && p >= -1e-4 && p <= cal.stroke + 1e-4);
+            let found = if setpoint_out || count(&mut c.stroke, position_out) >= persist {
+                Some(FaultKind::StrokeLimit { motor })
+            } else if count(&mut c.force, !(f.abs() <= cal.motor_force_max)) >= persist {
+                Some(FaultKind::ForceLimit { motor })
+            } else if count(&mut c.high, tension_guard && !(t <= cal.tmax)) >= persist {
+                Some(FaultKind::TensionHigh { motor })
+            } else if count(&mut c.low, low_guard && !(t >= 0.5 * cal.tmin))
+                >= cfg.tension_low_ticks.max(1)
+            {
+                Some(FaultKind::TensionLow { motor })
+            } else if count(&mut c.following, !((p - sp).abs() <= cfg.following_error_m))
+                >= cfg.following_error_ticks.max(1)
+            {
+                Some(FaultKind::FollowingError { motor })
+            } else {
+                None
+            };
+            if fault.is_none() {
+                fault = found;
+            }
+        }
+        fault
+    }
+}
+
+impl<const N: usize> Default for Guards<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The first guard violated by the present readings alone (no persistence): what must be
+/// gone before a fault may be cleared.
+fn instant<const N: usize>(
+    cal: &CatheterParams<N>,
+    tension_guard: bool,
+    tendons: &[TendonState; N],
+) -> Option<FaultKind> {
+    for (i, tendon) in tendons.iter().enumerate() {
+        let motor = i as u8;
+        let f = tendon.force;
+        let t = f * cal.spool_ratio;
+        let in_stroke = |x: f64| x.is_finite() && x >= -1e-4 && x <= cal.stroke + 1e-4;
+        if !in_stroke(tendon.pos) || !in_stroke(tendon.setpoint) {
+            return Some(FaultKind::StrokeLimit { motor });
+        }
+        if !(f.abs() <= cal.motor_force_max) {
+            return Some(FaultKind::ForceLimit { motor });
+        }
+        if tension_guard && !(t <= cal.tmax) {
+            return Some(FaultKind::TensionHigh { motor });
+        }
+        if tension_guard && !(t >= 0.5 * cal.tmin) {
+            return Some(FaultKind::TensionLow { motor });
+        }
+    }
+    None
+}
+
+impl<const N: usize> Firmware<N> {
+    /// The first guard the present readings violate, without persistence.
+    pub(crate) fn instant_violation(&self) -> Option<FaultKind> {
+        instant(&self.cal, self.guarded_tension(), &self.tendons)
+    }
+
+    /// Whether the tension guards apply: zero-slack drive, proven taut, not before ready.
+    fn guarded_tension(&self) -> bool {
+        use BoardState as S;
+        self.board.drive == DriveMode::ZeroSlack
+            && self.engagement.taut.is_some()
+            && matches!(
+                self.state,
+                S::Ready | S::Tracking | S::Holding | S::Stopping | S::Stopped | S::Fault
+            )
+    }
+
+    /// The `tension >= tmin / 2` guard watches the tendons at rest (ready, holding, stopped).
+    /// While the tendons move, sheath friction unloads the spool side of every tendon being
+    /// paid out: its spool-side tension (all the board can measure) drops by up to the
+    /// sheath's friction while the tension along the sheath and at the tip stays up, so a low
+    /// reading then says nothing about slack in the catheter. At rest it reveals a tendon that
+    /// has gone slack, detached or broken. (Lead's decision, from the plant calibration: with
+    /// the default plant a ~20 degree loop needs sheath friction that unloads the spool side
+    /// below tmin / 2 for seconds during every sinusoid, so a guard during motion would fault
+    /// every run of the paper's experiment. Tests of TensionLow must use a tendon at rest.)
+    fn low_tension_guard(&self) -> bool {
+        use BoardState as S;
+        self.guarded_tension() && matches!(self.state, S::Ready | S::Holding | S::Stopped)
+    }
+
+    /// Checks this tick's guards and latches the first fault due.
+    pub(crate) fn check_guards(&mut self) {
+        if self.state == BoardState::Fault || self.state == BoardState::Boot {
+            return;
+        }
+        let low = self.low_tension_guard();
+        let tension = self.guarded_tension();
+        if let Some(kind) = self
+            .guards
+            .check(&self.cfg, &self.cal, tension, low, &self.tendons)
+        {
+            self.latch(kind);
+        }
+    }
+}

@@ -1,0 +1,292 @@
+//! # zeroslack-firmware
+//!
+//! The motor board's firmware loop, written as it runs on the microcontroller: `no_std`, no
+//! heap, no panics, generic over the [`hal`] traits, one call of [`Firmware::tick`] per control
+//! tick (1 kHz by default).
+//!
+//! Every tick: read the link (frames -> reliable receiver -> commands), read the motors,
+//! advance the state machine (which calls the core's control step while tracking), check the
+//! guards, command the motors, and send answers, events and telemetry.
+//!
+//! ```text
+//! boot -> idle -> engaging -> pretensioning -> ready -> tracking <-> holding
+//!   any -> fault (latched; clear-fault leaves it once the cause is gone)
+//!   ready | tracking | holding -> stopping (ramp to straight, tmin) -> stopped
+//! ```
+//!
+//! `Engage` runs engaging and, under zero-slack drive, pretensioning right after it;
+//! `Pretension` repeats pretensioning from a straight, stopped or ready catheter. Under the
+//! knob-style drive there is no pretension: the zero of each motor is its contact position.
+//!
+//! Rules the tests pin down:
+//! - A trajectory batch is checked whole before anything is queued: every point finite
+//!   (`NonFiniteTarget`), inside the bending envelope (`OutOfEnvelope`), with a tension
+//!   allocation in `[tmin, tmax]` whose absolute motor setpoints stay in `[0, stroke]`
+//!   (`Infeasible`), after the present tick and, while tracking, after the last queued point
+//!   (`TimeInPast`), and fitting in the queue (`QueueFull`). A refused batch changes nothing.
+//!   An empty batch while tracking only resets the watchdog (a keep-alive).
+//! - `Hold` (or an underrun, reported as `Underrun`, or the watchdog, reported as
+//!   `WatchdogHold`) drops the queue and holds the present target; `EndTrajectory` makes the
+//!   end of the queue a hold without an underrun and rests the watchdog until the next batch.
+//! - `Stop` from ready, tracking or holding ramps the bend to straight (quintic, `stop_ramp_s`)
+//!   so the tensions fall smoothly to `tmin`; from boot, idle, engaging or pretensioning it
+//!   stops the rods where they are (pretensioning keeps the contacts found).
+//! - A fault holds every motor where it is. `ClearFault` is refused (`Faulted`) while any
+//!   instantaneous guard still fails; accepted, it leads to holding when engaged and taut,
+//!   to stopped when engaged but not taut (then `Pretension`), else to idle.
+//! - `LoadCalibration` only while the catheter is straight (idle, ready, stopped, or holding
+//!   straight): a new calibration moves the motors for the same bend. `Configure` never while
+//!   moving; the drive mode only before engaging.
+//! - No driver ever gets a non-finite setpoint, whatever the encoders read.
+//!
+//! Where things live:
+//!
+//! | module        | what it does                                                        |
+//! |---------------|---------------------------------------------------------------------|
+//! | this file     | the board's state and the tick                                      |
+//! | [`hal`]       | the traits the loop runs on (motors, tick clock, byte link)         |
+//! | `link`        | frames in and out: receiving, answers, events, telemetry, status    |
+//! | `commands`    | one function per host message                                       |
+//! | `machine`     | moving between states: transitions, the fault latch, holds          |
+//! | `procedures`  | engaging, pretensioning and the stop ramp                           |
+//! | `tracking`    | following the setpoint queue through the core's control step        |
+//! | `guards`      | the conditions that latch a fault                                   |
+//! | `queue`       | the time-stamped setpoint queue ([`SetpointQueue`])                 |
+//! | `config`      | the firmware's fixed settings ([`FirmwareConfig`])                  |
+#![no_std]
+
+mod commands;
+mod config;
+mod guards;
+pub mod hal;
+mod link;
+mod machine;
+mod procedures;
+mod queue;
+mod tracking;
+
+pub use config::FirmwareConfig;
+pub use queue::{QUEUE_CAPACITY, SetpointQueue};
+
+use zeroslack_core::control::{ConfigError, ControlStep};
+use zeroslack_core::params::CatheterParams;
+use zeroslack_core::protocol::{BoardConfig, BoardState, FaultKind, WireCalibration};
+
+use guards::Guards;
+use hal::{Clock, Link, Motors};
+use link::Comms;
+use procedures::{Procedure, Ramp};
+
+/// One motor and its tendon as the firmware sees them at a tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct TendonState {
+    /// Measured rod position (m along the stroke).
+    pos: f64,
+    /// The driver's force estimate as read this tick (N).
+    force_raw: f64,
+    /// Low-passed motor force (N).
+    force: f64,
+    /// Absolute motor setpoint (m along the stroke) being commanded.
+    setpoint: f64,
+    /// Absolute motor setpoint (m) last sent to the driver (always finite).
+    sent: f64,
+}
+
+/// Where each motor's zero lies, once found by engaging (and pretensioning).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Engagement<const N: usize> {
+    /// Absolute motor position of each motor's zero (the model's zero-tension contact).
+    offsets: Option<[f64; N]>,
+    /// Motor positions where every tendon was proven taut at `tmin`.
+    taut: Option<[f64; N]>,
+    /// The `tmin` (N) of the calibration in use when `taut` was measured.
+    taut_tmin: f64,
+}
+
+/// The board firmware for `N` tendons.
+#[derive(Debug, Clone)]
+pub struct Firmware<const N: usize = 4> {
+    cfg: FirmwareConfig,
+    /// The tick (s): `1 / cfg.tick_hz`.
+    tick_s: f64,
+    /// The force filter's gain per tick: `min(tick_s / 10 ms, 1)`.
+    force_alpha: f64,
+    board: BoardConfig,
+    cal: CatheterParams<N>,
+    cal_checksum: u32,
+    control: ControlStep<N>,
+    state: BoardState,
+    fault: Option<FaultKind>,
+    comms: Comms,
+    queue: SetpointQueue,
+    end_of_stream: bool,
+    last_motion_tick: u32,
+    /// Desired angles `[ap, rl]` (rad) of the present target.
+    desired: [f64; 2],
+    commanded: [f64; 2],
+    tendons: [TendonState; N],
+    engagement: Engagement<N>,
+    procedure: Procedure<N>,
+    ramp: Ramp,
+    guards: Guards<N>,
+    now: u32,
+    booted: bool,
+}
+
+impl<const N: usize> Firmware<N> {
+    /// Firmware with calibration `cal` and constants `cfg`, in state boot.
+    pub fn new(cal: CatheterParams<N>, cfg: FirmwareConfig) -> Result<Self, ConfigError> {
+        let control = ControlStep::new(cal, &cfg.boot_config.compensator)?;
+        let checksum = WireCalibration::from_params(&cal).checksum().unwrap_or(0);
+        let tick_s = 1.0 / f64::from(cfg.tick_hz.max(1));
+        Ok(Self {
+            cfg,
+            tick_s,
+            force_alpha: (tick_s / 0.010).min(1.0),
+            board: cfg.boot_config,
+            cal,
+            cal_checksum: checksum,
+            control,
+            state: BoardState::Boot,
+            fault: None,
+            comms: Comms::new(),
+            queue: SetpointQueue::new(0, [0.0; 2]),
+            end_of_stream: false,
+            last_motion_tick: 0,
+            desired: [0.0; 2],
+            commanded: [0.0; 2],
+            tendons: [TendonState::default(); N],
+            engagement: Engagement {
+                offsets: None,
+                taut: None,
+                taut_tmin: 0.0,
+            },
+            procedure: Procedure::new(0, [0.0; N]),
+            ramp: Ramp::default(),
+            guards: Guards::new(),
+            now: 0,
+            booted: false,
+        })
+    }
+
+    /// Present state.
+    pub fn state(&self) -> BoardState {
+        self.state
+    }
+
+    /// The latched fault, if any.
+    pub fn fault(&self) -> Option<FaultKind> {
+        self.fault
+    }
+
+    /// The calibration in use.
+    pub fn calibration(&self) -> &CatheterParams<N> {
+        &self.cal
+    }
+
+    /// The run-time configuration in use.
+    pub fn board_config(&self) -> &BoardConfig {
+        &self.board
+    }
+
+    /// Absolute motor setpoints (m) commanded at the last tick.
+    pub fn setpoints(&self) -> [f64; N] {
+        self.tendons.map(|t| t.setpoint)
+    }
+
+    /// Each motor's zero (m): the model's zero-tension contact, once engaged.
+    pub fn offsets(&self) -> Option<&[f64; N]> {
+        self.engagement.offsets.as_ref()
+    }
+
+    /// Desired and commanded angles `[ap, rl]` (rad) of the last tick.
+    pub fn target(&self) -> ([f64; 2], [f64; 2]) {
+        (self.desired, self.commanded)
+    }
+
+    /// The setpoint queue (the points waiting, oldest first, for tests and displays).
+    pub fn queue(&self) -> &SetpointQueue {
+        &self.queue
+    }
+
+    /// Trajectory points waiting.
+    pub fn queue_depth(&self) -> usize {
+        self.queue.len()
+    }
+
+    /// Outgoing bytes dropped because the link or the buffer was full.
+    pub fn tx_dropped(&self) -> u32 {
+        self.comms.tx_dropped()
+    }
+
+    fn dt(&self) -> f64 {
+        self.tick_s
+    }
+
+    /// Measured rod positions (m).
+    fn positions(&self) -> [f64; N] {
+        self.tendons.map(|t| t.pos)
+    }
+
+    /// Tension estimates (N): the spool ratio times the filtered motor forces.
+    fn tensions(&self) -> [f64; N] {
+        let ratio = self.cal.spool_ratio;
+        self.tendons.map(|t| t.force * ratio)
+    }
+
+    /// One control tick.
+    pub fn tick<M: Motors<N>, C: Clock, L: Link>(
+        &mut self,
+        motors: &mut M,
+        clock: &C,
+        link: &mut L,
+    ) {
+        self.now = clock.ticks();
+        for ((t, p), f) in self
+            .tendons
+            .iter_mut()
+            .zip(motors.positions())
+            .zip(motors.forces())
+        {
+            t.pos = p;
+            t.force_raw = f;
+        }
+        if !self.booted {
+            self.booted = true;
+            for t in &mut self.tendons {
+                t.force = if t.force_raw.is_finite() {
+                    t.force_raw
+                } else {
+                    0.0
+                };
+                t.sent = if t.pos.is_finite() { t.pos } else { 0.0 };
+                t.setpoint = t.sent;
+            }
+            self.hold_here();
+            motors.set_enabled(true);
+            self.transition(BoardState::Idle);
+        }
+        // First-order low pass with a 10 ms time constant at 1 kHz.
+        let alpha = self.force_alpha;
+        for t in &mut self.tendons {
+            if t.force_raw.is_finite() {
+                t.force += alpha * (t.force_raw - t.force);
+            }
+        }
+        self.receive(link);
+        self.advance();
+        self.check_guards();
+        // Never a non-finite setpoint to a driver: a motor whose setpoint is not finite (the
+        // guards latched a fault for it) keeps the last one sent.
+        for t in &mut self.tendons {
+            if t.setpoint.is_finite() {
+                t.sent = t.setpoint;
+            } else {
+                t.setpoint = t.sent;
+            }
+        }
+        motors.set_positions(&self.setpoints());
+        self.send_telemetry();
+        self.comms.flush(link);
+    }
+}

@@ -1,0 +1,72 @@
+//! Tracking: every tick the setpoint queue's target goes through the core's control step
+//! (zero-slack drive) or the knob-style pair drive to absolute motor setpoints; the watchdog
+//! and an underrun turn tracking into a hold.
+
+use zeroslack_core::protocol::{DriveMode, EventKind};
+
+use crate::Firmware;
+use crate::queue::Sample;
+
+impl<const N: usize> Firmware<N> {
+    /// Motor setpoints (absolute, m) for desired angles `desired` (rad): the core's control
+    /// step (zero-slack) or the knob-style pair drive. `Err` (nothing changed) before
+    /// engaging or when the control step refuses the target.
+    pub(crate) fn command(&mut self, desired: [f64; 2]) -> Result<(), ()> {
+        let Some(off) = self.engagement.offsets else {
+            return Err(());
+        };
+        let dt = self.dt();
+        let sp = self.control.step(desired, dt).map_err(|_| ())?;
+        let mut abs = off;
+        match self.board.drive {
+            DriveMode::ZeroSlack => {
+                for (a, m) in abs.iter_mut().zip(sp.motor.iter()) {
+                    *a += m;
+                }
+            }
+            DriveMode::Knob => {
+                // Each tendon moves by its geometric path change d_i . theta (m), so an
+                // antagonistic pair moves as one: one pulled, the other paid out as much.
+                let ratio = self.cal.spool_ratio;
+                for (a, arm) in abs.iter_mut().zip(self.cal.moment_arms().iter()) {
+                    *a += ratio * (arm[0] * sp.commanded[0] + arm[1] * sp.commanded[1]);
+                }
+            }
+        }
+        self.desired = sp.desired;
+        self.commanded = sp.commanded;
+        for (t, a) in self.tendons.iter_mut().zip(abs) {
+            t.setpoint = a;
+        }
+        Ok(())
+    }
+
+    /// One tick of tracking: the watchdog, then the queue's target at this tick.
+    pub(crate) fn track_step(&mut self) {
+        let watchdog_ticks =
+            u64::from(self.board.watchdog_ms) * u64::from(self.cfg.tick_hz.max(1)) / 1000;
+        if !self.end_of_stream
+            && self.board.watchdog_ms > 0
+            && u64::from(self.now.wrapping_sub(self.last_motion_tick)) > watchdog_ticks
+        {
+            self.hold();
+            self.event(EventKind::WatchdogHold);
+            return;
+        }
+        match self.queue.sample(self.now) {
+            Sample::Target(a) => {
+                if self.command(a).is_err() {
+                    self.hold();
+                }
+            }
+            Sample::Drained(a) => {
+                let _ = self.command(a);
+                let ended = self.end_of_stream;
+                self.hold();
+                if !ended {
+                    self.event(EventKind::Underrun);
+                }
+            }
+        }
+    }
+}
