@@ -6,7 +6,7 @@ use std::time::Instant;
 use indicatif::{ProgressBar, ProgressStyle};
 use zeroslack_core::protocol::DriveMode;
 
-use super::{ExperimentError, Plan, prepare, run};
+use super::{ExperimentError, Plan, RunError, prepare, run};
 use crate::board::open;
 use crate::cli::{ExperimentArgs, check_output, prepare_log_output};
 use crate::error::CliError;
@@ -50,27 +50,35 @@ pub fn run_report(
     show_progress: bool,
     stop: &AtomicBool,
 ) -> Result<ExperimentReport, CliError> {
+    run_checked(args, show_progress, stop).map_err(RunError::into_cli)
+}
+
+/// [`run_report`] for options built in code: checks them first ([`ExperimentArgs::check`]),
+/// and its errors say which option they concern.
+pub fn run_checked(
+    args: &ExperimentArgs,
+    show_progress: bool,
+    stop: &AtomicBool,
+) -> Result<ExperimentReport, RunError> {
     let wall = Instant::now();
-    let cal = open::calibration(&args.board)?;
+    args.check()?;
+    let cal = open::calibration(&args.board).map_err(|e| RunError::about("calibration", e))?;
+    args.check_envelope(cal.max_bending_angle)?;
     let plan = plan(args);
-    let total_bend = plan.amplitude;
-    if total_bend > cal.max_bending_angle {
-        return Err(CliError::input(format!(
-            "--amplitude-deg {}: past the catheter's bending envelope of {:.1} deg",
-            args.amplitude_deg,
-            cal.max_bending_angle.to_degrees()
-        )));
-    }
     plan.sinusoid(zeroslack_core::geometry::Axis::Ap)
         .map_err(|e| CliError::input(format!("trajectory: {e}")))?;
     let out = args.out_path();
-    prepare_log_output(args.out.is_some(), &out)?;
+    prepare_log_output(args.out.is_some(), &out).map_err(|e| RunError::about("out", e))?;
     if let Some(json) = &args.json {
-        check_output("--json", json)?;
+        check_output("--json", json).map_err(|e| RunError::about("json", e))?;
     }
     let mut board = open::open(&args.board, &cal)?;
-    let mut log = LogWriter::create(&out)
-        .map_err(|e| CliError::input(format!("--out {}: {e}", out.display())))?;
+    let mut log = LogWriter::create(&out).map_err(|e| {
+        RunError::about(
+            "out",
+            CliError::input(format!("--out {}: {e}", out.display())),
+        )
+    })?;
     let bar = if show_progress {
         let bar = ProgressBar::new(plan.total_ticks(board.tick_hz()));
         bar.set_style(
@@ -123,7 +131,8 @@ pub fn run_report(
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&json).map_err(CliError::failure)?;
         crate::output::write_bytes_atomic(path, format!("{text}\n").as_bytes()).map_err(|e| {
-            CliError::input(format!("--json {}: cannot write: {e}", path.display()))
+            let e = CliError::input(format!("--json {}: cannot write: {e}", path.display()));
+            RunError::about("json", e)
         })?;
     }
     let text = format!(

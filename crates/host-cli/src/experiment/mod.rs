@@ -3,8 +3,10 @@
 //! compensation, with the EM tracker as ground truth, logging everything; then Table 1.
 
 mod command;
+mod options;
 
-pub use command::{ExperimentReport, plan, run_command, run_report};
+pub use command::{ExperimentReport, plan, run_checked, run_command, run_report};
+pub use options::{OptionError, RunError, TRIALS};
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
