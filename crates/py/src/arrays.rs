@@ -1,15 +1,20 @@
 //! numpy in and out: array-likes become row-major `f64` rows of a fixed width, results go back
 //! as float64 arrays of the matching shape, and batches run in Rust with the GIL released.
 //!
+//! As numpy's own functions do, an input of shape `(..., W)` is a stack of rows: one row
+//! `(W,)`, a batch `(M, W)` or any number of leading axes `(A, B, W)`, and the result keeps
+//! the leading axes (`(A, B, O)`). Masked arrays are refused: the values under a mask are
+//! arbitrary, and computing with them would drop the mask silently.
+//!
 //! numpy arrays are row-major whatever their strides; the values are copied out in logical
 //! (C) order while the GIL is held, so no Python thread can change them during a batch, and the
 //! core's column-major nalgebra matrices never see numpy's layout.
 
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyType};
 
 use crate::errors::{CoreError, RowError};
 
@@ -18,18 +23,58 @@ use crate::errors::{CoreError, RowError};
 pub struct Rows {
     /// `count * width` values.
     pub data: Vec<f64>,
-    /// Number of rows (1 for a single row).
+    /// Number of rows: the product of `lead` (1 for a single row).
     pub count: usize,
     /// Values per row.
     pub width: usize,
-    /// Whether the input had a batch axis: shape `(M, width)` rather than `(width,)`.
-    pub batched: bool,
+    /// The input's shape before the row axis: `[]` for one row `(width,)`, `[M]` for a batch
+    /// `(M, width)`, `[A, B]` for a stack `(A, B, width)`.
+    pub lead: Vec<usize>,
+}
+
+impl Rows {
+    /// `data` as one flat batch of rows (shape `(data.len() / width, width)`).
+    pub fn batch(data: Vec<f64>, width: usize) -> Self {
+        let count = data.len() / width.max(1);
+        Self {
+            data,
+            count,
+            width,
+            lead: vec![count],
+        }
+    }
+}
+
+/// Refuses a `numpy.ma.MaskedArray`, naming the argument.
+fn refuse_masked(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<()> {
+    static MASKED: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+    let py = obj.py();
+    let masked = MASKED.get_or_try_init(py, || -> PyResult<Py<PyType>> {
+        Ok(py
+            .import("numpy.ma")?
+            .getattr("MaskedArray")?
+            .cast_into::<PyType>()?
+            .unbind())
+    })?;
+    if obj.is_instance(masked.bind(py).as_any())? {
+        return Err(PyTypeError::new_err(format!(
+            "{name}: masked arrays are not accepted (the values under the mask would be used): \
+             pass {name}.filled(value), or drop the masked rows with \
+             numpy.ma.compress_rows({name})"
+        )));
+    }
+    Ok(())
 }
 
 /// `obj` as a float64 numpy array: numpy arrays of float64 as they are, anything else through
 /// `numpy.asarray(obj, dtype="float64")` (so lists, tuples, integer arrays and scalars work,
-/// with numpy's own conversion rules and errors).
-pub fn as_f64_array<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+/// with numpy's own conversion rules and errors). Masked arrays are refused; `name` is the
+/// argument's name for the error message.
+pub fn as_f64_array<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    refuse_masked(obj, name)?;
     if let Ok(array) = obj.cast::<PyArrayDyn<f64>>() {
         return Ok(array.clone());
     }
@@ -65,53 +110,43 @@ fn values_of(array: &Bound<'_, PyArrayDyn<f64>>) -> PyResult<Vec<f64>> {
     })
 }
 
-/// Reads `obj` as one row of `width` values, shape `(width,)`, or a batch, shape
-/// `(M, width)`; `name` is the argument's name for the error message.
+/// Reads `obj` as rows of `width` values: shape `(width,)`, `(M, width)` or any stack
+/// `(..., width)`; `name` is the argument's name for the error message.
 pub fn read_rows(obj: &Bound<'_, PyAny>, name: &str, width: usize) -> PyResult<Rows> {
-    let array = as_f64_array(obj)?;
-    let (count, batched) = match *array.shape() {
-        [w] if w == width => (1, false),
-        [m, w] if w == width => (m, true),
-        ref other => {
+    let array = as_f64_array(obj, name)?;
+    let lead = match array.shape().split_last() {
+        Some((&w, lead)) if w == width => lead.to_vec(),
+        _ => {
             return Err(PyValueError::new_err(format!(
-                "{name}: expected shape ({width},) or (M, {width}), got {}",
-                shape_text(other)
+                "{name}: expected shape ({width},), (M, {width}) or (..., {width}), got {}",
+                shape_text(array.shape())
             )));
         }
     };
     Ok(Rows {
         data: values_of(&array)?,
-        count,
+        count: lead.iter().product(),
         width,
-        batched,
+        lead,
     })
 }
 
-/// Reads `obj` as a scalar (shape `()`, returned with `batched = false`) or a vector (shape
-/// `(M,)`, `batched = true`), one value per row.
+/// Reads `obj` as one value per row: a scalar (shape `()`, `lead` empty), a vector (shape
+/// `(M,)`) or any array (its shape is `lead`).
 pub fn read_scalars(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Rows> {
-    let array = as_f64_array(obj)?;
-    let (count, batched) = match *array.shape() {
-        [] => (1, false),
-        [m] => (m, true),
-        ref other => {
-            return Err(PyValueError::new_err(format!(
-                "{name}: expected a float or shape (M,), got {}",
-                shape_text(other)
-            )));
-        }
-    };
+    let array = as_f64_array(obj, name)?;
+    let lead = array.shape().to_vec();
     Ok(Rows {
         data: values_of(&array)?,
-        count,
+        count: lead.iter().product(),
         width: 1,
-        batched,
+        lead,
     })
 }
 
 /// Reads `obj` as a vector of shape `(M,)` only.
 pub fn read_vector(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
-    let array = as_f64_array(obj)?;
+    let array = as_f64_array(obj, name)?;
     match *array.shape() {
         [_] => values_of(&array),
         ref other => Err(PyValueError::new_err(format!(
@@ -121,19 +156,40 @@ pub fn read_vector(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
     }
 }
 
-/// `data` as a float64 array of shape `(count, width)` when `batched`, else `(width,)`.
+/// `data` as a float64 array of shape `(*lead, width)`: `(width,)` for an empty `lead`.
 pub fn to_array<'py>(
     py: Python<'py>,
     data: Vec<f64>,
-    count: usize,
+    lead: &[usize],
     width: usize,
-    batched: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let flat = PyArray1::from_vec(py, data);
-    if batched {
-        Ok(flat.reshape([count, width])?.into_any())
-    } else {
-        Ok(flat.into_any())
+    if lead.is_empty() {
+        return Ok(flat.into_any());
+    }
+    let mut shape = lead.to_vec();
+    shape.push(width);
+    Ok(flat.reshape(shape)?.into_any())
+}
+
+/// `data` as a float64 array of shape `lead`, one value per row; for an empty `lead` a
+/// `numpy.float64` scalar (a Python float too), as numpy's own functions return one.
+pub fn to_values<'py>(
+    py: Python<'py>,
+    data: Vec<f64>,
+    lead: &[usize],
+) -> PyResult<Bound<'py, PyAny>> {
+    static FLOAT64: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
+    match (lead, data.as_slice()) {
+        ([], [one]) => {
+            let float64 = FLOAT64.get_or_try_init(py, || -> PyResult<Py<PyAny>> {
+                Ok(py.import("numpy")?.getattr("float64")?.unbind())
+            })?;
+            float64.bind(py).call1((*one,))
+        }
+        _ => Ok(PyArray1::from_vec(py, data)
+            .reshape(lead.to_vec())?
+            .into_any()),
     }
 }
 
@@ -211,7 +267,7 @@ where
     let input = rows.data.as_slice();
     let mut out = vec![0.0; rows.count * O];
     py.detach(|| run_rows(input, &mut out, 0, name, f))
-        .map_err(|e| e.into_pyerr(rows.batched))?;
+        .map_err(|e| e.into_pyerr(&rows.lead))?;
     Ok(out)
 }
 
@@ -264,7 +320,7 @@ where
             Ok(())
         })
     });
-    result.map_err(|e| e.into_pyerr(rows.batched))?;
+    result.map_err(|e| e.into_pyerr(&rows.lead))?;
     Ok(out)
 }
 

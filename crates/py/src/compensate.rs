@@ -8,7 +8,7 @@ use zeroslack_core::compensate::{
     Compensator, CompensatorConfig, DirectionalShift, NoCompensation,
 };
 
-use crate::arrays::{Rows, map_rows, read_vector, to_array};
+use crate::arrays::{Rows, map_rows, read_vector, to_values};
 use crate::errors::CoreError;
 
 fn check_dt(dt: f64) -> PyResult<()> {
@@ -50,13 +50,7 @@ fn apply_all<'py, C: Compensator + Clone + Send>(
 ) -> PyResult<Bound<'py, PyAny>> {
     check_dt(dt)?;
     let data = read_vector(desired, "desired")?;
-    let count = data.len();
-    let rows = Rows {
-        data,
-        count,
-        width: 1,
-        batched: true,
-    };
+    let rows = Rows::batch(data, 1);
     let mut next = c.clone();
     let out = map_rows::<1, 1, _>(py, &rows, "desired", |[d]| {
         if !d.is_finite() {
@@ -65,12 +59,13 @@ fn apply_all<'py, C: Compensator + Clone + Send>(
         Ok([next.compensate(d, dt)])
     })?;
     *c = next;
-    to_array(py, out, count, 1, false)
+    to_values(py, out, &rows.lead)
 }
 
-/// The paper's directional shift: `commanded = desired + s`, `s -> +width/2` while the
-/// desired angle rises and `-width/2` while it falls (decided with a `deadband`), swinging
-/// over `ramp_s` seconds (0: a step).
+/// The paper's hysteresis compensator on one axis: ``commanded = desired + s`` with
+/// ``s -> +width/2`` while the desired angle rises and ``-width/2`` while it falls, the
+/// direction decided by a play operator of width ``deadband`` (rad; ``None``: the paper's
+/// 0.5 degree) and the shift swinging over ``ramp_s`` seconds (0: a step). Stateful.
 #[pyclass(module = "zeroslack", name = "DirectionalShift")]
 #[derive(Debug, Clone)]
 pub struct PyDirectionalShift {
@@ -107,23 +102,26 @@ impl PyDirectionalShift {
         })
     }
 
-    /// The paper's compensator: +-10 degrees (width 20 degrees), 0.5 degree deadband, a step.
+    /// The paper's +-10 degree step (width 20 degrees) with a 0.5 degree deadband.
     #[staticmethod]
     fn paper() -> PyResult<Self> {
         let (width, deadband, ramp_s) = paper_config();
         Self::new(width, Some(deadband), ramp_s)
     }
 
+    /// Backlash width (rad); the shift is +-width/2.
     #[getter]
     fn width(&self) -> f64 {
         self.width
     }
 
+    /// Reversal (rad) of the desired angle that flips the direction of motion.
     #[getter]
     fn deadband(&self) -> f64 {
         self.deadband
     }
 
+    /// Time (s) for the shift to swing from -width/2 to +width/2.
     #[getter]
     fn ramp_s(&self) -> f64 {
         self.ramp_s
@@ -135,10 +133,15 @@ impl PyDirectionalShift {
         self.inner.direction()
     }
 
+    /// The angle to command (rad) for ``desired`` (rad), ``dt`` (s, finite, >= 0) after
+    /// the previous call.
     fn compensate(&mut self, desired: f64, dt: f64) -> PyResult<f64> {
         compensate_one(&mut self.inner, desired, dt)
     }
 
+    /// ``compensate`` over a sequence ``desired`` (rad, shape (M,)) sampled every ``dt``
+    /// (s), continuing from the current state; returns shape (M,). On an error (naming the
+    /// row) the state is unchanged.
     fn apply<'py>(
         &mut self,
         py: Python<'py>,
@@ -148,6 +151,7 @@ impl PyDirectionalShift {
         apply_all(py, &mut self.inner, desired, dt)
     }
 
+    /// Forgets the direction of motion, as at power-up.
     fn reset(&mut self) {
         self.inner.reset();
     }
@@ -160,7 +164,7 @@ impl PyDirectionalShift {
     }
 }
 
-/// Commands the desired angle unchanged.
+/// Commands the desired angle unchanged (the same interface as ``DirectionalShift``).
 #[pyclass(module = "zeroslack", name = "NoCompensation")]
 #[derive(Debug, Clone, Default)]
 pub struct PyNoCompensation {
@@ -174,10 +178,12 @@ impl PyNoCompensation {
         Self::default()
     }
 
+    /// ``desired`` itself (rad).
     fn compensate(&mut self, desired: f64, dt: f64) -> PyResult<f64> {
         compensate_one(&mut self.inner, desired, dt)
     }
 
+    /// ``desired`` (rad, shape (M,)) itself, checked to be finite.
     fn apply<'py>(
         &mut self,
         py: Python<'py>,
@@ -187,6 +193,7 @@ impl PyNoCompensation {
         apply_all(py, &mut self.inner, desired, dt)
     }
 
+    /// Nothing to forget.
     fn reset(&mut self) {
         self.inner.reset();
     }

@@ -124,15 +124,51 @@ pub struct RowError {
     pub error: CoreError,
 }
 
+/// The index of row `flat` of a stack of shape `lead`, as numpy writes it: `17` for a batch,
+/// `(2, 3)` for a stack of two leading axes.
+pub fn row_index(flat: usize, lead: &[usize]) -> String {
+    if lead.len() <= 1 {
+        return flat.to_string();
+    }
+    let mut rest = flat;
+    let mut index = vec![0; lead.len()];
+    for (slot, &dim) in index.iter_mut().zip(lead).rev() {
+        let dim = dim.max(1);
+        *slot = rest % dim;
+        rest /= dim;
+    }
+    let parts: Vec<String> = index.iter().map(usize::to_string).collect();
+    format!("({})", parts.join(", "))
+}
+
 impl RowError {
-    /// The Python exception: `"row 17: q = [0.0, 40.0]: <reason>"` for a batch, without the
-    /// row for a single input.
-    pub fn into_pyerr(self, batched: bool) -> PyErr {
-        let message = if batched {
-            format!("row {}: {}: {}", self.row, self.input, self.error)
-        } else {
+    /// The Python exception: `"row 17: q = [0.0, 40.0]: <reason>"` for a batch (`lead` the
+    /// input's shape before the row axis; `row (2, 3)` for a stack), without the row for a
+    /// single input.
+    pub fn into_pyerr(self, lead: &[usize]) -> PyErr {
+        let message = if lead.is_empty() {
             format!("{}: {}", self.input, self.error)
+        } else {
+            format!(
+                "row {}: {}: {}",
+                row_index(self.row, lead),
+                self.input,
+                self.error
+            )
         };
         self.error.kind().to_pyerr(message)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::row_index;
+
+    #[test]
+    fn rows_are_indexed_as_numpy_indexes_them() {
+        assert_eq!(row_index(17, &[20]), "17");
+        assert_eq!(row_index(0, &[2, 3]), "(0, 0)");
+        assert_eq!(row_index(5, &[2, 3]), "(1, 2)");
+        assert_eq!(row_index(7, &[2, 2, 2]), "(1, 1, 1)");
     }
 }

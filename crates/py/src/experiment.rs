@@ -1,208 +1,35 @@
-//! `zeroslack.run_experiment(**options)`: `zeroslack experiment` from Python.
+//! `zeroslack.run_experiment(...)`: `zeroslack experiment` from Python.
 //!
-//! The keyword arguments become the command line they stand for
-//! (`amplitude_deg=45, axes=["ap"]` -> `zeroslack experiment --amplitude-deg=45 --axes=ap`),
-//! which host-cli's own clap parser turns into its `ExperimentArgs`: options, defaults,
-//! validation and messages are the command line's. The experiment is
-//! [`host_cli::experiment::run_command`]; its `--json` document comes back as a dict.
+//! The keyword arguments are set on host-cli's [`ExperimentArgs`], starting from the command
+//! line's own defaults ([`ExperimentArgs::defaults`]): an argument left out (or `None`) keeps
+//! the command line's default, so the two cannot differ. The options are checked by
+//! host-cli ([`ExperimentArgs::check`]) and the experiment is
+//! [`host_cli::experiment::run_checked`]; every error names the keyword argument it concerns.
 //!
 //! The experiment runs on a worker thread with the GIL released. The calling thread wakes
 //! every [`POLL`] to run Python's signal handlers, so Ctrl-C (`KeyboardInterrupt`) stops the
 //! experiment the way it stops the command line: the board is held and stopped, the log
 //! finished, and the `KeyboardInterrupt` raised.
 
-use std::ffi::OsString;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Condvar, Mutex, PoisonError};
 use std::time::Duration;
 
-use clap::{ArgAction, CommandFactory, Parser};
-use host_cli::cli::{Cli, Command, ExperimentArgs};
+use clap::{CommandFactory, ValueEnum};
+use host_cli::cli::{Cli, CompensatorKind, ExperimentArgs};
 use host_cli::error::{CliError, EXIT_INPUT};
+use host_cli::experiment::{RunError, TRIALS};
+use host_cli::log::records::axis_name;
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+use pyo3::types::{PyBool, PyDict, PyList, PyString, PyTuple};
+use zeroslack_core::geometry::Axis;
 
 use crate::json::to_python;
 
-/// The subcommand `run_experiment` stands for.
-const SUBCOMMAND: &str = "experiment";
 /// How often the waiting thread runs Python's signal handlers.
 pub const POLL: Duration = Duration::from_millis(20);
-
-/// One option of `zeroslack experiment`, as Python names it.
-#[derive(Debug, Clone, PartialEq, Eq)]
-struct OptionSpec {
-    /// Keyword argument: the long flag with `_` for `-` (`amplitude_deg`).
-    name: String,
-    /// Long flag without the dashes (`amplitude-deg`).
-    long: String,
-    /// A bare flag (`--no-progress`), set by `True`.
-    flag: bool,
-    /// Separator of a list value (`,` for `--axes`).
-    delimiter: Option<char>,
-}
-
-/// The options of `zeroslack experiment`, read from its clap definition.
-fn option_specs() -> Vec<OptionSpec> {
-    let cli = Cli::command();
-    let Some(cmd) = cli.get_subcommands().find(|c| c.get_name() == SUBCOMMAND) else {
-        return Vec::new();
-    };
-    cmd.get_arguments()
-        .filter_map(|arg| {
-            let long = arg.get_long()?;
-            if matches!(long, "help" | "version") {
-                return None;
-            }
-            Some(OptionSpec {
-                name: long.replace('-', "_"),
-                long: long.to_owned(),
-                flag: matches!(arg.get_action(), ArgAction::SetTrue),
-                delimiter: arg.get_value_delimiter(),
-            })
-        })
-        .collect()
-}
-
-fn type_name(value: &Bound<'_, PyAny>) -> String {
-    value
-        .get_type()
-        .name()
-        .map_or_else(|_| "?".to_owned(), |n| n.to_string())
-}
-
-/// The text of one value: a str as it is, a number as Python prints it, a path as
-/// `os.fspath` gives it.
-fn scalar_text(spec: &OptionSpec, value: &Bound<'_, PyAny>) -> PyResult<OsString> {
-    if value.is_instance_of::<PyBool>() {
-        return Err(PyTypeError::new_err(format!(
-            "{}: takes a value, not a bool",
-            spec.name
-        )));
-    }
-    if let Ok(text) = value.cast::<PyString>() {
-        return Ok(OsString::from(text.extract::<String>()?));
-    }
-    if value.is_instance_of::<PyInt>() || value.is_instance_of::<PyFloat>() {
-        return Ok(OsString::from(value.str()?.extract::<String>()?));
-    }
-    if value.hasattr("__index__")? {
-        let index = value
-            .py()
-            .import("operator")?
-            .getattr("index")?
-            .call1((value,))?;
-        return Ok(OsString::from(index.str()?.extract::<String>()?));
-    }
-    if value.hasattr("__fspath__")? {
-        return Ok(value.extract::<std::path::PathBuf>()?.into_os_string());
-    }
-    Err(PyTypeError::new_err(format!(
-        "{}: expected a str, a number or a path, got {}",
-        spec.name,
-        type_name(value)
-    )))
-}
-
-/// The command-line text of an option's value; lists and tuples are joined with the
-/// option's separator.
-fn value_text(spec: &OptionSpec, value: &Bound<'_, PyAny>) -> PyResult<OsString> {
-    let items = if let Ok(list) = value.cast::<PyList>() {
-        Some(list.iter().collect::<Vec<_>>())
-    } else {
-        value
-            .cast::<PyTuple>()
-            .ok()
-            .map(|t| t.iter().collect::<Vec<_>>())
-    };
-    let Some(items) = items else {
-        return scalar_text(spec, value);
-    };
-    let Some(delimiter) = spec.delimiter else {
-        return Err(PyTypeError::new_err(format!(
-            "{}: takes one value, not a {}",
-            spec.name,
-            type_name(value)
-        )));
-    };
-    let mut joined = OsString::new();
-    for (i, item) in items.iter().enumerate() {
-        if i > 0 {
-            joined.push(delimiter.to_string());
-        }
-        joined.push(scalar_text(spec, item)?);
-    }
-    Ok(joined)
-}
-
-/// `zeroslack experiment ...` for the keyword arguments `options`: `None` leaves an option
-/// out, `True`/`False` set or leave out a bare flag. Unknown names raise `TypeError`.
-fn argv(options: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<OsString>> {
-    let specs = option_specs();
-    let mut argv = vec![OsString::from("zeroslack"), OsString::from(SUBCOMMAND)];
-    let Some(options) = options else {
-        return Ok(argv);
-    };
-    for (key, value) in options.iter() {
-        let key: String = key.extract()?;
-        let Some(spec) = specs.iter().find(|s| s.name == key) else {
-            let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
-            return Err(PyTypeError::new_err(format!(
-                "run_experiment() got an unexpected keyword argument '{key}' (options: {})",
-                names.join(", ")
-            )));
-        };
-        if value.is_none() {
-            continue;
-        }
-        if spec.flag {
-            let on = value.cast::<PyBool>().map_err(|_| {
-                PyTypeError::new_err(format!(
-                    "{}: a flag, expected True or False, got {}",
-                    spec.name,
-                    type_name(&value)
-                ))
-            })?;
-            if on.is_true() {
-                argv.push(OsString::from(format!("--{}", spec.long)));
-            }
-            continue;
-        }
-        // `--flag=value`, so that a value starting with `-` is never taken for a flag.
-        let mut arg = OsString::from(format!("--{}=", spec.long));
-        arg.push(value_text(spec, &value)?);
-        argv.push(arg);
-    }
-    Ok(argv)
-}
-
-/// The first paragraph of a clap error on one line, without its `error: ` prefix:
-/// `invalid value 'x' for '--amplitude-deg <DEG>': not a number: 'x'` (the usage and the
-/// pointer to `--help` that follow it do not apply to Python).
-fn clap_message(e: &clap::Error) -> String {
-    let text = e.to_string();
-    let first = text.split("\n\n").next().unwrap_or(&text);
-    let first = first.trim().strip_prefix("error: ").unwrap_or(first.trim());
-    first
-        .lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty())
-        .collect::<Vec<_>>()
-        .join(" ")
-}
-
-/// `argv` parsed by the command line's own parser; a usage error is a `ValueError` with
-/// clap's message.
-fn parse(argv: Vec<OsString>) -> PyResult<ExperimentArgs> {
-    let cli = Cli::try_parse_from(argv).map_err(|e| PyValueError::new_err(clap_message(&e)))?;
-    match cli.command {
-        Command::Experiment(args) => Ok(args),
-        _ => Err(PyRuntimeError::new_err(
-            "internal error: the arguments did not parse as `zeroslack experiment`",
-        )),
-    }
-}
 
 /// Bad input (exit code 2: a bad option, file or board address) is a `ValueError`; any
 /// other failure (the board, the log, an interruption) a `RuntimeError`.
@@ -212,6 +39,140 @@ fn cli_error(e: CliError) -> PyErr {
     } else {
         PyRuntimeError::new_err(e.message)
     }
+}
+
+/// The long flags of `zeroslack experiment` (`amplitude-deg`).
+fn experiment_flags() -> Vec<String> {
+    Cli::command()
+        .find_subcommand("experiment")
+        .map(|cmd| {
+            cmd.get_arguments()
+                .filter_map(|a| a.get_long().map(str::to_owned))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// A command-line message in Python's words: the command line's messages name the flag
+/// first (`--connect 127.0.0.1:1: cannot reach the board`), which becomes the keyword
+/// argument (`connect = 127.0.0.1:1: cannot reach the board`); a message about `field`
+/// that names no flag gets the field in front (`calibration: cal.toml: cannot read`).
+fn python_words(message: &str, field: Option<&str>) -> String {
+    for long in experiment_flags() {
+        if let Some(rest) = message.strip_prefix(&format!("--{long} ")) {
+            return format!("{} = {rest}", long.replace('-', "_"));
+        }
+    }
+    match field {
+        Some(field) => format!("{field}: {message}"),
+        None => message.to_owned(),
+    }
+}
+
+/// The Python exception of a failed run, naming the keyword argument it concerns.
+fn run_error(e: RunError) -> PyErr {
+    match e {
+        RunError::Option(e) => PyValueError::new_err(e.to_string()),
+        RunError::Other { field, mut error } => {
+            error.message = python_words(&error.message, field);
+            cli_error(error)
+        }
+    }
+}
+
+fn type_name(value: &Bound<'_, PyAny>) -> String {
+    value
+        .get_type()
+        .name()
+        .map_or_else(|_| "?".to_owned(), |n| n.to_string())
+}
+
+/// `axes`: `"ap"`, `"ap,rl"` or a sequence of axis names.
+fn read_axes(value: &Bound<'_, PyAny>) -> PyResult<Vec<Axis>> {
+    let names: Vec<String> = if let Ok(text) = value.cast::<PyString>() {
+        let text: String = text.extract()?;
+        if text.trim().is_empty() {
+            Vec::new()
+        } else {
+            text.split(',').map(|s| s.trim().to_owned()).collect()
+        }
+    } else if value.is_instance_of::<PyList>() || value.is_instance_of::<PyTuple>() {
+        value
+            .try_iter()?
+            .map(|item| {
+                let item = item?;
+                item.extract::<String>().map_err(|_| {
+                    PyTypeError::new_err(format!(
+                        "axes: expected axis names (str), got a {}",
+                        type_name(&item)
+                    ))
+                })
+            })
+            .collect::<PyResult<_>>()?
+    } else {
+        return Err(PyTypeError::new_err(format!(
+            "axes: expected a str or a list or tuple of str, got {}",
+            type_name(value)
+        )));
+    };
+    names
+        .iter()
+        .map(|name| {
+            axis_name::parse(name).ok_or_else(|| {
+                PyValueError::new_err(format!(
+                    "axes = {}: '{name}' is not an axis ('ap' or 'rl')",
+                    value
+                        .repr()
+                        .map_or_else(|_| "?".to_owned(), |r| r.to_string())
+                ))
+            })
+        })
+        .collect()
+}
+
+/// `compensator`: one of the command line's compensator names (any case).
+fn read_compensator(name: &str) -> PyResult<CompensatorKind> {
+    CompensatorKind::from_str(name, true).map_err(|_| {
+        let names: Vec<String> = CompensatorKind::value_variants()
+            .iter()
+            .filter_map(|k| k.to_possible_value())
+            .map(|v| format!("'{}'", v.get_name()))
+            .collect();
+        PyValueError::new_err(format!(
+            "compensator = '{name}': not one of {}",
+            names.join(", ")
+        ))
+    })
+}
+
+/// `trials`: an integer (anything with `__index__`, not a bool) in [`TRIALS`].
+fn read_trials(value: &Bound<'_, PyAny>) -> PyResult<u32> {
+    let refuse = || {
+        PyValueError::new_err(format!(
+            "trials = {}: must be from {} to {}",
+            value
+                .repr()
+                .map_or_else(|_| "?".to_owned(), |r| r.to_string()),
+            TRIALS.start(),
+            TRIALS.end()
+        ))
+    };
+    if value.is_instance_of::<PyBool>() {
+        return Err(PyTypeError::new_err("trials: expected an int, got bool"));
+    }
+    let index = value.py().import("operator")?.getattr("index")?;
+    let n = index.call1((value,)).map_err(|_| {
+        PyTypeError::new_err(format!("trials: expected an int, got {}", type_name(value)))
+    })?;
+    let n: i128 = n.extract().map_err(|_| refuse())?;
+    u32::try_from(n).map_err(|_| refuse())
+}
+
+/// `path` as text: `tracker` is a `HOST:PORT` or a device path.
+fn path_text(name: &str, path: PathBuf) -> PyResult<String> {
+    path.into_os_string()
+        .into_string()
+        .map_err(|p| PyValueError::new_err(format!("{name} = {p:?}: not valid UTF-8")))
 }
 
 /// A flag the worker sets when it is done, and the waiting thread waits on.
@@ -238,22 +199,115 @@ impl Done {
     }
 }
 
-/// Runs `zeroslack experiment` with the command line's options as keyword arguments and
-/// returns its `--json` document as a dict. See `_native.pyi` for the options and errors.
+/// Runs the paper's validation experiment (``zeroslack experiment``): per axis and trial an
+/// eased sinusoid of bending angle without and then with hysteresis compensation, the EM
+/// tracker as ground truth, everything logged to the MCAP file ``out``; returns the
+/// ``ExperimentResult`` that ``zeroslack experiment --json`` writes.
+///
+/// The keyword arguments are the command line's options (``amplitude_deg`` is
+/// ``--amplitude-deg``), with its defaults; ``None`` keeps the default. The board is the
+/// in-process simulator unless ``connect`` (``HOST:PORT``) or ``serial`` (a device path)
+/// names a standalone one; ``plant`` (a plant file) is for the in-process board only and
+/// ``tracker`` (``HOST:PORT`` or a device path) for a standalone one; ``calibration`` is the
+/// controller's calibration file. ``axes`` is ``"ap"``, ``"rl"``, ``"ap,rl"`` or a sequence
+/// of them, in the order to run. ``compensator`` (default ``"directional"``, the paper's) and
+/// ``comp_width_deg``, ``comp_deadband_deg``, ``comp_ramp_s`` set the compensated runs.
+/// The log is written to ``out`` only (no other file or folder is created); ``json`` also
+/// writes the result there as JSON.
+///
+/// The progress bar (``no_progress=False``) is drawn on stderr only when stderr is a
+/// terminal. Runs with the GIL released. Ctrl-C (``KeyboardInterrupt``) holds and stops the
+/// board and finishes the log, as on the command line, then raises.
+///
+/// Raises ``TypeError`` for an argument of the wrong type, ``ValueError`` naming the
+/// argument for a bad value (``period_s = -1: must be greater than 0``), conflicting
+/// arguments, an amplitude past the envelope, an output folder that does not exist, an
+/// unreadable calibration or an unreachable board, and ``RuntimeError`` when the board,
+/// the link or the log fails during the run.
 #[pyfunction]
-#[pyo3(signature = (**options))]
+#[pyo3(
+    signature = (
+        *, connect = None, serial = None, plant = None, calibration = None, tracker = None,
+        amplitude_deg = None, period_s = None, cycles = None, trials = None, axes = None,
+        ease_s = None, compensator = None, comp_width_deg = None, comp_deadband_deg = None,
+        comp_ramp_s = None, out, json = None, no_progress = None
+    ),
+    text_signature = "(*, connect=None, serial=None, plant=None, calibration=None, \
+        tracker=None, amplitude_deg=60.0, period_s=8.0, cycles=2.0, trials=3, \
+        axes=('ap', 'rl'), ease_s=2.0, compensator=None, comp_width_deg=20.0, \
+        comp_deadband_deg=0.5, comp_ramp_s=0.0, out, json=None, no_progress=False)"
+)]
+#[allow(clippy::too_many_arguments)]
 pub fn run_experiment<'py>(
     py: Python<'py>,
-    options: Option<&Bound<'py, PyDict>>,
+    connect: Option<String>,
+    serial: Option<PathBuf>,
+    plant: Option<PathBuf>,
+    calibration: Option<PathBuf>,
+    tracker: Option<PathBuf>,
+    amplitude_deg: Option<f64>,
+    period_s: Option<f64>,
+    cycles: Option<f64>,
+    trials: Option<Bound<'py, PyAny>>,
+    axes: Option<Bound<'py, PyAny>>,
+    ease_s: Option<f64>,
+    compensator: Option<String>,
+    comp_width_deg: Option<f64>,
+    comp_deadband_deg: Option<f64>,
+    comp_ramp_s: Option<f64>,
+    out: PathBuf,
+    json: Option<PathBuf>,
+    no_progress: Option<bool>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let args = parse(argv(options)?)?;
+    let mut args = ExperimentArgs::defaults().map_err(cli_error)?;
+    let board = &mut args.board;
+    board.connect = connect.or(board.connect.take());
+    board.serial = serial.or(board.serial.take());
+    board.plant = plant.or(board.plant.take());
+    board.calibration = calibration.or(board.calibration.take());
+    if let Some(tracker) = tracker {
+        board.tracker = Some(path_text("tracker", tracker)?);
+    }
+    let set = |slot: &mut f64, value: Option<f64>| {
+        if let Some(v) = value {
+            *slot = v;
+        }
+    };
+    set(&mut args.amplitude_deg, amplitude_deg);
+    set(&mut args.period_s, period_s);
+    set(&mut args.cycles, cycles);
+    set(&mut args.ease_s, ease_s);
+    if let Some(trials) = trials {
+        args.trials = read_trials(&trials)?;
+    }
+    if let Some(axes) = axes {
+        args.axes = read_axes(&axes)?;
+    }
+    let comp = &mut args.compensation;
+    if let Some(name) = compensator {
+        comp.compensator = Some(read_compensator(&name)?);
+    }
+    set(&mut comp.comp_width_deg, comp_width_deg);
+    set(&mut comp.comp_deadband_deg, comp_deadband_deg);
+    set(&mut comp.comp_ramp_s, comp_ramp_s);
+    args.out = Some(out);
+    args.json = json.or(args.json.take());
+    if let Some(no_progress) = no_progress {
+        args.no_progress = no_progress;
+    }
+    args.check().map_err(|e| run_error(e.into()))?;
+    run(py, &args)
+}
+
+/// Runs the experiment `args` describe on a worker thread (see the module docs).
+fn run<'py>(py: Python<'py>, args: &ExperimentArgs) -> PyResult<Bound<'py, PyAny>> {
     let show_progress = !args.no_progress;
     let stop = AtomicBool::new(false);
     let done = Done::default();
     let mut interrupt: Option<PyErr> = None;
     let joined = std::thread::scope(|scope| {
         let worker = scope.spawn(|| {
-            let result = host_cli::experiment::run_command(&args, show_progress, &stop);
+            let result = host_cli::experiment::run_checked(args, show_progress, &stop);
             done.set();
             result
         });
@@ -272,54 +326,69 @@ pub fn run_experiment<'py>(
     if let Some(e) = interrupt {
         return Err(e);
     }
-    let value = joined
+    let report = joined
         .map_err(|_| PyRuntimeError::new_err("internal error: the experiment thread panicked"))?
-        .map_err(cli_error)?;
-    to_python(py, &value)
+        .map_err(run_error)?;
+    to_python(py, &report.json)
+}
+
+/// The options of ``zeroslack experiment`` with their defaults as its parser defines them:
+/// ``{name: default}`` with names as keyword arguments (``amplitude_deg``), each default as
+/// the command line's text (``"60"``), a list of texts for a list option (``["ap", "rl"]``),
+/// ``"false"`` for a bare flag, ``None`` without a default. For the tests, which compare it
+/// with ``run_experiment``'s signature.
+#[pyfunction]
+#[pyo3(name = "_experiment_defaults")]
+pub fn experiment_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let out = PyDict::new(py);
+    let mut cli = Cli::command();
+    // Building fills in what clap derives itself (the `false` default of a bare flag).
+    cli.build();
+    let experiment = cli
+        .get_subcommands()
+        .find(|c| c.get_name() == "experiment")
+        .ok_or_else(|| PyRuntimeError::new_err("internal error: no `experiment` command"))?;
+    for arg in experiment.get_arguments() {
+        let Some(long) = arg.get_long() else {
+            continue;
+        };
+        if matches!(long, "help" | "version") {
+            continue;
+        }
+        let defaults: Vec<String> = arg
+            .get_default_values()
+            .iter()
+            .map(|v| v.to_string_lossy().into_owned())
+            .collect();
+        let name = long.replace('-', "_");
+        match defaults.as_slice() {
+            [] => out.set_item(name, py.None())?,
+            [one] => out.set_item(name, one)?,
+            many => out.set_item(name, many.to_vec())?,
+        }
+    }
+    Ok(out)
 }
 
 #[cfg(test)]
 mod tests {
-    #![allow(clippy::unwrap_used, clippy::indexing_slicing)]
-
     use super::*;
 
     #[test]
-    fn options_come_from_the_command_line() {
-        let specs = option_specs();
-        let get = |name: &str| specs.iter().find(|s| s.name == name).unwrap();
-        assert_eq!(get("amplitude_deg").long, "amplitude-deg");
-        assert!(!get("amplitude_deg").flag);
-        assert!(get("no_progress").flag);
-        assert_eq!(get("axes").delimiter, Some(','));
-        assert!(specs.iter().all(|s| s.name != "help"));
-        // Every option of the flattened board and compensator groups is there too.
-        for name in [
-            "connect",
-            "serial",
-            "plant",
-            "calibration",
-            "comp_width_deg",
-            "out",
-        ] {
-            assert!(specs.iter().any(|s| s.name == name), "{name}");
-        }
-    }
-
-    #[test]
-    fn usage_errors_keep_the_command_lines_message() {
-        let e = Cli::try_parse_from(["zeroslack", "experiment", "--period-s=-1"]).unwrap_err();
-        let m = clap_message(&e);
-        assert!(m.starts_with("invalid value '-1' for '--period-s"), "{m}");
-        assert!(m.contains("must be greater than 0"), "{m}");
-        assert!(!m.contains('\n'), "{m}");
-        let e =
-            Cli::try_parse_from(["zeroslack", "experiment", "--compensator=linear"]).unwrap_err();
+    fn messages_name_the_keyword_argument() {
         assert_eq!(
-            clap_message(&e),
-            "invalid value 'linear' for '--compensator <COMPENSATOR>' \
-             [possible values: directional, none]"
+            python_words("--connect 127.0.0.1:1: cannot reach the board", None),
+            "connect = 127.0.0.1:1: cannot reach the board"
         );
+        assert_eq!(
+            python_words("--comp-width-deg 3: x", Some("out")),
+            "comp_width_deg = 3: x"
+        );
+        assert_eq!(
+            python_words("c.toml: cannot read", Some("calibration")),
+            "calibration: c.toml: cannot read"
+        );
+        assert_eq!(python_words("the board faulted", None), "the board faulted");
     }
 
     #[test]

@@ -2,9 +2,10 @@
 //! `[ap, rl] = l0 q` (rad) <-> curvature `q` (1/m).
 
 use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
 use zeroslack_core::geometry;
 
-use crate::arrays::{map_rows_parallel, read_rows, to_array};
+use crate::arrays::{map_rows_parallel, read_rows, to_array, to_values};
 use crate::errors::CoreError;
 
 /// Checks `l0` through the core (finite, > 0) so that an empty batch is refused too.
@@ -13,17 +14,15 @@ fn check_length(l0: f64) -> Result<(), CoreError> {
     Ok(())
 }
 
-/// Tip pose of a constant-curvature section of length `l0` (m) at curvature `q` (1/m):
-/// `(bending_angle_rad, position_m)` with `t = |q| l0` and
-/// `p = [ky (1 - cos t), -kx (1 - cos t), k sin t] / k^2`.
+/// Constant-curvature tip pose ``TipPose(bending_angle_rad, position_m)`` for curvature
+/// ``q`` (1/m) and section length ``l0`` (m): ``t = |q| l0``,
+/// ``p = [ky (1 - cos t), -kx (1 - cos t), k sin t] / k^2`` (continuous through k = 0).
 ///
-/// For `q` of shape (M, 2) the results have shapes (M,) and (M, 3); for one row, shape (2,),
-/// a float and shape (3,).
+/// ``q`` of shape (..., 2) gives a bending angle of shape (...) and a position of shape
+/// (..., 3): one row, shape (2,), gives a float and an array of shape (3,); a batch,
+/// shape (M, 2), arrays of shapes (M,) and (M, 3).
 #[pyfunction]
-pub fn tip_pose<'py>(
-    q: &Bound<'py, PyAny>,
-    l0: f64,
-) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+pub fn tip_pose<'py>(q: &Bound<'py, PyAny>, l0: f64) -> PyResult<Bound<'py, PyAny>> {
     let py = q.py();
     check_length(l0)?;
     let rows = read_rows(q, "q", 2)?;
@@ -40,16 +39,20 @@ pub fn tip_pose<'py>(
             positions.extend_from_slice(&[x, y, z]);
         }
     }
-    let positions = to_array(py, positions, rows.count, 3, rows.batched)?;
-    let angles = match (rows.batched, angles.as_slice()) {
-        (false, [t]) => t.into_pyobject(py)?.into_any(),
-        _ => numpy::PyArray1::from_vec(py, angles).into_any(),
-    };
-    Ok((angles, positions))
+    let positions = to_array(py, positions, &rows.lead, 3)?;
+    let angles = to_values(py, angles, &rows.lead)?;
+    static TIP_POSE: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
+    let tip_pose = TIP_POSE.get_or_try_init(py, || -> PyResult<Py<PyAny>> {
+        Ok(py
+            .import("zeroslack._results")?
+            .getattr("TipPose")?
+            .unbind())
+    })?;
+    tip_pose.bind(py).call1((angles, positions))
 }
 
-/// Per-axis bending angles `[ap, rl] = l0 q` (rad) for curvature `q` (1/m), shape (2,) or
-/// (M, 2).
+/// Per-axis bending angles ``[ap, rl] = l0 q`` (rad) for curvature ``q`` (1/m):
+/// (..., 2) -> (..., 2).
 #[pyfunction]
 pub fn angles_from_curvature<'py>(q: &Bound<'py, PyAny>, l0: f64) -> PyResult<Bound<'py, PyAny>> {
     let py = q.py();
@@ -58,11 +61,11 @@ pub fn angles_from_curvature<'py>(q: &Bound<'py, PyAny>, l0: f64) -> PyResult<Bo
     let out = map_rows_parallel::<2, 2, _>(py, &rows, "q", |q| {
         Ok(geometry::angles_from_curvature(q, l0)?)
     })?;
-    to_array(py, out, rows.count, 2, rows.batched)
+    to_array(py, out, &rows.lead, 2)
 }
 
-/// Curvature `q = [ap, rl] / l0` (1/m) for per-axis bending angles (rad), shape (2,) or
-/// (M, 2).
+/// Curvature ``q = [ap, rl] / l0`` (1/m) for per-axis bending angles (rad):
+/// (..., 2) -> (..., 2).
 #[pyfunction]
 pub fn curvature_from_angles<'py>(
     angles: &Bound<'py, PyAny>,
@@ -74,5 +77,5 @@ pub fn curvature_from_angles<'py>(
     let out = map_rows_parallel::<2, 2, _>(py, &rows, "angles", |a| {
         Ok(geometry::curvature_from_angles(a, l0)?)
     })?;
-    to_array(py, out, rows.count, 2, rows.batched)
+    to_array(py, out, &rows.lead, 2)
 }

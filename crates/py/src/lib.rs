@@ -10,7 +10,10 @@
 //! Logs are read by host-cli's MCAP reader (`read_mcap`) and experiments run by host-cli's
 //! experiment command (`run_experiment`); this crate only converts their results.
 //!
-//! The Python API is documented in `python/zeroslack/_native.pyi`.
+//! The Python API is documented twice, the same words in both: in the doc comments here (the
+//! docstrings that `help()` and Jupyter show) and in the type stub
+//! `python/zeroslack/_native.pyi` (what type checkers and editors read); a test keeps them
+//! equal.
 
 mod arrays;
 mod columns;
@@ -35,7 +38,7 @@ mod _native {
     #[pymodule_export]
     use crate::compensate::{PyDirectionalShift, PyNoCompensation};
     #[pymodule_export]
-    use crate::experiment::run_experiment;
+    use crate::experiment::{experiment_defaults, run_experiment};
     #[pymodule_export]
     use crate::geometry::{angles_from_curvature, curvature_from_angles, tip_pose};
     #[pymodule_export]

@@ -1,6 +1,8 @@
 //! `zeroslack.CatheterParams`: the controller's calibration of one catheter, validated by the
 //! core (`CatheterParams::validate`) when it is built, and immutable afterwards.
 
+use std::hash::{Hash, Hasher};
+
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple, PyType};
@@ -114,7 +116,16 @@ fn read_kb(kb: &Bound<'_, PyAny>) -> PyResult<[f64; 2]> {
     }
 }
 
-/// Catheter parameters in SI units; see the stub for each field.
+/// The controller's calibration of one catheter with N tendons (3 <= N <= 8), in SI units.
+///
+/// Validated by the core when built (``ValueError`` with the core's reason) and immutable;
+/// use ``replace`` for a changed copy. Per-tendon values (``dx``, ``dy``, ``lt``, ``kt``) are
+/// sequences of one entry per tendon; ``kb`` is a float (both axes) or a pair
+/// ``[kb_x, kb_y]``. Keyword-only values left as ``None`` take the core's defaults (80 mm
+/// stroke, 10 N motor force, 160 degree envelope).
+///
+/// Equal parameters compare and hash equal (usable as dict keys and in sets); they pickle
+/// (for multiprocessing and Dask) through ``to_dict``.
 #[pyclass(module = "zeroslack", name = "CatheterParams", frozen, eq)]
 #[derive(Debug, Clone, PartialEq)]
 pub struct PyCatheterParams {
@@ -168,14 +179,15 @@ impl PyCatheterParams {
         Ok(fields.build()?.into())
     }
 
-    /// The paper's robot (four tendons; see the core's `CatheterParams::paper_default`).
+    /// The paper's robot: four tendons at 0/90/180/270 degrees on a 1.2 mm radius, a
+    /// 60 mm bending section, tmin 0.5 N, tmax 30 N, a 3:1 spool.
     #[staticmethod]
     fn default() -> Self {
         AnyParams::from(CatheterParams::<4>::paper_default()).into()
     }
 
-    /// `n_tendons` tendons spaced evenly on a circle of `radius` (m), the first at +x, the
-    /// other values at the core's defaults.
+    /// ``n_tendons`` tendons evenly spaced on a circle of ``radius`` (m), the first at +x,
+    /// everything else at the defaults.
     #[staticmethod]
     fn symmetric(n_tendons: usize, radius: f64) -> PyResult<Self> {
         with_tendons!(n_tendons, N => {
@@ -187,74 +199,86 @@ impl PyCatheterParams {
         ))))
     }
 
-    /// Number of tendons `N`.
+    /// Number of tendons N.
     #[getter]
     fn n_tendons(&self) -> usize {
         dispatch!(AnyParams, &self.params, p => p.dx.len())
     }
 
+    /// Length of the bending section (m).
     #[getter]
     fn l0(&self) -> f64 {
         dispatch!(AnyParams, &self.params, p => p.l0)
     }
 
+    /// Bending stiffness about x and y (N*m^2).
     #[getter]
     fn kb(&self) -> (f64, f64) {
         let [x, y] = dispatch!(AnyParams, &self.params, p => p.kb);
         (x, y)
     }
 
+    /// x offset of each tendon from the central axis (m).
     #[getter]
     fn dx<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         PyTuple::new(py, dispatch!(AnyParams, &self.params, p => p.dx.to_vec()))
     }
 
+    /// y offset of each tendon from the central axis (m).
     #[getter]
     fn dy<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         PyTuple::new(py, dispatch!(AnyParams, &self.params, p => p.dy.to_vec()))
     }
 
+    /// Unstretched length of each tendon (m).
     #[getter]
     fn lt<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         PyTuple::new(py, dispatch!(AnyParams, &self.params, p => p.lt.to_vec()))
     }
 
+    /// Length-normalised stiffness E*A of each tendon (N).
     #[getter]
     fn kt<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         PyTuple::new(py, dispatch!(AnyParams, &self.params, p => p.kt.to_vec()))
     }
 
+    /// Minimum tension of every tendon (N): the zero-slack bound.
     #[getter]
     fn tmin(&self) -> f64 {
         dispatch!(AnyParams, &self.params, p => p.tmin)
     }
 
+    /// Maximum tension of every tendon (N).
     #[getter]
     fn tmax(&self) -> f64 {
         dispatch!(AnyParams, &self.params, p => p.tmax)
     }
 
+    /// Motor displacement per unit tendon displacement (the paper's 3:1 spool).
     #[getter]
     fn spool_ratio(&self) -> f64 {
         dispatch!(AnyParams, &self.params, p => p.spool_ratio)
     }
 
+    /// Usable motor stroke (m).
     #[getter]
     fn stroke(&self) -> f64 {
         dispatch!(AnyParams, &self.params, p => p.stroke)
     }
 
+    /// Largest motor force the drive may command (N).
     #[getter]
     fn motor_force_max(&self) -> f64 {
         dispatch!(AnyParams, &self.params, p => p.motor_force_max)
     }
 
+    /// Largest bending angle the envelope allows in any plane (rad).
     #[getter]
     fn max_bending_angle(&self) -> f64 {
         dispatch!(AnyParams, &self.params, p => p.max_bending_angle)
     }
 
-    /// Every field as plain floats and lists (JSON-ready); `kb` is always a pair.
+    /// Every field as floats and lists of floats (JSON-ready); ``kb`` is a pair.
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         dispatch!(AnyParams, &self.params, p => {
@@ -274,8 +298,8 @@ impl PyCatheterParams {
         Ok(d)
     }
 
-    /// Parameters from a dict such as `to_dict()` returns. Unknown and missing keys are
-    /// refused by name; optional keys take the core's defaults.
+    /// Parameters from a dict like ``to_dict()``'s. Unknown or missing keys raise
+    /// ``ValueError`` naming the key; optional keys take the defaults.
     #[classmethod]
     fn from_dict<'py>(
         cls: &Bound<'py, PyType>,
@@ -309,7 +333,7 @@ impl PyCatheterParams {
         cls.call((), Some(d))
     }
 
-    /// A copy with some fields changed, validated again: `p.replace(tmin=1.0)`.
+    /// A validated copy with some fields changed: ``p.replace(tmin=1.0)``.
     #[pyo3(signature = (**changes))]
     fn replace<'py>(
         slf: &Bound<'py, Self>,
@@ -320,6 +344,22 @@ impl PyCatheterParams {
             d.update(changes.as_mapping())?;
         }
         Self::from_dict(&slf.get_type(), d.as_any())
+    }
+
+    fn __hash__(&self) -> u64 {
+        let mut hasher = std::hash::DefaultHasher::new();
+        dispatch!(AnyParams, &self.params, p => {
+            p.dx.len().hash(&mut hasher);
+            let scalars = [p.l0, p.tmin, p.tmax, p.spool_ratio, p.stroke, p.motor_force_max,
+                p.max_bending_angle];
+            let lists = [&p.kb[..], &p.dx[..], &p.dy[..], &p.lt[..], &p.kt[..]];
+            for v in scalars.iter().chain(lists.into_iter().flatten()) {
+                // Equal floats hash equal: -0.0 == 0.0 (adding 0.0 turns -0.0 into 0.0);
+                // NaN never gets past validation.
+                (v + 0.0).to_bits().hash(&mut hasher);
+            }
+        });
+        hasher.finish()
     }
 
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {

@@ -175,7 +175,7 @@ impl From<Failure> for PyErr {
 fn column<'py>(py: Python<'py>, rows: usize, column: Column) -> PyResult<Bound<'py, PyAny>> {
     Ok(match column {
         Column::Float(v) => PyArray1::from_vec(py, v).into_any(),
-        Column::Rows { width, data } => to_array(py, data, rows, width, true)?,
+        Column::Rows { width, data } => to_array(py, data, &[rows], width)?,
         Column::Bool(v) => PyArray1::from_vec(py, v).into_any(),
         Column::Str(v) => {
             let kwargs = PyDict::new(py);
@@ -194,12 +194,35 @@ fn column<'py>(py: Python<'py>, rows: usize, column: Column) -> PyResult<Bound<'
     })
 }
 
-/// Reads the zeroslack MCAP log at `path` (str or os.PathLike) into
-/// `{topic: {column: numpy array}}`; see the module docs for the columns. `topics` (topic
-/// names) limits what is decoded and returned; `None` is every topic. A missing or
-/// unreadable file raises `OSError` (its subclass for the errno) with the path as
-/// `filename`; a file that is not MCAP, is damaged or has a message that does not decode
-/// raises `ValueError` naming the file (and the topic and time of the message).
+/// A zeroslack MCAP log as numpy columns: ``{topic: {column: array}}``, read and decoded by
+/// the Rust reader of ``zeroslack report`` (each message checked against its record type).
+///
+/// Every topic of ``topics`` (default: all of ``/target``, ``/tip/measured``,
+/// ``/tip/model``, ``/motors``, ``/tendons``, ``/board/state``, ``/board/events``,
+/// ``/board/status``, ``/experiment/run``, ``/transforms``, ``/scene``) that has messages in
+/// the file maps to its columns, one entry per message in file order (naming fewer topics
+/// decodes less: ``/scene`` is the slowest to convert). An unknown topic name is a
+/// ``ValueError``. The columns:
+///
+/// - ``log_time_s``: the message's log time (board time, s), float64;
+/// - one column per JSON field of the record, named as in the log (units in the names:
+///   ``desired_ap_deg``, ``position_mm``, ``tension_n``): numbers (integers such as ``tick``
+///   or ``run`` included) as float64, with NaN where a message lacks the field (``wall_s``
+///   on ``start`` markers); fixed-length number lists as float64 arrays of shape (M, k)
+///   (``position_mm`` (M, 3), ``quaternion_wxyz`` (M, 4), per-tendon lists (M, N));
+///   strings as numpy str arrays; booleans as bool;
+/// - nested objects flattened with dotted names: the Foxglove ``/transforms`` give
+///   ``translation.x``, ``rotation.w``, ``timestamp.sec``, ... as float64;
+/// - anything else (``/scene``'s ``entities``, lists of objects or of varying length) as a
+///   numpy object array of the JSON values as dicts and lists.
+///
+/// Channels of other topics are skipped. A killed run's file without its end is read up to
+/// its last complete chunk.
+///
+/// Raises ``OSError`` (``FileNotFoundError``, ``IsADirectoryError``, ... with the path as
+/// ``filename``) when the file cannot be read, and ``ValueError`` naming the file (and the
+/// topic and time of the message) when it is not MCAP, is damaged, or has a message that
+/// does not decode as its record.
 #[pyfunction]
 #[pyo3(signature = (path, topics = None))]
 pub fn read_mcap<'py>(

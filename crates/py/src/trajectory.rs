@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::trajectory::{self, Trajectory, Waypoint};
 
-use crate::arrays::{map_rows_parallel, read_rows, read_scalars, to_array};
+use crate::arrays::{map_rows_parallel, read_rows, read_scalars, shape_text, to_array};
 use crate::errors::CoreError;
 
 /// `trajectory` at the times `t` (s): a float gives shape (2,), shape (M,) gives (M, 2).
@@ -22,7 +22,7 @@ fn sample_at<'py, T: Trajectory + Sync>(
         }
         Ok(trajectory.sample(t))
     })?;
-    to_array(py, out, rows.count, 2, rows.batched)
+    to_array(py, out, &rows.lead, 2)
 }
 
 fn parse_axis(axis: &str) -> PyResult<Axis> {
@@ -35,8 +35,9 @@ fn parse_axis(axis: &str) -> PyResult<Axis> {
     }
 }
 
-/// `offset + amplitude e(t) sin(2 pi (t - ease) / period)` on one axis, eased in and out over
-/// `ease` seconds, with `cycles` full-amplitude cycles in between.
+/// ``offset + amplitude e(t) sin(2 pi (t - ease) / period)`` (rad) on one axis, the
+/// envelope ``e`` easing in over the first ``ease`` seconds and out over the last, with
+/// ``cycles`` full-amplitude cycles between: the paper's validation target.
 #[pyclass(module = "zeroslack", name = "Sinusoid", frozen)]
 #[derive(Debug, Clone)]
 pub struct PySinusoid {
@@ -73,7 +74,7 @@ impl PySinusoid {
         })
     }
 
-    /// `"ap"` or `"rl"`.
+    /// The axis that moves: ``"ap"`` (about x, kx) or ``"rl"`` (about y, ky).
     #[getter]
     fn axis(&self) -> &'static str {
         match self.inner.axis() {
@@ -82,49 +83,57 @@ impl PySinusoid {
         }
     }
 
+    /// Amplitude (rad).
     #[getter]
     fn amplitude(&self) -> f64 {
         self.amplitude
     }
 
+    /// Period (s).
     #[getter]
     fn period(&self) -> f64 {
         self.period
     }
 
+    /// Number of full-amplitude cycles.
     #[getter]
     fn cycles(&self) -> f64 {
         self.cycles
     }
 
+    /// Centre angle (rad).
     #[getter]
     fn offset(&self) -> f64 {
         self.offset
     }
 
+    /// Ease-in and ease-out time (s).
     #[getter]
     fn ease(&self) -> f64 {
         self.ease
     }
 
-    /// Total length (s): the eased start, the cycles and the eased end.
+    /// Total length (s): ``cycles * period + 2 * ease``.
     #[getter]
     fn duration(&self) -> f64 {
         self.inner.duration()
     }
 
-    /// Start and end (s) of the full-amplitude cycles: the window to evaluate.
+    /// Start and end (s) of the full-amplitude cycles.
     #[getter]
     fn window(&self) -> (f64, f64) {
         self.inner.window()
     }
 
-    /// Largest absolute angle (rad) the trajectory reaches.
+    /// Largest absolute angle (rad) reached.
     #[getter]
     fn peak(&self) -> f64 {
         self.inner.peak()
     }
 
+    /// Target ``[ap, rl]`` (rad) at time ``t`` (s): a float gives shape (2,), shape (M,)
+    /// gives (M, 2), any shape (...) gives (..., 2). Held at the ends outside
+    /// ``[0, duration]``.
     fn sample<'py>(&self, t: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         sample_at(&self.inner, t)
     }
@@ -143,7 +152,8 @@ impl PySinusoid {
     }
 }
 
-/// Rest-to-rest minimum-jerk segments through waypoints `[t_s, ap_rad, rl_rad]`.
+/// Rest-to-rest minimum-jerk segments (``10 s^3 - 15 s^4 + 6 s^5``) through waypoints,
+/// given as rows ``[t_s, ap_rad, rl_rad]`` with strictly increasing times.
 #[pyclass(module = "zeroslack", name = "MinJerk", frozen)]
 #[derive(Debug, Clone)]
 pub struct PyMinJerk {
@@ -161,6 +171,12 @@ impl PyMinJerk {
     #[new]
     fn new(waypoints: &Bound<'_, PyAny>) -> PyResult<Self> {
         let rows = read_rows(waypoints, "waypoints", 3)?;
+        if rows.lead.len() > 1 {
+            return Err(PyValueError::new_err(format!(
+                "waypoints: expected shape (K, 3), got {}",
+                shape_text(&[rows.lead.as_slice(), &[3]].concat())
+            )));
+        }
         let points = rows
             .data
             .chunks_exact(3)
@@ -177,7 +193,7 @@ impl PyMinJerk {
         Ok(this)
     }
 
-    /// The waypoints, shape (K, 3): `[t_s, ap_rad, rl_rad]` per row.
+    /// The waypoints, shape (K, 3).
     #[getter]
     fn waypoints<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let data = self
@@ -188,7 +204,7 @@ impl PyMinJerk {
                 [p.t, ap, rl]
             })
             .collect();
-        to_array(py, data, self.points.len(), 3, true)
+        to_array(py, data, &[self.points.len()], 3)
     }
 
     /// Time (s) from the first waypoint to the last.
@@ -197,6 +213,9 @@ impl PyMinJerk {
         Ok(self.trajectory()?.duration())
     }
 
+    /// Target ``[ap, rl]`` (rad) at time ``t`` (s, measured on the waypoints' clock): a
+    /// float gives shape (2,), shape (M,) gives (M, 2), any shape (...) gives (..., 2).
+    /// Held outside the waypoints.
     fn sample<'py>(&self, t: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         sample_at(&self.trajectory()?, t)
     }

@@ -60,7 +60,7 @@ class Experiment:
     """One run of ``zeroslack.run_experiment`` and what it wrote."""
 
     options: dict[str, Any]
-    result: dict[str, Any]
+    result: zs.ExperimentResult
     log_path: pathlib.Path
     json_path: pathlib.Path
     log: dict[str, dict[str, npt.NDArray[Any]]]

@@ -1,25 +1,30 @@
-"""run_experiment: the command line's options, its --json document, its errors."""
+"""run_experiment: the command line's options as typed keyword arguments, its --json document
+as a typed dict, errors that name the argument."""
 
 from __future__ import annotations
 
 import _thread
 import ast
+import inspect
 import json
 import math
 import pathlib
 import threading
+import typing
+from collections.abc import Mapping
 from typing import Any
 
 import pytest
 
 import zeroslack as zs
+import zeroslack._native as native
 from conftest import SHORT_EXPERIMENT, Experiment
 
 ROW_KEYS = {"position_mae_mm", "position_std_mm", "angle_mae_deg", "angle_std_deg"}
 
 
 def test_result_has_table_1_and_the_timing(experiment: Experiment) -> None:
-    r = experiment.result
+    r: Mapping[str, Any] = experiment.result
     assert {
         "no_comp",
         "comp",
@@ -77,82 +82,160 @@ def _stub_options() -> list[str]:
     raise AssertionError("run_experiment is not in the stub")
 
 
-def test_unknown_option_is_a_type_error_listing_the_options() -> None:
-    with pytest.raises(TypeError, match="unexpected keyword argument 'amplitude'") as e:
-        zs.run_experiment(amplitude=45)  # type: ignore[call-arg]
-    # The options the command line has, in its order, are the stub's.
-    listed = str(e.value).split("(options: ", 1)[1].rstrip(")").split(", ")
-    assert listed == _stub_options()
+def _python_default(cli_default: str | list[str] | None, name: str) -> object:
+    """The Python value a command-line default stands for."""
+    if cli_default is None:
+        return None
+    if isinstance(cli_default, list):
+        return tuple(cli_default)
+    if cli_default in ("true", "false"):
+        return cli_default == "true"
+    if name == "trials":
+        return int(cli_default)
+    return float(cli_default)
+
+
+def test_keyword_arguments_and_defaults_are_the_command_lines() -> None:
+    # The options and defaults as the command line's parser defines them (Rust), against
+    # the signature Python shows (help(), inspect, IDEs) and the stub.
+    cli = native._experiment_defaults()
+    signature = inspect.signature(zs.run_experiment)
+    parameters = signature.parameters
+    assert list(parameters) == list(cli) == _stub_options()
+    for name, parameter in parameters.items():
+        assert parameter.kind is inspect.Parameter.KEYWORD_ONLY, name
+        if name == "out":
+            # Told where to write, never a folder of its own choosing.
+            assert parameter.default is inspect.Parameter.empty
+            continue
+        expected = _python_default(cli[name], name)
+        assert parameter.default == expected, (name, parameter.default, cli[name])
+        assert type(parameter.default) is type(expected), name
+
+
+def test_unknown_and_missing_keyword_arguments_are_type_errors(tmp_path: pathlib.Path) -> None:
+    with pytest.raises(TypeError, match="unexpected keyword argument 'amplitude'"):
+        zs.run_experiment(amplitude=45, out=tmp_path / "x.mcap")  # type: ignore[call-arg]
+    with pytest.raises(TypeError, match="missing 1 required keyword argument: 'out'"):
+        zs.run_experiment(trials=1)  # type: ignore[call-arg]
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        ({"period_s": -1}, "invalid value '-1' for '--period-s <S>': must be greater than 0, got -1"),
-        ({"amplitude_deg": "x"}, "invalid value 'x' for '--amplitude-deg <DEG>': not a number: 'x'"),
-        ({"cycles": math.inf}, "invalid value 'inf' for '--cycles <N>': must be finite, got 'inf'"),
-        ({"trials": 0}, "invalid value '0' for '--trials <N>': 0 is not in 1..=1000"),
-        ({"axes": ["ap", "xy"]}, "invalid value 'xy' for '--axes <AXES>': 'xy' is not an axis (ap or rl)"),
-        ({"compensator": "linear"}, "invalid value 'linear' for '--compensator <COMPENSATOR>'"),
-        ({"comp_width_deg": -2.0}, "invalid value '-2.0' for '--comp-width-deg <DEG>': must be 0 or more"),
-        ({"connect": "localhost"}, "'localhost' is not HOST:PORT"),
+        ({"period_s": -1}, "period_s = -1: must be greater than 0"),
+        ({"amplitude_deg": 0.0}, "amplitude_deg = 0: must be greater than 0"),
+        ({"cycles": math.inf}, "cycles = inf: must be finite"),
+        ({"ease_s": -0.5}, "ease_s = -0.5: must be 0 or more"),
+        ({"trials": 0}, "trials = 0: must be from 1 to 1000"),
+        ({"trials": -3}, "trials = -3: must be from 1 to 1000"),
+        ({"trials": 10**30}, f"trials = {10**30}: must be from 1 to 1000"),
+        ({"axes": ["ap", "xy"]}, "axes = ['ap', 'xy']: 'xy' is not an axis ('ap' or 'rl')"),
+        ({"axes": ""}, "axes = []: name at least one axis"),
+        ({"compensator": "linear"}, "compensator = 'linear': not one of 'directional', 'none'"),
+        ({"comp_width_deg": -2.0}, "comp_width_deg = -2: must be 0 or more"),
+        ({"connect": "localhost"}, "connect = localhost: 'localhost' is not HOST:PORT"),
         (
             {"connect": "127.0.0.1:7878", "serial": "/dev/null"},
-            "the argument '--connect <HOST:PORT>' cannot be used with '--serial <PATH>'",
+            "serial = /dev/null: cannot be used with connect",
         ),
-        ({"amplitude_deg": 170}, "--amplitude-deg 170: past the catheter's bending envelope"),
-        ({"calibration": "/no/such/cal.toml"}, "/no/such/cal.toml: cannot read"),
+        ({"plant": "p.toml", "serial": "/dev/null"}, "plant = p.toml: only for the in-process"),
+        ({"amplitude_deg": 170}, "amplitude_deg = 170: past the catheter's bending envelope"),
+        ({"calibration": "/no/such/cal.toml"}, "calibration: /no/such/cal.toml: cannot read"),
     ],
 )
-def test_bad_values_raise_the_command_lines_message(
+def test_bad_values_are_value_errors_naming_the_argument(
     options: dict[str, Any], message: str, tmp_path: pathlib.Path
 ) -> None:
     out = tmp_path / "never.mcap"
     with pytest.raises(ValueError) as e:
         zs.run_experiment(**options, out=out, no_progress=True)
-    assert str(e.value).startswith(message) or message in str(e.value), str(e.value)
-    assert "\n" not in str(e.value)
+    text = str(e.value)
+    assert text.startswith(message), text
+    # Python's words, not the command line's.
+    assert "--" not in text and "<" not in text, text
+    assert "\n" not in text
     # Refused before anything ran: no log.
     assert list(tmp_path.iterdir()) == []
-
-
-def test_an_output_directory_that_does_not_exist_is_refused(tmp_path: pathlib.Path) -> None:
-    out = tmp_path / "missing" / "log.mcap"
-    with pytest.raises(ValueError, match=f"--out {out}: directory .* does not exist"):
-        zs.run_experiment(**SHORT_EXPERIMENT, out=out)
-
-
-def test_an_unreachable_board_is_refused_by_address(tmp_path: pathlib.Path) -> None:
-    # Port 1 on loopback: nothing listens there.
-    with pytest.raises(ValueError, match="--connect 127.0.0.1:1: cannot reach the board"):
-        zs.run_experiment(**SHORT_EXPERIMENT, connect="127.0.0.1:1", out=tmp_path / "x.mcap")
 
 
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        ({"no_progress": 1}, "no_progress: a flag, expected True or False, got int"),
-        ({"amplitude_deg": True}, "amplitude_deg: takes a value, not a bool"),
-        ({"trials": [1, 2]}, "trials: takes one value, not a list"),
-        ({"period_s": object()}, "period_s: expected a str, a number or a path, got object"),
+        # pyo3's conversions name the argument on their second line.
+        ({"amplitude_deg": "x"}, "must be real number, not str\nwhile processing 'amplitude_deg'"),
+        ({"trials": 1.5}, "trials: expected an int, got float"),
+        ({"trials": True}, "trials: expected an int, got bool"),
+        ({"axes": 3}, "axes: expected a str or a list or tuple of str, got int"),
+        ({"axes": ["ap", 1]}, "axes: expected axis names"),
+        ({"no_progress": 1}, "while processing 'no_progress'"),
+        ({"out": 3}, "while processing 'out'"),
+        ({"compensator": 1}, "while processing 'compensator'"),
     ],
 )
-def test_values_of_the_wrong_kind_are_type_errors(options: dict[str, Any], message: str) -> None:
-    with pytest.raises(TypeError, match="^" + message.replace("(", r"\(")):
-        zs.run_experiment(**options)
+def test_values_of_the_wrong_type_are_type_errors_naming_the_argument(
+    options: dict[str, Any], message: str, tmp_path: pathlib.Path
+) -> None:
+    with pytest.raises(TypeError, match=message.replace("(", r"\(")):
+        zs.run_experiment(**{"out": tmp_path / "never.mcap", **options})
+    assert list(tmp_path.iterdir()) == []
 
 
-def test_paths_none_and_sequences_are_accepted(tmp_path: pathlib.Path) -> None:
-    # A pathlib out, None for an option left out, a tuple of axes.
+def test_an_output_directory_that_does_not_exist_is_refused(tmp_path: pathlib.Path) -> None:
+    out = tmp_path / "missing" / "log.mcap"
+    with pytest.raises(ValueError, match=f"^out = {out}: directory .* does not exist"):
+        zs.run_experiment(**SHORT_EXPERIMENT, out=out)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_unreachable_board_is_refused_by_argument(tmp_path: pathlib.Path) -> None:
+    # Port 1 on loopback: nothing listens there.
+    with pytest.raises(ValueError, match="^connect = 127.0.0.1:1: cannot reach the board"):
+        zs.run_experiment(**SHORT_EXPERIMENT, connect="127.0.0.1:1", out=tmp_path / "x.mcap")
+
+
+def test_the_log_goes_where_it_is_told_and_nowhere_else(
+    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # From an empty working directory: a pathlib out elsewhere, None for options left at
+    # their defaults, a tuple of axes. Nothing appears in the working directory (no runs/).
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    monkeypatch.chdir(cwd)
     r = zs.run_experiment(
         **{**SHORT_EXPERIMENT, "axes": ("ap",), "cycles": 1, "period_s": 2},
         compensator=None,
         json=None,
-        out=tmp_path / "tuple.mcap",
+        out=logs / "tuple.mcap",
     )
     assert [x["axis"] for x in r["runs"]] == ["ap", "ap"]
-    assert (tmp_path / "tuple.mcap").is_file()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["tuple.mcap"]
+    assert sorted(p.name for p in logs.iterdir()) == ["tuple.mcap"]
+    assert list(cwd.iterdir()) == []
+    # A relative out is relative to the working directory.
+    zs.run_experiment(**{**SHORT_EXPERIMENT, "cycles": 1, "period_s": 2}, out="rel.mcap")
+    assert sorted(p.name for p in cwd.iterdir()) == ["rel.mcap"]
+
+
+def test_the_result_is_the_typed_dict(experiment: Experiment) -> None:
+    r = experiment.result
+    hints = typing.get_type_hints(zs.ExperimentResult)
+    assert set(r) == set(hints) == zs.ExperimentResult.__required_keys__
+    row_keys = set(typing.get_type_hints(zs.ErrorRow))
+    assert set(r["no_comp"]) == set(r["comp"]) == row_keys
+    assert set(r["reduction_pct"]) == set(typing.get_type_hints(zs.Reduction))
+    run_hints = typing.get_type_hints(zs.RunResult)
+    assert row_keys < set(run_hints)
+    for run in r["runs"]:
+        assert set(run) == set(run_hints)
+        assert isinstance(run["trial"], int) and isinstance(run["samples"], int)
+        assert isinstance(run["compensated"], bool) and run["axis"] in ("ap", "rl")
+    for key in ("simulated_s", "log_bytes_per_tick"):
+        assert isinstance(r[key], float), key
+    assert isinstance(r["log_bytes"], int) and isinstance(r["log"], str)
+    assert isinstance(r["board"], str)
 
 
 def test_the_experiment_releases_the_gil(tmp_path: pathlib.Path) -> None:

@@ -12,6 +12,34 @@ import zeroslack as zs
 L0 = 0.06
 
 
+def test_the_pose_is_a_named_tuple() -> None:
+    pose = zs.tip_pose([0.0, 2.0], L0)
+    assert isinstance(pose, zs.TipPose) and isinstance(pose, tuple)
+    assert pose._fields == ("bending_angle_rad", "position_m")
+    assert pose.bending_angle_rad == pose[0] == pytest.approx(2.0 * L0)
+    assert pose.position_m is pose[1] and pose.position_m.shape == (3,)
+
+
+def test_stacked_curvatures_keep_their_leading_axes(rng: np.random.Generator) -> None:
+    q = rng.uniform(-40.0, 40.0, (4, 5, 2))
+    pose = zs.tip_pose(q, L0)
+    assert pose.bending_angle_rad.shape == (4, 5) and pose.position_m.shape == (4, 5, 3)
+    flat = zs.tip_pose(q.reshape(20, 2), L0)
+    np.testing.assert_array_equal(pose.bending_angle_rad.ravel(), flat.bending_angle_rad)
+    np.testing.assert_array_equal(pose.position_m.reshape(20, 3), flat.position_m)
+    for f in (zs.angles_from_curvature, zs.curvature_from_angles):
+        out = f(q, L0)
+        assert out.shape == (4, 5, 2)
+        np.testing.assert_array_equal(out.reshape(20, 2), f(q.reshape(20, 2), L0))
+    # A failing row of a stack is named by its index.
+    q[2, 3] = [np.nan, 0.0]
+    with pytest.raises(ValueError, match=r"^row \(2, 3\): q = \[NaN"):
+        zs.tip_pose(q, L0)
+    # Empty stacks stay empty with their shape.
+    empty = zs.tip_pose(np.zeros((0, 3, 2)), L0)
+    assert empty.bending_angle_rad.shape == (0, 3) and empty.position_m.shape == (0, 3, 3)
+
+
 def test_straight_section_points_up() -> None:
     angle, position = zs.tip_pose([0.0, 0.0], L0)
     assert isinstance(angle, float) and angle == 0.0
@@ -47,7 +75,7 @@ def test_batch_matches_the_closed_form(rng: np.random.Generator) -> None:
     np.testing.assert_allclose(p[0], [0.0, 0.0, L0])
     # One row gives the same numbers as the batch.
     a5, p5 = zs.tip_pose(q[5], L0)
-    assert a5 == angle[5]
+    assert a5 == np.asarray(angle)[5]
     np.testing.assert_array_equal(p5, p[5])
 
 
@@ -58,7 +86,7 @@ def test_tip_pose_errors() -> None:
         zs.tip_pose(np.zeros((0, 2)), 0.0)
     with pytest.raises(ValueError, match="NaN or infinity"):
         zs.tip_pose([0.0, 0.0], math.inf)
-    with pytest.raises(ValueError, match=r"q: expected shape \(2,\) or \(M, 2\), got \(4,\)"):
+    with pytest.raises(ValueError, match=r"q: expected shape \(2,\), \(M, 2\) or \(\.\.\., 2\), got \(4,\)"):
         zs.tip_pose([0.0, 0.0, 0.0, 0.0], L0)
     assert zs.tip_pose(np.zeros((0, 2)), L0)[1].shape == (0, 3)
 

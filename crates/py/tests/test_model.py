@@ -189,12 +189,12 @@ def test_overflowing_results_are_errors_not_infinities(model: zs.Model) -> None:
 @pytest.mark.parametrize(
     ("method", "shape", "expected"),
     [
-        ("allocate", (3,), r"q: expected shape \(2,\) or \(M, 2\), got \(3,\)"),
-        ("allocate", (5, 3), r"q: expected shape \(2,\) or \(M, 2\), got \(5, 3\)"),
-        ("inverse", (2, 2, 2), r"q: expected shape \(2,\) or \(M, 2\), got \(2, 2, 2\)"),
-        ("motor_positions", (), r"q: expected shape \(2,\) or \(M, 2\), got \(\)"),
-        ("forward", (2,), r"y: expected shape \(4,\) or \(M, 4\), got \(2,\)"),
-        ("forward", (7, 2), r"y: expected shape \(4,\) or \(M, 4\), got \(7, 2\)"),
+        ("allocate", (3,), r"q: expected shape \(2,\), \(M, 2\) or \(\.\.\., 2\), got \(3,\)"),
+        ("allocate", (5, 3), r"q: expected shape .* got \(5, 3\)"),
+        ("inverse", (2, 2, 3), r"q: expected shape .* got \(2, 2, 3\)"),
+        ("motor_positions", (), r"q: expected shape .* got \(\)"),
+        ("forward", (2,), r"y: expected shape \(4,\), \(M, 4\) or \(\.\.\., 4\), got \(2,\)"),
+        ("forward", (7, 2), r"y: expected shape .* got \(7, 2\)"),
     ],
 )
 def test_wrong_shapes_name_the_expected_shape(

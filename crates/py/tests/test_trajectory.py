@@ -71,8 +71,13 @@ def test_sample_errors() -> None:
         s.sample([0.0, 0.1, math.nan])
     with pytest.raises(ValueError, match=r"^t = \[inf\]"):
         s.sample(math.inf)
-    with pytest.raises(ValueError, match=r"t: expected a float or shape \(M,\), got \(2, 2\)"):
-        s.sample(np.zeros((2, 2)))
+    # Any array of times is a stack: (2, 3) times give (2, 3, 2) targets.
+    t = np.linspace(0.0, 1.0, 6).reshape(2, 3)
+    stacked = s.sample(t)
+    assert stacked.shape == (2, 3, 2)
+    np.testing.assert_array_equal(stacked.reshape(6, 2), s.sample(t.ravel()))
+    with pytest.raises(ValueError, match=r"^row \(1, 0\): t = \[NaN\]"):
+        s.sample([[0.0, 0.1], [math.nan, 0.2]])
 
 
 def test_min_jerk_through_waypoints() -> None:
@@ -103,5 +108,7 @@ def test_min_jerk_errors() -> None:
         zs.MinJerk(np.zeros((0, 3)))
     with pytest.raises(ValueError, match="`waypoint` must be finite"):
         zs.MinJerk([[0.0, math.nan, 0.0]])
-    with pytest.raises(ValueError, match=r"waypoints: expected shape \(3,\) or \(M, 3\), got \(2, 2\)"):
+    with pytest.raises(ValueError, match=r"waypoints: expected shape .* got \(2, 2\)"):
         zs.MinJerk([[0.0, 1.0], [1.0, 2.0]])
+    with pytest.raises(ValueError, match=r"waypoints: expected shape \(K, 3\), got \(1, 2, 3\)"):
+        zs.MinJerk([[[0.0, 0.0, 0.0], [1.0, 1.0, -0.5]]])

@@ -5,8 +5,12 @@ tip pose, the hysteresis compensators and the bending-angle trajectories, all co
 Rust crate ``zeroslack-core`` through the native module ``zeroslack._native``. Units are SI
 (m, N, N*m, rad, s); curvature ``q = [kx, ky]`` is in 1/m.
 
-Every function that takes rows accepts one row, shape ``(W,)``, or a batch, shape ``(M, W)``,
-and returns the matching shape; a batch is one call into Rust with the GIL released.
+Every function that takes rows accepts one row, shape ``(W,)``, a batch, shape ``(M, W)``, or
+a stack of rows, shape ``(..., W)``, and returns the same leading axes; a batch is one call
+into Rust with the GIL released. Masked arrays are refused (``TypeError``).
+
+``tip_pose`` returns a ``TipPose`` (a named tuple of arrays) and ``run_experiment`` an
+``ExperimentResult`` (a typed dict), both defined in this package.
 
 The paper's validation runs through the host command line's library: ``run_experiment``
 (``zeroslack experiment``), ``read_mcap`` (its MCAP logs as numpy columns) and
@@ -31,17 +35,23 @@ from ._native import (
     tip_pose,
 )
 from . import plot
+from ._results import ErrorRow, ExperimentResult, Reduction, RunResult, TipPose
 
 __all__ = [
     "MAX_TENDONS",
     "MIN_TENDONS",
     "CatheterParams",
     "DirectionalShift",
+    "ErrorRow",
+    "ExperimentResult",
     "InfeasibleError",
     "MinJerk",
     "Model",
     "NoCompensation",
+    "Reduction",
+    "RunResult",
     "Sinusoid",
+    "TipPose",
     "__version__",
     "angles_from_curvature",
     "curvature_from_angles",

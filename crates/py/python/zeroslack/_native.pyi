@@ -3,16 +3,19 @@
 
 Units are SI: m, N, N*m, rad, s; curvature ``q = [kx, ky]`` in 1/m.
 
-Row functions accept one row, shape ``(W,)``, or a batch, shape ``(M, W)``, of anything numpy
-converts to float64, and return float64 arrays of the matching shape. A batch is one call into
-Rust with the GIL released. Errors:
+Row functions accept one row, shape ``(W,)``, a batch, shape ``(M, W)``, or any stack of rows,
+shape ``(..., W)``, of anything numpy converts to float64, and return float64 arrays with the
+same leading axes. A batch is one call into Rust with the GIL released. Errors:
 
 - ``ValueError`` for invalid input: a wrong shape (the message names the expected shape), NaN
   or infinity (never silent NaN output), invalid parameters (the core's reason);
 - ``InfeasibleError`` (a ``ValueError``) when no tensions within ``[tmin, tmax]`` hold the
-  requested curvature.
+  requested curvature;
+- ``TypeError`` for a ``numpy.ma.MaskedArray``: the values under its mask would be used, so
+  fill them (``q.filled(value)``) or drop those rows (``numpy.ma.compress_rows(q)``) first.
 
-In a batch the message starts with the offending row: ``"row 17: q = [0.0, 400.0]: ..."``.
+In a batch the message starts with the offending row: ``"row 17: q = [0.0, 400.0]: ..."``
+(``"row (2, 3): ..."`` in a stack).
 """
 
 import os
@@ -22,6 +25,8 @@ from typing import Any, Literal, final
 import numpy as np
 import numpy.typing as npt
 from typing_extensions import Self, TypeAlias
+
+from ._results import ExperimentResult, TipPose
 
 _FloatArray: TypeAlias = npt.NDArray[np.float64]
 _Path: TypeAlias = str | os.PathLike[str]
@@ -42,6 +47,7 @@ __all__ = [
     "read_mcap",
     "run_experiment",
     "tip_pose",
+    "_experiment_defaults",
 ]
 
 __version__: str
@@ -62,6 +68,9 @@ class CatheterParams:
     sequences of one entry per tendon; ``kb`` is a float (both axes) or a pair
     ``[kb_x, kb_y]``. Keyword-only values left as ``None`` take the core's defaults (80 mm
     stroke, 10 N motor force, 160 degree envelope).
+
+    Equal parameters compare and hash equal (usable as dict keys and in sets); they pickle
+    (for multiprocessing and Dask) through ``to_dict``.
     """
 
     def __new__(
@@ -136,15 +145,19 @@ class CatheterParams:
     def replace(self, **changes: Any) -> CatheterParams:
         """A validated copy with some fields changed: ``p.replace(tmin=1.0)``."""
     def __eq__(self, value: object, /) -> bool: ...
+    def __hash__(self) -> int: ...
     def __reduce__(self) -> tuple[Any, tuple[dict[str, Any]]]: ...
 
 @final
 class Model:
     """The paper's model, eqs (1)-(3), and the minimum-energy tension allocation:
     ``K q = D tau``, ``y = G tau``, ``q = K^-1 D G^-1 y``, with
-    ``tau = argmin 0.5 |tau|^2`` subject to ``D tau = K q`` and ``tmin <= tau <= tmax``."""
+    ``tau = argmin 0.5 |tau|^2`` subject to ``D tau = K q`` and ``tmin <= tau <= tmax``.
+
+    Immutable; pickles (for multiprocessing and Dask) as its parameters."""
 
     def __new__(cls, params: CatheterParams) -> Self: ...
+    def __reduce__(self) -> tuple[type[Model], tuple[CatheterParams]]: ...
     @property
     def params(self) -> CatheterParams:
         """The parameters the model was built from."""
@@ -162,35 +175,36 @@ class Model:
         """Compliance ``D^T l0 K^-1 D + diag(lt / kt)`` (m/N), shape (N, N)."""
     def forward(self, y: npt.ArrayLike) -> _FloatArray:
         """Curvature ``q = K^-1 D G^-1 y`` (1/m) from tendon displacements ``y`` (m):
-        (N,) -> (2,), (M, N) -> (M, 2)."""
+        (N,) -> (2,), (M, N) -> (M, 2), (..., N) -> (..., 2)."""
     def allocate(self, q: npt.ArrayLike) -> _FloatArray:
         """Minimum-energy tensions (N) holding curvature ``q`` (1/m): (2,) -> (N,),
-        (M, 2) -> (M, N). Raises ``InfeasibleError`` naming the row when no tensions in
-        ``[tmin, tmax]`` do."""
+        (M, 2) -> (M, N), (..., 2) -> (..., N). Raises ``InfeasibleError`` naming the row
+        when no tensions in ``[tmin, tmax]`` do."""
     def inverse(self, q: npt.ArrayLike) -> _FloatArray:
         """Tendon displacements ``y = G tau(q)`` (m) for curvature ``q`` (1/m):
-        (2,) -> (N,), (M, 2) -> (M, N). ``forward(inverse(q)) == q``."""
+        (2,) -> (N,), (M, 2) -> (M, N), (..., 2) -> (..., N). ``forward(inverse(q)) == q``."""
     def motor_positions(self, q: npt.ArrayLike) -> _FloatArray:
         """Motor positions ``spool_ratio * y`` (m from the zero-tension contact) for
-        curvature ``q`` (1/m): (2,) -> (N,), (M, 2) -> (M, N). Stroke limits are not checked
-        here (the control step does)."""
+        curvature ``q`` (1/m): (2,) -> (N,), (M, 2) -> (M, N), (..., 2) -> (..., N). Stroke
+        limits are not checked here (the control step does)."""
 
-def tip_pose(q: npt.ArrayLike, l0: float) -> tuple[Any, _FloatArray]:
-    """Constant-curvature tip pose ``(bending_angle_rad, position_m)`` for curvature ``q``
-    (1/m) and section length ``l0`` (m): ``t = |q| l0``,
+def tip_pose(q: npt.ArrayLike, l0: float) -> TipPose:
+    """Constant-curvature tip pose ``TipPose(bending_angle_rad, position_m)`` for curvature
+    ``q`` (1/m) and section length ``l0`` (m): ``t = |q| l0``,
     ``p = [ky (1 - cos t), -kx (1 - cos t), k sin t] / k^2`` (continuous through k = 0).
 
-    ``q`` of shape (M, 2) gives arrays of shapes (M,) and (M, 3); one row, shape (2,), gives
-    a float and an array of shape (3,).
+    ``q`` of shape (..., 2) gives a bending angle of shape (...) and a position of shape
+    (..., 3): one row, shape (2,), gives a float and an array of shape (3,); a batch,
+    shape (M, 2), arrays of shapes (M,) and (M, 3).
     """
 
 def angles_from_curvature(q: npt.ArrayLike, l0: float) -> _FloatArray:
     """Per-axis bending angles ``[ap, rl] = l0 q`` (rad) for curvature ``q`` (1/m):
-    (2,) -> (2,), (M, 2) -> (M, 2)."""
+    (..., 2) -> (..., 2)."""
 
 def curvature_from_angles(angles: npt.ArrayLike, l0: float) -> _FloatArray:
     """Curvature ``q = [ap, rl] / l0`` (1/m) for per-axis bending angles (rad):
-    (2,) -> (2,), (M, 2) -> (M, 2)."""
+    (..., 2) -> (..., 2)."""
 
 @final
 class DirectionalShift:
@@ -281,7 +295,8 @@ class Sinusoid:
         """Largest absolute angle (rad) reached."""
     def sample(self, t: float | npt.ArrayLike) -> _FloatArray:
         """Target ``[ap, rl]`` (rad) at time ``t`` (s): a float gives shape (2,), shape (M,)
-        gives (M, 2). Held at the ends outside ``[0, duration]``."""
+        gives (M, 2), any shape (...) gives (..., 2). Held at the ends outside
+        ``[0, duration]``."""
 
 @final
 class MinJerk:
@@ -297,7 +312,8 @@ class MinJerk:
         """Time (s) from the first waypoint to the last."""
     def sample(self, t: float | npt.ArrayLike) -> _FloatArray:
         """Target ``[ap, rl]`` (rad) at time ``t`` (s, measured on the waypoints' clock): a
-        float gives shape (2,), shape (M,) gives (M, 2). Held outside the waypoints."""
+        float gives shape (2,), shape (M,) gives (M, 2), any shape (...) gives (..., 2).
+        Held outside the waypoints."""
 
 def read_mcap(
     path: _Path, topics: Sequence[str] | None = None
@@ -350,36 +366,39 @@ def run_experiment(
     comp_width_deg: float = 20.0,
     comp_deadband_deg: float = 0.5,
     comp_ramp_s: float = 0.0,
-    out: _Path | None = None,
+    out: _Path,
     json: _Path | None = None,
     no_progress: bool = False,
-) -> dict[str, Any]:
-    """Runs ``zeroslack experiment`` (the paper's validation: per axis and trial an eased
-    sinusoid of bending angle without and then with hysteresis compensation, the EM tracker
-    as ground truth, everything logged to MCAP) and returns the dictionary that
-    ``zeroslack experiment --json`` writes.
+) -> ExperimentResult:
+    """Runs the paper's validation experiment (``zeroslack experiment``): per axis and trial an
+    eased sinusoid of bending angle without and then with hysteresis compensation, the EM
+    tracker as ground truth, everything logged to the MCAP file ``out``; returns the
+    ``ExperimentResult`` that ``zeroslack experiment --json`` writes.
 
-    The keyword arguments are the command line's options, named by their flags with ``_``
-    for ``-`` (``amplitude_deg=45`` is ``--amplitude-deg 45``), with its defaults: the
-    in-process simulator unless ``connect`` or ``serial`` names a standalone board, and a log
-    at ``runs/experiment-UNIXTIME.mcap`` (relative to the working directory) unless ``out``
-    is given. ``None`` leaves an option out; ``no_progress=True`` is the bare flag; ``axes``
-    is a comma-separated str or a sequence of ``"ap"``/``"rl"``. The command line's parser
-    checks them, so its rules and messages apply.
-
-    The result has the keys ``no_comp`` and ``comp`` (each ``position_mae_mm``,
-    ``position_std_mm``, ``angle_mae_deg``, ``angle_std_deg``), ``reduction_pct``
-    (``position``, ``angle``), ``hysteresis_width_deg`` and ``hysteresis_width_comp_deg``
-    (``None`` when not measurable), ``simulated_s`` (board time), ``wall_s``, ``runs`` (one
-    dict per run), ``log``, ``log_bytes``, ``log_bytes_per_tick`` and ``board``.
+    The keyword arguments are the command line's options (``amplitude_deg`` is
+    ``--amplitude-deg``), with its defaults; ``None`` keeps the default. The board is the
+    in-process simulator unless ``connect`` (``HOST:PORT``) or ``serial`` (a device path)
+    names a standalone one; ``plant`` (a plant file) is for the in-process board only and
+    ``tracker`` (``HOST:PORT`` or a device path) for a standalone one; ``calibration`` is the
+    controller's calibration file. ``axes`` is ``"ap"``, ``"rl"``, ``"ap,rl"`` or a sequence
+    of them, in the order to run. ``compensator`` (default ``"directional"``, the paper's) and
+    ``comp_width_deg``, ``comp_deadband_deg``, ``comp_ramp_s`` set the compensated runs.
+    The log is written to ``out`` only (no other file or folder is created); ``json`` also
+    writes the result there as JSON.
 
     The progress bar (``no_progress=False``) is drawn on stderr only when stderr is a
-    terminal, as on the command line. Runs with the GIL released. Ctrl-C (``KeyboardInterrupt``) holds and stops the board and
-    finishes the log, as on the command line, then raises.
+    terminal. Runs with the GIL released. Ctrl-C (``KeyboardInterrupt``) holds and stops the
+    board and finishes the log, as on the command line, then raises.
 
-    Raises ``TypeError`` for an unknown option or a value of the wrong kind (a bool for a
-    valued option, a list for a single value), ``ValueError`` with the command line's
-    message for bad input (an invalid value, conflicting options, an amplitude past the
-    envelope, an output directory that does not exist, an unreadable calibration), and
-    ``RuntimeError`` when the board, the link or the log fails.
-    """
+    Raises ``TypeError`` for an argument of the wrong type, ``ValueError`` naming the
+    argument for a bad value (``period_s = -1: must be greater than 0``), conflicting
+    arguments, an amplitude past the envelope, an output folder that does not exist, an
+    unreadable calibration or an unreachable board, and ``RuntimeError`` when the board,
+    the link or the log fails during the run."""
+
+def _experiment_defaults() -> dict[str, str | list[str] | None]:
+    """The options of ``zeroslack experiment`` with their defaults as its parser defines them:
+    ``{name: default}`` with names as keyword arguments (``amplitude_deg``), each default as
+    the command line's text (``"60"``), a list of texts for a list option (``["ap", "rl"]``),
+    ``"false"`` for a bare flag, ``None`` without a default. For the tests, which compare it
+    with ``run_experiment``'s signature."""
