@@ -8,7 +8,9 @@
 #                                         message, where the target cannot be installed)
 #   4. nostd-guard                        fails if std leaks into zeroslack-core, and its
 #                                         self-check, which leaks std on purpose in a copy
-#   5. scripts/test-python.sh             the Python package (when the script exists)
+#   5. host-cli without the simulator     `zeroslack` built with --no-default-features: a host
+#                                         that talks to real hardware (TCP, serial) alone
+#   6. scripts/test-python.sh             the Python package (when the script exists)
 #
 # Every step runs even when an earlier one fails; the script prints a summary and exits
 # non-zero if any step failed.
@@ -97,6 +99,10 @@ run "nostd-guard (std must not leak into zeroslack-core)" \
     cargo build -p nostd-guard --features guard
 # ...and the guard itself is tested: a core with std leaked in must be refused.
 run "nostd-guard self-check (a leak is caught)" bash crates/nostd-guard/self-check.sh
+
+# Built on its own: in a workspace build another member's dependency turns `sim` back on.
+run "host-cli without the simulator (--no-default-features)" \
+    cargo build -p host-cli --no-default-features --bin zeroslack
 
 if [ "${ZEROSLACK_SKIP_PYTHON:-0}" = 1 ]; then
     skip "python package" "ZEROSLACK_SKIP_PYTHON=1"

@@ -1,23 +1,21 @@
 //! The EM tracker as a device of its own, beside the standalone board: a TCP port or a pty
-//! that streams every sample as one JSON object per line (never through the board's
-//! protocol):
+//! that streams every sample as one frame of the tracker's wire format
+//! ([`zeroslack_core::protocol::tracker`]: the board protocol's COBS framing with a sequence
+//! number and a CRC-32, one [`TrackerSample`] per frame), never through the board's link.
 //!
-//! ```text
-//! {"seq":12,"time_s":0.3,"position_m":[0.001,-0.002,0.061],"quaternion":[1.0,0.0,0.0,0.0]}
-//! ```
-//!
-//! `seq` counts samples from 0 (a gap means samples were lost), `time_s` is the sample's time
-//! on the board's clock (board tick = `time_s * tick_hz`), `position_m` the measured tip
+//! A sample's `seq` counts samples from 0 (a gap means samples were lost), `time_s` is its
+//! time on the board's clock (board tick = `time_s * tick_hz`), `position_m` the measured tip
 //! position (m) in the frame at the base of the bending section, `quaternion` the measured
-//! orientation `[w, x, y, z]`. Every TCP client gets every line; a client that does not read
-//! fast enough loses whole lines, never parts of one. On a pty, lines nobody reads are
+//! orientation `[w, x, y, z]`. Every TCP client gets every frame; a client that does not read
+//! fast enough loses whole frames, never parts of one. On a pty, frames nobody reads are
 //! discarded once the pty's buffer is full.
 
 use std::io::{self, ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::path::Path;
 
-use crate::plant::TrackerSample;
+use zeroslack_core::protocol::{TRACKER_FRAME_MAX, TrackerSample, encode_tracker_frame};
+
 use crate::server::Pty;
 
 /// Most tracker clients connected at once over TCP; more are refused (closed at once).
@@ -25,17 +23,12 @@ pub const MAX_CLIENTS: usize = 8;
 /// Bytes kept per TCP client that does not read fast enough.
 const CLIENT_BACKLOG: usize = 64 * 1024;
 
-/// One sample as a JSON line (with the final `\n`).
-pub fn sample_line(s: &TrackerSample) -> String {
-    let v = serde_json::json!({
-        "seq": s.seq,
-        "time_s": s.time_s,
-        "position_m": s.position_m,
-        "quaternion": s.quaternion,
-    });
-    let mut line = v.to_string();
-    line.push('\n');
-    line
+/// Frames `s` into `buf`; `None` only for a sample the wire format cannot carry (none).
+pub fn sample_frame<'b>(
+    s: &TrackerSample,
+    buf: &'b mut [u8; TRACKER_FRAME_MAX],
+) -> Option<&'b [u8]> {
+    encode_tracker_frame(s, buf).ok()
 }
 
 #[derive(Debug)]
@@ -45,11 +38,11 @@ struct Client {
 }
 
 impl Client {
-    /// Queues `line` (whole or not at all) and writes what the socket takes; false when the
+    /// Queues `frame` (whole or not at all) and writes what the socket takes; false when the
     /// client is gone.
-    fn send(&mut self, line: &[u8]) -> bool {
-        if self.backlog.len() + line.len() <= CLIENT_BACKLOG {
-            self.backlog.extend_from_slice(line);
+    fn send(&mut self, frame: &[u8]) -> bool {
+        if self.backlog.len() + frame.len() <= CLIENT_BACKLOG {
+            self.backlog.extend_from_slice(frame);
         }
         let mut written = 0;
         let mut alive = true;
@@ -172,19 +165,15 @@ impl TrackerPort {
         if samples.is_empty() {
             return;
         }
-        match self {
-            Self::None => {}
-            Self::Tcp { clients, .. } => {
-                for s in samples {
-                    let line = sample_line(s);
-                    clients.retain_mut(|c| c.0.send(line.as_bytes()));
-                }
-            }
-            Self::Pty(p) => {
-                for s in samples {
-                    let line = sample_line(s);
-                    p.write_line(line.as_bytes());
-                }
+        let mut buf = [0u8; TRACKER_FRAME_MAX];
+        for s in samples {
+            let Some(frame) = sample_frame(s, &mut buf) else {
+                continue;
+            };
+            match self {
+                Self::None => {}
+                Self::Tcp { clients, .. } => clients.retain_mut(|c| c.0.send(frame)),
+                Self::Pty(p) => p.write_line(frame),
             }
         }
     }

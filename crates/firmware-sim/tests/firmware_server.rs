@@ -18,7 +18,7 @@ use firmware_sim::tracker_server::TrackerPort;
 use support::quiet_plant;
 use zeroslack_core::protocol::{
     BoardMsg, BoardState, EventKind, FrameDecoder, HostMsg, NackReason, ReliableSender,
-    StatusReport, TrajPoint,
+    StatusReport, TrackerDecoder, TrajPoint,
 };
 
 /// A host on a real byte stream (wall-clock timeouts).
@@ -203,45 +203,46 @@ fn the_board_keeps_its_state_between_hosts() {
 }
 
 #[test]
-fn the_tracker_streams_json_lines_on_its_own_port() {
+fn the_tracker_streams_checked_frames_on_its_own_port() {
     let server = spawn_tcp(fast_config(), "127.0.0.1:0", "127.0.0.1:0").unwrap();
     let tracker = server.tracker_addr().unwrap();
     assert_ne!(Some(tracker), server.addr());
     let mut s = TcpStream::connect(tracker).unwrap();
     s.set_read_timeout(Some(Duration::from_millis(20))).unwrap();
-    let mut text = String::new();
+    let mut decoder = TrackerDecoder::new();
+    let mut samples = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(5);
-    while text.lines().count() < 30 && Instant::now() < deadline {
+    while samples.len() < 30 && Instant::now() < deadline {
         let mut buf = [0u8; 4096];
         match s.read(&mut buf) {
-            Ok(n) => text.push_str(std::str::from_utf8(&buf[..n]).unwrap()),
+            Ok(n) => decoder.feed(&buf[..n], |r| samples.push(r.unwrap())),
             Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
             Err(e) => panic!("{e}"),
         }
     }
     let board_tick = server.snapshot().tick;
-    // Every line but a partial last one.
-    let lines: Vec<&str> = text.lines().collect();
-    assert!(lines.len() >= 30, "{} lines", lines.len());
+    assert!(samples.len() >= 30, "{} samples", samples.len());
+    // Each client gets whole frames from its first one on.
+    let stats = decoder.stats();
+    assert_eq!(stats.refused(), 0, "{stats:?}");
+    assert_eq!(stats.lost, 0);
     let mut prev: Option<(u64, f64)> = None;
-    for line in lines.iter().take(lines.len() - 1) {
-        let v: serde_json::Value = serde_json::from_str(line).unwrap();
-        let seq = v["seq"].as_u64().unwrap();
-        let t = v["time_s"].as_f64().unwrap();
-        let p = v["position_m"].as_array().unwrap();
-        let q = v["quaternion"].as_array().unwrap();
-        assert_eq!((p.len(), q.len()), (3, 4));
-        let norm: f64 = q.iter().map(|x| x.as_f64().unwrap().powi(2)).sum();
+    for s in &samples {
+        let norm: f64 = s.quaternion.iter().map(|x| x.powi(2)).sum();
         assert!((norm - 1.0).abs() < 1e-6);
         // A straight catheter 62 mm long, to within the tracker's noise.
-        assert!((p[2].as_f64().unwrap() - 0.062).abs() < 0.005, "{line}");
+        assert!((s.position_m[2] - 0.062).abs() < 0.005, "{s:?}");
         if let Some((ps, pt)) = prev {
-            assert_eq!(seq, ps + 1);
-            assert!((t - pt - 0.025).abs() < 1e-3, "40 Hz: {pt} -> {t}");
+            assert_eq!(s.seq, ps + 1);
+            assert!(
+                (s.time_s - pt - 0.025).abs() < 1e-3,
+                "40 Hz: {pt} -> {}",
+                s.time_s
+            );
         }
-        prev = Some((seq, t));
+        prev = Some((s.seq, s.time_s));
         // On the board's clock.
-        assert!(t * 1000.0 <= f64::from(board_tick) + 1.0);
+        assert!(s.time_s * 1000.0 <= f64::from(board_tick) + 1.0);
     }
     server.stop().unwrap();
 }

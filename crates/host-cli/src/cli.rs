@@ -24,9 +24,10 @@ const EXAMPLES: &str = "\
 Examples:
   zeroslack experiment                       the paper's validation in process, Table 1
   zeroslack calibrate --write-calibration cal.toml   identify K and D, then --calibration cal.toml
-  zeroslack stream traj.csv --connect 127.0.0.1:7878
-  zeroslack status --json
-  zeroslack report runs/experiment.mcap --plot fig2.png --json table.json";
+  zeroslack stream traj.csv --connect 127.0.0.1:7373
+  zeroslack status --json -                  the board's state as JSON on standard output
+  zeroslack report runs/experiment.mcap --plot fig2.png --json table.json
+  zeroslack completions bash > ~/.local/share/bash-completion/completions/zeroslack";
 
 /// `zeroslack`.
 #[derive(Debug, Clone, PartialEq, Parser)]
@@ -47,7 +48,7 @@ pub enum Command {
 Examples:
   zeroslack experiment
   zeroslack experiment --axes ap --trials 1 --amplitude-deg 45 --out runs/ap.mcap --json ap.json
-  zeroslack experiment --connect 127.0.0.1:7878 --calibration cal.toml")]
+  zeroslack experiment --connect 127.0.0.1:7373 --calibration cal.toml")]
     Experiment(ExperimentArgs),
     /// Identify the controller's bending stiffnesses K and tendon layout D (the paper's
     /// calibration loop): per iteration one sinusoid per axis without compensation, the
@@ -56,7 +57,7 @@ Examples:
     #[command(after_help = "\
 Examples:
   zeroslack calibrate --write-calibration cal.toml
-  zeroslack calibrate --connect 127.0.0.1:7878 --iterations 8 --tolerance 0.005 --write-calibration cal.toml
+  zeroslack calibrate --connect 127.0.0.1:7373 --iterations 8 --tolerance 0.005 --write-calibration cal.toml
   zeroslack experiment --calibration cal.toml")]
     Calibrate(CalibrateArgs),
     /// Stream a trajectory file (columns t_s, ap_deg, rl_deg) to the board, logging
@@ -73,7 +74,7 @@ Examples:
     #[command(after_help = "\
 Examples:
   zeroslack status
-  zeroslack status --connect 127.0.0.1:7878 --json")]
+  zeroslack status --connect 127.0.0.1:7373 --json -")]
     Status(StatusArgs),
     /// Recompute Table 1 and the hysteresis loops from a log alone; optionally draw the
     /// paper's Fig. 2 and write the table as JSON.
@@ -81,8 +82,24 @@ Examples:
 Examples:
   zeroslack report runs/experiment.mcap
   zeroslack report runs/experiment.mcap --plot fig2.png --plot-axis rl --plot-trial 2
-  zeroslack report runs/experiment.mcap --json table.json")]
+  zeroslack report runs/experiment.mcap --json table.json
+  zeroslack report runs/experiment.mcap --json - | jq .comp")]
     Report(ReportArgs),
+    /// Print a shell completion script for zeroslack.
+    #[command(after_help = "\
+Examples:
+  zeroslack completions bash > ~/.local/share/bash-completion/completions/zeroslack
+  zeroslack completions zsh > ~/.zfunc/_zeroslack
+  zeroslack completions fish > ~/.config/fish/completions/zeroslack.fish")]
+    Completions(CompletionsArgs),
+}
+
+/// `zeroslack completions`.
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct CompletionsArgs {
+    /// The shell to complete in.
+    #[arg(value_enum)]
+    pub shell: clap_complete::Shell,
 }
 
 /// How to reach the board, shared by the commands that talk to one. With neither
@@ -193,8 +210,8 @@ pub struct ExperimentArgs {
     /// Trials per axis and condition (the paper: 3).
     #[arg(long, value_name = "N", default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub trials: u32,
-    /// Axes to bend, in order, comma separated.
-    #[arg(long, value_name = "AXES", value_delimiter = ',', default_values = ["ap", "rl"], value_parser = parse_axis)]
+    /// Axes to bend, in order: comma separated (`ap,rl`) or the flag repeated.
+    #[arg(long, value_name = "AXIS", value_delimiter = ',', default_value = "ap,rl", value_parser = parse_axis)]
     pub axes: Vec<Axis>,
     /// Ease-in and ease-out of each sinusoid, so no motor sees a step.
     #[arg(long, value_name = "S", default_value_t = 2.0, value_parser = non_negative, allow_negative_numbers = true)]
@@ -206,8 +223,8 @@ pub struct ExperimentArgs {
     #[arg(long, value_name = "FILE.mcap")]
     pub out: Option<PathBuf>,
     /// Also write Table 1 as JSON (keys no_comp, comp, reduction_pct, hysteresis_width_deg,
-    /// simulated_s, wall_s).
-    #[arg(long, value_name = "FILE")]
+    /// simulated_s, wall_s); `-` is standard output (the table then goes to standard error).
+    #[arg(long, value_name = "FILE|-")]
     pub json: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
@@ -309,9 +326,10 @@ pub struct StatusArgs {
     /// The board.
     #[command(flatten)]
     pub board: BoardArgs,
-    /// Print one JSON object: `state` (the state name, e.g. holding) and the counters.
-    #[arg(long)]
-    pub json: bool,
+    /// Write the status as one JSON object (`state`, e.g. holding, and the counters) to FILE;
+    /// `-` is standard output (instead of the text).
+    #[arg(long, value_name = "FILE|-")]
+    pub json: Option<PathBuf>,
 }
 
 /// `zeroslack report`.
@@ -320,11 +338,13 @@ pub struct ReportArgs {
     /// The log of a `zeroslack experiment`.
     #[arg(value_name = "LOG.mcap")]
     pub log: PathBuf,
-    /// Write Table 1 as JSON (the keys of `experiment --json`, plus one line per run).
-    #[arg(long, value_name = "FILE")]
+    /// Write Table 1 as JSON (the keys of `experiment --json`, plus one line per run); `-` is
+    /// standard output (the table then goes to standard error).
+    #[arg(long, value_name = "FILE|-")]
     pub json: Option<PathBuf>,
-    /// Draw the paper's Fig. 2 (time and input-output plots of one run pair) as a PNG.
-    #[arg(long, value_name = "FILE.png")]
+    /// Draw the paper's Fig. 2 (time and input-output plots of one run pair) as a PNG; `-` is
+    /// standard output.
+    #[arg(long, value_name = "FILE.png|-")]
     pub plot: Option<PathBuf>,
     /// Axis of the run pair to plot.
     #[arg(long, value_name = "AXIS", default_value = "ap", value_parser = parse_axis)]
@@ -344,12 +364,18 @@ impl ReportArgs {
         if let Some(p) = &self.plot {
             check_output("--plot", p)?;
             let png = p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png"));
-            if !png {
+            if !png && !is_stream(p) {
                 return Err(CliError::input(format!(
                     "--plot {}: the file name must end in .png",
                     p.display()
                 )));
             }
+        }
+        let stdout = |p: &Option<PathBuf>| p.as_deref().is_some_and(crate::output::is_stdout);
+        if stdout(&self.json) && stdout(&self.plot) {
+            return Err(CliError::input(
+                "--json - and --plot -: only one of them can go to standard output",
+            ));
         }
         Ok(ReportOptions {
             log: self.log.clone(),
@@ -371,8 +397,19 @@ pub fn prepare_log_output(explicit: bool, out: &Path) -> Result<(), CliError> {
     check_output("--out", out)
 }
 
-/// Checks that `path` can be created: it names a file in an existing directory.
+/// Whether an output path is `-` (standard output) or an existing FIFO, device or socket
+/// (or a symlink to one): written in place, whatever its name.
+fn is_stream(path: &Path) -> bool {
+    crate::output::is_stdout(path)
+        || std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir())
+}
+
+/// Checks that `path` can be written: `-` (standard output), an existing FIFO or device, or
+/// a file in an existing directory.
 pub fn check_output(flag: &str, path: &Path) -> Result<(), CliError> {
+    if is_stream(path) {
+        return Ok(());
+    }
     if path.file_name().is_none() || path.is_dir() {
         return Err(CliError::input(format!(
             "{flag} {}: not a file name",
@@ -436,7 +473,7 @@ fn parse_axis(s: &str) -> Result<Axis, String> {
         .ok_or_else(|| format!("'{s}' is not an axis (ap or rl)"))
 }
 
-/// `HOST:PORT` with a non-empty host and a port in 1..=65535 (IPv6 as `[::1]:7878`).
+/// `HOST:PORT` with a non-empty host and a port in 1..=65535 (IPv6 as `[::1]:7373`).
 pub fn parse_host_port(s: &str) -> Result<String, String> {
     let Some((host, port)) = s.rsplit_once(':') else {
         return Err(format!("'{s}' is not HOST:PORT"));
@@ -482,7 +519,7 @@ mod tests {
             "--compensator",
             "none",
             "--connect",
-            "127.0.0.1:7878",
+            "127.0.0.1:7373",
         ])
         .unwrap()
         .command
@@ -491,7 +528,7 @@ mod tests {
         };
         assert_eq!(a.axes, vec![Axis::Rl]);
         assert_eq!(a.compensator(), CompensatorConfig::None);
-        assert_eq!(a.board.target(), BoardTarget::Tcp("127.0.0.1:7878".into()));
+        assert_eq!(a.board.target(), BoardTarget::Tcp("127.0.0.1:7373".into()));
     }
 
     #[test]
@@ -530,7 +567,14 @@ mod tests {
     #[test]
     fn every_command_has_an_example() {
         let mut cmd = Cli::command();
-        for sub in ["experiment", "calibrate", "stream", "status", "report"] {
+        for sub in [
+            "experiment",
+            "calibrate",
+            "stream",
+            "status",
+            "report",
+            "completions",
+        ] {
             let help = cmd
                 .find_subcommand_mut(sub)
                 .unwrap()
@@ -541,6 +585,79 @@ mod tests {
                 "{sub}"
             );
         }
+    }
+
+    #[test]
+    fn axes_take_a_list_or_a_repeated_flag_and_show_their_default_as_typed() {
+        for args in [
+            &["experiment", "--axes", "rl,ap"][..],
+            &["experiment", "--axes", "rl", "--axes", "ap"][..],
+        ] {
+            let Command::Experiment(a) = parse(args).unwrap().command else {
+                panic!()
+            };
+            assert_eq!(a.axes, vec![Axis::Rl, Axis::Ap], "{args:?}");
+        }
+        let help = Cli::command()
+            .find_subcommand_mut("experiment")
+            .unwrap()
+            .render_help()
+            .to_string();
+        assert!(help.contains("[default: ap,rl]"), "{help}");
+    }
+
+    #[test]
+    fn json_is_a_file_or_standard_output_in_every_command() {
+        for args in [
+            &["experiment", "--json", "-"][..],
+            &["status", "--json", "-"][..],
+            &["report", "x.mcap", "--json", "-"][..],
+        ] {
+            let json = match parse(args).unwrap().command {
+                Command::Experiment(a) => a.json,
+                Command::Status(a) => a.json,
+                Command::Report(a) => a.json,
+                _ => panic!(),
+            };
+            assert_eq!(json, Some(PathBuf::from("-")), "{args:?}");
+        }
+        // A switch no more: `status --json` wants its file.
+        assert!(parse(&["status", "--json"]).is_err());
+        let Command::Report(a) = parse(&["report", "x.mcap", "--plot", "-", "--json", "-"])
+            .unwrap()
+            .command
+        else {
+            panic!()
+        };
+        assert!(a.options().unwrap_err().message.contains("only one"));
+        let Command::Report(a) = parse(&["report", "x.mcap", "--plot", "-"]).unwrap().command
+        else {
+            panic!()
+        };
+        assert!(a.options().is_ok());
+    }
+
+    #[test]
+    fn completions_cover_every_command() {
+        for shell in ["bash", "zsh", "fish"] {
+            let Command::Completions(a) = parse(&["completions", shell]).unwrap().command else {
+                panic!()
+            };
+            let mut out = Vec::new();
+            clap_complete::generate(a.shell, &mut Cli::command(), "zeroslack", &mut out);
+            let text = String::from_utf8(out).unwrap();
+            for word in [
+                "experiment",
+                "calibrate",
+                "stream",
+                "status",
+                "report",
+                "amplitude-deg",
+            ] {
+                assert!(text.contains(word), "{shell}: {word}");
+            }
+        }
+        assert!(parse(&["completions", "tcsh"]).is_err());
     }
 
     #[test]

@@ -220,8 +220,9 @@ pub fn fig2(
         ]
     }));
     let name = axis_name::as_str(axis).to_uppercase();
-    crate::output::write_atomic(
+    crate::output::write_atomic_as(
         path,
+        "png",
         |tmp| {
             {
                 let root = BitMapBackend::new(tmp, SIZE).into_drawing_area();

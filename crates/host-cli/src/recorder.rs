@@ -4,8 +4,9 @@
 
 use std::collections::VecDeque;
 
-use firmware_sim::plant::TrackerSample;
-use zeroslack_core::protocol::{BoardState, EventKind, StatusReport, Telemetry};
+use zeroslack_core::protocol::{
+    BoardState, EventKind, StatusReport, Telemetry, TrackerSample, TrackerStats,
+};
 
 use crate::log::foxglove::{self, FrameTransform, SceneUpdate};
 use crate::log::records::{
@@ -33,6 +34,10 @@ pub struct Recorder {
     /// Desired angles `(t s, [ap, rl] rad)` of the telemetry seen, for the tracker's model
     /// comparison and the evaluation.
     desired: Vec<(f64, [f64; 2])>,
+    /// The 64-bit board tick of the last telemetry frame.
+    last_tick: u64,
+    /// Refused and lost tracker samples already reported in the log.
+    tracker_reported: (u64, u64),
 }
 
 fn f64s(v: &[f32]) -> Vec<f64> {
@@ -50,6 +55,8 @@ impl Recorder {
             last_measured: None,
             pending: VecDeque::new(),
             desired: Vec::new(),
+            last_tick: 0,
+            tracker_reported: (0, 0),
         }
     }
 
@@ -71,6 +78,7 @@ impl Recorder {
         t: &Telemetry,
     ) -> Result<(), LogError> {
         let ns = self.ns(tick);
+        self.last_tick = tick;
         let desired = t.desired_rad.map(f64::from);
         let commanded = t.commanded_rad.map(f64::from);
         self.desired.push((ns as f64 * 1e-9, desired));
@@ -170,7 +178,7 @@ impl Recorder {
     /// angles at the sample's time follows once the telemetry around that time has arrived.
     pub fn tracker(&mut self, log: &mut LogWriter, s: &TrackerSample) -> Result<(), LogError> {
         let ns = s_to_ns(s.time_s);
-        let Ok(measured) = TipMeasuredRecord::from_pose(s.position_m, s.quaternion) else {
+        let Ok(measured) = TipMeasuredRecord::from_sample(s) else {
             return Ok(());
         };
         self.last_measured = Some([measured.ap_deg.to_radians(), measured.rl_deg.to_radians()]);
@@ -181,6 +189,24 @@ impl Recorder {
         )?;
         self.pending.push_back((*s, measured));
         self.write_models(log)
+    }
+
+    /// The tracker link's counters: when samples were refused or lost since the last call,
+    /// a `tracker_link` event (at the last telemetry's time) says how many and why.
+    pub fn tracker_link(&mut self, log: &mut LogWriter, st: &TrackerStats) -> Result<(), LogError> {
+        let now = (st.refused(), st.lost);
+        if now == self.tracker_reported {
+            return Ok(());
+        }
+        self.tracker_reported = now;
+        log.write(
+            self.ns(self.last_tick),
+            &EventRecord {
+                tick: self.last_tick as u32,
+                kind: "tracker_link".to_owned(),
+                detail: crate::board::tracker::describe_stats(st),
+            },
+        )
     }
 
     /// Writes the model tip for every pending tracker sample the desired series now covers;

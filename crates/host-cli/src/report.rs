@@ -150,9 +150,10 @@ pub fn runs_from_log(log: &Log) -> Result<LoggedRuns, CliError> {
         let samples = span(&tracker, *t0, t1)
             .iter()
             .map(|(t, r)| TrackerSample {
-                t_s: ns_to_s(*t),
-                position: r.position_m(),
-                quaternion_wxyz: r.quaternion_wxyz,
+                seq: r.seq,
+                time_s: ns_to_s(*t),
+                position_m: r.position_m(),
+                quaternion: r.quaternion_wxyz,
             })
             .collect();
         runs.push(metrics::Run {
@@ -359,10 +360,10 @@ pub fn compute(log_path: &Path) -> Result<Report, CliError> {
 
 /// Runs `zeroslack report`: prints the table to `out`, warnings to `err`, and writes the
 /// JSON and the plot (each whole or not at all) when asked.
-pub fn run(
+pub fn run<'w>(
     options: &ReportOptions,
-    out: &mut dyn std::io::Write,
-    err: &mut dyn std::io::Write,
+    out: &'w mut dyn std::io::Write,
+    err: &'w mut dyn std::io::Write,
 ) -> Result<Report, CliError> {
     let report = compute(&options.log)?;
     let logged = &report.logged;
@@ -397,6 +398,13 @@ pub fn run(
         crate::output::write_bytes_atomic(path, format!("{json_text}\n").as_bytes())
             .map_err(|e| CliError::input(format!("{}: cannot write: {e}", path.display())))?;
     }
+    // Standard output carries only the JSON or the PNG when one of them goes there.
+    let to_stdout = |p: &Option<PathBuf>| p.as_deref().is_some_and(crate::output::is_stdout);
+    let out = if to_stdout(&options.json) || to_stdout(&options.plot) {
+        err
+    } else {
+        out
+    };
     let _ = write!(out, "{header}\n{}", format_table(&report.table));
     if let Some(plot) = &options.plot {
         let _ = writeln!(out, "\nFig. 2 written to {}", plot.display());

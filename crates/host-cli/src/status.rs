@@ -1,11 +1,16 @@
 //! `zeroslack status`: the board's state and counters.
 
 use crate::board::open;
-use crate::cli::StatusArgs;
+use crate::cli::{StatusArgs, check_output};
 use crate::error::CliError;
+use crate::output::{is_stdout, write_bytes_atomic};
 
-/// Reads the status; returns what to print (one JSON object with `--json`).
+/// Reads the status and writes `--json` if asked; returns what to print (nothing when the
+/// JSON went to standard output).
 pub fn run(args: &StatusArgs) -> Result<String, CliError> {
+    if let Some(path) = &args.json {
+        check_output("--json", path)?;
+    }
     let cal = open::calibration(&args.board)?;
     let mut board = open::open(&args.board, &cal)?;
     let s = board
@@ -13,7 +18,7 @@ pub fn run(args: &StatusArgs) -> Result<String, CliError> {
         .map_err(|e| CliError::failure(format!("{}: {e}", board.transport().describe())))?;
     let c = &s.counters;
     let fault = s.fault.map(|f| format!("{f:?}"));
-    if args.json {
+    if let Some(path) = &args.json {
         let v = serde_json::json!({
             "state": s.state.name(),
             "tick": s.tick,
@@ -31,7 +36,12 @@ pub fn run(args: &StatusArgs) -> Result<String, CliError> {
             "tension_n": s.tension_n.iter().map(|v| f64::from(*v)).collect::<Vec<_>>(),
             "board": board.transport().describe(),
         });
-        return Ok(format!("{v}\n"));
+        write_bytes_atomic(path, format!("{v}\n").as_bytes()).map_err(|e| {
+            CliError::input(format!("--json {}: cannot write: {e}", path.display()))
+        })?;
+        if is_stdout(path) {
+            return Ok(String::new());
+        }
     }
     let list = |v: &[f32], k: f64| {
         v.iter()

@@ -56,6 +56,8 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
     let mut board = open::open(&args.board, &cal)?;
     let mut log = LogWriter::create(&out)
         .map_err(|e| CliError::input(format!("--out {}: {e}", out.display())))?;
+    crate::log::provenance::record_session(&mut log, &args.board, &cal, &mut board)
+        .map_err(CliError::failure)?;
     let hz = board.tick_hz();
     let targets = resample(&points, hz);
     let mut rec = Recorder::new(hz, cal.l0);

@@ -130,6 +130,7 @@ fn discard_leaves_nothing_and_bad_records_are_refused() {
     let path = dir.join("x.mcap");
     let mut log = LogWriter::create(&path).unwrap();
     let bad = TipMeasuredRecord {
+        seq: 0,
         position_mm: [f64::NAN, 0.0, 60.0],
         quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
         ap_deg: 0.0,

@@ -10,6 +10,8 @@
 //! - [`calibration`]: [`WireCalibration`], the wire form of [`crate::CatheterParams`];
 //! - [`telemetry`]: [`encode_telemetry_frame`], the board's per-tick telemetry frame without
 //!   serde (the same bytes as [`encode_frame`]);
+//! - [`tracker`]: the EM tracker's [`TrackerSample`], a device of its own in the same framing,
+//!   [`encode_tracker_frame`] and the checking, counting [`TrackerDecoder`];
 //! - the handshake: `Hello{protocol_version, schema_hash, session_id}` is answered by
 //!   `HelloAck` when [`check_hello`] passes, else by a nack with the reason.
 //!
@@ -22,6 +24,7 @@ pub mod messages;
 pub mod reliable;
 mod schema;
 pub mod telemetry;
+pub mod tracker;
 
 pub use calibration::{CalibrationError, WireCalibration};
 pub use frame::{
@@ -35,6 +38,10 @@ pub use messages::{
 pub use reliable::{GapCounter, ReliableReceiver, ReliableSender, SeqCounter};
 pub use schema::SCHEMA_HASH;
 pub use telemetry::encode_telemetry_frame;
+pub use tracker::{
+    SampleError, TRACKER_FRAME_MAX, TrackerDecoder, TrackerError, TrackerSample, TrackerStats,
+    encode_tracker_frame,
+};
 
 /// Version of the protocol. Bump it with every change to the message table or the framing.
 pub const PROTOCOL_VERSION: u16 = 1;

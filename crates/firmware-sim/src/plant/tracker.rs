@@ -15,30 +15,8 @@ use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use zeroslack_core::geometry::TipPose;
 
-/// One tracker measurement.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TrackerSample {
-    /// Sample number since the plant started (0, 1, ...).
-    pub seq: u64,
-    /// Plant time of the sample (s).
-    pub time_s: f64,
-    /// Measured tip position (m).
-    pub position_m: [f64; 3],
-    /// Measured tip orientation, unit quaternion `[w, x, y, z]`.
-    pub quaternion: [f64; 4],
-}
-
-impl TrackerSample {
-    /// The measured tip direction: the sensor's z axis rotated by the quaternion.
-    pub fn direction(&self) -> [f64; 3] {
-        let [w, x, y, z] = self.quaternion;
-        [
-            2.0 * (x * z + w * y),
-            2.0 * (y * z - w * x),
-            1.0 - 2.0 * (x * x + y * y),
-        ]
-    }
-}
+/// One tracker measurement: the tracker's wire type, defined once in the protocol.
+pub use zeroslack_core::protocol::TrackerSample;
 
 /// Samples kept for the caller at most; older ones are dropped (and counted).
 pub const QUEUE_CAPACITY: usize = 1024;

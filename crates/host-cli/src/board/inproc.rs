@@ -3,8 +3,8 @@
 
 use std::io;
 
-use firmware_sim::plant::TrackerSample;
 use firmware_sim::sim::Simulator;
+use zeroslack_core::protocol::TrackerSample;
 
 use super::transport::Transport;
 

@@ -1,13 +1,17 @@
 //! A session with a board: the handshake, reliable commands, streamed trajectories, and what
 //! the board reports (telemetry, events, status), over any [`Transport`].
 
+#[cfg(feature = "sim")]
 mod inproc;
 mod net;
 pub mod open;
+pub mod tracker;
 mod transport;
 
+#[cfg(feature = "sim")]
 pub use inproc::InProcess;
 pub use net::{Serial, Tcp};
+pub use tracker::{TRACKER_SILENCE_LIMIT, TrackerLink};
 pub use transport::Transport;
 
 use std::collections::VecDeque;

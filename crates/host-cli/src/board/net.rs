@@ -1,7 +1,6 @@
 //! Transports to a standalone board: TCP (`--connect HOST:PORT`) or a serial port / pty
-//! (`--serial PATH`). The bench's EM tracker is read from its own channel: a TCP port or a
-//! serial device streaming one JSON object per line,
-//! `{"seq":N,"time_s":T,"position_m":[x,y,z],"quaternion":[w,x,y,z]}` (board clock).
+//! (`--serial PATH`). The bench's EM tracker is read from its own link, a TCP port or a
+//! serial device ([`super::tracker`]).
 
 use std::fs::{File, OpenOptions};
 use std::io::{self, ErrorKind, Read, Write};
@@ -9,111 +8,14 @@ use std::net::TcpStream;
 use std::os::fd::AsFd;
 use std::time::{Duration, Instant};
 
-use firmware_sim::plant::TrackerSample;
+use zeroslack_core::protocol::{TrackerSample, TrackerStats};
 
+use super::tracker::TrackerLink;
 use super::transport::Transport;
 
 /// Ticks queued ahead of a standalone board: 250 ms at 1 kHz in real time, enough for
 /// scheduling jitter of the host and the link (and for boards run faster than real time).
 const REMOTE_LEAD_TICKS: u32 = 250;
-
-/// Reads newline-delimited JSON tracker samples from a non-blocking byte source.
-struct TrackerLink {
-    source: Box<dyn Read + Send>,
-    pending: Vec<u8>,
-    name: String,
-}
-
-impl std::fmt::Debug for TrackerLink {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("TrackerLink")
-            .field("name", &self.name)
-            .finish()
-    }
-}
-
-/// Parses one tracker line.
-pub fn parse_tracker_line(line: &str) -> Result<TrackerSample, String> {
-    let v: serde_json::Value = serde_json::from_str(line).map_err(|e| e.to_string())?;
-    let num = |key: &str| v.get(key).and_then(serde_json::Value::as_f64);
-    let arr = |key: &str, n: usize| -> Result<Vec<f64>, String> {
-        let a = v
-            .get(key)
-            .and_then(serde_json::Value::as_array)
-            .ok_or_else(|| format!("missing `{key}`"))?;
-        let out: Vec<f64> = a.iter().filter_map(serde_json::Value::as_f64).collect();
-        if out.len() == n {
-            Ok(out)
-        } else {
-            Err(format!("`{key}` must hold {n} numbers"))
-        }
-    };
-    let p = arr("position_m", 3)?;
-    let q = arr("quaternion", 4)?;
-    let (Some(time_s), [px, py, pz], [qw, qx, qy, qz]) =
-        (num("time_s"), p.as_slice(), q.as_slice())
-    else {
-        return Err("missing `time_s`".to_owned());
-    };
-    Ok(TrackerSample {
-        seq: num("seq").unwrap_or(0.0) as u64,
-        time_s,
-        position_m: [*px, *py, *pz],
-        quaternion: [*qw, *qx, *qy, *qz],
-    })
-}
-
-impl TrackerLink {
-    /// The tracker at `spec`: a device path (starting with `/`, opened raw) or `HOST:PORT`.
-    fn open(spec: &str) -> io::Result<Self> {
-        let source: Box<dyn Read + Send> = if spec.starts_with('/') {
-            let f = open_raw(spec)?;
-            set_nonblocking(&f)?;
-            Box::new(f)
-        } else {
-            let s = TcpStream::connect(spec)?;
-            s.set_nonblocking(true)?;
-            Box::new(s)
-        };
-        Ok(Self {
-            source,
-            pending: Vec::new(),
-            name: spec.to_owned(),
-        })
-    }
-
-    fn samples(&mut self) -> io::Result<Vec<TrackerSample>> {
-        let mut buf = [0u8; 4096];
-        loop {
-            match self.source.read(&mut buf) {
-                Ok(0) => break,
-                Ok(n) => self.pending.extend_from_slice(buf.get(..n).unwrap_or(&[])),
-                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => break,
-                Err(e) if e.kind() == ErrorKind::Interrupted => continue,
-                Err(e) => return Err(e),
-            }
-        }
-        let mut out = Vec::new();
-        while let Some(end) = self.pending.iter().position(|b| *b == b'\n') {
-            let line: Vec<u8> = self.pending.drain(..=end).collect();
-            let text = String::from_utf8_lossy(&line);
-            let text = text.trim();
-            if text.is_empty() {
-                continue;
-            }
-            match parse_tracker_line(text) {
-                Ok(s) => out.push(s),
-                Err(e) => {
-                    return Err(io::Error::new(
-                        ErrorKind::InvalidData,
-                        format!("tracker {}: bad sample: {e}", self.name),
-                    ));
-                }
-            }
-        }
-        Ok(out)
-    }
-}
 
 /// What a remote board's transports share: the host's clock since connecting and the
 /// tracker, a separate device.
@@ -139,6 +41,10 @@ impl Remote {
         self.tracker
             .as_mut()
             .map_or(Ok(Vec::new()), TrackerLink::samples)
+    }
+
+    fn tracker_stats(&self) -> Option<TrackerStats> {
+        self.tracker.as_ref().map(TrackerLink::stats)
     }
 }
 
@@ -203,6 +109,9 @@ impl Transport for Tcp {
     fn tracker(&mut self) -> io::Result<Vec<TrackerSample>> {
         self.remote.tracker()
     }
+    fn tracker_stats(&self) -> Option<TrackerStats> {
+        self.remote.tracker_stats()
+    }
     fn min_lead_ticks(&self) -> u32 {
         REMOTE_LEAD_TICKS
     }
@@ -219,7 +128,7 @@ pub struct Serial {
     path: String,
 }
 
-fn open_raw(path: &str) -> io::Result<File> {
+pub(super) fn open_raw(path: &str) -> io::Result<File> {
     use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
     let file = OpenOptions::new().read(true).write(true).open(path)?;
     let mut attrs = tcgetattr(file.as_fd()).map_err(io::Error::from)?;
@@ -228,7 +137,7 @@ fn open_raw(path: &str) -> io::Result<File> {
     Ok(file)
 }
 
-fn set_nonblocking(file: &File) -> io::Result<()> {
+pub(super) fn set_nonblocking(file: &File) -> io::Result<()> {
     use nix::fcntl::{FcntlArg, OFlag, fcntl};
     let flags = fcntl(file.as_fd(), FcntlArg::F_GETFL).map_err(io::Error::from)?;
     let flags = OFlag::from_bits_truncate(flags) | OFlag::O_NONBLOCK;
@@ -286,6 +195,9 @@ impl Transport for Serial {
     }
     fn tracker(&mut self) -> io::Result<Vec<TrackerSample>> {
         self.remote.tracker()
+    }
+    fn tracker_stats(&self) -> Option<TrackerStats> {
+        self.remote.tracker_stats()
     }
     fn min_lead_ticks(&self) -> u32 {
         REMOTE_LEAD_TICKS

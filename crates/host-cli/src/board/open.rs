@@ -1,15 +1,17 @@
-//! Opening the board the command-line flags name: the in-process simulator (default), a TCP
-//! board or a serial one. Every failure is bad input (exit code 2) naming the file or address.
+//! Opening the board the command-line flags name: the in-process simulator (default; only in
+//! a host built with the `sim` feature), a TCP board or a serial one. Every failure is bad
+//! input (exit code 2) naming the file or address.
 
 use std::io;
+#[cfg(feature = "sim")]
 use std::path::Path;
 
-use firmware_sim::firmware::FirmwareConfig;
-use firmware_sim::plant::{PlantConfig, TrackerSample};
-use firmware_sim::sim::Simulator;
+#[cfg(feature = "sim")]
+use firmware_sim::{firmware::FirmwareConfig, plant::PlantConfig, sim::Simulator};
 use zeroslack_core::params::CatheterParams;
+use zeroslack_core::protocol::{TrackerSample, TrackerStats};
 
-use super::{Board, InProcess, Serial, Tcp, Transport};
+use super::{Board, Serial, Tcp, Transport};
 use crate::cli::{BoardArgs, BoardTarget};
 use crate::error::CliError;
 
@@ -28,6 +30,9 @@ impl Transport for DynTransport {
     }
     fn tracker(&mut self) -> io::Result<Vec<TrackerSample>> {
         (**self).tracker()
+    }
+    fn tracker_stats(&self) -> Option<TrackerStats> {
+        (**self).tracker_stats()
     }
     fn min_lead_ticks(&self) -> u32 {
         (**self).min_lead_ticks()
@@ -52,6 +57,7 @@ pub fn calibration(args: &BoardArgs) -> Result<CatheterParams<4>, CliError> {
     }
 }
 
+#[cfg(feature = "sim")]
 fn plant(path: Option<&Path>) -> Result<PlantConfig, CliError> {
     match path {
         Some(p) => PlantConfig::load(p).map_err(|e| CliError::input(e.to_string())),
@@ -62,10 +68,20 @@ fn plant(path: Option<&Path>) -> Result<PlantConfig, CliError> {
 /// Opens a session with the board `args` name, whose controller is calibrated with `cal`.
 pub fn open(args: &BoardArgs, cal: &CatheterParams<4>) -> Result<Board<DynTransport>, CliError> {
     let transport: DynTransport = match args.target() {
+        #[cfg(feature = "sim")]
         BoardTarget::InProcess { plant: file } => {
             let sim = Simulator::new(plant(file.as_deref())?, *cal, FirmwareConfig::default())
                 .map_err(|e| CliError::input(format!("in-process simulator: {e}")))?;
-            Box::new(InProcess::new(sim))
+            Box::new(super::InProcess::new(sim))
+        }
+        #[cfg(not(feature = "sim"))]
+        BoardTarget::InProcess { .. } => {
+            // The calibration is loaded into a remote board by the session, not here.
+            let _ = cal;
+            return Err(CliError::input(
+                "this zeroslack was built without the simulator (cargo feature `sim`): \
+                 name a board with --connect HOST:PORT or --serial PATH",
+            ));
         }
         BoardTarget::Tcp(addr) => {
             let tracker = args.tracker.clone().or_else(|| default_tracker(&addr));

@@ -4,7 +4,7 @@
 
 use std::io;
 
-use firmware_sim::plant::TrackerSample;
+use zeroslack_core::protocol::{TrackerSample, TrackerStats};
 
 /// A byte link to a board and, beside it, the bench's EM tracker.
 pub trait Transport {
@@ -18,6 +18,11 @@ pub trait Transport {
     fn now_us(&self) -> u64;
     /// EM tracker samples since the last call, with times on the board's clock (s).
     fn tracker(&mut self) -> io::Result<Vec<TrackerSample>>;
+    /// The tracker link's counters (samples, refusals, losses), if the tracker is a device
+    /// on a link of its own; `None` in process, where samples cannot be corrupted.
+    fn tracker_stats(&self) -> Option<TrackerStats> {
+        None
+    }
     /// Ticks of trajectory to queue ahead of the board at least: what the link's latency
     /// and jitter need so no point arrives late. 0 for the in-process simulator.
     fn min_lead_ticks(&self) -> u32 {

@@ -452,6 +452,8 @@ pub fn run_report(
     let mut board = open::open(&args.board, &initial)?;
     let mut log = LogWriter::create(&out)
         .map_err(|e| CliError::input(format!("--out {}: {e}", out.display())))?;
+    crate::log::provenance::record_session(&mut log, &args.board, &initial, &mut board)
+        .map_err(CliError::failure)?;
     let result = calibrate(&mut board, &plan, &initial, &mut log, stop, &mut |it| {
         on_line(&it.line());
     });

@@ -71,6 +71,8 @@ pub fn run_report(
     let mut board = open::open(&args.board, &cal)?;
     let mut log = LogWriter::create(&out)
         .map_err(|e| CliError::input(format!("--out {}: {e}", out.display())))?;
+    crate::log::provenance::record_session(&mut log, &args.board, &cal, &mut board)
+        .map_err(CliError::failure)?;
     let bar = if show_progress {
         let bar = ProgressBar::new(plan.total_ticks(board.tick_hz()));
         bar.set_style(
@@ -119,6 +121,9 @@ pub fn run_report(
         let per_tick = summary.bytes as f64 / (outcome.ticks.max(1) as f64);
         obj.insert("log_bytes_per_tick".to_owned(), per_tick.into());
         obj.insert("board".to_owned(), board.transport().describe().into());
+        if let Some(st) = board.transport().tracker_stats() {
+            obj.insert("tracker".to_owned(), tracker_json(&st));
+        }
     }
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&json).map_err(CliError::failure)?;
@@ -126,8 +131,13 @@ pub fn run_report(
             CliError::input(format!("--json {}: cannot write: {e}", path.display()))
         })?;
     }
+    let tracker_line = board
+        .transport()
+        .tracker_stats()
+        .map(|st| format!("{}\n", crate::board::tracker::describe_stats(&st)))
+        .unwrap_or_default();
     let text = format!(
-        "{}\n{} runs on {}: {:.1} s of board time in {:.2} s of wall time\nlog: {} ({} bytes, {:.0} bytes per tick)\n",
+        "{}\n{} runs on {}: {:.1} s of board time in {:.2} s of wall time\n{tracker_line}log: {} ({} bytes, {:.0} bytes per tick)\n",
         format_table(&outcome.table),
         outcome.table.runs.len(),
         board.transport().describe(),
@@ -138,6 +148,21 @@ pub fn run_report(
         summary.bytes as f64 / (outcome.ticks.max(1) as f64),
     );
     Ok(ExperimentReport { json, text })
+}
+
+/// The tracker link's counters as the `tracker` object of `--json`.
+fn tracker_json(st: &zeroslack_core::protocol::TrackerStats) -> serde_json::Value {
+    let f = &st.frames;
+    serde_json::json!({
+        "samples": st.samples,
+        "lost": st.lost,
+        "refused": st.refused(),
+        "crc_errors": f.crc_errors,
+        "framing_errors": f.cobs_errors.wrapping_add(f.too_short).wrapping_add(f.oversize),
+        "not_a_sample": f.malformed,
+        "invalid": st.invalid,
+        "stale": st.stale,
+    })
 }
 
 /// Runs the experiment and returns its `--json` document (what `zeroslack.run_experiment`

@@ -148,11 +148,10 @@ pub(crate) fn drain<T: Transport>(
         })?;
     for s in &samples {
         rec.tracker(log, s)?;
-        tracker.push(metrics::TrackerSample {
-            t_s: s.time_s,
-            position: s.position_m,
-            quaternion_wxyz: s.quaternion,
-        });
+    }
+    tracker.extend(samples);
+    if let Some(st) = board.transport().tracker_stats() {
+        rec.tracker_link(log, &st)?;
     }
     Ok(())
 }

@@ -21,10 +21,12 @@
 //! | `/scene`          | [`SceneUpdate`]         | `foxglove.SceneUpdate`    | e.g. 50 Hz    |
 
 pub mod foxglove;
+pub mod provenance;
 pub mod read;
 pub mod records;
 pub mod round;
 pub mod schema;
+#[cfg(any(test, feature = "test-support"))]
 pub mod synthetic;
 pub mod topics;
 pub mod writer;

@@ -10,6 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 use zeroslack_core::geometry::{self, Axis, GeometryError};
+use zeroslack_core::protocol::TrackerSample;
 
 use super::round;
 use super::topics::{Record, Topic};
@@ -68,6 +69,8 @@ impl Record for TargetRecord {
 /// under the constant-curvature assumption ([`geometry::angles_from_direction`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TipMeasuredRecord {
+    /// The tracker's sample number (0, 1, ...); a gap means samples were lost on its link.
+    pub seq: u64,
     /// Tip position `[x, y, z]` (mm).
     #[serde(serialize_with = "round::e4_seq")]
     pub position_mm: [f64; 3],
@@ -83,14 +86,16 @@ pub struct TipMeasuredRecord {
 }
 
 impl TipMeasuredRecord {
-    /// From a tracker pose: `position` (m) and orientation `quaternion_wxyz` (normalised here).
-    pub fn from_pose(position: [f64; 3], quaternion_wxyz: [f64; 4]) -> Result<Self, GeometryError> {
+    /// From a tracker sample: its position (m) and orientation (normalised here).
+    pub fn from_sample(s: &TrackerSample) -> Result<Self, GeometryError> {
+        let (position, quaternion_wxyz) = (s.position_m, s.quaternion);
         if !position.iter().all(|v| v.is_finite()) {
             return Err(GeometryError::NonFinite);
         }
         let [ap, rl] = pose::angles_from_quaternion(quaternion_wxyz)?;
         let n = quaternion_wxyz.iter().map(|v| v * v).sum::<f64>().sqrt();
         Ok(Self {
+            seq: s.seq,
             position_mm: position.map(|v| v * M_TO_MM),
             quaternion_wxyz: quaternion_wxyz.map(|v| v / n),
             ap_deg: deg(ap),
@@ -355,10 +360,19 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
 
+    fn sample(position_m: [f64; 3], quaternion: [f64; 4]) -> TrackerSample {
+        TrackerSample {
+            seq: 0,
+            time_s: 0.0,
+            position_m,
+            quaternion,
+        }
+    }
+
     #[test]
     fn measured_tip_angles_follow_the_orientation() {
         let p = pose::model_tip([0.3, -0.2], 0.06).unwrap();
-        let m = TipMeasuredRecord::from_pose(p.position, p.quaternion).unwrap();
+        let m = TipMeasuredRecord::from_sample(&sample(p.position, p.quaternion)).unwrap();
         assert!((m.ap_deg - 0.3_f64.to_degrees()).abs() < 1e-9);
         assert!((m.rl_deg + 0.2_f64.to_degrees()).abs() < 1e-9);
         // The model at the same angles matches exactly.
@@ -367,7 +381,8 @@ mod tests {
         // In one plane: 1 mm off in x, 2 degrees off in AP.
         let p1 = pose::model_tip([0.3, 0.0], 0.06).unwrap();
         let p2 = pose::model_tip([0.3 + 2f64.to_radians(), 0.0], 0.06).unwrap();
-        let mut shifted = TipMeasuredRecord::from_pose(p1.position, p2.quaternion).unwrap();
+        let mut shifted =
+            TipMeasuredRecord::from_sample(&sample(p1.position, p2.quaternion)).unwrap();
         shifted.position_mm[0] += 1.0;
         let c = TipModelRecord::compare([0.3, 0.0], 0.06, &shifted).unwrap();
         assert!((c.position_error_mm - 1.0).abs() < 1e-9);

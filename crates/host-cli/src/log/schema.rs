@@ -73,6 +73,10 @@ pub fn tip_measured() -> Value {
         "EM tracker sample of the tip in the frame of the bending section's base",
         &[
             (
+                "seq",
+                int("The tracker's sample number; a gap means samples were lost on its link"),
+            ),
+            (
                 "position_mm",
                 numbers(Some(3), "Tip position [x, y, z] (mm)"),
             ),

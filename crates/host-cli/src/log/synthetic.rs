@@ -8,6 +8,7 @@
 //! backlash between target and tip.
 
 use zeroslack_core::geometry::{Axis, GeometryError};
+use zeroslack_core::protocol::TrackerSample;
 
 use super::foxglove::{self, FrameTransform, SceneUpdate};
 use super::records::{
@@ -221,7 +222,12 @@ pub fn write_run(
             let pos = p
                 .position
                 .map(|v| v + 0.5e-3 / 3f64.sqrt() * noise.normal());
-            let measured = TipMeasuredRecord::from_pose(pos, p.quaternion)?;
+            let measured = TipMeasuredRecord::from_sample(&TrackerSample {
+                seq: k / tracker_every,
+                time_s: ns as f64 * 1e-9,
+                position_m: pos,
+                quaternion: p.quaternion,
+            })?;
             measured_angles = [measured.ap_deg.to_radians(), measured.rl_deg.to_radians()];
             let model = TipModelRecord::compare(on_axis(desired), l0, &measured)?;
             let mp = pose::model_tip(on_axis(desired), l0)?;

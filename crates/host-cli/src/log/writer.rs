@@ -34,6 +34,24 @@ use mcap::records::MessageHeader;
 
 use super::topics::{Record, Topic};
 
+/// The file a log at `path` is written to: `path` itself, or, for a symlink to a regular
+/// file, its target (so the link stays a link); a FIFO, a device or a dangling symlink is
+/// refused rather than replaced.
+fn regular_target(path: &Path) -> Result<PathBuf, LogError> {
+    let link = fs::symlink_metadata(path).ok();
+    match (fs::metadata(path), link) {
+        (Ok(m), _) if !m.is_file() => Err(LogError::NotRegular(path.to_owned())),
+        (Ok(_), Some(l)) if l.file_type().is_symlink() => {
+            fs::canonicalize(path).map_err(|source| LogError::Create {
+                path: path.to_owned(),
+                source,
+            })
+        }
+        (Err(_), Some(_)) => Err(LogError::NotRegular(path.to_owned())),
+        _ => Ok(path.to_owned()),
+    }
+}
+
 /// Errors of the log writer, each naming the file.
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
@@ -48,6 +66,10 @@ pub enum LogError {
     /// The path has no file name to append `.partial` to.
     #[error("{0}: not a file path")]
     NotAFile(PathBuf),
+    /// The path is a FIFO, a device or a dangling symlink: an MCAP log is written to a
+    /// regular file (its summary is written after its data and the file renamed into place).
+    #[error("{0}: not a regular file (a log is written to a regular file or a new name)")]
+    NotRegular(PathBuf),
     /// Writing MCAP records failed (usually an I/O error: disk full, file removed).
     #[error("{path}: writing log failed: {source}")]
     Mcap {
@@ -159,7 +181,7 @@ impl LogWriter {
 
     /// Creates `path.partial`, writes the header, every schema and channel.
     pub fn create_with(path: impl AsRef<Path>, options: LogOptions) -> Result<Self, LogError> {
-        let path = path.as_ref().to_path_buf();
+        let path = regular_target(path.as_ref())?;
         let partial = partial_path(&path).ok_or_else(|| LogError::NotAFile(path.clone()))?;
         let file = File::create(&partial).map_err(|source| LogError::Create {
             path: partial.clone(),
@@ -234,6 +256,38 @@ impl LogWriter {
             path: self.partial.clone(),
             source,
         }
+    }
+
+    /// Writes an MCAP `Metadata` record `name` holding `entries` (key -> text).
+    pub fn metadata(
+        &mut self,
+        name: &str,
+        entries: BTreeMap<String, String>,
+    ) -> Result<(), LogError> {
+        let m = mcap::records::Metadata {
+            name: name.to_owned(),
+            metadata: entries,
+        };
+        self.mcap.write_metadata(&m).map_err(|e| self.mcap_err(e))
+    }
+
+    /// Writes an MCAP `Attachment` `name` (a file, whole) of type `media_type`, at log time
+    /// `log_time_ns`.
+    pub fn attach(
+        &mut self,
+        log_time_ns: u64,
+        name: &str,
+        media_type: &str,
+        data: &[u8],
+    ) -> Result<(), LogError> {
+        let a = mcap::Attachment {
+            log_time: log_time_ns,
+            create_time: log_time_ns,
+            name: name.to_owned(),
+            media_type: media_type.to_owned(),
+            data: std::borrow::Cow::Borrowed(data),
+        };
+        self.mcap.attach(&a).map_err(|e| self.mcap_err(e))
     }
 
     /// Writes `record` to its channel at log time `log_time_ns` (board time, ns). Flushes

@@ -41,16 +41,8 @@ pub use stats::{ErrorStats, reduction_pct};
 use crate::log::records::axis_name;
 use crate::pose;
 
-/// One EM tracker sample: time, tip position and orientation in the base frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TrackerSample {
-    /// Time (s, log time).
-    pub t_s: f64,
-    /// Tip position (m).
-    pub position: [f64; 3],
-    /// Tip orientation `[w, x, y, z]`.
-    pub quaternion_wxyz: [f64; 4],
-}
+/// One EM tracker sample (its time on the board's clock is the log's time).
+pub use zeroslack_core::protocol::TrackerSample;
 
 /// One run of the validation: what was asked and what the tracker saw.
 #[derive(Debug, Clone, PartialEq)]
@@ -147,28 +139,28 @@ pub fn align(run: &Run) -> Result<Vec<AlignedSample>, MetricsError> {
     let (w0, w1) = run.window_s;
     let mut out = Vec::new();
     for s in &run.tracker {
-        if !(s.t_s >= w0 && s.t_s <= w1) {
+        if !(s.time_s >= w0 && s.time_s <= w1) {
             continue;
         }
-        let Some(desired) = desired_at(&run.desired, s.t_s) else {
+        let Some(desired) = desired_at(&run.desired, s.time_s) else {
             continue;
         };
         let model = pose::model_tip(desired, run.l0).map_err(geo)?;
-        let direction = pose::direction_from_quaternion(s.quaternion_wxyz).map_err(geo)?;
+        let direction = pose::direction_from_quaternion(s.quaternion).map_err(geo)?;
         let measured = geometry::angles_from_direction(direction).map_err(geo)?;
-        if !s.position.iter().all(|v| v.is_finite()) {
+        if !s.position_m.iter().all(|v| v.is_finite()) {
             return Err(geo(GeometryError::NonFinite));
         }
         let position_error = model
             .position
             .iter()
-            .zip(s.position.iter())
+            .zip(s.position_m.iter())
             .map(|(a, b)| (a - b) * (a - b))
             .sum::<f64>()
             .sqrt();
         let angle_error = geometry::angle_between(model.direction, direction).map_err(geo)?;
         out.push(AlignedSample {
-            t_s: s.t_s,
+            t_s: s.time_s,
             desired,
             measured,
             position_error,
@@ -386,9 +378,10 @@ mod tests {
                 v[axis.index()] = y;
                 let p = pose::model_tip(v, L0).unwrap();
                 TrackerSample {
-                    t_s: t,
-                    position: [p.position[0] + offset, p.position[1], p.position[2]],
-                    quaternion_wxyz: p.quaternion,
+                    seq: k,
+                    time_s: t,
+                    position_m: [p.position[0] + offset, p.position[1], p.position[2]],
+                    quaternion: p.quaternion,
                 }
             })
             .collect();
