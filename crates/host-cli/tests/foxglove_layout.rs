@@ -1,5 +1,6 @@
 //! The Foxglove layout in `foxglove/zeroslack-layout.json` matches the log: every panel in the
-//! layout tree is configured (and every configured panel is placed), and every message path
+//! layout tree is configured (and every configured panel is placed) and titled with Foxglove's
+//! `foxglovePanelTitle` key, and every message path
 //! names a channel of the log and a field of that channel's schema (array indices in range).
 #![allow(
     clippy::unwrap_used,
@@ -96,6 +97,18 @@ fn every_panel_is_placed_and_configured() {
         assert!(
             ["Plot", "3D", "StateTransitions", "RawMessages"].contains(&kind),
             "{id}: unexpected panel type"
+        );
+        // Foxglove's key for a panel's title; a `title` key is ignored by Foxglove.
+        let cfg = &l["configById"][id];
+        assert!(
+            cfg["foxglovePanelTitle"]
+                .as_str()
+                .is_some_and(|t| !t.is_empty()),
+            "{id}: no foxglovePanelTitle"
+        );
+        assert!(
+            cfg.get("title").is_none(),
+            "{id}: `title` is not Foxglove's key"
         );
     }
 }

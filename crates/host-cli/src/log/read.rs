@@ -1,8 +1,10 @@
-//! Reading zeroslack logs back (the report, tests).
+//! Reading zeroslack logs back (the report, tests, Python's `read_mcap`).
 //!
-//! A complete file is read through its records in order. A file without its end magic (the
-//! `.partial` file of a killed run) is read up to the first record that is cut off, and
-//! [`Log::truncated`] says so.
+//! A complete file is read through its index: only the chunks that hold the topics asked for
+//! are read from the file, one at a time, and only those topics' messages are decoded, so
+//! reading one topic holds about that topic's decoded records and one chunk. A file without
+//! its end magic or summary (the `.partial` file of a killed run) is read whole, in order, up
+//! to the first record that is cut off, and [`Log::truncated`] says so.
 
 use std::collections::BTreeMap;
 use std::fs;
@@ -147,15 +149,50 @@ pub struct Log {
     pub scenes: Vec<(u64, SceneUpdate)>,
 }
 
-fn decode<R: DeserializeOwned>(path: &Path, m: &RawMessage) -> Result<(u64, R), ReadError> {
-    serde_json::from_slice(&m.data)
-        .map(|r| (m.log_time_ns, r))
+fn decode<R: DeserializeOwned>(
+    path: &Path,
+    topic: Topic,
+    log_time_ns: u64,
+    data: &[u8],
+) -> Result<(u64, R), ReadError> {
+    serde_json::from_slice(data)
+        .map(|r| (log_time_ns, r))
         .map_err(|source| ReadError::Decode {
             path: path.to_path_buf(),
-            topic: m.topic.clone(),
-            time_s: crate::ticks::ns_to_s(m.log_time_ns),
+            topic: topic.name().to_owned(),
+            time_s: crate::ticks::ns_to_s(log_time_ns),
             source,
         })
+}
+
+/// Largest record the indexed reader accepts (bytes): far above any chunk the writer makes
+/// (4 MiB uncompressed), far below what a corrupted length field can claim.
+const RECORD_LENGTH_LIMIT: usize = 256 << 20;
+
+/// The summary of the complete file `file` (`len` bytes), if it has one with statistics and
+/// chunk indexes (every file this crate writes does).
+fn indexed_summary(file: &mut fs::File, len: u64) -> Result<Option<mcap::Summary>, std::io::Error> {
+    use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    use std::io::{Read, Seek};
+    let options = SummaryReaderOptions::default()
+        .with_file_size(len)
+        .with_record_length_limit(RECORD_LENGTH_LIMIT);
+    let mut reader = SummaryReader::new_with_options(options);
+    while let Some(event) = reader.next_event() {
+        match event.map_err(std::io::Error::other)? {
+            SummaryReadEvent::ReadRequest(need) => {
+                let n = file.read(reader.insert(need))?;
+                reader.notify_read(n);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let at = file.seek(to)?;
+                reader.notify_seeked(at);
+            }
+        }
+    }
+    Ok(reader
+        .finish()
+        .filter(|s| s.stats.is_some() && !s.chunk_indexes.is_empty()))
 }
 
 impl Log {
@@ -167,33 +204,120 @@ impl Log {
 
     /// Like [`Log::read`], decoding only the channels in `topics` (the others are counted).
     pub fn read_topics(path: impl AsRef<Path>, topics: &[Topic]) -> Result<Self, ReadError> {
+        use std::io::{Read, Seek, SeekFrom};
         let path = path.as_ref();
-        let (messages, truncated) = raw_messages(path)?;
+        let open_err = |source| ReadError::Open {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut file = fs::File::open(path).map_err(open_err)?;
+        let len = file.metadata().map_err(open_err)?.len();
+        let magic = mcap::MAGIC.len() as u64;
+        let mut tail = [0u8; 8];
+        let complete = len >= 2 * magic
+            && file.seek(SeekFrom::Start(len - magic)).is_ok()
+            && file.read_exact(&mut tail).is_ok()
+            && tail.as_slice() == mcap::MAGIC;
         let mut log = Log {
             path: path.to_path_buf(),
-            truncated,
             ..Log::default()
         };
+        let mut head = [0u8; 8];
+        file.seek(SeekFrom::Start(0)).map_err(open_err)?;
+        if file.read_exact(&mut head).is_err() || head.as_slice() != mcap::MAGIC {
+            return Err(ReadError::NotMcap(path.to_path_buf()));
+        }
+        if complete && let Ok(Some(summary)) = indexed_summary(&mut file, len) {
+            log.read_indexed(&mut file, &summary, topics)?;
+            return Ok(log);
+        }
+        let (messages, truncated) = raw_messages(path)?;
+        log.truncated = truncated;
         for m in &messages {
             *log.counts.entry(m.topic.clone()).or_insert(0) += 1;
-            let Some(topic) = Topic::from_name(&m.topic).filter(|t| topics.contains(t)) else {
-                continue;
-            };
-            match topic {
-                Topic::Target => log.targets.push(decode(path, m)?),
-                Topic::TipMeasured => log.tip_measured.push(decode(path, m)?),
-                Topic::TipModel => log.tip_model.push(decode(path, m)?),
-                Topic::Motors => log.motors.push(decode(path, m)?),
-                Topic::Tendons => log.tendons.push(decode(path, m)?),
-                Topic::BoardState => log.states.push(decode(path, m)?),
-                Topic::BoardEvents => log.events.push(decode(path, m)?),
-                Topic::BoardStatus => log.statuses.push(decode(path, m)?),
-                Topic::ExperimentRun => log.runs.push(decode(path, m)?),
-                Topic::Transforms => log.transforms.push(decode(path, m)?),
-                Topic::Scene => log.scenes.push(decode(path, m)?),
+            if let Some(topic) = Topic::from_name(&m.topic).filter(|t| topics.contains(t)) {
+                log.push(topic, m.log_time_ns, &m.data)?;
             }
         }
         Ok(log)
+    }
+
+    /// Reads the messages of `topics` through the file's chunk indexes, in file order; the
+    /// counts of every channel come from the file's statistics.
+    fn read_indexed(
+        &mut self,
+        file: &mut fs::File,
+        summary: &mcap::Summary,
+        topics: &[Topic],
+    ) -> Result<(), ReadError> {
+        use mcap::sans_io::indexed_reader::{
+            IndexedReadEvent, IndexedReader, IndexedReaderOptions, ReadOrder,
+        };
+        use std::io::{Read, Seek, SeekFrom};
+        let path = self.path.clone();
+        let mcap_err = |source| ReadError::Mcap {
+            path: path.clone(),
+            source,
+        };
+        if let Some(stats) = &summary.stats {
+            for (id, n) in &stats.channel_message_counts {
+                if let Some(c) = summary.channels.get(id) {
+                    *self.counts.entry(c.topic.clone()).or_insert(0) += n;
+                }
+            }
+        }
+        let options = IndexedReaderOptions::new()
+            .with_order(ReadOrder::File)
+            .include_topics(topics.iter().map(|t| t.name()))
+            .with_record_length_limit(RECORD_LENGTH_LIMIT);
+        let mut reader = IndexedReader::new_with_options(summary, options).map_err(mcap_err)?;
+        let mut chunk = Vec::new();
+        while let Some(event) = reader.next_event() {
+            match event.map_err(mcap_err)? {
+                IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                    chunk.resize(length, 0);
+                    file.seek(SeekFrom::Start(offset))
+                        .and_then(|_| file.read_exact(&mut chunk))
+                        .map_err(|source| ReadError::Open {
+                            path: path.clone(),
+                            source,
+                        })?;
+                    reader
+                        .insert_chunk_record_data(offset, &chunk)
+                        .map_err(mcap_err)?;
+                }
+                IndexedReadEvent::Message { header, data } => {
+                    let topic = summary
+                        .channels
+                        .get(&header.channel_id)
+                        .and_then(|c| Topic::from_name(&c.topic));
+                    if let Some(topic) = topic.filter(|t| topics.contains(t)) {
+                        self.push(topic, header.log_time, data)?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Decodes one message of `topic` into its column.
+    fn push(&mut self, topic: Topic, t: u64, data: &[u8]) -> Result<(), ReadError> {
+        let p = self.path.clone();
+        let p = p.as_path();
+        match topic {
+            Topic::Target => self.targets.push(decode(p, topic, t, data)?),
+            Topic::TipMeasured => self.tip_measured.push(decode(p, topic, t, data)?),
+            Topic::TipModel => self.tip_model.push(decode(p, topic, t, data)?),
+            Topic::Motors => self.motors.push(decode(p, topic, t, data)?),
+            Topic::Tendons => self.tendons.push(decode(p, topic, t, data)?),
+            Topic::BoardState => self.states.push(decode(p, topic, t, data)?),
+            Topic::BoardEvents => self.events.push(decode(p, topic, t, data)?),
+            Topic::BoardStatus => self.statuses.push(decode(p, topic, t, data)?),
+            Topic::ExperimentRun => self.runs.push(decode(p, topic, t, data)?),
+            Topic::Transforms => self.transforms.push(decode(p, topic, t, data)?),
+            Topic::Scene => self.scenes.push(decode(p, topic, t, data)?),
+        }
+        Ok(())
     }
 
     /// Messages on `topic`.
