@@ -7,9 +7,11 @@ use std::io;
 use std::path::Path;
 
 #[cfg(feature = "sim")]
-use firmware_sim::{firmware::FirmwareConfig, plant::PlantConfig, sim::Simulator};
+use firmware_sim::{plant::PlantConfig, sim::Simulator};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{TrackerSample, TrackerStats};
+#[cfg(feature = "sim")]
+use zeroslack_firmware::FirmwareConfig;
 
 use super::{Board, Serial, Tcp, Transport};
 use crate::cli::{BoardArgs, BoardTarget};
