@@ -93,7 +93,38 @@ fn bad_values_are_refused_by_key() {
     );
     assert_eq!(
         err("[sim]\nsubstep_hz = 1000.0\n"),
-        "plant.toml: sim.substep_hz must be >= 10000"
+        "plant.toml: sim.substep_hz must be in 10000 ..= 1000000"
+    );
+    // A rate that would make a simulated second take forever is refused, not run.
+    assert_eq!(
+        err("[sim]\nsubstep_hz = 1e300\n"),
+        "plant.toml: sim.substep_hz must be in 10000 ..= 1000000"
+    );
+    assert!(err("[tracker]\nrate_hz = 5000.0\n").contains("tracker.rate_hz must be <= 1000"));
+    assert!(
+        err("[tendons]\nfriction_nodes = 65\n")
+            .contains("tendons.friction_nodes must be in 1 ..= 64")
+    );
+    assert!(err("[drift]\ntime_constant_s = 0.0\n").contains("drift.time_constant_s"));
+    assert!(err("[shaft]\nlength_mm = 2000.0\n").contains("tendons.length_m[0]"));
+    let sharp =
+        "[[shaft.routing]]\nat_s = 0.0\npieces = [{ length_mm = 10.0, bend_deg = 180.0 }]\n";
+    assert!(
+        err(sharp).contains("shaft.routing[0].pieces[0].bend_deg"),
+        "{}",
+        err(sharp)
+    );
+    let late = "[[shaft.routing]]\nat_s = 1.0\npieces = []\n";
+    assert!(
+        err(late).contains("shaft.routing[0].at_s must be 0"),
+        "{}",
+        err(late)
+    );
+    let order = "[[shaft.routing]]\nat_s = 0.0\npieces = []\n[[shaft.routing]]\nat_s = 5.0\nramp_s = 2.0\npieces = []\n[[shaft.routing]]\nat_s = 6.0\npieces = []\n";
+    assert!(
+        err(order).contains("shaft.routing[2].at_s"),
+        "{}",
+        err(order)
     );
     assert_eq!(
         err("[motors]\nforce_continuous_n = 12.0\n"),
@@ -119,6 +150,22 @@ fn wrong_types_and_lengths_name_the_key() {
     assert!(e.contains("stroke_mm"), "{e}");
     let e = err("[tendons]\nslack_mm = [0.1, 0.2]\n");
     assert!(e.contains("slack_mm"), "{e}");
+    // A fifth value is an error naming the file, the line and the key, never dropped.
+    let e =
+        err("[motors]\nstroke_mm = 80.0\n\n[catheter]\noffset_x_mm = [1.2, 0.0, -1.2, 0.0, 0.5]\n");
+    assert!(e.starts_with("plant.toml: "), "{e}");
+    assert!(
+        e.contains("line 5") && e.contains("offset_x_mm") && e.contains("5"),
+        "{e}"
+    );
+    for key in [
+        "[sheath]\nfriction_coefficient",
+        "[shaft]\noffset_y_mm",
+        "[motors]\ncontact_gap_mm",
+    ] {
+        let e = err(&format!("{key} = [1.0, 1.0, 1.0]\n"));
+        assert!(e.contains("line 2") && e.contains("one per tendon"), "{e}");
+    }
     // Bad TOML names the line.
     let e = err("[motors\n");
     assert!(e.contains("line 1"), "{e}");

@@ -17,6 +17,8 @@ fn ideal() -> PlantConfig {
     c.sheath.friction_coefficient = [0.0; 4];
     c.sheath.coulomb_n = [0.0; 4];
     c.sheath.viscous_n_s_per_m = [0.0; 4];
+    c.shaft.axial_stiffness_n = 1e12;
+    c.drift.stiffness_rms = 0.0;
     c.catheter.stiffening_per_rad2 = 0.0;
     c.tendons.slack_mm = [0.0; 4];
     c.motors.force_noise_n = 0.0;

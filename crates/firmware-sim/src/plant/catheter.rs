@@ -24,6 +24,8 @@ pub struct Bending {
     pub l0: f64,
     /// Bending stiffness `[Kb_x, Kb_y]` (N*m^2).
     pub kb: [f64; 2],
+    /// Bending stiffness as built (N*m^2); [`Self::set_stiffness_scale`] scales it.
+    kb_nominal: [f64; 2],
     /// Moment arms `d_i = [-y_i, x_i]` (m): first components, one lane per tendon.
     pub arm_x: Lanes,
     /// Second components of the moment arms (m).
@@ -63,12 +65,21 @@ impl Bending {
         Self {
             l0,
             kb,
+            kb_nominal: kb,
             arm_x: dx,
             arm_y: dy,
             stiffening,
             q: [0.0; 2],
             k,
             terms: [s * dx * dx, s * dx * dy, s * dy * dx, s * dy * dy],
+        }
+    }
+
+    /// Sets the bending stiffness to `scale` times its value as built (a drift; ignored
+    /// unless finite and positive).
+    pub fn set_stiffness_scale(&mut self, scale: f64) {
+        if scale.is_finite() && scale > 0.0 {
+            self.kb = self.kb_nominal.map(|k| k * scale);
         }
     }
 

@@ -11,7 +11,9 @@
 
 use std::path::Path;
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
+
+use super::routing::{MAX_CURVATURE_PER_M, MAX_PIECES, MAX_ROUTINGS, Piece, Routing};
 
 /// Number of tendons (and motors) of the simulated robot.
 pub const TENDONS: usize = 4;
@@ -19,8 +21,23 @@ pub const TENDONS: usize = 4;
 /// Least plant substep rate (Hz) the simulator accepts.
 pub const MIN_SUBSTEP_HZ: f64 = 10_000.0;
 
-/// Largest number of lumped friction nodes per tendon.
+/// Largest plant substep rate (Hz): a simulated second then costs a million substeps.
+pub const MAX_SUBSTEP_HZ: f64 = 1_000_000.0;
+
+/// Largest tracker rate (Hz).
+pub const MAX_TRACKER_HZ: f64 = 1_000.0;
+
+/// Largest number of friction elements (nodes) per tendon.
 pub const MAX_FRICTION_NODES: u32 = 64;
+
+/// Each tendon's list in the file: exactly [`TENDONS`] values, never cut or padded (toml
+/// names the key and the line of a list of another length).
+fn per_tendon<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; TENDONS], D::Error> {
+    let v = Vec::<f64>::deserialize(d)?;
+    let n = v.len();
+    <[f64; TENDONS]>::try_from(v)
+        .map_err(|_| serde::de::Error::invalid_length(n, &"4 values, one per tendon"))
+}
 
 /// Why a plant file was refused.
 #[derive(Debug, thiserror::Error)]
@@ -67,7 +84,7 @@ pub struct InvalidValue {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
-    /// Plant substep rate (Hz); at least 10 kHz. Rods and drivers advance every substep.
+    /// Plant substep rate (Hz), 10 kHz ..= 1 MHz. Rods and drivers advance every substep.
     pub substep_hz: f64,
     /// The quasi-static parts (tendon friction nodes and the bending section's moment
     /// balance) are solved every this many substeps (1 ..= 10), over the time since the last
@@ -109,6 +126,7 @@ pub struct MotorConfig {
     pub noise_seed: u64,
     /// Distance (mm) from the retracted rod to magnetic contact with its tendon anchor, per
     /// motor.
+    #[serde(deserialize_with = "per_tendon")]
     pub contact_gap_mm: [f64; TENDONS],
     /// Magnetic attraction (N) between rod and anchor just before contact.
     pub magnet_force_n: f64,
@@ -128,35 +146,77 @@ pub struct SpoolConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TendonConfig {
-    /// Unstretched length of each tendon from spool to tip (m).
+    /// Unstretched length of each tendon from spool to tip (m): the handle's free length,
+    /// the shaft's sheath and the bending section.
+    #[serde(deserialize_with = "per_tendon")]
     pub length_m: [f64; TENDONS],
     /// Axial stiffness `E A` of each tendon (N): stretch = tension * length / EA.
+    #[serde(deserialize_with = "per_tendon")]
     pub axial_stiffness_n: [f64; TENDONS],
     /// Slack (mm of tendon) when the rod makes magnetic contact: the tendon pays out this much
     /// before it carries tension.
+    #[serde(deserialize_with = "per_tendon")]
     pub slack_mm: [f64; TENDONS],
-    /// Lumped friction nodes per tendon along its sheath (1 ..= 64); the tendon is
-    /// `friction_nodes + 1` elastic segments between them.
+    /// Friction elements per tendon along its sheath (1 ..= 64), each a node in its middle;
+    /// the tendon is `friction_nodes + 1` elastic segments between them.
     pub friction_nodes: u32,
 }
 
-/// Friction of each tendon in its sheath: at each of the `friction_nodes` nodes a Coulomb
-/// element that holds a tension difference up to `mu (wrap / nodes) (T_left + T_right) / 2 +
-/// coulomb / nodes` (the capstan law, discretised, plus a tension-independent part) and, while
-/// it slides, a viscous drag. See [`super::tendon`].
+/// Friction of each tendon in its sheath through the proximal shaft: Coulomb friction with
+/// the capstan law's normal load (tension times the shaft's curvature, from
+/// [`ShaftConfig::routing`]), a tension-independent part and a small viscous part. See
+/// [`super::tendon`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SheathConfig {
     /// Friction coefficient of tendon on sheath, per tendon.
+    #[serde(deserialize_with = "per_tendon")]
     pub friction_coefficient: [f64; TENDONS],
-    /// Total angle the sheath's path turns through, per tendon (deg).
-    pub wrap_angle_deg: [f64; TENDONS],
     /// Tension-independent friction summed along the sheath, per tendon (N).
+    #[serde(deserialize_with = "per_tendon")]
     pub coulomb_n: [f64; TENDONS],
     /// Viscous drag of the lubricated tendon-sheath contact, summed along the sheath, per
-    /// tendon (N*s/m): a sliding node feels `viscous_n_s_per_m / friction_nodes` times its
+    /// tendon (N*s/m): a sliding element feels `viscous_n_s_per_m / friction_nodes` times its
     /// speed on top of its Coulomb capacity.
+    #[serde(deserialize_with = "per_tendon")]
     pub viscous_n_s_per_m: [f64; TENDONS],
+}
+
+/// The catheter's proximal shaft from the handle to the bending section: its length, its
+/// axial stiffness, where the tendons run in it, and its routing (curvature along its length,
+/// on a schedule). See [`super::routing`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ShaftConfig {
+    /// Length of the shaft, the tendons' sheaths (mm).
+    pub length_mm: f64,
+    /// Axial stiffness `E A` of the shaft (N): it shortens by the tendons' total tension
+    /// times its length over this.
+    pub axial_stiffness_n: f64,
+    /// x offset of each tendon from the shaft's axis (mm).
+    #[serde(deserialize_with = "per_tendon")]
+    pub offset_x_mm: [f64; TENDONS],
+    /// y offset of each tendon from the shaft's axis (mm).
+    #[serde(deserialize_with = "per_tendon")]
+    pub offset_y_mm: [f64; TENDONS],
+    /// Routings in time order, the first from time 0 (none: a straight shaft).
+    pub routing: Vec<Routing>,
+}
+
+/// Slow drifts of friction and bending stiffness with time and use (see [`super::drift`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DriftConfig {
+    /// Relative RMS of each tendon's friction drift (0 ..= 0.2).
+    pub friction_rms: f64,
+    /// Relative RMS of the bending stiffness's drift (0 ..= 0.2).
+    pub stiffness_rms: f64,
+    /// Time constant of the drifts (s, 1 ..= 1e6).
+    pub time_constant_s: f64,
+    /// Relative growth of friction per metre of tendon travel at the spool (1/m, 0 ..= 1).
+    pub friction_wear_per_m: f64,
+    /// Seed of the drifts.
+    pub seed: u64,
 }
 
 /// The bending section: the plant's true values of eq (1) and what the linear model lacks.
@@ -168,8 +228,10 @@ pub struct CatheterConfig {
     /// Bending stiffness `[Kb_x, Kb_y]` (N*m^2).
     pub kb_nm2: [f64; 2],
     /// x offset of each tendon from the central axis (mm).
+    #[serde(deserialize_with = "per_tendon")]
     pub offset_x_mm: [f64; TENDONS],
     /// y offset of each tendon from the central axis (mm).
+    #[serde(deserialize_with = "per_tendon")]
     pub offset_y_mm: [f64; TENDONS],
     /// Stiffening with bend: the moment is `Kb q (1 + s t^2)`, `t` the total bending angle
     /// (1/rad^2).
@@ -204,6 +266,10 @@ pub struct PlantConfig {
     pub tendons: TendonConfig,
     /// Tendon-sheath friction.
     pub sheath: SheathConfig,
+    /// Proximal shaft and its routing.
+    pub shaft: ShaftConfig,
+    /// Drifts with time and use.
+    pub drift: DriftConfig,
     /// Bending section.
     pub catheter: CatheterConfig,
     /// EM tracker.
@@ -254,18 +320,58 @@ impl Default for TendonConfig {
             length_m: [1.0; TENDONS],
             axial_stiffness_n: [6150.0, 6450.0, 6050.0, 6600.0],
             slack_mm: [0.35, 0.25, 0.45, 0.30],
-            friction_nodes: 2,
+            friction_nodes: DEFAULT_FRICTION_NODES,
         }
     }
 }
 
+/// Friction elements per tendon by default: doubling them changes the loop by < 2 % (tested).
+pub const DEFAULT_FRICTION_NODES: u32 = 16;
+
 impl Default for SheathConfig {
     fn default() -> Self {
         Self {
-            friction_coefficient: [0.05, 0.055, 0.045, 0.05],
-            wrap_angle_deg: [300.0, 300.0, 300.0, 300.0],
-            coulomb_n: [0.2, 0.22, 0.18, 0.2],
-            viscous_n_s_per_m: [1100.0, 1050.0, 1150.0, 1100.0],
+            friction_coefficient: [0.20, 0.21, 0.19, 0.20],
+            coulomb_n: [0.20, 0.22, 0.18, 0.20],
+            viscous_n_s_per_m: [10.0, 10.0, 10.0, 10.0],
+        }
+    }
+}
+
+impl Default for ShaftConfig {
+    fn default() -> Self {
+        let piece = |length_mm, bend_deg, toward_deg| Piece {
+            length_mm,
+            bend_deg,
+            toward_deg,
+        };
+        Self {
+            length_mm: 850.0,
+            axial_stiffness_n: 20_000.0,
+            offset_x_mm: [1.2, 0.0, -1.2, 0.0],
+            offset_y_mm: [0.0, 1.2, 0.0, -1.2],
+            routing: vec![Routing {
+                at_s: 0.0,
+                ramp_s: 0.0,
+                pieces: vec![
+                    piece(100.0, 0.0, 0.0),
+                    piece(440.0, 360.0, 0.0),
+                    piece(100.0, 0.0, 0.0),
+                    piece(160.0, 90.0, 90.0),
+                ],
+            }],
+        }
+    }
+}
+
+impl Default for DriftConfig {
+    fn default() -> Self {
+        Self {
+            friction_rms: 0.08,
+            stiffness_rms: 0.03,
+            time_constant_s: 60.0,
+            friction_wear_per_m: 0.02,
+            seed: 11,
         }
     }
 }
@@ -305,7 +411,7 @@ const DEFAULT_TOML: &str = r##"# zeroslack simulated plant: the world the firmwa
 # paper or DESIGN.md.
 
 [sim]
-# Plant integration rate (Hz); at least 10 kHz.
+# Plant integration rate (Hz), 10 kHz ..= 1 MHz.
 substep_hz = 10000.0
 # Solve the quasi-static parts (tendon friction, bending section) every this many substeps
 # (1 ..= 10); the rods and drivers always advance every substep.
@@ -350,27 +456,81 @@ magnet_range_mm = 0.4  # estimate
 ratio = 3.0
 
 [tendons]
-# Unstretched length from spool to tip (m).
+# Unstretched length from spool to tip (m): ~90 mm in the handle to the spools, the shaft
+# and the bending section (a 90 cm AcuNav-class working length).
 length_m = [1.0, 1.0, 1.0, 1.0]  # estimate
 # Axial stiffness EA (N): 0.2 mm steel stretches ~0.16 mm per newton over 1 m (6.3e3 N),
 # here within +-5 % per tendon.
 axial_stiffness_n = [6150.0, 6450.0, 6050.0, 6600.0]  # estimate
 # Slack at magnetic contact (mm of tendon), taken up before the tendon carries tension.
 slack_mm = [0.35, 0.25, 0.45, 0.30]  # estimate
-# Lumped friction nodes along each sheath (1 ..= 64); more cost more time per substep.
-friction_nodes = 2
+# Friction elements along each sheath (1 ..= 64), each solved to stick-slip equilibrium
+# every step. The loop width changes by < 2 % from 16 to 32 and 32 to 64 (tested); more cost
+# more time per substep.
+friction_nodes = 16
 
 [sheath]
-# Tendon-sheath friction. Each node holds a tension difference up to
-# mu * (wrap / nodes) * T + coulomb / nodes (capstan law plus a tension-independent part).
-friction_coefficient = [0.05, 0.055, 0.045, 0.05]  # estimate
-# Total angle the sheath's path turns through (deg).
-wrap_angle_deg = [300.0, 300.0, 300.0, 300.0]  # estimate
-# Tension-independent friction summed along the sheath (N).
-coulomb_n = [0.2, 0.22, 0.18, 0.2]  # estimate
-# Viscous drag of the lubricated contact, summed along the sheath (N*s/m): sliding nodes
-# feel it times their speed on top of the Coulomb part.
-viscous_n_s_per_m = [1100.0, 1050.0, 1150.0, 1100.0]  # estimate
+# Tendon-sheath friction along the proximal shaft: each element holds a tension difference
+# up to mu * (its wrap angle) * T + coulomb / nodes (the capstan law, normal load = tension x
+# curvature, plus a tension-independent part), plus viscous drag while it slides.
+# Friction coefficient of steel wire on a PTFE liner: 0.05-0.2 in tendon-sheath experiments
+# (Kaneko et al. 1991; Palli and Melchiorri 2006; Agrawal, Peine and Yao, T-RO 2010, whose
+# fitted values for a steel cable in a coiled conduit fall in this range); chosen at its upper
+# end, with the shaft's routing below, so that the paper's protocol shows a loop of the
+# paper's ~20 degrees (identification, see README), within +-5 % per tendon.
+friction_coefficient = [0.20, 0.21, 0.19, 0.20]  # estimate
+# Tension-independent friction summed along the sheath (N): liner preload and the tendon's own
+# bending stiffness in the bends, a small part beside the capstan term (Wang, Sun and Phee,
+# Robotica 2013, model such an offset for a sheath in flexible configurations).
+coulomb_n = [0.20, 0.22, 0.18, 0.20]  # estimate
+# Viscous drag of the lubricated contact, summed along the sheath (N*s/m): small, tendon-sheath
+# friction depends weakly on speed (Kaneko et al.; Agrawal et al.): 10 N*s/m is 0.013 N at the
+# experiment's 1.3 mm/s, ~1 % of the tension.
+viscous_n_s_per_m = [10.0, 10.0, 10.0, 10.0]  # estimate
+
+[shaft]
+# The catheter's proximal shaft, the tendons' sheath from the handle to the bending section.
+# Length (mm): a 90 cm working length less the bending section.
+length_mm = 850.0  # estimate
+# Axial stiffness EA (N): it shortens by (total tendon tension) x length / EA. A braided
+# polymer wall of ~5 mm^2 (10 Fr, 3.3 mm outside) at ~1 GPa is ~5 kN; steerable shafts are
+# built stiffer against exactly this compression (braid, compression coils), taken as 4x.
+axial_stiffness_n = 20000.0  # estimate
+# Where the tendons run in the shaft (mm from its axis): the wall lumens of the bending
+# section's nominal layout (DESIGN.md: 1.2 mm at 0/90/180/270 degrees).
+offset_x_mm = [1.2, 0.0, -1.2, 0.0]  # estimate
+offset_y_mm = [0.0, 1.2, 0.0, -1.2]  # estimate
+# Routing: the shaft's curvature along its length, as pieces of constant curvature from the
+# handle (length_mm, bend_deg turned through, toward_deg: the direction it turns toward in
+# the cross-section, 0 = +x, 90 = +y); past the last piece it is straight. Several
+# [[shaft.routing]] entries make a schedule: each holds from at_s (plant time, s; the first
+# at 0), reached from the previous one linearly over ramp_s. The tendons' lengths and slack
+# are those of the catheter as first routed; re-routing changes their paths. The bench
+# routing here: a full loop of 70 mm radius and a quarter turn of 100 mm radius, 450 degrees
+# in all (an estimate of a catheter coiled on a test bed; the paper does not give its
+# routing).
+[[shaft.routing]]
+# From plant time 0 (s), reached at once (s).
+at_s = 0.0
+ramp_s = 0.0
+# Pieces from the handle (mm, deg, deg).
+pieces = [
+  { length_mm = 100.0, bend_deg = 0.0 },
+  { length_mm = 440.0, bend_deg = 360.0, toward_deg = 0.0 },
+  { length_mm = 100.0, bend_deg = 0.0 },
+  { length_mm = 160.0, bend_deg = 90.0, toward_deg = 90.0 },
+]
+
+[drift]
+# Slow drifts, so repeated trials differ as on a bench: friction (each tendon) and the bending
+# stiffness wander as Ornstein-Uhlenbeck processes of this relative RMS and time constant
+# (lubrication, temperature, the polymer's creep), and friction grows with use.
+friction_rms = 0.08  # estimate
+stiffness_rms = 0.03  # estimate
+time_constant_s = 60.0  # estimate
+# Relative growth of friction per metre of tendon travel at the spool (1/m).
+friction_wear_per_m = 0.02  # estimate
+seed = 11
 
 [catheter]
 # Bending section (10 Fr AcuNav-type): the plant's true values, unknown to the controller.
@@ -385,7 +545,7 @@ offset_y_mm = [0.03, 1.18, -0.02, -1.23]  # estimate
 stiffening_per_rad2 = 0.04  # estimate
 
 [tracker]
-# 6-DoF EM sensor at the tip (NDI Aurora-like).
+# 6-DoF EM sensor at the tip (NDI Aurora-like). Sample rate (Hz), at most 1 kHz.
 rate_hz = 40.0
 # RMS of the 3-D position error (mm) and of the orientation error's angle (deg).
 position_rms_mm = 0.5
@@ -443,7 +603,12 @@ impl PlantConfig {
     /// Checks every value; the error names the first offending key.
     pub fn validate(&self) -> Result<(), InvalidValue> {
         let s = &self.sim;
-        at_least("sim.substep_hz", s.substep_hz, MIN_SUBSTEP_HZ)?;
+        within(
+            "sim.substep_hz",
+            s.substep_hz,
+            MIN_SUBSTEP_HZ,
+            MAX_SUBSTEP_HZ,
+        )?;
         if !(1..=10).contains(&s.quasi_static_every) {
             return Err(invalid("sim.quasi_static_every", "must be in 1 ..= 10"));
         }
@@ -511,28 +676,19 @@ impl PlantConfig {
             "sheath.friction_coefficient",
             non_negative,
         )?;
-        each(&sh.wrap_angle_deg, "sheath.wrap_angle_deg", non_negative)?;
         each(&sh.coulomb_n, "sheath.coulomb_n", non_negative)?;
         each(
             &sh.viscous_n_s_per_m,
             "sheath.viscous_n_s_per_m",
             non_negative,
         )?;
-        for (i, (mu, wrap)) in sh
-            .friction_coefficient
-            .iter()
-            .zip(sh.wrap_angle_deg.iter())
-            .enumerate()
-        {
-            // Each node's capstan factor mu * wrap / nodes must stay below 1, or a node could
-            // hold any tension difference.
-            if mu * wrap.to_radians() / f64::from(t.friction_nodes) >= 1.0 {
-                return Err(invalid(
-                    &format!("sheath.friction_coefficient[{i}]"),
-                    "times sheath.wrap_angle_deg (rad) / tendons.friction_nodes must be < 1",
-                ));
-            }
-        }
+
+        self.validate_shaft()?;
+        let d = &self.drift;
+        within("drift.friction_rms", d.friction_rms, 0.0, 0.2)?;
+        within("drift.stiffness_rms", d.stiffness_rms, 0.0, 0.2)?;
+        within("drift.time_constant_s", d.time_constant_s, 1.0, 1e6)?;
+        within("drift.friction_wear_per_m", d.friction_wear_per_m, 0.0, 1.0)?;
 
         let c = &self.catheter;
         positive("catheter.length_mm", c.length_mm)?;
@@ -557,12 +713,125 @@ impl PlantConfig {
 
         let tr = &self.tracker;
         positive("tracker.rate_hz", tr.rate_hz)?;
+        if tr.rate_hz > MAX_TRACKER_HZ {
+            return Err(invalid(
+                "tracker.rate_hz",
+                &format!("must be <= {MAX_TRACKER_HZ}"),
+            ));
+        }
         if tr.rate_hz > s.substep_hz {
             return Err(invalid("tracker.rate_hz", "must be <= sim.substep_hz"));
         }
         non_negative("tracker.position_rms_mm", tr.position_rms_mm)?;
         non_negative("tracker.orientation_rms_deg", tr.orientation_rms_deg)?;
         Ok(())
+    }
+}
+
+impl PlantConfig {
+    /// The shaft: its length against the tendons', its stiffness, the tendons' offsets, and
+    /// every routing (times in order, pieces within the shaft and no sharper than
+    /// [`MAX_CURVATURE_PER_M`], each friction element's capstan factor below 1 at the largest
+    /// friction the drift can reach).
+    fn validate_shaft(&self) -> Result<(), InvalidValue> {
+        let sh = &self.shaft;
+        positive("shaft.length_mm", sh.length_mm)?;
+        positive("shaft.axial_stiffness_n", sh.axial_stiffness_n)?;
+        each(&sh.offset_x_mm, "shaft.offset_x_mm", finite)?;
+        each(&sh.offset_y_mm, "shaft.offset_y_mm", finite)?;
+        for (i, l) in self.tendons.length_m.iter().enumerate() {
+            // The handle's free length must stay (at least 1 mm).
+            if l * 1e3 < sh.length_mm + self.catheter.length_mm + 1.0 {
+                return Err(invalid(
+                    &format!("tendons.length_m[{i}]"),
+                    "must exceed shaft.length_mm + catheter.length_mm by at least 1 mm",
+                ));
+            }
+        }
+        if sh.routing.len() > MAX_ROUTINGS {
+            return Err(invalid(
+                "shaft.routing",
+                &format!("must have at most {MAX_ROUTINGS} entries"),
+            ));
+        }
+        let le = sh.length_mm * 1e-3 / f64::from(self.tendons.friction_nodes.max(1));
+        let mu_max = self
+            .sheath
+            .friction_coefficient
+            .iter()
+            .fold(0.0_f64, |m, v| m.max(*v))
+            * super::drift::MAX_SCALE;
+        let mut last_end = 0.0;
+        for (r, route) in sh.routing.iter().enumerate() {
+            let key = |k: &str| format!("shaft.routing[{r}].{k}");
+            non_negative(&key("at_s"), route.at_s)?;
+            non_negative(&key("ramp_s"), route.ramp_s)?;
+            if r == 0 && route.at_s != 0.0 {
+                return Err(invalid(&key("at_s"), "must be 0 for the first routing"));
+            }
+            if route.at_s < last_end {
+                return Err(invalid(
+                    &key("at_s"),
+                    "must be >= the previous routing's at_s + ramp_s",
+                ));
+            }
+            last_end = route.at_s + route.ramp_s;
+            if !last_end.is_finite() {
+                return Err(invalid(&key("ramp_s"), "must keep at_s + ramp_s finite"));
+            }
+            if route.pieces.len() > MAX_PIECES {
+                return Err(invalid(
+                    &key("pieces"),
+                    &format!("must have at most {MAX_PIECES} pieces"),
+                ));
+            }
+            let mut total = 0.0;
+            for (p, piece) in route.pieces.iter().enumerate() {
+                let pk = |k: &str| format!("shaft.routing[{r}].pieces[{p}].{k}");
+                let Piece {
+                    length_mm,
+                    bend_deg,
+                    toward_deg,
+                } = *piece;
+                positive(&pk("length_mm"), length_mm)?;
+                non_negative(&pk("bend_deg"), bend_deg)?;
+                finite(&pk("toward_deg"), toward_deg)?;
+                let kappa = bend_deg.to_radians() / (length_mm * 1e-3);
+                if kappa > MAX_CURVATURE_PER_M {
+                    return Err(invalid(
+                        &pk("bend_deg"),
+                        &format!(
+                            "per length must be at most {MAX_CURVATURE_PER_M} 1/m (a 5 mm radius)"
+                        ),
+                    ));
+                }
+                if mu_max * kappa * le >= 1.0 {
+                    return Err(invalid(
+                        &pk("bend_deg"),
+                        "is too sharp for the friction elements: sheath.friction_coefficient x \
+                         1.5 (drift) x curvature x element length must be < 1 (more \
+                         tendons.friction_nodes)",
+                    ));
+                }
+                total += length_mm;
+            }
+            if total > sh.length_mm * (1.0 + 1e-12) {
+                return Err(invalid(
+                    &key("pieces"),
+                    "must add up to at most shaft.length_mm",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn within(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), InvalidValue> {
+    finite(key, v)?;
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(invalid(key, &format!("must be in {lo} ..= {hi}")))
     }
 }
 
@@ -596,15 +865,6 @@ fn non_negative(key: &str, v: f64) -> Result<(), InvalidValue> {
         Ok(())
     } else {
         Err(invalid(key, "must be >= 0"))
-    }
-}
-
-fn at_least(key: &str, v: f64, min: f64) -> Result<(), InvalidValue> {
-    finite(key, v)?;
-    if v >= min {
-        Ok(())
-    } else {
-        Err(invalid(key, &format!("must be >= {min}")))
     }
 }
 

@@ -9,7 +9,7 @@
 //! [`Lanes::min`] and [`Lanes::max`] are the one-comparison forms (`a < b ? a : b`,
 //! `a > b ? a : b`) that the scalar code uses too.
 
-use core::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
+use core::ops::{Add, BitAnd, BitOr, BitXor, Div, Mul, Neg, Not, Sub};
 
 use wide::f64x4;
 
@@ -165,6 +165,12 @@ impl Mask {
         Lanes(self.0.bitselect(yes.0, no.0))
     }
 
+    /// Lane `i` of `yes` where lane `i` of the mask is set, else of `no`.
+    #[inline(always)]
+    pub fn select_mask(self, yes: Mask, no: Mask) -> Mask {
+        Mask(self.0.bitselect(yes.0, no.0))
+    }
+
     /// Lane `i` of `v` where lane `i` of the mask is set, else `0.0`: `select(v, 0)` by
     /// one bitwise and.
     #[inline(always)]
@@ -237,6 +243,14 @@ impl BitOr for Mask {
     #[inline(always)]
     fn bitor(self, rhs: Mask) -> Mask {
         Mask(self.0 | rhs.0)
+    }
+}
+
+impl BitXor for Mask {
+    type Output = Mask;
+    #[inline(always)]
+    fn bitxor(self, rhs: Mask) -> Mask {
+        Mask(self.0 ^ rhs.0)
     }
 }
 

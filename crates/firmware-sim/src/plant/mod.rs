@@ -2,15 +2,18 @@
 //!
 //! ```text
 //! drivers (cascade position loops) -> rods -> magnets -> 3:1 spools
-//!   -> elastic tendons with slack, in sheaths with stick-slip friction (hysteresis)
+//!   -> elastic tendons with slack, in sheaths through the proximal shaft with distributed
+//!      capstan friction (stick-slip per element; the shaft's routing bends and re-routes
+//!      on a schedule, changing the tendons' paths; it shortens under their load)
 //!   -> bending section (quasi-static moment balance, true parameters) -> tip pose
 //!   -> EM tracker (noisy, 40 Hz; a separate device)
 //! ```
 //!
 //! [`Plant::step`] advances one substep (at least 10 kHz): each driver computes its force from
-//! the encoder, each rod moves under driver force, tendon load and magnet attraction, each
-//! tendon's friction nodes relax to their stick-slip equilibrium (one Gauss-Seidel sweep), the
-//! bending section solves its moment balance, and the tracker samples when due.
+//! the encoder, each rod moves under driver force, tendon load and magnet attraction; every
+//! `sim.quasi_static_every` substeps each tendon's chain is solved to its exact stick-slip
+//! equilibrium ([`tendon`]) and the bending section solves its moment balance; the tracker
+//! samples when due. Friction and bending stiffness drift slowly ([`drift`]).
 //!
 //! The firmware reaches the plant only through [`crate::hal::Motors`] (implemented by
 //! [`Plant`] and by the borrowed [`MotorPort`]); the tracker and the truth accessors are for
@@ -20,8 +23,10 @@
 
 pub mod catheter;
 pub mod config;
+pub mod drift;
 pub mod lanes;
 pub mod motor;
+pub mod routing;
 pub mod tendon;
 pub mod tracker;
 
@@ -33,8 +38,11 @@ use zeroslack_core::geometry::{TipPose, tip_pose};
 use crate::hal::Motors;
 use catheter::Bending;
 pub use config::{InvalidValue, PlantConfig, PlantConfigError, TENDONS, default_toml};
+use drift::Drift;
 use lanes::Lanes;
 use motor::{Drives, MotorParams};
+use routing::{Schedule, arms_from_offsets_mm};
+pub use tendon::SolveStats;
 use tendon::{TendonParams, Tendons};
 use tracker::Tracker;
 pub use tracker::TrackerSample;
@@ -81,7 +89,21 @@ pub struct Plant {
     /// Substeps and time (s) since the last quasi-static solve.
     qs_count: u32,
     qs_elapsed: f64,
+    /// The shaft's routings, discretised for the sheath, and the phase last applied.
+    schedule: Schedule,
+    routing_phase: Option<(usize, bool)>,
+    /// Each element's wrap angle (rad) under the present routing.
+    wrap: Vec<f64>,
+    /// Nominal friction coefficients and the drift that scales them (and the bending
+    /// stiffness); quasi-static solves until the drift is next applied.
+    mu: Lanes,
+    drift: Drift,
+    drift_countdown: u32,
 }
+
+/// Quasi-static solves between updates of the drifts (10 ms at the default rates; they move
+/// over tens of seconds).
+const DRIFT_EVERY: u32 = 50;
 
 impl Default for Plant {
     /// The default plant ([`PlantConfig::default`], which is valid: tested).
@@ -126,31 +148,63 @@ impl Plant {
         let drives = Drives::new(m.contact_gap_mm.map(|g| g * 1e-3));
         let t = &config.tendons;
         let sh = &config.sheath;
-        let n = t.friction_nodes.max(1);
-        let nf = f64::from(n);
+        let shaft = &config.shaft;
+        let c = &config.catheter;
+        let n = t.friction_nodes.max(1) as usize;
+        let nf = n as f64;
+        let (ls, l0) = (shaft.length_mm * 1e-3, c.length_mm * 1e-3);
+        let le = ls / nf;
+        // Segment lengths: the handle's free length and half an element, whole elements, half
+        // an element and the bending section.
+        let seg_len = |i: usize, j: usize| -> f64 {
+            if j == 0 {
+                lane(&t.length_m, i) - ls - l0 + 0.5 * le
+            } else if j == n {
+                0.5 * le + l0
+            } else {
+                le
+            }
+        };
         let tendon_params = TendonParams {
-            k: Lanes::new(std::array::from_fn(|i| {
-                (nf + 1.0) * lane(&t.axial_stiffness_n, i) / lane(&t.length_m, i)
-            })),
+            k: (0..=n)
+                .map(|j| {
+                    Lanes::new(std::array::from_fn(|i| {
+                        lane(&t.axial_stiffness_n, i) / seg_len(i, j)
+                    }))
+                })
+                .collect(),
             slack: Lanes::new(t.slack_mm.map(|v| v * 1e-3)),
-            a: Lanes::new(std::array::from_fn(|i| {
-                0.5 * lane(&sh.friction_coefficient, i) * lane(&sh.wrap_angle_deg, i).to_radians()
-                    / nf
-            })),
             f: Lanes::new(sh.coulomb_n.map(|v| v / nf)),
             cv: Lanes::new(sh.viscous_n_s_per_m.map(|v| v / nf)),
+            sheath_len: (0..=n)
+                .map(|j| if j == 0 || j == n { 0.5 * le } else { le })
+                .collect(),
+            shaft_compliance: 1.0 / shaft.axial_stiffness_n,
         };
-        let tendons = Tendons::new(n as usize);
-        let c = &config.catheter;
+        let schedule = Schedule::new(
+            &shaft.routing,
+            ls,
+            n,
+            arms_from_offsets_mm(&shaft.offset_x_mm, &shaft.offset_y_mm),
+        );
+        let tendons = Tendons::new(n, tendon_params.slack);
         let bending = Bending::new(
-            c.length_mm * 1e-3,
+            l0,
             c.kb_nm2,
             [
                 Lanes::new(c.offset_y_mm.map(|y| -y * 1e-3)),
                 Lanes::new(c.offset_x_mm.map(|x| x * 1e-3)),
             ],
             c.stiffening_per_rad2,
-            tendon_params.k,
+            tendon_params.distal_k(),
+        );
+        let d = &config.drift;
+        let drift = Drift::new(
+            d.friction_rms,
+            d.stiffness_rms,
+            d.time_constant_s,
+            d.friction_wear_per_m,
+            d.seed,
         );
         let tr = &config.tracker;
         let tracker = Tracker::new(
@@ -159,7 +213,7 @@ impl Plant {
             tr.orientation_rms_deg.to_radians(),
             tr.seed,
         );
-        Self {
+        let mut plant = Self {
             substep: 1.0 / config.sim.substep_hz,
             time: 0.0,
             substeps: 0,
@@ -176,8 +230,45 @@ impl Plant {
             qs_every: config.sim.quasi_static_every.max(1),
             qs_count: 0,
             qs_elapsed: 0.0,
+            schedule,
+            routing_phase: None,
+            wrap: vec![0.0; n],
+            mu: Lanes::new(sh.friction_coefficient),
+            drift,
+            drift_countdown: 0,
             config,
+        };
+        plant.update_world(0.0);
+        plant
+    }
+
+    /// Applies the shaft's routing at time `t` (s) where it changed, and the drifts when due.
+    fn update_world(&mut self, t: f64) {
+        let phase = self.schedule.phase(t);
+        let rerouted = self.routing_phase != Some(phase) || phase.1;
+        if rerouted {
+            let d = self.schedule.at(t);
+            self.tendons.set_bend(&d.shortening, &self.tendon_params);
+            self.wrap = d.wrap;
+            self.routing_phase = Some(phase);
         }
+        if self.drift_countdown == 0 || rerouted {
+            let (friction, stiffness) = if self.drift.is_active() {
+                self.drift.scales(t)
+            } else {
+                (Lanes::splat(1.0), 1.0)
+            };
+            self.tendons.set_friction(self.mu * friction, &self.wrap);
+            self.bending.set_stiffness_scale(stiffness);
+            self.drift_countdown = DRIFT_EVERY;
+        }
+        self.drift_countdown -= 1;
+    }
+
+    /// How the tendons' friction solves went: steps, tridiagonal solves, the most any step
+    /// took and the steps that reached the bound ([`tendon::max_solves`]).
+    pub fn friction_stats(&self) -> SolveStats {
+        self.tendons.stats()
     }
 
     /// The configuration the plant was built from.
@@ -277,9 +368,11 @@ impl Plant {
             let h = self.qs_elapsed;
             self.qs_count = 0;
             self.qs_elapsed = 0.0;
+            self.update_world(self.time);
+            self.drift.track(self.tendon_ends);
             let ends = self.bending.tendon_ends();
             self.tendons
-                .relax(self.tendon_ends, ends, h, &self.tendon_params);
+                .solve(self.tendon_ends, ends, h, &self.tendon_params);
             self.bending.solve(self.tendons.last_nodes());
         }
         self.time += dt;

@@ -1,252 +1,472 @@
-//! An elastic tendon in a sheath with friction: the lumped stick-slip model of the
-//! tendon-sheath mechanism.
+//! Tendon-sheath transmission: elastic tendons with distributed friction along their sheaths
+//! through the proximal shaft, solved to exact quasi-static equilibrium at every step.
 //!
-//! The tendon is `n + 1` elastic segments of stiffness `k = (n + 1) EA / L` (N/m) between the
-//! proximal end (the spool, displacement `u_0`), `n` friction nodes (`u_1 .. u_n`) and the
-//! distal end in the bending section (`u_{n+1}`). Displacements are positive toward the
-//! motor (pulled). A segment carries `T_j = k max(u_j - u_{j+1} + p_j, 0)`: it never pushes,
-//! so a tendon paid out past its unloaded length goes slack. `p_0 = -slack` models the slack
-//! between spool and sheath at magnetic contact; the other segments start unloaded.
+//! # Discretisation
 //!
-//! Each node is massless and held by friction against the sheath. Where the sheath turns
-//! through `phi = wrap / n`, the capstan law `dT/ds = -mu T dphi/ds` gives a node a Coulomb
-//! capacity proportional to the local tension; with a tension-independent part `f` (seals,
-//! the sheath's own preload) a node sticks while
+//! The sheath (length `L`) is cut into `n` equal friction elements of length `l_e = L / n`;
+//! node `j = 1 ..= n` sits in the middle of element `j` and carries that element's friction.
+//! The tendon is `n + 1` elastic segments: segment 0 from the spool (displacement `u_0`, the
+//! free length `L_f` in the handle plus half an element), segments `1 .. n-1` of length `l_e`
+//! between nodes, segment `n` from node `n` to the tip (half an element plus the bending
+//! section). Displacements are positive toward the motor (pulled). Segment `j` of stiffness
+//! `k_j = EA / l_j` carries
 //!
 //! ```text
-//! |T_left - T_right| <= a (T_left + T_right) + f,   a = mu phi / 2,  f = coulomb / n
+//! T_j = k_j max(u_j - u_{j+1} + p_j, 0)
 //! ```
 //!
-//! and otherwise slides, against that capacity plus a viscous drag `c_v u'` of the lubricated
-//! contact (a rate-dependent part: tendon-sheath friction grows with sliding speed):
+//! (it never pushes: a tendon paid out past its unloaded length goes slack). The prestretch
+//! `p_j` is minus the shortening of the tendon's path over that segment: `p_0` holds `-slack`
+//! at magnetic contact; every segment holds `-d_i . int q ds`, the shaft's bend
+//! ([`super::routing`]), and `-eps_j l_s`, the shaft's axial compression under the tendons'
+//! load (`eps_j = sum_i T_ij / EA_shaft` over the segment's sheath length `l_s`).
+//!
+//! # Friction
+//!
+//! Coulomb friction along the contact, with the normal load of a tendon pressed into a curved
+//! sheath (`N = T kappa` per unit length, the capstan law `dT/ds = -+ mu kappa T`), plus a
+//! tension-independent part `f` (the sheath's own preload) and a small viscous part. Element
+//! `j` wraps the tendon through `phi_j = int |q| ds` and holds, with `a_j = mu phi_j / 2` (the
+//! trapezoidal rule of the capstan integral, second order in `phi_j`):
 //!
 //! ```text
-//! T_left - T_right = sign(u') (a (T_left + T_right) + f) + c_v u'
+//! stick:  |T_{j-1} - T_j| <= a_j (T_{j-1} + T_j) + f_j
+//! slip:   T_{j-1} - T_j = s (a_j (T_{j-1} + T_j) + f_j) + c_v,j v_j,   s = sign(v_j) = +-1
 //! ```
 //!
-//! This is the discretised capstan-friction model of tendon-sheath transmission (Kaneko et
-//! al. 1991; Do et al. 2015), with viscous drag: friction grows with tension and speed, the
-//! distal end lags the proximal one on pulling and leads it on release, and the lost motion
-//! on each reversal makes the hysteresis loop. Each substep makes one Gauss-Seidel sweep over
-//! the nodes and moves each to its exact local equilibrium, implicit in time
-//! (`u' = (u - u_prev) / dt`); tensions are piecewise linear in the node's position, so the
-//! equilibrium is closed form.
+//! with `v_j = (u_j - u_j^prev) / h` over the step `h`. Across a fully slipping sheath the
+//! tension ratio is `prod_j (1 - s a_j) / (1 + s a_j) -> exp(-s mu Phi)` as `n` grows.
 //!
-//! The four tendons are stored node-major ([`Tendons`]: node `j` of every tendon side by side)
-//! and node `j` of all four is updated together, so the four independent chains overlap in
-//! the processor (one chain alone is latency-bound).
+//! # Solve
+//!
+//! Every step solves the chain to its exact equilibrium by an active-set (complementarity)
+//! method: each node is stuck (`u_j = u_j^prev`), slipping toward the motor or away, each
+//! segment taut or slack. For a guessed set the equations are linear and tridiagonal (slip
+//! rows `-alpha u_{j-1} + (alpha + beta + c) u_j - beta u_{j+1} = r` with
+//! `alpha = k_{j-1} (1 - s a_j)`, `beta = k_j (1 + s a_j)`, `c = c_v / h`; stuck rows
+//! `u_j = u_j^prev`), diagonally dominant, and solved exactly by the Thomas algorithm. The
+//! set is then checked: a stuck node whose tension difference exceeds its capacity slips in
+//! its direction, a slipping node that moved against its direction sticks, a taut segment
+//! with negative stretch goes slack and a slack one with positive stretch taut; this repeats
+//! until the set is consistent. It starts from the previous step's set, which under a slow
+//! motion is right or one node off, so a step takes one or two solves. A front of slip (or of
+//! slack) advances by at least one element per solve, so a cold start (every node stuck, the
+//! spool pulled) takes up to `n + 1` solves; at most [`max_solves`]`(n) = n + 8` are made per
+//! step, and a step that reaches the bound keeps its last solve and is counted
+//! ([`SolveStats::unconverged`]; the tests check that count stays zero in every scenario).
+//!
+//! The four tendons are four lanes of one solve ([`Lanes`]), each with its own set; the
+//! chain is stored node-major.
 
-use super::lanes::Lanes;
+use super::lanes::{Lanes, Mask};
 
-/// Fixed values of the tendons in SI units, one lane per tendon.
+/// Most tridiagonal solves per step for `n` nodes: `n + 8` (see the module's documentation).
+pub fn max_solves(n: usize) -> u32 {
+    u32::try_from(n)
+        .unwrap_or(u32::MAX / 4)
+        .saturating_mul(4)
+        .saturating_add(8)
+}
+
+/// Solves after which each lane changes only its most proximal inconsistency per solve (a
+/// single-pivot rule: changing every inconsistency at once can cycle near slack segments).
+const FLIP_ALL_SOLVES: u32 = 4;
+
+/// A stuck node slips once its tension difference exceeds its capacity by this (N).
+const FORCE_TOL: f64 = 1e-10;
+/// A slipping node sticks once it moved against its direction by this (m); a segment changes
+/// between taut and slack once its stretch is past zero by this (m).
+const LENGTH_TOL: f64 = 1e-14;
+
+/// The tendons' fixed values in SI units, one lane per tendon.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TendonParams {
-    /// Segment stiffness `k = (n + 1) EA / L` (N/m).
-    pub k: Lanes,
+    /// Stiffness `k_j = EA / l_j` of each segment (N/m), proximal first (`n + 1`).
+    pub k: Vec<Lanes>,
     /// Slack at contact (m of tendon).
     pub slack: Lanes,
-    /// Capstan factor per node `a = mu phi / 2`.
-    pub a: Lanes,
-    /// Tension-independent friction per node (N).
+    /// Tension-independent friction of each element (N).
     pub f: Lanes,
-    /// Viscous drag per node (N*s/m).
+    /// Viscous drag of each element (N*s/m).
     pub cv: Lanes,
+    /// Length of sheath in each segment (m), proximal first (`n + 1`): what the shaft's
+    /// compression shortens.
+    pub sheath_len: Vec<f64>,
+    /// `1 / EA` of the shaft (1/N); 0 for an incompressible shaft.
+    pub shaft_compliance: f64,
 }
 
-/// The tendons' constants for the sweep at one time step: their parameters, the drag
-/// `c = c_v / dt` and the reciprocals of every piece's slope, so the sweep has no division.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Coeffs {
-    /// Time step (s) they were computed for; NaN before the first sweep.
-    dt: f64,
-    k: Lanes,
-    a: Lanes,
-    f: Lanes,
-    /// `c = c_v / dt` (N/m).
-    c: Lanes,
-    /// `1 / (2 k + c)`.
-    both: Lanes,
-    /// `1 / (k (1 - a) + c)`.
-    minus: Lanes,
-    /// `1 / (k (1 + a) + c)`.
-    plus: Lanes,
-}
+impl TendonParams {
+    /// Number of friction nodes.
+    pub fn nodes(&self) -> usize {
+        self.k.len().saturating_sub(1).max(1)
+    }
 
-impl Coeffs {
-    const UNSET: Self = Self {
-        dt: f64::NAN,
-        k: Lanes::splat(0.0),
-        a: Lanes::splat(0.0),
-        f: Lanes::splat(0.0),
-        c: Lanes::splat(0.0),
-        both: Lanes::splat(0.0),
-        minus: Lanes::splat(0.0),
-        plus: Lanes::splat(0.0),
-    };
-
-    fn new(dt: f64, p: &TendonParams) -> Self {
-        let (k, a, c) = (p.k, p.a, p.cv.map(|cv| cv / dt));
-        let one = Lanes::splat(1.0);
-        Self {
-            dt,
-            k,
-            a,
-            f: p.f,
-            c,
-            both: one / (2.0 * k + c),
-            minus: one / (k * (1.0 - a) + c),
-            plus: one / (k * (1.0 + a) + c),
-        }
+    /// Stiffness of the distal segments (N/m).
+    pub fn distal_k(&self) -> Lanes {
+        self.k.last().copied().unwrap_or_default()
     }
 }
 
-/// `max(x, 0)` by one comparison (a single `maxsd`; `f64::max` adds NaN handling).
-#[inline(always)]
-pub fn positive_part(x: f64) -> f64 {
-    if x > 0.0 { x } else { 0.0 }
+/// How the solves went since the tendons were built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SolveStats {
+    /// Steps solved.
+    pub steps: u64,
+    /// Tridiagonal solves made, over all steps.
+    pub solves: u64,
+    /// Most solves any step took.
+    pub most_solves: u32,
+    /// Steps that reached [`max_solves`] without a consistent set.
+    pub unconverged: u64,
+}
+
+/// The state of the four tendons.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tendons {
+    /// Node displacements (m), `n`.
+    u: Vec<Lanes>,
+    /// Node states: -1, 0 (stuck), +1 (slipping toward the motor), `n`.
+    slip: Vec<Lanes>,
+    /// Segment states, `n + 1`.
+    taut: Vec<Mask>,
+    /// Prestretch of each segment (m), `n + 1`: slack, the shaft's bend and compression.
+    pre: Vec<Lanes>,
+    /// Path shortening by the shaft's bend (m), `n + 1`.
+    bend: Vec<Lanes>,
+    /// Compressive strain of the shaft over each segment, `n + 1`.
+    strain: Vec<f64>,
+    /// Capstan factor `a_j = mu phi_j / 2` of each element, `n`.
+    a: Vec<Lanes>,
+    /// Thomas scratch: `g_j = beta_j / pivot_j` and the forward-substituted right side.
+    g: Vec<Lanes>,
+    d: Vec<Lanes>,
+    stats: SolveStats,
 }
 
 fn lane(v: &Lanes, l: usize) -> f64 {
     v.get(l).unwrap_or(0.0)
 }
 
-/// The state of the four tendons: node displacements (m), node-major.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Tendons {
-    nodes: Vec<Lanes>,
-    coeffs: Coeffs,
+/// `max(x, 0)` by one comparison.
+#[inline(always)]
+pub fn positive_part(x: f64) -> f64 {
+    if x > 0.0 { x } else { 0.0 }
 }
 
 impl Tendons {
-    /// Unloaded tendons with `n` friction nodes each (`n >= 1`).
-    pub fn new(n: usize) -> Self {
+    /// Unloaded, straight tendons with `n >= 1` friction nodes, all stuck and slack, slack
+    /// `slack` (m) on the proximal segment.
+    pub fn new(n: usize, slack: Lanes) -> Self {
+        let n = n.max(1);
+        let zero = Lanes::splat(0.0);
+        let mut pre = vec![zero; n + 1];
+        if let Some(p) = pre.first_mut() {
+            *p = -slack;
+        }
         Self {
-            nodes: vec![Lanes::splat(0.0); n.max(1)],
-            coeffs: Coeffs::UNSET,
+            u: vec![zero; n],
+            slip: vec![zero; n],
+            taut: vec![Mask::splat(false); n + 1],
+            pre,
+            bend: vec![zero; n + 1],
+            strain: vec![0.0; n + 1],
+            a: vec![zero; n],
+            g: vec![zero; n],
+            d: vec![zero; n],
+            stats: SolveStats::default(),
+        }
+    }
+
+    /// Number of friction nodes.
+    pub fn len(&self) -> usize {
+        self.u.len()
+    }
+
+    /// Always false: there is at least one node.
+    pub fn is_empty(&self) -> bool {
+        self.u.is_empty()
+    }
+
+    /// How the solves went.
+    pub fn stats(&self) -> SolveStats {
+        self.stats
+    }
+
+    /// Sets the friction: coefficient `mu` per tendon and the wrap angle `wrap` (rad) of each
+    /// element (`n` values; missing ones are straight).
+    pub fn set_friction(&mut self, mu: Lanes, wrap: &[f64]) {
+        for (j, a) in self.a.iter_mut().enumerate() {
+            *a = mu * (0.5 * wrap.get(j).copied().unwrap_or(0.0));
+        }
+    }
+
+    /// Sets the path shortening (m) of every segment by the shaft's bend (`n + 1` values).
+    pub fn set_bend(&mut self, shortening: &[Lanes], p: &TendonParams) {
+        for (j, b) in self.bend.iter_mut().enumerate() {
+            *b = shortening.get(j).copied().unwrap_or_default();
+        }
+        self.update_prestretch(p);
+    }
+
+    fn update_prestretch(&mut self, p: &TendonParams) {
+        for (j, pre) in self.pre.iter_mut().enumerate() {
+            let bend = self.bend.get(j).copied().unwrap_or_default();
+            let squeeze = self.strain.get(j).copied().unwrap_or(0.0)
+                * p.sheath_len.get(j).copied().unwrap_or(0.0);
+            let slack = if j == 0 { p.slack } else { Lanes::splat(0.0) };
+            *pre = -(slack + bend) - squeeze;
         }
     }
 
     /// Displacements (m) of every friction node of tendon `i`, proximal first.
     pub fn nodes(&self, i: usize) -> Vec<f64> {
-        self.nodes.iter().map(|n| lane(n, i)).collect()
+        self.u.iter().map(|n| lane(n, i)).collect()
     }
 
-    /// Displacements (m) of the first friction node of every tendon.
-    pub fn first_nodes(&self) -> Lanes {
-        self.nodes.first().copied().unwrap_or_default()
-    }
-
-    /// Displacements (m) of the last friction node of every tendon, where the distal segment
-    /// starts.
+    /// Where the distal segments start, as the bending section sees them (m): the last node's
+    /// displacement plus the distal segment's prestretch, so that the distal tension is
+    /// `k_n max(z - w, 0)`.
     pub fn last_nodes(&self) -> Lanes {
-        self.nodes.last().copied().unwrap_or_default()
+        self.u.last().copied().unwrap_or_default() + self.pre.last().copied().unwrap_or_default()
     }
 
     /// Tensions (N) of the proximal segments for proximal-end displacements `u0` (m): what the
-    /// spools (and through them the motors) feel. `T = k max(u0 - u_1 - slack, 0)`.
+    /// spools carry. `T_0 = k_0 max(u_0 - u_1 + p_0, 0)`.
     #[inline(always)]
     pub fn proximal_tensions(&self, u0: Lanes, p: &TendonParams) -> Lanes {
-        p.k * (u0 - self.first_nodes() - p.slack).positive_part()
+        let k0 = p.k.first().copied().unwrap_or_default();
+        let u1 = self.u.first().copied().unwrap_or_default();
+        let p0 = self.pre.first().copied().unwrap_or_default();
+        k0 * (u0 - u1 + p0).positive_part()
     }
 
-    /// Tensions (N) of the distal segments for distal-end displacements `w` (m): what pulls
-    /// on the bending section. `T = k max(u_n - w, 0)`.
+    /// Tensions (N) of the distal segments for distal-end displacements `w` (m).
     pub fn distal_tensions(&self, w: Lanes, p: &TendonParams) -> Lanes {
-        p.k * (self.last_nodes() - w).positive_part()
+        p.distal_k() * (self.last_nodes() - w).positive_part()
     }
 
     /// Tensions (N) of every segment of tendon `i`, proximal first, for end displacements
     /// `u0` and `w` (m).
     pub fn segment_tensions(&self, i: usize, u0: f64, w: f64, p: &TendonParams) -> Vec<f64> {
-        let k = lane(&p.k, i);
-        let mut out = Vec::with_capacity(self.nodes.len() + 1);
-        let mut left = u0 - lane(&p.slack, i);
-        for n in &self.nodes {
-            let u = lane(n, i);
-            out.push(k * positive_part(left - u));
-            left = u;
-        }
-        out.push(k * positive_part(left - w));
-        out
+        let n = self.u.len();
+        (0..=n)
+            .map(|j| {
+                let left = if j == 0 {
+                    u0
+                } else {
+                    self.u.get(j - 1).map_or(0.0, |v| lane(v, i))
+                };
+                let right = self.u.get(j).map_or(w, |v| lane(v, i));
+                let k = p.k.get(j).map_or(0.0, |v| lane(v, i));
+                let pre = self.pre.get(j).map_or(0.0, |v| lane(v, i));
+                k * positive_part(left - right + pre)
+            })
+            .collect()
     }
 
-    /// One Gauss-Seidel sweep over `dt` (s), proximal to distal: each node moves to its local
-    /// equilibrium given its neighbours, the ends at `u0` (proximal) and `w` (distal) (m).
+    /// Solves every tendon's chain to equilibrium over a step of `h` (s), proximal ends at
+    /// `u0` and distal ends at `w` (m), then relaxes the shaft's compression toward the new
+    /// tensions. Returns the number of tridiagonal solves made.
     #[inline(always)]
-    pub fn relax(&mut self, u0: Lanes, w: Lanes, dt: f64, p: &TendonParams) {
-        if self.coeffs.dt != dt {
-            self.coeffs = Coeffs::new(dt, p);
+    pub fn solve(&mut self, u0: Lanes, w: Lanes, h: f64, p: &TendonParams) -> u32 {
+        let c = p.cv * (1.0 / h);
+        let mut solves = 0;
+        let mut consistent = false;
+        let bound = max_solves(self.u.len());
+        while solves < bound {
+            solves += 1;
+            self.thomas(u0, w, c, p);
+            if !self.update_set(u0, w, p, solves <= FLIP_ALL_SOLVES) {
+                consistent = true;
+                break;
+            }
         }
-        let co = &self.coeffs;
-        // The proximal neighbour, with the first segment's prestretch (slack).
-        let mut left = u0 - p.slack;
-        let n = self.nodes.len();
+        // The shaft's compression: one Newton step of `eps = sum_i T_i / EA` per step, with
+        // the segment's own stiffness in the derivative (exact for one segment between fixed
+        // ends, an under-relaxation for the softer chain), so the strain follows the load
+        // within a few steps and never overshoots.
+        if p.shaft_compliance > 0.0 {
+            self.relax_compression(u0, w, p);
+        }
+        let s = &mut self.stats;
+        s.steps += 1;
+        s.solves += u64::from(solves);
+        s.most_solves = s.most_solves.max(solves);
+        if !consistent {
+            s.unconverged += 1;
+        }
+        solves
+    }
+
+    /// One Thomas solve of the chain for the present set. Stuck rows (and rows whose pivot
+    /// vanishes: a slipping piece held by no taut segment and no drag, which cannot move) keep
+    /// their node in place. The previous positions are the present ones.
+    #[inline(always)]
+    fn thomas(&mut self, u0: Lanes, w: Lanes, c: Lanes, p: &TendonParams) {
+        let n = self.u.len();
+        let zero = Lanes::splat(0.0);
+        let one = Lanes::splat(1.0);
+        let mut g_prev = zero;
+        let mut d_prev = zero;
         for j in 0..n {
-            let right = self.nodes.get(j + 1).copied().unwrap_or(w);
-            if let Some(u) = self.nodes.get_mut(j) {
-                *u = node_equilibrium(*u, left, right, co);
-                left = *u;
+            let (Some(&s), Some(&a), Some(&prev)) =
+                (self.slip.get(j), self.a.get(j), self.u.get(j))
+            else {
+                continue;
+            };
+            let (Some(&kl), Some(&kr)) = (p.k.get(j), p.k.get(j + 1)) else {
+                continue;
+            };
+            let (Some(&tl), Some(&tr)) = (self.taut.get(j), self.taut.get(j + 1)) else {
+                continue;
+            };
+            let (Some(&pl), Some(&pr)) = (self.pre.get(j), self.pre.get(j + 1)) else {
+                continue;
+            };
+            let alpha = tl.keep(kl * (one - s * a));
+            let beta = tr.keep(kr * (one + s * a));
+            let diag = alpha + beta + c;
+            let mut r = c * prev - s * p.f + alpha * pl - beta * pr;
+            // Known ends move to the right side.
+            let (alpha_in, beta_in) = (
+                if j == 0 {
+                    r = r + alpha * u0;
+                    zero
+                } else {
+                    alpha
+                },
+                if j + 1 == n {
+                    r = r + beta * w;
+                    zero
+                } else {
+                    beta
+                },
+            );
+            let pivot = diag - alpha_in * g_prev;
+            // A node between two slack segments feels no force: it stays. A frictionless node
+            // always slides (its rows for either sign are the same).
+            let free = a.eq(zero) & p.f.eq(zero);
+            let s = free.select(one, s);
+            let stuck = (s.eq(zero) | !pivot.gt(diag * 1e-12) | !(tl | tr)) & !(free & (tl | tr));
+            if let Some(sl) = self.slip.get_mut(j) {
+                *sl = stuck.select(zero, s);
+            }
+            let m = one / stuck.select(one, pivot);
+            let g = stuck.select(zero, beta_in * m);
+            let d = stuck.select(prev, (r + alpha_in * d_prev) * m);
+            if let (Some(gj), Some(dj)) = (self.g.get_mut(j), self.d.get_mut(j)) {
+                *gj = g;
+                *dj = d;
+            }
+            g_prev = g;
+            d_prev = d;
+        }
+        // Back substitution; `prev` is read before it is overwritten: keep the old positions
+        // for the set update in `d` (no longer needed as the right side).
+        let mut next = zero;
+        for j in (0..n).rev() {
+            if let (Some(u), Some(g), Some(d)) =
+                (self.u.get_mut(j), self.g.get(j), self.d.get_mut(j))
+            {
+                let new = *d + *g * next;
+                let old = *u;
+                *u = new;
+                // `d` now holds how far the node moved this solve, from where it was.
+                *d = new - old;
+                next = new;
             }
         }
     }
-}
 
-/// New positions of one node of every tendon, now at `u`, between segments ending at `left`
-/// (proximal, prestretch included) and `right` (distal), both of stiffness `k`.
-///
-/// With `T_l = k max(left - u, 0)` and `T_r = k max(u - right, 0)`: a node stays while
-/// `|T_l - T_r| <= a (T_l + T_r) + f`; otherwise, with `s = sign(T_l - T_r)`, it moves to the
-/// root of `h(u') = T_l - T_r - s (a (T_l + T_r) + f) - c (u' - u)` (`c = c_v / dt`), which
-/// is decreasing (`a < 1/2`) and linear on each piece (both segments taut, one slack): the
-/// piece whose root is consistent holds it. (Where both are slack `h = -s f - c (u' - u)`
-/// keeps the sign it has past `u`, so the root is never there.) Each candidate is computed in
-/// every lane and the first consistent one selected; the one-segment candidates only when some
-/// lane is neither stuck nor both-taut.
-#[inline(always)]
-fn node_equilibrium(u: Lanes, left: Lanes, right: Lanes, co: &Coeffs) -> Lanes {
-    let Coeffs {
-        k,
-        a,
-        f,
-        c,
-        both,
-        minus,
-        plus,
-        ..
-    } = *co;
-    let tl = k * (left - u).positive_part();
-    let tr = k * (u - right).positive_part();
-    let net = tl - tr;
-    let stuck = net.abs().le(a * (tl + tr) + f);
-    let pos = net.gt(Lanes::splat(0.0));
-    // Both taut: a (T_l + T_r) = a k (left - right) does not depend on u', and the root is
-    // `(k (left + right) - s a k (left - right) + c u - s f) / (2 k + c)`. It is computed for
-    // both signs before the sign is known, which takes the sign's wait off the node's chain
-    // of dependent operations; `s = +-1` only flips signs, so these are the IEEE values of
-    // the formula with `s` multiplied in.
-    let kp = k * (left + right);
-    let akd = a * k * (left - right);
-    let cu = c * u;
-    let b = pos.select((kp - akd + (cu - f)) * both, (kp + akd + (cu + f)) * both);
-    let b_fits = b.le(left) & b.ge(right);
-    // Under zero-slack control every segment is taut, so every lane is usually settled
-    // here; the one-segment pieces are for slack tendons.
-    if (stuck | b_fits).all() {
-        return stuck.select(u, b);
+    /// Checks the set against the solution just computed and changes what is inconsistent:
+    /// everything if `all`, else the most proximal inconsistency of each lane. Returns
+    /// whether anything changed in any lane. On entry `d_j` holds how far node `j`
+    /// moved in the solve from its position before it; a rejected solve is undone by
+    /// [`Self::thomas`] itself not being accepted: the positions are those of the last solve,
+    /// and the next solve starts from the positions *before* this step (kept in `u - d`).
+    #[inline(always)]
+    fn update_set(&mut self, u0: Lanes, w: Lanes, p: &TendonParams, all: bool) -> bool {
+        let n = self.u.len();
+        let zero = Lanes::splat(0.0);
+        let one = Lanes::splat(1.0);
+        let ltol = Lanes::splat(LENGTH_TOL);
+        let ftol = Lanes::splat(FORCE_TOL);
+        let mut changed = Mask::splat(false);
+        // Lanes that may still change in this pass.
+        let mut open = Mask::splat(true);
+        let mut tension_left = zero;
+        let mut left = u0;
+        for j in 0..=n {
+            let right = self.u.get(j).copied().unwrap_or(w);
+            let stretch = left - right + self.pre.get(j).copied().unwrap_or_default();
+            if let Some(t) = self.taut.get_mut(j) {
+                let now = t.select_mask(stretch.ge(-ltol), stretch.gt(ltol));
+                let flip = (now ^ *t) & open;
+                *t = flip.select_mask(now, *t);
+                changed = changed | flip;
+                if !all {
+                    open = open & !flip;
+                }
+            }
+            let tension = p.k.get(j).copied().unwrap_or_default() * stretch.positive_part();
+            // Node j - 1 sits between segments j - 1 and j.
+            if j > 0
+                && let (Some(s), Some(&a), Some(&moved)) = (
+                    self.slip.get_mut(j - 1),
+                    self.a.get(j - 1),
+                    self.d.get(j - 1),
+                )
+            {
+                let net = tension_left - tension;
+                let cap = a * (tension_left + tension) + p.f;
+                let stuck = Lanes::eq(*s, zero);
+                // Frictionless nodes have no set to choose (see `thomas`).
+                let open_here = open & !(a.eq(zero) & p.f.eq(zero));
+                let breaks = stuck & net.abs().gt(cap + ftol) & open_here;
+                let wrong_way = !stuck & (*s * moved).lt(-ltol) & open_here;
+                let sign = net.gt(zero).select(one, -one);
+                let new = breaks.select(sign, wrong_way.select(zero, *s));
+                changed = changed | breaks | wrong_way;
+                if !all {
+                    open = open & !(breaks | wrong_way);
+                }
+                *s = new;
+            }
+            tension_left = tension;
+            left = right;
+        }
+        if changed.any() {
+            // Undo this solve: the next one starts again from the step's initial positions.
+            for (u, d) in self.u.iter_mut().zip(self.d.iter()) {
+                *u = *u - *d;
+            }
+            true
+        } else {
+            false
+        }
     }
-    let s = pos.select(Lanes::splat(1.0), Lanes::splat(-1.0));
-    let cu = cu - s * f;
-    // Only the proximal segment taut (u' <= left, u' <= right): slope k (1 - s a) + c.
-    let lo = (k * (1.0 - s * a) * left + cu) * pos.select(minus, plus);
-    let lo_fits = lo.le(left) & lo.le(right);
-    // Only the distal segment taut (u' >= left, u' >= right): slope k (1 + s a) + c.
-    let ro = (k * (1.0 + s * a) * right + cu) * pos.select(plus, minus);
-    let ro_fits = ro.ge(left) & ro.ge(right);
-    // No consistent piece is unreachable for consistent inputs; then it stays put.
-    let moved = ro_fits.select(ro, u);
-    let moved = lo_fits.select(lo, moved);
-    let moved = b_fits.select(b, moved);
-    stuck.select(u, moved)
+
+    fn relax_compression(&mut self, u0: Lanes, w: Lanes, p: &TendonParams) {
+        let n = self.u.len();
+        let mut left = u0;
+        for j in 0..=n {
+            let right = self.u.get(j).copied().unwrap_or(w);
+            let k = p.k.get(j).copied().unwrap_or_default();
+            let pre = self.pre.get(j).copied().unwrap_or_default();
+            let stretch = left - right + pre;
+            let taut = stretch.gt(Lanes::splat(0.0));
+            let load: f64 = (k * stretch.positive_part()).to_array().iter().sum();
+            let stiff: f64 = taut.keep(k).to_array().iter().sum();
+            let ls = p.sheath_len.get(j).copied().unwrap_or(0.0);
+            if let Some(eps) = self.strain.get_mut(j) {
+                let target = load * p.shaft_compliance;
+                *eps += (target - *eps) / (1.0 + ls * stiff * p.shaft_compliance);
+            }
+            left = right;
+        }
+        self.update_prestretch(p);
+    }
 }
 
 #[cfg(test)]
@@ -254,114 +474,74 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::indexing_slicing)]
     use super::*;
 
-    /// Node update of lane 0 with drag `c_v / dt = c`.
-    fn node(u: f64, left: f64, right: f64, c: f64, p: &TendonParams) -> f64 {
-        let mut q = p.clone();
-        q.cv = Lanes::splat(c * 1e-4);
-        let co = Coeffs::new(1e-4, &q);
-        let s = Lanes::splat;
-        node_equilibrium(s(u), s(left), s(right), &co).to_array()[0]
-    }
-
-    fn params(a: f64, f: f64) -> TendonParams {
+    /// `n` nodes, segments of stiffness `k` each, no slack, incompressible shaft.
+    fn params(n: usize, k: f64, f: f64, cv: f64) -> TendonParams {
         TendonParams {
-            k: Lanes::splat(1000.0),
+            k: vec![Lanes::splat(k); n + 1],
             slack: Lanes::splat(0.0),
-            a: Lanes::splat(a),
             f: Lanes::splat(f),
-            cv: Lanes::splat(0.0),
+            cv: Lanes::splat(cv),
+            sheath_len: vec![0.1; n + 1],
+            shaft_compliance: 0.0,
         }
     }
 
-    const K: f64 = 1000.0;
-
     #[test]
-    fn frictionless_node_sits_midway() {
-        let p = params(0.0, 0.0);
-        assert!((node(0.0, 2e-3, 0.0, 0.0, &p) - 1e-3).abs() < 1e-15);
-    }
-
-    #[test]
-    fn sliding_node_holds_the_friction_capacity() {
-        let p = params(0.1, 0.2);
-        // Left pulled by 1 mm: T_l = 1 N at u = 0 > cap = 0.1 + 0.2; slides.
-        let u = node(0.0, 1e-3, 0.0, 0.0, &p);
-        let tl = K * (1e-3 - u);
-        let tr = K * u;
-        assert!(((tl - tr) - (0.1 * (tl + tr) + 0.2)).abs() < 1e-12);
-        // Then it sticks where it is.
-        assert_eq!(node(u, 1e-3, 0.0, 0.0, &p), u);
-        // Left moved back a little: still stuck.
-        assert_eq!(node(u, 0.9e-3, 0.0, 0.0, &p), u);
-    }
-
-    #[test]
-    fn slack_side_slides_until_friction_balances_one_tension() {
-        let p = params(0.0, 0.3);
-        // Distal segment slack (its end beyond the node), proximal pulled by 1 N: the node
-        // slides until T_l = f.
-        let u = node(0.0, 1e-3, 5e-3, 0.0, &p);
-        assert!((K * (1e-3 - u) - 0.3).abs() < 1e-12);
-        // The mirror case: pulled distally with the proximal segment slack.
-        let u = node(0.0, -5e-3, -1e-3, 0.0, &p);
-        assert!((K * (u + 1e-3) - 0.3).abs() < 1e-12);
-    }
-
-    #[test]
-    fn capstan_ratio_across_a_node() {
-        // Pure capstan friction: sliding proximal, T_r / T_l = (1 - a) / (1 + a).
-        let a = 0.05;
-        let p = params(a, 0.0);
-        let u = node(0.0, 2e-3, 0.0, 0.0, &p);
-        let tl = K * (2e-3 - u);
-        let tr = K * u;
-        assert!((tr / tl - (1.0 - a) / (1.0 + a)).abs() < 1e-12);
-    }
-
-    #[test]
-    fn viscous_drag_balances_the_excess_force() {
-        let p = params(0.0, 0.2);
-        let c = 0.5 / 1e-4;
-        let u = node(0.0, 1e-3, 0.0, c, &p);
-        // T_l - T_r - f = c_v (u - 0) / dt.
-        let net = K * (1e-3 - u) - K * u;
-        assert!((net - 0.2 - c * u).abs() < 1e-12);
-        // Drag slows it: less motion than without.
-        let u0 = node(0.0, 1e-3, 0.0, 0.0, &p);
-        assert!(u > 0.0 && u < u0);
-        // Between two slack segments a node feels nothing and stays.
-        assert_eq!(node(0.0, -1e-3, 1e-3, c, &params(0.0, 0.1)), 0.0);
-        // Pulled distally out of that gap: it stops where the distal tension equals
-        // f + drag, inside the distal-only piece.
-        let u = node(2e-3, 0.0, 1e-3, c, &params(0.0, 0.1));
-        let tr = K * (u - 1e-3);
-        assert!(u > 1e-3 && u < 2e-3);
-        assert!((tr - 0.1 - c * (2e-3 - u)).abs() < 1e-12);
-    }
-
-    #[test]
-    fn relaxation_converges_to_the_static_profile() {
-        // Pulled 2 mm against a fixed distal end, frictionless: uniform stretch.
-        let p = params(0.0, 0.0);
-        let mut t = Tendons::new(4);
-        for _ in 0..500 {
-            t.relax(Lanes::splat(2e-3), Lanes::splat(0.0), 1e-4, &p);
+    fn frictionless_chain_stretches_uniformly() {
+        let p = params(4, 1000.0, 0.0, 0.0);
+        let mut t = Tendons::new(4, Lanes::splat(0.0));
+        t.set_friction(Lanes::splat(0.0), &[0.0; 4]);
+        t.solve(Lanes::splat(2e-3), Lanes::splat(0.0), 1e-4, &p);
+        for v in t.segment_tensions(2, 2e-3, 0.0, &p) {
+            assert!((v - 1000.0 * 2e-3 / 5.0).abs() < 1e-12, "{v}");
         }
-        let tensions = t.segment_tensions(2, 2e-3, 0.0, &p);
-        for v in &tensions {
-            assert!((v - K * 2e-3 / 5.0).abs() < 1e-9, "{tensions:?}");
-        }
-        assert!((t.proximal_tensions(Lanes::splat(2e-3), &p).to_array()[1] - 0.4).abs() < 1e-9);
-        assert!((t.distal_tensions(Lanes::splat(0.0), &p).to_array()[3] - 0.4).abs() < 1e-9);
+        assert_eq!(t.stats().unconverged, 0);
     }
 
     #[test]
-    fn slack_tendon_carries_nothing() {
-        let mut p = params(0.0, 0.0);
+    fn sliding_node_holds_its_capacity_and_then_sticks() {
+        // One node, a = 0.1, f = 0.2: pulled by 1 mm it slides until T_l - T_r = cap.
+        let p = params(1, 1000.0, 0.2, 0.0);
+        let mut t = Tendons::new(1, Lanes::splat(0.0));
+        t.set_friction(Lanes::splat(0.1), &[2.0]);
+        t.solve(Lanes::splat(1e-3), Lanes::splat(0.0), 1e-4, &p);
+        let s = t.segment_tensions(0, 1e-3, 0.0, &p);
+        assert!(
+            (s[0] - s[1] - (0.1 * (s[0] + s[1]) + 0.2)).abs() < 1e-9,
+            "{s:?}"
+        );
+        let u = t.nodes(0)[0];
+        // Moved back a little: it sticks where it is.
+        t.solve(Lanes::splat(0.9e-3), Lanes::splat(0.0), 1e-4, &p);
+        assert_eq!(t.nodes(0)[0], u);
+    }
+
+    #[test]
+    fn fully_slipping_chain_holds_the_discrete_capstan_ratio() {
+        let n = 8;
+        let p = params(n, 5000.0, 0.0, 0.0);
+        let mut t = Tendons::new(n, Lanes::splat(0.0));
+        let a = 0.02;
+        t.set_friction(Lanes::splat(1.0), &vec![2.0 * a; n]);
+        // Pull far enough that every node slips.
+        for k in 1..=100 {
+            t.solve(Lanes::splat(k as f64 * 2e-5), Lanes::splat(0.0), 1e-4, &p);
+        }
+        let s = t.segment_tensions(1, 2e-3, 0.0, &p);
+        for w in s.windows(2) {
+            assert!((w[1] / w[0] - (1.0 - a) / (1.0 + a)).abs() < 1e-9, "{s:?}");
+        }
+        assert_eq!(t.stats().unconverged, 0);
+    }
+
+    #[test]
+    fn a_slack_tendon_carries_nothing() {
+        let mut p = params(3, 1000.0, 0.1, 0.0);
         p.slack = Lanes::splat(1e-3);
-        let mut t = Tendons::new(3);
-        for _ in 0..200 {
-            t.relax(Lanes::splat(0.8e-3), Lanes::splat(0.0), 1e-4, &p);
+        let mut t = Tendons::new(3, p.slack);
+        t.set_friction(Lanes::splat(0.1), &[0.5; 3]);
+        for _ in 0..10 {
+            t.solve(Lanes::splat(0.8e-3), Lanes::splat(0.0), 1e-4, &p);
         }
         assert!(
             t.segment_tensions(0, 0.8e-3, 0.0, &p)

@@ -25,7 +25,13 @@ pub const DEG: f64 = std::f64::consts::PI / 180.0;
 
 /// The paper's validation trajectory: 60 degrees amplitude, 8 s period, 2 cycles, 2 s ease.
 pub fn paper_sinusoid(axis: Axis) -> Sinusoid {
-    Sinusoid::new(axis, 60.0 * DEG, 8.0, 2.0, 0.0, 2.0).unwrap()
+    sinusoid(axis, 8.0)
+}
+
+/// The paper's trajectory at another period (s): 60 degrees, 2 cycles, 2 s ease (as
+/// `zeroslack experiment --period-s` runs it).
+pub fn sinusoid(axis: Axis, period_s: f64) -> Sinusoid {
+    Sinusoid::new(axis, 60.0 * DEG, period_s, 2.0, 0.0, 2.0).unwrap()
 }
 
 /// One tracker observation against the target.
@@ -137,19 +143,47 @@ pub fn pretension(plant: &mut Plant, tmin: f64, ratio: f64) -> [f64; 4] {
 /// sinusoid with `ControlStep` (controller's default calibration) every 1 ms, motors at
 /// `offset + Setpoint.motor`, the plant integrating at its own substep.
 pub fn run_zero_slack(config: PlantConfig, axis: Axis, compensation: CompensatorConfig) -> Run {
-    let params = CatheterParams::<4>::default();
-    let mut plant = Plant::new(config).unwrap();
-    engage(&mut plant);
-    let pos = pretension(&mut plant, params.tmin, params.spool_ratio);
-    let mut zero = ControlStep::<4>::new(params, &CompensatorConfig::None).unwrap();
-    let at_zero = zero.step([0.0, 0.0], TICK).unwrap();
-    let offsets: [f64; 4] = std::array::from_fn(|i| pos[i] - at_zero.motor[i]);
-    let mut ctrl = ControlStep::<4>::new(params, &compensation).unwrap();
-    let traj = paper_sinusoid(axis);
-    drive(&mut plant, &traj, params.l0, |t| {
-        let sp = ctrl.step(traj.sample(t), TICK).unwrap();
-        std::array::from_fn(|i| offsets[i] + sp.motor[i])
-    })
+    ZeroSlack::new(config, CatheterParams::<4>::default()).run(&paper_sinusoid(axis), compensation)
+}
+
+/// A plant engaged and pretensioned under zero-slack control, on which trials run one after
+/// the other (as the experiment runs them on one board).
+pub struct ZeroSlack {
+    pub plant: Plant,
+    params: CatheterParams<4>,
+    offsets: [f64; 4],
+}
+
+impl ZeroSlack {
+    /// Engages and pretensions `config`'s plant with the controller's calibration `params`.
+    pub fn new(config: PlantConfig, params: CatheterParams<4>) -> Self {
+        Self::with_pretension(config, params, params.tmin)
+    }
+
+    /// [`Self::new`] with the tendons pretensioned to `tension` (N) at the spools.
+    pub fn with_pretension(config: PlantConfig, params: CatheterParams<4>, tension: f64) -> Self {
+        let mut plant = Plant::new(config).unwrap();
+        engage(&mut plant);
+        let pos = pretension(&mut plant, tension, params.spool_ratio);
+        let mut zero = ControlStep::<4>::new(params, &CompensatorConfig::None).unwrap();
+        let at_zero = zero.step([0.0, 0.0], TICK).unwrap();
+        let offsets: [f64; 4] = std::array::from_fn(|i| pos[i] - at_zero.motor[i]);
+        Self {
+            plant,
+            params,
+            offsets,
+        }
+    }
+
+    /// One trial of `traj` with `compensation`.
+    pub fn run(&mut self, traj: &Sinusoid, compensation: CompensatorConfig) -> Run {
+        let mut ctrl = ControlStep::<4>::new(self.params, &compensation).unwrap();
+        let offsets = self.offsets;
+        drive(&mut self.plant, traj, self.params.l0, |t| {
+            let sp = ctrl.step(traj.sample(t), TICK).unwrap();
+            std::array::from_fn(|i| offsets[i] + sp.motor[i])
+        })
+    }
 }
 
 /// Motor displacement (m) per radian of bend for a knob drive, from the controller's linear
@@ -256,6 +290,20 @@ fn drive(
 }
 
 impl Run {
+    /// The trajectory's period (s): the window holds two cycles.
+    pub fn period(&self) -> f64 {
+        0.5 * (self.window.1 - self.window.0)
+    }
+
+    /// Mean absolute error (rad) of the noiseless angle over the dense record.
+    pub fn truth_mae(&self) -> f64 {
+        self.dense
+            .iter()
+            .map(|d| (d.truth - d.desired).abs())
+            .sum::<f64>()
+            / self.dense.len().max(1) as f64
+    }
+
     /// Mean absolute angle error (rad) over the tracker samples in the window.
     pub fn angle_mae(&self) -> f64 {
         self.obs
@@ -276,7 +324,8 @@ impl Run {
         let nb = 181;
         let mut sum = [vec![0.0; nb], vec![0.0; nb]];
         let mut cnt = [vec![0usize; nb], vec![0usize; nb]];
-        let start = self.window.0 + 2.0; // first peak: a quarter period after the start
+        // First peak: a quarter period after the start of the window.
+        let start = self.window.0 + 0.25 * self.period();
         for w in self.dense.windows(2) {
             let (a, b) = (w[0], w[1]);
             if b.t < start {

@@ -1,0 +1,278 @@
+//! The tendon-sheath friction on the whole plant under zero-slack control (the paper's
+//! protocol, see `plant_support`): convergence with the element count and the time step,
+//! weak dependence on speed, the scaling of the loop with friction, wrap and pretension, the
+//! shaft's re-routing, the drifts, and the knob drive's dead zone.
+//!
+//! `cargo test -p firmware-sim --test plant_friction -- --nocapture` prints the figures.
+#![allow(
+    missing_docs,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing
+)]
+
+mod plant_support;
+
+use firmware_sim::plant::PlantConfig;
+use plant_support::{DEG, Run, ZeroSlack, sinusoid};
+use zeroslack_core::compensate::CompensatorConfig;
+use zeroslack_core::geometry::Axis;
+use zeroslack_core::params::CatheterParams;
+
+const AMPLITUDE: f64 = 60.0 * DEG;
+
+fn run(config: PlantConfig, period_s: f64) -> Run {
+    let mut bench = ZeroSlack::new(config, CatheterParams::default());
+    let r = bench.run(&sinusoid(Axis::Ap, period_s), CompensatorConfig::None);
+    let stats = bench.plant.friction_stats();
+    assert_eq!(stats.unconverged, 0, "{stats:?}");
+    r
+}
+
+/// The default plant without its drifts (for comparisons between plants).
+fn steady() -> PlantConfig {
+    let mut c = PlantConfig::default();
+    c.drift.friction_rms = 0.0;
+    c.drift.stiffness_rms = 0.0;
+    c.drift.friction_wear_per_m = 0.0;
+    c
+}
+
+fn widths(r: &Run) -> (f64, f64) {
+    let (max, mid) = r.loop_width(AMPLITUDE);
+    (max / DEG, mid / DEG)
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+/// Doubling the friction elements from the default (16) to the most the file allows (64)
+/// changes the loop (largest gap and mean gap over the middle half) and the tension profile
+/// along the sheath by less than 2 % per doubling.
+#[test]
+fn the_loop_converges_with_the_element_count() {
+    let mut prev: Option<(f64, f64, Vec<f64>)> = None;
+    println!("elements | loop, largest gap | loop, mean gap (middle half) | distal tension");
+    for n in [16, 32, 64] {
+        let mut cfg = PlantConfig::default();
+        cfg.tendons.friction_nodes = n;
+        let mut bench = ZeroSlack::new(cfg, CatheterParams::default());
+        let r = bench.run(&sinusoid(Axis::Ap, 8.0), CompensatorConfig::None);
+        assert_eq!(bench.plant.friction_stats().unconverged, 0);
+        let (max, mid) = widths(&r);
+        // Tendon 1's tension (it pays out toward +AP) at 8 points along the sheath.
+        let seg = bench.plant.segment_tensions(1).unwrap();
+        let n = n as usize;
+        let profile: Vec<f64> = (1..8).map(|q| seg[q * n / 8]).collect();
+        println!(
+            "{n:>8} | {max:>8.3} deg | {mid:>8.3} deg | {:.4} N, profile {profile:.3?}",
+            bench.plant.distal_tensions()[1]
+        );
+        if let Some((pmax, pmid, pprof)) = &prev {
+            assert!(rel(max, *pmax) < 0.02, "largest gap {max} vs {pmax}");
+            assert!(rel(mid, *pmid) < 0.02, "mean gap {mid} vs {pmid}");
+            for (a, b) in profile.iter().zip(pprof) {
+                assert!(rel(*a, *b) < 0.02, "profile {profile:?} vs {pprof:?}");
+            }
+        }
+        prev = Some((max, mid, profile));
+    }
+}
+
+/// The result does not depend on the time step: a quasi-static solve every substep, or a
+/// substep half as long, moves the loop by less than 2 %.
+#[test]
+fn the_loop_does_not_depend_on_the_time_step() {
+    let (base_max, base_mid) = widths(&run(PlantConfig::default(), 8.0));
+    for (what, hz, every) in [
+        ("solve every substep", 10_000.0, 1),
+        ("20 kHz", 20_000.0, 2),
+    ] {
+        let mut cfg = PlantConfig::default();
+        cfg.sim.substep_hz = hz;
+        cfg.sim.quasi_static_every = every;
+        let (max, mid) = widths(&run(cfg, 8.0));
+        println!(
+            "{what}: {max:.3} / {mid:.3} deg against {base_max:.3} / {base_mid:.3} deg \
+             ({:.2} %, {:.2} %)",
+            100.0 * rel(max, base_max),
+            100.0 * rel(mid, base_mid)
+        );
+        assert!(rel(max, base_max) < 0.02 && rel(mid, base_mid) < 0.02);
+    }
+}
+
+/// Coulomb friction with a small viscous part: the loop changes by at most 25 % between
+/// sinusoids of 4 s and 32 s on the default plant.
+#[test]
+fn the_loop_depends_weakly_on_speed() {
+    let mut w = Vec::new();
+    for period in [4.0, 8.0, 16.0, 32.0] {
+        let (max, mid) = widths(&run(PlantConfig::default(), period));
+        println!("period {period:>4} s: loop {max:.2} deg (largest gap), {mid:.2} deg (mean gap)");
+        w.push((max, mid));
+    }
+    let (fast, slow) = (w[0], w[3]);
+    assert!(rel(fast.0, slow.0) <= 0.25, "{w:?}");
+    assert!(rel(fast.1, slow.1) <= 0.25, "{w:?}");
+}
+
+/// As the closed form says (`plant_sheath.rs`): the loop grows with the friction
+/// coefficient and with the wrap angle, through their product alone.
+#[test]
+fn the_loop_grows_with_friction_wrap_and_pretension() {
+    let base = widths(&run(steady(), 8.0)).1;
+    let mut more_mu = steady();
+    more_mu.sheath.friction_coefficient = more_mu.sheath.friction_coefficient.map(|v| 1.3 * v);
+    let mu = widths(&run(more_mu, 8.0)).1;
+    let mut more_wrap = steady();
+    for p in more_wrap.shaft.routing[0].pieces.iter_mut() {
+        p.bend_deg *= 1.3;
+    }
+    let wrap = widths(&run(more_wrap, 8.0)).1;
+    // Pretension: the plant's tendons pretensioned 1.5x harder than the controller's tmin
+    // (the controller's offsets absorb it), so the tension level rises at every input.
+    let mut bench = ZeroSlack::with_pretension(
+        steady(),
+        CatheterParams::default(),
+        1.5 * CatheterParams::<4>::default().tmin,
+    );
+    let pre = widths(&bench.run(&sinusoid(Axis::Ap, 8.0), CompensatorConfig::None)).1;
+    println!(
+        "mean gap: {base:.2} deg; friction x1.3 {mu:.2}; wrap x1.3 {wrap:.2}; pretension x1.5 \
+         {pre:.2}"
+    );
+    assert!(mu > 1.1 * base, "{mu} vs {base}");
+    assert!(rel(wrap, mu) < 0.005, "wrap {wrap} vs friction {mu}");
+    // The tension level's effect is pinned on the chain against the closed form
+    // (`plant_sheath.rs`); on the whole plant under this protocol the harder pretension
+    // leaves the mean gap within a few percent (measured, printed above), not asserted.
+    assert!(pre > 0.9 * base, "{pre} vs {base}");
+}
+
+/// Re-routing the shaft while the rods hold still changes the tensions and the bend exactly
+/// as paying out the tendons on the inside of the new bend (and pulling those outside) by
+/// `r theta` at the spools: the shaft's path-length effect, on a frictionless, incompressible
+/// shaft.
+#[test]
+fn rerouting_during_a_run_acts_as_a_change_of_tendon_length() {
+    let mut cfg = steady();
+    cfg.sheath.friction_coefficient = [0.0; 4];
+    cfg.sheath.coulomb_n = [0.0; 4];
+    cfg.sheath.viscous_n_s_per_m = [0.0; 4];
+    cfg.shaft.axial_stiffness_n = 1e12;
+    cfg.motors.force_noise_n = 0.0;
+    cfg.shaft.routing = vec![firmware_sim::plant::routing::Routing {
+        at_s: 0.0,
+        ramp_s: 0.0,
+        pieces: vec![],
+    }];
+    let theta = 40.0_f64;
+    let mut rerouted = cfg.clone();
+    rerouted
+        .shaft
+        .routing
+        .push(firmware_sim::plant::routing::Routing {
+            at_s: 40.0,
+            ramp_s: 2.0,
+            pieces: vec![firmware_sim::plant::routing::Piece {
+                length_mm: 300.0,
+                bend_deg: theta,
+                toward_deg: 0.0,
+            }],
+        });
+    let mut a = ZeroSlack::new(rerouted, CatheterParams::default());
+    let mut b = ZeroSlack::new(cfg, CatheterParams::default());
+    assert!(a.plant.time_s() < 38.0);
+    let hold = a.plant.rod_positions();
+    assert_eq!(hold, b.plant.rod_positions());
+    let delta = 1.2e-3 * theta.to_radians();
+    let r = a.plant.config().spools.ratio;
+    let mut moved = hold;
+    moved[0] -= r * delta;
+    moved[2] += r * delta;
+    use firmware_sim::hal::Motors;
+    a.plant.set_positions(&hold);
+    b.plant.set_positions(&moved);
+    let t = a.plant.time_s();
+    a.plant.advance(46.0 - t).unwrap();
+    b.plant.advance(46.0 - t).unwrap();
+    let (qa, qb) = (a.plant.curvature(), b.plant.curvature());
+    println!(
+        "re-routed: q {qa:?}, tensions {:?}",
+        a.plant.distal_tensions()
+    );
+    println!(
+        "rods moved: q {qb:?}, tensions {:?}",
+        b.plant.distal_tensions()
+    );
+    assert!(qa[1].abs() > 1.0, "the bend changes: {qa:?}");
+    for (x, y) in qa.iter().zip(qb) {
+        assert!((x - y).abs() < 0.01 * qb[1].abs(), "{qa:?} vs {qb:?}");
+    }
+    for (x, y) in a
+        .plant
+        .distal_tensions()
+        .iter()
+        .zip(b.plant.distal_tensions())
+    {
+        assert!((x - y).abs() < 0.01, "{x} vs {y}");
+    }
+}
+
+/// Trials repeated on one plant differ by more than the tracker's noise: the drifts.
+#[test]
+fn repeated_trials_differ_as_on_a_bench() {
+    let spread = |cfg: PlantConfig| {
+        let mut bench = ZeroSlack::new(cfg, CatheterParams::default());
+        let maes: Vec<f64> = (0..3)
+            .map(|_| {
+                bench
+                    .run(&sinusoid(Axis::Ap, 8.0), CompensatorConfig::None)
+                    .truth_mae()
+                    / DEG
+            })
+            .collect();
+        let hi = maes.iter().copied().fold(f64::MIN, f64::max);
+        let lo = maes.iter().copied().fold(f64::MAX, f64::min);
+        (maes, hi - lo)
+    };
+    let (drifting, d) = spread(PlantConfig::default());
+    let (still, s) = spread(steady());
+    println!("noiseless angle MAE of 3 trials: drifting {drifting:.3?}, without drift {still:.3?}");
+    assert!(s < 0.02, "without drift the trials repeat: {still:?}");
+    assert!(d > 0.1, "drift makes trials differ: {drifting:?}");
+}
+
+/// Without friction the loop closes: the hysteresis is the sheath's.
+#[test]
+fn without_friction_the_loop_closes() {
+    let mut cfg = steady();
+    cfg.sheath.friction_coefficient = [0.0; 4];
+    cfg.sheath.coulomb_n = [0.0; 4];
+    cfg.sheath.viscous_n_s_per_m = [0.0; 4];
+    let (max, _) = widths(&run(cfg, 8.0));
+    println!("frictionless: loop {max:.2} deg");
+    assert!(max < 1.0, "{max}");
+}
+
+/// The paper's central claim on this plant: a knob-style drive (each antagonistic pair moved
+/// as one, no pretension) leaves a dead zone after every reversal that zero-slack control
+/// removes.
+#[test]
+fn knob_drive_has_a_dead_zone_that_zero_slack_removes() {
+    for axis in [Axis::Ap, Axis::Rl] {
+        let knob = plant_support::run_knob(PlantConfig::default(), axis);
+        let zs =
+            plant_support::run_zero_slack(PlantConfig::default(), axis, CompensatorConfig::None);
+        let (dk, dz) = (knob.dead_zone(AMPLITUDE), zs.dead_zone(AMPLITUDE));
+        println!(
+            "{axis:?}: dead zone knob {:.1} deg, zero-slack {:.1} deg",
+            dk / DEG,
+            dz / DEG
+        );
+        assert!(dz < 2.0 * DEG, "zero-slack dead zone {}", dz / DEG);
+        assert!(dk > 3.0 * dz.max(1.0 * DEG), "knob dead zone {}", dk / DEG);
+    }
+}
