@@ -10,8 +10,11 @@ use firmware_sim::hal::Motors;
 use firmware_sim::plant::tracker::quat_angle;
 use firmware_sim::plant::{Plant, PlantConfig};
 
-/// A bent, resting plant (so the pose is not the trivial one).
-fn bent_plant(cfg: PlantConfig) -> Plant {
+/// A bent, resting plant (so the pose is not the trivial one), its sheaths frictionless so
+/// that the pull reaches the tip.
+fn bent_plant(mut cfg: PlantConfig) -> Plant {
+    cfg.sheath.friction_coefficient = [0.0; 4];
+    cfg.sheath.coulomb_n = [0.0; 4];
     let mut plant = Plant::new(cfg).unwrap();
     plant.set_enabled(true);
     let c = plant.contact_positions();

@@ -347,7 +347,7 @@ impl Default for ShaftConfig {
         };
         Self {
             length_mm: 850.0,
-            axial_stiffness_n: 20_000.0,
+            axial_stiffness_n: 100_000.0,
             offset_x_mm: [1.2, 0.0, -1.2, 0.0],
             offset_y_mm: [0.0, 1.2, 0.0, -1.2],
             routing: vec![Routing {
@@ -493,9 +493,10 @@ viscous_n_s_per_m = [10.0, 10.0, 10.0, 10.0]  # estimate
 # Length (mm): a 90 cm working length less the bending section.
 length_mm = 850.0  # estimate
 # Axial stiffness EA (N): it shortens by (total tendon tension) x length / EA. A braided
-# polymer wall of ~5 mm^2 (10 Fr, 3.3 mm outside) at ~1 GPa is ~5 kN; steerable shafts are
-# built stiffer against exactly this compression (braid, compression coils), taken as 4x.
-axial_stiffness_n = 20000.0  # estimate
+# polymer wall of ~5 mm^2 (10 Fr, 3.3 mm outside) at ~1 GPa would be ~5 kN and shorten by
+# ~0.6 mm under 4 N; steerable shafts carry closed-pitch steel compression coils against
+# exactly this (~0.5 mm^2 of steel at 200 GPa: ~100 kN).
+axial_stiffness_n = 100000.0  # estimate
 # Where the tendons run in the shaft (mm from its axis): the wall lumens of the bending
 # section's nominal layout (DESIGN.md: 1.2 mm at 0/90/180/270 degrees).
 offset_x_mm = [1.2, 0.0, -1.2, 0.0]  # estimate

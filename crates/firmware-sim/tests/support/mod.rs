@@ -18,14 +18,15 @@ use zeroslack_core::protocol::{
     StatusReport, TRAJ_POINTS_MAX, Telemetry, TrajPoint,
 };
 
-/// The default plant with a tenth of its sheath friction (and a twentieth of its viscous
-/// drag): the default plant's friction currently drops the paying-out tendon below
-/// `tmin / 2` while tracking (being recalibrated); tests of the state machine that are not
-/// about friction use this one so that the default calibration tracks without a fault.
+/// The default plant with a fiftieth of its capstan friction (friction x wrap about 0.03), a
+/// tenth of its tension-independent friction and a twentieth of its viscous drag: the
+/// default plant's friction drops the paying-out tendon below `tmin / 2` while tracking;
+/// tests of the state machine that are not about friction use this one so that the default
+/// calibration tracks without a fault.
 pub fn quiet_plant() -> PlantConfig {
     let mut p = PlantConfig::default();
     for v in p.sheath.friction_coefficient.iter_mut() {
-        *v *= 0.1;
+        *v *= 0.02;
     }
     for v in p.sheath.coulomb_n.iter_mut() {
         *v *= 0.1;
@@ -33,6 +34,11 @@ pub fn quiet_plant() -> PlantConfig {
     for v in p.sheath.viscous_n_s_per_m.iter_mut() {
         *v *= 0.05;
     }
+    // Nor do they need the bench's drifts or the shaft's compression.
+    p.drift.friction_rms = 0.0;
+    p.drift.stiffness_rms = 0.0;
+    p.drift.friction_wear_per_m = 0.0;
+    p.shaft.axial_stiffness_n = 1e12;
     p
 }
 
