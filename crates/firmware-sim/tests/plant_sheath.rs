@@ -52,7 +52,9 @@
     missing_docs,
     clippy::unwrap_used,
     clippy::expect_used,
-    clippy::indexing_slicing
+    clippy::indexing_slicing,
+    clippy::panic,
+    clippy::needless_range_loop
 )]
 
 use firmware_sim::plant::lanes::Lanes;

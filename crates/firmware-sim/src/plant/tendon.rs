@@ -49,18 +49,23 @@
 //! its direction, a slipping node that moved against its direction sticks, a taut segment
 //! with negative stretch goes slack and a slack one with positive stretch taut; this repeats
 //! until the set is consistent. It starts from the previous step's set, which under a slow
-//! motion is right or one node off, so a step takes one or two solves. A front of slip (or of
-//! slack) advances by at least one element per solve, so a cold start (every node stuck, the
-//! spool pulled) takes up to `n + 1` solves; at most [`max_solves`]`(n) = n + 8` are made per
-//! step, and a step that reaches the bound keeps its last solve and is counted
-//! ([`SolveStats::unconverged`]; the tests check that count stays zero in every scenario).
+//! motion is right or one node off, so a step takes one or two solves (1.4 on average over the
+//! paper's protocol). The first [`FLIP_ALL_SOLVES`] solves change every inconsistency at
+//! once; after that each lane changes only its most proximal one per solve (a single-pivot
+//! rule: changing all at once can cycle where slack segments meet slipping nodes). A front
+//! of slip or of slack advances by at least one element per solve, so a cold start (every
+//! node stuck, the spool pulled) takes about `n` solves. At most [`max_solves`]`(n) = 4 n + 8`
+//! are made per step; a step that reaches the bound keeps its last solve and is counted
+//! ([`SolveStats::unconverged`]; every test that runs the plant asserts that count is zero).
+//! Nodes without friction slide always (either sign gives the same equations), and a node
+//! between two slack segments stays: neither has a set to search.
 //!
 //! The four tendons are four lanes of one solve ([`Lanes`]), each with its own set; the
 //! chain is stored node-major.
 
 use super::lanes::{Lanes, Mask};
 
-/// Most tridiagonal solves per step for `n` nodes: `n + 8` (see the module's documentation).
+/// Most tridiagonal solves per step for `n` nodes: `4 n + 8` (see the module's documentation).
 pub fn max_solves(n: usize) -> u32 {
     u32::try_from(n)
         .unwrap_or(u32::MAX / 4)
@@ -70,7 +75,7 @@ pub fn max_solves(n: usize) -> u32 {
 
 /// Solves after which each lane changes only its most proximal inconsistency per solve (a
 /// single-pivot rule: changing every inconsistency at once can cycle near slack segments).
-const FLIP_ALL_SOLVES: u32 = 4;
+pub const FLIP_ALL_SOLVES: u32 = 4;
 
 /// A stuck node slips once its tension difference exceeds its capacity by this (N).
 const FORCE_TOL: f64 = 1e-10;
