@@ -1,11 +1,14 @@
 //! Quick timing of the plant alone (not a benchmark: see `benches/plant.rs`).
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
-use firmware_sim::hal::Motors;
 use firmware_sim::plant::{Plant, PlantConfig};
 use std::time::Instant;
+use zeroslack_firmware::hal::Motors;
 
 fn main() {
-    let n: u32 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(16);
+    let n: u32 = std::env::args()
+        .nth(1)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(16);
     let mut cfg = PlantConfig::default();
     cfg.tendons.friction_nodes = n;
     let mut plant = Plant::new(cfg).unwrap();

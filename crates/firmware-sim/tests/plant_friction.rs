@@ -192,7 +192,7 @@ fn rerouting_during_a_run_acts_as_a_change_of_tendon_length() {
     let mut moved = hold;
     moved[0] -= r * delta;
     moved[2] += r * delta;
-    use firmware_sim::hal::Motors;
+    use zeroslack_firmware::hal::Motors;
     a.plant.set_positions(&hold);
     b.plant.set_positions(&moved);
     let t = a.plant.time_s();
