@@ -6,11 +6,19 @@
 //! firmware-sim --listen 127.0.0.1:7373 --speed 10 ten times real time
 //! firmware-sim --plant my-plant.toml              another world
 //! firmware-sim --print-default-plant              the default plant file
+//! ZEROSLACK_TOKEN=secret firmware-sim --listen 0.0.0.0:7373   reachable from other machines
+//! firmware-sim --listen 0.0.0.0:7373 --token-file /etc/zeroslack/token
 //! ```
+//!
+//! The board listens on loopback unless told otherwise; on any other address it requires a
+//! pre-shared token, read from `--token-file` or the environment variable `ZEROSLACK_TOKEN`
+//! (never from a flag, which any user sees in `ps`); hosts present it with the same variable.
 //!
 //! See [`firmware_sim::server`] for pacing and hosts, [`firmware_sim::tracker_server`] for the
 //! tracker's line format. Exit status: 0 on a clean stop, 1 when the server fails, 2 for bad
 //! arguments or a bad plant file.
+
+#![forbid(unsafe_code)]
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -46,6 +54,33 @@ struct Args {
     /// Print the default plant file and exit.
     #[arg(long)]
     print_default_plant: bool,
+    /// File holding the pre-shared token TCP hosts must present (first line; default: the
+    /// environment variable ZEROSLACK_TOKEN). Required to listen on a non-loopback address.
+    #[arg(long, value_name = "FILE")]
+    token_file: Option<PathBuf>,
+}
+
+/// The token from `--token-file` or `ZEROSLACK_TOKEN`, if any; an empty one is refused.
+fn token(file: Option<&std::path::Path>) -> Result<Option<String>, String> {
+    let token = match file {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| format!("--token-file {}: {e}", path.display()))?;
+            let line = text.lines().next().unwrap_or("").trim().to_owned();
+            if line.is_empty() {
+                return Err(format!("--token-file {}: the file is empty", path.display()));
+            }
+            Some(line)
+        }
+        None => std::env::var("ZEROSLACK_TOKEN")
+            .ok()
+            .map(|t| t.trim().to_owned())
+            .filter(|t| !t.is_empty()),
+    };
+    if token.as_ref().is_some_and(|t| t.len() > 200 || t.contains(char::is_whitespace)) {
+        return Err("the token must be at most 200 characters without spaces".to_owned());
+    }
+    Ok(token)
 }
 
 /// The tracker's default address: the board's host with the port + 1.
@@ -73,9 +108,23 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         Some(path) => PlantConfig::load(path).map_err(|e| usage(e.to_string()))?,
         None => PlantConfig::default(),
     };
+    let token = token(args.token_file.as_deref()).map_err(usage)?;
+    if !args.pty {
+        let addr: SocketAddr = args
+            .listen
+            .parse()
+            .map_err(|e| usage(format!("--listen {}: {e} (give IP:PORT)", args.listen)))?;
+        if !addr.ip().is_loopback() && token.is_none() {
+            return Err(usage(format!(
+                "--listen {addr}: not a loopback address, so hosts must present a pre-shared \
+                 token: set ZEROSLACK_TOKEN or give --token-file"
+            )));
+        }
+    }
     let config = ServerConfig {
         plant,
         speed: args.speed,
+        token,
         ..ServerConfig::default()
     };
     let board = if args.pty {

@@ -10,8 +10,20 @@
 //! **Hosts.** The board keeps running and keeps its state whether a host is connected or
 //! not, like a real board when its cable is pulled: the next host finds it as the last one
 //! left it (holding after the watchdog fired, say). Over TCP one host is served at a time; a
-//! second host that connects while one is connected is **refused**: its connection is
-//! accepted and closed at once, so it reads end-of-file before any byte. A pty is a device,
+//! second host that connects while one is connected is **refused**: it is sent one line,
+//! `firmware-sim: refused: another host is connected ...`, and its connection closed.
+//!
+//! **Access.** With a pre-shared token ([`ServerConfig::token`]; the binary requires one when
+//! it listens on anything but loopback) a TCP host must open with the line
+//! `ZSAUTH <token>\n` ([`AUTH_PREFIX`]) within [`AUTH_TIMEOUT`]; one that does not, or gives
+//! another token, is sent `firmware-sim: refused: ...` and closed, counted in
+//! [`Snapshot::hosts_unauthorised`] and logged on stderr. Without a token the line is
+//! optional (skipped when sent). The token is compared in constant time.
+//!
+//! **Input limits.** A frame longer than the protocol's largest is dropped by the board's
+//! decoder (counted as oversize); the server reads a host's bytes only while fewer than
+//! [`RX_BACKLOG`] wait for the board, so a host that sends faster than the board reads is
+//! slowed by TCP's flow control instead of growing the board's buffer. A pty is a device,
 //! not a connection: whoever opens it talks to the board, and output nobody reads is
 //! discarded once the pty's buffer is full (a host should open a session with `Hello`, which
 //! is answered with its own session id, and ignore what arrives before).
@@ -49,6 +61,14 @@ use crate::tracker_server::TrackerPort;
 pub const MAX_BURST: u32 = 50;
 /// Bytes of board output kept for a host that does not read fast enough.
 pub const TX_BACKLOG: usize = 256 * 1024;
+/// Bytes from the host waiting for the board beyond which the server stops reading the host.
+pub const RX_BACKLOG: usize = 64 * 1024;
+/// How a TCP host's authentication line starts; the token and a newline follow.
+pub const AUTH_PREFIX: &[u8] = b"ZSAUTH ";
+/// Longest authentication line (bytes).
+pub const AUTH_LINE_MAX: usize = 256;
+/// How long a TCP host has to authenticate when a token is required.
+pub const AUTH_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// What the server simulates and how fast.
 #[derive(Debug, Clone)]
@@ -61,6 +81,8 @@ pub struct ServerConfig {
     pub firmware: FirmwareConfig,
     /// Simulated seconds per wall-clock second: 1 = real time, 10 = ten times faster.
     pub speed: f64,
+    /// The pre-shared token a TCP host must present, if any (see the module docs).
+    pub token: Option<String>,
 }
 
 impl Default for ServerConfig {
@@ -70,6 +92,7 @@ impl Default for ServerConfig {
             calibration: CatheterParams::default(),
             firmware: FirmwareConfig::default(),
             speed: 1.0,
+            token: None,
         }
     }
 }
@@ -181,14 +204,82 @@ impl BoardPort {
     }
 }
 
+/// Where a TCP host is in its authentication.
+#[derive(Debug)]
+enum Auth {
+    /// Bytes received so far, before the board sees any.
+    Pending(Vec<u8>),
+    /// Authenticated (or no token required): bytes go to the board.
+    Done,
+}
+
+/// A connected TCP host.
+#[derive(Debug)]
+struct Host {
+    stream: TcpStream,
+    auth: Auth,
+    since: Instant,
+}
+
+/// `a == b` in time independent of where they differ.
+fn same_token(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// What the authentication of `pending` (the host's first bytes) decides.
+#[derive(Debug, PartialEq, Eq)]
+enum Verdict {
+    /// Not enough bytes yet.
+    Wait,
+    /// Accepted: these bytes (after the line, if any) go to the board.
+    Accept(Vec<u8>),
+    /// Refused, with why.
+    Refuse(&'static str),
+}
+
+fn authenticate(pending: &[u8], token: Option<&str>) -> Verdict {
+    let n = pending.len().min(AUTH_PREFIX.len());
+    let prefixed = pending.get(..n) == AUTH_PREFIX.get(..n);
+    if !prefixed {
+        return match token {
+            Some(_) => Verdict::Refuse("this board requires a pre-shared token (ZEROSLACK_TOKEN)"),
+            None => Verdict::Accept(pending.to_vec()),
+        };
+    }
+    let Some(end) = pending.iter().position(|b| *b == b'\n') else {
+        return if pending.len() > AUTH_LINE_MAX {
+            Verdict::Refuse("authentication line too long")
+        } else {
+            Verdict::Wait
+        };
+    };
+    let line = pending.get(AUTH_PREFIX.len()..end).unwrap_or(&[]);
+    let rest = pending.get(end + 1..).unwrap_or(&[]).to_vec();
+    match token {
+        None => Verdict::Accept(rest),
+        Some(t) if same_token(t.as_bytes(), line.trim_ascii()) => Verdict::Accept(rest),
+        Some(_) => Verdict::Refuse("wrong token"),
+    }
+}
+
+/// Sends `why` to a refused host as one line and closes its connection.
+fn refuse(mut stream: TcpStream, why: &str) {
+    let _ = stream.set_nonblocking(false);
+    let _ = stream.set_write_timeout(Some(Duration::from_millis(100)));
+    let _ = stream.write_all(format!("firmware-sim: refused: {why}\n").as_bytes());
+    let _ = stream.shutdown(std::net::Shutdown::Both);
+}
+
 /// The board's link to its host: the port and the connected host, if any.
 #[derive(Debug)]
 struct HostLink {
     port: BoardPort,
-    host: Option<TcpStream>,
+    host: Option<Host>,
+    token: Option<String>,
     backlog: Vec<u8>,
     hosts_served: u64,
     hosts_refused: u64,
+    hosts_unauthorised: u64,
     dropped_bytes: u64,
 }
 
@@ -197,18 +288,34 @@ fn would_block(e: &io::Error) -> bool {
 }
 
 impl HostLink {
-    fn new(port: BoardPort) -> io::Result<Self> {
+    fn new(port: BoardPort, token: Option<String>) -> io::Result<Self> {
         if let BoardPort::Tcp(l) = &port {
             l.set_nonblocking(true)?;
         }
         Ok(Self {
             port,
             host: None,
+            token,
             backlog: Vec::new(),
             hosts_served: 0,
             hosts_refused: 0,
+            hosts_unauthorised: 0,
             dropped_bytes: 0,
         })
+    }
+
+    /// Whether a host is connected and authenticated (a pty always is).
+    fn connected(&self) -> bool {
+        match self.port {
+            BoardPort::Tcp(_) => matches!(
+                self.host,
+                Some(Host {
+                    auth: Auth::Done,
+                    ..
+                })
+            ),
+            BoardPort::Pty(_) => true,
+        }
     }
 
     /// Accepts a waiting host (or refuses it when one is connected).
@@ -218,20 +325,26 @@ impl HostLink {
         };
         loop {
             match listener.accept() {
-                Ok((stream, _)) => {
+                Ok((stream, peer)) => {
                     if self.host.is_some() {
-                        // Refused: closed at once (the host reads end-of-file).
                         self.hosts_refused += 1;
-                        drop(stream);
+                        eprintln!("firmware-sim: refused {peer}: another host is connected");
+                        refuse(
+                            stream,
+                            "another host is connected to this board; try again when it disconnects",
+                        );
                         continue;
                     }
                     if stream.set_nonblocking(true).is_err() {
                         continue;
                     }
                     let _ = stream.set_nodelay(true);
-                    self.host = Some(stream);
+                    self.host = Some(Host {
+                        stream,
+                        auth: Auth::Pending(Vec::new()),
+                        since: Instant::now(),
+                    });
                     self.backlog.clear();
-                    self.hosts_served += 1;
                 }
                 Err(e) if e.kind() == ErrorKind::Interrupted => {}
                 Err(_) => break,
@@ -239,14 +352,59 @@ impl HostLink {
         }
     }
 
-    /// Moves what the host sent into the board.
+    /// Feeds a host's first bytes to the authentication; moves what follows it to the board.
+    fn authenticate(&mut self, bytes: &[u8], sim: &mut Simulator) {
+        let Some(host) = self.host.as_mut() else {
+            return;
+        };
+        let Auth::Pending(pending) = &mut host.auth else {
+            sim.host_write(bytes);
+            return;
+        };
+        pending.extend_from_slice(bytes);
+        let verdict = authenticate(pending, self.token.as_deref());
+        let verdict = match verdict {
+            Verdict::Wait if self.token.is_some() && host.since.elapsed() > AUTH_TIMEOUT => {
+                Verdict::Refuse("no token within the time allowed")
+            }
+            v => v,
+        };
+        match verdict {
+            Verdict::Wait => {}
+            Verdict::Accept(rest) => {
+                host.auth = Auth::Done;
+                self.hosts_served += 1;
+                sim.host_write(&rest);
+            }
+            Verdict::Refuse(why) => {
+                self.hosts_unauthorised += 1;
+                if let Some(h) = self.host.take() {
+                    let peer = h
+                        .stream
+                        .peer_addr()
+                        .map_or_else(|_| "a host".to_owned(), |a| a.to_string());
+                    eprintln!("firmware-sim: refused {peer}: {why}");
+                    refuse(h.stream, why);
+                }
+            }
+        }
+    }
+
+    /// Moves what the host sent into the board, while the board keeps up.
     fn receive(&mut self, sim: &mut Simulator) {
         let mut buf = [0u8; 4096];
         let mut gone = false;
+        if self.host.is_some() {
+            // A host that waits to authenticate but sends nothing is timed out here.
+            self.authenticate(&[], sim);
+        }
         for _ in 0..16 {
+            if sim.host_pending() >= RX_BACKLOG {
+                break;
+            }
             let r = match (&self.port, self.host.as_mut()) {
                 (BoardPort::Pty(p), _) => (&p.master).read(&mut buf),
-                (BoardPort::Tcp(_), Some(s)) => s.read(&mut buf),
+                (BoardPort::Tcp(_), Some(h)) => h.stream.read(&mut buf),
                 (BoardPort::Tcp(_), None) => return,
             };
             match r {
@@ -254,7 +412,13 @@ impl HostLink {
                     gone = matches!(self.port, BoardPort::Tcp(_));
                     break;
                 }
-                Ok(n) => sim.host_write(buf.get(..n).unwrap_or(&[])),
+                Ok(n) => {
+                    let bytes = buf.get(..n).unwrap_or(&[]);
+                    match self.port {
+                        BoardPort::Pty(_) => sim.host_write(bytes),
+                        BoardPort::Tcp(_) => self.authenticate(bytes, sim),
+                    }
+                }
                 Err(e) if e.kind() == ErrorKind::Interrupted => {}
                 Err(e) if would_block(&e) => break,
                 Err(_) => {
@@ -275,11 +439,7 @@ impl HostLink {
 
     /// Sends what the board wrote, keeping up to [`TX_BACKLOG`] bytes for a slow host.
     fn send(&mut self, out: &[u8]) {
-        let connected = match self.port {
-            BoardPort::Tcp(_) => self.host.is_some(),
-            BoardPort::Pty(_) => true,
-        };
-        if !connected {
+        if !self.connected() {
             return;
         }
         if self.backlog.len() + out.len() <= TX_BACKLOG {
@@ -293,7 +453,7 @@ impl HostLink {
             let rest = self.backlog.get(written..).unwrap_or(&[]);
             let r = match (&self.port, self.host.as_mut()) {
                 (BoardPort::Pty(p), _) => (&p.master).write(rest),
-                (BoardPort::Tcp(_), Some(s)) => s.write(rest),
+                (BoardPort::Tcp(_), Some(h)) => h.stream.write(rest),
                 (BoardPort::Tcp(_), None) => break,
             };
             match r {
@@ -337,6 +497,12 @@ pub struct Snapshot {
     pub hosts_served: u64,
     /// Hosts refused because another was connected.
     pub hosts_refused: u64,
+    /// Hosts refused for a missing or wrong token.
+    pub hosts_unauthorised: u64,
+    /// The tick at which the board entered its present state.
+    pub state_since: u32,
+    /// The board's tension estimates (N), spool side.
+    pub tension_n: [f64; TENDONS],
 }
 
 /// The board, its links and its clock.
@@ -348,6 +514,8 @@ pub struct Server {
     speed: f64,
     stop: Arc<AtomicBool>,
     snapshot: Arc<Mutex<Snapshot>>,
+    state: BoardState,
+    state_since: u32,
 }
 
 impl Server {
@@ -368,14 +536,19 @@ impl Server {
             host_connected: false,
             hosts_served: 0,
             hosts_refused: 0,
+            hosts_unauthorised: 0,
+            state_since: 0,
+            tension_n: [0.0; TENDONS],
         };
         Ok(Self {
             sim,
-            link: HostLink::new(board)?,
+            link: HostLink::new(board, config.token)?,
             tracker,
             speed: config.speed,
             stop: Arc::new(AtomicBool::new(false)),
             snapshot: Arc::new(Mutex::new(snapshot)),
+            state: snapshot.state,
+            state_since: 0,
         })
     }
 
@@ -409,11 +582,22 @@ impl Server {
             state: self.sim.firmware().state(),
             fault: self.sim.firmware().fault(),
             tick: self.sim.board_tick(),
-            host_connected: self.link.host.is_some(),
+            host_connected: self.link.connected() && self.link.host.is_some(),
             hosts_served: self.link.hosts_served,
             hosts_refused: self.link.hosts_refused,
+            hosts_unauthorised: self.link.hosts_unauthorised,
+            state_since: self.state_since,
+            tension_n: self.tensions(),
         };
         *self.snapshot.lock().unwrap_or_else(PoisonError::into_inner) = s;
+    }
+
+    fn tensions(&self) -> [f64; TENDONS] {
+        let mut out = [0.0; TENDONS];
+        for (o, t) in out.iter_mut().zip(self.sim.firmware().status().tension_n.iter()) {
+            *o = f64::from(*t);
+        }
+        out
     }
 
     /// Runs until the stop flag is set; returns the simulator as it was left.
@@ -433,6 +617,11 @@ impl Server {
                 self.sim.tick()?;
                 done += 1;
                 burst += 1;
+                let state = self.sim.firmware().state();
+                if state != self.state {
+                    self.state = state;
+                    self.state_since = self.sim.board_tick().wrapping_sub(1);
+                }
             }
             out.clear();
             self.sim.host_read(&mut out);

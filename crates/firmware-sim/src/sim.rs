@@ -164,6 +164,11 @@ impl Simulator {
         self.to_board.extend(bytes);
     }
 
+    /// Bytes the host has written that the board has not read yet.
+    pub fn host_pending(&self) -> usize {
+        self.to_board.len()
+    }
+
     /// Moves every byte the board has sent into `out`.
     pub fn host_read(&mut self, out: &mut Vec<u8>) {
         if out.is_empty() {

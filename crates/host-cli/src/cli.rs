@@ -1,4 +1,5 @@
-//! The command line: `zeroslack experiment | calibrate | stream | status | report`.
+//! The command line: `zeroslack experiment | calibrate | stream | status | clear-fault | stop |
+//! report | recover`.
 //!
 //! Flags carry their unit in their name (`--amplitude-deg`, `--period-s`). Numbers are checked
 //! as they are parsed (finite, positive where it matters), so a bad flag ends with clap's usage
@@ -26,7 +27,10 @@ Examples:
   zeroslack calibrate --write-calibration cal.toml   identify K and D, then --calibration cal.toml
   zeroslack stream traj.csv --connect 127.0.0.1:7878
   zeroslack status --json
-  zeroslack report runs/experiment.mcap --plot fig2.png --json table.json";
+  zeroslack clear-fault --connect 127.0.0.1:7878   leave a latched fault once its cause is gone
+  zeroslack stop --connect 127.0.0.1:7878          straighten and release to tmin
+  zeroslack report runs/experiment.mcap --plot fig2.png --json table.json
+  zeroslack recover runs/killed.mcap.partial       a killed run's log, complete and indexed";
 
 /// `zeroslack`.
 #[derive(Debug, Clone, PartialEq, Parser)]
@@ -75,6 +79,22 @@ Examples:
   zeroslack status
   zeroslack status --connect 127.0.0.1:7878 --json")]
     Status(StatusArgs),
+    /// Leave the board's latched fault: refused, with the reason, while its cause is still
+    /// present. The board then holds (engaged and taut), is stopped (engaged, not taut: the
+    /// next run pretensions) or idle.
+    #[command(after_help = "\
+Examples:
+  zeroslack clear-fault --connect 127.0.0.1:7878
+  zeroslack clear-fault --serial /dev/ttyACM0")]
+    ClearFault(BoardCommandArgs),
+    /// Stop the board: straighten the catheter along the stop ramp and release every tendon
+    /// to tmin (from ready, tracking or holding), or stop the rods where they are (while
+    /// engaging or pretensioning). Waits until the board reports stopped.
+    #[command(after_help = "\
+Examples:
+  zeroslack stop --connect 127.0.0.1:7878
+  zeroslack stop --serial /dev/ttyACM0")]
+    Stop(BoardCommandArgs),
     /// Recompute Table 1 and the hysteresis loops from a log alone; optionally draw the
     /// paper's Fig. 2 and write the table as JSON.
     #[command(after_help = "\
@@ -83,6 +103,46 @@ Examples:
   zeroslack report runs/experiment.mcap --plot fig2.png --plot-axis rl --plot-trial 2
   zeroslack report runs/experiment.mcap --json table.json")]
     Report(ReportArgs),
+    /// Rewrite a killed run's log (`X.mcap.partial`, no summary) as a complete, indexed MCAP
+    /// file of every message up to its last flush.
+    #[command(after_help = "\
+Examples:
+  zeroslack recover runs/stream-1700000000.mcap.partial
+  zeroslack recover runs/x.mcap.partial --out runs/x-recovered.mcap")]
+    Recover(RecoverArgs),
+}
+
+/// `zeroslack clear-fault` and `zeroslack stop`: the board and nothing else.
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct BoardCommandArgs {
+    /// The board.
+    #[command(flatten)]
+    pub board: BoardArgs,
+}
+
+/// `zeroslack recover`.
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct RecoverArgs {
+    /// The partial log of a killed run.
+    #[arg(value_name = "LOG.mcap.partial")]
+    pub partial: PathBuf,
+    /// The complete file to write [default: the name without `.partial`].
+    #[arg(long, value_name = "FILE.mcap")]
+    pub out: Option<PathBuf>,
+}
+
+impl RecoverArgs {
+    /// The output path: `--out`, else the input without `.partial` (else with `.recovered.mcap`).
+    pub fn out_path(&self) -> PathBuf {
+        if let Some(o) = &self.out {
+            return o.clone();
+        }
+        let name = self.partial.to_string_lossy();
+        match name.strip_suffix(".partial") {
+            Some(stem) => PathBuf::from(stem),
+            None => PathBuf::from(format!("{name}.recovered.mcap")),
+        }
+    }
 }
 
 /// How to reach the board, shared by the commands that talk to one. With neither
@@ -530,7 +590,16 @@ mod tests {
     #[test]
     fn every_command_has_an_example() {
         let mut cmd = Cli::command();
-        for sub in ["experiment", "calibrate", "stream", "status", "report"] {
+        for sub in [
+            "experiment",
+            "calibrate",
+            "stream",
+            "status",
+            "clear-fault",
+            "stop",
+            "report",
+            "recover",
+        ] {
             let help = cmd
                 .find_subcommand_mut(sub)
                 .unwrap()

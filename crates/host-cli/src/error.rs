@@ -7,6 +7,9 @@ use std::fmt;
 pub const EXIT_INPUT: u8 = 2;
 /// Exit code for a failure that is not the input's fault.
 pub const EXIT_FAILURE: u8 = 1;
+/// Exit code after Ctrl-C (128 + SIGINT, as a shell reports a process ended by it): the
+/// board was held and stopped and the log finished.
+pub const EXIT_INTERRUPTED: u8 = 130;
 
 /// One clear message and an exit code.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -22,6 +25,14 @@ impl CliError {
     pub fn input(message: impl fmt::Display) -> Self {
         Self {
             code: EXIT_INPUT,
+            message: message.to_string(),
+        }
+    }
+
+    /// Ctrl-C (exit code 130).
+    pub fn interrupted(message: impl fmt::Display) -> Self {
+        Self {
+            code: EXIT_INTERRUPTED,
             message: message.to_string(),
         }
     }

@@ -15,7 +15,8 @@
 //! - [`pose`]: model and measured tip poses on the host;
 //! - [`board`], [`recorder`], [`experiment`]: board sessions, what they log, and the
 //!   paper's experiment;
-//! - [`calibrate`]: the paper's parameter identification (K and D) as `zeroslack calibrate`.
+//! - [`calibrate`]: the paper's parameter identification (K and D) as `zeroslack calibrate`;
+//! - [`control`]: `zeroslack clear-fault` and `zeroslack stop`, the ways back.
 #![cfg_attr(
     test,
     allow(
@@ -30,6 +31,7 @@ pub mod board;
 pub mod calibrate;
 pub mod calibration_file;
 pub mod cli;
+pub mod control;
 pub mod error;
 pub mod experiment;
 pub mod log;

@@ -46,6 +46,18 @@ fn run(cli: Cli) -> Result<(), CliError> {
             print!("{}", host_cli::status::run(&args)?);
             Ok(())
         }
+        Command::ClearFault(args) => {
+            print!("{}", host_cli::control::clear_fault(&args)?);
+            Ok(())
+        }
+        Command::Stop(args) => {
+            print!("{}", host_cli::control::stop(&args)?);
+            Ok(())
+        }
+        Command::Recover(args) => {
+            print!("{}", host_cli::log::recover::run(&args.partial, &args.out_path())?);
+            Ok(())
+        }
     }
 }
 

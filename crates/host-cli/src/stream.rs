@@ -14,14 +14,27 @@ use crate::log::LogWriter;
 use crate::recorder::Recorder;
 use crate::trajectory_csv::{self, TrajectoryPoint};
 
+/// Most board ticks one stream may last: 4 M, about 67 minutes at 1 kHz (64 MB of
+/// targets), above the trajectory file's horizon ([`trajectory_csv::MAX_T_S`]) at 1 kHz.
+pub const MAX_STREAM_TICKS: usize = 4_000_000;
+
 /// The targets of `points` resampled at `tick_hz`, linearly between rows, from time 0 to the
-/// last row's time (the first row's target is held before its time).
-pub fn resample(points: &[TrajectoryPoint], tick_hz: u32) -> Vec<[f64; 2]> {
+/// last row's time (the first row's target is held before its time). Refuses (with why) a
+/// trajectory longer than [`MAX_STREAM_TICKS`] at this rate, before allocating anything.
+pub fn resample(points: &[TrajectoryPoint], tick_hz: u32) -> Result<Vec<[f64; 2]>, String> {
     let (Some(first), Some(last)) = (points.first(), points.last()) else {
-        return Vec::new();
+        return Ok(Vec::new());
     };
     let hz = f64::from(tick_hz.max(1));
-    let n = (last.t_s * hz).round().max(0.0) as usize + 1;
+    let ticks = (last.t_s * hz).round().max(0.0);
+    if !(ticks < MAX_STREAM_TICKS as f64) {
+        return Err(format!(
+            "the trajectory lasts {} s, {ticks:.0} ticks at the board's {tick_hz} Hz: more than \
+             a stream's limit of {MAX_STREAM_TICKS} ticks",
+            last.t_s
+        ));
+    }
+    let n = ticks as usize + 1;
     let mut out = Vec::with_capacity(n);
     let mut k = 0usize;
     for i in 0..n {
@@ -42,7 +55,7 @@ pub fn resample(points: &[TrajectoryPoint], tick_hz: u32) -> Vec<[f64; 2]> {
         };
         out.push(target);
     }
-    out
+    Ok(out)
 }
 
 /// Runs the stream; returns the lines to print.
@@ -54,10 +67,11 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
     let out = args.out_path();
     prepare_log_output(args.out.is_some(), &out)?;
     let mut board = open::open(&args.board, &cal)?;
+    let hz = board.tick_hz();
+    let targets = resample(&points, hz)
+        .map_err(|e| CliError::input(format!("{}: {e}", args.trajectory.display())))?;
     let mut log = LogWriter::create(&out)
         .map_err(|e| CliError::input(format!("--out {}: {e}", out.display())))?;
-    let hz = board.tick_hz();
-    let targets = resample(&points, hz);
     let mut rec = Recorder::new(hz, cal.l0);
     let bar = show_progress.then(|| {
         let b = ProgressBar::new(targets.len() as u64);
@@ -80,8 +94,9 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
                 .map_err(|e| CliError::failure(e.to_string()))
         });
     let mut log_error = None;
+    let mut late = 0u64;
     if result.is_ok() {
-        let lead = board.transport().min_lead_ticks().max(60);
+        let lead = board.stream_lead(60);
         let first = board.board_tick().unwrap_or(0) + u64::from(lead);
         let streamed = board.stream(&targets, lead, |b| {
             while let Some((tick, t)) = b.inbox.telemetry.pop_front() {
@@ -108,6 +123,9 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
             }
             log_error.is_none() && !stop.load(Ordering::Relaxed)
         });
+        if let Ok(s) = &streamed {
+            late = s.late;
+        }
         result = streamed
             .map(|_| ())
             .map_err(|e| CliError::failure(e.to_string()));
@@ -115,7 +133,7 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
             // Ctrl-C: the stream was cut with a hold; now stop, tensions ramping to tmin.
             let _ = board.request(HostMsg::Stop);
             let _ = board.wait_for(BoardState::Stopped, 5_000);
-            result = Err(CliError::failure(
+            result = Err(CliError::interrupted(
                 "interrupted: the board was held and stopped",
             ));
         } else if result.is_ok() {
@@ -133,13 +151,20 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
+    // A failed stream holds the board before the host goes away.
+    board.hold_if_moving();
     let summary = log.finish().map_err(CliError::failure)?;
     if let Some(e) = log_error {
         return Err(CliError::failure(e));
     }
     result?;
+    let late_note = if late > 0 {
+        format!(" ({late} points arrived too late and were dropped)")
+    } else {
+        String::new()
+    };
     Ok(format!(
-        "streamed {} ({} ticks) to {}; the board holds the last target\nlog: {} ({} bytes)\n",
+        "streamed {} ({} ticks) to {}{late_note}; the board holds the last target\nlog: {} ({} bytes)\n",
         args.trajectory.display(),
         targets.len(),
         board.transport().describe(),
@@ -164,9 +189,27 @@ mod tests {
                 angles: [0.4, -0.4],
             },
         ];
-        let r = resample(&pts, 1000);
+        let r = resample(&pts, 1000).unwrap();
         assert_eq!(r.len(), 5);
         assert!((r[2][0] - 0.2).abs() < 1e-12 && (r[2][1] + 0.2).abs() < 1e-12);
         assert_eq!(r[4], [0.4, -0.4]);
+    }
+
+    #[test]
+    fn refuses_a_stream_past_its_limit_before_allocating() {
+        for t_s in [1e6, 1e9, 1.8e16, f64::MAX] {
+            let pts = [
+                TrajectoryPoint {
+                    t_s: 0.0,
+                    angles: [0.0, 0.0],
+                },
+                TrajectoryPoint {
+                    t_s,
+                    angles: [0.0, 0.0],
+                },
+            ];
+            let e = resample(&pts, 1000).unwrap_err();
+            assert!(e.contains("limit of 4000000 ticks"), "{e}");
+        }
     }
 }

@@ -14,7 +14,7 @@
 //!   degrees), each exactly once, in any order; no other column.
 //! - Every other line has one comma-separated value per column; spaces around values are
 //!   ignored. Values are decimal numbers (`1`, `-2.5`, `3e-2`) and must be finite.
-//! - Times start at 0 or later and strictly increase.
+//! - Times start at 0 or later, strictly increase and end by [`MAX_T_S`] (one hour).
 //! - Each target may be checked against the catheter's bending envelope ([`bending_envelope`]
 //!   or any check passed to [`parse_with`]).
 //!
@@ -61,6 +61,10 @@ impl fmt::Display for CsvError {
 }
 
 impl std::error::Error for CsvError {}
+
+/// The latest time a trajectory file may give (s): one hour, 3.6 million board ticks at
+/// 1 kHz. A longer procedure is streamed as several files.
+pub const MAX_T_S: f64 = 3600.0;
 
 /// The columns, in the order of [`TrajectoryPoint`]'s values.
 pub const COLUMNS: [&str; 3] = ["t_s", "ap_deg", "rl_deg"];
@@ -201,6 +205,13 @@ pub fn parse_with(
         if t_s < 0.0 {
             return Err(err(n, Some("t_s"), format!("{t_s} is before 0")));
         }
+        if t_s > MAX_T_S {
+            return Err(err(
+                n,
+                Some("t_s"),
+                format!("{t_s} is past the horizon of {MAX_T_S} s"),
+            ));
+        }
         if let Some(prev) = points.last()
             && t_s <= prev.t_s
         {
@@ -288,6 +299,16 @@ mod tests {
             "traj.csv: empty: expected a header `t_s,ap_deg,rl_deg`"
         );
         assert_eq!(e(head), "traj.csv: no data rows after the header");
+        for t in ["1e6", "1e9", "1.8e16", "3600.001"] {
+            assert_eq!(
+                e(&format!("{head}0,0,0\n{t},0,0\n")),
+                format!(
+                    "traj.csv:3: t_s: {} is past the horizon of 3600 s",
+                    t.parse::<f64>().unwrap()
+                )
+            );
+        }
+        assert!(parse("traj.csv", &format!("{head}0,0,0\n3600,0,0\n")).is_ok());
     }
 
     #[test]

@@ -405,6 +405,11 @@ impl ReliableSender {
         }
     }
 
+    /// Changes the retransmission timeout (us), for a host that measures its link.
+    pub fn set_rto_us(&mut self, rto_us: u64) {
+        self.rto_us = rto_us;
+    }
+
     /// What it has counted.
     pub fn stats(&self) -> &SenderStats {
         &self.stats

@@ -2,11 +2,14 @@
 //! the board reports (telemetry, events, status), over any [`Transport`].
 
 mod inproc;
+pub mod link;
 mod net;
 pub mod open;
+pub mod recover;
 mod transport;
 
 pub use inproc::InProcess;
+pub use link::LinkTiming;
 pub use net::{Serial, Tcp};
 pub use transport::Transport;
 
@@ -20,9 +23,6 @@ use zeroslack_core::protocol::{
 };
 
 use crate::ticks::TickExtender;
-
-/// Retransmission timeout (us).
-const RTO_US: u64 = 50_000;
 
 /// Why talking to the board failed.
 #[derive(Debug, thiserror::Error)]
@@ -106,6 +106,26 @@ pub struct Board<T: Transport> {
     pub inbox: Inbox,
     tick_hz: u32,
     tendons: u8,
+    timing: LinkTiming,
+    /// First transmissions awaiting an answer: (seq, host time sent, retransmissions then).
+    in_flight: VecDeque<(u16, u64, u32)>,
+    /// Host time (us) when the latest board tick was heard.
+    heard_us: u64,
+    /// Trajectory points dropped because they would have reached the board too late.
+    late_points: u64,
+    /// A trajectory was sent and not yet ended or held: a host that goes away now holds.
+    motion_open: bool,
+}
+
+/// What a stream did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Streamed {
+    /// Board tick (64-bit) of the first point.
+    pub first: u64,
+    /// Points sent.
+    pub sent: u64,
+    /// Points dropped as late: skipped by the host, or refused by the board (`TimeInPast`).
+    pub late: u64,
 }
 
 impl<T: Transport> Board<T> {
@@ -114,7 +134,7 @@ impl<T: Transport> Board<T> {
         let session = session_id();
         let mut board = Self {
             transport,
-            sender: ReliableSender::new(0, RTO_US),
+            sender: ReliableSender::new(0, link::RTO_INITIAL_US),
             decoder: FrameDecoder::new(),
             gaps: GapCounter::new(),
             rx: Vec::new(),
@@ -125,6 +145,11 @@ impl<T: Transport> Board<T> {
             inbox: Inbox::default(),
             tick_hz: 1000,
             tendons: 0,
+            timing: LinkTiming::new(1000),
+            in_flight: VecDeque::new(),
+            heard_us: 0,
+            late_points: 0,
+            motion_open: false,
         };
         board.request_within(HostMsg::hello(session), 3_000)?;
         Ok(board)
@@ -170,6 +195,39 @@ impl<T: Transport> Board<T> {
         u64::from(self.gaps.lost)
     }
 
+    /// Bytes and frames from the board the decoder refused (bad CRC, bad COBS, too long).
+    pub fn rx_errors(&self) -> zeroslack_core::protocol::FrameStats {
+        *self.decoder.stats()
+    }
+
+    /// The link's measured round trip and clock.
+    pub fn timing(&self) -> &LinkTiming {
+        &self.timing
+    }
+
+    /// Trajectory points dropped as late so far.
+    pub fn late_points(&self) -> u64 {
+        self.late_points
+    }
+
+    /// The lead (ticks) a stream should use now: at least `min_ticks`, and what the measured
+    /// link needs (see [`link`]).
+    pub fn stream_lead(&self, min_ticks: u32) -> u32 {
+        self.timing
+            .lead_ticks(self.transport.scheduling_margin_us())
+            .max(min_ticks)
+    }
+
+    /// The board tick the host expects the board to be at now (extrapolated from the last
+    /// report with the measured clock and round trip).
+    pub fn board_now(&self) -> Option<u64> {
+        let tick = self.ticks.latest()?;
+        Some(
+            self.timing
+                .board_now(tick, self.heard_us, self.transport.now_us()),
+        )
+    }
+
     fn io(what: &str) -> impl FnOnce(io::Error) -> BoardError + '_ {
         move |source| BoardError::Io {
             what: what.to_owned(),
@@ -182,9 +240,10 @@ impl<T: Transport> Board<T> {
         self.rx.clear();
         let mut rx = std::mem::take(&mut self.rx);
         let polled = self.transport.poll(&mut rx);
+        let now = self.transport.now_us();
         for &b in &rx {
             if let Some(Ok((seq, msg))) = self.decoder.push_msg::<BoardMsg>(b) {
-                self.dispatch(seq, msg);
+                self.dispatch(seq, msg, now);
             }
         }
         self.rx = rx;
@@ -199,10 +258,11 @@ impl<T: Transport> Board<T> {
         Ok(())
     }
 
-    fn dispatch(&mut self, seq: u16, msg: BoardMsg) {
+    fn dispatch(&mut self, seq: u16, msg: BoardMsg, now_us: u64) {
         // Every board frame takes the next number of one counter, answers included.
         self.gaps.observe(seq);
         if let Some(o) = self.sender.on_board_msg(&msg) {
+            self.answered(o.seq, now_us);
             self.outcomes.push(o);
         }
         match msg {
@@ -211,25 +271,51 @@ impl<T: Transport> Board<T> {
             } => {
                 self.tendons = tendons;
                 self.tick_hz = tick_hz;
+                self.timing.set_tick_hz(tick_hz);
             }
             BoardMsg::Ack { .. } | BoardMsg::Nack { .. } => {}
             BoardMsg::Status(s) => {
-                let _ = self.ticks.extend(s.tick);
+                self.heard(s.tick, now_us);
                 self.state = Some(s.state);
                 self.status = Some(s);
             }
             BoardMsg::Telemetry(t) => {
-                let tick = self.ticks.extend(t.tick);
+                let tick = self.heard(t.tick, now_us);
                 self.state = Some(t.state);
                 self.inbox.telemetry.push_back((tick, t));
             }
             BoardMsg::Event { tick, kind } => {
-                let tick = self.ticks.extend(tick);
+                let tick = self.heard(tick, now_us);
                 if let EventKind::StateChanged { to, .. } = kind {
                     self.state = Some(to);
                 }
                 self.inbox.events.push_back((tick, kind));
             }
+        }
+    }
+
+    /// Extends a board tick heard at host time `now_us` and feeds the clock estimate.
+    fn heard(&mut self, tick: u32, now_us: u64) -> u64 {
+        let before = self.ticks.latest();
+        let ext = self.ticks.extend(tick);
+        if before.is_none_or(|b| ext > b) {
+            self.heard_us = now_us;
+            self.timing.clock_sample(now_us, ext);
+        }
+        ext
+    }
+
+    /// Frame `seq` was answered at `now_us`: a round-trip sample when it was sent once and
+    /// nothing was retransmitted meanwhile (Karn's rule); the timeout follows.
+    fn answered(&mut self, seq: u16, now_us: u64) {
+        let Some(i) = self.in_flight.iter().position(|(s, _, _)| *s == seq) else {
+            return;
+        };
+        if let Some((_, sent_us, retx)) = self.in_flight.remove(i)
+            && retx == self.sender.stats().retransmissions
+        {
+            self.timing.rtt_sample(now_us.saturating_sub(sent_us));
+            self.sender.set_rto_us(self.timing.rto_us());
         }
     }
 
@@ -243,6 +329,16 @@ impl<T: Transport> Board<T> {
             match self.sender.send(msg, now) {
                 Ok((seq, frame)) => {
                     let frame = frame.to_vec();
+                    let retx = self.sender.stats().retransmissions;
+                    if self.in_flight.len() >= 64 {
+                        self.in_flight.pop_front();
+                    }
+                    self.in_flight.push_back((seq, now, retx));
+                    match msg {
+                        HostMsg::Trajectory { .. } => self.motion_open = true,
+                        HostMsg::Hello { .. } => self.in_flight.retain(|(s, _, _)| *s == seq),
+                        _ => {}
+                    }
                     self.transport
                         .send(&frame)
                         .map_err(Self::io("writing to the board"))?;
@@ -278,12 +374,18 @@ impl<T: Transport> Board<T> {
         self.request_within(msg, 2_000)
     }
 
-    fn request_within(&mut self, msg: HostMsg, timeout_ms: u64) -> Result<(), BoardError> {
+    /// Like [`Self::request`] with a timeout of `timeout_ms`.
+    pub fn request_within(&mut self, msg: HostMsg, timeout_ms: u64) -> Result<(), BoardError> {
         let what = msg_name(&msg);
         let seq = self.send(&msg)?;
         let start = self.transport.now_us();
         loop {
             if let Some(result) = self.take_outcome(seq) {
+                if result.is_ok()
+                    && matches!(msg, HostMsg::Hold | HostMsg::Stop | HostMsg::EndTrajectory)
+                {
+                    self.motion_open = false;
+                }
                 return result.map_err(|reason| BoardError::Refused {
                     what: what.to_owned(),
                     reason,
@@ -347,26 +449,44 @@ impl<T: Transport> Board<T> {
         }
     }
 
-    /// Streams targets `[ap, rl]` (rad), one per board tick, starting `lead_ticks` after the
-    /// latest tick heard of: batches of up to 32 points are sent while less than `lead_ticks`
-    /// of motion is queued ahead of the board, then `EndTrajectory`. `each_pump` runs after
-    /// every pump (to drain telemetry into a log, show progress, or stop early by returning
-    /// false, in which case the stream is cut short with `Hold`).
-    ///
-    /// Returns the board tick (64-bit) of the first point.
+    /// Streams targets `[ap, rl]` (rad), one per board tick, the first `lead_ticks` after the
+    /// latest tick heard of (see [`Self::stream_lead`]): batches of up to 32 points are sent
+    /// while less than `lead_ticks` of motion is queued ahead of the board's present tick (as
+    /// the host estimates it), then `EndTrajectory`. A point that would reach the board after
+    /// its tick is dropped and counted instead of sent, and a batch the board refuses as
+    /// `TimeInPast` is counted the same way: the board interpolates across the gap. Any other
+    /// refusal ends the stream with an error. `each_pump` runs after every pump (to drain
+    /// telemetry into a log, show progress, or stop early by returning false, in which case
+    /// the stream is cut short with `Hold`).
     pub fn stream(
         &mut self,
         targets: &[[f64; 2]],
         lead_ticks: u32,
         mut each_pump: impl FnMut(&mut Self) -> bool,
-    ) -> Result<u64, BoardError> {
-        let now = self.board_tick().unwrap_or(0);
-        let first = now + u64::from(lead_ticks);
+    ) -> Result<Streamed, BoardError> {
+        let first = self.board_tick().unwrap_or(0) + u64::from(lead_ticks);
+        let mut done = Streamed {
+            first,
+            sent: 0,
+            late: 0,
+        };
+        let mut batches: VecDeque<(u16, u64)> = VecDeque::new();
         let mut next = 0usize;
-        while next < targets.len() {
-            let board_now = self.board_tick().unwrap_or(now);
-            let queued_until = first + next as u64;
-            if queued_until <= board_now + u64::from(lead_ticks) {
+        while next < targets.len() || !batches.is_empty() {
+            let board_now = self.board_now().unwrap_or(first);
+            // One way to the board: half a round trip of the board's ticks.
+            let transit = self.timing.srtt_us().unwrap_or(0.0) * 0.5e-6 * self.timing.ticks_per_host_s();
+            let arrival = board_now.saturating_add(transit.max(0.0) as u64);
+            while next < targets.len() && first + next as u64 <= board_now + u64::from(lead_ticks) {
+                // Late points are skipped, never sent to be refused.
+                let late_until = (arrival + 1).saturating_sub(first).min(targets.len() as u64);
+                if (next as u64) < late_until {
+                    let skip = late_until as usize - next;
+                    done.late += skip as u64;
+                    self.late_points += skip as u64;
+                    next += skip;
+                    continue;
+                }
                 let mut points: heapless::Vec<TrajPoint, TRAJ_POINTS_MAX> = heapless::Vec::new();
                 for (i, a) in targets.iter().enumerate().skip(next).take(TRAJ_POINTS_MAX) {
                     let p = TrajPoint {
@@ -378,42 +498,54 @@ impl<T: Transport> Board<T> {
                         break;
                     }
                 }
-                next += points.len();
+                let n = points.len();
+                next += n;
                 let seq = self.send(&HostMsg::Trajectory { points })?;
-                self.check_refusal(seq, "trajectory")?;
+                batches.push_back((seq, n as u64));
+                done.sent += n as u64;
             }
             self.pump()?;
-            self.check_outcomes("trajectory")?;
+            while let Some(&(seq, n)) = batches.front() {
+                match self.take_outcome(seq) {
+                    None => break,
+                    Some(Ok(())) => {}
+                    Some(Err(NackReason::TimeInPast)) => {
+                        done.late += n;
+                        done.sent -= n.min(done.sent);
+                        self.late_points += n;
+                    }
+                    Some(Err(reason)) => {
+                        return Err(BoardError::Refused {
+                            what: "trajectory".to_owned(),
+                            reason,
+                        });
+                    }
+                }
+                batches.pop_front();
+            }
             if !each_pump(self) {
                 self.request(HostMsg::Hold)?;
-                return Ok(first);
+                return Ok(done);
             }
         }
         self.request(HostMsg::EndTrajectory)?;
-        Ok(first)
+        Ok(done)
     }
 
-    fn check_refusal(&mut self, seq: u16, what: &str) -> Result<(), BoardError> {
-        match self.take_outcome(seq) {
-            Some(Err(reason)) => Err(BoardError::Refused {
-                what: what.to_owned(),
-                reason,
-            }),
-            Some(Ok(())) | None => Ok(()),
+    /// Sends `Hold` if a trajectory is still open (for a host that is going away), waiting
+    /// briefly for its answer; errors are ignored: the board's watchdog holds anyway.
+    pub fn hold_if_moving(&mut self) {
+        if self.motion_open {
+            let _ = self.request_within(HostMsg::Hold, 300);
+            self.motion_open = false;
         }
     }
+}
 
-    /// Fails on any refusal collected so far; forgets the acks.
-    fn check_outcomes(&mut self, what: &str) -> Result<(), BoardError> {
-        let refused = self.outcomes.iter().find_map(|o| o.result.err());
-        self.outcomes.clear();
-        match refused {
-            Some(reason) => Err(BoardError::Refused {
-                what: what.to_owned(),
-                reason,
-            }),
-            None => Ok(()),
-        }
+impl<T: Transport> Drop for Board<T> {
+    /// A host that goes away mid-motion (an error, a panic) holds the board first.
+    fn drop(&mut self) {
+        self.hold_if_moving();
     }
 }
 

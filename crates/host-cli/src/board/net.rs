@@ -13,9 +13,9 @@ use firmware_sim::plant::TrackerSample;
 
 use super::transport::Transport;
 
-/// Ticks queued ahead of a standalone board: 250 ms at 1 kHz in real time, enough for
-/// scheduling jitter of the host and the link (and for boards run faster than real time).
-const REMOTE_LEAD_TICKS: u32 = 250;
+/// How late the host's own loop may send a batch (us), on top of the link's measured round
+/// trip: a general-purpose OS on a busy machine deschedules a process for tens of ms.
+const REMOTE_SCHEDULING_MARGIN_US: u64 = 100_000;
 
 /// Reads newline-delimited JSON tracker samples from a non-blocking byte source.
 struct TrackerLink {
@@ -148,21 +148,53 @@ pub struct Tcp {
     stream: TcpStream,
     remote: Remote,
     addr: String,
+    /// The last bytes received, for the board's one-line refusal before it closes.
+    tail: Vec<u8>,
+}
+
+/// The pre-shared token of a board reached over the network: the environment variable
+/// `ZEROSLACK_TOKEN`, or the first line of the file `ZEROSLACK_TOKEN_FILE` names.
+fn token() -> io::Result<Option<String>> {
+    if let Ok(t) = std::env::var("ZEROSLACK_TOKEN") {
+        return Ok(Some(t.trim().to_owned()).filter(|t| !t.is_empty()));
+    }
+    match std::env::var("ZEROSLACK_TOKEN_FILE") {
+        Ok(path) => {
+            let text = std::fs::read_to_string(&path).map_err(|e| {
+                io::Error::new(e.kind(), format!("ZEROSLACK_TOKEN_FILE {path}: {e}"))
+            })?;
+            Ok(Some(text.lines().next().unwrap_or("").trim().to_owned()).filter(|t| !t.is_empty()))
+        }
+        Err(_) => Ok(None),
+    }
 }
 
 impl Tcp {
     /// Connects to the board at `addr` and, if given, its tracker at `tracker_addr` (see
-    /// [`Serial::open`] for the forms it takes).
+    /// [`Serial::open`] for the forms it takes). With a token ([`token`]) the session opens
+    /// with the board's authentication line, `ZSAUTH <token>`.
     pub fn connect(addr: &str, tracker_addr: Option<&str>) -> io::Result<Self> {
-        let stream = TcpStream::connect(addr)?;
+        let mut stream = TcpStream::connect(addr)?;
         stream.set_nodelay(true)?;
         stream.set_read_timeout(Some(Duration::from_millis(1)))?;
+        if let Some(t) = token()? {
+            stream.write_all(format!("ZSAUTH {t}\n").as_bytes())?;
+        }
         Ok(Self {
             stream,
             remote: Remote::open(tracker_addr)?,
             addr: addr.to_owned(),
+            tail: Vec::new(),
         })
     }
+}
+
+/// The board's refusal line (`firmware-sim: refused: ...`) in `tail`, if any.
+fn refusal(tail: &[u8]) -> Option<String> {
+    let text = String::from_utf8_lossy(tail);
+    let at = text.find("refused: ")?;
+    let line = text.get(at..)?.lines().next()?.trim().to_owned();
+    Some(format!("the board {line}"))
 }
 
 fn read_available(source: &mut impl Read, out: &mut Vec<u8>) -> io::Result<()> {
@@ -195,7 +227,19 @@ impl Transport for Tcp {
         self.stream.write_all(bytes)
     }
     fn poll(&mut self, out: &mut Vec<u8>) -> io::Result<()> {
-        read_available(&mut self.stream, out)
+        let start = out.len();
+        let r = read_available(&mut self.stream, out);
+        let new = out.get(start..).unwrap_or(&[]);
+        self.tail.extend_from_slice(new);
+        let excess = self.tail.len().saturating_sub(512);
+        self.tail.drain(..excess);
+        match r {
+            Err(e) if e.kind() == ErrorKind::UnexpectedEof => match refusal(&self.tail) {
+                Some(why) => Err(io::Error::new(ErrorKind::ConnectionRefused, why)),
+                None => Err(e),
+            },
+            other => other,
+        }
     }
     fn now_us(&self) -> u64 {
         self.remote.now_us()
@@ -203,8 +247,8 @@ impl Transport for Tcp {
     fn tracker(&mut self) -> io::Result<Vec<TrackerSample>> {
         self.remote.tracker()
     }
-    fn min_lead_ticks(&self) -> u32 {
-        REMOTE_LEAD_TICKS
+    fn scheduling_margin_us(&self) -> u64 {
+        REMOTE_SCHEDULING_MARGIN_US
     }
     fn describe(&self) -> String {
         format!("tcp {}", self.addr)
@@ -287,8 +331,8 @@ impl Transport for Serial {
     fn tracker(&mut self) -> io::Result<Vec<TrackerSample>> {
         self.remote.tracker()
     }
-    fn min_lead_ticks(&self) -> u32 {
-        REMOTE_LEAD_TICKS
+    fn scheduling_margin_us(&self) -> u64 {
+        REMOTE_SCHEDULING_MARGIN_US
     }
     fn describe(&self) -> String {
         format!("serial {}", self.path)

@@ -29,8 +29,8 @@ impl Transport for DynTransport {
     fn tracker(&mut self) -> io::Result<Vec<TrackerSample>> {
         (**self).tracker()
     }
-    fn min_lead_ticks(&self) -> u32 {
-        (**self).min_lead_ticks()
+    fn scheduling_margin_us(&self) -> u64 {
+        (**self).scheduling_margin_us()
     }
     fn describe(&self) -> String {
         (**self).describe()

@@ -18,9 +18,10 @@ pub trait Transport {
     fn now_us(&self) -> u64;
     /// EM tracker samples since the last call, with times on the board's clock (s).
     fn tracker(&mut self) -> io::Result<Vec<TrackerSample>>;
-    /// Ticks of trajectory to queue ahead of the board at least: what the link's latency
-    /// and jitter need so no point arrives late. 0 for the in-process simulator.
-    fn min_lead_ticks(&self) -> u32 {
+    /// How long (us) the host's own scheduling may delay a batch beyond the link's measured
+    /// round trip: added to it when sizing the stream's lead ([`super::link`]). 0 for the
+    /// in-process simulator, which runs in lock step with the host.
+    fn scheduling_margin_us(&self) -> u64 {
         0
     }
     /// A short description for messages (`in-process simulator`, `tcp 127.0.0.1:7373`, ...).

@@ -241,7 +241,7 @@ fn run_axis<T: Transport>(
     stop: &AtomicBool,
 ) -> Result<Option<metrics::Run>, ExperimentError> {
     let hz = board.tick_hz();
-    let lead = plan.lead_ticks.max(board.transport().min_lead_ticks());
+    let lead = board.stream_lead(plan.lead_ticks);
     let sinus = plan.sinusoid(id.axis)?;
     let targets = per_tick(&sinus, hz);
     let (w0, w1) = sinus.window();

@@ -25,6 +25,7 @@ pub struct ExperimentReport {
 fn failure(e: ExperimentError) -> CliError {
     match e {
         ExperimentError::Trajectory(t) => CliError::input(format!("trajectory: {t}")),
+        ExperimentError::Interrupted => CliError::interrupted(ExperimentError::Interrupted),
         other => CliError::failure(other),
     }
 }

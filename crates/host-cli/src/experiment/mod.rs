@@ -12,10 +12,10 @@ use std::time::Instant;
 use zeroslack_core::compensate::CompensatorConfig;
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::params::CatheterParams;
-use zeroslack_core::protocol::{BoardConfig, BoardState, DriveMode, HostMsg};
+use zeroslack_core::protocol::{BoardConfig, BoardState, DriveMode, HostMsg, NackReason};
 use zeroslack_core::trajectory::{Sinusoid, Trajectory, TrajectoryError};
 
-use crate::board::{Board, BoardError, Transport};
+use crate::board::{Board, BoardError, Transport, recover};
 use crate::log::records::{RunMarker, RunPhase, axis_name};
 use crate::log::{LogError, LogWriter};
 use crate::metrics::{self, MetricsError, Table1};
@@ -38,7 +38,8 @@ pub struct Plan {
     pub compensator: CompensatorConfig,
     /// Ease-in and ease-out of each sinusoid (s). Default 2 s.
     pub ease_s: f64,
-    /// How far ahead of the board the trajectory is streamed (ticks). Default 60.
+    /// How far ahead of the board the trajectory is streamed at least (ticks); more when the
+    /// measured link needs it ([`Board::stream_lead`]). Default 60.
     pub lead_ticks: u32,
 }
 
@@ -157,28 +158,17 @@ pub(crate) fn drain<T: Transport>(
     Ok(())
 }
 
-/// Brings the board to `ready` (or leaves it holding): configure, load the calibration,
-/// engage and pretension as needed.
+/// Brings the board to `ready` (or leaves it holding straight): finds it as another host
+/// left it and settles it ([`recover::settle`]: waits for a procedure, holds a stream, says
+/// what to do about a fault), configures it, loads the calibration (straightening a held
+/// bend along the stop ramp first, since a calibration may only change while straight),
+/// then engages and pretensions as needed.
 pub fn prepare<T: Transport>(
     board: &mut Board<T>,
     cal: &CatheterParams<4>,
     drive: DriveMode,
 ) -> Result<(), ExperimentError> {
-    board.status()?;
-    match board.state() {
-        Some(BoardState::Fault) => {
-            return Err(BoardError::State(
-                "the board is in a latched fault: clear it first (zeroslack status shows it)"
-                    .to_owned(),
-            )
-            .into());
-        }
-        Some(BoardState::Tracking | BoardState::Stopping) => {
-            board.request(HostMsg::Hold)?;
-            board.wait_for(BoardState::Holding, 2_000)?;
-        }
-        _ => {}
-    }
+    recover::settle(board)?;
     board.request(HostMsg::Configure(BoardConfig {
         compensator: CompensatorConfig::None,
         telemetry_every_ticks: 1,
@@ -189,13 +179,34 @@ pub fn prepare<T: Transport>(
         what: "load-calibration".to_owned(),
         reason: e.to_string(),
     })?;
-    board.request(load)?;
-    if matches!(board.state(), Some(BoardState::Idle | BoardState::Boot)) {
-        board.request(HostMsg::Engage)?;
-        board.wait_for(BoardState::Ready, 30_000)?;
-    } else if board.state() == Some(BoardState::Stopped) {
-        board.request(HostMsg::Pretension)?;
-        board.wait_for(BoardState::Ready, 30_000)?;
+    match board.request(load.clone()) {
+        Err(BoardError::Refused {
+            reason: NackReason::WrongState,
+            ..
+        }) if board.state() == Some(BoardState::Holding) => {
+            // Held bent by an earlier host: straighten first.
+            recover::stop(board)?;
+            board.request(load)?;
+        }
+        other => other?,
+    }
+    match board.state() {
+        Some(BoardState::Idle | BoardState::Boot) => {
+            board.request(HostMsg::Engage)?;
+            board.wait_for(BoardState::Ready, recover::PROCEDURE_WAIT_MS)?;
+        }
+        Some(BoardState::Stopped) => {
+            // Stopped while engaged: pretension again; stopped before contact: engage.
+            match board.request(HostMsg::Pretension) {
+                Err(BoardError::Refused {
+                    reason: NackReason::WrongState,
+                    ..
+                }) => board.request(HostMsg::Engage)?,
+                other => other?,
+            }
+            board.wait_for(BoardState::Ready, recover::PROCEDURE_WAIT_MS)?;
+        }
+        _ => {}
     }
     Ok(())
 }
@@ -213,7 +224,6 @@ pub fn run<T: Transport>(
 ) -> Result<Outcome, ExperimentError> {
     let wall = Instant::now();
     let hz = board.tick_hz();
-    let lead = plan.lead_ticks.max(board.transport().min_lead_ticks());
     let mut rec = Recorder::new(hz, cal.l0);
     let total = plan.total_ticks(hz);
     let start_tick = board.board_tick().unwrap_or(0);
@@ -238,6 +248,7 @@ pub fn run<T: Transport>(
                 let targets = per_tick(&sinus, hz);
                 let n = targets.len();
                 let (w0, w1) = sinus.window();
+                let lead = board.stream_lead(plan.lead_ticks);
                 let first = board.board_tick().unwrap_or(0) + u64::from(lead);
                 let t_first = first as f64 / f64::from(hz);
                 let marker = |phase, wall_s| RunMarker {
@@ -272,8 +283,8 @@ pub fn run<T: Transport>(
                 if let Some(e) = failure {
                     return Err(e);
                 }
-                let streamed_first = streamed?;
-                debug_assert_eq!(streamed_first, first);
+                let streamed = streamed?;
+                debug_assert_eq!(streamed.first, first);
                 if stop.load(Ordering::Relaxed) {
                     return interrupt(board, &mut rec, log);
                 }

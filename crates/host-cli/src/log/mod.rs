@@ -23,6 +23,7 @@
 pub mod foxglove;
 pub mod read;
 pub mod records;
+pub mod recover;
 pub mod round;
 pub mod schema;
 pub mod synthetic;

@@ -3,6 +3,10 @@
 //! A complete file is read through its records in order. A file without its end magic (the
 //! `.partial` file of a killed run) is read up to the first record that is cut off, and
 //! [`Log::truncated`] says so.
+//!
+//! Every record length the file states is checked against [`MAX_RECORD_BYTES`] before
+//! anything is allocated for it (the `mcap` crate's record-length limit), so a damaged length
+//! is an error naming the file, never an allocation of what the damage says.
 
 use std::collections::BTreeMap;
 use std::fs;
@@ -68,9 +72,49 @@ pub struct RawMessage {
     pub data: Vec<u8>,
 }
 
-/// Every message of the file at `path`, in file order, and whether the file was incomplete
-/// (no end magic: read up to its last whole record).
-pub fn raw_messages(path: &Path) -> Result<(Vec<RawMessage>, bool), ReadError> {
+/// Longest record (bytes) a log may hold, compressed or decompressed: 64 MiB, sixteen times
+/// the writer's largest chunk ([`super::LogOptions::chunk_size`]).
+pub const MAX_RECORD_BYTES: usize = 64 << 20;
+
+/// Every message of the MCAP file `bytes` in file order; `complete` false reads a file
+/// without its end (a killed run's): the iterator then ends at the first error, which the
+/// caller sees. Record lengths are limited to [`MAX_RECORD_BYTES`].
+pub fn messages(
+    bytes: &[u8],
+    complete: bool,
+) -> impl Iterator<Item = Result<mcap::Message<'static>, mcap::McapError>> + '_ {
+    use mcap::sans_io::{LinearReaderOptions, MessageReadEvent, MessageReader};
+    let options = LinearReaderOptions::default()
+        .with_record_length_limit(MAX_RECORD_BYTES)
+        .with_skip_end_magic(!complete);
+    let mut reader = MessageReader::new_with_options(options);
+    let mut rest = bytes;
+    let mut done = false;
+    std::iter::from_fn(move || {
+        if done {
+            return None;
+        }
+        loop {
+            match reader.next_event()? {
+                Ok(MessageReadEvent::ReadRequest(need)) => {
+                    let n = need.min(rest.len());
+                    let (now, later) = rest.split_at(n);
+                    reader.insert(n).copy_from_slice(now);
+                    reader.notify_read(n);
+                    rest = later;
+                }
+                Ok(MessageReadEvent::Message(m)) => return Some(Ok(m)),
+                Err(e) => {
+                    done = true;
+                    return Some(Err(e));
+                }
+            }
+        }
+    })
+}
+
+/// The bytes of the MCAP file at `path`, after checking its start magic.
+pub fn bounded_bytes(path: &Path) -> Result<Vec<u8>, ReadError> {
     let bytes = fs::read(path).map_err(|source| ReadError::Open {
         path: path.to_path_buf(),
         source,
@@ -78,19 +122,20 @@ pub fn raw_messages(path: &Path) -> Result<(Vec<RawMessage>, bool), ReadError> {
     if !bytes.starts_with(mcap::MAGIC) {
         return Err(ReadError::NotMcap(path.to_path_buf()));
     }
+    Ok(bytes)
+}
+
+/// Every message of the file at `path`, in file order, and whether the file was incomplete
+/// (no end magic: read up to its last whole record).
+pub fn raw_messages(path: &Path) -> Result<(Vec<RawMessage>, bool), ReadError> {
+    let bytes = bounded_bytes(path)?;
     let complete = bytes.ends_with(mcap::MAGIC);
     let mcap_err = |source| ReadError::Mcap {
         path: path.to_path_buf(),
         source,
     };
-    let stream = if complete {
-        mcap::MessageStream::new(&bytes)
-    } else {
-        mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
-    }
-    .map_err(mcap_err)?;
     let mut out = Vec::new();
-    for m in stream {
+    for m in messages(&bytes, complete) {
         match m {
             Ok(m) => out.push(RawMessage {
                 topic: m.channel.topic.clone(),

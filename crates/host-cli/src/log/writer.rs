@@ -11,10 +11,12 @@
 //! - Ctrl-C is handled by the caller, who stops the board and calls `finish`;
 //! - a killed process (SIGKILL, power loss) leaves `run.mcap.partial` without a summary. The
 //!   writer flushes a complete zstd chunk to the file every [`LogOptions::flush_every_s`] of
-//!   log time or [`LogOptions::flush_every_messages`] messages, so the partial file holds
-//!   everything up to the last flush, and readers that tolerate a missing summary (this
-//!   crate's [`super::read`], the Python `mcap` package's non-seeking reader, `mcap
-//!   recover`) read it;
+//!   log time or of wall time, whichever comes first, or every
+//!   [`LogOptions::flush_every_messages`] messages, so the partial file holds everything up
+//!   to the last flush (a real-time run loses at most the last 0.25 s), and readers that
+//!   tolerate a missing summary (this crate's [`super::read`], the Python `mcap` package's
+//!   non-seeking reader) read it; `zeroslack recover` ([`super::recover`]) rewrites it as a
+//!   complete, indexed file;
 //! - a writer dropped without `finish` or `discard` (a panic) still writes the summary into
 //!   the `.partial` file (the `mcap` crate finishes on drop) but does not rename it.
 //!
@@ -79,8 +81,8 @@ pub enum LogError {
 /// Writer settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LogOptions {
-    /// Flush (close the chunk and write it to the file) after this much log time (s) since the
-    /// last flush. Default 1 s.
+    /// Flush (close the chunk and write it to the file) after this much log time or wall time
+    /// (s) since the last flush. Default 0.25 s: what a killed real-time run may lose.
     pub flush_every_s: f64,
     /// Flush after this many messages since the last flush. Default 20 000 (about 4 s at 1 kHz
     /// with every channel, so the time rule normally decides).
@@ -97,7 +99,7 @@ pub struct LogOptions {
 impl Default for LogOptions {
     fn default() -> Self {
         Self {
-            flush_every_s: 1.0,
+            flush_every_s: 0.25,
             flush_every_messages: 20_000,
             zstd_level: 0,
             compression_threads: 0,
@@ -139,6 +141,7 @@ pub struct LogWriter {
     counts: [u64; Topic::ALL.len()],
     buf: Vec<u8>,
     last_flush_ns: Option<u64>,
+    last_flush_wall: std::time::Instant,
     unflushed: u32,
     time_range_ns: Option<(u64, u64)>,
 }
@@ -209,6 +212,7 @@ impl LogWriter {
             counts: [0; Topic::ALL.len()],
             buf: Vec::with_capacity(4096),
             last_flush_ns: None,
+            last_flush_wall: std::time::Instant::now(),
             unflushed: 0,
             time_range_ns: None,
         })
@@ -274,8 +278,11 @@ impl LogWriter {
         });
         self.unflushed += 1;
         let last = *self.last_flush_ns.get_or_insert(log_time_ns);
+        // The wall clock is read every 64 messages (about 4 ms at 1 kHz with every channel).
         if self.unflushed >= self.options.flush_every_messages.max(1)
             || log_time_ns.saturating_sub(last) >= self.flush_every_ns
+            || (self.unflushed % 64 == 0
+                && self.last_flush_wall.elapsed().as_nanos() >= u128::from(self.flush_every_ns))
         {
             self.flush_at(log_time_ns)?;
         }
@@ -287,6 +294,7 @@ impl LogWriter {
             return Err(self.mcap_err(e));
         }
         self.last_flush_ns = Some(log_time_ns);
+        self.last_flush_wall = std::time::Instant::now();
         self.unflushed = 0;
         Ok(())
     }

@@ -1,0 +1,194 @@
+//! What the host measures of its link to a board: the round-trip time of its commands and the
+//! rate of the board's clock against the host's. From them it sizes the retransmission
+//! timeout and how far ahead of the board a trajectory is streamed, as Klipper sizes its
+//! scheduling lead from its clock synchronisation.
+//!
+//! - Round trip (RFC 6298): `srtt += (r - srtt) / 8`, `rttvar += (|r - srtt| - rttvar) / 4`
+//!   per sample `r` (us), the first sample setting `srtt = r`, `rttvar = r / 2`. Only frames
+//!   answered without a retransmission in between are sampled (Karn's rule).
+//! - Retransmission timeout: `rto = srtt + 4 rttvar`, clamped to [`RTO_MIN_US`, `RTO_MAX_US`].
+//! - Board clock: board ticks per host second, `(tick_b - tick_a) / (t_b - t_a)` over the
+//!   last window of at least [`CLOCK_WINDOW_US`] of host time; `tick_hz` (real time) until a
+//!   window has been seen.
+//! - Lead (ticks): `ceil((srtt + 4 rttvar + margin) * board ticks per host second)`, so a
+//!   point sent when the host last heard of the board at `now` still arrives before its tick
+//!   when the link is as slow as its measured worst; clamped to [`LEAD_MIN_TICKS`,
+//!   [`LEAD_MAX_TICKS`]].
+
+/// Smallest retransmission timeout (us).
+pub const RTO_MIN_US: u64 = 20_000;
+/// Largest retransmission timeout (us).
+pub const RTO_MAX_US: u64 = 2_000_000;
+/// Timeout before the first sample (us): the handshake's.
+pub const RTO_INITIAL_US: u64 = 200_000;
+/// Host time over which the board's clock rate is measured (us).
+pub const CLOCK_WINDOW_US: u64 = 200_000;
+/// Fewest ticks of lead.
+pub const LEAD_MIN_TICKS: u32 = 60;
+/// Most ticks of lead: three quarters of the board's setpoint queue (1024 points), so a batch
+/// always fits.
+pub const LEAD_MAX_TICKS: u32 = 768;
+
+/// Round-trip and clock estimates of one session.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkTiming {
+    srtt_us: Option<f64>,
+    rttvar_us: f64,
+    samples: u32,
+    tick_hz: u32,
+    clock_anchor: Option<(u64, u64)>,
+    ticks_per_host_s: Option<f64>,
+}
+
+impl LinkTiming {
+    /// No samples yet, for a board whose nominal clock is `tick_hz`.
+    pub fn new(tick_hz: u32) -> Self {
+        Self {
+            srtt_us: None,
+            rttvar_us: 0.0,
+            samples: 0,
+            tick_hz: tick_hz.max(1),
+            clock_anchor: None,
+            ticks_per_host_s: None,
+        }
+    }
+
+    /// Sets the board's nominal clock (from its `HelloAck`).
+    pub fn set_tick_hz(&mut self, tick_hz: u32) {
+        self.tick_hz = tick_hz.max(1);
+    }
+
+    /// One round trip of `rtt_us` (us).
+    pub fn rtt_sample(&mut self, rtt_us: u64) {
+        let r = rtt_us as f64;
+        match self.srtt_us {
+            None => {
+                self.srtt_us = Some(r);
+                self.rttvar_us = r / 2.0;
+            }
+            Some(s) => {
+                self.rttvar_us += ((r - s).abs() - self.rttvar_us) / 4.0;
+                self.srtt_us = Some(s + (r - s) / 8.0);
+            }
+        }
+        self.samples = self.samples.saturating_add(1);
+    }
+
+    /// The board reported tick `tick` (64-bit) when the host's clock read `host_us`.
+    pub fn clock_sample(&mut self, host_us: u64, tick: u64) {
+        let Some((a_us, a_tick)) = self.clock_anchor else {
+            self.clock_anchor = Some((host_us, tick));
+            return;
+        };
+        let span = host_us.saturating_sub(a_us);
+        if span >= CLOCK_WINDOW_US && tick >= a_tick {
+            let rate = (tick - a_tick) as f64 * 1e6 / span as f64;
+            self.ticks_per_host_s = Some(rate);
+            self.clock_anchor = Some((host_us, tick));
+        }
+    }
+
+    /// Smoothed round trip (us), if measured.
+    pub fn srtt_us(&self) -> Option<f64> {
+        self.srtt_us
+    }
+
+    /// Round-trip variation (us).
+    pub fn rttvar_us(&self) -> f64 {
+        self.rttvar_us
+    }
+
+    /// Round trips sampled.
+    pub fn samples(&self) -> u32 {
+        self.samples
+    }
+
+    /// Board ticks per second of host time: measured, else the nominal rate.
+    pub fn ticks_per_host_s(&self) -> f64 {
+        self.ticks_per_host_s.unwrap_or(f64::from(self.tick_hz))
+    }
+
+    /// The retransmission timeout (us).
+    pub fn rto_us(&self) -> u64 {
+        match self.srtt_us {
+            None => RTO_INITIAL_US,
+            Some(s) => ((s + 4.0 * self.rttvar_us) as u64).clamp(RTO_MIN_US, RTO_MAX_US),
+        }
+    }
+
+    /// The lead (ticks) for a host whose own scheduling may delay a batch by `margin_us`.
+    pub fn lead_ticks(&self, margin_us: u64) -> u32 {
+        let rtt = self.srtt_us.unwrap_or(0.0) + 4.0 * self.rttvar_us;
+        let ticks = ((rtt + margin_us as f64) * 1e-6 * self.ticks_per_host_s()).ceil();
+        if ticks.is_finite() {
+            (ticks.max(0.0) as u32).clamp(LEAD_MIN_TICKS, LEAD_MAX_TICKS)
+        } else {
+            LEAD_MAX_TICKS
+        }
+    }
+
+    /// The board tick the host expects the board to be at, at host time `host_us`, from the
+    /// last tick heard `tick` at `heard_us`: `tick + (host_us - heard_us) * rate + srtt / 2 *
+    /// rate` (the report was half a round trip old when it arrived).
+    pub fn board_now(&self, tick: u64, heard_us: u64, host_us: u64) -> u64 {
+        let age_s = (host_us.saturating_sub(heard_us) as f64 + self.srtt_us.unwrap_or(0.0) / 2.0)
+            * 1e-6;
+        let ahead = (age_s * self.ticks_per_host_s()).max(0.0);
+        tick.saturating_add(ahead as u64)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rtt_follows_rfc_6298() {
+        let mut l = LinkTiming::new(1000);
+        assert_eq!(l.rto_us(), RTO_INITIAL_US);
+        l.rtt_sample(10_000);
+        assert_eq!(l.srtt_us(), Some(10_000.0));
+        assert_eq!(l.rttvar_us(), 5_000.0);
+        assert_eq!(l.rto_us(), 30_000);
+        l.rtt_sample(18_000);
+        // rttvar = 5000 + (8000 - 5000) / 4, srtt = 10000 + 8000 / 8.
+        assert_eq!(l.rttvar_us(), 5_750.0);
+        assert_eq!(l.srtt_us(), Some(11_000.0));
+        assert_eq!(l.rto_us(), 34_000);
+        // A steady link converges: the variation decays, the timeout falls to its floor.
+        for _ in 0..200 {
+            l.rtt_sample(1_000);
+        }
+        assert!((l.srtt_us().unwrap() - 1_000.0).abs() < 1.0);
+        assert_eq!(l.rto_us(), RTO_MIN_US);
+    }
+
+    #[test]
+    fn lead_scales_with_the_round_trip_and_the_board_clock() {
+        let mut l = LinkTiming::new(1000);
+        // 200 ms round trip, real-time board: about 200 ticks plus 4 variations.
+        for _ in 0..100 {
+            l.rtt_sample(200_000);
+        }
+        let real_time = l.lead_ticks(0);
+        assert!((200..=210).contains(&real_time), "{real_time}");
+        // The same link to a board 3x faster than real time: three times the ticks.
+        l.clock_sample(0, 0);
+        l.clock_sample(1_000_000, 3_000);
+        assert!((l.ticks_per_host_s() - 3000.0).abs() < 1e-9);
+        let fast = l.lead_ticks(0);
+        assert!(fast.abs_diff(3 * real_time) <= 3, "{fast} vs {real_time}");
+        // Clamped to what the queue holds, and never below the floor.
+        l.clock_sample(2_000_000, 1_000_000);
+        assert_eq!(l.lead_ticks(0), LEAD_MAX_TICKS);
+        assert_eq!(LinkTiming::new(1000).lead_ticks(0), LEAD_MIN_TICKS);
+    }
+
+    #[test]
+    fn board_now_extrapolates_from_the_last_report() {
+        let mut l = LinkTiming::new(1000);
+        l.rtt_sample(20_000);
+        // Heard tick 500 at 1.000 s; at 1.050 s the board is ~50 + 10 ticks further.
+        assert_eq!(l.board_now(500, 1_000_000, 1_050_000), 560);
+    }
+}

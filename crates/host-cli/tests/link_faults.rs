@@ -1,0 +1,368 @@
+//! Link faults end to end: the real `zeroslack` binary streams to the standalone board through
+//! a seeded proxy that cuts, stalls or outlives the host (SIGKILL). Every time the board must
+//! hold within its watchdog time with every tendon between tmin/2 and tmax, and the next host
+//! must run. An impaired link (bit errors, dropped and duplicated chunks) must give the
+//! experiment's table of a clean one.
+//!
+//! `ZEROSLACK_FAULT_CYCLES` sets the number of faults (default 100), `ZEROSLACK_FAULT_SEED`
+//! the seed, `ZEROSLACK_LONG_TESTS=1` adds the slow impaired cases (100 ms of latency with
+//! jitter at real time; the board at 50x).
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use common::proxy::{Impairment, Proxy, Rng};
+use firmware_sim::server::{self, ServerConfig, ServerHandle, Snapshot};
+use host_cli::cli::{Cli, Command as Sub};
+use zeroslack_core::params::CatheterParams;
+use zeroslack_core::protocol::BoardState;
+
+const SPEED: f64 = 20.0;
+/// The host's watchdog setting (ms of board time) and so ticks at 1 kHz.
+const WATCHDOG_TICKS: u32 = 100;
+
+fn env_u64(name: &str, default: u64) -> u64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn board(speed: f64) -> ServerHandle {
+    let config = ServerConfig {
+        speed,
+        ..ServerConfig::default()
+    };
+    server::spawn_tcp(config, "127.0.0.1:0", "127.0.0.1:0").unwrap()
+}
+
+/// A 30-degree AP sinusoid of `secs` seconds (eased in by starting from 0).
+fn trajectory(dir: &Path, secs: f64) -> PathBuf {
+    let path = dir.join("sine.csv");
+    let mut text = String::from("t_s,ap_deg,rl_deg\n");
+    let n = (secs * 20.0) as usize;
+    for i in 0..=n {
+        let t = i as f64 / 20.0;
+        let a = 30.0 * (2.0 * std::f64::consts::PI * t / 4.0).sin();
+        text.push_str(&format!("{t},{a:.4},0\n"));
+    }
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn zeroslack(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_zeroslack"));
+    c.args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
+    c
+}
+
+fn wait_until(h: &ServerHandle, timeout: Duration, ok: impl Fn(&Snapshot) -> bool) -> Option<Snapshot> {
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        let s = h.snapshot();
+        if ok(&s) {
+            return Some(s);
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    None
+}
+
+fn finish(mut child: Child, timeout: Duration) -> String {
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let _ = child.kill();
+    let out = child.wait_with_output().unwrap();
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fault {
+    Kill,
+    Cut,
+    Stall,
+}
+
+fn summary(name: &str, v: &mut [u32]) -> String {
+    v.sort_unstable();
+    if v.is_empty() {
+        return format!("{name}: none");
+    }
+    format!(
+        "{name}: {} faults, hold {}-{} ticks after the fault (median {})",
+        v.len(),
+        v[0],
+        v[v.len() - 1],
+        v[v.len() / 2]
+    )
+}
+
+#[test]
+fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
+    let cycles = env_u64("ZEROSLACK_FAULT_CYCLES", 100);
+    let seed = env_u64("ZEROSLACK_FAULT_SEED", 12);
+    let dir = common::tmp_dir("link-faults");
+    let traj = trajectory(&dir, 30.0);
+    let h = board(SPEED);
+    let proxy = Proxy::start(h.addr().unwrap(), Impairment::default(), seed);
+    let addr = proxy.addr().to_string();
+    let tracker = h.tracker_addr().unwrap().to_string();
+    let cal = CatheterParams::<4>::default();
+    let mut rng = Rng::new(seed);
+    let mut latencies: [Vec<u32>; 3] = Default::default();
+    let mut tension_range = (f64::INFINITY, f64::NEG_INFINITY);
+    for cycle in 0..cycles {
+        let fault = match rng.next_u64() % 3 {
+            0 => Fault::Kill,
+            1 => Fault::Cut,
+            _ => Fault::Stall,
+        };
+        let out = dir.join(format!("cycle-{cycle}.mcap"));
+        let child = zeroslack(&[
+            "stream",
+            traj.to_str().unwrap(),
+            "--connect",
+            &addr,
+            "--tracker",
+            &tracker,
+            "--no-progress",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .spawn()
+        .unwrap();
+        let tracking = wait_until(&h, Duration::from_secs(30), |s| {
+            s.state == BoardState::Tracking && s.host_connected
+        });
+        if tracking.is_none() {
+            let text = finish(child, Duration::from_secs(1));
+            panic!(
+                "cycle {cycle}: the new host never got the board tracking ({:?}): {text}",
+                h.snapshot()
+            );
+        }
+        // Some motion first: up to 0.4 s of wall time (8 s of board time).
+        std::thread::sleep(Duration::from_micros(rng.next_u64() % 400_000));
+        let mut child = Some(child);
+        let at = h.snapshot().tick;
+        match fault {
+            Fault::Kill => child.as_mut().unwrap().kill().unwrap(),
+            Fault::Cut => proxy.cut(),
+            Fault::Stall => proxy.stall(true),
+        }
+        let held = wait_until(&h, Duration::from_secs(5), |s| s.state != BoardState::Tracking)
+            .unwrap_or_else(|| panic!("cycle {cycle}: {fault:?}: still tracking 5 s later"));
+        assert_eq!(
+            held.state,
+            BoardState::Holding,
+            "cycle {cycle}: {fault:?}: {held:?}"
+        );
+        let after = held.state_since.wrapping_sub(at);
+        // The snapshot is published once per burst of up to MAX_BURST ticks.
+        assert!(
+            after <= WATCHDOG_TICKS + server::MAX_BURST,
+            "cycle {cycle}: {fault:?}: held {after} ticks after the fault"
+        );
+        latencies[fault as usize].push(after);
+        // Every tendon within [tmin/2, tmax] while it holds (a tenth of a second of board time).
+        let until = h.snapshot().tick.wrapping_add(100);
+        loop {
+            let s = h.snapshot();
+            assert_ne!(s.state, BoardState::Fault, "cycle {cycle}: {fault:?}: {s:?}");
+            for t in s.tension_n {
+                tension_range = (tension_range.0.min(t), tension_range.1.max(t));
+                assert!(
+                    (0.5 * cal.tmin..=cal.tmax).contains(&t),
+                    "cycle {cycle}: {fault:?}: tension {t} N outside [tmin/2, tmax]: {s:?}"
+                );
+            }
+            if s.tick.wrapping_sub(until) < u32::MAX / 2 {
+                break;
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+        if fault == Fault::Stall {
+            child.as_mut().unwrap().kill().unwrap();
+            proxy.cut();
+            proxy.stall(false);
+        }
+        let _ = finish(child.take().unwrap(), Duration::from_secs(10));
+        wait_until(&h, Duration::from_secs(5), |s| !s.host_connected).unwrap();
+    }
+    // And a host runs to the end afterwards, leaving the board ready for the next.
+    let short = trajectory(&dir, 2.0);
+    let out = dir.join("last.mcap");
+    let ok = zeroslack(&[
+        "stream",
+        short.to_str().unwrap(),
+        "--connect",
+        &addr,
+        "--tracker",
+        &tracker,
+        "--no-progress",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .output()
+    .unwrap();
+    assert!(
+        ok.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&ok.stdout),
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    end_state_is_ready(&h);
+    let names = ["SIGKILL", "cut", "stall"];
+    for (name, v) in names.iter().zip(latencies.iter_mut()) {
+        println!("{}", summary(name, v));
+    }
+    println!(
+        "{cycles} faults (seed {seed}), board at {SPEED}x: tensions while holding {:.3}-{:.3} N",
+        tension_range.0, tension_range.1
+    );
+}
+
+/// After a run that succeeded the board holds (or is ready) and stays so: no fault latches
+/// from the run's own end, checked for 2 s of board time.
+fn end_state_is_ready(h: &ServerHandle) {
+    let until = h.snapshot().tick.wrapping_add(2_000);
+    loop {
+        let s = h.snapshot();
+        assert!(
+            matches!(s.state, BoardState::Holding | BoardState::Ready),
+            "the board left the run's end state: {s:?}"
+        );
+        if s.tick.wrapping_sub(until) < u32::MAX / 2 {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// A short experiment over `addr` with its tracker; the `--json` table.
+fn experiment(addr: &str, tracker: &str, out: &Path) -> serde_json::Value {
+    let out_s = out.to_str().unwrap();
+    let mut argv = vec![
+        "zeroslack",
+        "experiment",
+        "--trials",
+        "1",
+        "--axes",
+        "ap",
+        "--period-s",
+        "4",
+        "--cycles",
+        "1",
+        "--ease-s",
+        "1",
+        "--no-progress",
+        "--out",
+        out_s,
+    ];
+    if !addr.is_empty() {
+        argv.extend_from_slice(&["--connect", addr, "--tracker", tracker]);
+    }
+    let Sub::Experiment(args) = Cli::try_parse_from(argv).unwrap().command else {
+        panic!("not an experiment");
+    };
+    host_cli::experiment::run_command(&args, false, &AtomicBool::new(false)).unwrap()
+}
+
+fn close(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
+    for row in ["no_comp", "comp"] {
+        for key in ["position_mae_mm", "angle_mae_deg"] {
+            let (x, y) = (
+                a[row][key].as_f64().unwrap(),
+                b[row][key].as_f64().unwrap(),
+            );
+            assert!(
+                (x - y).abs() <= 0.12 * x.max(y) + 0.1,
+                "{what}: {row}.{key} {x} vs {y}"
+            );
+        }
+    }
+}
+
+fn impaired_experiment(name: &str, speed: f64, imp: Impairment, clean: &serde_json::Value) {
+    let dir = common::tmp_dir("impaired");
+    let h = board(speed);
+    let proxy = Proxy::start(h.addr().unwrap(), imp, 7);
+    let tracker = h.tracker_addr().unwrap().to_string();
+    let log = dir.join(format!("{name}.mcap"));
+    let table = experiment(&proxy.addr().to_string(), &tracker, &log);
+    close(clean, &table, name);
+    end_state_is_ready(&h);
+    // Every corrupted frame was refused by the board's or the host's CRC, none accepted as
+    // good: the table matches, and the counters saw the bad frames.
+    let status = {
+        let argv = ["zeroslack", "status", "--json", "--connect", &proxy.addr().to_string()];
+        let Sub::Status(a) = Cli::try_parse_from(argv).unwrap().command else {
+            panic!()
+        };
+        let text = host_cli::status::run(&a).unwrap();
+        serde_json::from_str::<serde_json::Value>(&text).unwrap()
+    };
+    let bad = status["crc_errors"].as_u64().unwrap() + status["malformed"].as_u64().unwrap();
+    let events = proxy.to_board.events();
+    println!(
+        "{name}: host->board {} impairments, board counted {bad} bad frames, {} duplicates; board->host {} impairments; table {}",
+        events,
+        status["duplicates"],
+        proxy.to_host.events(),
+        serde_json::json!({"no_comp": table["no_comp"], "comp": table["comp"]}),
+    );
+    if proxy.to_board.flipped.load(std::sync::atomic::Ordering::Relaxed) > 0 {
+        assert!(bad > 0, "{name}: bit errors reached the board but none was counted");
+    }
+    common::python_check(&[&log], &[]);
+}
+
+#[test]
+fn an_impaired_link_gives_the_table_of_a_clean_one() {
+    let dir = common::tmp_dir("impaired-clean");
+    let clean = experiment("", "", &dir.join("clean.mcap"));
+    impaired_experiment(
+        "bit errors 1e-3, 1 % dropped and duplicated chunks",
+        5.0,
+        Impairment {
+            bit_error_per_byte: 1e-3,
+            drop_chunk: 0.01,
+            dup_chunk: 0.01,
+            ..Impairment::default()
+        },
+        &clean,
+    );
+    if std::env::var("ZEROSLACK_LONG_TESTS").is_ok_and(|v| v == "1") {
+        impaired_experiment(
+            "100 ms latency, 20 ms jitter, real time",
+            1.0,
+            Impairment {
+                latency: Duration::from_millis(100),
+                jitter: Duration::from_millis(20),
+                ..Impairment::default()
+            },
+            &clean,
+        );
+        impaired_experiment("board at 50x", 50.0, Impairment::default(), &clean);
+    }
+}
