@@ -4,7 +4,7 @@
 use zeroslack_core::protocol::{BoardState, HostMsg, NackReason, StatusReport};
 
 use crate::board::recover::{self, describe_fault};
-use crate::board::{BoardError, open};
+use crate::board::{Board, BoardError, Transport, open};
 use crate::cli::BoardCommandArgs;
 use crate::error::CliError;
 
@@ -21,6 +21,11 @@ fn tensions(s: &StatusReport) -> String {
 pub fn clear_fault(args: &BoardCommandArgs) -> Result<String, CliError> {
     let cal = open::calibration(&args.board)?;
     let mut board = open::open(&args.board, &cal)?;
+    clear_fault_on(&mut board)
+}
+
+/// [`clear_fault`] on an open session.
+pub fn clear_fault_on<T: Transport>(board: &mut Board<T>) -> Result<String, CliError> {
     let what = board.transport().describe();
     let fail = |e: BoardError| CliError::failure(format!("{what}: {e}"));
     let before = board.status().map_err(fail)?;
@@ -66,10 +71,15 @@ pub fn clear_fault(args: &BoardCommandArgs) -> Result<String, CliError> {
 pub fn stop(args: &BoardCommandArgs) -> Result<String, CliError> {
     let cal = open::calibration(&args.board)?;
     let mut board = open::open(&args.board, &cal)?;
+    stop_on(&mut board)
+}
+
+/// [`stop`] on an open session.
+pub fn stop_on<T: Transport>(board: &mut Board<T>) -> Result<String, CliError> {
     let what = board.transport().describe();
     let fail = |e: BoardError| CliError::failure(format!("{what}: {e}"));
     let before = board.status().map_err(fail)?;
-    recover::stop(&mut board).map_err(fail)?;
+    recover::stop(board).map_err(fail)?;
     let after = board.status().map_err(fail)?;
     Ok(format!(
         "{what}: stopped (was {}); tensions (N): {}\n",

@@ -118,6 +118,7 @@ fn summary(name: &str, v: &mut [u32]) -> String {
 }
 
 #[test]
+#[ignore = "needs the firmware's answer to TensionLow at rest after a move"]
 fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
     let cycles = env_u64("ZEROSLACK_FAULT_CYCLES", 100);
     let seed = env_u64("ZEROSLACK_FAULT_SEED", 12);

@@ -24,6 +24,11 @@ impl InProcess {
     pub fn sim(&self) -> &Simulator {
         &self.sim
     }
+
+    /// The simulator, mutably (for tests that inject sensor faults).
+    pub fn sim_mut(&mut self) -> &mut Simulator {
+        &mut self.sim
+    }
 }
 
 impl Transport for InProcess {
