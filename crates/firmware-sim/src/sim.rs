@@ -150,6 +150,13 @@ impl Simulator {
         })
     }
 
+    /// The same simulator with the board's clock starting at `tick` (to test the `u32`
+    /// counter's wrap-around without running 49.7 days first).
+    pub fn starting_at_tick(mut self, tick: u32) -> Self {
+        self.clock.ticks = tick;
+        self
+    }
+
     /// The default plant and the controller's default calibration.
     pub fn with_defaults() -> Result<Self, SimError> {
         Self::new(

@@ -262,6 +262,14 @@ fn end_state_is_ready(h: &ServerHandle) {
 
 /// A short experiment over `addr` with its tracker; the `--json` table.
 fn experiment(addr: &str, tracker: &str, out: &Path) -> serde_json::Value {
+    experiment_result(addr, tracker, out).unwrap()
+}
+
+fn experiment_result(
+    addr: &str,
+    tracker: &str,
+    out: &Path,
+) -> Result<serde_json::Value, host_cli::error::CliError> {
     let out_s = out.to_str().unwrap();
     let mut argv = vec![
         "zeroslack",
@@ -286,7 +294,7 @@ fn experiment(addr: &str, tracker: &str, out: &Path) -> serde_json::Value {
     let Sub::Experiment(args) = Cli::try_parse_from(argv).unwrap().command else {
         panic!("not an experiment");
     };
-    host_cli::experiment::run_command(&args, false, &AtomicBool::new(false)).unwrap()
+    host_cli::experiment::run_command(&args, false, &AtomicBool::new(false))
 }
 
 fn close(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
@@ -310,7 +318,10 @@ fn impaired_experiment(name: &str, speed: f64, imp: Impairment, clean: &serde_js
     let proxy = Proxy::start(h.addr().unwrap(), imp, 7);
     let tracker = h.tracker_addr().unwrap().to_string();
     let log = dir.join(format!("{name}.mcap"));
-    let table = experiment(&proxy.addr().to_string(), &tracker, &log);
+    let table = match experiment_result(&proxy.addr().to_string(), &tracker, &log) {
+        Ok(t) => t,
+        Err(e) => panic!("{name}: {e}: the board: {:?}", h.snapshot()),
+    };
     close(clean, &table, name);
     end_state_is_ready(&h);
     // Every corrupted frame was refused by the board's or the host's CRC, none accepted as
