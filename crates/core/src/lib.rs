@@ -19,6 +19,7 @@
 //! The crate is `no_std` without the `std` feature and never allocates. Every fallible public
 //! function returns a typed error; none panics, whatever its input (NaN and infinity included).
 #![cfg_attr(not(feature = "std"), no_std)]
+#![forbid(unsafe_code)]
 #![cfg_attr(
     test,
     allow(

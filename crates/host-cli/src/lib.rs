@@ -17,6 +17,7 @@
 //!   paper's experiment;
 //! - [`calibrate`]: the paper's parameter identification (K and D) as `zeroslack calibrate`;
 //! - [`control`]: `zeroslack clear-fault` and `zeroslack stop`, the ways back.
+#![forbid(unsafe_code)]
 #![cfg_attr(
     test,
     allow(

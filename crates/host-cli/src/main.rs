@@ -2,6 +2,8 @@
 //! the arguments, runs the command and turns its error into one message and an exit code
 //! (2 for bad input, as clap does for usage errors).
 
+#![forbid(unsafe_code)]
+
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 

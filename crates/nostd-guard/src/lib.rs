@@ -17,6 +17,7 @@
 //! Build it on its own (`-p nostd-guard`): a workspace-wide build with `--all-features` would
 //! enable the guard next to members that use `std`.
 #![no_std]
+#![forbid(unsafe_code)]
 
 use zeroslack_core::compensate::CompensatorConfig;
 use zeroslack_core::geometry::{Axis, tip_pose};
