@@ -106,7 +106,9 @@ fn no_drift(minutes: &[f64], what: &str) {
 
 #[test]
 fn continuous_tracking_neither_faults_nor_drifts_nor_grows() {
-    let _one = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let minutes = if long() { 60 } else { 3 };
     let cal = CatheterParams::<4>::default();
     let mut b = Board::connect(InProcess::new(Simulator::with_defaults().unwrap())).unwrap();
@@ -116,7 +118,9 @@ fn continuous_tracking_neither_faults_nor_drifts_nor_grows() {
     no_drift(&errors, &format!("{minutes} min in process"));
     // From the end of the first minute (the log-free host has allocated what it needs).
     let (a, z) = (rss[0], rss[rss.len() - 1]);
-    println!("resident memory {a} kB after the first minute, {z} kB after the last ({minutes} min)");
+    println!(
+        "resident memory {a} kB after the first minute, {z} kB after the last ({minutes} min)"
+    );
     assert!(z <= a + 16 * 1024, "memory grew from {a} to {z} kB");
     // The run's end leaves the board ready for the next.
     let r = b.transport().sim().firmware().fault();
@@ -126,7 +130,9 @@ fn continuous_tracking_neither_faults_nor_drifts_nor_grows() {
 
 #[test]
 fn the_tick_counter_wraps_in_mid_motion() {
-    let _one = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let cal = CatheterParams::<4>::default();
     // The board boots 30 s before its u32 tick counter wraps.
     let sim = Simulator::with_defaults()
@@ -151,7 +157,9 @@ fn the_tick_counter_wraps_in_mid_motion() {
 #[test]
 #[ignore = "needs the firmware's answer to TensionLow at rest after a move"]
 fn hosts_come_and_go_against_a_fast_standalone_board() {
-    let _one = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let config = ServerConfig {
         speed: 20.0,
         ..ServerConfig::default()
@@ -205,5 +213,8 @@ fn hosts_come_and_go_against_a_fast_standalone_board() {
     );
     assert_eq!(snap.hosts_served, u64::from(hosts));
     assert!(rss[rss.len() - 1] <= rss[0] + 16 * 1024, "{rss:?}");
-    assert!(matches!(snap.state, BoardState::Holding | BoardState::Ready));
+    assert!(matches!(
+        snap.state,
+        BoardState::Holding | BoardState::Ready
+    ));
 }

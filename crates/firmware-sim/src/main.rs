@@ -68,7 +68,10 @@ fn token(file: Option<&std::path::Path>) -> Result<Option<String>, String> {
                 .map_err(|e| format!("--token-file {}: {e}", path.display()))?;
             let line = text.lines().next().unwrap_or("").trim().to_owned();
             if line.is_empty() {
-                return Err(format!("--token-file {}: the file is empty", path.display()));
+                return Err(format!(
+                    "--token-file {}: the file is empty",
+                    path.display()
+                ));
             }
             Some(line)
         }
@@ -77,7 +80,10 @@ fn token(file: Option<&std::path::Path>) -> Result<Option<String>, String> {
             .map(|t| t.trim().to_owned())
             .filter(|t| !t.is_empty()),
     };
-    if token.as_ref().is_some_and(|t| t.len() > 200 || t.contains(char::is_whitespace)) {
+    if token
+        .as_ref()
+        .is_some_and(|t| t.len() > 200 || t.contains(char::is_whitespace))
+    {
         return Err("the token must be at most 200 characters without spaces".to_owned());
     }
     Ok(token)

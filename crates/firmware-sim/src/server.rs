@@ -594,7 +594,10 @@ impl Server {
 
     fn tensions(&self) -> [f64; TENDONS] {
         let mut out = [0.0; TENDONS];
-        for (o, t) in out.iter_mut().zip(self.sim.firmware().status().tension_n.iter()) {
+        for (o, t) in out
+            .iter_mut()
+            .zip(self.sim.firmware().status().tension_n.iter())
+        {
             *o = f64::from(*t);
         }
         out

@@ -35,7 +35,9 @@ pub fn clear_fault_on<T: Transport>(board: &mut Board<T>) -> Result<String, CliE
             before.state.name()
         ));
     }
-    let cause = before.fault.map_or_else(|| "unknown".to_owned(), describe_fault);
+    let cause = before
+        .fault
+        .map_or_else(|| "unknown".to_owned(), describe_fault);
     match board.request(HostMsg::ClearFault) {
         Ok(()) => {}
         Err(BoardError::Refused {
@@ -55,7 +57,9 @@ pub fn clear_fault_on<T: Transport>(board: &mut Board<T>) -> Result<String, CliE
     let after = board.status().map_err(fail)?;
     let next = match after.state {
         BoardState::Holding => "holding where it was; the next run continues from there",
-        BoardState::Stopped => "stopped (engaged, tendons not proven taut): the next run pretensions",
+        BoardState::Stopped => {
+            "stopped (engaged, tendons not proven taut): the next run pretensions"
+        }
         BoardState::Idle => "idle: the next run engages",
         _ => "",
     };

@@ -57,7 +57,10 @@ fn run(cli: Cli) -> Result<(), CliError> {
             Ok(())
         }
         Command::Recover(args) => {
-            print!("{}", host_cli::log::recover::run(&args.partial, &args.out_path())?);
+            print!(
+                "{}",
+                host_cli::log::recover::run(&args.partial, &args.out_path())?
+            );
             Ok(())
         }
     }

@@ -27,7 +27,8 @@ pub fn resample(points: &[TrajectoryPoint], tick_hz: u32) -> Result<Vec<[f64; 2]
     };
     let hz = f64::from(tick_hz.max(1));
     let ticks = (last.t_s * hz).round().max(0.0);
-    if !(ticks < MAX_STREAM_TICKS as f64) {
+    // NaN cannot come from a checked file, but is refused here all the same.
+    if ticks.is_nan() || ticks >= MAX_STREAM_TICKS as f64 {
         return Err(format!(
             "the trajectory lasts {} s, {ticks:.0} ticks at the board's {tick_hz} Hz: more than \
              a stream's limit of {MAX_STREAM_TICKS} ticks",

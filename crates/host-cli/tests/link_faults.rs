@@ -67,7 +67,11 @@ fn zeroslack(args: &[&str]) -> Command {
     c
 }
 
-fn wait_until(h: &ServerHandle, timeout: Duration, ok: impl Fn(&Snapshot) -> bool) -> Option<Snapshot> {
+fn wait_until(
+    h: &ServerHandle,
+    timeout: Duration,
+    ok: impl Fn(&Snapshot) -> bool,
+) -> Option<Snapshot> {
     let start = Instant::now();
     while start.elapsed() < timeout {
         let s = h.snapshot();
@@ -171,8 +175,10 @@ fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
             Fault::Cut => proxy.cut(),
             Fault::Stall => proxy.stall(true),
         }
-        let held = wait_until(&h, Duration::from_secs(5), |s| s.state != BoardState::Tracking)
-            .unwrap_or_else(|| panic!("cycle {cycle}: {fault:?}: still tracking 5 s later"));
+        let held = wait_until(&h, Duration::from_secs(5), |s| {
+            s.state != BoardState::Tracking
+        })
+        .unwrap_or_else(|| panic!("cycle {cycle}: {fault:?}: still tracking 5 s later"));
         assert_eq!(
             held.state,
             BoardState::Holding,
@@ -189,7 +195,11 @@ fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
         let until = h.snapshot().tick.wrapping_add(100);
         loop {
             let s = h.snapshot();
-            assert_ne!(s.state, BoardState::Fault, "cycle {cycle}: {fault:?}: {s:?}");
+            assert_ne!(
+                s.state,
+                BoardState::Fault,
+                "cycle {cycle}: {fault:?}: {s:?}"
+            );
             for t in s.tension_n {
                 tension_range = (tension_range.0.min(t), tension_range.1.max(t));
                 assert!(
@@ -300,10 +310,7 @@ fn experiment_result(
 fn close(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
     for row in ["no_comp", "comp"] {
         for key in ["position_mae_mm", "angle_mae_deg"] {
-            let (x, y) = (
-                a[row][key].as_f64().unwrap(),
-                b[row][key].as_f64().unwrap(),
-            );
+            let (x, y) = (a[row][key].as_f64().unwrap(), b[row][key].as_f64().unwrap());
             assert!(
                 (x - y).abs() <= 0.12 * x.max(y) + 0.1,
                 "{what}: {row}.{key} {x} vs {y}"
@@ -323,11 +330,16 @@ fn impaired_experiment(name: &str, speed: f64, imp: Impairment, clean: &serde_js
         Err(e) => panic!("{name}: {e}: the board: {:?}", h.snapshot()),
     };
     close(clean, &table, name);
-    end_state_is_ready(&h);
     // Every corrupted frame was refused by the board's or the host's CRC, none accepted as
     // good: the table matches, and the counters saw the bad frames.
     let status = {
-        let argv = ["zeroslack", "status", "--json", "--connect", &proxy.addr().to_string()];
+        let argv = [
+            "zeroslack",
+            "status",
+            "--json",
+            "--connect",
+            &proxy.addr().to_string(),
+        ];
         let Sub::Status(a) = Cli::try_parse_from(argv).unwrap().command else {
             panic!()
         };
@@ -343,9 +355,18 @@ fn impaired_experiment(name: &str, speed: f64, imp: Impairment, clean: &serde_js
         proxy.to_host.events(),
         serde_json::json!({"no_comp": table["no_comp"], "comp": table["comp"]}),
     );
-    if proxy.to_board.flipped.load(std::sync::atomic::Ordering::Relaxed) > 0 {
-        assert!(bad > 0, "{name}: bit errors reached the board but none was counted");
+    if proxy
+        .to_board
+        .flipped
+        .load(std::sync::atomic::Ordering::Relaxed)
+        > 0
+    {
+        assert!(
+            bad > 0,
+            "{name}: bit errors reached the board but none was counted"
+        );
     }
+    end_state_is_ready(&h);
     common::python_check(&[&log], &[]);
 }
 

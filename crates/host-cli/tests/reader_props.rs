@@ -145,7 +145,10 @@ fn report_of_a_damaged_log_is_bad_input_not_an_abort() {
         let err = String::from_utf8_lossy(&out.stderr);
         // Damage that the chunk's compression or CRC does not notice may still read.
         let code = out.status.code();
-        assert!(code == Some(2) || (code == Some(0) && at != 584), "offset {at}: {err}");
+        assert!(
+            code == Some(2) || (code == Some(0) && at != 584),
+            "offset {at}: {err}"
+        );
         if code == Some(2) {
             assert!(err.contains("damaged.mcap"), "offset {at}: {err}");
         }

@@ -69,21 +69,36 @@ fn a_fault_is_cleared_only_once_its_cause_is_gone() {
     b.transport_mut().sim_mut().set_sensor_faults(faults);
     b.wait_for(BoardState::Fault, 5_000).unwrap();
     let e = recover::settle(&mut b).unwrap_err().to_string();
-    assert!(e.contains("tension low on tendon 1") && e.contains("clear-fault"), "{e}");
+    assert!(
+        e.contains("tension low on tendon 1") && e.contains("clear-fault"),
+        "{e}"
+    );
     // Refused while the cause is there, with the cause.
     let e = control::clear_fault_on(&mut b).unwrap_err();
     assert_eq!(e.code, 1);
-    assert!(e.message.contains("still present: tension low on tendon 1"), "{}", e.message);
-    assert_eq!(b.status().unwrap().fault, Some(FaultKind::TensionLow { motor: 0 }));
+    assert!(
+        e.message.contains("still present: tension low on tendon 1"),
+        "{}",
+        e.message
+    );
+    assert_eq!(
+        b.status().unwrap().fault,
+        Some(FaultKind::TensionLow { motor: 0 })
+    );
     // Gone: cleared, and the next run prepares as usual.
-    b.transport_mut().sim_mut().set_sensor_faults(SensorFaults::default());
+    b.transport_mut()
+        .sim_mut()
+        .set_sensor_faults(SensorFaults::default());
     for _ in 0..50 {
         b.pump().unwrap();
     }
     let ok = control::clear_fault_on(&mut b).unwrap();
     assert!(ok.contains("cleared the fault"), "{ok}");
     prepare(&mut b, &cal, DriveMode::ZeroSlack).unwrap();
-    assert!(matches!(b.state(), Some(BoardState::Ready | BoardState::Holding)));
+    assert!(matches!(
+        b.state(),
+        Some(BoardState::Ready | BoardState::Holding)
+    ));
     // Stop straightens and releases to tmin.
     let stopped = control::stop_on(&mut b).unwrap();
     assert!(stopped.contains("stopped"), "{stopped}");
@@ -111,7 +126,11 @@ fn a_new_host_carries_on_from_engaging_pretensioning_or_a_held_bend() {
         h.snapshot().state,
         BoardState::Engaging | BoardState::Pretensioning
     ) {
-        assert!(start.elapsed() < Duration::from_secs(2), "{:?}", h.snapshot());
+        assert!(
+            start.elapsed() < Duration::from_secs(2),
+            "{:?}",
+            h.snapshot()
+        );
         std::thread::sleep(Duration::from_millis(1));
     }
     // The next waits for it and streams a bend it leaves held.
@@ -158,7 +177,11 @@ fn a_second_host_is_told_why_and_a_token_is_required_off_loopback() {
     let first = Board::connect(Tcp::connect(&addr, None).unwrap()).unwrap();
     let o = zeroslack(&["status", "--connect", &addr, "--tracker", &tracker]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
-    assert!(text(&o).contains("another host is connected"), "{}", text(&o));
+    assert!(
+        text(&o).contains("another host is connected"),
+        "{}",
+        text(&o)
+    );
     assert_eq!(h.snapshot().hosts_refused, 1);
     drop(first);
 
@@ -167,7 +190,11 @@ fn a_second_host_is_told_why_and_a_token_is_required_off_loopback() {
     let tracker = h.tracker_addr().unwrap().to_string();
     let o = zeroslack(&["status", "--connect", &addr, "--tracker", &tracker]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
-    assert!(text(&o).contains("requires a pre-shared token"), "{}", text(&o));
+    assert!(
+        text(&o).contains("requires a pre-shared token"),
+        "{}",
+        text(&o)
+    );
     let wrong = Command::new(env!("CARGO_BIN_EXE_zeroslack"))
         .args(["status", "--connect", &addr, "--tracker", &tracker])
         .env("ZEROSLACK_TOKEN", "guess")
@@ -175,7 +202,14 @@ fn a_second_host_is_told_why_and_a_token_is_required_off_loopback() {
         .unwrap();
     assert!(text(&wrong).contains("wrong token"), "{}", text(&wrong));
     let right = Command::new(env!("CARGO_BIN_EXE_zeroslack"))
-        .args(["status", "--connect", &addr, "--tracker", &tracker, "--json"])
+        .args([
+            "status",
+            "--connect",
+            &addr,
+            "--tracker",
+            &tracker,
+            "--json",
+        ])
         .env("ZEROSLACK_TOKEN", "s3cret")
         .output()
         .unwrap();
@@ -189,7 +223,13 @@ fn ctrl_c_leaves_a_complete_log_and_exits_130() {
     let traj = csv(&dir, "long.csv", &[(0.0, 0.0), (600.0, 20.0)]);
     let out = dir.join("interrupted.mcap");
     let child = Command::new(env!("CARGO_BIN_EXE_zeroslack"))
-        .args(["stream", traj.to_str().unwrap(), "--no-progress", "--out", out.to_str().unwrap()])
+        .args([
+            "stream",
+            traj.to_str().unwrap(),
+            "--no-progress",
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -201,7 +241,13 @@ fn ctrl_c_leaves_a_complete_log_and_exits_130() {
         std::thread::sleep(Duration::from_millis(5));
     }
     let pid = child.id().to_string();
-    assert!(Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
+    assert!(
+        Command::new("kill")
+            .args(["-INT", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
     let o = child.wait_with_output().unwrap();
     assert_eq!(o.status.code(), Some(130), "{}", text(&o));
     let log = Log::read(&out).unwrap();

@@ -131,8 +131,8 @@ impl LinkTiming {
     /// last tick heard `tick` at `heard_us`: `tick + (host_us - heard_us) * rate + srtt / 2 *
     /// rate` (the report was half a round trip old when it arrived).
     pub fn board_now(&self, tick: u64, heard_us: u64, host_us: u64) -> u64 {
-        let age_s = (host_us.saturating_sub(heard_us) as f64 + self.srtt_us.unwrap_or(0.0) / 2.0)
-            * 1e-6;
+        let age_s =
+            (host_us.saturating_sub(heard_us) as f64 + self.srtt_us.unwrap_or(0.0) / 2.0) * 1e-6;
         let ahead = (age_s * self.ticks_per_host_s()).max(0.0);
         tick.saturating_add(ahead as u64)
     }

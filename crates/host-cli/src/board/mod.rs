@@ -475,11 +475,14 @@ impl<T: Transport> Board<T> {
         while next < targets.len() || !batches.is_empty() {
             let board_now = self.board_now().unwrap_or(first);
             // One way to the board: half a round trip of the board's ticks.
-            let transit = self.timing.srtt_us().unwrap_or(0.0) * 0.5e-6 * self.timing.ticks_per_host_s();
+            let transit =
+                self.timing.srtt_us().unwrap_or(0.0) * 0.5e-6 * self.timing.ticks_per_host_s();
             let arrival = board_now.saturating_add(transit.max(0.0) as u64);
             while next < targets.len() && first + next as u64 <= board_now + u64::from(lead_ticks) {
                 // Late points are skipped, never sent to be refused.
-                let late_until = (arrival + 1).saturating_sub(first).min(targets.len() as u64);
+                let late_until = (arrival + 1)
+                    .saturating_sub(first)
+                    .min(targets.len() as u64);
                 if (next as u64) < late_until {
                     let skip = late_until as usize - next;
                     done.late += skip as u64;

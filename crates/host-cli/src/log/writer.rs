@@ -281,7 +281,7 @@ impl LogWriter {
         // The wall clock is read every 64 messages (about 4 ms at 1 kHz with every channel).
         if self.unflushed >= self.options.flush_every_messages.max(1)
             || log_time_ns.saturating_sub(last) >= self.flush_every_ns
-            || (self.unflushed % 64 == 0
+            || (self.unflushed.is_multiple_of(64)
                 && self.last_flush_wall.elapsed().as_nanos() >= u128::from(self.flush_every_ns))
         {
             self.flush_at(log_time_ns)?;

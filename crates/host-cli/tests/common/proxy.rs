@@ -7,8 +7,8 @@
 use std::collections::VecDeque;
 use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -119,7 +119,12 @@ impl Proxy {
                         };
                         let cut_at = c.cut.load(Ordering::Relaxed);
                         for (from, to, counts, seed) in [
-                            (client.try_clone().unwrap(), board.try_clone().unwrap(), tb.clone(), rng.next_u64()),
+                            (
+                                client.try_clone().unwrap(),
+                                board.try_clone().unwrap(),
+                                tb.clone(),
+                                rng.next_u64(),
+                            ),
                             (board, client, th.clone(), rng.next_u64()),
                         ] {
                             let c = c.clone();
@@ -184,7 +189,8 @@ fn pump(
     cut_at: u64,
     mut rng: Rng,
 ) {
-    from.set_read_timeout(Some(Duration::from_millis(1))).unwrap();
+    from.set_read_timeout(Some(Duration::from_millis(1)))
+        .unwrap();
     let _ = to.set_nodelay(true);
     let mut queue: VecDeque<(Instant, Vec<u8>)> = VecDeque::new();
     let mut last_due = Instant::now();
