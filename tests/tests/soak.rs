@@ -155,7 +155,6 @@ fn the_tick_counter_wraps_in_mid_motion() {
 }
 
 #[test]
-#[ignore = "needs the firmware's answer to TensionLow at rest after a move"]
 fn hosts_come_and_go_against_a_fast_standalone_board() {
     let _one = SERIAL
         .lock()

@@ -503,6 +503,8 @@ pub struct Snapshot {
     pub state_since: u32,
     /// The board's tension estimates (N), spool side.
     pub tension_n: [f64; TENDONS],
+    /// The board tick at which bytes from the host last reached the board.
+    pub last_rx_tick: u32,
 }
 
 /// The board, its links and its clock.
@@ -516,6 +518,7 @@ pub struct Server {
     snapshot: Arc<Mutex<Snapshot>>,
     state: BoardState,
     state_since: u32,
+    last_rx_tick: u32,
 }
 
 impl Server {
@@ -539,6 +542,7 @@ impl Server {
             hosts_unauthorised: 0,
             state_since: 0,
             tension_n: [0.0; TENDONS],
+            last_rx_tick: 0,
         };
         Ok(Self {
             sim,
@@ -549,6 +553,7 @@ impl Server {
             snapshot: Arc::new(Mutex::new(snapshot)),
             state: snapshot.state,
             state_since: 0,
+            last_rx_tick: 0,
         })
     }
 
@@ -588,6 +593,7 @@ impl Server {
             hosts_unauthorised: self.link.hosts_unauthorised,
             state_since: self.state_since,
             tension_n: self.tensions(),
+            last_rx_tick: self.last_rx_tick,
         };
         *self.snapshot.lock().unwrap_or_else(PoisonError::into_inner) = s;
     }
@@ -613,7 +619,11 @@ impl Server {
         while !self.stop.load(Ordering::Relaxed) {
             self.link.accept();
             self.tracker.accept();
+            let pending = self.sim.host_pending();
             self.link.receive(&mut self.sim);
+            if self.sim.host_pending() > pending {
+                self.last_rx_tick = self.sim.board_tick();
+            }
             let due = (start.elapsed().as_secs_f64() * ticks_per_s) as u64;
             let mut burst = 0;
             while done < due && burst < MAX_BURST {

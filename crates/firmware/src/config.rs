@@ -38,6 +38,18 @@ pub struct FirmwareConfig {
     pub tension_low_ticks: u32,
     /// Duration of the ramp of `Stop` back to the straight, `tmin` pose (s). Default 1 s.
     pub stop_ramp_s: f64,
+    /// Most motor travel (m) the tension floor may add to one tendon at rest (see the
+    /// `floor` module). Default 1 mm: a third of that along the tendon, several times what
+    /// sheath friction leaves relaxed on the spool side after the paper's sinusoid with the
+    /// default plant (`tests/tests/end_state.rs` prints it), and bounded so that a tendon
+    /// that really is slack, detached or broken still reads low and trips the `tmin / 2` guard.
+    pub floor_travel_m: f64,
+    /// Tension-floor gain (m/s of motor travel per N of spool-side tension below `tmin`).
+    /// Default 4 mm/s per N.
+    pub floor_gain_m_per_s_per_n: f64,
+    /// Largest rate of the tension floor (m/s), pulling in at rest or bleeding off in motion.
+    /// Default 2 mm/s: its whole travel in 0.5 s.
+    pub floor_speed_m_per_s: f64,
     /// Run-time configuration at boot.
     pub boot_config: BoardConfig,
 }
@@ -59,6 +71,9 @@ impl Default for FirmwareConfig {
             guard_ticks: 5,
             tension_low_ticks: 500,
             stop_ramp_s: 1.0,
+            floor_travel_m: 0.001,
+            floor_gain_m_per_s_per_n: 0.004,
+            floor_speed_m_per_s: 0.002,
             boot_config: BoardConfig {
                 compensator: CompensatorConfig::None,
                 telemetry_every_ticks: 1,

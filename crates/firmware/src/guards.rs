@@ -150,7 +150,7 @@ impl<const N: usize> Firmware<N> {
     /// the default plant a ~20 degree loop needs sheath friction that unloads the spool side
     /// below tmin / 2 for seconds during every sinusoid, so a guard during motion would fault
     /// every run of the paper's experiment. Tests of TensionLow must use a tendon at rest.)
-    fn low_tension_guard(&self) -> bool {
+    pub(crate) fn low_tension_guard(&self) -> bool {
         use BoardState as S;
         self.guarded_tension() && matches!(self.state, S::Ready | S::Holding | S::Stopped)
     }

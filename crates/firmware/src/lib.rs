@@ -38,6 +38,11 @@
 //!   straight): a new calibration moves the motors for the same bend. `Configure` never while
 //!   moving; the drive mode only before engaging.
 //! - No driver ever gets a non-finite setpoint, whatever the encoders read.
+//! - At rest (ready, holding, stopped; zero-slack drive, taut) a tendon whose spool-side
+//!   tension reads below `tmin` is pulled back up to it by the tension floor (`floor`), a
+//!   bounded, rate-limited correction of its motor setpoint that only pulls and bleeds off
+//!   once the catheter moves again; the `tmin / 2` guard then catches what the floor cannot
+//!   restore within its travel and the guard's 500 ms (a slack, detached or broken tendon).
 //!
 //! Where things live:
 //!
@@ -51,12 +56,14 @@
 //! | `procedures`  | engaging, pretensioning and the stop ramp                           |
 //! | `tracking`    | following the setpoint queue through the core's control step        |
 //! | `guards`      | the conditions that latch a fault                                   |
+//! | `floor`       | the tension floor: spool-side tension back to `tmin` at rest        |
 //! | `queue`       | the time-stamped setpoint queue ([`SetpointQueue`])                 |
 //! | `config`      | the firmware's fixed settings ([`FirmwareConfig`])                  |
 #![no_std]
 
 mod commands;
 mod config;
+mod floor;
 mod guards;
 pub mod hal;
 mod link;
@@ -90,6 +97,8 @@ struct TendonState {
     setpoint: f64,
     /// Absolute motor setpoint (m) last sent to the driver (always finite).
     sent: f64,
+    /// The tension floor's part of `setpoint` (m of motor travel, >= 0).
+    floor: f64,
 }
 
 /// Where each motor's zero lies, once found by engaging (and pretensioning).
@@ -177,6 +186,11 @@ impl<const N: usize> Firmware<N> {
     /// The latched fault, if any.
     pub fn fault(&self) -> Option<FaultKind> {
         self.fault
+    }
+
+    /// The tension floor's part of each motor setpoint (m).
+    pub fn tension_floor(&self) -> [f64; N] {
+        self.tendons.map(|t| t.floor)
     }
 
     /// The calibration in use.
@@ -275,6 +289,7 @@ impl<const N: usize> Firmware<N> {
         }
         self.receive(link);
         self.advance();
+        self.tension_floor_step();
         self.check_guards();
         // Never a non-finite setpoint to a driver: a motor whose setpoint is not finite (the
         // guards latched a fault for it) keeps the last one sent.

@@ -25,6 +25,8 @@ impl<const N: usize> Firmware<N> {
             if t.pos.is_finite() {
                 t.setpoint = t.pos;
             }
+            // The positions already hold whatever the tension floor pulled in.
+            t.floor = 0.0;
         }
     }
 

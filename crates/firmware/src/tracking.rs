@@ -35,8 +35,9 @@ impl<const N: usize> Firmware<N> {
         }
         self.desired = sp.desired;
         self.commanded = sp.commanded;
+        // What is left of the tension floor rides on the plan while it bleeds off (`floor`).
         for (t, a) in self.tendons.iter_mut().zip(abs) {
-            t.setpoint = a;
+            t.setpoint = a + t.floor;
         }
         Ok(())
     }

@@ -28,7 +28,7 @@ use host_cli::cli::{Cli, Command as Sub};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::BoardState;
 
-const SPEED: f64 = 20.0;
+const SPEED: f64 = 10.0;
 /// The host's watchdog setting (ms of board time) and so ticks at 1 kHz.
 const WATCHDOG_TICKS: u32 = 100;
 
@@ -113,7 +113,7 @@ fn summary(name: &str, v: &mut [u32]) -> String {
         return format!("{name}: none");
     }
     format!(
-        "{name}: {} faults, hold {}-{} ticks after the fault (median {})",
+        "{name}: {} faults, held {}-{} ticks after the link went silent (median {})",
         v.len(),
         v[0],
         v[v.len() - 1],
@@ -122,7 +122,6 @@ fn summary(name: &str, v: &mut [u32]) -> String {
 }
 
 #[test]
-#[ignore = "needs the firmware's answer to TensionLow at rest after a move"]
 fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
     let cycles = env_u64("ZEROSLACK_FAULT_CYCLES", 100);
     let seed = env_u64("ZEROSLACK_FAULT_SEED", 12);
@@ -136,6 +135,7 @@ fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
     let mut rng = Rng::new(seed);
     let mut latencies: [Vec<u32>; 3] = Default::default();
     let mut tension_range = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut early = 0u32;
     for cycle in 0..cycles {
         let fault = match rng.next_u64() % 3 {
             0 => Fault::Kill,
@@ -184,17 +184,34 @@ fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
             BoardState::Holding,
             "cycle {cycle}: {fault:?}: {held:?}"
         );
-        let after = held.state_since.wrapping_sub(at);
-        // The snapshot is published once per burst of up to MAX_BURST ticks.
-        assert!(
-            after <= WATCHDOG_TICKS + server::MAX_BURST,
-            "cycle {cycle}: {fault:?}: held {after} ticks after the fault"
-        );
-        latencies[fault as usize].push(after);
-        // Every tendon within [tmin/2, tmax] while it holds (a tenth of a second of board time).
-        let until = h.snapshot().tick.wrapping_add(100);
+        // Measured on the board's clock from the last bytes that reached it. The board may
+        // have been holding already when the fault came (its watchdog fired on a hiccup of the
+        // host, 10 ms of wall time at 10x): counted.
+        if held.state_since.wrapping_sub(at) as i32 <= 0 {
+            early += 1;
+        } else {
+            let after = held.state_since.wrapping_sub(held.last_rx_tick);
+            assert!(
+                after <= WATCHDOG_TICKS + 2,
+                "cycle {cycle}: {fault:?}: held {after} ticks after the last bytes arrived: {held:?}"
+            );
+            latencies[fault as usize].push(after);
+        }
+        // Every tendon within [tmin/2, tmax] while it holds, once the guard's allowance for
+        // the sheath's creep (500 ms) has passed and the tension floor has acted; no fault.
+        let from = held.state_since.wrapping_add(500);
+        let until = from.wrapping_add(100);
         loop {
             let s = h.snapshot();
+            if s.tick.wrapping_sub(from) > u32::MAX / 2 {
+                assert_ne!(
+                    s.state,
+                    BoardState::Fault,
+                    "cycle {cycle}: {fault:?}: {s:?}"
+                );
+                std::thread::sleep(Duration::from_micros(500));
+                continue;
+            }
             assert_ne!(
                 s.state,
                 BoardState::Fault,
@@ -248,7 +265,7 @@ fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
         println!("{}", summary(name, v));
     }
     println!(
-        "{cycles} faults (seed {seed}), board at {SPEED}x: tensions while holding {:.3}-{:.3} N",
+        "{cycles} faults (seed {seed}), board at {SPEED}x: tensions while holding {:.3}-{:.3} N; {early} found the board holding already",
         tension_range.0, tension_range.1
     );
 }

@@ -102,6 +102,11 @@ fn a_fault_is_cleared_only_once_its_cause_is_gone() {
     // Stop straightens and releases to tmin.
     let stopped = control::stop_on(&mut b).unwrap();
     assert!(stopped.contains("stopped"), "{stopped}");
+    // Stopped and released: every tendon near tmin once the sheath has settled (the
+    // tension floor restores a spool side the stop ramp left relaxed).
+    for _ in 0..600 {
+        b.pump().unwrap();
+    }
     let s = b.status().unwrap();
     assert_eq!(s.state, BoardState::Stopped);
     for t in &s.tension_n {
@@ -110,7 +115,6 @@ fn a_fault_is_cleared_only_once_its_cause_is_gone() {
 }
 
 #[test]
-#[ignore = "needs the firmware's answer to TensionLow at rest after a move"]
 fn a_new_host_carries_on_from_engaging_pretensioning_or_a_held_bend() {
     let dir = common::tmp_dir("recovery-states");
     let h = board(10.0, None);

@@ -25,6 +25,9 @@ pub const RTO_INITIAL_US: u64 = 200_000;
 pub const CLOCK_WINDOW_US: u64 = 200_000;
 /// Fewest ticks of lead.
 pub const LEAD_MIN_TICKS: u32 = 60;
+/// Longest extrapolation of the board's clock past its last report (us): a host that hears
+/// nothing for longer (a stalled link, a host descheduled) does not assume the board raced on.
+pub const MAX_EXTRAPOLATION_US: u64 = 250_000;
 /// Most ticks of lead: three quarters of the board's setpoint queue (1024 points), so a batch
 /// always fits.
 pub const LEAD_MAX_TICKS: u32 = 768;
@@ -129,10 +132,11 @@ impl LinkTiming {
 
     /// The board tick the host expects the board to be at, at host time `host_us`, from the
     /// last tick heard `tick` at `heard_us`: `tick + (host_us - heard_us) * rate + srtt / 2 *
-    /// rate` (the report was half a round trip old when it arrived).
+    /// rate` (the report was half a round trip old when it arrived), the age capped at
+    /// [`MAX_EXTRAPOLATION_US`].
     pub fn board_now(&self, tick: u64, heard_us: u64, host_us: u64) -> u64 {
-        let age_s =
-            (host_us.saturating_sub(heard_us) as f64 + self.srtt_us.unwrap_or(0.0) / 2.0) * 1e-6;
+        let age_us = host_us.saturating_sub(heard_us).min(MAX_EXTRAPOLATION_US);
+        let age_s = (age_us as f64 + self.srtt_us.unwrap_or(0.0) / 2.0) * 1e-6;
         let ahead = (age_s * self.ticks_per_host_s()).max(0.0);
         tick.saturating_add(ahead as u64)
     }
@@ -190,5 +194,7 @@ mod tests {
         l.rtt_sample(20_000);
         // Heard tick 500 at 1.000 s; at 1.050 s the board is ~50 + 10 ticks further.
         assert_eq!(l.board_now(500, 1_000_000, 1_050_000), 560);
+        // Silent for 10 s: no more than the cap is assumed.
+        assert_eq!(l.board_now(500, 1_000_000, 11_000_000), 500 + 250 + 10);
     }
 }

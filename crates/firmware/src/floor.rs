@@ -1,0 +1,63 @@
+//! The tension floor: at rest, a tendon whose spool-side tension reads below `tmin` is pulled
+//! back up to it by a bounded correction of its motor setpoint.
+//!
+//! After a move the sheath's friction keeps the tendons tensioned toward the tip while the
+//! spool side of those paid out last relaxes, on the default plant to about 0 N against a
+//! `tmin` of 0.5 N, for longer than the `tmin / 2` guard allows at rest. What the board
+//! measures (the spool side) then says nothing about slack at the tip, and the guard latched a
+//! fault at the end of every run. The floor restores what the board measures instead of
+//! loosening the guard: each tendon's correction `c` (m of motor travel, added to its setpoint)
+//! follows
+//!
+//! ```text
+//! dc/dt = clamp(k (tmin - t), -v, v),   0 <= c <= c_max
+//! ```
+//!
+//! at rest (ready, holding, stopped, once taut under zero-slack drive), with `t` the
+//! spool-side tension estimate, `k = floor_gain_m_per_s_per_n`, `v = floor_speed_m_per_s`,
+//! `c_max = floor_travel_m`; it falls back to 0 where it is not needed (`t > tmin`). While the
+//! catheter moves (tracking, stopping) it bleeds off at `v`, riding on the control step's
+//! setpoints until it is gone.
+//!
+//! Why it is safe: it only pulls, toward `tmin`, the tension the allocation never goes below
+//! anyway, by at most `c_max` and at most `v`; a spool side brought to `tmin` is still below
+//! the tension the sheath holds toward the tip, so the sticking sheath does not slip and the
+//! tip does not move (`tests/tests/end_state.rs` measures it on the plant); the `tmax`, force,
+//! stroke and following-error guards still watch every tick, and a tendon the floor cannot
+//! bring back to `tmin / 2` within its travel (slack, detached, broken) still trips the guard.
+
+use zeroslack_core::protocol::BoardState;
+
+use super::Firmware;
+
+impl<const N: usize> Firmware<N> {
+    /// One tick of the tension floor (see the module docs).
+    pub(crate) fn tension_floor_step(&mut self) {
+        use BoardState as S;
+        let rest = self.low_tension_guard();
+        let moving = matches!(self.state, S::Tracking | S::Stopping);
+        if !rest && !moving {
+            return;
+        }
+        let dt = self.dt();
+        let tmin = self.cal.tmin;
+        let ratio = self.cal.spool_ratio;
+        let v = self.cfg.floor_speed_m_per_s.max(0.0);
+        let k = self.cfg.floor_gain_m_per_s_per_n;
+        let c_max = self.cfg.floor_travel_m.max(0.0);
+        for t in &mut self.tendons {
+            let rate = if rest {
+                let r = k * (tmin - t.force * ratio);
+                if r.is_finite() { r.clamp(-v, v) } else { 0.0 }
+            } else {
+                -v
+            };
+            let next = (t.floor + rate * dt).clamp(0.0, c_max);
+            if rest {
+                // At rest nothing else moves the setpoint: it takes the change.
+                t.setpoint += next - t.floor;
+            }
+            t.floor = next;
+        }
+    }
+}

@@ -1,0 +1,149 @@
+//! What a successful run leaves behind, on the plant as it is: the board holds (not faulted)
+//! and the next host runs. After the paper's sinusoid the sheath's friction leaves the spool
+//! side of the tendons paid out last relaxed below `tmin / 2` while the tension toward the tip
+//! stays up; the firmware's tension floor pulls the spool side back to `tmin` without moving
+//! the tip. A tendon that is really slack (here: a force sensor reading 2 N low) is still
+//! caught by the `tmin / 2` guard.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+use firmware_sim::plant::PlantConfig;
+use firmware_sim::sim::{SensorFaults, Simulator};
+use host_cli::board::{Board, InProcess};
+use host_cli::experiment::{Plan, per_tick, prepare};
+use zeroslack_core::geometry::Axis;
+use zeroslack_core::params::CatheterParams;
+use zeroslack_core::protocol::{BoardState, DriveMode, FaultKind};
+use zeroslack_firmware::FirmwareConfig;
+
+fn board(fw: FirmwareConfig) -> Board<InProcess> {
+    let cal = CatheterParams::<4>::default();
+    let sim = Simulator::new(PlantConfig::default(), cal, fw).unwrap();
+    let mut b = Board::connect(InProcess::new(sim)).unwrap();
+    prepare(&mut b, &cal, DriveMode::ZeroSlack).unwrap();
+    b
+}
+
+/// The paper's sinusoid on `axis`, streamed to its end; the board then holds.
+fn sinusoid(b: &mut Board<InProcess>, axis: Axis) {
+    let plan = Plan::default();
+    let targets = per_tick(&plan.sinusoid(axis).unwrap(), b.tick_hz());
+    let lead = b.stream_lead(plan.lead_ticks);
+    b.stream(&targets, lead, |b| {
+        b.inbox.telemetry.clear();
+        b.inbox.events.clear();
+        true
+    })
+    .unwrap();
+    b.wait_for(BoardState::Holding, 5_000).unwrap();
+}
+
+#[derive(Debug, Default)]
+struct Rest {
+    /// Lowest spool-side tension estimate (N) from `after_ms` on.
+    min_tension_after: f64,
+    /// Largest tension-floor correction (m).
+    max_floor_m: f64,
+    /// Largest change of the plant's bending angles (rad) since the hold began.
+    max_drift_rad: f64,
+    /// Lowest tip-side (distal) tension of the plant (N).
+    min_distal_n: f64,
+    /// The first fault, if one latched.
+    fault: Option<FaultKind>,
+}
+
+/// Lets `ms` of board time pass at rest, watching the board and the plant.
+fn rest(b: &mut Board<InProcess>, ms: u32, after_ms: u32) -> Rest {
+    let start = b.transport().sim().plant().bending_angles();
+    let mut r = Rest {
+        min_tension_after: f64::INFINITY,
+        min_distal_n: f64::INFINITY,
+        ..Rest::default()
+    };
+    for i in 0..ms {
+        b.pump().unwrap();
+        b.inbox.telemetry.clear();
+        b.inbox.events.clear();
+        let sim = b.transport().sim();
+        let fw = sim.firmware();
+        if let Some(f) = fw.fault() {
+            r.fault = Some(f);
+            return r;
+        }
+        if i >= after_ms {
+            for t in &fw.status().tension_n {
+                r.min_tension_after = r.min_tension_after.min(f64::from(*t));
+            }
+        }
+        for c in fw.tension_floor() {
+            r.max_floor_m = r.max_floor_m.max(c);
+        }
+        let a = sim.plant().bending_angles();
+        r.max_drift_rad = r
+            .max_drift_rad
+            .max((a[0] - start[0]).abs().max((a[1] - start[1]).abs()));
+        for t in sim.plant().distal_tensions() {
+            r.min_distal_n = r.min_distal_n.min(t);
+        }
+    }
+    r
+}
+
+#[test]
+fn after_the_papers_sinusoid_the_board_holds_and_the_next_run_starts() {
+    let fw = FirmwareConfig::default();
+    let cal = CatheterParams::<4>::default();
+    let mut b = board(fw);
+    for axis in [Axis::Ap, Axis::Rl] {
+        sinusoid(&mut b, axis);
+        // Five seconds at rest, ten times the guard's allowance.
+        let r = rest(&mut b, 5_000, fw.tension_low_ticks);
+        println!(
+            "{axis:?}: at rest, spool-side tensions >= {:.3} N after {} ms, tension floor <= {:.3} mm, tip moved <= {:.3} deg, tip-side tensions >= {:.3} N",
+            r.min_tension_after,
+            fw.tension_low_ticks,
+            r.max_floor_m * 1e3,
+            r.max_drift_rad.to_degrees(),
+            r.min_distal_n
+        );
+        assert_eq!(r.fault, None, "{axis:?}: {r:?}");
+        assert_eq!(b.state(), Some(BoardState::Holding));
+        // The floor restored the spool side (within the guard's tmin/2 and near tmin), within
+        // its bounded travel, without moving the tip: the sheath did not slip.
+        assert!(r.min_tension_after >= 0.5 * cal.tmin, "{axis:?}: {r:?}");
+        assert!(
+            r.max_floor_m <= fw.floor_travel_m + 1e-12,
+            "{axis:?}: {r:?}"
+        );
+        assert!(r.max_drift_rad.to_degrees() < 1.0, "{axis:?}: {r:?}");
+        // The next run prepares from here (the calibration reloads: the catheter is straight).
+        prepare(&mut b, &cal, DriveMode::ZeroSlack).unwrap();
+    }
+}
+
+#[test]
+fn without_the_floor_the_guard_would_trip_on_friction_and_with_it_still_trips_on_slack() {
+    // Floor off: what the board did before (printed: the plant decides whether it trips).
+    let off = FirmwareConfig {
+        floor_travel_m: 0.0,
+        ..FirmwareConfig::default()
+    };
+    let mut b = board(off);
+    sinusoid(&mut b, Axis::Ap);
+    let r = rest(&mut b, 3_000, off.tension_low_ticks);
+    println!("tension floor off: after the sinusoid at rest: {r:?}");
+
+    // Floor on, a tendon that reads 2 N low at rest: the floor pulls to its travel limit
+    // and cannot restore it; the guard latches TensionLow.
+    let on = FirmwareConfig::default();
+    let mut b = board(on);
+    let mut faults = SensorFaults::default();
+    faults.force_offset_n[2] = -2.0;
+    b.transport_mut().sim_mut().set_sensor_faults(faults);
+    let r = rest(&mut b, 3_000, 0);
+    assert_eq!(r.fault, Some(FaultKind::TensionLow { motor: 2 }), "{r:?}");
+}
