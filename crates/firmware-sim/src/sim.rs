@@ -150,6 +150,13 @@ impl Simulator {
         })
     }
 
+    /// The same simulator with the board's clock starting at `tick` (to test the `u32`
+    /// counter's wrap-around without running 49.7 days first).
+    pub fn starting_at_tick(mut self, tick: u32) -> Self {
+        self.clock.ticks = tick;
+        self
+    }
+
     /// The default plant and the controller's default calibration.
     pub fn with_defaults() -> Result<Self, SimError> {
         Self::new(
@@ -162,6 +169,11 @@ impl Simulator {
     /// Bytes from the host to the board (they arrive at the next tick).
     pub fn host_write(&mut self, bytes: &[u8]) {
         self.to_board.extend(bytes);
+    }
+
+    /// Bytes the host has written that the board has not read yet.
+    pub fn host_pending(&self) -> usize {
+        self.to_board.len()
     }
 
     /// Moves every byte the board has sent into `out`.

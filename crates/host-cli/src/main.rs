@@ -3,6 +3,8 @@
 //! (2 for bad input, as clap does for usage errors; 130 after Ctrl-C, once the board is held
 //! and the log finished). Output to a closed pipe (`zeroslack ... | head`) ends quietly.
 
+#![forbid(unsafe_code)]
+
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -70,6 +72,21 @@ fn run(cli: Cli) -> Result<(), CliError> {
             let mut script = Vec::new();
             clap_complete::generate(args.shell, &mut Cli::command(), "zeroslack", &mut script);
             write_stdout(&script).map_err(|e| CliError::failure(format!("standard output: {e}")))
+        }
+        Command::ClearFault(args) => {
+            print!("{}", host_cli::control::clear_fault(&args)?);
+            Ok(())
+        }
+        Command::Stop(args) => {
+            print!("{}", host_cli::control::stop(&args)?);
+            Ok(())
+        }
+        Command::Recover(args) => {
+            print!(
+                "{}",
+                host_cli::log::recover::run(&args.partial, &args.out_path())?
+            );
+            Ok(())
         }
     }
 }

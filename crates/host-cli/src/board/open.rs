@@ -36,8 +36,8 @@ impl Transport for DynTransport {
     fn tracker_stats(&self) -> Option<TrackerStats> {
         (**self).tracker_stats()
     }
-    fn min_lead_ticks(&self) -> u32 {
-        (**self).min_lead_ticks()
+    fn scheduling_margin_us(&self) -> u64 {
+        (**self).scheduling_margin_us()
     }
     fn describe(&self) -> String {
         (**self).describe()

@@ -24,6 +24,7 @@ pub mod foxglove;
 pub mod provenance;
 pub mod read;
 pub mod records;
+pub mod recover;
 pub mod round;
 pub mod schema;
 #[cfg(any(test, feature = "test-support"))]
