@@ -34,7 +34,11 @@ export PATH="$VENV/bin:$PATH"
 section "test dependencies (maturin, numpy, pytest, mypy, clarabel, mcap, matplotlib)"
 # matplotlib: zeroslack.plot (an optional dependency of the package, tested with Agg).
 "$PY" -m pip install --quiet "maturin>=1.9,<2" numpy pytest mypy clarabel mcap matplotlib
-"$PY" -m pip list --format=freeze 2>/dev/null | grep -iE '^(maturin|numpy|pytest|mypy|clarabel|mcap|matplotlib)==' || true
+# dask[distributed]: zeroslack.sweep on a Dask cluster (the optional extra zeroslack[dask]); where
+# it cannot be installed, its test skips and says so.
+"$PY" -m pip install --quiet "dask[distributed]" \
+    || echo "dask[distributed] could not be installed: the Dask sweep test will be skipped"
+"$PY" -m pip list --format=freeze 2>/dev/null | grep -iE '^(maturin|numpy|pytest|mypy|clarabel|mcap|matplotlib|dask|distributed)==' || true
 
 section "build and install zeroslack (pip install ./$PY_DIR: maturin wheel, release)"
 # maturin is preinstalled above, so skip pip's isolated build environment; --force-reinstall

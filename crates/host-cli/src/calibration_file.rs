@@ -116,8 +116,13 @@ pub fn load(path: &Path) -> Result<CatheterParams<4>, CliError> {
     let name = path.display();
     let text = std::fs::read_to_string(path)
         .map_err(|e| CliError::input(format!("{name}: cannot read: {e}")))?;
+    parse(&text, &name.to_string())
+}
+
+/// Parses and validates a calibration file's text; `name` names it in errors.
+pub fn parse(text: &str, name: &str) -> Result<CatheterParams<4>, CliError> {
     let file: CalibrationFile =
-        toml::from_str(&text).map_err(|e| CliError::input(format!("{name}: {e}")))?;
+        toml::from_str(text).map_err(|e| CliError::input(format!("{name}: {e}")))?;
     let params = file.params();
     params
         .validate()

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use zeroslack_core::compensate::CompensatorConfig;
 use zeroslack_core::geometry::Axis;
+use zeroslack_core::protocol::DriveMode;
 
 use crate::error::CliError;
 use crate::report::ReportOptions;
@@ -47,6 +48,7 @@ pub enum Command {
 Examples:
   zeroslack experiment
   zeroslack experiment --axes ap --trials 1 --amplitude-deg 45 --out runs/ap.mcap --json ap.json
+  zeroslack experiment --drive knob        the conventional knob-style drive, its dead zone
   zeroslack experiment --connect 127.0.0.1:7878 --calibration cal.toml")]
     Experiment(ExperimentArgs),
     /// Identify the controller's bending stiffnesses K and tendon layout D (the paper's
@@ -83,6 +85,18 @@ Examples:
   zeroslack report runs/experiment.mcap --plot fig2.png --plot-axis rl --plot-trial 2
   zeroslack report runs/experiment.mcap --json table.json")]
     Report(ReportArgs),
+    /// Run the experiment over a grid or a seeded random sample of plant parameters and
+    /// experiment options, in parallel on the machine's cores; write every run's Table 1.
+    #[command(after_help = "\
+The sweep file (TOML) names the base plant, the parameters to vary (plant.<plant-file key> or
+experiment.<option>, a grid of values or a distribution), the calibration and the
+compensators; see the host-cli sweep module's documentation.
+
+Examples:
+  zeroslack sweep friction.toml --out runs/friction
+  zeroslack sweep friction.toml --threads 1 --logs
+  zeroslack report runs/friction --plot friction.png")]
+    Sweep(SweepArgs),
 }
 
 /// How to reach the board, shared by the commands that talk to one. With neither
@@ -131,6 +145,29 @@ impl BoardArgs {
             (None, None) => BoardTarget::InProcess {
                 plant: self.plant.clone(),
             },
+        }
+    }
+}
+
+/// How the board drives the tendons (`--drive`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
+pub enum DriveArg {
+    /// Zero-slack control (the paper): all four tendons driven at once by the tension
+    /// allocation, none below tmin.
+    #[default]
+    ZeroSlack,
+    /// The conventional knob-style drive: each antagonistic pair moved as one (one tendon
+    /// pulled, its partner paid out as much), no pretension; shows the dead zone after every
+    /// reversal.
+    Knob,
+}
+
+impl DriveArg {
+    /// The board's drive mode.
+    pub fn mode(self) -> DriveMode {
+        match self {
+            Self::ZeroSlack => DriveMode::ZeroSlack,
+            Self::Knob => DriveMode::Knob,
         }
     }
 }
@@ -202,6 +239,10 @@ pub struct ExperimentArgs {
     /// The compensation of the compensated runs.
     #[command(flatten)]
     pub compensation: CompensatorArgs,
+    /// How the board drives the tendons (chosen before it engages: a standalone board that
+    /// is already engaged keeps its drive).
+    #[arg(long, value_enum, default_value_t = DriveArg::ZeroSlack)]
+    pub drive: DriveArg,
     /// MCAP log to write [default: runs/experiment-UNIXTIME.mcap].
     #[arg(long, value_name = "FILE.mcap")]
     pub out: Option<PathBuf>,
@@ -281,6 +322,9 @@ pub struct StreamArgs {
     /// Compensation while streaming.
     #[command(flatten)]
     pub compensation: CompensatorArgs,
+    /// How the board drives the tendons (chosen before it engages).
+    #[arg(long, value_enum, default_value_t = DriveArg::ZeroSlack)]
+    pub drive: DriveArg,
     /// MCAP log to write [default: runs/stream-UNIXTIME.mcap].
     #[arg(long, value_name = "FILE.mcap")]
     pub out: Option<PathBuf>,
@@ -303,6 +347,29 @@ impl StreamArgs {
     }
 }
 
+/// `zeroslack sweep`.
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct SweepArgs {
+    /// The sweep file.
+    #[arg(value_name = "SWEEP.toml")]
+    pub sweep: PathBuf,
+    /// Directory for results.csv, results.jsonl and the logs [default: runs/sweep-UNIXTIME].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Worker threads [default: one per core].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub threads: Option<u32>,
+    /// Keep each run's MCAP log in the output directory.
+    #[arg(long)]
+    pub logs: bool,
+    /// List the runs without running them.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
 /// `zeroslack status`.
 #[derive(Debug, Clone, PartialEq, Args)]
 pub struct StatusArgs {
@@ -317,7 +384,8 @@ pub struct StatusArgs {
 /// `zeroslack report`.
 #[derive(Debug, Clone, PartialEq, Args)]
 pub struct ReportArgs {
-    /// The log of a `zeroslack experiment`.
+    /// The log of a `zeroslack experiment`, or a sweep's results (its directory or
+    /// results.jsonl).
     #[arg(value_name = "LOG.mcap")]
     pub log: PathBuf,
     /// Write Table 1 as JSON (the keys of `experiment --json`, plus one line per run).
@@ -530,7 +598,14 @@ mod tests {
     #[test]
     fn every_command_has_an_example() {
         let mut cmd = Cli::command();
-        for sub in ["experiment", "calibrate", "stream", "status", "report"] {
+        for sub in [
+            "experiment",
+            "calibrate",
+            "stream",
+            "status",
+            "report",
+            "sweep",
+        ] {
             let help = cmd
                 .find_subcommand_mut(sub)
                 .unwrap()

@@ -15,7 +15,8 @@
 //! - [`pose`]: model and measured tip poses on the host;
 //! - [`board`], [`recorder`], [`experiment`]: board sessions, what they log, and the
 //!   paper's experiment;
-//! - [`calibrate`]: the paper's parameter identification (K and D) as `zeroslack calibrate`.
+//! - [`calibrate`]: the paper's parameter identification (K and D) as `zeroslack calibrate`;
+//! - [`sweep`]: `zeroslack sweep`, many experiments over plant parameters and options.
 #![cfg_attr(
     test,
     allow(
@@ -41,5 +42,6 @@ pub mod recorder;
 pub mod report;
 pub mod status;
 pub mod stream;
+pub mod sweep;
 pub mod ticks;
 pub mod trajectory_csv;

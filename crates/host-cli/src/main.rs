@@ -11,6 +11,14 @@ use host_cli::error::CliError;
 
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
+        Command::Report(args) if host_cli::sweep::is_results(&args.log) => {
+            let options = args.options()?;
+            print!(
+                "{}",
+                host_cli::sweep::report_command(&options.log, options.plot.as_deref())?
+            );
+            Ok(())
+        }
         Command::Report(args) => {
             let options = args.options()?;
             host_cli::report::run(
@@ -40,6 +48,14 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Stream(args) => {
             let stop = ctrl_c();
             print!("{}", host_cli::stream::run(&args, !args.no_progress, stop)?);
+            Ok(())
+        }
+        Command::Sweep(args) => {
+            let stop = ctrl_c();
+            print!(
+                "{}",
+                host_cli::sweep::run_command(&args, !args.no_progress, stop)?
+            );
             Ok(())
         }
         Command::Status(args) => {

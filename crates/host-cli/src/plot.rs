@@ -21,9 +21,9 @@ use crate::pose::on_axis;
 
 /// Size of the figure (px).
 pub const SIZE: (u32, u32) = (1400, 1000);
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
-fn register_font() -> Result<(), CliError> {
+pub(crate) fn register_font() -> Result<(), CliError> {
     static DONE: OnceLock<bool> = OnceLock::new();
     let ok = *DONE.get_or_init(|| {
         plotters::style::register_font(FONT, FontStyle::Normal, epaint_default_fonts::UBUNTU_LIGHT)
@@ -36,7 +36,7 @@ fn register_font() -> Result<(), CliError> {
     }
 }
 
-fn err<E: std::fmt::Debug>(path: &Path) -> impl Fn(E) -> CliError + '_ {
+pub(crate) fn err<E: std::fmt::Debug>(path: &Path) -> impl Fn(E) -> CliError + '_ {
     move |e| CliError::input(format!("{}: cannot draw: {e:?}", path.display()))
 }
 
@@ -45,7 +45,7 @@ fn deg(v: f64) -> f64 {
 }
 
 /// `[lo, hi]` of `values` with a 5 % margin; `(-1, 1)` for nothing.
-fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+pub(crate) fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
         (a.min(v), b.max(v))
     });
@@ -57,7 +57,7 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
 }
 
 /// Draws the series labels of `chart` at `position`, the same style in every panel.
-fn legend<'a, DB: DrawingBackend + 'a>(
+pub(crate) fn legend<'a, DB: DrawingBackend + 'a>(
     chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
     position: SeriesLabelPosition,
     path: &Path,

@@ -16,9 +16,10 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 use zeroslack_core::geometry::Axis;
+use zeroslack_core::protocol::DriveMode;
 
 use crate::error::CliError;
-use crate::log::records::{RunMarker, RunPhase, axis_name};
+use crate::log::records::{RunMarker, RunPhase, axis_name, drive_name};
 use crate::log::{Log, Topic};
 use crate::metrics::{self, Reduction, Row, RunLine, Table1, TrackerSample};
 use crate::ticks::ns_to_s;
@@ -159,6 +160,7 @@ pub fn runs_from_log(log: &Log) -> Result<LoggedRuns, CliError> {
             axis: m.axis,
             trial: m.trial,
             compensated: m.compensated,
+            drive: m.drive,
             l0: m.l0_mm * 1e-3,
             window_s: (m.eval_start_s, m.eval_end_s),
             desired,
@@ -190,6 +192,13 @@ pub struct TableJson {
     pub wall_s: Option<f64>,
     /// Loop width with compensation (deg).
     pub hysteresis_width_comp_deg: Option<f64>,
+    /// The drive of the runs: `zero-slack` or `knob`.
+    pub drive: &'static str,
+    /// Dead zone after the reversals without compensation (deg, see
+    /// [`metrics::dead_zone`]); `null` if not measurable.
+    pub dead_zone_deg: Option<f64>,
+    /// Dead zone with compensation (deg).
+    pub dead_zone_comp_deg: Option<f64>,
     /// Each run.
     pub runs: Vec<RunLine>,
 }
@@ -208,6 +217,9 @@ pub fn table_json(table: &Table1, simulated_s: f64, wall_s: Option<f64>) -> Tabl
         simulated_s,
         wall_s,
         hysteresis_width_comp_deg: finite(table.hysteresis_width_comp_deg),
+        drive: drive_name::as_str(table.drive),
+        dead_zone_deg: finite(table.dead_zone_deg),
+        dead_zone_comp_deg: finite(table.dead_zone_comp_deg),
         runs: table.runs.iter().map(|r| r.line()).collect(),
     }
 }
@@ -232,7 +244,7 @@ fn line(cells: &[&str], widths: &[usize]) -> String {
 }
 
 const TABLE_W: [usize; 4] = [14, 16, 16, 16];
-const RUNS_W: [usize; 6] = [6, 7, 10, 9, 16, 16];
+const RUNS_W: [usize; 7] = [6, 7, 10, 9, 16, 16, 18];
 
 /// Table 1 beside the paper's figures, the loop widths, and one line per run.
 pub fn format_table(table: &Table1) -> String {
@@ -248,6 +260,11 @@ pub fn format_table(table: &Table1) -> String {
         ],
         &TABLE_W,
     );
+    // The paper's rows are zero-slack control; other drives' rows carry their name.
+    let prefix = match table.drive {
+        DriveMode::ZeroSlack => String::new(),
+        other => format!("{} ", drive_name::as_str(other)),
+    };
     let rows = [
         ("no comp.", table.no_comp, PAPER_NO_COMP),
         ("comp.", table.comp, PAPER_COMP),
@@ -255,7 +272,7 @@ pub fn format_table(table: &Table1) -> String {
     for (name, r, p) in rows {
         s += &line(
             &[
-                name,
+                &format!("{prefix}{name}"),
                 &cell(r.position_mae_mm, r.position_std_mm),
                 &cell(r.angle_mae_deg, r.angle_std_deg),
                 &cell(p.position_mae_mm, p.position_std_mm),
@@ -285,9 +302,18 @@ pub fn format_table(table: &Table1) -> String {
     let _ = writeln!(
         s,
         "\nHysteresis loop width (mean gap over the middle half of the input range): \
-         {} without compensation, {} with (paper: backlash about 20 deg)\n",
+         {} without compensation, {} with (paper: backlash about 20 deg)",
         width(table.hysteresis_width_deg),
         width(table.hysteresis_width_comp_deg)
+    );
+    let _ = writeln!(
+        s,
+        "Dead zone after each reversal ({} drive; input travel before the output moves by \
+         {} deg): {} without compensation, {} with\n",
+        drive_name::as_str(table.drive),
+        metrics::dead_zone::THRESHOLD_DEG,
+        width(table.dead_zone_deg),
+        width(table.dead_zone_comp_deg)
     );
     s += &line(
         &[
@@ -298,6 +324,7 @@ pub fn format_table(table: &Table1) -> String {
             "position [mm]",
             "angle [deg]",
             "loop width [deg]",
+            "dead zone [deg]",
         ],
         &RUNS_W,
     );
@@ -312,6 +339,8 @@ pub fn format_table(table: &Table1) -> String {
                 &cell(l.row.position_mae_mm, l.row.position_std_mm),
                 &cell(l.row.angle_mae_deg, l.row.angle_std_deg),
                 &l.hysteresis_width_deg
+                    .map_or_else(|| "-".to_owned(), |w| format!("{w:.2}")),
+                &l.dead_zone_deg
                     .map_or_else(|| "-".to_owned(), |w| format!("{w:.2}")),
             ],
             &RUNS_W,

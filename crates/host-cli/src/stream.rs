@@ -4,7 +4,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use indicatif::{ProgressBar, ProgressStyle};
-use zeroslack_core::protocol::{BoardConfig, BoardState, DriveMode, HostMsg};
+use zeroslack_core::protocol::{BoardConfig, BoardState, HostMsg};
 
 use crate::board::open;
 use crate::cli::{StreamArgs, prepare_log_output};
@@ -67,7 +67,8 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
         );
         b
     });
-    let mut result = prepare(&mut board, &cal, DriveMode::ZeroSlack)
+    let drive = args.drive.mode();
+    let mut result = prepare(&mut board, &cal, drive)
         .map_err(|e| CliError::failure(e.to_string()))
         .and_then(|()| {
             board
@@ -75,7 +76,7 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
                     compensator: args.compensator(),
                     telemetry_every_ticks: 1,
                     watchdog_ms: 100,
-                    drive: DriveMode::ZeroSlack,
+                    drive,
                 }))
                 .map_err(|e| CliError::failure(e.to_string()))
         });

@@ -23,6 +23,7 @@ mod json;
 mod model;
 mod params;
 mod read_log;
+mod sweep;
 mod trajectory;
 
 use pyo3::prelude::*;
@@ -44,6 +45,8 @@ mod _native {
     use crate::params::PyCatheterParams;
     #[pymodule_export]
     use crate::read_log::read_mcap;
+    #[pymodule_export]
+    use crate::sweep::{sweep_local, sweep_run, sweep_runs};
     #[pymodule_export]
     use crate::trajectory::{PyMinJerk, PySinusoid};
 

@@ -4,7 +4,6 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
-use zeroslack_core::protocol::DriveMode;
 
 use super::{ExperimentError, Plan, prepare, run};
 use crate::board::open;
@@ -39,6 +38,7 @@ pub fn plan(args: &ExperimentArgs) -> Plan {
         axes: args.axes.clone(),
         compensator: args.compensator(),
         ease_s: args.ease_s,
+        drive: args.drive.mode(),
         ..Plan::default()
     }
 }
@@ -84,7 +84,7 @@ pub fn run_report(
         None
     };
     let hz = f64::from(board.tick_hz());
-    let result = prepare(&mut board, &cal, DriveMode::ZeroSlack).and_then(|()| {
+    let result = prepare(&mut board, &cal, plan.drive).and_then(|()| {
         run(
             &mut board,
             &plan,

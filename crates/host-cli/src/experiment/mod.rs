@@ -40,6 +40,8 @@ pub struct Plan {
     pub ease_s: f64,
     /// How far ahead of the board the trajectory is streamed (ticks). Default 60.
     pub lead_ticks: u32,
+    /// How the board drives the tendons. Default zero-slack control.
+    pub drive: DriveMode,
 }
 
 impl Default for Plan {
@@ -53,6 +55,7 @@ impl Default for Plan {
             compensator: CompensatorConfig::paper(),
             ease_s: 2.0,
             lead_ticks: 60,
+            drive: DriveMode::ZeroSlack,
         }
     }
 }
@@ -232,7 +235,7 @@ pub fn run<T: Transport>(
                     compensator,
                     telemetry_every_ticks: 1,
                     watchdog_ms: 100,
-                    drive: DriveMode::ZeroSlack,
+                    drive: plan.drive,
                 }))?;
                 let sinus = plan.sinusoid(axis)?;
                 let targets = per_tick(&sinus, hz);
@@ -246,6 +249,7 @@ pub fn run<T: Transport>(
                     axis,
                     trial,
                     compensated,
+                    drive: plan.drive,
                     compensator: describe(&compensator),
                     amplitude_deg: plan.amplitude.to_degrees(),
                     period_s: plan.period_s,
@@ -290,6 +294,7 @@ pub fn run<T: Transport>(
                     axis,
                     trial,
                     compensated,
+                    drive: plan.drive,
                     l0: cal.l0,
                     window_s: (t_first + w0, t_first + w1),
                     desired: rec.take_desired(),

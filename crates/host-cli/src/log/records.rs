@@ -10,6 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 use zeroslack_core::geometry::{self, Axis, GeometryError};
+use zeroslack_core::protocol::DriveMode;
 
 use super::round;
 use super::topics::{Record, Topic};
@@ -290,6 +291,10 @@ pub struct RunMarker {
     pub trial: u32,
     /// Whether hysteresis compensation was on.
     pub compensated: bool,
+    /// How the board drove the tendons: `zero-slack` or `knob` (logs without the field are
+    /// zero-slack).
+    #[serde(with = "drive_name", default = "drive_name::default")]
+    pub drive: DriveMode,
     /// Compensator description (`none`, `directional width=20deg ...`).
     pub compensator: String,
     /// Sinusoid amplitude (deg).
@@ -312,6 +317,50 @@ pub struct RunMarker {
 
 impl Record for RunMarker {
     const TOPIC: Topic = Topic::ExperimentRun;
+}
+
+/// Drive names in logs and on the command line: `zero-slack`, `knob`.
+pub mod drive_name {
+    use serde::{Deserialize, Deserializer, Serializer};
+    use zeroslack_core::protocol::DriveMode;
+
+    /// Every drive, in the order the names are listed.
+    pub const ALL: [DriveMode; 2] = [DriveMode::ZeroSlack, DriveMode::Knob];
+
+    /// `zero-slack` or `knob`.
+    pub fn as_str(drive: DriveMode) -> &'static str {
+        match drive {
+            DriveMode::ZeroSlack => "zero-slack",
+            DriveMode::Knob => "knob",
+        }
+    }
+
+    /// Parses `zero-slack` or `knob` (any case).
+    pub fn parse(s: &str) -> Option<DriveMode> {
+        ALL.into_iter()
+            .find(|d| as_str(*d).eq_ignore_ascii_case(s.trim()))
+    }
+
+    /// Serde default: zero-slack.
+    pub fn default() -> DriveMode {
+        DriveMode::ZeroSlack
+    }
+
+    /// Serde: writes the name.
+    pub fn serialize<S: Serializer>(drive: &DriveMode, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(as_str(*drive))
+    }
+
+    /// Serde: reads the name.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<DriveMode, D::Error> {
+        let s = String::deserialize(d)?;
+        parse(&s).ok_or_else(|| {
+            serde::de::Error::invalid_value(
+                serde::de::Unexpected::Str(&s),
+                &"a drive: zero-slack or knob",
+            )
+        })
+    }
 }
 
 /// Axis names in logs and on the command line: `ap`, `rl`.
@@ -382,6 +431,7 @@ mod tests {
             axis: Axis::Rl,
             trial: 2,
             compensated: true,
+            drive: DriveMode::Knob,
             compensator: "directional".into(),
             amplitude_deg: 60.0,
             period_s: 8.0,
@@ -400,5 +450,10 @@ mod tests {
         let bad = s.replace(r#""rl""#, r#""xy""#);
         let e = serde_json::from_str::<RunMarker>(&bad).unwrap_err();
         assert!(e.to_string().contains("`xy`"));
+        // A log written before the drive was recorded is zero-slack.
+        let old = s.replace(r#""drive":"knob","#, "");
+        assert_ne!(old, s);
+        let m0 = serde_json::from_str::<RunMarker>(&old).unwrap();
+        assert_eq!(m0.drive, DriveMode::ZeroSlack);
     }
 }

@@ -214,6 +214,10 @@ pub fn run_marker() -> Value {
                 "compensated",
                 json!({"type": "boolean", "description": "Hysteresis compensation on"}),
             ),
+            (
+                "drive",
+                json!({"type": "string", "enum": ["zero-slack", "knob"], "description": "How the board drove the tendons"}),
+            ),
             ("compensator", string("Compensator description")),
             ("amplitude_deg", num("Sinusoid amplitude (deg)")),
             ("period_s", num("Sinusoid period (s)")),

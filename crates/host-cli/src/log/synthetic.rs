@@ -141,6 +141,7 @@ pub fn write_run(
         axis: run.axis,
         trial: run.trial,
         compensated: run.compensation_deg > 0.0,
+        drive: zeroslack_core::protocol::DriveMode::ZeroSlack,
         compensator: if run.compensation_deg > 0.0 {
             format!("directional width={}deg", run.compensation_deg)
         } else {

@@ -52,7 +52,7 @@ pub enum LoopError {
 }
 
 /// Monotonic branches of `u`: `(start, end, rising)` index ranges, inclusive of both ends.
-fn branches(u: &[f64]) -> Vec<(usize, usize, bool)> {
+pub(crate) fn branches(u: &[f64]) -> Vec<(usize, usize, bool)> {
     let mut out = Vec::new();
     let mut start = 0;
     let mut dir: Option<bool> = None;

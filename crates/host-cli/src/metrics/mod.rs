@@ -28,13 +28,23 @@
 //! the measured direction, [`zeroslack_core::geometry::angles_from_direction`]) against its
 //! desired angle; its width is [`hysteresis::loop_width`]. The table's
 //! `hysteresis_width_deg` is the mean over the runs without compensation.
+//!
+//! The dead zone of a run is the input travel after each reversal of its desired angle before
+//! the measured angle on the run's axis has moved by [`dead_zone::THRESHOLD_DEG`] in the new
+//! direction, averaged over the run's reversals ([`dead_zone::dead_zone`]). The table's
+//! `dead_zone_deg` is the mean over the runs without compensation, `dead_zone_comp_deg` over
+//! those with. Every run of a table has the same drive ([`Table1::drive`]): zero-slack control
+//! or the conventional knob-style drive, whose slack shows here.
 
+pub mod dead_zone;
 pub mod hysteresis;
 pub mod stats;
 
 use serde::Serialize;
 use zeroslack_core::geometry::{self, Axis, GeometryError};
+use zeroslack_core::protocol::DriveMode;
 
+pub use dead_zone::DeadZone;
 pub use hysteresis::{LoopError, LoopWidth, loop_width};
 pub use stats::{ErrorStats, reduction_pct};
 
@@ -61,6 +71,8 @@ pub struct Run {
     pub trial: u32,
     /// Whether hysteresis compensation was on.
     pub compensated: bool,
+    /// How the board drove the tendons.
+    pub drive: DriveMode,
     /// Bending-section length of the model (m).
     pub l0: f64,
     /// Evaluation window `(start, end)` (s, log time).
@@ -100,6 +112,9 @@ pub enum MetricsError {
     /// No run of a condition Table 1 needs.
     #[error("no runs {0}: Table 1 needs runs without and with compensation")]
     MissingCondition(&'static str),
+    /// The runs of one table were driven differently.
+    #[error("{0}: a different drive than the table's first run: one Table 1 per drive")]
+    MixedDrives(String),
 }
 
 /// Desired angles at time `t` (s), linear between the samples around it; `None` outside
@@ -197,6 +212,11 @@ pub struct RunResult {
     /// Loop width of the measured against the desired angle on the run's axis (rad); `None`
     /// when the window does not sweep both ways.
     pub loop_width: Option<LoopWidth>,
+    /// Dead zone after the reversals (rad, see [`dead_zone`]); `None` when no reversal
+    /// gave a figure.
+    pub dead_zone: Option<DeadZone>,
+    /// How the board drove the tendons.
+    pub drive: DriveMode,
     /// The aligned samples (for plots).
     pub samples: Vec<AlignedSample>,
 }
@@ -223,6 +243,8 @@ pub fn evaluate(run: &Run) -> Result<RunResult, MetricsError> {
         position: ErrorStats::of(&pos).ok_or_else(none)?,
         angle: ErrorStats::of(&ang).ok_or_else(none)?,
         loop_width: loop_width(&input, &output).ok(),
+        dead_zone: dead_zone::dead_zone(&input, &output, dead_zone::THRESHOLD_DEG.to_radians()),
+        drive: run.drive,
         samples,
     })
 }
@@ -265,6 +287,8 @@ pub struct RunLine {
     pub row: Row,
     /// Mean loop width (deg), `null` when not measurable.
     pub hysteresis_width_deg: Option<f64>,
+    /// Mean dead zone after the reversals (deg), `null` when not measurable.
+    pub dead_zone_deg: Option<f64>,
 }
 
 /// Table 1 and the loop widths.
@@ -280,6 +304,12 @@ pub struct Table1 {
     pub hysteresis_width_deg: f64,
     /// Mean loop width of the runs with compensation (deg); NaN if none measurable.
     pub hysteresis_width_comp_deg: f64,
+    /// The drive of every run.
+    pub drive: DriveMode,
+    /// Mean dead zone of the runs without compensation (deg); NaN if none measurable.
+    pub dead_zone_deg: f64,
+    /// Mean dead zone of the runs with compensation (deg); NaN if none measurable.
+    pub dead_zone_comp_deg: f64,
     /// Each run.
     pub runs: Vec<RunResult>,
 }
@@ -304,9 +334,13 @@ fn pooled_row(results: &[&RunResult]) -> Option<Row> {
 }
 
 fn mean_width_deg(results: &[&RunResult]) -> f64 {
+    mean_deg(results, |r| r.loop_width.map(|w| w.mean))
+}
+
+fn mean_deg(results: &[&RunResult], of: impl Fn(&RunResult) -> Option<f64>) -> f64 {
     let w: Vec<f64> = results
         .iter()
-        .filter_map(|r| r.loop_width.map(|w| w.mean.to_degrees()))
+        .filter_map(|r| of(r).map(f64::to_degrees))
         .collect();
     if w.is_empty() {
         f64::NAN
@@ -332,6 +366,7 @@ impl RunResult {
                 angle_std_deg: a.std,
             },
             hysteresis_width_deg: self.loop_width.map(|w| w.mean.to_degrees()),
+            dead_zone_deg: self.dead_zone.map(|d| d.mean.to_degrees()),
         }
     }
 }
@@ -339,6 +374,10 @@ impl RunResult {
 /// Evaluates every run and builds Table 1 (see the module docs).
 pub fn table1(runs: &[Run]) -> Result<Table1, MetricsError> {
     let results = runs.iter().map(evaluate).collect::<Result<Vec<_>, _>>()?;
+    let drive = runs.first().map_or(DriveMode::ZeroSlack, |r| r.drive);
+    if let Some(other) = runs.iter().find(|r| r.drive != drive) {
+        return Err(MetricsError::MixedDrives(other.label()));
+    }
     let off: Vec<&RunResult> = results.iter().filter(|r| !r.compensated).collect();
     let on: Vec<&RunResult> = results.iter().filter(|r| r.compensated).collect();
     let no_comp = pooled_row(&off).ok_or(MetricsError::MissingCondition("without compensation"))?;
@@ -352,6 +391,9 @@ pub fn table1(runs: &[Run]) -> Result<Table1, MetricsError> {
         },
         hysteresis_width_deg: mean_width_deg(&off),
         hysteresis_width_comp_deg: mean_width_deg(&on),
+        drive,
+        dead_zone_deg: mean_deg(&off, |r| r.dead_zone.map(|d| d.mean)),
+        dead_zone_comp_deg: mean_deg(&on, |r| r.dead_zone.map(|d| d.mean)),
         runs: results,
     })
 }
@@ -396,6 +438,7 @@ mod tests {
             axis,
             trial: 1,
             compensated,
+            drive: DriveMode::ZeroSlack,
             l0: L0,
             window_s: (0.0, 8.0),
             desired,
@@ -446,8 +489,27 @@ mod tests {
         assert!(t.comp.angle_mae_deg < 1e-6);
         assert!((t.reduction_pct.angle - 100.0).abs() < 1e-6);
         assert!((t.hysteresis_width_deg - 20.0).abs() < 1e-6);
+        // After each reversal the input travels the play's width, then the threshold.
+        let dz = r.dead_zone.unwrap();
+        let expect = 20.0 + dead_zone::THRESHOLD_DEG;
+        assert!((dz.mean.to_degrees() - expect).abs() < 0.05, "{dz:?}");
+        assert!((t.dead_zone_deg - expect).abs() < 0.05, "{t:?}");
+        assert!((t.dead_zone_comp_deg - dead_zone::THRESHOLD_DEG).abs() < 0.05);
+        assert_eq!(t.drive, DriveMode::ZeroSlack);
         assert!(t.hysteresis_width_comp_deg.abs() < 1e-6);
         assert_eq!(t.runs.len(), 2);
+    }
+
+    #[test]
+    fn runs_of_two_drives_are_not_pooled() {
+        let a = run(Axis::Ap, false, |_, d| d, 0.0);
+        let mut b = run(Axis::Ap, true, |_, d| d, 0.0);
+        b.drive = DriveMode::Knob;
+        let e = table1(&[a, b]).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "ap trial 1 (comp): a different drive than the table's first run: one Table 1 per drive"
+        );
     }
 
     #[test]

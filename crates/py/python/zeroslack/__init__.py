@@ -10,7 +10,8 @@ and returns the matching shape; a batch is one call into Rust with the GIL relea
 
 The paper's validation runs through the host command line's library: ``run_experiment``
 (``zeroslack experiment``), ``read_mcap`` (its MCAP logs as numpy columns) and
-``zeroslack.plot.figure2`` (Fig. 2 with matplotlib, an optional dependency).
+``zeroslack.plot.figure2`` (Fig. 2 with matplotlib, an optional dependency); ``sweep`` runs
+the experiment over many plant parameters and options, in threads or on a Dask cluster.
 """
 
 from ._native import (
@@ -31,6 +32,7 @@ from ._native import (
     tip_pose,
 )
 from . import plot
+from .sweep import SweepResult, sweep
 
 __all__ = [
     "MAX_TENDONS",
@@ -42,11 +44,13 @@ __all__ = [
     "Model",
     "NoCompensation",
     "Sinusoid",
+    "SweepResult",
     "__version__",
     "angles_from_curvature",
     "curvature_from_angles",
     "plot",
     "read_mcap",
     "run_experiment",
+    "sweep",
     "tip_pose",
 ]

@@ -41,6 +41,9 @@ __all__ = [
     "curvature_from_angles",
     "read_mcap",
     "run_experiment",
+    "sweep_local",
+    "sweep_run",
+    "sweep_runs",
     "tip_pose",
 ]
 
@@ -350,6 +353,7 @@ def run_experiment(
     comp_width_deg: float = 20.0,
     comp_deadband_deg: float = 0.5,
     comp_ramp_s: float = 0.0,
+    drive: Literal["zero-slack", "knob"] = "zero-slack",
     out: _Path | None = None,
     json: _Path | None = None,
     no_progress: bool = False,
@@ -370,7 +374,9 @@ def run_experiment(
     The result has the keys ``no_comp`` and ``comp`` (each ``position_mae_mm``,
     ``position_std_mm``, ``angle_mae_deg``, ``angle_std_deg``), ``reduction_pct``
     (``position``, ``angle``), ``hysteresis_width_deg`` and ``hysteresis_width_comp_deg``
-    (``None`` when not measurable), ``simulated_s`` (board time), ``wall_s``, ``runs`` (one
+    (``None`` when not measurable), ``drive``, ``dead_zone_deg`` and ``dead_zone_comp_deg``
+    (the input travel after each reversal before the output moves, ``None`` when not
+    measurable), ``simulated_s`` (board time), ``wall_s``, ``runs`` (one
     dict per run), ``log``, ``log_bytes``, ``log_bytes_per_tick`` and ``board``.
 
     The progress bar (``no_progress=False``) is drawn on stderr only when stderr is a
@@ -383,3 +389,27 @@ def run_experiment(
     envelope, an output directory that does not exist, an unreadable calibration), and
     ``RuntimeError`` when the board, the link or the log fails.
     """
+
+def sweep_runs(
+    spec: _Path,
+    is_json: bool = False,
+    base_dir: _Path | None = None,
+    logs_dir: _Path | None = None,
+) -> tuple[list[str], list[str], list[str]]:
+    """The runs of a sweep as JSON strings, with its varied keys and compensator names.
+
+    ``spec`` is a sweep file's path, or with ``is_json`` the sweep file's structure as JSON
+    text (relative paths in it relative to ``base_dir``). ``logs_dir`` keeps each run's MCAP
+    log there. ``ValueError`` names the file, line and key of a bad sweep. Use
+    ``zeroslack.sweep`` rather than this.
+    """
+
+def sweep_run(run: str) -> str:
+    """Runs one run (a JSON string of ``sweep_runs``) on an in-process board of its own and
+    returns its record as JSON (a failed run is a record with ``status`` ``"failed"``). GIL
+    released; Ctrl-C stops it and raises ``KeyboardInterrupt``."""
+
+def sweep_local(runs: Sequence[str], threads: int | None = None) -> list[str]:
+    """Runs every run on ``threads`` worker threads (default one per core) in this process
+    and returns the records' JSON in run order. GIL released; Ctrl-C stops the runs and
+    raises ``KeyboardInterrupt``."""
