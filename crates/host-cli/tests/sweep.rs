@@ -322,3 +322,120 @@ seed = 11
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_command_line_writes_the_results_and_the_report_draws_them() {
+    let dir = tmp("binary");
+    let file = dir.join("sweep.toml");
+    std::fs::write(
+        &file,
+        format!(
+            r#"
+seeds = [1, 2]
+{SHORT}
+[[compensator]]
+name = "paper"
+[[compensator]]
+name = "half"
+comp_width_deg = 10.0
+[[vary]]
+key = "plant.sheath.friction_coefficient"
+values = [0.03, 0.06]
+"#
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let run = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_zeroslack"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let o = run(&[
+        "sweep",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--threads",
+        "2",
+        "--logs",
+        "--no-progress",
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        text.contains("8 of 8 runs done (8 ok, 0 failed) on 2 threads"),
+        "{text}"
+    );
+    let records = sweep::results::read(&out).unwrap();
+    assert_eq!(records.len(), 8);
+    for r in &records {
+        // Each kept log is a finished MCAP file that `zeroslack report` reads whole.
+        let log = r.log.as_ref().unwrap();
+        assert!(log.is_file(), "{}", log.display());
+    }
+    let log = records[3].log.as_ref().unwrap();
+    let report = host_cli::report::compute(log).unwrap();
+    let table = records[3].table.as_ref().unwrap();
+    assert!(
+        (report.table.comp.angle_mae_deg - table["comp"]["angle_mae_deg"].as_f64().unwrap()).abs()
+            < 1e-3
+    );
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    assert!(
+        csv.lines()
+            .next()
+            .unwrap()
+            .contains(",plant.sheath.friction_coefficient,status,")
+    );
+    assert_eq!(csv.lines().count(), 9);
+
+    let png = dir.join("sweep.png");
+    let o = run(&[
+        "report",
+        out.to_str().unwrap(),
+        "--plot",
+        png.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        text.contains("8 runs (8 ok, 0 failed, 0 interrupted)"),
+        "{text}"
+    );
+    assert!(
+        text.contains("angle MAE [deg] against plant.sheath.friction_coefficient"),
+        "{text}"
+    );
+    for series in ["no comp.", "paper", "half"] {
+        assert!(text.contains(&format!("  {series}")), "{series}: {text}");
+    }
+    let bytes = std::fs::read(&png).unwrap();
+    assert!(bytes.starts_with(b"\x89PNG"), "not a PNG");
+
+    // A bad sweep file: one message naming the file and line, exit code 2.
+    std::fs::write(&file, "[[vary]]\nkey = \"plant.nope\"\nvalues = [1]\n").unwrap();
+    let o = run(&[
+        "sweep",
+        file.to_str().unwrap(),
+        "--out",
+        dir.join("bad").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains(&format!("{}:2: plant.nope:", file.display())),
+        "{e}"
+    );
+    assert!(!dir.join("bad").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
