@@ -439,3 +439,50 @@ values = [0.03, 0.06]
     assert!(!dir.join("bad").exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn identify_calibrates_each_run_as_zeroslack_calibrate_would() {
+    let dir = tmp("identify");
+    let text = format!(
+        r#"
+calibration = "identify"
+{SHORT}
+[calibrate]
+iterations = 1
+period_s = 2.0
+cycles = 1.0
+ease_s = 0.5
+[[vary]]
+key = "plant.catheter.length_mm"
+values = [58.0]
+"#
+    );
+    let (_, records) = run_sweep(&text, &dir, 1);
+    let r = &records[0];
+    assert_eq!(r.status, Status::Ok, "{:?}", r.error);
+    assert_eq!(r.calibration, "identify");
+    let identified = r.identified_calibration.as_deref().unwrap();
+    let swept = host_cli::calibration_file::parse(identified, "sweep").unwrap();
+    // `zeroslack calibrate` on the same plant with the same options.
+    let plant = dir.join("plant.toml");
+    std::fs::write(&plant, &r.plant_toml).unwrap();
+    let cal = dir.join("cal.toml");
+    let argv = [
+        "zeroslack".to_owned(),
+        "calibrate".to_owned(),
+        format!("--plant={}", plant.display()),
+        format!("--write-calibration={}", cal.display()),
+        format!("--out={}", dir.join("cal.mcap").display()),
+        "--iterations=1".to_owned(),
+        "--period-s=2".to_owned(),
+        "--cycles=1".to_owned(),
+        "--ease-s=0.5".to_owned(),
+    ];
+    let Command::Calibrate(args) = Cli::try_parse_from(argv).unwrap().command else {
+        panic!()
+    };
+    host_cli::calibrate::run_report(&args, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let alone = host_cli::calibration_file::load(&cal).unwrap();
+    assert_eq!(swept, alone);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

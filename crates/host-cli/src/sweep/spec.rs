@@ -31,8 +31,9 @@ pub struct SpecError {
 }
 
 /// Experiment options the sweep sets itself, so a sweep file may not.
-const RESERVED: [&str; 9] = [
+const RESERVED: [&str; 10] = [
     "plant",
+    "write_calibration",
     "calibration",
     "connect",
     "serial",
