@@ -664,10 +664,8 @@ fn build_run(
                 if let Err(e) = tree::set(&mut plant, &axis.path, value.clone()) {
                     problems.push(e);
                 }
-                if let Some(s) = seeds.get_mut(&axis.path) {
-                    if let Value::Integer(i) = value {
-                        *s = *i;
-                    }
+                if let (Some(s), Value::Integer(i)) = (seeds.get_mut(&axis.path), value) {
+                    *s = *i;
                 }
             }
             Target::Experiment => match flag(&axis.path, value) {
