@@ -18,9 +18,12 @@ HERE = pathlib.Path(__file__).resolve().parent
 
 
 def test_public_names() -> None:
-    # Everything of the native module, plus the pure-Python plotting module.
-    assert set(zs.__all__) == set(native.__all__) | {"plot"}
-    for name in native.__all__:
+    # Everything of the native module but the helpers of zeroslack.sweep, plus the pure-Python
+    # plotting module and sweep.
+    helpers = {"sweep_local", "sweep_run", "sweep_runs"}
+    assert helpers <= set(native.__all__)
+    assert set(zs.__all__) == (set(native.__all__) - helpers) | {"plot", "sweep", "SweepResult"}
+    for name in set(native.__all__) - helpers:
         assert getattr(zs, name) is getattr(native, name)
     assert isinstance(zs.plot, types.ModuleType) and zs.plot.__name__ == "zeroslack.plot"
     assert callable(zs.plot.figure2)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import zeroslack as zs
-from zeroslack import sweep as sweep_module
+from zeroslack.sweep import TABLE_COLUMNS, run_one, runs
 
 #: Eight short runs: two sheath frictions x two stiffening factors x two seeds, each one AP
 #: trial of two 2 s cycles without and with compensation.
@@ -51,7 +51,7 @@ def test_threads_give_every_run_with_columns(threaded: zs.SweepResult) -> None:
     assert c["seed"].dtype == np.int64 and c["seed"].tolist() == [1, 2] * 4
     assert c["plant.sheath.friction_coefficient"].dtype == np.float64
     assert c["plant.sheath.friction_coefficient"].tolist() == [0.03] * 4 + [0.06] * 4
-    for name, _ in sweep_module.TABLE_COLUMNS:
+    for name, _ in TABLE_COLUMNS:
         assert c[name].shape == (8,) and c[name].dtype == np.float64, name
     assert np.all(np.isfinite(c["comp_angle_mae_deg"]))
     assert c["no_comp_angle_mae_deg"].tolist() == [
@@ -107,7 +107,15 @@ def test_a_bad_sweep_names_the_key(tmp_path: pathlib.Path) -> None:
 
 def test_a_task_is_a_json_string() -> None:
     """What a Dask task carries and returns: strings, nothing else to pickle."""
-    runs, varied, compensators = sweep_module.runs(dict(SPEC, seeds=[3]))
-    assert len(runs) == 4 and compensators == ["paper"] and len(varied) == 2
-    record = json.loads(sweep_module.run_one(runs[0]))
+    tasks, varied, compensators = runs(dict(SPEC, seeds=[3]))
+    assert len(tasks) == 4 and compensators == ["paper"] and len(varied) == 2
+    record = json.loads(run_one(tasks[0]))
     assert record["status"] == "ok" and record["seed"] == 3
+
+
+def test_a_dataframe_where_pandas_is_installed(threaded: zs.SweepResult) -> None:
+    pandas = pytest.importorskip("pandas", reason="pandas is not installed")
+    frame = threaded.frame
+    assert isinstance(frame, pandas.DataFrame)
+    assert list(frame.columns) == list(threaded.columns)
+    assert frame["comp_angle_mae_deg"].tolist() == threaded.columns["comp_angle_mae_deg"].tolist()
