@@ -8,11 +8,11 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use firmware_sim::firmware::FirmwareConfig;
 use firmware_sim::sim::Simulator;
 use serde::{Deserialize, Serialize};
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::params::CatheterParams;
+use zeroslack_firmware::FirmwareConfig;
 
 use super::spec::{Calibration, RunSpec};
 use crate::board::{Board, InProcess};
