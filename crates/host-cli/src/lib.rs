@@ -16,6 +16,7 @@
 //! - [`board`], [`recorder`], [`experiment`]: board sessions, what they log, and the
 //!   paper's experiment;
 //! - [`calibrate`]: the paper's parameter identification (K and D) as `zeroslack calibrate`;
+//! - [`sweep`]: `zeroslack sweep`, many experiments over plant parameters and options.
 //! - [`control`]: `zeroslack clear-fault` and `zeroslack stop`, the ways back.
 #![forbid(unsafe_code)]
 #![cfg_attr(
@@ -44,5 +45,6 @@ pub mod recorder;
 pub mod report;
 pub mod status;
 pub mod stream;
+pub mod sweep;
 pub mod ticks;
 pub mod trajectory_csv;

@@ -32,6 +32,14 @@ fn emit_err(text: &str) {
 
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
+        Command::Report(args) if host_cli::sweep::is_results(&args.log) => {
+            let options = args.options()?;
+            print!(
+                "{}",
+                host_cli::sweep::report_command(&options.log, options.plot.as_deref())?
+            );
+            Ok(())
+        }
         Command::Report(args) => {
             let options = args.options()?;
             host_cli::report::run(
@@ -85,6 +93,14 @@ fn run(cli: Cli) -> Result<(), CliError> {
             print!(
                 "{}",
                 host_cli::log::recover::run(&args.partial, &args.out_path())?
+            );
+            Ok(())
+        }
+        Command::Sweep(args) => {
+            let stop = ctrl_c();
+            print!(
+                "{}",
+                host_cli::sweep::run_command(&args, !args.no_progress, stop)?
             );
             Ok(())
         }

@@ -17,7 +17,7 @@ use std::sync::{Condvar, Mutex, PoisonError};
 use std::time::Duration;
 
 use clap::{CommandFactory, ValueEnum};
-use host_cli::cli::{Cli, CompensatorKind, ExperimentArgs};
+use host_cli::cli::{Cli, CompensatorKind, DriveArg, ExperimentArgs};
 use host_cli::error::{CliError, EXIT_INPUT};
 use host_cli::experiment::{RunError, TRIALS};
 use host_cli::log::records::axis_name;
@@ -145,6 +145,15 @@ fn read_compensator(name: &str) -> PyResult<CompensatorKind> {
     })
 }
 
+/// `drive`: `"zero-slack"` or `"knob"`.
+fn read_drive(name: &str) -> PyResult<DriveArg> {
+    DriveArg::from_str(name, true).map_err(|_| {
+        PyValueError::new_err(format!(
+            "drive = '{name}': not one of 'zero-slack', 'knob'"
+        ))
+    })
+}
+
 /// `trials`: an integer (anything with `__index__`, not a bool) in [`TRIALS`].
 fn read_trials(value: &Bound<'_, PyAny>) -> PyResult<u32> {
     let refuse = || {
@@ -212,6 +221,7 @@ impl Done {
 /// controller's calibration file. ``axes`` is ``"ap"``, ``"rl"``, ``"ap,rl"`` or a sequence
 /// of them, in the order to run. ``compensator`` (default ``"directional"``, the paper's) and
 /// ``comp_width_deg``, ``comp_deadband_deg``, ``comp_ramp_s`` set the compensated runs.
+/// ``drive`` is ``"zero-slack"`` (the paper's) or ``"knob"`` (the conventional drive).
 /// The log is written to ``out`` only (no other file or folder is created); ``json`` also
 /// writes the result there as JSON.
 ///
@@ -230,12 +240,13 @@ impl Done {
         *, connect = None, serial = None, plant = None, calibration = None, tracker = None,
         amplitude_deg = None, period_s = None, cycles = None, trials = None, axes = None,
         ease_s = None, compensator = None, comp_width_deg = None, comp_deadband_deg = None,
-        comp_ramp_s = None, out, json = None, no_progress = None
+        comp_ramp_s = None, drive = None, out, json = None, no_progress = None
     ),
     text_signature = "(*, connect=None, serial=None, plant=None, calibration=None, \
         tracker=None, amplitude_deg=60.0, period_s=8.0, cycles=2.0, trials=3, \
         axes=('ap', 'rl'), ease_s=2.0, compensator=None, comp_width_deg=20.0, \
-        comp_deadband_deg=0.5, comp_ramp_s=0.0, out, json=None, no_progress=False)"
+        comp_deadband_deg=0.5, comp_ramp_s=0.0, drive='zero-slack', out, json=None, \
+        no_progress=False)"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn run_experiment<'py>(
@@ -255,6 +266,7 @@ pub fn run_experiment<'py>(
     comp_width_deg: Option<f64>,
     comp_deadband_deg: Option<f64>,
     comp_ramp_s: Option<f64>,
+    drive: Option<String>,
     out: PathBuf,
     json: Option<PathBuf>,
     no_progress: Option<bool>,
@@ -290,6 +302,9 @@ pub fn run_experiment<'py>(
     set(&mut comp.comp_width_deg, comp_width_deg);
     set(&mut comp.comp_deadband_deg, comp_deadband_deg);
     set(&mut comp.comp_ramp_s, comp_ramp_s);
+    if let Some(drive) = drive {
+        args.drive = read_drive(&drive)?;
+    }
     args.out = Some(out);
     args.json = json.or(args.json.take());
     if let Some(no_progress) = no_progress {

@@ -25,10 +25,12 @@ RESULT_TYPES = {"ErrorRow", "ExperimentResult", "Reduction", "RunResult", "TipPo
 
 
 def test_public_names() -> None:
-    # Everything of the native module, the types of its results, and the plotting module.
-    # (`_experiment_defaults` is for the tests only.)
-    public = [n for n in native.__all__ if n != "_experiment_defaults"]
-    assert set(zs.__all__) == set(public) | {"plot"} | RESULT_TYPES
+    # Everything of the native module but the helpers of zeroslack.sweep, the types of its
+    # results, the plotting module and sweep. (`_experiment_defaults` is for the tests only.)
+    helpers = {"sweep_local", "sweep_run", "sweep_runs"}
+    assert helpers <= set(native.__all__)
+    public = [n for n in native.__all__ if n != "_experiment_defaults" and n not in helpers]
+    assert set(zs.__all__) == set(public) | {"plot", "sweep", "SweepResult"} | RESULT_TYPES
     for name in RESULT_TYPES:
         assert getattr(zs, name).__module__ == "zeroslack._results"
     for name in public:

@@ -43,6 +43,8 @@ pub struct Plan {
     /// How far ahead of the board the trajectory is streamed at least (ticks); more when the
     /// measured link needs it ([`Board::stream_lead`]). Default 60.
     pub lead_ticks: u32,
+    /// How the board drives the tendons. Default zero-slack control.
+    pub drive: DriveMode,
 }
 
 impl Default for Plan {
@@ -56,6 +58,7 @@ impl Default for Plan {
             compensator: CompensatorConfig::paper(),
             ease_s: 2.0,
             lead_ticks: 60,
+            drive: DriveMode::ZeroSlack,
         }
     }
 }
@@ -243,7 +246,7 @@ pub fn run<T: Transport>(
                     compensator,
                     telemetry_every_ticks: 1,
                     watchdog_ms: 100,
-                    drive: DriveMode::ZeroSlack,
+                    drive: plan.drive,
                 }))?;
                 let sinus = plan.sinusoid(axis)?;
                 let targets = per_tick(&sinus, hz);
@@ -258,6 +261,7 @@ pub fn run<T: Transport>(
                     axis,
                     trial,
                     compensated,
+                    drive: plan.drive,
                     compensator: describe(&compensator),
                     amplitude_deg: plan.amplitude.to_degrees(),
                     period_s: plan.period_s,
@@ -302,6 +306,7 @@ pub fn run<T: Transport>(
                     axis,
                     trial,
                     compensated,
+                    drive: plan.drive,
                     l0: cal.l0,
                     window_s: (t_first + w0, t_first + w1),
                     desired: rec.take_desired(),

@@ -14,7 +14,8 @@ into Rust with the GIL released. Masked arrays are refused (``TypeError``).
 
 The paper's validation runs through the host command line's library: ``run_experiment``
 (``zeroslack experiment``), ``read_mcap`` (its MCAP logs as numpy columns) and
-``zeroslack.plot.figure2`` (Fig. 2 with matplotlib, an optional dependency).
+``zeroslack.plot.figure2`` (Fig. 2 with matplotlib, an optional dependency); ``sweep`` runs
+the experiment over many plant parameters and options, in threads or on a Dask cluster.
 """
 
 from ._native import (
@@ -36,6 +37,7 @@ from ._native import (
 )
 from . import plot
 from ._results import ErrorRow, ExperimentResult, Reduction, RunResult, TipPose
+from .sweep import SweepResult, sweep
 
 __all__ = [
     "MAX_TENDONS",
@@ -52,11 +54,13 @@ __all__ = [
     "RunResult",
     "Sinusoid",
     "TipPose",
+    "SweepResult",
     "__version__",
     "angles_from_curvature",
     "curvature_from_angles",
     "plot",
     "read_mcap",
     "run_experiment",
+    "sweep",
     "tip_pose",
 ]

@@ -46,6 +46,9 @@ __all__ = [
     "curvature_from_angles",
     "read_mcap",
     "run_experiment",
+    "sweep_local",
+    "sweep_run",
+    "sweep_runs",
     "tip_pose",
     "_experiment_defaults",
 ]
@@ -366,6 +369,7 @@ def run_experiment(
     comp_width_deg: float = 20.0,
     comp_deadband_deg: float = 0.5,
     comp_ramp_s: float = 0.0,
+    drive: Literal["zero-slack", "knob"] = "zero-slack",
     out: _Path,
     json: _Path | None = None,
     no_progress: bool = False,
@@ -383,6 +387,7 @@ def run_experiment(
     controller's calibration file. ``axes`` is ``"ap"``, ``"rl"``, ``"ap,rl"`` or a sequence
     of them, in the order to run. ``compensator`` (default ``"directional"``, the paper's) and
     ``comp_width_deg``, ``comp_deadband_deg``, ``comp_ramp_s`` set the compensated runs.
+    ``drive`` is ``"zero-slack"`` (the paper's) or ``"knob"`` (the conventional drive).
     The log is written to ``out`` only (no other file or folder is created); ``json`` also
     writes the result there as JSON.
 
@@ -402,3 +407,28 @@ def _experiment_defaults() -> dict[str, str | list[str] | None]:
     the command line's text (``"60"``), a list of texts for a list option (``["ap", "rl"]``),
     ``"false"`` for a bare flag, ``None`` without a default. For the tests, which compare it
     with ``run_experiment``'s signature."""
+
+
+def sweep_runs(
+    spec: _Path,
+    is_json: bool = False,
+    base_dir: _Path | None = None,
+    logs_dir: _Path | None = None,
+) -> tuple[list[str], list[str], list[str]]:
+    """The runs of a sweep as JSON strings, with its varied keys and compensator names.
+
+    ``spec`` is a sweep file's path, or with ``is_json`` the sweep file's structure as JSON
+    text (relative paths in it relative to ``base_dir``). ``logs_dir`` keeps each run's MCAP
+    log there. ``ValueError`` names the file, line and key of a bad sweep. Use
+    ``zeroslack.sweep`` rather than this.
+    """
+
+def sweep_run(run: str) -> str:
+    """Runs one run (a JSON string of ``sweep_runs``) on an in-process board of its own and
+    returns its record as JSON (a failed run is a record with ``status`` ``"failed"``). GIL
+    released; Ctrl-C stops it and raises ``KeyboardInterrupt``."""
+
+def sweep_local(runs: Sequence[str], threads: int | None = None) -> list[str]:
+    """Runs every run on ``threads`` worker threads (default one per core) in this process
+    and returns the records' JSON in run order. GIL released; Ctrl-C stops the runs and
+    raises ``KeyboardInterrupt``."""

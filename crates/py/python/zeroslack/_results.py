@@ -53,6 +53,8 @@ class RunResult(ErrorRow):
     samples: int
     #: Mean hysteresis loop width (deg); ``None`` when not measurable.
     hysteresis_width_deg: Optional[float]
+    #: Mean dead zone after the reversals (deg); ``None`` when not measurable.
+    dead_zone_deg: Optional[float]
 
 
 class ExperimentResult(TypedDict):
@@ -72,6 +74,13 @@ class ExperimentResult(TypedDict):
     wall_s: Optional[float]
     #: Mean loop width with compensation (deg); ``None`` when not measurable.
     hysteresis_width_comp_deg: Optional[float]
+    #: How the board drove the tendons.
+    drive: Literal["zero-slack", "knob"]
+    #: Mean dead zone after the reversals without compensation (deg); ``None`` when not
+    #: measurable.
+    dead_zone_deg: Optional[float]
+    #: Mean dead zone with compensation (deg); ``None`` when not measurable.
+    dead_zone_comp_deg: Optional[float]
     #: One entry per run, in the order run.
     runs: List[RunResult]
     #: Path of the MCAP log.
