@@ -6,8 +6,15 @@
 //! or a stationary command never makes it chatter, and the shift may ramp over `ramp_s`
 //! seconds instead of stepping (`ramp_s = 0` is the paper's step).
 //!
-//! Every compensator implements [`Compensator`]; fitted models (a backlash inverse, a
-//! Prandtl-Ishlinskii inverse) plug in the same way.
+//! When a calibration measured the backlash, [`CompensatorConfig::Measured`] takes the shifts
+//! from it per axis and direction (`+rising` while the desired angle rises, `-falling` while it
+//! falls) instead of the constant width. [`CompensatorConfig::Fitted`] commands the exact
+//! inverse of the calibration's Prandtl-Ishlinskii model ([`crate::hysteresis`]), so the model
+//! maps the commanded angle back onto the desired one.
+//!
+//! Every compensator implements [`Compensator`].
+
+use crate::hysteresis::{AxisHysteresis, PiModel, PlaySum, RateEstimate};
 
 /// A per-axis map from the desired bending angle to the commanded one.
 pub trait Compensator {
@@ -34,6 +41,15 @@ pub enum CompensatorConfig {
         /// Time (s) for the shift to swing from `-w/2` to `+w/2`; 0 steps at once.
         ramp_s: f64,
     },
+    /// The inverse of the calibration's fitted Prandtl-Ishlinskii model, per axis.
+    Fitted,
+    /// The directional shift with the calibration's measured backlash, per axis and direction.
+    Measured {
+        /// Reversal of the desired angle (rad) needed to flip the direction of motion.
+        deadband: f64,
+        /// Time (s) for the shift to swing from one side to the other; 0 steps at once.
+        ramp_s: f64,
+    },
 }
 
 impl CompensatorConfig {
@@ -49,7 +65,15 @@ impl CompensatorConfig {
     /// Checks the values: finite and non-negative.
     pub fn validate(&self) -> Result<(), CompensatorError> {
         match *self {
-            Self::None => Ok(()),
+            Self::None | Self::Fitted => Ok(()),
+            Self::Measured { deadband, ramp_s } => {
+                for (name, v) in [("deadband", deadband), ("ramp_s", ramp_s)] {
+                    if !(v.is_finite() && v >= 0.0) {
+                        return Err(CompensatorError(name));
+                    }
+                }
+                Ok(())
+            }
             Self::Directional {
                 width,
                 deadband,
@@ -66,13 +90,21 @@ impl CompensatorConfig {
     }
 }
 
-/// A compensator setting that is NaN, infinite or negative; names the field.
+/// A compensator setting that is NaN, infinite or negative, or (`backlash`, `model`) a
+/// calibrated compensator whose calibration lacks what it needs; names the field.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CompensatorError(pub &'static str);
 
 impl core::fmt::Display for CompensatorError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "compensator `{}` must be finite and >= 0", self.0)
+        match self.0 {
+            "backlash" | "model" => write!(
+                f,
+                "compensator: the calibration holds no valid hysteresis `{}` (calibrate first)",
+                self.0
+            ),
+            name => write!(f, "compensator `{name}` must be finite and >= 0"),
+        }
     }
 }
 
@@ -94,7 +126,10 @@ impl Compensator for NoCompensation {
 /// desired angle rises and to `-w/2` while it falls.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DirectionalShift {
-    half_width: f64,
+    /// Shift while rising (rad, >= 0).
+    up: f64,
+    /// Shift while falling (rad, >= 0): the command is `desired - down`.
+    down: f64,
     deadband: f64,
     /// Shift change per second; infinite for a step.
     rate: f64,
@@ -115,8 +150,31 @@ impl DirectionalShift {
             ramp_s,
         }
         .validate()?;
-        Ok(Self {
-            half_width: 0.5 * width,
+        Ok(Self::shifts(0.5 * width, 0.5 * width, deadband, ramp_s))
+    }
+
+    /// A compensator shifting by `+up` (rad) while the desired angle rises and by `-down`
+    /// while it falls (a measured, possibly asymmetric backlash).
+    pub fn asymmetric(
+        up: f64,
+        down: f64,
+        deadband: f64,
+        ramp_s: f64,
+    ) -> Result<Self, CompensatorError> {
+        for (name, v) in [("backlash", up), ("backlash", down)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(CompensatorError(name));
+            }
+        }
+        CompensatorConfig::Measured { deadband, ramp_s }.validate()?;
+        Ok(Self::shifts(up, down, deadband, ramp_s))
+    }
+
+    fn shifts(up: f64, down: f64, deadband: f64, ramp_s: f64) -> Self {
+        let width = up + down;
+        Self {
+            up,
+            down,
             deadband,
             rate: if ramp_s > 0.0 {
                 width / ramp_s
@@ -127,7 +185,7 @@ impl DirectionalShift {
             extreme: 0.0,
             shift: 0.0,
             started: false,
-        })
+        }
     }
 
     /// Current direction of motion: +1 rising, -1 falling, 0 unknown.
@@ -157,7 +215,13 @@ impl Compensator for DirectionalShift {
             self.direction = -1.0;
             self.extreme = desired;
         }
-        let target = self.direction * self.half_width;
+        let target = if self.direction > 0.0 {
+            self.up
+        } else if self.direction < 0.0 {
+            -self.down
+        } else {
+            0.0
+        };
         let step = self.rate * dt.max(0.0);
         self.shift = if step.is_finite() {
             self.shift + (target - self.shift).clamp(-step, step)
@@ -174,6 +238,45 @@ impl Compensator for DirectionalShift {
     }
 }
 
+/// The exact inverse of a Prandtl-Ishlinskii model (see [`crate::hysteresis`]):
+/// `commanded = PI^-1[desired - y0 + c v]`, `v` the desired angle's rate (rad/s).
+/// `MAX_PLAYS` play updates per call, no allocation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PiInverse {
+    model: PiModel,
+    inverse: PlaySum,
+    rate: RateEstimate,
+}
+
+impl PiInverse {
+    /// The inverse of `model`, at rest; refused (`model`) when the model is invalid.
+    pub fn new(model: &PiModel) -> Result<Self, CompensatorError> {
+        let inverse = model.inverse().map_err(|_| CompensatorError("model"))?;
+        Ok(Self {
+            model: *model,
+            inverse,
+            rate: RateEstimate::default(),
+        })
+    }
+
+    /// The model it inverts.
+    pub fn model(&self) -> &PiModel {
+        &self.model
+    }
+}
+
+impl Compensator for PiInverse {
+    fn compensate(&mut self, desired: f64, dt: f64) -> f64 {
+        let rate = self.rate.update(desired, dt);
+        self.model.invert(&mut self.inverse, desired, rate)
+    }
+
+    fn reset(&mut self) {
+        self.inverse.reset();
+        self.rate.reset();
+    }
+}
+
 /// The compensators the configuration can name, as one type for the control step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum AnyCompensator {
@@ -181,11 +284,22 @@ pub enum AnyCompensator {
     None(NoCompensation),
     /// See [`DirectionalShift`].
     Directional(DirectionalShift),
+    /// See [`PiInverse`].
+    Fitted(PiInverse),
 }
 
 impl AnyCompensator {
-    /// The compensator `config` describes.
+    /// The compensator `config` describes, for an axis without calibrated hysteresis (the
+    /// calibrated compensators are refused: see [`Self::for_axis`]).
     pub fn from_config(config: &CompensatorConfig) -> Result<Self, CompensatorError> {
+        Self::for_axis(config, &AxisHysteresis::default())
+    }
+
+    /// The compensator `config` describes for an axis whose calibration measured `hysteresis`.
+    pub fn for_axis(
+        config: &CompensatorConfig,
+        hysteresis: &AxisHysteresis,
+    ) -> Result<Self, CompensatorError> {
         match *config {
             CompensatorConfig::None => Ok(Self::None(NoCompensation)),
             CompensatorConfig::Directional {
@@ -195,6 +309,19 @@ impl AnyCompensator {
             } => Ok(Self::Directional(DirectionalShift::new(
                 width, deadband, ramp_s,
             )?)),
+            CompensatorConfig::Measured { deadband, ramp_s } => {
+                let b = hysteresis.backlash.ok_or(CompensatorError("backlash"))?;
+                Ok(Self::Directional(DirectionalShift::asymmetric(
+                    b.rising_rad,
+                    b.falling_rad,
+                    deadband,
+                    ramp_s,
+                )?))
+            }
+            CompensatorConfig::Fitted => {
+                let m = hysteresis.model.ok_or(CompensatorError("model"))?;
+                Ok(Self::Fitted(PiInverse::new(&m)?))
+            }
         }
     }
 }
@@ -204,12 +331,14 @@ impl Compensator for AnyCompensator {
         match self {
             Self::None(c) => c.compensate(desired, dt),
             Self::Directional(c) => c.compensate(desired, dt),
+            Self::Fitted(c) => c.compensate(desired, dt),
         }
     }
     fn reset(&mut self) {
         match self {
             Self::None(c) => c.reset(),
             Self::Directional(c) => c.reset(),
+            Self::Fitted(c) => c.reset(),
         }
     }
 }
@@ -266,6 +395,33 @@ mod tests {
         let out = c.compensate(1e-3, 1e-3);
         // 20 degrees over 0.1 s is 0.2 degrees per millisecond.
         assert!((out - 1e-3 - 0.2 * DEG).abs() < 1e-12);
+    }
+
+    #[test]
+    fn measured_backlash_shifts_each_direction_by_its_own_amount() {
+        let mut c = DirectionalShift::asymmetric(6.0 * DEG, 2.0 * DEG, 0.5 * DEG, 0.0).unwrap();
+        let mut out = 0.0;
+        for i in 0..=100 {
+            out = c.compensate(i as f64 * 0.1 * DEG, 1e-3);
+        }
+        assert!((out - 16.0 * DEG).abs() < 1e-12);
+        for i in (0..100).rev() {
+            out = c.compensate(i as f64 * 0.1 * DEG, 1e-3);
+        }
+        assert!((out + 2.0 * DEG).abs() < 1e-12);
+        let none = AxisHysteresis::default();
+        let measured = CompensatorConfig::Measured {
+            deadband: 0.0,
+            ramp_s: 0.0,
+        };
+        assert_eq!(
+            AnyCompensator::for_axis(&measured, &none),
+            Err(CompensatorError("backlash"))
+        );
+        assert_eq!(
+            AnyCompensator::from_config(&CompensatorConfig::Fitted),
+            Err(CompensatorError("model"))
+        );
     }
 
     #[test]

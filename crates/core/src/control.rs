@@ -117,10 +117,15 @@ pub struct ControlStep<const N: usize, C: Compensator + Clone = AnyCompensator> 
 }
 
 impl<const N: usize> ControlStep<N, AnyCompensator> {
-    /// A control step for `params` with the compensator `config` describes on both axes.
+    /// A control step for `params` with the compensator `config` describes on both axes
+    /// (the calibrated ones from each axis's `params.hysteresis`).
     pub fn new(params: CatheterParams<N>, config: &CompensatorConfig) -> Result<Self, ConfigError> {
-        let c = AnyCompensator::from_config(config)?;
-        Ok(Self::with_compensators(params, [c, c])?)
+        let [h_ap, h_rl] = &params.hysteresis;
+        let c = [
+            AnyCompensator::for_axis(config, h_ap)?,
+            AnyCompensator::for_axis(config, h_rl)?,
+        ];
+        Ok(Self::with_compensators(params, c)?)
     }
 }
 

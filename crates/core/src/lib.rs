@@ -8,6 +8,7 @@
 //!   `q = K^-1 D G^-1 y`, and the 3:1 spool between tendon and motor;
 //! - [`geometry`]: constant-curvature tip pose, bending angle <-> curvature;
 //! - [`alloc`]: the minimum-energy tension allocation with `tmin <= tau <= tmax`;
+//! - [`hysteresis`]: the Prandtl-Ishlinskii hysteresis model, its exact inverse, the backlash;
 //! - [`compensate`]: hysteresis compensation behind the [`compensate::Compensator`] trait;
 //! - [`trajectory`]: eased sinusoids and minimum-jerk segments of bending angle;
 //! - [`control`]: the control step that turns a target into motor setpoints;
@@ -33,6 +34,7 @@ pub mod alloc;
 pub mod compensate;
 pub mod control;
 pub mod geometry;
+pub mod hysteresis;
 pub mod model;
 pub mod params;
 pub mod protocol;

@@ -4,6 +4,7 @@
 
 use core::fmt;
 
+use crate::hysteresis::{AxisHysteresis, HysteresisError};
 use crate::num::{all_finite, hypot};
 
 /// Parameters of an `N`-tendon bending section and its drive, in SI units.
@@ -43,6 +44,9 @@ pub struct CatheterParams<const N: usize> {
     /// Largest bending angle the envelope allows in any plane (rad). Default 160 degrees: the
     /// deflection of an AcuNav-type catheter each way.
     pub max_bending_angle: f64,
+    /// Hysteresis of the AP and RL axes as calibrated (backlash, Prandtl-Ishlinskii model).
+    /// Default: nothing measured.
+    pub hysteresis: [AxisHysteresis; 2],
 }
 
 /// Why a set of parameters was refused. Each variant names the offending field.
@@ -63,6 +67,8 @@ pub enum ParamError {
     OutOfRange(&'static str),
     /// A list of per-tendon values has the wrong length.
     TendonCount,
+    /// The hysteresis of an axis (0: AP, 1: RL) is invalid.
+    Hysteresis(usize, HysteresisError),
 }
 
 impl fmt::Display for ParamError {
@@ -78,6 +84,9 @@ impl fmt::Display for ParamError {
             Self::SingularCompliance => write!(f, "compliance matrix G is not positive definite"),
             Self::OutOfRange(k) => write!(f, "`{k}` is outside its physical range"),
             Self::TendonCount => write!(f, "per-tendon lists must all have one entry per tendon"),
+            Self::Hysteresis(axis, e) => {
+                write!(f, "{} axis: {e}", if *axis == 0 { "AP" } else { "RL" })
+            }
         }
     }
 }
@@ -109,6 +118,7 @@ impl<const N: usize> CatheterParams<N> {
             stroke: 0.080,
             motor_force_max: 10.0,
             max_bending_angle: 160.0_f64.to_radians(),
+            hysteresis: [AxisHysteresis::default(); 2],
         }
     }
 
@@ -172,6 +182,9 @@ impl<const N: usize> CatheterParams<N> {
         }
         if !(scale > 0.0 && minor > 1e-9 * scale * scale) {
             return Err(ParamError::RankDeficient);
+        }
+        for (axis, h) in self.hysteresis.iter().enumerate() {
+            h.validate().map_err(|e| ParamError::Hysteresis(axis, e))?;
         }
         Ok(())
     }

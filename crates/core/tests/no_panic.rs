@@ -109,6 +109,7 @@ fn params<const N: usize>() -> impl Strategy<Value = CatheterParams<N>> {
                     stroke,
                     motor_force_max: force,
                     max_bending_angle: bend,
+                    hysteresis: Default::default(),
                 }
             },
         )

@@ -15,6 +15,7 @@ use heapless::Vec as HVec;
 use proptest::prelude::*;
 use zeroslack_core::CatheterParams;
 use zeroslack_core::compensate::CompensatorConfig;
+use zeroslack_core::hysteresis::{AxisHysteresis, Backlash, PiModel};
 use zeroslack_core::protocol::frame::{MAX_ENCODED, MAX_RAW_FRAME};
 use zeroslack_core::protocol::*;
 
@@ -50,7 +51,7 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
         (
             0,
             HostMsg::hello(SESSION),
-            "01010114019c97e1f289cb9fd14ef8acd19101bc517e7800",
+            "0101011502c5c9f1a2d39ac8c2e501f8acd19101fdd089d800",
         ),
         (1, HostMsg::Engage, "02010601b383848900"),
         (
@@ -89,7 +90,55 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
             "0204130901666666666666d63f7b14ae47e17a843f01010101010101080a64017f2ff56600",
         ),
         (5, HostMsg::Stop, "0205060576efe08900"),
+        (
+            6,
+            HostMsg::Configure(BoardConfig {
+                compensator: CompensatorConfig::Fitted,
+                telemetry_every_ticks: 1,
+                watchdog_ms: 100,
+                drive: DriveMode::ZeroSlack,
+            }),
+            "02060509020164052a84f65900",
+        ),
+        (
+            7,
+            HostMsg::Configure(BoardConfig {
+                compensator: CompensatorConfig::Measured {
+                    deadband: 0.01,
+                    ramp_s: 0.05,
+                },
+                telemetry_every_ticks: 1,
+                watchdog_ms: 100,
+                drive: DriveMode::ZeroSlack,
+            }),
+            "02071509037b14ae47e17a843f9a9999999999a93f016405f1d0b8ae00",
+        ),
+        (
+            8,
+            HostMsg::load_calibration(&calibration_with_hysteresis()).unwrap(),
+            "02083c08b81e85eb51b8ae3f2d431cebe2362a3f2d431cebe2362a3f04613255302aa9533f406798d9e6aff53b613255302aa953bf704d3223ed4310bc04010101010101011a613255302aa9533f406798d9e6af053c613255302aa953bf04010101010103f03f010101010103f03f010101010103f03f010101010104f03f0401010101049cb84001010101049cb84001010101049cb84001010101049cb840010101010103e03f0101010101033e4001010101010b08407b14ae47e17ab43f01010101013d24408744e74a18570640019a9999999999b93f9a9999999999a93f017b14ae47e17a843f333333333333d33f9a9999999999a93f9a9999999999b93f01010101010101010101010101010101010101010101010101010101010101119a9999999999d93f333333333333d33f010101010101010101010101010101010101010101010101010101010101010a027b14ae47e17a943f010a839394d209ec6c799400",
+        ),
     ]
+}
+
+/// The default catheter with the AP axis's backlash and a two-play model measured.
+fn calibration_with_hysteresis() -> CatheterParams<4> {
+    let mut p = CatheterParams::<4>::default();
+    let mut m = PiModel::identity();
+    m.offset_rad = 0.01;
+    m.linear = 0.3;
+    m.count = 2;
+    m.thresholds_rad[..2].copy_from_slice(&[0.05, 0.1]);
+    m.weights[..2].copy_from_slice(&[0.4, 0.3]);
+    m.rate_lag_s = 0.02;
+    p.hysteresis[0] = AxisHysteresis {
+        backlash: Some(Backlash {
+            rising_rad: 0.1,
+            falling_rad: 0.05,
+        }),
+        model: Some(m),
+    };
+    p
 }
 
 fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
@@ -103,7 +152,7 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
                 tendons: 4,
                 tick_hz: 1000,
             },
-            "01010117019c97e1f289cb9fd14ef8acd1910104e807abaad22800",
+            "0101011802c5c9f1a2d39ac8c2e501f8acd1910104e8074983cb5800",
         ),
         (1, BoardMsg::Ack { seq: 1 }, "0201070101aeb9e4f700"),
         (
@@ -162,8 +211,8 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
 fn schema_hash_and_version_are_pinned() {
     // Changing any message changes the hash. When this fails on purpose: bump
     // PROTOCOL_VERSION, pin the new hash here and regenerate the golden frames.
-    assert_eq!(SCHEMA_HASH, 0x4ea2_7e58_9e58_4b9c);
-    assert_eq!(PROTOCOL_VERSION, 1);
+    assert_eq!(SCHEMA_HASH, 0xe585_20d5_345c_64c5);
+    assert_eq!(PROTOCOL_VERSION, 2);
     assert_eq!(MAX_FRAME, 507);
 }
 
@@ -195,6 +244,11 @@ fn compensator_schema_matches_its_serde_shape() {
         None,
         Directional {
             width: f64,
+            deadband: f64,
+            ramp_s: f64,
+        },
+        Fitted,
+        Measured {
             deadband: f64,
             ramp_s: f64,
         },

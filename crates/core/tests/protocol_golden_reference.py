@@ -5,7 +5,8 @@ CRC-32 and a plain COBS encoder: nothing from the Rust crate. Run `python3 FILE`
 the printed hex with the test's pinned strings. H is SCHEMA_HASH (pinned in the test too).
 """
 import struct, zlib
-H = 0x4ea27e589e584b9c
+H = 0xe58520d5345c64c5
+VERSION = 2
 def v(n):
     out = bytearray()
     while True:
@@ -29,16 +30,33 @@ def frame(seq, payload):
     raw = struct.pack('<H', seq) + payload
     raw += struct.pack('<I', zlib.crc32(raw))
     return cobs(raw) + b'\x00'
+r = 1.2e-3
+def tendons(xs): return v(len(xs)) + b''.join(f64(x) for x in xs)
+import math
+DX = [r * math.cos(2 * math.pi * i / 4) for i in range(4)]
+DY = [r * math.sin(2 * math.pi * i / 4) for i in range(4)]
+PI_AP = (f64(0.01) + f64(0.3) + b''.join(f64(x) for x in [0.05, 0.1, 0, 0, 0, 0])
+         + b''.join(f64(x) for x in [0.4, 0.3, 0, 0, 0, 0]) + b'\x02' + f64(0.02))
+CAL = (f64(0.060) + f64(2e-4) + f64(2e-4) + tendons(DX) + tendons(DY) + tendons([1.0] * 4)
+       + tendons([6.3e3] * 4) + f64(0.5) + f64(30.0) + f64(3.0) + f64(0.080) + f64(10.0)
+       + f64(math.radians(160.0))
+       + b'\x01' + f64(0.1) + f64(0.05) + b'\x01' + PI_AP   # AP: backlash, model
+       + b'\x00' + b'\x00')                                # RL: nothing measured
 host = [
- (0, b'\x00' + v(1) + v(H) + v(0x12345678)),
+ (0, b'\x00' + v(VERSION) + v(H) + v(0x12345678)),
  (1, b'\x01'),
  (2, b'\x03' + v(2) + v(1000) + f32(0.1) + f32(-0.2) + v(1010) + f32(0.15) + f32(-0.25)),
  (3, b'\x07'),
  (4, b'\x09' + b'\x01' + f64(0.35) + f64(0.01) + f64(0.0) + v(10) + v(100) + b'\x01'),
  (5, b'\x05'),
+ # Configure with the fitted compensator (variant 2), then the measured one (3).
+ (6, b'\x09' + b'\x02' + v(1) + v(100) + b'\x00'),
+ (7, b'\x09' + b'\x03' + f64(0.01) + f64(0.05) + v(1) + v(100) + b'\x00'),
+ # LoadCalibration (variant 8) of the default catheter with AP hysteresis measured.
+ (8, b'\x08' + CAL + v(zlib.crc32(CAL))),
 ]
 board = [
- (0, b'\x00' + v(1) + v(H) + v(0x12345678) + b'\x04' + v(1000)),
+ (0, b'\x00' + v(VERSION) + v(H) + v(0x12345678) + b'\x04' + v(1000)),
  (1, b'\x01' + v(1)),
  (2, b'\x02' + v(2) + b'\x07'),
  (3, b'\x05' + v(1234) + b'\x00' + b'\x01' + b'\x02'),

@@ -67,6 +67,7 @@ impl Fields {
             stroke: self.stroke,
             motor_force_max: self.motor_force_max,
             max_bending_angle: self.max_bending_angle,
+            hysteresis: Default::default(),
         })
     }
 

@@ -1,6 +1,7 @@
 //! The controller's calibration as carried by [`super::HostMsg::LoadCalibration`]: the fields of
 //! [`CatheterParams`] with per-tendon arrays as bounded vectors, so one message type serves any
-//! tendon count up to [`MAX_TENDONS`].
+//! tendon count up to [`MAX_TENDONS`]. The hysteresis a calibration measured travels with it,
+//! so the board's calibrated compensators use the same values the host identified.
 
 use heapless::Vec;
 use postcard_schema::Schema;
@@ -8,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::frame::{MAX_PAYLOAD, crc32};
 use crate::MAX_TENDONS;
+use crate::hysteresis::AxisHysteresis;
 use crate::params::{CatheterParams, ParamError};
 
 /// [`CatheterParams`] on the wire. Each field mirrors the field of the same stem there (same
@@ -38,6 +40,8 @@ pub struct WireCalibration {
     pub motor_force_max_n: f64,
     /// Largest bending angle of the envelope (rad).
     pub max_bending_angle_rad: f64,
+    /// Hysteresis of the AP and RL axes (backlash, Prandtl-Ishlinskii model), as calibrated.
+    pub hysteresis: [AxisHysteresis; 2],
 }
 
 /// Why a [`WireCalibration`] was refused.
@@ -54,8 +58,8 @@ pub enum CalibrationError {
     },
     /// The values fail [`CatheterParams::validate`].
     Invalid(ParamError),
-    /// The calibration does not fit in one frame's payload (cannot happen for
-    /// `N <= MAX_TENDONS`; reported rather than assumed).
+    /// The calibration does not fit in one frame's payload: possible only with more than
+    /// four tendons and full hysteresis models on both axes.
     TooLarge,
 }
 
@@ -130,6 +134,7 @@ impl WireCalibration {
             stroke_m: p.stroke,
             motor_force_max_n: p.motor_force_max,
             max_bending_angle_rad: p.max_bending_angle,
+            hysteresis: p.hysteresis,
         }
     }
 
@@ -148,6 +153,7 @@ impl WireCalibration {
             stroke: self.stroke_m,
             motor_force_max: self.motor_force_max_n,
             max_bending_angle: self.max_bending_angle_rad,
+            hysteresis: self.hysteresis,
         };
         p.validate().map_err(CalibrationError::Invalid)?;
         Ok(p)

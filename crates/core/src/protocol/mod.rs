@@ -37,7 +37,7 @@ pub use schema::SCHEMA_HASH;
 pub use telemetry::encode_telemetry_frame;
 
 /// Version of the protocol. Bump it with every change to the message table or the framing.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// The board's check of a `Hello`: `Ok` when the host speaks this protocol version and message
 /// schema, else the nack reason (version first: a different version implies a different hash).

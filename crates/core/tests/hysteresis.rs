@@ -1,0 +1,201 @@
+//! Properties of the Prandtl-Ishlinskii model and its inverse compensator: the inverse composed
+//! with the model is the identity (both ways, rate-dependent or not), non-negative weights make
+//! the model monotone, and the compensator never panics and stays bounded in size and time.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+use proptest::prelude::*;
+use zeroslack_core::compensate::{
+    AnyCompensator, Compensator, CompensatorConfig, CompensatorError, PiInverse,
+};
+use zeroslack_core::hysteresis::{AxisHysteresis, Backlash, MAX_PLAYS, PiModel};
+use zeroslack_core::params::{CatheterParams, ParamError};
+
+/// A valid model: `n` plays with increasing thresholds (rad) and non-negative weights.
+fn model() -> impl Strategy<Value = PiModel> {
+    (
+        0..=MAX_PLAYS,
+        prop::collection::vec((0.005f64..0.3, 0.0f64..2.0), MAX_PLAYS),
+        0.02f64..2.0,
+        -0.2f64..0.2,
+        0.0f64..0.2,
+    )
+        .prop_map(|(n, plays, w0, offset, c)| {
+            let mut m = PiModel::identity();
+            m.linear = w0;
+            m.offset_rad = offset;
+            m.rate_lag_s = c;
+            m.count = n as u8;
+            let mut r = 0.0;
+            for (i, (dr, w)) in plays.into_iter().take(n).enumerate() {
+                r += dr;
+                m.thresholds_rad[i] = r;
+                m.weights[i] = w;
+            }
+            m
+        })
+}
+
+/// A bounded random walk of angles (rad) with a reference rate (rad/s) per step.
+fn signal() -> impl Strategy<Value = Vec<(f64, f64)>> {
+    prop::collection::vec((-0.2f64..0.2, -3.0f64..3.0), 1..400).prop_map(|steps| {
+        let mut x = 0.0f64;
+        steps
+            .into_iter()
+            .map(|(dx, s)| {
+                x = (x + dx).clamp(-2.5, 2.5);
+                (x, s)
+            })
+            .collect()
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    #[test]
+    fn inverse_after_model_is_the_identity(m in model(), xs in signal()) {
+        let mut op = m.operator().unwrap();
+        let mut inv = m.inverse().unwrap();
+        for (x, v) in xs {
+            let y = m.output(&mut op, x, v);
+            let back = m.invert(&mut inv, y, v);
+            prop_assert!((back - x).abs() < 1e-9 * (1.0 + x.abs()), "{x} -> {y} -> {back}");
+        }
+    }
+
+    #[test]
+    fn model_after_inverse_is_the_identity(m in model(), ys in signal()) {
+        // Every angle is in the range of the model (w0 > 0), so the other composition holds too.
+        let mut op = m.operator().unwrap();
+        let mut inv = m.inverse().unwrap();
+        for (y, v) in ys {
+            let x = m.invert(&mut inv, y, v);
+            let again = m.output(&mut op, x, v);
+            prop_assert!((again - y).abs() < 1e-9 * (1.0 + y.abs()), "{y} -> {x} -> {again}");
+        }
+    }
+
+    #[test]
+    fn non_negative_weights_make_the_model_monotone(m in model(), xs in signal()) {
+        // Along any monotone stretch of the input the output moves the same way.
+        let mut op = m.operator().unwrap();
+        let mut last: Option<(f64, f64)> = None;
+        for (x, _) in xs {
+            let y = m.output(&mut op, x, 0.0);
+            if let Some((lx, ly)) = last {
+                prop_assert!((y - ly) * (x - lx) >= -1e-12, "x {lx} -> {x}, y {ly} -> {y}");
+            }
+            last = Some((x, y));
+        }
+    }
+
+    #[test]
+    fn the_compensator_composed_with_the_model_tracks_the_desired_angle(
+        m in model(), xs in signal(), dt in 1e-4f64..0.05,
+    ) {
+        // The compensator estimates the rate from the desired angle; the model here is driven
+        // with the same rate, as the calibration fits it.
+        let mut comp = PiInverse::new(&m).unwrap();
+        let mut op = m.operator().unwrap();
+        let mut last = None::<f64>;
+        for (d, _) in xs {
+            let commanded = comp.compensate(d, dt);
+            let rate = last.map_or(0.0, |l| (d - l) / dt);
+            last = Some(d);
+            let y = m.output(&mut op, commanded, rate);
+            prop_assert!((y - d).abs() < 1e-9 * (1.0 + d.abs()), "{d} -> {commanded} -> {y}");
+        }
+    }
+
+    #[test]
+    fn any_input_is_survived(m in model(), xs in prop::collection::vec(any::<f64>(), 1..64),
+                             dts in prop::collection::vec(any::<f64>(), 64)) {
+        let mut comp = PiInverse::new(&m).unwrap();
+        for (x, dt) in xs.iter().zip(dts.iter()) {
+            let out = comp.compensate(*x, *dt);
+            if x.is_finite() && x.abs() < 1e6 && dt.is_finite() {
+                prop_assert!(out.is_finite(), "{x} {dt} -> {out}");
+            }
+        }
+    }
+
+    #[test]
+    fn invalid_models_are_refused_by_the_calibration(m in model(), which in 0..4usize) {
+        let mut bad = m;
+        match which {
+            0 => bad.linear = -bad.linear,
+            1 => bad.rate_lag_s = f64::NAN,
+            2 => bad.count = MAX_PLAYS as u8 + 1,
+            _ => bad.offset_rad = f64::INFINITY,
+        }
+        let mut p = CatheterParams::<4>::default();
+        p.hysteresis[1].model = Some(bad);
+        prop_assert!(matches!(p.validate(), Err(ParamError::Hysteresis(1, _))));
+        prop_assert_eq!(PiInverse::new(&bad).err(), Some(CompensatorError("model")));
+    }
+}
+
+#[test]
+fn the_compensator_is_small_and_fixed_in_size() {
+    // No heap: everything lives in the value; its size bounds the memory and, with MAX_PLAYS
+    // play updates per call, the time.
+    assert!(core::mem::size_of::<AnyCompensator>() <= 512);
+    assert!(core::mem::size_of::<CatheterParams<4>>() <= 1024);
+}
+
+#[test]
+fn the_control_step_builds_each_axis_from_its_own_calibration() {
+    let mut p = CatheterParams::<4>::default();
+    let mut m = PiModel::identity();
+    m.count = 1;
+    m.thresholds_rad[0] = 0.1;
+    m.weights[0] = 1.0;
+    p.hysteresis[0] = AxisHysteresis {
+        backlash: Some(Backlash {
+            rising_rad: 0.1,
+            falling_rad: 0.05,
+        }),
+        model: Some(m),
+    };
+    // Only AP is calibrated: the calibrated compensators name what RL lacks.
+    let e = zeroslack_core::ControlStep::new(p, &CompensatorConfig::Fitted).unwrap_err();
+    assert!(e.to_string().contains("model"), "{e}");
+    p.hysteresis[1] = p.hysteresis[0];
+    assert!(zeroslack_core::ControlStep::new(p, &CompensatorConfig::Fitted).is_ok());
+    let measured = CompensatorConfig::Measured {
+        deadband: 0.0,
+        ramp_s: 0.0,
+    };
+    assert!(zeroslack_core::ControlStep::new(p, &measured).is_ok());
+}
+
+#[test]
+fn a_four_tendon_calibration_with_full_models_fits_in_one_frame() {
+    let mut p = CatheterParams::<4>::default();
+    let mut m = PiModel::identity();
+    m.count = MAX_PLAYS as u8;
+    for i in 0..MAX_PLAYS {
+        m.thresholds_rad[i] = 0.01 * (i + 1) as f64;
+        m.weights[i] = 0.1;
+    }
+    let h = AxisHysteresis {
+        backlash: Some(Backlash {
+            rising_rad: 0.1,
+            falling_rad: 0.1,
+        }),
+        model: Some(m),
+    };
+    p.hysteresis = [h, h];
+    let msg = zeroslack_core::protocol::HostMsg::load_calibration(&p).unwrap();
+    let mut buf = [0u8; zeroslack_core::protocol::frame::MAX_FRAME];
+    assert!(zeroslack_core::protocol::encode_frame(1, &msg, &mut buf).is_ok());
+    let zeroslack_core::protocol::HostMsg::LoadCalibration { cal, .. } = msg else {
+        panic!()
+    };
+    assert_eq!(cal.to_params::<4>().unwrap(), p);
+}
