@@ -382,7 +382,10 @@ mod tests {
         }
         assert!((y - 0.9).abs() < 1e-6, "{y}");
         y = op.step(0.85);
-        assert!((y - 0.9).abs() < 1e-6, "inside the play the output holds: {y}");
+        assert!(
+            (y - 0.9).abs() < 1e-6,
+            "inside the play the output holds: {y}"
+        );
         y = op.step(0.5);
         assert!((y - 0.6).abs() < 1e-6, "{y}");
     }

@@ -1,8 +1,11 @@
-//! The controller's calibration as a TOML file (`--calibration FILE`): the values the paper
-//! identifies, in SI units named in the keys. Every key is optional (missing ones keep the
-//! paper's defaults); unknown keys are refused.
+//! The controller's calibration as a TOML file (`--calibration FILE`, written by
+//! `zeroslack calibrate`): the values the paper identifies, in SI units named in the keys, the
+//! hysteresis of each axis, and what the calibration measured of each identified parameter.
+//! Every key of the top level is required, unknown keys are refused, and per-tendon lists
+//! need one entry per tendon; a file of another `version` is refused with the key named.
 //!
 //! ```toml
+//! version = 2
 //! l0_m = 0.060
 //! kb_nm2 = [2.0e-4, 2.0e-4]
 //! dx_m = [1.2e-3, 0.0, -1.2e-3, 0.0]
@@ -15,92 +18,245 @@
 //! stroke_m = 0.080
 //! motor_force_max_n = 10.0
 //! max_bending_angle_deg = 160.0
+//!
+//! [ap]                       # optional: the AP axis's hysteresis (same keys under [rl])
+//! backlash_rising_deg = 4.1  # lag of the tip while the command rises
+//! backlash_falling_deg = 3.9 # lead while it falls
+//! pi_offset_deg = 0.2        # Prandtl-Ishlinskii model (zeroslack_core::hysteresis)
+//! pi_linear = 0.12
+//! pi_thresholds_deg = [1.25, 5.0, 11.25, 20.0]
+//! pi_weights = [0.3, 0.4, 0.1, 0.08]
+//! pi_rate_lag_s = 0.01
+//!
+//! [identified]               # optional, informational: each identified parameter
+//! l0_m = { value = 0.062, ci95_low = 0.0619, ci95_high = 0.0621 }
+//!
+//! [residuals]                # optional, informational: RMS residual of each fit
+//! ap_hysteresis_deg = 0.4
 //! ```
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
+use zeroslack_core::hysteresis::{AxisHysteresis, Backlash, MAX_PLAYS, PiModel};
 use zeroslack_core::params::CatheterParams;
 
 use crate::error::CliError;
+
+/// The version this build reads and writes.
+pub const VERSION: u32 = 2;
+
+/// Tendons of the catheter the host drives.
+const TENDONS: usize = 4;
 
 /// The file's keys.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CalibrationFile {
+    /// File format version ([`VERSION`]).
+    pub version: u32,
     /// Bending-section length (m).
-    pub l0_m: Option<f64>,
+    pub l0_m: f64,
     /// Bending stiffness about x and y (N*m^2).
-    pub kb_nm2: Option<[f64; 2]>,
+    pub kb_nm2: [f64; 2],
     /// Tendon x offsets (m).
-    pub dx_m: Option<[f64; 4]>,
+    pub dx_m: Vec<f64>,
     /// Tendon y offsets (m).
-    pub dy_m: Option<[f64; 4]>,
+    pub dy_m: Vec<f64>,
     /// Tendon lengths (m).
-    pub lt_m: Option<[f64; 4]>,
+    pub lt_m: Vec<f64>,
     /// Tendon stiffnesses EA (N).
-    pub kt_n: Option<[f64; 4]>,
+    pub kt_n: Vec<f64>,
     /// Minimum tension (N).
-    pub tmin_n: Option<f64>,
+    pub tmin_n: f64,
     /// Maximum tension (N).
-    pub tmax_n: Option<f64>,
+    pub tmax_n: f64,
     /// Spool ratio.
-    pub spool_ratio: Option<f64>,
+    pub spool_ratio: f64,
     /// Motor stroke (m).
-    pub stroke_m: Option<f64>,
+    pub stroke_m: f64,
     /// Motor force limit (N).
-    pub motor_force_max_n: Option<f64>,
+    pub motor_force_max_n: f64,
     /// Bending envelope (deg).
-    pub max_bending_angle_deg: Option<f64>,
+    pub max_bending_angle_deg: f64,
+    /// Hysteresis of the AP axis.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ap: Option<AxisTable>,
+    /// Hysteresis of the RL axis.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rl: Option<AxisTable>,
+    /// Each identified parameter with its 95 % confidence interval (informational).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identified: Option<BTreeMap<String, Estimate>>,
+    /// RMS residual of each fit (informational).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub residuals: Option<BTreeMap<String, f64>>,
+}
+
+/// One axis's hysteresis in the file (angles in degrees).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisTable {
+    /// Lag of the tip while the command rises (deg).
+    pub backlash_rising_deg: f64,
+    /// Lead of the tip while the command falls (deg).
+    pub backlash_falling_deg: f64,
+    /// Zero offset `y0` (deg).
+    pub pi_offset_deg: f64,
+    /// Weight of the linear term `w0`.
+    pub pi_linear: f64,
+    /// Play thresholds (deg), increasing.
+    pub pi_thresholds_deg: Vec<f64>,
+    /// Play weights, one per threshold.
+    pub pi_weights: Vec<f64>,
+    /// Rate lag `c` (s).
+    pub pi_rate_lag_s: f64,
+}
+
+/// An identified value and its 95 % confidence interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Estimate {
+    /// The value (unit in the key's name).
+    pub value: f64,
+    /// Lower end of the interval.
+    pub ci95_low: f64,
+    /// Upper end of the interval.
+    pub ci95_high: f64,
+}
+
+/// What `zeroslack calibrate` reports beside the parameters.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FitReport {
+    /// Identified parameters (key with unit -> estimate).
+    pub identified: BTreeMap<String, Estimate>,
+    /// RMS residuals (key with unit -> value).
+    pub residuals: BTreeMap<String, f64>,
+}
+
+fn tendons(key: &str, v: &[f64]) -> Result<[f64; TENDONS], String> {
+    <[f64; TENDONS]>::try_from(v).map_err(|_| {
+        format!(
+            "key `{key}` has {} entries, the catheter has {TENDONS} tendons",
+            v.len()
+        )
+    })
+}
+
+impl AxisTable {
+    fn hysteresis(&self, axis: &str) -> Result<AxisHysteresis, String> {
+        let n = self.pi_thresholds_deg.len();
+        if n > MAX_PLAYS {
+            return Err(format!(
+                "key `{axis}.pi_thresholds_deg` has {n} entries, at most {MAX_PLAYS} are carried"
+            ));
+        }
+        if self.pi_weights.len() != n {
+            return Err(format!(
+                "key `{axis}.pi_weights` has {} entries, `{axis}.pi_thresholds_deg` has {n}",
+                self.pi_weights.len()
+            ));
+        }
+        let mut m = PiModel::identity();
+        m.offset_rad = self.pi_offset_deg.to_radians();
+        m.linear = self.pi_linear;
+        m.rate_lag_s = self.pi_rate_lag_s;
+        m.count = n as u8;
+        for (dst, src) in m.thresholds_rad.iter_mut().zip(&self.pi_thresholds_deg) {
+            *dst = src.to_radians();
+        }
+        for (dst, src) in m.weights.iter_mut().zip(&self.pi_weights) {
+            *dst = *src;
+        }
+        let h = AxisHysteresis {
+            backlash: Some(Backlash {
+                rising_rad: self.backlash_rising_deg.to_radians(),
+                falling_rad: self.backlash_falling_deg.to_radians(),
+            }),
+            model: Some(m),
+        };
+        h.validate().map_err(|e| format!("[{axis}]: {e}"))?;
+        Ok(h)
+    }
+
+    fn from_hysteresis(h: &AxisHysteresis) -> Option<Self> {
+        let (b, m) = (h.backlash?, h.model?);
+        Some(Self {
+            backlash_rising_deg: b.rising_rad.to_degrees(),
+            backlash_falling_deg: b.falling_rad.to_degrees(),
+            pi_offset_deg: m.offset_rad.to_degrees(),
+            pi_linear: m.linear,
+            pi_thresholds_deg: m.plays().map(|(r, _)| r.to_degrees()).collect(),
+            pi_weights: m.plays().map(|(_, w)| w).collect(),
+            pi_rate_lag_s: m.rate_lag_s,
+        })
+    }
 }
 
 impl CalibrationFile {
-    /// The parameters: the file's values over the paper's defaults.
-    pub fn params(&self) -> CatheterParams<4> {
+    /// The parameters; the error names the key.
+    pub fn params(&self) -> Result<CatheterParams<4>, String> {
         let d = CatheterParams::<4>::default();
-        CatheterParams {
-            l0: self.l0_m.unwrap_or(d.l0),
-            kb: self.kb_nm2.unwrap_or(d.kb),
-            dx: self.dx_m.unwrap_or(d.dx),
-            dy: self.dy_m.unwrap_or(d.dy),
-            lt: self.lt_m.unwrap_or(d.lt),
-            kt: self.kt_n.unwrap_or(d.kt),
-            tmin: self.tmin_n.unwrap_or(d.tmin),
-            tmax: self.tmax_n.unwrap_or(d.tmax),
-            spool_ratio: self.spool_ratio.unwrap_or(d.spool_ratio),
-            stroke: self.stroke_m.unwrap_or(d.stroke),
-            motor_force_max: self.motor_force_max_n.unwrap_or(d.motor_force_max),
-            max_bending_angle: self
-                .max_bending_angle_deg
-                .map_or(d.max_bending_angle, f64::to_radians),
+        let mut hysteresis = d.hysteresis;
+        for (h, (name, table)) in hysteresis
+            .iter_mut()
+            .zip([("ap", &self.ap), ("rl", &self.rl)])
+        {
+            if let Some(t) = table {
+                *h = t.hysteresis(name)?;
+            }
         }
+        Ok(CatheterParams {
+            l0: self.l0_m,
+            kb: self.kb_nm2,
+            dx: tendons("dx_m", &self.dx_m)?,
+            dy: tendons("dy_m", &self.dy_m)?,
+            lt: tendons("lt_m", &self.lt_m)?,
+            kt: tendons("kt_n", &self.kt_n)?,
+            tmin: self.tmin_n,
+            tmax: self.tmax_n,
+            spool_ratio: self.spool_ratio,
+            stroke: self.stroke_m,
+            motor_force_max: self.motor_force_max_n,
+            max_bending_angle: self.max_bending_angle_deg.to_radians(),
+            hysteresis,
+        })
     }
-}
 
-impl From<&CatheterParams<4>> for CalibrationFile {
-    /// Every key set from `p` (the bending envelope in degrees, the rest in SI units).
-    fn from(p: &CatheterParams<4>) -> Self {
+    /// Every key set from `p` (angles in degrees, the rest in SI units), with `report`.
+    pub fn new(p: &CatheterParams<4>, report: &FitReport) -> Self {
+        let [ap, rl] = &p.hysteresis;
         Self {
-            l0_m: Some(p.l0),
-            kb_nm2: Some(p.kb),
-            dx_m: Some(p.dx),
-            dy_m: Some(p.dy),
-            lt_m: Some(p.lt),
-            kt_n: Some(p.kt),
-            tmin_n: Some(p.tmin),
-            tmax_n: Some(p.tmax),
-            spool_ratio: Some(p.spool_ratio),
-            stroke_m: Some(p.stroke),
-            motor_force_max_n: Some(p.motor_force_max),
-            max_bending_angle_deg: Some(p.max_bending_angle.to_degrees()),
+            version: VERSION,
+            l0_m: p.l0,
+            kb_nm2: p.kb,
+            dx_m: p.dx.to_vec(),
+            dy_m: p.dy.to_vec(),
+            lt_m: p.lt.to_vec(),
+            kt_n: p.kt.to_vec(),
+            tmin_n: p.tmin,
+            tmax_n: p.tmax,
+            spool_ratio: p.spool_ratio,
+            stroke_m: p.stroke,
+            motor_force_max_n: p.motor_force_max,
+            max_bending_angle_deg: p.max_bending_angle.to_degrees(),
+            ap: AxisTable::from_hysteresis(ap),
+            rl: AxisTable::from_hysteresis(rl),
+            identified: (!report.identified.is_empty()).then(|| report.identified.clone()),
+            residuals: (!report.residuals.is_empty()).then(|| report.residuals.clone()),
         }
     }
 }
 
-/// The text of a calibration file holding every value of `params` (the keys [`load`] reads),
-/// after a `#` comment line per line of `header`.
-pub fn to_toml(params: &CatheterParams<4>, header: &str) -> Result<String, CliError> {
-    let body = toml::to_string(&CalibrationFile::from(params)).map_err(CliError::failure)?;
+/// The text of a calibration file holding every value of `params` and `report` (the keys
+/// [`load`] reads), after a `#` comment line per line of `header`.
+pub fn to_toml(
+    params: &CatheterParams<4>,
+    report: &FitReport,
+    header: &str,
+) -> Result<String, CliError> {
+    let body = toml::to_string(&CalibrationFile::new(params, report)).map_err(CliError::failure)?;
     let mut text = String::new();
     for line in header.lines() {
         text.push_str("# ");
@@ -111,33 +267,42 @@ pub fn to_toml(params: &CatheterParams<4>, header: &str) -> Result<String, CliEr
     Ok(text)
 }
 
+/// Parses a calibration file's text; errors name the key.
+pub fn parse(text: &str) -> Result<CatheterParams<4>, String> {
+    let table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+    match table.get("version") {
+        None => {
+            return Err(format!(
+                "key `version` missing: the file is from an older zeroslack (this one reads calibration files of version {VERSION}); run `zeroslack calibrate` again"
+            ));
+        }
+        Some(toml::Value::Integer(v)) if *v == i64::from(VERSION) => {}
+        Some(v) => {
+            return Err(format!(
+                "key `version` is {v}: this zeroslack reads calibration files of version {VERSION}"
+            ));
+        }
+    }
+    let file: CalibrationFile = toml::from_str(text).map_err(|e| e.to_string())?;
+    let params = file.params()?;
+    params.validate().map_err(|e| e.to_string())?;
+    Ok(params)
+}
+
 /// Reads and validates a calibration file; errors name the file and the key.
 pub fn load(path: &Path) -> Result<CatheterParams<4>, CliError> {
     let name = path.display();
     let text = std::fs::read_to_string(path)
         .map_err(|e| CliError::input(format!("{name}: cannot read: {e}")))?;
-    let file: CalibrationFile =
-        toml::from_str(&text).map_err(|e| CliError::input(format!("{name}: {e}")))?;
-    let params = file.params();
-    params
-        .validate()
-        .map_err(|e| CliError::input(format!("{name}: {e}")))?;
-    Ok(params)
+    parse(&text).map_err(|e| CliError::input(format!("{name}: {}", e.trim_end())))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn keys_override_defaults_and_unknown_keys_are_refused() {
-        let f: CalibrationFile = toml::from_str("l0_m = 0.05\ntmin_n = 0.8\n").unwrap();
-        let p = f.params();
-        assert_eq!(p.l0, 0.05);
-        assert_eq!(p.tmin, 0.8);
-        assert_eq!(p.kb, CatheterParams::<4>::default().kb);
-        let e = toml::from_str::<CalibrationFile>("l0 = 0.05\n").unwrap_err();
-        assert!(e.to_string().contains("unknown field `l0`"), "{e}");
+    fn full() -> String {
+        to_toml(&CatheterParams::<4>::default(), &FitReport::default(), "").unwrap()
     }
 
     #[test]
@@ -147,17 +312,65 @@ mod tests {
             ..CatheterParams::default()
         };
         p.dx[1] = 1.0e-5;
-        let text = to_toml(&p, "made by a test\nsecond line").unwrap();
+        let mut m = PiModel::identity();
+        m.count = 2;
+        m.linear = 0.25;
+        m.thresholds_rad[..2].copy_from_slice(&[0.02, 0.08]);
+        m.weights[..2].copy_from_slice(&[0.5, 0.25]);
+        p.hysteresis[1] = AxisHysteresis {
+            backlash: Some(Backlash {
+                rising_rad: 0.07,
+                falling_rad: 0.06,
+            }),
+            model: Some(m),
+        };
+        let mut report = FitReport::default();
+        report.identified.insert(
+            "l0_m".to_owned(),
+            Estimate {
+                value: 0.06,
+                ci95_low: 0.059,
+                ci95_high: 0.061,
+            },
+        );
+        report.residuals.insert("ap_hysteresis_deg".to_owned(), 0.3);
+        let text = to_toml(&p, &report, "made by a test\nsecond line").unwrap();
         assert!(
             text.starts_with("# made by a test\n# second line\n"),
             "{text}"
         );
-        let f: CalibrationFile = toml::from_str(&text).unwrap();
-        let q = f.params();
+        let q = parse(&text).unwrap();
         assert_eq!(q.kb, p.kb);
         assert_eq!(q.dx, p.dx);
-        assert_eq!(q.dy, p.dy);
+        assert_eq!(q.hysteresis[0], p.hysteresis[0]);
+        let (a, b) = (q.hysteresis[1].model.unwrap(), m);
+        assert!((a.thresholds_rad[1] - b.thresholds_rad[1]).abs() < 1e-15);
+        assert_eq!(a.weights, b.weights);
         assert!((q.max_bending_angle - p.max_bending_angle).abs() < 1e-12);
+    }
+
+    #[test]
+    fn old_missing_extra_and_short_keys_are_named() {
+        let good = full();
+        assert!(parse(&good).is_ok());
+        let old = good.replace("version = 2\n", "");
+        let e = parse(&old).unwrap_err();
+        assert!(e.contains("`version`") && e.contains("older"), "{e}");
+        let e = parse(&good.replace("version = 2", "version = 1")).unwrap_err();
+        assert!(e.contains("`version`"), "{e}");
+        let missing: String = good
+            .lines()
+            .filter(|l| !l.starts_with("tmin_n"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let e = parse(&missing).unwrap_err();
+        assert!(e.contains("tmin_n"), "{e}");
+        let e = parse(&format!("{good}l0 = 0.05\n")).unwrap_err();
+        assert!(e.contains("`l0`"), "{e}");
+        let short = good.replace("lt_m = [1.0, 1.0, 1.0, 1.0]", "lt_m = [1.0, 1.0, 1.0]");
+        assert_ne!(short, good);
+        let e = parse(&short).unwrap_err();
+        assert!(e.contains("`lt_m`") && e.contains("3 entries"), "{e}");
     }
 
     #[test]
@@ -165,7 +378,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("zs-cal-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("cal.toml");
-        std::fs::write(&path, "l0_m = -1.0\n").unwrap();
+        std::fs::write(&path, full().replace("l0_m = 0.06", "l0_m = -1.0")).unwrap();
         let e = load(&path).unwrap_err();
         assert_eq!(e.code, 2);
         assert!(

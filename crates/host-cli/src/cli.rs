@@ -142,6 +142,9 @@ pub enum CompensatorKind {
     Directional,
     /// No compensation.
     None,
+    /// The inverse of the calibration's fitted Prandtl-Ishlinskii model (`--calibration` from
+    /// `zeroslack calibrate`).
+    Fitted,
 }
 
 /// The compensator of the compensated runs (experiment) or of the stream.
@@ -150,9 +153,10 @@ pub struct CompensatorArgs {
     /// Compensator [default: directional for experiment, none for stream].
     #[arg(long, value_enum)]
     pub compensator: Option<CompensatorKind>,
-    /// Backlash width of the directional compensator; the shift is +- half of it.
-    #[arg(long, value_name = "DEG", default_value_t = 20.0, value_parser = non_negative, allow_negative_numbers = true)]
-    pub comp_width_deg: f64,
+    /// Backlash width of the directional compensator; the shift is +- half of it
+    /// [default: the calibration's measured backlash per axis and direction, else 20].
+    #[arg(long, value_name = "DEG", value_parser = non_negative, allow_negative_numbers = true)]
+    pub comp_width_deg: Option<f64>,
     /// Reversal of the desired angle needed to flip the direction of motion.
     #[arg(long, value_name = "DEG", default_value_t = 0.5, value_parser = non_negative, allow_negative_numbers = true)]
     pub comp_deadband_deg: f64,
@@ -162,15 +166,36 @@ pub struct CompensatorArgs {
 }
 
 impl CompensatorArgs {
-    /// The compensator configuration, `default` when `--compensator` is not given.
+    /// The compensator configuration, `default` when `--compensator` is not given; the
+    /// directional one with `--comp-width-deg` (default 20).
     pub fn config(&self, default: CompensatorKind) -> CompensatorConfig {
         match self.compensator.unwrap_or(default) {
             CompensatorKind::None => CompensatorConfig::None,
             CompensatorKind::Directional => CompensatorConfig::Directional {
-                width: self.comp_width_deg.to_radians(),
+                width: self.comp_width_deg.unwrap_or(20.0).to_radians(),
                 deadband: self.comp_deadband_deg.to_radians(),
                 ramp_s: self.comp_ramp_s,
             },
+            CompensatorKind::Fitted => CompensatorConfig::Fitted,
+        }
+    }
+
+    /// The directional compensator for a catheter calibrated as `cal`: the measured backlash
+    /// when the calibration holds it for both axes and `--comp-width-deg` is not given, else
+    /// the constant width.
+    pub fn directional(&self, cal: &zeroslack_core::CatheterParams<4>) -> CompensatorConfig {
+        let measured = cal.hysteresis.iter().all(|h| h.backlash.is_some());
+        if measured && self.comp_width_deg.is_none() {
+            CompensatorConfig::Measured {
+                deadband: self.comp_deadband_deg.to_radians(),
+                ramp_s: self.comp_ramp_s,
+            }
+        } else {
+            CompensatorConfig::Directional {
+                width: self.comp_width_deg.unwrap_or(20.0).to_radians(),
+                deadband: self.comp_deadband_deg.to_radians(),
+                ramp_s: self.comp_ramp_s,
+            }
         }
     }
 }
@@ -206,7 +231,7 @@ pub struct ExperimentArgs {
     #[arg(long, value_name = "FILE.mcap")]
     pub out: Option<PathBuf>,
     /// Also write Table 1 as JSON (keys no_comp, comp, reduction_pct, hysteresis_width_deg,
-    /// simulated_s, wall_s).
+    /// simulated_s, wall_s; fitted and fitted_reduction_pct with a fitted calibration).
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// No progress bar.
@@ -234,23 +259,23 @@ pub struct CalibrateArgs {
     /// The board (`--calibration` is the initial guess; default the paper's defaults).
     #[command(flatten)]
     pub board: BoardArgs,
-    /// Most calibration iterations (each runs one sinusoid per axis).
-    #[arg(long, value_name = "N", default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=100))]
+    /// Most calibration iterations (each runs two sinusoids per axis).
+    #[arg(long, value_name = "N", default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub iterations: u32,
     /// Stop when every parameter's relative change in an iteration is below this.
     #[arg(long, value_name = "REL", default_value_t = 0.01, value_parser = positive, allow_negative_numbers = true)]
     pub tolerance: f64,
-    /// Amplitude of the sinusoidal bending-angle target.
-    #[arg(long, value_name = "DEG", default_value_t = 45.0, value_parser = positive, allow_negative_numbers = true)]
+    /// Amplitude of the main sinusoid (the second run has half of it).
+    #[arg(long, value_name = "DEG", default_value_t = 60.0, value_parser = positive, allow_negative_numbers = true)]
     pub amplitude_deg: f64,
-    /// Period of the sinusoid.
+    /// Period of the main sinusoid (the second run has a quarter of it).
     #[arg(long, value_name = "S", default_value_t = 8.0, value_parser = positive, allow_negative_numbers = true)]
     pub period_s: f64,
     /// Full-amplitude cycles per calibration run.
     #[arg(long, value_name = "N", default_value_t = 1.0, value_parser = positive, allow_negative_numbers = true)]
     pub cycles: f64,
     /// Ease-in and ease-out of each sinusoid.
-    #[arg(long, value_name = "S", default_value_t = 2.0, value_parser = non_negative, allow_negative_numbers = true)]
+    #[arg(long, value_name = "S", default_value_t = 1.0, value_parser = non_negative, allow_negative_numbers = true)]
     pub ease_s: f64,
     /// MCAP log to write [default: runs/calibrate-UNIXTIME.mcap].
     #[arg(long, value_name = "FILE.mcap")]

@@ -190,6 +190,12 @@ pub struct TableJson {
     pub wall_s: Option<f64>,
     /// Loop width with compensation (deg).
     pub hysteresis_width_comp_deg: Option<f64>,
+    /// With the fitted compensator (same keys as `no_comp`), when it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fitted: Option<Row>,
+    /// MAE reductions with the fitted compensator against none (%), when it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fitted_reduction_pct: Option<Reduction>,
     /// Each run.
     pub runs: Vec<RunLine>,
 }
@@ -208,6 +214,8 @@ pub fn table_json(table: &Table1, simulated_s: f64, wall_s: Option<f64>) -> Tabl
         simulated_s,
         wall_s,
         hysteresis_width_comp_deg: finite(table.hysteresis_width_comp_deg),
+        fitted: table.fitted,
+        fitted_reduction_pct: table.fitted_reduction_pct,
         runs: table.runs.iter().map(|r| r.line()).collect(),
     }
 }
@@ -249,17 +257,25 @@ pub fn format_table(table: &Table1) -> String {
         &TABLE_W,
     );
     let rows = [
-        ("no comp.", table.no_comp, PAPER_NO_COMP),
-        ("comp.", table.comp, PAPER_COMP),
+        ("no comp.", Some(table.no_comp), Some(PAPER_NO_COMP)),
+        ("comp.", Some(table.comp), Some(PAPER_COMP)),
+        ("fitted comp.", table.fitted, None),
     ];
     for (name, r, p) in rows {
+        let Some(r) = r else { continue };
         s += &line(
             &[
                 name,
                 &cell(r.position_mae_mm, r.position_std_mm),
                 &cell(r.angle_mae_deg, r.angle_std_deg),
-                &cell(p.position_mae_mm, p.position_std_mm),
-                &cell(p.angle_mae_deg, p.angle_std_deg),
+                &p.map_or_else(
+                    || "-".to_owned(),
+                    |p| cell(p.position_mae_mm, p.position_std_mm),
+                ),
+                &p.map_or_else(
+                    || "-".to_owned(),
+                    |p| cell(p.angle_mae_deg, p.angle_std_deg),
+                ),
             ],
             &TABLE_W,
         );
@@ -275,6 +291,18 @@ pub fn format_table(table: &Table1) -> String {
         ],
         &TABLE_W,
     );
+    if let Some(red) = table.fitted_reduction_pct {
+        s += &line(
+            &[
+                "% red. fitted",
+                &format!("{:.1}", red.position),
+                &format!("{:.1}", red.angle),
+                "-",
+                "-",
+            ],
+            &TABLE_W,
+        );
+    }
     let width = |v: f64| {
         if v.is_finite() {
             format!("{v:.2} deg")

@@ -88,7 +88,9 @@ fn paper_config() -> (f64, f64, f64) {
             deadband,
             ramp_s,
         } => (width, deadband, ramp_s),
-        CompensatorConfig::None => (0.0, 0.0, 0.0),
+        CompensatorConfig::None
+        | CompensatorConfig::Fitted
+        | CompensatorConfig::Measured { .. } => (0.0, 0.0, 0.0),
     }
 }
 

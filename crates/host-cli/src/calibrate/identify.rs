@@ -5,8 +5,8 @@
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::params::CatheterParams;
 
-use crate::metrics::AlignedSample;
-use crate::pose::on_axis;
+use crate::metrics::{AlignedSample, TrackerSample};
+use crate::pose::{direction_from_quaternion, on_axis};
 
 /// Least-squares fit of one run on `axis`: measured against desired angle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -16,8 +16,28 @@ pub struct AxisFit {
     pub gain: f64,
     /// Slope of the measured angle on the other axis against the desired one (rad per rad).
     pub coupling: f64,
+    /// Standard error of `coupling`.
+    pub coupling_se: f64,
     /// Samples fitted.
     pub samples: usize,
+}
+
+/// Slope of `y` on `x` with an intercept, `cov(x, y) / var(x)`, and its standard error;
+/// `None` when `x` does not vary.
+fn slope_se(x: &[f64], y: &[f64]) -> Option<(f64, f64)> {
+    let s = slope(x, y)?;
+    let n = x.len().min(y.len());
+    let nf = n as f64;
+    let mx = x.iter().take(n).sum::<f64>() / nf;
+    let my = y.iter().take(n).sum::<f64>() / nf;
+    let (mut sxx, mut sse) = (0.0, 0.0);
+    for (a, b) in x.iter().zip(y.iter()) {
+        sxx += (a - mx) * (a - mx);
+        let e = (b - my) - s * (a - mx);
+        sse += e * e;
+    }
+    let se = (sse / (nf - 2.0).max(1.0) / sxx).sqrt();
+    Some((s, if se.is_finite() { se } else { 0.0 }))
 }
 
 /// Slope of `y` on `x` with an intercept: `cov(x, y) / var(x)`; `None` when `x` does not vary.
@@ -55,9 +75,11 @@ pub fn fit_axis(samples: &[AlignedSample], axis: Axis) -> Option<AxisFit> {
         .iter()
         .map(|s| on_axis(s.measured, other(axis)))
         .collect();
+    let (coupling, coupling_se) = slope_se(&d, &o)?;
     Some(AxisFit {
         gain: slope(&d, &m)?,
-        coupling: slope(&d, &o)?,
+        coupling,
+        coupling_se,
         samples: samples.len(),
     })
 }
@@ -112,6 +134,74 @@ pub fn model_sensitivity(p: &CatheterParams<4>, kb: f64) -> f64 {
     } else {
         0.5
     }
+}
+
+/// The bending section's length (m) from tracker samples, with its standard error: under
+/// constant curvature a tip bent by `t` (rad) sits `|p| = l0 * 2 sin(t/2) / t` from the base,
+/// whatever the bending plane, so `l0 = sum |p| f / sum f^2`, `f = 2 sin(t/2) / t`, `t` the
+/// angle between the tip direction and the base axis. `None` without a usable sample.
+pub fn section_length(samples: &[TrackerSample]) -> Option<(f64, f64)> {
+    let (mut pf, mut ff, mut n) = (0.0, 0.0, 0usize);
+    let mut pairs = Vec::with_capacity(samples.len());
+    for s in samples {
+        let Ok(d) = direction_from_quaternion(s.quaternion_wxyz) else {
+            continue;
+        };
+        let t = d[2].clamp(-1.0, 1.0).acos();
+        let f = if t < 1e-6 {
+            1.0 - t * t / 24.0
+        } else {
+            2.0 * (0.5 * t).sin() / t
+        };
+        let p = s.position.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(p.is_finite() && f.is_finite()) {
+            continue;
+        }
+        pf += p * f;
+        ff += f * f;
+        n += 1;
+        pairs.push((p, f));
+    }
+    if n < 3 || ff <= 0.0 {
+        return None;
+    }
+    let l0 = pf / ff;
+    let sse: f64 = pairs.iter().map(|(p, f)| (p - l0 * f).powi(2)).sum();
+    let se = (sse / (n as f64 - 1.0) / ff).sqrt();
+    (l0 > 0.0 && l0.is_finite()).then_some((l0, se))
+}
+
+/// `(S, c)` of `axis` (0: AP, moment arms `-dy_i`; 1: RL, `dx_i`): the summed squared moment
+/// arms `S` (m^2) and the mean tendon compliance `c = lt / kt` (m/N). The displacement the
+/// controller commands per unit curvature, projected on the moment arms, is `a = l0 S + c Kb`
+/// (eq 2 with the minimum-energy tensions of eq 1).
+pub fn axis_terms(p: &CatheterParams<4>, axis: usize) -> (f64, f64) {
+    let s: f64 = if axis == 0 {
+        p.dy.iter().map(|v| v * v).sum()
+    } else {
+        p.dx.iter().map(|v| v * v).sum()
+    };
+    let c =
+        p.lt.iter()
+            .zip(p.kt.iter())
+            .map(|(l, k)| l / k)
+            .sum::<f64>()
+            / 4.0;
+    (s, c)
+}
+
+/// The bending stiffness (N m^2) of `axis` that makes the controller's displacement per
+/// curvature match the plant's, from a run with `p` loaded that measured the static gain
+/// `gain` (measured / desired angle), given the identified length `l0` (m): the plant's
+/// `a_p = a_c l0 / (gain l0_c)`, then `Kb = (a_p - l0 S) / c` (see [`axis_terms`]). `None`
+/// when the result is not positive (the gain is not explained by a stiffness).
+pub fn stiffness_for_gain(p: &CatheterParams<4>, axis: usize, gain: f64, l0: f64) -> Option<f64> {
+    let (s, c) = axis_terms(p, axis);
+    let kb = p.kb.get(axis).copied()?;
+    let a_c = p.l0 * s + c * kb;
+    let a_p = a_c * l0 / (gain * p.l0);
+    let out = (a_p - l0 * s) / c;
+    (out > 0.0 && out.is_finite()).then_some(out)
 }
 
 /// Largest change of `ln Kb` in one iteration: a factor of 2.
@@ -212,6 +302,38 @@ mod tests {
         assert!((kb / 3e-4 - 1.0).abs() < 1e-6, "{kb}");
         assert!((sec.sensitivity - 0.4).abs() < 1e-6);
         assert!(sec.next(kb, 0.0).is_none());
+    }
+
+    #[test]
+    fn the_one_shot_stiffness_reproduces_the_gain_it_explains() {
+        // A plant with Kb 1.5e-4 and l0 62 mm, seen through the default controller.
+        let c = CatheterParams::<4>::default();
+        let (s, ct) = axis_terms(&c, 0);
+        let (kb_p, l0_p) = (1.5e-4, 0.062);
+        let a_c = c.l0 * s + ct * c.kb[0];
+        let a_p = l0_p * s + ct * kb_p;
+        let gain = a_c * l0_p / (a_p * c.l0);
+        let kb = stiffness_for_gain(&c, 0, gain, l0_p).unwrap();
+        assert!((kb / kb_p - 1.0).abs() < 1e-12, "{kb}");
+        assert!(stiffness_for_gain(&c, 0, 10.0, l0_p).is_none());
+    }
+
+    #[test]
+    fn the_length_comes_from_the_tip_positions() {
+        let l0 = 0.0617;
+        let samples: Vec<TrackerSample> = (0..50)
+            .map(|k| {
+                let a = [0.03 * k as f64, -0.01 * k as f64];
+                let pose = crate::pose::model_tip(a, l0).unwrap();
+                TrackerSample {
+                    t_s: k as f64,
+                    position: pose.position,
+                    quaternion_wxyz: pose.quaternion,
+                }
+            })
+            .collect();
+        let (got, se) = section_length(&samples).unwrap();
+        assert!((got - l0).abs() < 1e-12 && se < 1e-9, "{got} {se}");
         let s = model_sensitivity(&CatheterParams::default(), 2e-4);
         assert!((0.2..0.35).contains(&s), "{s}");
     }

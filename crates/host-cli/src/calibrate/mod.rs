@@ -1,65 +1,80 @@
-//! The paper's parameter identification as `zeroslack calibrate`: the controller's bending
-//! stiffnesses `K = diag(Kb_x, Kb_y)` and tendon layout `D` found by running the robot.
+//! `zeroslack calibrate`: identifies the catheter from what the board and the EM tracker
+//! report (never from the plant file), and fits the hysteresis compensators.
 //!
-//! # The paper's loop
+//! # What the data can identify
 //!
-//! 1. Guess `K` and `D` (`--calibration FILE`, else the paper's defaults).
-//! 2. Follow a bending-angle trajectory with the motor positions the model gives for it: the
-//!    controller solves eq (1) `K q = D tau` for tensions with the redundant fourth tendon
-//!    (the allocation) and commands the tendon displacements of eq (2) `y = G tau`,
-//!    `G = D^T L0 K^-1 D + Lt Kt^-1`.
-//! 3. Compare the desired and measured (EM tracker) bending angles and update the guesses.
-//! 4. Repeat 2 and 3 until the parameters converge.
+//! An uncompensated run commands tendon displacements from the controller's model and the
+//! tracker measures the tip. Per axis, the angle data fix one number: the displacement per
+//! unit curvature `a = l0 S + c Kb` (eq 2 with the minimum-energy tensions of eq 1; `S` the
+//! summed squared moment arms, `c = lt / kt` the tendon compliance). Stiffness, moment arm
+//! and tendon compliance enter only through `a`: scaling `Kb` and `c` inversely, or the arms
+//! and `l0` inversely, leaves every measurement unchanged. So the tendon radius, `lt` and `kt`
+//! are **held** at the initial guess and `Kb` is **identified** as the stiffness that
+//! reproduces `a` with them. The other identified parameters:
 //!
-//! # What one iteration does
+//! - the bending section's length `l0`, from the tip positions alone: under constant
+//!   curvature `|p| = l0 * 2 sin(t/2) / t` for a tip bent by `t` ([`identify::section_length`]);
+//! - the layout rotation, from the antisymmetric cross-coupling between the axes (a rotated
+//!   layout couples `+g sin(phi)` from AP into RL and `-g sin(phi)` back);
+//! - the symmetric cross-coupling is reported (the residual slope into the other axis);
+//! - the zero offsets `y0` per axis (the measured angle at zero command), as the offsets of
+//!   the hysteresis models;
+//! - the hysteresis per axis: a Prandtl-Ishlinskii model ([`pi_fit`]) and the backlash per
+//!   direction.
 //!
-//! Iteration `k` loads the current guess `(Kb_k, phi_k)` and runs, per axis, one eased
-//! sinusoid of amplitude `--amplitude-deg` without compensation: the full-amplitude cycles
-//! sweep both branches of the hysteresis loop, so backlash widens the scatter but leaves the
-//! fitted slope unbiased. Over the evaluation window the tracker samples are aligned with the
-//! desired angles ([`crate::metrics::align`]) and fitted by least squares with an intercept:
+//! The tension bounds, spool ratio, stroke and force limit are held.
 //!
-//! - gain `g_a = cov(desired_a, measured_a) / var(desired_a)` on the run's axis `a`;
-//! - coupling `c_a = cov(desired_a, measured_b) / var(desired_a)`, `b` the other axis.
+//! # The runs
 //!
-//! **Stiffness.** A larger `Kb` makes the controller ask for more tension for the same
-//! curvature, so every tendon is pulled further (the stretch term `Lt Kt^-1 tau` of eq 2
-//! grows with it) and the tip bends further: `g` increases with `Kb`. Each axis is driven to
-//! `g = 1` by a secant on `ln g(ln Kb)`:
-//! `ln Kb_{k+1} = ln Kb_k - ln g_k / s_k`, with `s_k` the slope through the last two
-//! iterations (the first from the model, `s_0 = Kb c_t / (L0 r^2 + Kb c_t)`, `c_t = lt/kt`,
-//! `r` the tendon offset), at most a factor of 2 per step ([`identify::GainSecant`]).
+//! Each iteration loads the current guess and runs, per axis and without compensation, an
+//! eased sinusoid of `--amplitude-deg` and `--period-s` and one of half the amplitude and a
+//! quarter of the period: two amplitudes and two speeds, so the model selection has a run to
+//! hold out either way.
 //!
-//! **Layout.** If the real tendons sit rotated by `phi` about the catheter axis from where
-//! `D` puts them, each moment arm `[-dy_i, dx_i]` is rotated by `phi` too and the tip bends
-//! along `R(phi) q_desired`: the AP run couples `c_ap = g sin(phi)` into RL and the RL run
-//! `c_rl = -g sin(phi)` into AP. The estimate
-//! `dphi = atan2((c_ap - c_rl) / 2, (g_ap + g_rl) / 2)` is added to the rotation of the
-//! initial layout: `(dx_i, dy_i) <- R(phi_{k+1}) (dx_i, dy_i)_0`.
+//! # The update
 //!
-//! **Stop** when every relative parameter change, `|Kb_{k+1} / Kb_k - 1|` per axis and
-//! `|dphi|` (the relative change of `D`'s columns), is below `--tolerance`, or after
-//! `--iterations`. The file written holds the last update; every other value is the initial
-//! guess's.
+//! **Gain jointly with the hysteresis.** The fitted model's static gain `g = w0 + sum w_i`
+//! (the slope once every play has engaged) is the gain of the catheter; the in-phase slope of
+//! a loop (`cov / var`) is smaller by the loop's width and would bias `Kb`. The run measured
+//! `g = a_c l0 / (a_p l0_c)`, so the plant's `a_p` follows and `Kb = (a_p - l0 S) / c` in one
+//! step ([`identify::stiffness_for_gain`]), at most a factor of 2 per iteration.
+//!
+//! **Layout.** `dphi = atan2((c_ap - c_rl) / 2, (g_ap + g_rl) / 2)` is added to the rotation of
+//! the initial layout: `(dx_i, dy_i) <- R(phi) (dx_i, dy_i)_0`.
+//!
+//! **Stop** when every relative change (`Kb` per axis, `l0`, `dphi`) is below `--tolerance`,
+//! or after `--iterations`. The file holds the last update, with the last iteration's
+//! hysteresis models normalised to unit static gain (the update removes the gain) and its
+//! backlash, and each identified parameter with a 95 % confidence interval and the fits'
+//! residuals. The intervals treat the tracker samples as independent, so they are optimistic
+//! where the residual is correlated in time.
 
 pub mod identify;
+pub mod nnls;
+pub mod pi_fit;
 
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use zeroslack_core::geometry::Axis;
+use zeroslack_core::hysteresis::{AxisHysteresis, PiModel};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{BoardState, DriveMode, HostMsg};
-use zeroslack_core::trajectory::{Sinusoid, TrajectoryError};
+use zeroslack_core::trajectory::{Sinusoid, Trajectory, TrajectoryError};
 
-use self::identify::{AxisFit, GainSecant, fit_axis, model_sensitivity, rotated, rotation_error};
+use self::identify::{
+    AxisFit, fit_axis, rotated, rotation_error, section_length, stiffness_for_gain,
+};
+use self::pi_fit::{AxisRun, PiFit, backlash, select_and_fit};
 use crate::board::{Board, BoardError, Transport, open};
+use crate::calibration_file::{Estimate, FitReport};
 use crate::cli::{CalibrateArgs, check_output, prepare_log_output};
 use crate::error::CliError;
 use crate::experiment::{ExperimentError, drain, per_tick, prepare};
 use crate::log::records::{RunMarker, RunPhase};
 use crate::log::{LogError, LogWriter};
 use crate::metrics::{self, MetricsError};
+use crate::pose::{angles_from_quaternion, on_axis};
 use crate::recorder::Recorder;
 
 /// What one calibration does.
@@ -95,7 +110,7 @@ impl CalibrationPlan {
         }
     }
 
-    /// The sinusoid of one run.
+    /// The sinusoid of the main run.
     pub fn sinusoid(&self, axis: Axis) -> Result<Sinusoid, TrajectoryError> {
         Sinusoid::new(
             axis,
@@ -105,6 +120,29 @@ impl CalibrationPlan {
             0.0,
             self.ease_s,
         )
+    }
+
+    /// The runs of one axis: the main sinusoid and one of half its amplitude at four times
+    /// its speed (module docs).
+    pub fn sinusoids(&self, axis: Axis) -> Result<[Sinusoid; 2], TrajectoryError> {
+        Ok([
+            self.sinusoid(axis)?,
+            Sinusoid::new(
+                axis,
+                0.5 * self.amplitude,
+                0.25 * self.period_s,
+                self.cycles,
+                0.0,
+                0.25 * self.ease_s,
+            )?,
+        ])
+    }
+
+    /// Board time (s) of one iteration's runs.
+    pub fn iteration_s(&self) -> f64 {
+        self.sinusoids(Axis::Ap).map_or(0.0, |r| {
+            2.0 * r.iter().map(Trajectory::duration).sum::<f64>()
+        })
     }
 }
 
@@ -153,14 +191,20 @@ pub struct Iteration {
     pub kb: [f64; 2],
     /// Layout rotation of the runs from the initial guess (rad).
     pub rotation: f64,
-    /// Fit of the AP run.
+    /// `l0` of the runs (m).
+    pub l0: f64,
+    /// Cross-coupling fit of the AP runs.
     pub ap: AxisFit,
-    /// Fit of the RL run.
+    /// Cross-coupling fit of the RL runs.
     pub rl: AxisFit,
-    /// Mean angle error of both runs (rad), as in Table 1.
+    /// Hysteresis models fitted to the AP and RL runs.
+    pub models: [PiFit; 2],
+    /// Mean angle error of all runs (rad), as in Table 1.
     pub angle_mae: f64,
     /// The next `Kb` (N m^2).
     pub next_kb: [f64; 2],
+    /// `l0` measured from the tip positions (m) and its standard error.
+    pub next_l0: (f64, f64),
     /// The next rotation (rad).
     pub next_rotation: f64,
     /// Largest relative parameter change of the update.
@@ -171,18 +215,26 @@ impl Iteration {
     /// The printed line.
     pub fn line(&self) -> String {
         format!(
-            "iter {}: gain ap {:.4} rl {:.4}  coupling ap->rl {:+.4} rl->ap {:+.4}  Kb [{:.4e}, {:.4e}] N m^2  rotation {:+.3} deg  angle MAE {:.2} deg  -> Kb [{:.4e}, {:.4e}] rotation {:+.3} deg (change {:.2} %)",
+            "iter {}: static gain ap {:.4} rl {:.4} (plays {} {}, rate lag {:.3} {:.3} s, held-out RMS {:.2} {:.2} deg)  coupling ap->rl {:+.4} rl->ap {:+.4}  Kb [{:.4e}, {:.4e}] N m^2  l0 {:.2} mm  rotation {:+.3} deg  angle MAE {:.2} deg  -> Kb [{:.4e}, {:.4e}] l0 {:.2} mm rotation {:+.3} deg (change {:.2} %)",
             self.index,
-            self.ap.gain,
-            self.rl.gain,
+            self.models[0].model.static_gain(),
+            self.models[1].model.static_gain(),
+            self.models[0].model.count,
+            self.models[1].model.count,
+            self.models[0].model.rate_lag_s,
+            self.models[1].model.rate_lag_s,
+            self.models[0].heldout_rms.to_degrees(),
+            self.models[1].heldout_rms.to_degrees(),
             self.ap.coupling,
             self.rl.coupling,
             self.kb[0],
             self.kb[1],
+            self.l0 * 1e3,
             self.rotation.to_degrees(),
             self.angle_mae.to_degrees(),
             self.next_kb[0],
             self.next_kb[1],
+            self.next_l0.0 * 1e3,
             self.next_rotation.to_degrees(),
             100.0 * self.change
         )
@@ -229,22 +281,30 @@ struct RunId {
     axis: Axis,
 }
 
+/// A run's data for the fits: the Table 1 run (window: the whole run) and the axis's
+/// commanded angle per tick with the tracker samples.
+struct Recorded {
+    run: metrics::Run,
+    axis: AxisRun,
+}
+
 /// One uncompensated sinusoid on `id.axis` with calibration `cal` loaded; `None` when
 /// `stop` was set (the board is then held and stopped by the caller).
+#[allow(clippy::too_many_arguments)]
 fn run_axis<T: Transport>(
     board: &mut Board<T>,
     rec: &mut Recorder,
     log: &mut LogWriter,
     plan: &CalibrationPlan,
+    sinus: &Sinusoid,
     cal: &CatheterParams<4>,
     id: &RunId,
     stop: &AtomicBool,
-) -> Result<Option<metrics::Run>, ExperimentError> {
+) -> Result<Option<Recorded>, ExperimentError> {
     let hz = board.tick_hz();
     let lead = plan.lead_ticks.max(board.transport().min_lead_ticks());
-    let sinus = plan.sinusoid(id.axis)?;
-    let targets = per_tick(&sinus, hz);
-    let (w0, w1) = sinus.window();
+    let targets = per_tick(sinus, hz);
+    let (w0, w1) = (0.0, sinus.duration());
     let first = board.board_tick().unwrap_or(0) + u64::from(lead);
     let t_first = first as f64 / f64::from(hz);
     let marker = |phase, wall_s| RunMarker {
@@ -254,8 +314,11 @@ fn run_axis<T: Transport>(
         trial: id.iteration,
         compensated: false,
         compensator: "none".to_owned(),
-        amplitude_deg: plan.amplitude.to_degrees(),
-        period_s: plan.period_s,
+        amplitude_deg: sinus.peak().to_degrees(),
+        period_s: {
+            let (a, b) = sinus.window();
+            (b - a) / plan.cycles
+        },
         cycles: plan.cycles,
         l0_mm: cal.l0 * 1e3,
         eval_start_s: t_first + w0,
@@ -288,16 +351,38 @@ fn run_axis<T: Transport>(
         rec.ns(end),
         &marker(RunPhase::End, Some(wall.elapsed().as_secs_f64())),
     )?;
-    Ok(Some(metrics::Run {
-        axis: id.axis,
-        trial: id.iteration,
-        compensated: false,
-        l0: cal.l0,
-        window_s: (t_first + w0, t_first + w1),
-        desired: rec.take_desired(),
-        tracker,
+    let desired = rec.take_desired();
+    let commanded: Vec<f64> = targets.iter().map(|t| on_axis(*t, id.axis)).collect();
+    let dt = 1.0 / f64::from(hz);
+    let samples = tracker
+        .iter()
+        .filter_map(|s| {
+            let k = ((s.t_s - t_first) / dt).round();
+            let angles = angles_from_quaternion(s.quaternion_wxyz).ok()?;
+            (k >= 0.0 && (k as usize) < commanded.len())
+                .then(|| (k as usize, on_axis(angles, id.axis)))
+        })
+        .collect();
+    Ok(Some(Recorded {
+        run: metrics::Run {
+            axis: id.axis,
+            trial: id.iteration,
+            compensated: false,
+            l0: cal.l0,
+            window_s: (t_first + w0, t_first + w1),
+            desired,
+            tracker,
+        },
+        axis: AxisRun {
+            commanded,
+            dt,
+            samples,
+        },
     }))
 }
+
+/// Largest change of `Kb` per iteration: a factor of 2.
+const MAX_KB_STEP: f64 = 2.0;
 
 /// Runs the calibration loop (module docs) on an open board from the guess `initial`,
 /// logging into `log`; `on_iteration` sees each iteration as it ends. `stop` (Ctrl-C) holds
@@ -313,87 +398,119 @@ pub fn calibrate<T: Transport>(
     let hz = board.tick_hz();
     let mut rec = Recorder::new(hz, initial.l0);
     let mut params = *initial;
+    params.hysteresis = [AxisHysteresis::default(); 2];
     let mut rotation = 0.0;
-    let mut secants = [
-        GainSecant::new(model_sensitivity(initial, initial.kb[0])),
-        GainSecant::new(model_sensitivity(initial, initial.kb[1])),
-    ];
     let mut iterations = Vec::new();
     let mut converged = false;
     let mut index = 0u32;
+    let r_max = 0.5 * plan.amplitude;
     for iteration in 1..=plan.iterations {
         // Loads the guess (the catheter is straight between runs) and turns compensation off.
         prepare(board, &params, DriveMode::ZeroSlack)?;
-        let mut fits = Vec::with_capacity(2);
         let mut errors = Vec::new();
+        let mut tracker = Vec::new();
+        let mut per_axis: Vec<(AxisFit, PiFit, Vec<AxisRun>)> = Vec::with_capacity(2);
         for axis in [Axis::Ap, Axis::Rl] {
-            let id = RunId {
-                index,
+            let label = crate::experiment::axis_label(axis);
+            let fit_error = |reason: String| CalibrateError::Fit {
                 iteration,
-                axis,
+                axis: label,
+                reason,
             };
-            index += 1;
-            let Some(run) = run_axis(board, &mut rec, log, plan, &params, &id, stop)? else {
-                return Err(interrupt(board, &mut rec, log));
-            };
-            let samples = metrics::align(&run)?;
-            errors.extend(samples.iter().map(|s| s.angle_error));
-            let fit = fit_axis(&samples, axis).ok_or_else(|| CalibrateError::Fit {
-                iteration,
-                axis: crate::experiment::axis_label(axis),
-                reason: "the desired angle does not vary over the evaluation window".to_owned(),
-            })?;
-            fits.push(fit);
-        }
-        let (Some(ap), Some(rl)) = (fits.first().copied(), fits.get(1).copied()) else {
-            continue;
-        };
-        let mut next_kb = params.kb;
-        for ((kb, secant), (fit, axis)) in next_kb
-            .iter_mut()
-            .zip(secants.iter_mut())
-            .zip([(ap, Axis::Ap), (rl, Axis::Rl)])
-        {
-            *kb = secant
-                .next(*kb, fit.gain)
-                .ok_or_else(|| CalibrateError::Fit {
+            let mut runs = Vec::new();
+            let mut aligned = Vec::new();
+            for sinus in plan.sinusoids(axis).map_err(ExperimentError::from)? {
+                let id = RunId {
+                    index,
                     iteration,
-                    axis: crate::experiment::axis_label(axis),
-                    reason: format!(
-                        "gain {:.4}: the tip does not follow the target (check the tendons and the tracker)",
-                        fit.gain
-                    ),
-                })?;
+                    axis,
+                };
+                index += 1;
+                let Some(r) = run_axis(board, &mut rec, log, plan, &sinus, &params, &id, stop)?
+                else {
+                    return Err(interrupt(board, &mut rec, log));
+                };
+                let samples = metrics::align(&r.run)?;
+                errors.extend(samples.iter().map(|s| s.angle_error));
+                aligned.extend(samples);
+                tracker.extend(r.run.tracker.iter().copied());
+                runs.push(r.axis);
+            }
+            let coupling = fit_axis(&aligned, axis).ok_or_else(|| {
+                fit_error("the desired angle does not vary over the runs".to_owned())
+            })?;
+            let model = select_and_fit(&runs, r_max).ok_or_else(|| {
+                fit_error("too few tracker samples for the hysteresis model".to_owned())
+            })?;
+            per_axis.push((coupling, model, runs));
         }
-        let dphi = rotation_error(&ap, &rl);
+        let [(ap, ap_model, ap_runs), (rl, rl_model, rl_runs)]: [(AxisFit, PiFit, Vec<AxisRun>);
+            2] = per_axis.try_into().map_err(|_| CalibrateError::Fit {
+            iteration,
+            axis: "ap",
+            reason: "missing axis".to_owned(),
+        })?;
+        let next_l0 = section_length(&tracker).ok_or_else(|| CalibrateError::Fit {
+            iteration,
+            axis: "ap",
+            reason: "no usable tracker position for the section length".to_owned(),
+        })?;
+        let mut next_kb = params.kb;
+        for (axis, (kb, fit)) in next_kb.iter_mut().zip([&ap_model, &rl_model]).enumerate() {
+            let gain = fit.model.static_gain();
+            let found = stiffness_for_gain(&params, axis, gain, next_l0.0).ok_or_else(|| {
+                CalibrateError::Fit {
+                    iteration,
+                    axis: if axis == 0 { "ap" } else { "rl" },
+                    reason: format!(
+                        "static gain {gain:.4}: the tip does not follow the target as a stiffness would explain (check the tendons and the tracker)"
+                    ),
+                }
+            })?;
+            *kb = found.clamp(*kb / MAX_KB_STEP, *kb * MAX_KB_STEP);
+        }
+        // The rotation from the couplings, with the gains the hysteresis leaves unbiased.
+        let dphi = (0.5 * (ap.coupling - rl.coupling))
+            .atan2(0.5 * (ap_model.model.static_gain() + rl_model.model.static_gain()));
         let next_rotation = rotation + dphi;
         let change = next_kb
             .iter()
             .zip(params.kb.iter())
             .map(|(n, o)| (n / o - 1.0).abs())
-            .fold(dphi.abs(), f64::max);
+            .fold(dphi.abs(), f64::max)
+            .max((next_l0.0 / params.l0 - 1.0).abs());
         let angle_mae = errors.iter().sum::<f64>() / errors.len().max(1) as f64;
         let it = Iteration {
             index: iteration,
             kb: params.kb,
             rotation,
+            l0: params.l0,
             ap,
             rl,
+            models: [ap_model, rl_model],
             angle_mae,
             next_kb,
+            next_l0,
             next_rotation,
             change,
         };
         on_iteration(&it);
         iterations.push(it);
+        let hysteresis = [
+            measured_hysteresis(&ap_model, &ap_runs),
+            measured_hysteresis(&rl_model, &rl_runs),
+        ];
         params = rotated(initial, &params, next_rotation);
         params.kb = next_kb;
+        params.l0 = next_l0.0;
         rotation = next_rotation;
-        if change < plan.tolerance {
-            converged = true;
+        if change < plan.tolerance || iteration == plan.iterations {
+            params.hysteresis = hysteresis;
+            converged = change < plan.tolerance;
             break;
         }
     }
+    let _ = rotation_error;
     let end_tick = board.board_tick().unwrap_or(0);
     let status = board.status()?;
     rec.status(log, end_tick, &status, board.retransmissions())?;
@@ -402,6 +519,101 @@ pub fn calibrate<T: Transport>(
         params,
         converged,
     })
+}
+
+/// The hysteresis of an axis as the file stores it: the fitted model with its weights and
+/// lag divided by its static gain (the update removes the gain), and the backlash measured
+/// with that gain.
+fn measured_hysteresis(fit: &PiFit, runs: &[AxisRun]) -> AxisHysteresis {
+    let g = fit.model.static_gain();
+    let mut m: PiModel = fit.model;
+    m.linear /= g;
+    for w in m.weights.iter_mut() {
+        *w /= g;
+    }
+    m.rate_lag_s /= g;
+    AxisHysteresis {
+        backlash: backlash(runs, fit.model.offset_rad, g),
+        model: m.validate().is_ok().then_some(m),
+    }
+}
+
+fn initial_for_report(p: &CatheterParams<4>) -> CatheterParams<4> {
+    *p
+}
+
+/// Each identified parameter of the last iteration with its 95 % interval (1.96 standard
+/// errors, propagated through the stiffness's formula), and the fits' residuals.
+pub fn fit_report(initial: CatheterParams<4>, outcome: &Outcome) -> FitReport {
+    let mut r = FitReport::default();
+    let Some(it) = outcome.iterations.last() else {
+        return r;
+    };
+    let z = 1.96;
+    let mut est = |key: &str, value: f64, lo: f64, hi: f64| {
+        r.identified.insert(
+            key.to_owned(),
+            Estimate {
+                value,
+                ci95_low: lo.min(hi),
+                ci95_high: hi.max(lo),
+            },
+        );
+    };
+    let (l0, l0_se) = it.next_l0;
+    est("l0_m", l0, l0 - z * l0_se, l0 + z * l0_se);
+    let mut ran = rotated(&initial, &initial, it.rotation);
+    ran.kb = it.kb;
+    ran.l0 = it.l0;
+    for (axis, (key, fit)) in [("kb_x_nm2", &it.models[0]), ("kb_y_nm2", &it.models[1])]
+        .into_iter()
+        .enumerate()
+    {
+        let g = fit.model.static_gain();
+        let at = |gain: f64| stiffness_for_gain(&ran, axis, gain, l0).unwrap_or(f64::NAN);
+        let kb = it.next_kb.get(axis).copied().unwrap_or(f64::NAN);
+        est(key, kb, at(g + z * fit.gain_se), at(g - z * fit.gain_se));
+        let name = if axis == 0 { "ap" } else { "rl" };
+        est(
+            &format!("{name}_static_gain"),
+            g,
+            g - z * fit.gain_se,
+            g + z * fit.gain_se,
+        );
+        let y0 = fit.model.offset_rad.to_degrees();
+        let se = fit.offset_se.to_degrees();
+        est(
+            &format!("{name}_zero_offset_deg"),
+            y0,
+            y0 - z * se,
+            y0 + z * se,
+        );
+    }
+    let g = 0.5 * (it.models[0].model.static_gain() + it.models[1].model.static_gain());
+    let rot_se = 0.5 * it.ap.coupling_se.hypot(it.rl.coupling_se) / g.max(1e-9);
+    let rot = it.next_rotation.to_degrees();
+    est(
+        "layout_rotation_deg",
+        rot,
+        rot - z * rot_se.to_degrees(),
+        rot + z * rot_se.to_degrees(),
+    );
+    let sym = 0.5 * (it.ap.coupling + it.rl.coupling);
+    est(
+        "cross_coupling",
+        sym,
+        sym - z * rot_se * g,
+        sym + z * rot_se * g,
+    );
+    for (name, fit) in [("ap", &it.models[0]), ("rl", &it.models[1])] {
+        r.residuals
+            .insert(format!("{name}_hysteresis_deg"), fit.rms.to_degrees());
+        r.residuals.insert(
+            format!("{name}_hysteresis_heldout_deg"),
+            fit.heldout_rms.to_degrees(),
+        );
+    }
+    r
 }
 
 /// What `zeroslack calibrate` produced.
@@ -479,7 +691,8 @@ pub fn run_report(
         args.period_s,
         board.transport().describe()
     );
-    let text = crate::calibration_file::to_toml(&outcome.params, &header)?;
+    let report = fit_report(initial_for_report(&initial), &outcome);
+    let text = crate::calibration_file::to_toml(&outcome.params, &report, &header)?;
     let path = &args.write_calibration;
     crate::output::write_bytes_atomic(path, text.as_bytes()).map_err(|e| {
         CliError::input(format!(

@@ -4,11 +4,13 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
+use zeroslack_core::CatheterParams;
+use zeroslack_core::compensate::CompensatorConfig;
 use zeroslack_core::protocol::DriveMode;
 
 use super::{ExperimentError, Plan, prepare, run};
 use crate::board::open;
-use crate::cli::{ExperimentArgs, check_output, prepare_log_output};
+use crate::cli::{CompensatorKind, ExperimentArgs, check_output, prepare_log_output};
 use crate::error::CliError;
 use crate::log::LogWriter;
 use crate::report::{format_table, table_json};
@@ -29,18 +31,32 @@ fn failure(e: ExperimentError) -> CliError {
     }
 }
 
-/// The plan the flags describe.
-pub fn plan(args: &ExperimentArgs) -> Plan {
-    Plan {
+/// The plan the flags describe for a catheter calibrated as `cal`: the compensated runs use
+/// the directional compensator (its width measured when `cal` holds the backlash), and when
+/// `cal` holds fitted hysteresis models for both axes each trial also runs the fitted
+/// compensator. `--compensator fitted` without them is refused (exit code 2).
+pub fn plan(args: &ExperimentArgs, cal: &CatheterParams<4>) -> Result<Plan, CliError> {
+    let fitted = cal.hysteresis.iter().all(|h| h.model.is_some());
+    let compensator = match args.compensation.compensator {
+        Some(CompensatorKind::Fitted) if !fitted => {
+            return Err(CliError::input(
+                "--compensator fitted: the calibration holds no fitted hysteresis model for both axes (give --calibration FILE written by zeroslack calibrate)",
+            ));
+        }
+        Some(CompensatorKind::None) => CompensatorConfig::None,
+        _ => args.compensation.directional(cal),
+    };
+    Ok(Plan {
         amplitude: args.amplitude_deg.to_radians(),
         period_s: args.period_s,
         cycles: args.cycles,
         trials: args.trials,
         axes: args.axes.clone(),
-        compensator: args.compensator(),
+        compensator,
+        fitted,
         ease_s: args.ease_s,
         ..Plan::default()
-    }
+    })
 }
 
 /// Runs the experiment the flags describe: opens the board, prepares it, runs every trial,
@@ -52,7 +68,7 @@ pub fn run_report(
 ) -> Result<ExperimentReport, CliError> {
     let wall = Instant::now();
     let cal = open::calibration(&args.board)?;
-    let plan = plan(args);
+    let plan = plan(args, &cal)?;
     let total_bend = plan.amplitude;
     if total_bend > cal.max_bending_angle {
         return Err(CliError::input(format!(

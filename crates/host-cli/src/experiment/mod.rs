@@ -36,6 +36,8 @@ pub struct Plan {
     pub axes: Vec<Axis>,
     /// The compensation of the compensated runs. Default the paper's +-10 degrees.
     pub compensator: CompensatorConfig,
+    /// Whether each trial also runs the calibration's fitted compensator (a third row).
+    pub fitted: bool,
     /// Ease-in and ease-out of each sinusoid (s). Default 2 s.
     pub ease_s: f64,
     /// How far ahead of the board the trajectory is streamed (ticks). Default 60.
@@ -51,6 +53,7 @@ impl Default for Plan {
             trials: 3,
             axes: vec![Axis::Ap, Axis::Rl],
             compensator: CompensatorConfig::paper(),
+            fitted: false,
             ease_s: 2.0,
             lead_ticks: 60,
         }
@@ -70,9 +73,19 @@ impl Plan {
         )
     }
 
-    /// Number of runs: axes x trials x 2 conditions.
+    /// Number of runs: axes x trials x conditions (2, or 3 with the fitted compensator).
     pub fn runs(&self) -> u32 {
-        self.axes.len() as u32 * self.trials * 2
+        self.axes.len() as u32 * self.trials * self.conditions().len() as u32
+    }
+
+    /// The compensators of one trial's runs, in order: none, then the plan's, then the
+    /// fitted one if asked.
+    pub fn conditions(&self) -> Vec<CompensatorConfig> {
+        let mut c = vec![CompensatorConfig::None, self.compensator];
+        if self.fitted {
+            c.push(CompensatorConfig::Fitted);
+        }
+        c
     }
 
     /// Board ticks of all runs' trajectories at `tick_hz`.
@@ -219,15 +232,12 @@ pub fn run<T: Transport>(
     let start_tick = board.board_tick().unwrap_or(0);
     let mut done = 0u64;
     let mut runs = Vec::new();
+    let mut fitted_runs = Vec::new();
     let mut index = 0u32;
     for &axis in &plan.axes {
         for trial in 1..=plan.trials {
-            for compensated in [false, true] {
-                let compensator = if compensated {
-                    plan.compensator
-                } else {
-                    CompensatorConfig::None
-                };
+            for (condition, compensator) in plan.conditions().into_iter().enumerate() {
+                let compensated = condition > 0;
                 board.request(HostMsg::Configure(BoardConfig {
                     compensator,
                     telemetry_every_ticks: 1,
@@ -286,7 +296,12 @@ pub fn run<T: Transport>(
                     &marker(RunPhase::End, Some(run_wall.elapsed().as_secs_f64())),
                 )?;
                 done += n as u64;
-                runs.push(metrics::Run {
+                let sink = if condition == 2 {
+                    &mut fitted_runs
+                } else {
+                    &mut runs
+                };
+                sink.push(metrics::Run {
                     axis,
                     trial,
                     compensated,
@@ -303,7 +318,11 @@ pub fn run<T: Transport>(
     let end_tick = board.board_tick().unwrap_or(start_tick);
     let status = board.status()?;
     rec.status(log, end_tick, &status, board.retransmissions())?;
-    let table = metrics::table1(&runs)?;
+    let table = if fitted_runs.is_empty() {
+        metrics::table1(&runs)?
+    } else {
+        metrics::table1_with_fitted(&runs, &fitted_runs)?
+    };
     Ok(Outcome {
         table,
         simulated_s: end_tick.saturating_sub(start_tick) as f64 / f64::from(hz),
@@ -338,6 +357,11 @@ pub fn describe(c: &CompensatorConfig) -> String {
         } => format!(
             "directional width={:.3}deg deadband={:.3}deg ramp={ramp_s}s",
             width.to_degrees(),
+            deadband.to_degrees()
+        ),
+        CompensatorConfig::Fitted => "fitted prandtl-ishlinskii inverse".to_owned(),
+        CompensatorConfig::Measured { deadband, ramp_s } => format!(
+            "directional measured-backlash deadband={:.3}deg ramp={ramp_s}s",
             deadband.to_degrees()
         ),
     }

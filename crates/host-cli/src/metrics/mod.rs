@@ -280,7 +280,11 @@ pub struct Table1 {
     pub hysteresis_width_deg: f64,
     /// Mean loop width of the runs with compensation (deg); NaN if none measurable.
     pub hysteresis_width_comp_deg: f64,
-    /// Each run.
+    /// With the fitted (Prandtl-Ishlinskii inverse) compensator, when it ran.
+    pub fitted: Option<Row>,
+    /// Reduction of the MAEs with the fitted compensator against none (%).
+    pub fitted_reduction_pct: Option<Reduction>,
+    /// Each run (the fitted compensator's last).
     pub runs: Vec<RunResult>,
 }
 
@@ -352,8 +356,28 @@ pub fn table1(runs: &[Run]) -> Result<Table1, MetricsError> {
         },
         hysteresis_width_deg: mean_width_deg(&off),
         hysteresis_width_comp_deg: mean_width_deg(&on),
+        fitted: None,
+        fitted_reduction_pct: None,
         runs: results,
     })
+}
+
+/// Table 1 of `runs` with the row of the fitted compensator's runs `fitted` (each marked
+/// compensated) beside it.
+pub fn table1_with_fitted(runs: &[Run], fitted: &[Run]) -> Result<Table1, MetricsError> {
+    let mut table = table1(runs)?;
+    let results = fitted.iter().map(evaluate).collect::<Result<Vec<_>, _>>()?;
+    let refs: Vec<&RunResult> = results.iter().collect();
+    let row = pooled_row(&refs).ok_or(MetricsError::MissingCondition(
+        "with the fitted compensator",
+    ))?;
+    table.fitted_reduction_pct = Some(Reduction {
+        position: reduction_pct(table.no_comp.position_mae_mm, row.position_mae_mm),
+        angle: reduction_pct(table.no_comp.angle_mae_deg, row.angle_mae_deg),
+    });
+    table.fitted = Some(row);
+    table.runs.extend(results);
+    Ok(table)
 }
 
 #[cfg(test)]
