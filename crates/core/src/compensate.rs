@@ -277,7 +277,9 @@ impl Compensator for PiInverse {
     }
 }
 
-/// The compensators the configuration can name, as one type for the control step.
+/// The compensators the configuration can name, as one type for the control step. The fitted
+/// one is the largest; it stays inline (no heap on the board).
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum AnyCompensator {
     /// See [`NoCompensation`].

@@ -194,7 +194,7 @@ impl PiModel {
                 return Err(HysteresisError::NonFinite(name));
             }
         }
-        if !(self.linear > 0.0) {
+        if self.linear <= 0.0 {
             return Err(HysteresisError::Invalid("linear"));
         }
         if self.rate_lag_s < 0.0 {

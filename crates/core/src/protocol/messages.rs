@@ -64,6 +64,8 @@ pub struct BoardConfig {
 
 /// Host -> board messages. Every one is sent reliably (acked, retransmitted, applied once and
 /// in order; see [`super::reliable`]).
+// The calibration (with its hysteresis models) travels by value: no heap on the board.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Schema)]
 pub enum HostMsg {
     /// Opens a session. Must stay variant 0 with these fields in every protocol version.

@@ -91,7 +91,8 @@ fn solve_subset(n: &Normal, set: &[usize]) -> Option<Vec<f64>> {
                 s -= l.get(i * m + p)? * l.get(j * m + p)?;
             }
             if i == j {
-                if !(s > 1e-13 * at(*set.get(i)?, *set.get(i)?).max(1e-300)) {
+                let bound = 1e-13 * at(*set.get(i)?, *set.get(i)?).max(1e-300);
+                if s.is_nan() || s <= bound {
                     return None;
                 }
                 *l.get_mut(i * m + i)? = s.sqrt();
@@ -223,14 +224,14 @@ mod tests {
         let mut best = n.sse(&vec![0.0; k]);
         for mask in 1u32..(1 << k) {
             let set: Vec<usize> = (0..k).filter(|j| mask & (1 << j) != 0).collect();
-            if let Some(s) = solve_subset(n, &set) {
-                if s.iter().all(|v| *v >= 0.0) {
-                    let mut x = vec![0.0; k];
-                    for (j, v) in set.iter().zip(s) {
-                        x[*j] = v;
-                    }
-                    best = best.min(n.sse(&x));
+            if let Some(s) = solve_subset(n, &set)
+                && s.iter().all(|v| *v >= 0.0)
+            {
+                let mut x = vec![0.0; k];
+                for (j, v) in set.iter().zip(s) {
+                    x[*j] = v;
                 }
+                best = best.min(n.sse(&x));
             }
         }
         best
