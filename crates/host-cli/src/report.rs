@@ -200,6 +200,12 @@ pub struct TableJson {
     pub dead_zone_deg: Option<f64>,
     /// Dead zone with compensation (deg).
     pub dead_zone_comp_deg: Option<f64>,
+    /// With the fitted compensator (same keys as `no_comp`), when it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fitted: Option<Row>,
+    /// MAE reductions with the fitted compensator against none (%), when it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fitted_reduction_pct: Option<Reduction>,
     /// Each run.
     pub runs: Vec<RunLine>,
 }
@@ -221,6 +227,8 @@ pub fn table_json(table: &Table1, simulated_s: f64, wall_s: Option<f64>) -> Tabl
         drive: drive_name::as_str(table.drive),
         dead_zone_deg: finite(table.dead_zone_deg),
         dead_zone_comp_deg: finite(table.dead_zone_comp_deg),
+        fitted: table.fitted,
+        fitted_reduction_pct: table.fitted_reduction_pct,
         runs: table.runs.iter().map(|r| r.line()).collect(),
     }
 }
@@ -267,17 +275,25 @@ pub fn format_table(table: &Table1) -> String {
         other => format!("{} ", drive_name::as_str(other)),
     };
     let rows = [
-        ("no comp.", table.no_comp, PAPER_NO_COMP),
-        ("comp.", table.comp, PAPER_COMP),
+        ("no comp.", Some(table.no_comp), Some(PAPER_NO_COMP)),
+        ("comp.", Some(table.comp), Some(PAPER_COMP)),
+        ("fitted comp.", table.fitted, None),
     ];
     for (name, r, p) in rows {
+        let Some(r) = r else { continue };
         s += &line(
             &[
                 &format!("{prefix}{name}"),
                 &cell(r.position_mae_mm, r.position_std_mm),
                 &cell(r.angle_mae_deg, r.angle_std_deg),
-                &cell(p.position_mae_mm, p.position_std_mm),
-                &cell(p.angle_mae_deg, p.angle_std_deg),
+                &p.map_or_else(
+                    || "-".to_owned(),
+                    |p| cell(p.position_mae_mm, p.position_std_mm),
+                ),
+                &p.map_or_else(
+                    || "-".to_owned(),
+                    |p| cell(p.angle_mae_deg, p.angle_std_deg),
+                ),
             ],
             &TABLE_W,
         );
@@ -293,6 +309,18 @@ pub fn format_table(table: &Table1) -> String {
         ],
         &TABLE_W,
     );
+    if let Some(red) = table.fitted_reduction_pct {
+        s += &line(
+            &[
+                "% red. fitted",
+                &format!("{:.1}", red.position),
+                &format!("{:.1}", red.angle),
+                "-",
+                "-",
+            ],
+            &TABLE_W,
+        );
+    }
     let width = |v: f64| {
         if v.is_finite() {
             format!("{v:.2} deg")

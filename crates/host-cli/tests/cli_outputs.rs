@@ -154,6 +154,7 @@ fn every_log_carries_its_command_line_code_calibration_plant_and_clock() {
     let cal = dir.join("cal.toml");
     let cal_text = host_cli::calibration_file::to_toml(
         &zeroslack_core::params::CatheterParams::default(),
+        &host_cli::calibration_file::FitReport::default(),
         "test calibration",
     )
     .unwrap();

@@ -244,7 +244,7 @@ impl Done {
     ),
     text_signature = "(*, connect=None, serial=None, plant=None, calibration=None, \
         tracker=None, amplitude_deg=60.0, period_s=8.0, cycles=2.0, trials=3, \
-        axes=('ap', 'rl'), ease_s=2.0, compensator=None, comp_width_deg=20.0, \
+        axes=('ap', 'rl'), ease_s=2.0, compensator=None, comp_width_deg=None, \
         comp_deadband_deg=0.5, comp_ramp_s=0.0, drive='zero-slack', out, json=None, \
         no_progress=False)"
 )]
@@ -299,7 +299,9 @@ pub fn run_experiment<'py>(
     if let Some(name) = compensator {
         comp.compensator = Some(read_compensator(&name)?);
     }
-    set(&mut comp.comp_width_deg, comp_width_deg);
+    if comp_width_deg.is_some() {
+        comp.comp_width_deg = comp_width_deg;
+    }
     set(&mut comp.comp_deadband_deg, comp_deadband_deg);
     set(&mut comp.comp_ramp_s, comp_ramp_s);
     if let Some(drive) = drive {

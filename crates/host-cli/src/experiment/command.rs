@@ -4,10 +4,12 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
+use zeroslack_core::CatheterParams;
+use zeroslack_core::compensate::CompensatorConfig;
 
 use super::{ExperimentError, Plan, RunError, prepare, run};
 use crate::board::open;
-use crate::cli::{ExperimentArgs, check_output, prepare_log_output};
+use crate::cli::{CompensatorKind, ExperimentArgs, check_output, prepare_log_output};
 use crate::error::CliError;
 use crate::log::LogWriter;
 use crate::report::{format_table, table_json};
@@ -29,19 +31,33 @@ fn failure(e: ExperimentError) -> CliError {
     }
 }
 
-/// The plan the flags describe.
-pub fn plan(args: &ExperimentArgs) -> Plan {
-    Plan {
+/// The plan the flags describe for a catheter calibrated as `cal`: the compensated runs use
+/// the directional compensator (its width measured when `cal` holds the backlash), and when
+/// `cal` holds fitted hysteresis models for both axes each trial also runs the fitted
+/// compensator. `--compensator fitted` without them is refused (exit code 2).
+pub fn plan(args: &ExperimentArgs, cal: &CatheterParams<4>) -> Result<Plan, CliError> {
+    let fitted = cal.hysteresis.iter().all(|h| h.model.is_some());
+    let compensator = match args.compensation.compensator {
+        Some(CompensatorKind::Fitted) if !fitted => {
+            return Err(CliError::input(
+                "--compensator fitted: the calibration holds no fitted hysteresis model for both axes (give --calibration FILE written by zeroslack calibrate)",
+            ));
+        }
+        Some(CompensatorKind::None) => CompensatorConfig::None,
+        _ => args.compensation.directional(cal),
+    };
+    Ok(Plan {
         amplitude: args.amplitude_deg.to_radians(),
         period_s: args.period_s,
         cycles: args.cycles,
         trials: args.trials,
         axes: args.axes.clone(),
-        compensator: args.compensator(),
+        compensator,
+        fitted,
         ease_s: args.ease_s,
         drive: args.drive.mode(),
         ..Plan::default()
-    }
+    })
 }
 
 /// Runs the experiment the flags describe: opens the board, prepares it, runs every trial,
@@ -65,7 +81,7 @@ pub fn run_checked(
     args.check()?;
     let cal = open::calibration(&args.board).map_err(|e| RunError::about("calibration", e))?;
     args.check_envelope(cal.max_bending_angle)?;
-    let plan = plan(args);
+    let plan = plan(args, &cal).map_err(|e| RunError::about("compensator", e))?;
     plan.sinusoid(zeroslack_core::geometry::Axis::Ap)
         .map_err(|e| CliError::input(format!("trajectory: {e}")))?;
     let out = args.out_path();

@@ -109,7 +109,9 @@ impl ExperimentArgs {
         }
         non_negative("ease_s", self.ease_s)?;
         let comp = &self.compensation;
-        non_negative("comp_width_deg", comp.comp_width_deg)?;
+        if let Some(w) = comp.comp_width_deg {
+            non_negative("comp_width_deg", w)?;
+        }
         non_negative("comp_deadband_deg", comp.comp_deadband_deg)?;
         non_negative("comp_ramp_s", comp.comp_ramp_s)?;
         let board = &self.board;
@@ -257,7 +259,7 @@ mod tests {
             case(&["--trials=1001"], "trials", |a| a.trials = 1001),
             case(&["--ease-s=-0.5"], "ease_s", |a| a.ease_s = -0.5),
             case(&["--comp-width-deg=-2"], "comp_width_deg", |a| {
-                a.compensation.comp_width_deg = -2.0;
+                a.compensation.comp_width_deg = Some(-2.0);
             }),
             case(&["--comp-deadband-deg=-1"], "comp_deadband_deg", |a| {
                 a.compensation.comp_deadband_deg = -1.0;

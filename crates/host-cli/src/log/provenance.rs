@@ -106,7 +106,11 @@ pub fn record(log: &mut LogWriter, board: &BoardArgs, p: &Provenance) -> Result<
             ("board", p.board.clone()),
         ]),
     )?;
-    let cal_toml = crate::calibration_file::to_toml(&p.calibration, "as loaded into the board")
+    let cal_toml = crate::calibration_file::to_toml(
+        &p.calibration,
+        &crate::calibration_file::FitReport::default(),
+        "as loaded into the board",
+    )
         .unwrap_or_default();
     let cal_source = board
         .calibration

@@ -116,7 +116,11 @@ fn identify(
     let result = calibrate::calibrate(&mut board, &plan, &initial, &mut log, stop, &mut |_| {});
     let _ = log.discard();
     let outcome = result.map_err(|e| format!("calibration: {e}"))?;
-    let text = crate::calibration_file::to_toml(&outcome.params, "identified by zeroslack sweep")
+    let text = crate::calibration_file::to_toml(
+        &outcome.params,
+        &crate::calibration_file::FitReport::default(),
+        "identified by zeroslack sweep",
+    )
         .map_err(|e| e.message)?;
     let params =
         crate::calibration_file::parse("identified calibration", &text).map_err(|e| e.message)?;
@@ -210,15 +214,15 @@ fn run_table(
     record: &mut RunRecord,
 ) -> Result<serde_json::Value, RunFailure> {
     let args = spec.experiment()?;
-    let plan = experiment::plan(&args);
-    // The checks `zeroslack experiment` makes before it opens the board.
-    plan.sinusoid(Axis::Ap)
-        .map_err(|e| format!("trajectory: {e}"))?;
     let (cal, identified) = calibration_of(spec, stop)?;
     record.identified_calibration = identified;
     if stop.load(Ordering::Relaxed) {
         return Err(RunFailure::Interrupted);
     }
+    // The checks `zeroslack experiment` makes before it opens the board.
+    let plan = experiment::plan(&args, &cal).map_err(|e| e.message)?;
+    plan.sinusoid(Axis::Ap)
+        .map_err(|e| format!("trajectory: {e}"))?;
     if plan.amplitude > cal.max_bending_angle {
         return Err(format!(
             "--amplitude-deg {}: past the catheter's bending envelope of {:.1} deg",
