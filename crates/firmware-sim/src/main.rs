@@ -6,6 +6,7 @@
 //! firmware-sim --listen 127.0.0.1:7373 --speed 10 ten times real time
 //! firmware-sim --plant my-plant.toml              another world
 //! firmware-sim --print-default-plant              the default plant file
+//! firmware-sim --pil 127.0.0.1:7380               plant behind a QEMU board image's UART1
 //! ```
 //!
 //! See [`firmware_sim::server`] for pacing and hosts, [`firmware_sim::tracker_server`] for the
@@ -17,6 +18,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
+use std::time::Duration;
+
+use firmware_sim::pil::PilServer;
 use firmware_sim::plant::{PlantConfig, default_toml};
 use firmware_sim::server::{BoardPort, Pty, Server, ServerConfig};
 use firmware_sim::tracker_server::TrackerPort;
@@ -46,6 +50,14 @@ struct Args {
     /// Print the default plant file and exit.
     #[arg(long)]
     print_default_plant: bool,
+    /// Processor-in-the-loop: be the plant behind a board image's motor port at this TCP
+    /// address (QEMU's `-serial tcp:ADDR,server=on`), one tick per exchange; the tracker is
+    /// served as with `--listen`.
+    #[arg(long, value_name = "ADDR", conflicts_with = "pty")]
+    pil: Option<String>,
+    /// With `--pil`: stop after this many ticks (default: when the board stops answering).
+    #[arg(long, value_name = "TICKS", requires = "pil")]
+    pil_ticks: Option<u32>,
 }
 
 /// The tracker's default address: the board's host with the port + 1.
@@ -78,6 +90,23 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         speed: args.speed,
         ..ServerConfig::default()
     };
+    if let Some(addr) = &args.pil {
+        let tracker = match &args.tracker_listen {
+            Some(a) => a.clone(),
+            None => tracker_default(&args.listen).map_err(usage)?,
+        };
+        let tracker = TrackerPort::bind(&tracker)
+            .map_err(|e| failed(format!("cannot listen on {tracker} (tracker): {e}")))?;
+        let server = PilServer::connect(addr, config.plant.clone(), tracker, 1000, Duration::from_secs(10))
+            .map_err(|e| failed(format!("--pil {addr}: {e}")))?;
+        if let Some(a) = server.tracker().local_addr() {
+            println!("firmware-sim: tracker on tcp://{a}");
+        }
+        println!("firmware-sim: plant in the loop of the board at tcp://{addr}");
+        return server
+            .run(args.pil_ticks)
+            .map_err(|e| failed(e.to_string()));
+    }
     let board = if args.pty {
         BoardPort::Pty(Pty::open().map_err(|e| failed(format!("cannot open a pty: {e}")))?)
     } else {

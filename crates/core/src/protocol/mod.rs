@@ -19,6 +19,7 @@
 pub mod calibration;
 pub mod frame;
 pub mod messages;
+pub mod pil;
 pub mod reliable;
 mod schema;
 pub mod telemetry;

@@ -1,0 +1,57 @@
+//! The zeroslack board image for QEMU's MPS2 boards: the `zeroslack-firmware` loop with the
+//! host link on UART0 and the motors (and the tick clock) on UART1, processor-in-the-loop
+//! against `firmware-sim --pil`, which steps the plant one tick per exchange.
+//!
+//! Build: `cargo build --release` (Cortex-M4F, mps2-an386) or with
+//! `RUSTFLAGS="-C target-cpu=cortex-m7 -C link-arg=-Tlink.x"` (Cortex-M7, mps2-an500; that
+//! image uses the double-precision FPU and faults on the M4F). `scripts/board-qemu.sh` builds
+//! both, runs them and prints their figures.
+#![no_std]
+#![no_main]
+
+mod measure;
+mod pil;
+mod uart;
+
+use core::panic::PanicInfo;
+use cortex_m_rt::entry;
+use zeroslack_core::params::CatheterParams;
+use zeroslack_firmware::{Firmware, FirmwareConfig};
+
+use pil::{PilClock, PilMotors};
+use uart::{UART0, UART1, Uart};
+
+#[entry]
+fn main() -> ! {
+    measure::paint_stack();
+    let mut timer = measure::TickTimer::start();
+    let mut host = Uart::new(UART0);
+    let mut motors = PilMotors::new(Uart::new(UART1));
+    let Ok(mut firmware) = Firmware::<4>::new(CatheterParams::default(), FirmwareConfig::default())
+    else {
+        host.write_all(b"board-qemu: the default calibration was refused\n\0");
+        loop {
+            cortex_m::asm::wfi();
+        }
+    };
+    loop {
+        motors.wait_sample();
+        let clock = PilClock { tick: motors.tick() };
+        timer.begin();
+        firmware.tick(&mut motors, &clock, &mut host);
+        timer.end(clock.tick);
+    }
+}
+
+/// A panic puts the motors in their safe state (drivers disabled) and says so on the host link
+/// (a line the host's frame decoder counts as a bad frame and skips).
+#[panic_handler]
+fn panic(_info: &PanicInfo) -> ! {
+    cortex_m::interrupt::disable();
+    let mut motors = PilMotors::new(Uart::new(UART1));
+    motors.disable_now();
+    Uart::new(UART0).write_all(b"\0board-qemu: panic, motors disabled\n\0");
+    loop {
+        cortex_m::asm::wfi();
+    }
+}

@@ -1,0 +1,120 @@
+//! What the board measures of itself: instructions per tick (SysTick under QEMU's
+//! `-icount shift=0`: the virtual clock advances 1 ns per instruction and SysTick counts at
+//! 25 MHz, so one count is 40 instructions) and the stack's high-water mark (the stack is
+//! painted at boot; the deepest word no longer holding the paint is the high-water mark).
+//!
+//! With the `measure` feature the figures are printed over semihosting every 1000 ticks.
+
+use cortex_m::peripheral::SYST;
+use cortex_m::peripheral::syst::SystClkSource;
+
+/// Instructions per SysTick count under `-icount shift=0` on the MPS2 boards (1 GHz / 25 MHz).
+pub const INSTRUCTIONS_PER_COUNT: u32 = 40;
+const PAINT: u32 = 0x5A5A_5A5A;
+/// Words below the stack pointer at boot that painting leaves alone (painting's own frame).
+const PAINT_MARGIN_WORDS: usize = 64;
+
+unsafe extern "C" {
+    static mut __sheap: u32;
+    static _stack_start: u32;
+}
+
+fn stack_bottom() -> *mut u32 {
+    // SAFETY: only the address of the linker's symbol is taken.
+    core::ptr::addr_of_mut!(__sheap)
+}
+
+#[allow(dead_code)]
+fn stack_top() -> *const u32 {
+    // SAFETY: as above.
+    core::ptr::addr_of!(_stack_start)
+}
+
+/// Fills the free stack (from the end of the static data to just below the present frame)
+/// with the paint.
+pub fn paint_stack() {
+    let sp = cortex_m::register::msp::read() as usize as *mut u32;
+    let mut p = stack_bottom();
+    let end = sp.wrapping_sub(PAINT_MARGIN_WORDS);
+    while p < end {
+        // SAFETY: [__sheap, sp - margin) is the unused part of the stack, word-aligned.
+        unsafe { core::ptr::write_volatile(p, PAINT) };
+        p = p.wrapping_add(1);
+    }
+}
+
+/// Bytes of stack used at most since boot.
+#[allow(dead_code)]
+pub fn stack_high_water_bytes() -> usize {
+    let mut p = stack_bottom() as *const u32;
+    let top = stack_top();
+    // SAFETY: reads words of the painted region, below the stack's top.
+    while p < top && unsafe { core::ptr::read_volatile(p) } == PAINT {
+        p = p.wrapping_add(1);
+    }
+    top as usize - p as usize
+}
+
+/// Times each tick with SysTick running free (a 24-bit down counter at the core clock).
+pub struct TickTimer {
+    syst: SYST,
+    start: u32,
+    /// Ticks timed.
+    pub count: u64,
+    /// Sum of the instructions of the ticks timed.
+    pub sum: u64,
+    /// Most instructions of one tick, and its tick number.
+    pub worst: (u32, u32),
+}
+
+impl TickTimer {
+    /// Takes SysTick and starts it free-running.
+    pub fn start() -> Self {
+        let Some(p) = cortex_m::Peripherals::take() else {
+            loop {
+                cortex_m::asm::wfi();
+            }
+        };
+        let mut syst = p.SYST;
+        syst.set_clock_source(SystClkSource::Core);
+        syst.set_reload(0x00FF_FFFF);
+        syst.clear_current();
+        syst.enable_counter();
+        Self {
+            syst,
+            start: 0,
+            count: 0,
+            sum: 0,
+            worst: (0, 0),
+        }
+    }
+
+    /// Marks the start of a tick.
+    pub fn begin(&mut self) {
+        self.start = SYST::get_current();
+    }
+
+    /// Marks the end of tick `tick`.
+    pub fn end(&mut self, tick: u32) {
+        let now = SYST::get_current();
+        let counts = self.start.wrapping_sub(now) & 0x00FF_FFFF;
+        let instr = counts * INSTRUCTIONS_PER_COUNT;
+        self.count += 1;
+        self.sum += u64::from(instr);
+        if instr > self.worst.0 {
+            self.worst = (instr, tick);
+        }
+        let _ = &self.syst;
+        #[cfg(feature = "measure")]
+        if tick % 1000 == 0 {
+            cortex_m_semihosting::hprintln!(
+                "ticks {} mean_instr {} worst_instr {} worst_at_tick {} stack_bytes {}",
+                self.count,
+                self.sum / self.count.max(1),
+                self.worst.0,
+                self.worst.1,
+                stack_high_water_bytes()
+            );
+        }
+    }
+}

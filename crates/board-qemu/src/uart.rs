@@ -1,0 +1,97 @@
+//! The CMSDK APB UART of QEMU's MPS2 boards (UART0 at 0x4000_4000, UART1 at 0x4000_5000 on
+//! mps2-an386 and mps2-an500): one data register and a one-byte buffer each way.
+
+use core::ptr::{read_volatile, write_volatile};
+use zeroslack_firmware::hal::Link;
+
+const DATA: usize = 0x00;
+const STATE: usize = 0x04;
+const CTRL: usize = 0x08;
+const BAUDDIV: usize = 0x10;
+const STATE_TX_FULL: u32 = 1 << 0;
+const STATE_RX_FULL: u32 = 1 << 1;
+const CTRL_TX_EN: u32 = 1 << 0;
+const CTRL_RX_EN: u32 = 1 << 1;
+
+/// UART0: the host link.
+pub const UART0: usize = 0x4000_4000;
+/// UART1: the processor-in-the-loop motor port.
+pub const UART1: usize = 0x4000_5000;
+
+/// One CMSDK UART at its base address.
+pub struct Uart {
+    base: usize,
+}
+
+impl Uart {
+    /// Enables transmitter and receiver of the UART at `base` (one of [`UART0`], [`UART1`]).
+    pub fn new(base: usize) -> Self {
+        let u = Self { base };
+        // The divider only matters to a real UART (25 MHz / 27 ~ 921,600 baud); QEMU needs >= 16.
+        u.write_reg(BAUDDIV, 27);
+        u.write_reg(CTRL, CTRL_TX_EN | CTRL_RX_EN);
+        u
+    }
+
+    fn reg(&self, off: usize) -> *mut u32 {
+        (self.base + off) as *mut u32
+    }
+
+    fn read_reg(&self, off: usize) -> u32 {
+        // SAFETY: `base` is one of the board's UARTs; its registers are 32-bit and aligned.
+        unsafe { read_volatile(self.reg(off)) }
+    }
+
+    fn write_reg(&self, off: usize, v: u32) {
+        // SAFETY: as in `read_reg`.
+        unsafe { write_volatile(self.reg(off), v) }
+    }
+
+    /// The byte waiting in the receive buffer, if any.
+    pub fn try_read(&self) -> Option<u8> {
+        if self.read_reg(STATE) & STATE_RX_FULL != 0 {
+            Some(self.read_reg(DATA) as u8)
+        } else {
+            None
+        }
+    }
+
+    /// Sends `b` when the transmit buffer has room; returns whether it did.
+    pub fn try_write(&self, b: u8) -> bool {
+        if self.read_reg(STATE) & STATE_TX_FULL != 0 {
+            return false;
+        }
+        self.write_reg(DATA, u32::from(b));
+        true
+    }
+
+    /// Sends every byte of `bytes`, waiting for the transmitter.
+    pub fn write_all(&self, bytes: &[u8]) {
+        for &b in bytes {
+            while !self.try_write(b) {}
+        }
+    }
+}
+
+impl Link for Uart {
+    fn read(&mut self, buf: &mut [u8]) -> usize {
+        let mut n = 0;
+        for slot in buf.iter_mut() {
+            match self.try_read() {
+                Some(b) => {
+                    *slot = b;
+                    n += 1;
+                }
+                None => break,
+            }
+        }
+        n
+    }
+
+    fn write(&mut self, bytes: &[u8]) -> usize {
+        // QEMU's transmitter empties at once; a real one would want a DMA or an interrupt-fed
+        // ring here.
+        self.write_all(bytes);
+        bytes.len()
+    }
+}
