@@ -36,7 +36,9 @@ fn main() -> ! {
     };
     loop {
         motors.wait_sample();
-        let clock = PilClock { tick: motors.tick() };
+        let clock = PilClock {
+            tick: motors.tick(),
+        };
         timer.begin();
         firmware.tick(&mut motors, &clock, &mut host);
         timer.end(clock.tick);

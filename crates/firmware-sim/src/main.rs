@@ -97,8 +97,14 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         };
         let tracker = TrackerPort::bind(&tracker)
             .map_err(|e| failed(format!("cannot listen on {tracker} (tracker): {e}")))?;
-        let server = PilServer::connect(addr, config.plant.clone(), tracker, 1000, Duration::from_secs(10))
-            .map_err(|e| failed(format!("--pil {addr}: {e}")))?;
+        let server = PilServer::connect(
+            addr,
+            config.plant.clone(),
+            tracker,
+            1000,
+            Duration::from_secs(10),
+        )
+        .map_err(|e| failed(format!("--pil {addr}: {e}")))?;
         if let Some(a) = server.tracker().local_addr() {
             println!("firmware-sim: tracker on tcp://{a}");
         }

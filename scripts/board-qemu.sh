@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Builds the board image for both emulated chips (Cortex-M4F on mps2-an386, Cortex-M7 with its
+# double-precision FPU on mps2-an500), prints flash and static RAM, and runs each in QEMU
+# processor-in-the-loop against `firmware-sim --pil` for TICKS ticks (default 2000), printing
+# the image's own figures: instructions per tick (mean, worst; SysTick under -icount shift=0,
+# 40 instructions per count) and the stack's high-water mark.
+#
+#   scripts/board-qemu.sh [TICKS]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ticks="${1:-2000}"
+command -v qemu-system-arm >/dev/null || { echo "board-qemu: qemu-system-arm not installed, skipped"; exit 0; }
+cargo build --release -p firmware-sim --bin firmware-sim
+sim=target/release/firmware-sim
+img() { echo "crates/board-qemu/target/$1/thumbv7em-none-eabihf/release/board-qemu"; }
+(cd crates/board-qemu && CARGO_TARGET_DIR=target/m4 cargo build --release --features measure)
+(cd crates/board-qemu && CARGO_TARGET_DIR=target/m7 \
+    RUSTFLAGS="-C target-cpu=cortex-m7 -C link-arg=-Tlink.x" cargo build --release --features measure)
+
+run() { # chip machine cpu image port
+    local chip=$1 machine=$2 cpu=$3 image=$4 port=$5
+    echo "== $chip ($machine)"
+    arm-none-eabi-size "$image" | awk 'NR==2 {printf "flash %d B (%.1f KiB of 256), static RAM %d B\n", $1+$2, ($1+$2)/1024, $2+$3}'
+    local log; log=$(mktemp)
+    qemu-system-arm -M "$machine" -cpu "$cpu" -nographic -monitor none \
+        -icount shift=0,sleep=off -semihosting-config enable=on,target=native \
+        -serial "tcp:127.0.0.1:$port,server=on,wait=off" \
+        -serial "tcp:127.0.0.1:$((port + 1)),server=on,wait=off" \
+        -kernel "$image" >"$log" 2>&1 &
+    local qemu=$!
+    "$sim" --pil "127.0.0.1:$((port + 1))" --listen "127.0.0.1:$((port + 2))" --pil-ticks "$ticks" >/dev/null || true
+    kill "$qemu" 2>/dev/null || true
+    wait "$qemu" 2>/dev/null || true
+    grep -q '^ticks' "$log" || { echo "board-qemu: $chip reported no figures:"; cat "$log"; rm -f "$log"; return 1; }
+    grep '^ticks' "$log" | tail -n 1 | awk '/ticks/ {printf "ticks %d: instructions per tick mean %d, worst %d (tick %d; budget 84000 on the M4F), stack high-water %d B\n", $2, $4, $6, $8, $10}'
+    rm -f "$log"
+}
+run "Cortex-M4F" mps2-an386 cortex-m4 "$(img m4)" 7410
+run "Cortex-M7 (double-precision FPU)" mps2-an500 cortex-m7 "$(img m7)" 7420
