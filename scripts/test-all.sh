@@ -9,7 +9,9 @@
 #   4. nostd-guard                        fails if std leaks into zeroslack-core or
 #                                         zeroslack-firmware, and its
 #                                         self-check, which leaks std on purpose in a copy
-#   5. scripts/test-python.sh             the Python package (when the script exists)
+#   5. host-cli without the simulator     `zeroslack` built with --no-default-features: a host
+#                                         that talks to real hardware (TCP, serial) alone
+#   6. scripts/test-python.sh             the Python package (when the script exists)
 #
 # Every step runs even when an earlier one fails; the script prints a summary and exits
 # non-zero if any step failed.
@@ -110,6 +112,10 @@ if command -v qemu-system-arm >/dev/null && rustup target list --installed 2>/de
 else
     skip "board-qemu" "qemu-system-arm or the thumbv7em-none-eabihf target is not installed"
 fi
+
+# Built on its own: in a workspace build another member's dependency turns `sim` back on.
+run "host-cli without the simulator (--no-default-features)" \
+    cargo build -p host-cli --no-default-features --bin zeroslack
 
 if [ "${ZEROSLACK_SKIP_PYTHON:-0}" = 1 ]; then
     skip "python package" "ZEROSLACK_SKIP_PYTHON=1"

@@ -3,8 +3,10 @@
 //! compensation, with the EM tracker as ground truth, logging everything; then Table 1.
 
 mod command;
+mod options;
 
-pub use command::{ExperimentReport, plan, run_command, run_report};
+pub use command::{ExperimentReport, plan, run_checked, run_command, run_report};
+pub use options::{OptionError, RunError, TRIALS};
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -148,11 +150,10 @@ pub(crate) fn drain<T: Transport>(
         })?;
     for s in &samples {
         rec.tracker(log, s)?;
-        tracker.push(metrics::TrackerSample {
-            t_s: s.time_s,
-            position: s.position_m,
-            quaternion_wxyz: s.quaternion,
-        });
+    }
+    tracker.extend(samples);
+    if let Some(st) = board.transport().tracker_stats() {
+        rec.tracker_link(log, &st)?;
     }
     Ok(())
 }
