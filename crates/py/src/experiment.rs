@@ -148,9 +148,7 @@ fn read_compensator(name: &str) -> PyResult<CompensatorKind> {
 /// `drive`: `"zero-slack"` or `"knob"`.
 fn read_drive(name: &str) -> PyResult<DriveArg> {
     DriveArg::from_str(name, true).map_err(|_| {
-        PyValueError::new_err(format!(
-            "drive = '{name}': not one of 'zero-slack', 'knob'"
-        ))
+        PyValueError::new_err(format!("drive = '{name}': not one of 'zero-slack', 'knob'"))
     })
 }
 

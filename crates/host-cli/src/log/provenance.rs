@@ -111,7 +111,7 @@ pub fn record(log: &mut LogWriter, board: &BoardArgs, p: &Provenance) -> Result<
         &crate::calibration_file::FitReport::default(),
         "as loaded into the board",
     )
-        .unwrap_or_default();
+    .unwrap_or_default();
     let cal_source = board
         .calibration
         .as_ref()

@@ -210,7 +210,6 @@ fn decode<R: DeserializeOwned>(
         })
 }
 
-
 /// The summary of the complete file `file` (`len` bytes), if it has one with statistics and
 /// chunk indexes (every file this crate writes does).
 fn indexed_summary(file: &mut fs::File, len: u64) -> Result<Option<mcap::Summary>, std::io::Error> {

@@ -10,8 +10,8 @@
 
 use serde::{Deserialize, Serialize};
 use zeroslack_core::geometry::{self, Axis, GeometryError};
-use zeroslack_core::protocol::TrackerSample;
 use zeroslack_core::protocol::DriveMode;
+use zeroslack_core::protocol::TrackerSample;
 
 use super::round;
 use super::topics::{Record, Topic};

@@ -121,7 +121,7 @@ fn identify(
         &crate::calibration_file::FitReport::default(),
         "identified by zeroslack sweep",
     )
-        .map_err(|e| e.message)?;
+    .map_err(|e| e.message)?;
     let params =
         crate::calibration_file::parse("identified calibration", &text).map_err(|e| e.message)?;
     Ok((params, text))
