@@ -176,10 +176,12 @@ fn the_board_keeps_its_state_between_hosts() {
     let mut c = connect(addr);
     let mut buf = [0u8; 16];
     let deadline = Instant::now() + Duration::from_secs(2);
+    // It gets one line saying why, then the connection closes.
+    let mut said = Vec::new();
     let refused = loop {
         match c.read(&mut buf) {
-            Ok(0) => break true,
-            Ok(_) => break false,
+            Ok(0) => break String::from_utf8_lossy(&said).contains("another host"),
+            Ok(n) => said.extend_from_slice(buf.get(..n).unwrap_or(&[])),
             Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
                 assert!(Instant::now() < deadline, "not refused");
             }

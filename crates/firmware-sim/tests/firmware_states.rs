@@ -13,6 +13,7 @@ use firmware_sim::sim::Simulator;
 use support::{TestHost, points, quiet_plant};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{BoardConfig, BoardState as S, EventKind, HostMsg};
+use zeroslack_firmware::FirmwareConfig;
 
 fn deg(d: f64) -> f64 {
     d.to_radians()
@@ -110,9 +111,13 @@ fn hold_stops_following_the_queue() {
     let (held, _) = host.sim.firmware().target();
     let sp = host.sim.firmware().setpoints();
     host.run(300);
-    // The queued rest of the ramp was dropped: the target and the motors stay put.
+    // The queued rest of the ramp was dropped: the target stays put, and the motors move by
+    // no more than the tension floor may add at rest (it restores the spool side's tension).
     assert_eq!(host.sim.firmware().target().0, held);
-    assert_eq!(host.sim.firmware().setpoints(), sp);
+    let travel = FirmwareConfig::default().floor_travel_m;
+    for (now, then) in host.sim.firmware().setpoints().iter().zip(sp.iter()) {
+        assert!((now - then).abs() <= travel, "{now} against {then}");
+    }
     assert_eq!(host.get_status().queue_depth, 0);
     assert!(
         held[0] > deg(5.0) && held[0] < deg(20.0),

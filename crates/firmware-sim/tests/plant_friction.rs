@@ -252,6 +252,7 @@ fn without_friction_the_loop_closes() {
     cfg.sheath.friction_coefficient = [0.0; 4];
     cfg.sheath.coulomb_n = [0.0; 4];
     cfg.sheath.viscous_n_s_per_m = [0.0; 4];
+    cfg.catheter.lumen_friction_coefficient = [0.0; 4];
     let (max, _) = widths(&run(cfg, 8.0));
     println!("frictionless: loop {max:.2} deg");
     assert!(max < 1.0, "{max}");

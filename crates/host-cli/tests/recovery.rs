@@ -213,6 +213,7 @@ fn a_second_host_is_told_why_and_a_token_is_required_off_loopback() {
             "--tracker",
             &tracker,
             "--json",
+            "-",
         ])
         .env("ZEROSLACK_TOKEN", "s3cret")
         .output()
