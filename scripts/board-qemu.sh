@@ -20,7 +20,11 @@ img() { echo "crates/board-qemu/target/$1/thumbv7em-none-eabihf/release/board-qe
 run() { # chip machine cpu image port
     local chip=$1 machine=$2 cpu=$3 image=$4 port=$5
     echo "== $chip ($machine)"
-    arm-none-eabi-size "$image" | awk 'NR==2 {printf "flash %d B (%.1f KiB of 256), static RAM %d B\n", $1+$2, ($1+$2)/1024, $2+$3}'
+    if command -v arm-none-eabi-size >/dev/null; then
+        arm-none-eabi-size "$image" | awk 'NR==2 {printf "flash %d B (%.1f KiB of 256), static RAM %d B\n", $1+$2, ($1+$2)/1024, $2+$3}'
+    else
+        echo "size: skipped (arm-none-eabi-size not installed: apt-get install binutils-arm-none-eabi)"
+    fi
     local log; log=$(mktemp)
     qemu-system-arm -M "$machine" -cpu "$cpu" -nographic -monitor none \
         -icount shift=0,sleep=off -semihosting-config enable=on,target=native \
