@@ -92,6 +92,8 @@ def _python_default(cli_default: str | list[str] | None, name: str) -> object:
         return cli_default == "true"
     if name == "trials":
         return int(cli_default)
+    if name == "axes":
+        return tuple(cli_default.split(","))
     return float(cli_default)
 
 

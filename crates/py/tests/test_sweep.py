@@ -66,11 +66,24 @@ def test_a_run_alone_is_the_same_run(threaded: zs.SweepResult, tmp_path: pathlib
     plant.write_text(rec["plant_toml"])
     options: dict[str, Any] = {}
     for arg in rec["experiment_args"]:
-        key, _, value = arg.removeprefix("--").partition("=")
-        options[key.replace("-", "_")] = value
-    alone = zs.run_experiment(plant=plant, out=tmp_path / "alone.mcap", no_progress=True, **options)
+        key, eq, text = arg.removeprefix("--").partition("=")
+        options[key.replace("-", "_")] = _typed(text) if eq else True
+    options["no_progress"] = True
+    alone: dict[str, Any] = dict(
+        zs.run_experiment(plant=plant, out=tmp_path / "alone.mcap", **options)
+    )
     for key, value in _figures(rec["table"]).items():
         assert alone[key] == value, key
+
+
+def _typed(text: str) -> Any:
+    """A command-line value as the keyword argument takes it: an int, a float or the text."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
 
 
 def test_a_dask_cluster_gives_the_same_results(threaded: zs.SweepResult) -> None:

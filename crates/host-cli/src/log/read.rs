@@ -265,8 +265,10 @@ impl Log {
         };
         let mut head = [0u8; 8];
         file.seek(SeekFrom::Start(0)).map_err(open_err)?;
-        if file.read_exact(&mut head).is_err() || head.as_slice() != mcap::MAGIC {
-            return Err(ReadError::NotMcap(path.to_path_buf()));
+        match file.read_exact(&mut head) {
+            Err(e) if e.kind() != std::io::ErrorKind::UnexpectedEof => return Err(open_err(e)),
+            Ok(()) if head.as_slice() == mcap::MAGIC => {}
+            _ => return Err(ReadError::NotMcap(path.to_path_buf())),
         }
         if complete && let Ok(Some(summary)) = indexed_summary(&mut file, len) {
             log.read_indexed(&mut file, &summary, topics)?;

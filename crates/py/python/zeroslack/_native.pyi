@@ -415,20 +415,17 @@ def sweep_runs(
     base_dir: _Path | None = None,
     logs_dir: _Path | None = None,
 ) -> tuple[list[str], list[str], list[str]]:
-    """The runs of a sweep as JSON strings, with its varied keys and compensator names.
-
-    ``spec`` is a sweep file's path, or with ``is_json`` the sweep file's structure as JSON
-    text (relative paths in it relative to ``base_dir``). ``logs_dir`` keeps each run's MCAP
-    log there. ``ValueError`` names the file, line and key of a bad sweep. Use
-    ``zeroslack.sweep`` rather than this.
+    """The runs of a sweep, each as the JSON of its `RunSpec`. `spec` is a path to a sweep
+    file, or, with `is_json`, the sweep file's structure as JSON text (relative paths in it
+    are relative to `base_dir`). `logs_dir`, when given, keeps each run's MCAP log there.
     """
 
 def sweep_run(run: str) -> str:
-    """Runs one run (a JSON string of ``sweep_runs``) on an in-process board of its own and
-    returns its record as JSON (a failed run is a record with ``status`` ``"failed"``). GIL
-    released; Ctrl-C stops it and raises ``KeyboardInterrupt``."""
+    """Runs one run (the JSON of a `RunSpec`) and returns its record's JSON. A failed run is a
+    record with `status` `failed`, not an exception.
+    """
 
 def sweep_local(runs: Sequence[str], threads: int | None = None) -> list[str]:
-    """Runs every run on ``threads`` worker threads (default one per core) in this process
-    and returns the records' JSON in run order. GIL released; Ctrl-C stops the runs and
-    raises ``KeyboardInterrupt``."""
+    """Runs every run on `threads` worker threads in this process and returns the records'
+    JSON in run order.
+    """
