@@ -94,7 +94,10 @@ def _python_default(cli_default: str | list[str] | None, name: str) -> object:
         return int(cli_default)
     if name == "axes":
         return tuple(cli_default.split(","))
-    return float(cli_default)
+    try:
+        return float(cli_default)
+    except ValueError:
+        return cli_default
 
 
 def test_keyword_arguments_and_defaults_are_the_command_lines() -> None:
