@@ -45,6 +45,7 @@ pub mod recorder;
 pub mod report;
 pub mod status;
 pub mod stream;
+#[cfg(feature = "sim")]
 pub mod sweep;
 pub mod ticks;
 pub mod trajectory_csv;

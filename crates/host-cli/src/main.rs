@@ -32,6 +32,7 @@ fn emit_err(text: &str) {
 
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
+        #[cfg(feature = "sim")]
         Command::Report(args) if host_cli::sweep::is_results(&args.log) => {
             let options = args.options()?;
             print!(
@@ -96,6 +97,11 @@ fn run(cli: Cli) -> Result<(), CliError> {
             );
             Ok(())
         }
+        #[cfg(not(feature = "sim"))]
+        Command::Sweep(_) => Err(CliError::input(
+            "zeroslack sweep runs every variant on an in-process board: this zeroslack was built without the simulator (cargo feature `sim`)",
+        )),
+        #[cfg(feature = "sim")]
         Command::Sweep(args) => {
             let stop = ctrl_c();
             print!(
