@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Builds the board image for both emulated chips (Cortex-M4F on mps2-an386, Cortex-M7 with its
 # double-precision FPU on mps2-an500), prints flash and static RAM, and runs each in QEMU
-# processor-in-the-loop against `firmware-sim --pil` for TICKS ticks (default 2000), printing
+# processor-in-the-loop against `firmware-sim --pil DIR` for TICKS ticks (default 2000), printing
 # the image's own figures: instructions per tick (mean, worst; SysTick under -icount shift=0,
 # 40 instructions per count) and the stack's high-water mark.
 #
@@ -25,19 +25,23 @@ run() { # chip machine cpu image port
     else
         echo "size: skipped (arm-none-eabi-size not installed: apt-get install binutils-arm-none-eabi)"
     fi
-    local log; log=$(mktemp)
-    qemu-system-arm -M "$machine" -cpu "$cpu" -nographic -monitor none \
+    # The motor port's named pipes live in the directory QEMU runs in.
+    local dir; dir=$(mktemp -d)
+    local log="$dir/qemu.log" kernel; kernel=$(realpath "$image")
+    (cd "$dir" && exec qemu-system-arm -M "$machine" -cpu "$cpu" -nographic -monitor none \
         -icount shift=0,sleep=off -semihosting-config enable=on,target=native \
         -serial "tcp:127.0.0.1:$port,server=on,wait=off" \
-        -serial "tcp:127.0.0.1:$((port + 1)),server=on,wait=off" \
-        -kernel "$image" >"$log" 2>&1 &
+        -kernel "$kernel" >"$log" 2>&1) &
     local qemu=$!
-    "$sim" --pil "127.0.0.1:$((port + 1))" --listen "127.0.0.1:$((port + 2))" --pil-ticks "$ticks" >/dev/null || true
+    local start=$SECONDS
+    "$sim" --pil "$dir" --speed 1000 --listen "127.0.0.1:$((port + 2))" --pil-ticks "$ticks" >/dev/null || true
+    local wall=$((SECONDS - start))
     kill "$qemu" 2>/dev/null || true
     wait "$qemu" 2>/dev/null || true
-    grep -q '^ticks' "$log" || { echo "board-qemu: $chip reported no figures:"; cat "$log"; rm -f "$log"; return 1; }
+    echo "$ticks ticks in lockstep with the plant in ${wall} s of wall time"
+    grep -q '^ticks' "$log" || { echo "board-qemu: $chip reported no figures:"; cat "$log"; rm -rf "$dir"; return 1; }
     grep '^ticks' "$log" | tail -n 1 | awk '/ticks/ {printf "ticks %d: instructions per tick mean %d, worst %d (tick %d; budget 84000 on the M4F), stack high-water %d B\n", $2, $4, $6, $8, $10}'
-    rm -f "$log"
+    rm -rf "$dir"
 }
 run "Cortex-M4F" mps2-an386 cortex-m4 "$(img m4)" 7410
 run "Cortex-M7 (double-precision FPU)" mps2-an500 cortex-m7 "$(img m7)" 7420

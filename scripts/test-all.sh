@@ -107,8 +107,8 @@ run "nostd-guard self-check (a leak is caught)" bash crates/nostd-guard/self-che
 # The board image, built for both emulated chips (its own target and linker script, outside
 # the workspace), and run processor-in-the-loop in QEMU for a few hundred ticks.
 if command -v qemu-system-arm >/dev/null && rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
-    run "board-qemu images (M4F, M7) build and run PIL (scripts/board-qemu.sh 200)" \
-        bash scripts/board-qemu.sh 200
+    run "board-qemu images (M4F, M7) build and run PIL (scripts/board-qemu.sh 2001)" \
+        bash scripts/board-qemu.sh 2001
 else
     skip "board-qemu" "qemu-system-arm or the thumbv7em-none-eabihf target is not installed"
 fi

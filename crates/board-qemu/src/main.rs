@@ -1,6 +1,7 @@
 //! The zeroslack board image for QEMU's MPS2 boards: the `zeroslack-firmware` loop with the
-//! host link on UART0 and the motors (and the tick clock) on UART1, processor-in-the-loop
-//! against `firmware-sim --pil`, which steps the plant one tick per exchange.
+//! host link on UART0 and the motors (and the tick clock) on a semihosting motor port,
+//! processor-in-the-loop against `firmware-sim --pil DIR`, which steps the plant one tick per
+//! exchange (QEMU runs in `DIR`, where the port's named pipes are).
 //!
 //! Build: `cargo build --release` (Cortex-M4F, mps2-an386) or with
 //! `RUSTFLAGS="-C target-cpu=cortex-m7 -C link-arg=-Tlink.x"` (Cortex-M7, mps2-an500; that
@@ -9,6 +10,7 @@
 #![no_std]
 #![no_main]
 
+mod hostfile;
 mod measure;
 mod pil;
 mod uart;
@@ -19,14 +21,14 @@ use zeroslack_core::params::CatheterParams;
 use zeroslack_firmware::{Firmware, FirmwareConfig};
 
 use pil::{PilClock, PilMotors};
-use uart::{UART0, UART1, Uart};
+use uart::{UART0, Uart};
 
 #[entry]
 fn main() -> ! {
     measure::paint_stack();
     let mut timer = measure::TickTimer::start();
     let mut host = Uart::new(UART0);
-    let mut motors = PilMotors::new(Uart::new(UART1));
+    let mut motors = PilMotors::open();
     let Ok(mut firmware) = Firmware::<4>::new(CatheterParams::default(), FirmwareConfig::default())
     else {
         host.write_all(b"board-qemu: the default calibration was refused\n\0");
@@ -50,7 +52,7 @@ fn main() -> ! {
 #[panic_handler]
 fn panic(_info: &PanicInfo) -> ! {
     cortex_m::interrupt::disable();
-    let mut motors = PilMotors::new(Uart::new(UART1));
+    let mut motors = PilMotors::open();
     motors.disable_now();
     Uart::new(UART0).write_all(b"\0board-qemu: panic, motors disabled\n\0");
     loop {

@@ -1,24 +1,41 @@
-//! Motors and tick clock of the processor-in-the-loop board: UART1 to a plant server
-//! (`firmware-sim --pil`), one [`PilSample`] in and one [`PilCommand`] out per tick.
+//! Motors and tick clock of the processor-in-the-loop board: a pair of named pipes to a plant
+//! server (`firmware-sim --pil DIR`, QEMU started in `DIR`), one [`PilSample`] in and one
+//! [`PilCommand`] out per tick.
 
-use crate::uart::Uart;
+use crate::hostfile::HostFile;
 use zeroslack_core::protocol::pil::{PIL_TENDONS, PilCommand, PilSample};
 use zeroslack_core::protocol::{FrameDecoder, MAX_FRAME, encode_frame};
 use zeroslack_firmware::hal::{Clock, Motors};
 
-/// The plant's motors as seen through UART1.
+/// The pipe the plant's samples come in on.
+pub const TO_BOARD: &[u8] = b"pil-to-board\0";
+/// The pipe the board's commands go out on.
+pub const TO_PLANT: &[u8] = b"pil-to-plant\0";
+
+/// The plant's motors as seen through the motor port.
 pub struct PilMotors {
-    uart: Uart,
+    rx: HostFile,
+    tx: HostFile,
+    /// Bytes read but not yet decoded, `pending[start..end]`.
+    pending: [u8; 256],
+    start: usize,
+    end: usize,
     decoder: FrameDecoder,
     last: PilSample,
     enabled: bool,
 }
 
 impl PilMotors {
-    /// The motor port on `uart`, before the first sample.
-    pub fn new(uart: Uart) -> Self {
+    /// Opens the motor port (waiting for the plant server's pipes), before the first sample.
+    pub fn open() -> Self {
+        let rx = HostFile::open_read(TO_BOARD);
+        let tx = HostFile::open_write(TO_PLANT);
         Self {
-            uart,
+            rx,
+            tx,
+            pending: [0; 256],
+            start: 0,
+            end: 0,
             decoder: FrameDecoder::default(),
             last: PilSample {
                 tick: 0,
@@ -32,13 +49,19 @@ impl PilMotors {
     /// Waits for the plant's next sample (the start of a tick) and keeps it.
     pub fn wait_sample(&mut self) {
         loop {
-            let Some(b) = self.uart.try_read() else {
-                continue;
-            };
-            if let Some(Ok((_, s))) = self.decoder.push_msg::<PilSample>(b) {
-                self.last = s;
-                return;
+            if self.start == self.end {
+                self.start = 0;
+                self.end = self.rx.read(&mut self.pending);
             }
+            let bytes = self.pending.get(self.start..self.end).unwrap_or_default();
+            for (i, &b) in bytes.iter().enumerate() {
+                if let Some(Ok((_, s))) = self.decoder.push_msg::<PilSample>(b) {
+                    self.start += i + 1;
+                    self.last = s;
+                    return;
+                }
+            }
+            self.start = self.end;
         }
     }
 
@@ -50,7 +73,7 @@ impl PilMotors {
         };
         let mut out = [0u8; MAX_FRAME];
         if let Ok(frame) = encode_frame(self.last.tick as u16, &cmd, &mut out) {
-            self.uart.write_all(frame);
+            self.tx.write_all(frame);
         }
     }
 

@@ -1,5 +1,5 @@
-//! The CMSDK APB UART of QEMU's MPS2 boards (UART0 at 0x4000_4000, UART1 at 0x4000_5000 on
-//! mps2-an386 and mps2-an500): one data register and a one-byte buffer each way.
+//! The CMSDK APB UART of QEMU's MPS2 boards (UART0 at 0x4000_4000 on mps2-an386 and
+//! mps2-an500): one data register and a one-byte buffer each way.
 
 use core::ptr::{read_volatile, write_volatile};
 use zeroslack_firmware::hal::Link;
@@ -15,8 +15,6 @@ const CTRL_RX_EN: u32 = 1 << 1;
 
 /// UART0: the host link.
 pub const UART0: usize = 0x4000_4000;
-/// UART1: the processor-in-the-loop motor port.
-pub const UART1: usize = 0x4000_5000;
 
 /// One CMSDK UART at its base address.
 pub struct Uart {
@@ -24,7 +22,7 @@ pub struct Uart {
 }
 
 impl Uart {
-    /// Enables transmitter and receiver of the UART at `base` (one of [`UART0`], [`UART1`]).
+    /// Enables transmitter and receiver of the UART at `base` (such as [`UART0`]).
     pub fn new(base: usize) -> Self {
         let u = Self { base };
         // The divider only matters to a real UART (25 MHz / 27 ~ 921,600 baud); QEMU needs >= 16.

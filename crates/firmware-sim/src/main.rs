@@ -8,7 +8,7 @@
 //! firmware-sim --print-default-plant              the default plant file
 //! ZEROSLACK_TOKEN=secret firmware-sim --listen 0.0.0.0:7373   reachable from other machines
 //! firmware-sim --listen 0.0.0.0:7373 --token-file /etc/zeroslack/token
-//! firmware-sim --pil 127.0.0.1:7380               plant behind a QEMU board image's UART1
+//! firmware-sim --pil /tmp/board                   plant behind a QEMU board image (run in /tmp/board)
 //! ```
 //!
 //! The board listens on loopback unless told otherwise; on any other address it requires a
@@ -49,7 +49,8 @@ struct Args {
     /// Serve the EM tracker on a new pseudo-terminal; its path is printed.
     #[arg(long, conflicts_with = "tracker_listen")]
     tracker_pty: bool,
-    /// Simulated seconds per wall-clock second (1 = real time).
+    /// Simulated seconds per wall-clock second (1 = real time); with `--pil`, at most that
+    /// (the emulated board may be slower).
     #[arg(long, value_name = "FACTOR", default_value_t = 1.0)]
     speed: f64,
     /// The plant file (TOML); default: the built-in plant (`--print-default-plant`).
@@ -62,11 +63,11 @@ struct Args {
     /// environment variable ZEROSLACK_TOKEN). Required to listen on a non-loopback address.
     #[arg(long, value_name = "FILE")]
     token_file: Option<PathBuf>,
-    /// Processor-in-the-loop: be the plant behind a board image's motor port at this TCP
-    /// address (QEMU's `-serial tcp:ADDR,server=on`), one tick per exchange; the tracker is
-    /// served as with `--listen`.
-    #[arg(long, value_name = "ADDR", conflicts_with = "pty")]
-    pil: Option<String>,
+    /// Processor-in-the-loop: be the plant behind a board image's motor port, the named pipes
+    /// `pil-to-board` and `pil-to-plant` in DIR (created if missing; start QEMU in DIR), one
+    /// tick per exchange; the tracker is served as with `--listen`.
+    #[arg(long, value_name = "DIR", conflicts_with = "pty")]
+    pil: Option<PathBuf>,
     /// With `--pil`: stop after this many ticks (default: when the board stops answering).
     #[arg(long, value_name = "TICKS", requires = "pil")]
     pil_ticks: Option<u32>,
@@ -145,27 +146,30 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         token,
         ..ServerConfig::default()
     };
-    if let Some(addr) = &args.pil {
+    if let Some(dir) = &args.pil {
         let tracker = match &args.tracker_listen {
             Some(a) => a.clone(),
             None => tracker_default(&args.listen).map_err(usage)?,
         };
         let tracker = TrackerPort::bind(&tracker)
             .map_err(|e| failed(format!("cannot listen on {tracker} (tracker): {e}")))?;
-        let server = PilServer::connect(
-            addr,
+        let server = PilServer::open(
+            dir,
             config.plant.clone(),
             tracker,
             1000,
             Duration::from_secs(10),
         )
-        .map_err(|e| failed(format!("--pil {addr}: {e}")))?;
+        .map_err(|e| failed(format!("--pil {}: {e}", dir.display())))?;
         if let Some(a) = server.tracker().local_addr() {
             println!("firmware-sim: tracker on tcp://{a}");
         }
-        println!("firmware-sim: plant in the loop of the board at tcp://{addr}");
+        println!(
+            "firmware-sim: plant in the loop of the board whose motor port is in {}",
+            dir.display()
+        );
         return server
-            .run(args.pil_ticks)
+            .run(args.pil_ticks, args.speed)
             .map_err(|e| failed(e.to_string()));
     }
     let board = if args.pty {

@@ -1,5 +1,11 @@
-//! Processor-in-the-loop plant server (`firmware-sim --pil ADDR`): the plant behind a board
-//! image's motor port (a QEMU UART exposed as a TCP server), stepped one tick per exchange.
+//! Processor-in-the-loop plant server (`firmware-sim --pil DIR`): the plant behind a board
+//! image's motor port, stepped one tick per exchange.
+//!
+//! The port is two named pipes in `DIR`, `pil-to-board` and `pil-to-plant`, which the server
+//! creates and the board image opens through semihosting (QEMU started in `DIR`); see the
+//! board image's `hostfile` module for why a pipe pair and not a UART. The server holds each
+//! pipe open for reading and writing, so neither side's open waits for the other and a board
+//! that has not started yet is a timeout, not a hang.
 //!
 //! Per tick: send the drivers' readings ([`PilSample`]: tick, encoder positions, force
 //! estimates), wait for the board's [`PilCommand`], apply it, advance the plant by one tick,
@@ -7,9 +13,14 @@
 //! whatever the emulator's speed, and the order of events is that of [`crate::sim::Simulator`]
 //! (readings, firmware tick, commands, plant over the tick).
 
+use std::fs::{File, OpenOptions};
 use std::io::{self, ErrorKind, Read, Write};
-use std::net::TcpStream;
+use std::os::fd::AsFd;
+use std::path::Path;
 use std::time::Duration;
+
+use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
+use nix::sys::stat::Mode;
 
 use zeroslack_core::protocol::pil::{PilCommand, PilSample};
 use zeroslack_core::protocol::{FrameDecoder, MAX_FRAME, encode_frame};
@@ -35,7 +46,8 @@ pub enum PilError {
 #[derive(Debug)]
 pub struct PilServer {
     plant: Plant,
-    port: TcpStream,
+    to_board: File,
+    to_plant: File,
     tracker: TrackerPort,
     tick_s: f64,
     tick: u32,
@@ -43,32 +55,21 @@ pub struct PilServer {
 }
 
 impl PilServer {
-    /// Connects to the board's motor port at `addr` (retrying while the emulator starts, up to
-    /// `timeout`), with the plant of `config` at tick 0 and the tracker on `tracker`.
-    pub fn connect(
-        addr: &str,
+    /// Opens the motor port in `dir` (creating its pipes where they are missing), with the
+    /// plant of `config` at tick 0 and the tracker on `tracker`; the board has `timeout` to
+    /// answer each sample.
+    pub fn open(
+        dir: &Path,
         config: PlantConfig,
         tracker: TrackerPort,
         tick_hz: u32,
         timeout: Duration,
     ) -> Result<Self, PilError> {
         let plant = Plant::new(config)?;
-        let start = std::time::Instant::now();
-        let port = loop {
-            match TcpStream::connect(addr) {
-                Ok(s) => break s,
-                Err(e) if start.elapsed() < timeout => {
-                    let _ = e;
-                    std::thread::sleep(Duration::from_millis(50));
-                }
-                Err(e) => return Err(e.into()),
-            }
-        };
-        port.set_nodelay(true)?;
-        port.set_read_timeout(Some(timeout))?;
         Ok(Self {
             plant,
-            port,
+            to_board: open_pipe(&dir.join(TO_BOARD))?,
+            to_plant: open_pipe(&dir.join(TO_PLANT))?,
             tracker,
             tick_s: 1.0 / f64::from(tick_hz.max(1)),
             tick: 0,
@@ -82,12 +83,19 @@ impl PilServer {
     }
 
     /// Runs until the board stops answering (`Timeout`) or its port closes; `ticks` bounds
-    /// the run when given.
-    pub fn run(mut self, ticks: Option<u32>) -> Result<(), PilError> {
+    /// the run when given. The ticks are paced to at most `speed` times real time (the
+    /// emulated board may be slower).
+    pub fn run(mut self, ticks: Option<u32>, speed: f64) -> Result<(), PilError> {
         let mut decoder = FrameDecoder::default();
         let mut out = [0u8; MAX_FRAME];
         let mut buf = [0u8; 256];
+        let start = std::time::Instant::now();
+        let tick_wall_s = self.tick_s / speed;
         while ticks.is_none_or(|n| self.tick < n) {
+            let due = start + Duration::from_secs_f64(tick_wall_s * f64::from(self.tick));
+            if let Some(wait) = due.checked_duration_since(std::time::Instant::now()) {
+                std::thread::sleep(wait);
+            }
             let sample = PilSample {
                 tick: self.tick,
                 positions_m: self.plant.encoder_positions(),
@@ -95,7 +103,7 @@ impl PilServer {
             };
             let frame = encode_frame(self.tick as u16, &sample, &mut out)
                 .map_err(|e| io::Error::other(e.to_string()))?;
-            self.port.write_all(frame)?;
+            self.to_board.write_all(frame)?;
             let cmd = self.read_command(&mut decoder, &mut buf)?;
             self.plant.set_enabled_all(cmd.enabled);
             self.plant.set_setpoints(&cmd.setpoints_m);
@@ -113,13 +121,18 @@ impl PilServer {
         decoder: &mut FrameDecoder,
         buf: &mut [u8],
     ) -> Result<PilCommand, PilError> {
+        let ms = u16::try_from(self.timeout.as_millis()).unwrap_or(u16::MAX);
         loop {
-            let n = match self.port.read(buf) {
+            let mut fds = [PollFd::new(self.to_plant.as_fd(), PollFlags::POLLIN)];
+            match poll(&mut fds, PollTimeout::from(ms)) {
+                Ok(0) => return Err(PilError::Timeout(self.tick, self.timeout)),
+                Ok(_) => {}
+                Err(nix::errno::Errno::EINTR) => continue,
+                Err(e) => return Err(io::Error::from(e).into()),
+            }
+            let n = match self.to_plant.read(buf) {
                 Ok(0) => return Err(io::Error::from(ErrorKind::UnexpectedEof).into()),
                 Ok(n) => n,
-                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
-                    return Err(PilError::Timeout(self.tick, self.timeout));
-                }
                 Err(e) if e.kind() == ErrorKind::Interrupted => continue,
                 Err(e) => return Err(e.into()),
             };
@@ -130,4 +143,35 @@ impl PilServer {
             }
         }
     }
+}
+
+/// The pipe the plant's samples go out on (the board's input).
+pub const TO_BOARD: &str = "pil-to-board";
+/// The pipe the board's commands come in on.
+pub const TO_PLANT: &str = "pil-to-plant";
+
+/// Opens the named pipe at `path` for reading and writing, creating it (mode 0600) if it is
+/// missing; a path that exists and is not a pipe is refused.
+fn open_pipe(path: &Path) -> Result<File, PilError> {
+    use std::os::unix::fs::FileTypeExt;
+    match std::fs::metadata(path) {
+        Ok(m) if m.file_type().is_fifo() => {}
+        Ok(_) => {
+            return Err(io::Error::new(
+                ErrorKind::AlreadyExists,
+                format!("{} exists and is not a named pipe", path.display()),
+            )
+            .into());
+        }
+        Err(e) if e.kind() == ErrorKind::NotFound => {
+            nix::unistd::mkfifo(path, Mode::S_IRUSR | Mode::S_IWUSR)
+                .map_err(|e| io::Error::other(format!("mkfifo {}: {e}", path.display())))?;
+        }
+        Err(e) => return Err(e.into()),
+    }
+    OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)
+        .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())).into())
 }
