@@ -62,6 +62,16 @@
 //!
 //! The four tendons are four lanes of one solve ([`Lanes`]), each with its own set; the
 //! chain is stored node-major.
+//!
+//! The tridiagonal matrix depends only on the set, the friction factors `a_j`, the stiffnesses
+//! and the step `h`, not on the positions or the prestretch. Its factorisation (each row's
+//! `alpha`, `beta`, `1 / pivot` and `g`) is kept and reused until one of those changes, which
+//! under a slow motion is most steps: a reused solve is the forward substitution of the right
+//! side and the back substitution, the same IEEE operations on the same values as a fresh one
+//! (results bit for bit unchanged) without the chain of divisions. Where every node of every
+//! lane is held (stuck, or unable to move), the solution is the previous positions and no
+//! solve is made at all. A `Tendons` is solved with one [`TendonParams`] throughout (the
+//! plant's are fixed): the stiffnesses are not checked for change.
 
 use super::lanes::{Lanes, Mask};
 
@@ -146,7 +156,24 @@ pub struct Tendons {
     /// Thomas scratch: `g_j = beta_j / pivot_j` and the forward-substituted right side.
     g: Vec<Lanes>,
     d: Vec<Lanes>,
+    /// The kept factorisation ([`Factor`]), valid for the drag `c = c_v / h` it was made with.
+    factor: Vec<Factor>,
+    factor_c: Option<Lanes>,
+    /// Every node of every lane is held under the kept factorisation.
+    all_held: bool,
     stats: SolveStats,
+}
+
+/// One row of the kept factorisation of the chain's tridiagonal matrix.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Factor {
+    /// Sub- and super-diagonal couplings `alpha_j`, `beta_j` (N/m; 0 on a slack segment).
+    alpha: Lanes,
+    beta: Lanes,
+    /// `1 / pivot_j` (m/N; 1 on a held row).
+    inv_pivot: Lanes,
+    /// Rows that keep their node in place.
+    held: Mask,
 }
 
 fn lane(v: &Lanes, l: usize) -> f64 {
@@ -179,6 +206,9 @@ impl Tendons {
             a: vec![zero; n],
             g: vec![zero; n],
             d: vec![zero; n],
+            factor: vec![Factor::default(); n],
+            factor_c: None,
+            all_held: false,
             stats: SolveStats::default(),
         }
     }
@@ -204,6 +234,7 @@ impl Tendons {
         for (j, a) in self.a.iter_mut().enumerate() {
             *a = mu * (0.5 * wrap.get(j).copied().unwrap_or(0.0));
         }
+        self.factor_c = None;
     }
 
     /// Sets the path shortening (m) of every segment by the shaft's bend (`n + 1` values).
@@ -309,7 +340,24 @@ impl Tendons {
     /// their node in place. The previous positions are the present ones.
     #[inline(always)]
     fn thomas(&mut self, u0: Lanes, w: Lanes, c: Lanes, p: &TendonParams) {
+        if self.factor_c == Some(c) {
+            if self.all_held {
+                // The solution is the present positions: nothing moves.
+                self.d.fill(Lanes::splat(0.0));
+            } else {
+                self.substitute(u0, w, c, p);
+            }
+            return;
+        }
+        self.factorise_and_solve(u0, w, c, p);
+        self.factor_c = Some(c);
+    }
+
+    /// [`Self::thomas`] with the factorisation made afresh and kept.
+    #[inline(always)]
+    fn factorise_and_solve(&mut self, u0: Lanes, w: Lanes, c: Lanes, p: &TendonParams) {
         let n = self.u.len();
+        let mut all_held = Mask::splat(true);
         let zero = Lanes::splat(0.0);
         let one = Lanes::splat(1.0);
         let mut g_prev = zero;
@@ -364,9 +412,63 @@ impl Tendons {
                 *gj = g;
                 *dj = d;
             }
+            if let Some(f) = self.factor.get_mut(j) {
+                *f = Factor {
+                    alpha,
+                    beta,
+                    inv_pivot: m,
+                    held: stuck,
+                };
+            }
+            all_held = all_held & stuck;
             g_prev = g;
             d_prev = d;
         }
+        self.all_held = all_held.all();
+        self.back_substitute();
+    }
+
+    /// [`Self::thomas`] on the kept factorisation: the right side's forward substitution,
+    /// then the back substitution. Every operation is the one [`Self::factorise_and_solve`]
+    /// makes on the same values.
+    #[inline(always)]
+    fn substitute(&mut self, u0: Lanes, w: Lanes, c: Lanes, p: &TendonParams) {
+        let n = self.u.len();
+        let zero = Lanes::splat(0.0);
+        let mut d_prev = zero;
+        for j in 0..n {
+            let (Some(&s), Some(&prev), Some(f)) =
+                (self.slip.get(j), self.u.get(j), self.factor.get(j))
+            else {
+                continue;
+            };
+            let (Some(&pl), Some(&pr)) = (self.pre.get(j), self.pre.get(j + 1)) else {
+                continue;
+            };
+            let mut r = c * prev - s * p.f + f.alpha * pl - f.beta * pr;
+            let alpha_in = if j == 0 {
+                r = r + f.alpha * u0;
+                zero
+            } else {
+                f.alpha
+            };
+            if j + 1 == n {
+                r = r + f.beta * w;
+            }
+            let d = f.held.select(prev, (r + alpha_in * d_prev) * f.inv_pivot);
+            if let Some(dj) = self.d.get_mut(j) {
+                *dj = d;
+            }
+            d_prev = d;
+        }
+        self.back_substitute();
+    }
+
+    /// The back substitution `u_j = d_j + g_j u_{j+1}`; leaves in `d_j` how far node `j` moved.
+    #[inline(always)]
+    fn back_substitute(&mut self) {
+        let n = self.u.len();
+        let zero = Lanes::splat(0.0);
         // Back substitution; `prev` is read before it is overwritten: keep the old positions
         // for the set update in `d` (no longer needed as the right side).
         let mut next = zero;
@@ -442,6 +544,7 @@ impl Tendons {
             left = right;
         }
         if changed.any() {
+            self.factor_c = None;
             // Undo this solve: the next one starts again from the step's initial positions.
             for (u, d) in self.u.iter_mut().zip(self.d.iter()) {
                 *u = *u - *d;
