@@ -642,6 +642,46 @@ mod tests {
         assert_eq!(t.stats().unconverged, 0);
     }
 
+    /// Solving on the kept factorisation gives bit for bit what a fresh one gives, through
+    /// pulls, reversals, holds (every node held) and slack, in lanes that differ.
+    #[test]
+    fn a_kept_factorisation_solves_as_a_fresh_one() {
+        let n = 8;
+        let mut p = params(n, 5000.0, 0.02, 0.05);
+        p.slack = Lanes::new([0.0, 1e-4, 3e-4, 0.0]);
+        let mu = Lanes::new([0.3, 0.2, 0.4, 0.0]);
+        let wrap = vec![0.15; n];
+        let mut t = Tendons::new(n, p.slack);
+        t.set_friction(mu, &wrap);
+        let (mut reused, mut held) = (0, 0);
+        for k in 0..600 {
+            // Pull, release past slack, hold still, pull again.
+            let x = k.min(200) as f64 * 1e-5 - (k.clamp(200, 350) - 200) as f64 * 1.6e-5
+                + (k.max(450) - 450) as f64 * 1e-5;
+            let u0 = Lanes::new([x, 0.9 * x, 1.1 * x, x]);
+            let w = Lanes::splat(0.0);
+            if t.factor_c.is_some() {
+                reused += 1;
+                held += usize::from(t.all_held);
+            }
+            let mut fresh = t.clone();
+            fresh.set_friction(mu, &wrap);
+            assert!(fresh.factor_c.is_none());
+            t.solve(u0, w, 1e-4, &p);
+            fresh.solve(u0, w, 1e-4, &p);
+            for i in 0..4 {
+                let (a, b) = (t.nodes(i), fresh.nodes(i));
+                assert!(
+                    a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "step {k} lane {i}: {a:?} vs {b:?}"
+                );
+            }
+        }
+        println!("kept factorisation at {reused} of 600 steps, every node held at {held}");
+        assert!(reused > 300 && held > 0, "{reused} {held}");
+        assert_eq!(t.stats().unconverged, 0);
+    }
+
     #[test]
     fn a_slack_tendon_carries_nothing() {
         let mut p = params(3, 1000.0, 0.1, 0.0);
