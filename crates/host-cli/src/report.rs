@@ -337,10 +337,11 @@ pub fn format_table(table: &Table1) -> String {
     );
     let _ = writeln!(
         s,
-        "Dead zone after each reversal ({} drive; input travel before the output moves by \
-         {} deg): {} without compensation, {} with\n",
+        "Dead zone after each reversal ({} drive; input travel over which the output stalls \
+         below slope {}: friction backlash and any tendon slack): {} without \
+         compensation, {} with\n",
         drive_name::as_str(table.drive),
-        metrics::dead_zone::THRESHOLD_DEG,
+        metrics::dead_zone::STALL_GAIN,
         width(table.dead_zone_deg),
         width(table.dead_zone_comp_deg)
     );

@@ -1,38 +1,63 @@
-//! The dead zone after a reversal: how far the input travels after it turns before the
-//! output follows.
+//! The dead zone after a reversal: the input travel over which the output does not follow.
+//!
+//! # What it counts
+//!
+//! Two things hold the output still while the input moves after a reversal:
+//!
+//! - **Friction backlash**, under every drive. The tension profile along the sheath must turn
+//!   over before the distal tension changes: a stick zone moves in from the proximal end after
+//!   the reversal, and the output stays until it reaches the distal end (Kaneko et al. 1991).
+//!   This stall starts at the reversal.
+//! - **Slack**, under a knob-style drive only. Each antagonistic pair moves as one with no
+//!   pretension, so on the way back through straight the released tendon goes slack before its
+//!   antagonist has taken up its own slack: nothing moves the bend over an input span of about
+//!   `(s_a + s_b) / d` (the pair's slack over the moment arm), after the backlash or merged
+//!   with it where the bend is small. Zero-slack control keeps every tendon at `tmin` or above
+//!   and has no such stall.
+//!
+//! Tracker angles alone cannot tell the two apart where they merge, so the figure is their sum:
+//! under zero-slack control it is the backlash alone, and on one plant the knob drive's excess
+//! over it is the slack the paper says driving all four tendons removes.
 //!
 //! # Definition
 //!
 //! The samples `(u_i, y_i)` (input = desired angle on the run's axis, output = measured angle
 //! on that axis, in time order) are cut into the input's monotonic branches, as for the loop
-//! width ([`super::hysteresis`]). Each branch after the first starts at a **reversal** `r` (the
-//! first branch starts where the window does, not at a reversal). Moving in the branch's
-//! direction `s = +1` (rising) or `-1` (falling), the dead zone of that reversal is the input
-//! travel
+//! width ([`super::hysteresis`]). Every branch but the first and the last runs from a
+//! **reversal** `r` to the next (the first starts where the window does; the last ends there,
+//! maybe before its stall). Moving in the branch's direction `s = +1` (rising) or `-1`
+//! (falling), let `u_k` be the input (interpolated linearly between samples) at which the
+//! output first reaches the level `s (y - y_r) >= k h`, `k = 1, 2, ...`, with `h` the step
+//! ([`THRESHOLD_DEG`]), and `u_0 = u_r`. Step `k` takes the input travel `d_k = |u_k - u_{k-1}|`
+//! for the output to move `h`; it **stalls** when its mean slope `h / d_k` is below
+//! [`STALL_GAIN`]. The branch's dead zone is
 //!
-//! `d = |u(t*) - u_r|`, with `t*` the first time after `r` at which `s (y - y_r) >= h`,
+//! `D = sum over stalled steps k of (d_k - h)`,
 //!
-//! the output having moved by the threshold `h` = [`THRESHOLD_DEG`] in the new direction;
-//! `u(t*)` is interpolated linearly between the two samples around the crossing. A reversal
-//! whose branch ends before the output moves by `h` gives no figure (its branch is too short to
-//! tell). The run's dead zone is the mean over its reversals.
+//! the input travel beyond what a unit gain would need. A stall of input width `L` (a backlash
+//! or a dead band) between stretches of gain `g` lies inside one step, which takes `L + h / g`:
+//! it adds `L + h (1/g - 1)`, exactly `L` at unit gain. A branch whose output never reaches
+//! level 1 gives no figure; its last, unfinished step is not counted. The run's dead zone is
+//! the mean over its branches.
 //!
-//! Why a threshold: the tracker's noise (about 0.3 degrees RMS on each angle) moves the output
-//! at once after any reversal, so "the output moves" must mean "moves past the noise": `h` is
-//! about five standard deviations of the difference of two noisy samples. The figure therefore
-//! includes the input travel that a system without any dead zone needs to move its output by
-//! `h` (`h / gain`, 2 degrees at unit gain): a pure backlash of full width `w` after a gain `g`
-//! gives `w + h / g`.
+//! Why a step of `h`: the tracker's noise (about 0.3 degrees RMS on each angle) moves the
+//! output at once after any reversal, so "the output moves" must mean "moves past the noise":
+//! `h` is about five standard deviations of the difference of two noisy samples, and a stalled
+//! step spans more than `h / STALL_GAIN` = 8 degrees of input, several tracker samples at the
+//! paper's speeds.
 
 use super::hysteresis::branches;
 
-/// Output motion (deg) that counts as "the output moved" after a reversal.
+/// Output step (deg) that counts as "the output moved": the level spacing `h`.
 pub const THRESHOLD_DEG: f64 = 2.0;
+
+/// Output-over-input slope below which a step stalls.
+pub const STALL_GAIN: f64 = 0.25;
 
 /// The dead zones of one run's reversals (same unit as the input).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DeadZone {
-    /// Mean input travel after a reversal before the output moved by the threshold.
+    /// Mean over the reversals of the input travel over which the output stalled.
     pub mean: f64,
     /// Largest of them.
     pub max: f64,
@@ -40,42 +65,27 @@ pub struct DeadZone {
     pub reversals: usize,
 }
 
-/// The dead zone of `output` against `input` after each reversal of `input`, with the
-/// threshold `threshold` (same unit as the output; see the module docs). `None` when the
-/// lengths differ, a value is not finite, or no reversal gives a figure.
-pub fn dead_zone(input: &[f64], output: &[f64], threshold: f64) -> Option<DeadZone> {
+/// The dead zone of `output` against `input` after each reversal of `input`, with the level
+/// step `step` (same unit as the output; see the module docs). `None` when the lengths
+/// differ, a value is not finite, or no reversal gives a figure.
+pub fn dead_zone(input: &[f64], output: &[f64], step: f64) -> Option<DeadZone> {
     if input.len() != output.len()
-        || !(threshold.is_finite() && threshold > 0.0)
+        || !(step.is_finite() && step > 0.0)
         || input.iter().chain(output.iter()).any(|v| !v.is_finite())
     {
         return None;
     }
-    let mut zones = Vec::new();
-    for &(start, end, rising) in branches(input).iter().skip(1) {
-        let sign = if rising { 1.0 } else { -1.0 };
-        let (Some(&u_r), Some(&y_r)) = (input.get(start), output.get(start)) else {
-            continue;
-        };
-        let mut prev = (u_r, 0.0);
-        for k in start + 1..=end {
-            let (Some(&u), Some(&y)) = (input.get(k), output.get(k)) else {
-                break;
-            };
-            let moved = sign * (y - y_r);
-            if moved >= threshold {
-                // Linear between the previous sample and this one.
-                let f = if moved > prev.1 {
-                    (threshold - prev.1) / (moved - prev.1)
-                } else {
-                    1.0
-                };
-                let u_cross = prev.0 + f.clamp(0.0, 1.0) * (u - prev.0);
-                zones.push((u_cross - u_r).abs());
-                break;
-            }
-            prev = (u, moved);
-        }
-    }
+    let all = branches(input);
+    // Whole branches only: from a reversal to the next.
+    let whole = all.get(1..all.len().saturating_sub(1)).unwrap_or_default();
+    let zones: Vec<f64> = whole
+        .iter()
+        .filter_map(|&(start, end, rising)| {
+            let u = input.get(start..=end)?;
+            let y = output.get(start..=end)?;
+            branch_dead_zone(u, y, if rising { 1.0 } else { -1.0 }, step)
+        })
+        .collect();
     if zones.is_empty() {
         return None;
     }
@@ -84,6 +94,44 @@ pub fn dead_zone(input: &[f64], output: &[f64], threshold: f64) -> Option<DeadZo
         max: zones.iter().copied().fold(0.0, f64::max),
         reversals: zones.len(),
     })
+}
+
+/// `D` of one branch `(u, y)` in direction `sign`, from its reversal at index 0; `None` when
+/// the output does not reach level 1.
+fn branch_dead_zone(u: &[f64], y: &[f64], sign: f64, step: f64) -> Option<f64> {
+    let (&u_r, &y_r) = (u.first()?, y.first()?);
+    // Inputs at which the output first reaches each level k h, k = 1, 2, ...
+    let mut crossings = vec![u_r];
+    let mut prev = (u_r, 0.0);
+    for (&uk, &yk) in u.iter().zip(y).skip(1) {
+        let moved = sign * (yk - y_r);
+        loop {
+            let level = crossings.len() as f64 * step;
+            if moved < level {
+                break;
+            }
+            let f = if moved > prev.1 {
+                ((level - prev.1) / (moved - prev.1)).clamp(0.0, 1.0)
+            } else {
+                1.0
+            };
+            crossings.push(prev.0 + f * (uk - prev.0));
+        }
+        prev = (uk, moved);
+    }
+    if crossings.len() < 2 {
+        return None;
+    }
+    let stalled = crossings
+        .windows(2)
+        .filter_map(|w| match w {
+            [a, b] => Some((b - a).abs()),
+            _ => None,
+        })
+        .filter(|d| step / d < STALL_GAIN)
+        .map(|d| d - step)
+        .sum();
+    Some(stalled)
 }
 
 #[cfg(test)]
@@ -106,17 +154,85 @@ mod tests {
             .collect()
     }
 
+    /// A dead band of full width `l` (rad of input): `x` less its half width, 0 inside.
+    fn dead_band(x: f64, l: f64) -> f64 {
+        x.signum() * (x.abs() - 0.5 * l).max(0.0)
+    }
+
     #[test]
-    fn a_backlash_shows_its_width_plus_the_threshold_over_the_gain() {
+    fn a_backlash_shows_its_width() {
+        // One stall of width w at each reversal, between stretches of gain g:
+        // D = w + h (1/g - 1) when that step stalls (w + h / g > h / STALL_GAIN), else 0.
         let u = sinusoid(60.0, 2.0, 20_000);
-        for (w, g) in [(20.0, 1.0), (8.0, 0.5), (0.0, 1.0)] {
-            let d = dead_zone(&u, &backlash(&u, w, g), 1.0).unwrap();
-            // Four reversals in two cycles (the first branch starts at the window).
-            assert_eq!(d.reversals, 4);
-            let expect = w + 1.0 / g;
-            assert!((d.mean - expect).abs() < 1e-3, "w {w} g {g}: {d:?}");
-            assert!((d.max - expect).abs() < 1e-3, "w {w} g {g}: {d:?}");
+        let h = 2.0;
+        for (w, g, expect) in [
+            (20.0, 1.0, 20.0),
+            (8.0, 0.5, 10.0),
+            (30.0, 0.3, 30.0 + h * (1.0 / 0.3 - 1.0)),
+            (0.0, 1.0, 0.0),
+            (5.0, 1.0, 0.0),
+        ] {
+            let d = dead_zone(&u, &backlash(&u, w, g), h).unwrap();
+            // Three whole branches in two cycles from zero.
+            assert_eq!(d.reversals, 3);
+            assert!((d.mean - expect).abs() < 0.02, "w {w} g {g}: {d:?}");
+            assert!((d.max - expect).abs() < 0.02, "w {w} g {g}: {d:?}");
         }
+    }
+
+    #[test]
+    fn a_dead_band_adds_its_width_to_the_backlash() {
+        // A backlash of width w, then a dead band of width l around straight, at gain g: each
+        // stalled step adds its stall and h (1/g - 1), D = w + l + steps h (1/g - 1) (without
+        // backlash the first step does not stall).
+        let u = sinusoid(60.0, 2.0, 20_000);
+        let h = 2.0;
+        for (w, l, g, steps) in [
+            (20.0, 10.0, 1.0, 2.0),
+            (20.0, 30.0, 1.0, 2.0),
+            (8.0, 16.0, 0.5, 2.0),
+            (0.0, 12.0, 0.8, 1.0),
+        ] {
+            let y: Vec<f64> = backlash(&u, w, 1.0)
+                .iter()
+                .map(|&z| g * dead_band(z, l))
+                .collect();
+            let d = dead_zone(&u, &y, h).unwrap();
+            let expect = w + l + steps * h * (1.0 / g - 1.0);
+            assert_eq!(d.reversals, 3);
+            // Within an input step between samples (0.04): a crossing interpolated across
+            // the dead band's corner.
+            assert!((d.mean - expect).abs() < 0.02, "w {w} l {l} g {g}: {d:?}");
+            assert!((d.max - expect).abs() < 0.02, "w {w} l {l} g {g}: {d:?}");
+        }
+    }
+
+    #[test]
+    fn noise_on_the_output_moves_the_figure_by_little() {
+        // Tracker-like noise (0.3 RMS, a fixed pseudo-random sequence) on 400 samples per
+        // cycle: a 25-wide backlash reads about 25, with a 30-wide dead band about 55.
+        let u = sinusoid(60.0, 2.0, 800);
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut noise = || {
+            // Sum of four uniforms: near Gaussian, variance 4/12 scaled to 0.3 RMS.
+            let mut acc = 0.0;
+            for _ in 0..4 {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                acc += (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            }
+            acc * 0.3 / (4.0f64 / 12.0).sqrt()
+        };
+        let plain = backlash(&u, 25.0, 1.0);
+        let slack: Vec<f64> = plain.iter().map(|&z| dead_band(z, 30.0)).collect();
+        let noisy = |y: &[f64], n: &mut dyn FnMut() -> f64| -> Vec<f64> {
+            y.iter().map(|v| v + n()).collect()
+        };
+        let d0 = dead_zone(&u, &noisy(&plain, &mut noise), 2.0).unwrap();
+        let d1 = dead_zone(&u, &noisy(&slack, &mut noise), 2.0).unwrap();
+        assert!((d0.mean - 25.0).abs() < 2.0, "{d0:?}");
+        assert!((d1.mean - 55.0).abs() < 2.0, "{d1:?}");
     }
 
     #[test]

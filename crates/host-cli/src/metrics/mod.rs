@@ -29,9 +29,10 @@
 //! desired angle; its width is [`hysteresis::loop_width`]. The table's
 //! `hysteresis_width_deg` is the mean over the runs without compensation.
 //!
-//! The dead zone of a run is the input travel after each reversal of its desired angle before
-//! the measured angle on the run's axis has moved by [`dead_zone::THRESHOLD_DEG`] in the new
-//! direction, averaged over the run's reversals ([`dead_zone::dead_zone`]). The table's
+//! The dead zone of a run is the input travel after each reversal of its desired angle over
+//! which the measured angle on the run's axis does not follow (slope below
+//! [`dead_zone::STALL_GAIN`]): friction backlash under every drive, plus the slack of a
+//! knob-style drive; averaged over the run's reversals ([`dead_zone::dead_zone`]). The table's
 //! `dead_zone_deg` is the mean over the runs without compensation, `dead_zone_comp_deg` over
 //! those with. Every run of a table has the same drive ([`Table1::drive`]): zero-slack control
 //! or the conventional knob-style drive, whose slack shows here.
@@ -506,12 +507,11 @@ mod tests {
         assert!(t.comp.angle_mae_deg < 1e-6);
         assert!((t.reduction_pct.angle - 100.0).abs() < 1e-6);
         assert!((t.hysteresis_width_deg - 20.0).abs() < 1e-6);
-        // After each reversal the input travels the play's width, then the threshold.
+        // After each reversal the output stalls over the play's width.
         let dz = r.dead_zone.unwrap();
-        let expect = 20.0 + dead_zone::THRESHOLD_DEG;
-        assert!((dz.mean.to_degrees() - expect).abs() < 0.05, "{dz:?}");
-        assert!((t.dead_zone_deg - expect).abs() < 0.05, "{t:?}");
-        assert!((t.dead_zone_comp_deg - dead_zone::THRESHOLD_DEG).abs() < 0.05);
+        assert!((dz.mean.to_degrees() - 20.0).abs() < 0.05, "{dz:?}");
+        assert!((t.dead_zone_deg - 20.0).abs() < 0.05, "{t:?}");
+        assert!(t.dead_zone_comp_deg.abs() < 1e-9, "{t:?}");
         assert_eq!(t.drive, DriveMode::ZeroSlack);
         assert!(t.hysteresis_width_comp_deg.abs() < 1e-6);
         assert_eq!(t.runs.len(), 2);
