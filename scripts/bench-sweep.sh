@@ -4,7 +4,7 @@
 # speed-up and the load average beside them (the machine is shared: measure when it is quiet).
 #
 #   scripts/bench-sweep.sh            # 16 runs of 12 s of board time each (in process)
-#   RUNS=32 scripts/bench-sweep.sh
+#   RUNS=32 ROUNDS=5 scripts/bench-sweep.sh
 #
 # The Dask figure needs the test venv (scripts/test-python.sh, which installs dask[distributed]);
 # without it that line is skipped.
@@ -13,6 +13,7 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 RUNS="${RUNS:-16}"
+ROUNDS="${ROUNDS:-3}"
 WORK="$(mktemp -d)"
 trap 'rm -rf "$WORK"' EXIT
 
@@ -37,15 +38,26 @@ rate() {
     sed -n 's/.*(\([0-9.]*\) runs\/s).*/\1/p'
 }
 
-echo "sweep of $RUNS runs (12 s of board time each), $(nproc) cores"
-declare -A R
-for t in 1 2; do
-    "$BIN" sweep "$WORK/bench.toml" --threads "$t" --out "$WORK/t$t" --no-progress > "$WORK/t$t.txt"
-    R[$t]="$(rate < "$WORK/t$t.txt")"
-    printf '  %d worker thread(s): %s runs/s   (load average %s)\n' "$t" "${R[$t]}" \
-        "$(cut -d' ' -f1-3 /proc/loadavg)"
+# 1 and 2 threads interleaved, ROUNDS times, so both see the same load; beside each figure the
+# CPU the sweep got (user + system over wall time, 100 % = one core): where 2 threads get no
+# more CPU than 1, the machine's load limits the ratio, not the sweep.
+echo "sweep of $RUNS runs (12 s of board time each), $(nproc) cores, $ROUNDS rounds"
+TIMEFORMAT='%R %U %S'
+declare -A SUM=([1]=0 [2]=0)
+for round in $(seq 1 "$ROUNDS"); do
+    for t in 1 2; do
+        load="$(cut -d' ' -f1-3 /proc/loadavg)"
+        rm -rf "$WORK/t$t"
+        { time "$BIN" sweep "$WORK/bench.toml" --threads "$t" --out "$WORK/t$t" --no-progress \
+            > "$WORK/t$t.txt"; } 2> "$WORK/time$t.txt"
+        r="$(rate < "$WORK/t$t.txt")"
+        cpu="$(awk '{printf "%.0f", 100 * ($2 + $3) / $1}' "$WORK/time$t.txt")"
+        SUM[$t]="$(python3 -c "print(${SUM[$t]} + $r)")"
+        printf '  round %d, %d worker thread(s): %s runs/s, CPU %s %%   (load average %s)\n' \
+            "$round" "$t" "$r" "$cpu" "$load"
+    done
 done
-python3 -c "print(f'  2 threads / 1 thread: {${R[2]} / ${R[1]}:.2f}x (target >= 1.7x)')"
+python3 -c "print(f'  2 threads / 1 thread, mean of the rounds: {${SUM[2]} / ${SUM[1]}:.2f}x (target >= 1.7x)')"
 
 PY="$ROOT/.venv/bin/python"
 if [ -x "$PY" ] && "$PY" -c 'import zeroslack, dask.distributed' 2>/dev/null; then
