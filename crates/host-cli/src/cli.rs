@@ -294,6 +294,18 @@ impl CompensatorArgs {
         }
     }
 
+    /// Whether `cal` holds fitted hysteresis models for both axes; `--compensator fitted`
+    /// without them is an input error (exit code 2) naming the flag.
+    pub fn fitted_models(&self, cal: &zeroslack_core::CatheterParams<4>) -> Result<bool, CliError> {
+        let fitted = cal.hysteresis.iter().all(|h| h.model.is_some());
+        if self.compensator == Some(CompensatorKind::Fitted) && !fitted {
+            return Err(CliError::input(
+                "--compensator fitted: the calibration holds no fitted hysteresis model for both axes (give --calibration FILE written by zeroslack calibrate)",
+            ));
+        }
+        Ok(fitted)
+    }
+
     /// The directional compensator for a catheter calibrated as `cal`: the measured backlash
     /// when the calibration holds it for both axes and `--comp-width-deg` is not given, else
     /// the constant width.

@@ -47,8 +47,10 @@ pub const PAPER_REDUCTION: Reduction = Reduction {
 /// Runs recovered from a log, ready for [`metrics::table1`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoggedRuns {
-    /// The runs, in log order.
+    /// The runs without a compensator or with the directional one, in log order.
     pub runs: Vec<metrics::Run>,
+    /// The runs with the fitted compensator (marker `compensator = "fitted"`), in log order.
+    pub fitted: Vec<metrics::Run>,
     /// Board time the runs span (s).
     pub simulated_s: f64,
     /// Wall time the runs took (s), when every run logged it.
@@ -91,6 +93,7 @@ pub fn runs_from_log(log: &Log) -> Result<LoggedRuns, CliError> {
         .max()
         .unwrap_or(0);
     let mut runs = Vec::new();
+    let mut fitted = Vec::new();
     let mut simulated_s = 0.0;
     let mut wall: Option<f64> = Some(0.0);
     let starts: Vec<&(u64, RunMarker)> = log
@@ -157,7 +160,12 @@ pub fn runs_from_log(log: &Log) -> Result<LoggedRuns, CliError> {
                 quaternion: r.quaternion_wxyz,
             })
             .collect();
-        runs.push(metrics::Run {
+        let into = if m.compensator == crate::experiment::FITTED_DESCRIPTION {
+            &mut fitted
+        } else {
+            &mut runs
+        };
+        into.push(metrics::Run {
             axis: m.axis,
             trial: m.trial,
             compensated: m.compensated,
@@ -170,6 +178,7 @@ pub fn runs_from_log(log: &Log) -> Result<LoggedRuns, CliError> {
     }
     Ok(LoggedRuns {
         runs,
+        fitted,
         simulated_s,
         wall_s: wall,
         warnings,
@@ -410,8 +419,12 @@ pub fn compute(log_path: &Path) -> Result<Report, CliError> {
     )
     .map_err(CliError::input)?;
     let logged = runs_from_log(&log)?;
-    let table = metrics::table1(&logged.runs)
-        .map_err(|e| CliError::input(format!("{}: {e}", log_path.display())))?;
+    let table = if logged.fitted.is_empty() {
+        metrics::table1(&logged.runs)
+    } else {
+        metrics::table1_with_fitted(&logged.runs, &logged.fitted)
+    }
+    .map_err(|e| CliError::input(format!("{}: {e}", log_path.display())))?;
     Ok(Report { table, logged })
 }
 
@@ -428,10 +441,14 @@ pub fn run<'w>(
         let _ = writeln!(err, "warning: {w}");
     }
     let on = logged.runs.iter().filter(|r| r.compensated).count();
+    let fitted = match logged.fitted.len() {
+        0 => String::new(),
+        n => format!(", {n} with the fitted compensator"),
+    };
     let header = format!(
-        "{}: {} runs ({} without, {} with compensation), {:.1} s of board time\n",
+        "{}: {} runs ({} without, {} with compensation{fitted}), {:.1} s of board time\n",
         options.log.display(),
-        logged.runs.len(),
+        logged.runs.len() + logged.fitted.len(),
         logged.runs.len() - on,
         on,
         logged.simulated_s

@@ -62,6 +62,7 @@ pub fn resample(points: &[TrajectoryPoint], tick_hz: u32) -> Result<Vec<[f64; 2]
 /// Runs the stream; returns the lines to print.
 pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<String, CliError> {
     let cal = open::calibration(&args.board)?;
+    args.compensation.fitted_models(&cal)?;
     let envelope = trajectory_csv::bending_envelope(cal.max_bending_angle);
     let points = trajectory_csv::read_with(&args.trajectory, &envelope)
         .map_err(|e| CliError::input(e.to_string()))?;

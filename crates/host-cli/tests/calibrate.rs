@@ -60,6 +60,35 @@ fn implied_kb(
     (l0 * sp + cp * kb - l0 * sc) / cc
 }
 
+/// The stretch of a tendon per unit tension at its distal end, relative to the stretch of a
+/// frictionless one (`int T(s) ds / (T_tip L_t)`), when its whole sheath slips toward the
+/// motor (`dir = 1`: pulled, `T(s) = T_tip exp(mu Phi(s))`) or toward the tip (`dir = -1`),
+/// `Phi(s)` the wrap of the shaft's routing between `s` and the bending section; the
+/// section and the handle's free length carry `T_tip` and `T_tip exp(dir mu Phi)`.
+fn sheath_factor(plant: &PlantConfig, tendon: usize, dir: f64) -> f64 {
+    let mu = plant.sheath.friction_coefficient[tendon];
+    let lt = plant.tendons.length_m[tendon];
+    let pieces = &plant.shaft.routing[0].pieces;
+    let shaft = plant.shaft.length_mm * 1e-3;
+    let total_wrap: f64 = pieces.iter().map(|p| p.bend_deg.abs().to_radians()).sum();
+    let mut phi = total_wrap;
+    let mut s = 0.0;
+    let mut sum = (lt - shaft - plant.catheter.length_mm * 1e-3) * (dir * mu * phi).exp();
+    let n = 2000;
+    for p in pieces {
+        let len = p.length_mm * 1e-3;
+        let rate = p.bend_deg.abs().to_radians() / len;
+        for _ in 0..n {
+            let ds = len / n as f64;
+            sum += ds * (dir * mu * (phi - 0.5 * rate * ds)).exp();
+            phi -= rate * ds;
+        }
+        s += len;
+    }
+    sum += (shaft - s).max(0.0) + plant.catheter.length_mm * 1e-3;
+    sum / lt
+}
+
 /// `zeroslack calibrate ARGS` in process, with [`SHORT`] runs unless `full`.
 fn calibrate_full(
     args: &[&str],
@@ -124,14 +153,12 @@ fn experiment_json(dir: &Path, calibration: Option<&Path>, name: &str) -> serde_
     host_cli::experiment::run_command(&a, false, &AtomicBool::new(false)).unwrap()
 }
 
-#[test]
-#[ignore = "fails on the converged capstan-friction plant: the identified bending stiffness is 0.41x what the plant implies (the sheath passes a fraction of the pulled tension to the tip); identification must model the transmission (open work of the calibration issue)"]
-fn calibration_identifies_the_plant_and_its_fitted_compensator_is_not_worse_than_none() {
-    let dir = tmp_dir("calibrate");
+/// `zeroslack calibrate` with its default plan (60 and 30 deg at 8 and 2 s periods, two
+/// iterations) on the default plant, writing `cal.toml` and `cal.mcap` into `dir`.
+fn default_calibration(dir: &Path) -> CalibrateReport {
     let cal = dir.join("cal.toml");
     let log = dir.join("cal.mcap");
-    // The default plan: 60 and 30 deg at 8 and 2 s periods, two iterations.
-    let r = calibrate_full(
+    calibrate_full(
         &[
             "--write-calibration",
             cal.to_str().unwrap(),
@@ -141,7 +168,14 @@ fn calibration_identifies_the_plant_and_its_fitted_compensator_is_not_worse_than
         false,
         true,
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_none() {
+    let dir = tmp_dir("calibrate");
+    let r = default_calibration(&dir);
+    let (cal, log) = (dir.join("cal.toml"), dir.join("cal.mcap"));
     let its = &r.outcome.iterations;
     assert_eq!(its.len(), 2, "{}", r.text);
     let plant = PlantConfig::default();
@@ -166,27 +200,14 @@ fn calibration_identifies_the_plant_and_its_fitted_compensator_is_not_worse_than
     );
     let file: toml::Table = toml::from_str(&text).unwrap();
     let identified = file["identified"].as_table().unwrap();
-    for (axis, key) in ["kb_x_nm2", "kb_y_nm2"].iter().enumerate() {
-        let e = identified[*key].as_table().unwrap();
-        let (lo, hi) = (
+    for key in ["kb_x_nm2", "kb_y_nm2", "l0_m", "layout_rotation_deg"] {
+        let e = identified[key].as_table().unwrap();
+        let (lo, v, hi) = (
             e["ci95_low"].as_float().unwrap(),
+            e["value"].as_float().unwrap(),
             e["ci95_high"].as_float().unwrap(),
         );
-        let want = implied_kb(
-            &plant,
-            &CatheterParams::default(),
-            axis,
-            60f64.to_radians() / 2.0,
-        );
-        eprintln!(
-            "{key}: identified {:.4e} [{lo:.4e}, {hi:.4e}], the plant implies {want:.4e} ({:+.1} %)",
-            p.kb[axis],
-            100.0 * (p.kb[axis] / want - 1.0)
-        );
-        assert!(
-            lo <= want && want <= hi,
-            "{key}: {want} outside [{lo}, {hi}]"
-        );
+        assert!(lo <= v && v <= hi, "{key}: {v} outside [{lo}, {hi}]");
     }
     assert!(file["residuals"].as_table().unwrap().len() >= 4);
     // Two runs per axis and iteration in the log, each with a start and an end marker.
@@ -217,8 +238,55 @@ fn calibration_identifies_the_plant_and_its_fitted_compensator_is_not_worse_than
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The identified `Kb` is a controller parameter: the stiffness that, with the controller's
+/// frictionless tendons, gives the plant's displacement per curvature `a = l0 S + c Kb`. The
+/// plant's sheath stretches each tendon by `F c T_tip` instead of `c T_tip` ([`sheath_factor`]:
+/// `F` = 2.69 pulled, 0.53 released on the default routing), so the reference depends on
+/// which `F` the identified static gain sees; the figures are printed for both.
 #[test]
-#[ignore = "fails on the converged capstan-friction plant: a 15 deg rotation is identified as 21 deg (open work of the calibration issue)"]
+#[ignore = "measured on the capstan-sheath plant: identified Kb_x 4.73e-4 [4.61e-4, 4.84e-4] N m^2; the frictionless reference 1.91e-4, with the sheath's full-slip factor 5.15e-4 (pulled, F 2.69) or 3.08e-4 (mean over direction, F 1.61); in displacement per curvature (the observable) +21.4 % from the frictionless, -2.6 % from the pulled and +11.5 % from the mean reference: identification does not yet model the direction-dependent transmission"]
+fn the_identified_stiffness_is_what_the_plant_implies() {
+    let dir = tmp_dir("calibrate-kb");
+    let r = default_calibration(&dir);
+    let plant = PlantConfig::default();
+    let p = &r.outcome.params;
+    let text = std::fs::read_to_string(dir.join("cal.toml")).unwrap();
+    let file: toml::Table = toml::from_str(&text).unwrap();
+    let identified = file["identified"].as_table().unwrap();
+    let cal = CatheterParams::default();
+    for (axis, key) in ["kb_x_nm2", "kb_y_nm2"].iter().enumerate() {
+        let e = identified[*key].as_table().unwrap();
+        let (lo, hi) = (
+            e["ci95_low"].as_float().unwrap(),
+            e["ci95_high"].as_float().unwrap(),
+        );
+        let want = implied_kb(&plant, &cal, axis, 60f64.to_radians() / 2.0);
+        let (up, down) = (
+            sheath_factor(&plant, 1, 1.0),
+            sheath_factor(&plant, 1, -1.0),
+        );
+        let (s, c) = host_cli::calibrate::identify::axis_terms(p, axis);
+        let a = |kb: f64| p.l0 * s + c * kb;
+        eprintln!(
+            "{key}: identified {:.4e} [{lo:.4e}, {hi:.4e}]; the plant implies {want:.4e} frictionless, {:.4e} pulled (F {up:.3}), {:.4e} mean (F {:.3}); displacement per curvature {:+.1} % / {:+.1} % / {:+.1} %",
+            p.kb[axis],
+            want * up,
+            want * 0.5 * (up + down),
+            0.5 * (up + down),
+            100.0 * (a(p.kb[axis]) / a(want) - 1.0),
+            100.0 * (a(p.kb[axis]) / a(want * up) - 1.0),
+            100.0 * (a(p.kb[axis]) / a(want * 0.5 * (up + down)) - 1.0),
+        );
+        assert!(
+            lo <= want && want <= hi,
+            "{key}: {want} outside [{lo}, {hi}]"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+#[ignore = "measured on the capstan-sheath plant: the first iteration (nominal Kb) finds 14.7 deg, but once Kb is raised 2.4x to absorb the sheath's pulled transmission the couplings that remain move the rotation to 20.8 deg after 3 iterations (Kb 4.7e-4, not converged, change 21 %): the controller's one compliance per tendon cannot hold the direction-dependent transmission"]
 fn a_rotated_tendon_layout_is_identified() {
     let dir = tmp_dir("calibrate-rot");
     let mut plant = PlantConfig::default();
@@ -261,6 +329,105 @@ fn a_rotated_tendon_layout_is_identified() {
     assert!((found - 15.0).abs() < 0.75, "rotation {found} deg");
     let antisym = |i: &calibrate::Iteration| (i.ap.coupling - i.rl.coupling).abs();
     assert!(antisym(last) < 0.1 * antisym(first), "{first:?}\n{last:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The nominal calibration with a two-play model per axis of unit static gain, as
+/// `zeroslack calibrate` writes it.
+fn fitted_calibration(dir: &Path) -> std::path::PathBuf {
+    let mut p = CatheterParams::<4>::default();
+    let mut thresholds_rad = [0.0; zeroslack_core::hysteresis::MAX_PLAYS];
+    let mut weights = thresholds_rad;
+    thresholds_rad[..2].copy_from_slice(&[2f64.to_radians(), 4f64.to_radians()]);
+    weights[..2].copy_from_slice(&[0.4, 0.4]);
+    let m = zeroslack_core::hysteresis::PiModel {
+        offset_rad: 0.0,
+        linear: 0.2,
+        thresholds_rad,
+        weights,
+        count: 2,
+        rate_lag_s: 0.0,
+    };
+    m.validate().unwrap();
+    // The backlash of the same loop, 2.4 deg each way (the file holds both or neither).
+    let b = zeroslack_core::hysteresis::Backlash {
+        rising_rad: 2.4f64.to_radians(),
+        falling_rad: 2.4f64.to_radians(),
+    };
+    for h in p.hysteresis.iter_mut() {
+        h.model = Some(m);
+        h.backlash = Some(b);
+    }
+    let path = dir.join("fitted.toml");
+    let text = host_cli::calibration_file::to_toml(&p, &Default::default(), "test").unwrap();
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn the_report_gives_the_fitted_runs_their_own_row() {
+    let dir = tmp_dir("calibrate-report");
+    let cal = fitted_calibration(&dir);
+    let json = experiment_json(&dir, Some(&cal), "fitted");
+    let report = host_cli::report::compute(&dir.join("fitted.mcap")).unwrap();
+    assert_eq!(report.logged.fitted.len(), 2);
+    assert_eq!(report.logged.runs.len(), 4);
+    let t = &report.table;
+    let fitted = t.fitted.expect("a fitted row");
+    for (row, key) in [(t.no_comp, "no_comp"), (t.comp, "comp"), (fitted, "fitted")] {
+        let want = json[key]["angle_mae_deg"].as_f64().unwrap();
+        assert!(
+            (row.angle_mae_deg - want).abs() < 1e-3,
+            "{key}: {row:?} {json}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn stream_runs_the_fitted_compensator_and_refuses_it_without_a_model() {
+    let dir = tmp_dir("calibrate-stream");
+    let cal = fitted_calibration(&dir);
+    let traj = dir.join("bend.csv");
+    std::fs::write(&traj, "t_s,ap_deg,rl_deg\n0,0,0\n2,40,0\n3,40,0\n5,0,0\n").unwrap();
+    let out = dir.join("stream.mcap");
+    let stream = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_zeroslack"))
+            .arg("stream")
+            .arg(&traj)
+            .args(["--compensator", "fitted", "--no-progress", "--out"])
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = stream(&[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--compensator fitted"));
+    assert!(!out.exists());
+    let o = stream(&["--calibration", cal.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let l = Log::read(&out).unwrap();
+    assert!(!l.truncated);
+    assert_eq!(l.states.last().unwrap().1.state, "holding");
+    // The inverse of `w0 x + 0.4 (x -+ 2 deg) + 0.4 (x -+ 4 deg)` once both plays engage:
+    // the command leads the desired angle by 2.4 deg rising and lags it by 2.4 deg falling.
+    let lead = |lo: f64, hi: f64, rising: bool| {
+        let d: Vec<f64> = l
+            .targets
+            .windows(2)
+            .filter(|w| {
+                let (a, b) = (w[0].1.desired_ap_deg, w[1].1.desired_ap_deg);
+                (lo..hi).contains(&b) && (b > a) == rising && (b - a).abs() > 1e-6
+            })
+            .map(|w| w[1].1.commanded_ap_deg - w[1].1.desired_ap_deg)
+            .collect();
+        assert!(!d.is_empty());
+        d.iter().sum::<f64>() / d.len() as f64
+    };
+    let (up, down) = (lead(10.0, 35.0, true), lead(5.0, 30.0, false));
+    assert!((up - 2.4).abs() < 0.1, "rising lead {up} deg");
+    assert!((down + 2.4).abs() < 0.1, "falling lead {down} deg");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -227,7 +227,9 @@ def test_the_log_goes_where_it_is_told_and_nowhere_else(
 def test_the_result_is_the_typed_dict(experiment: Experiment) -> None:
     r = experiment.result
     hints = typing.get_type_hints(zs.ExperimentResult)
-    assert set(r) == set(hints) == zs.ExperimentResult.__required_keys__
+    assert set(r) == zs.ExperimentResult.__required_keys__
+    assert set(hints) - set(r) == zs.ExperimentResult.__optional_keys__
+    assert zs.ExperimentResult.__optional_keys__ == {"fitted", "fitted_reduction_pct"}
     row_keys = set(typing.get_type_hints(zs.ErrorRow))
     assert set(r["no_comp"]) == set(r["comp"]) == row_keys
     assert set(r["reduction_pct"]) == set(typing.get_type_hints(zs.Reduction))
@@ -241,6 +243,49 @@ def test_the_result_is_the_typed_dict(experiment: Experiment) -> None:
         assert isinstance(r[key], float), key
     assert isinstance(r["log_bytes"], int) and isinstance(r["log"], str)
     assert isinstance(r["board"], str)
+
+
+#: A calibration with the defaults' values and one fitted play model per axis (unit static
+#: gain), in the file format ``zeroslack calibrate`` writes.
+FITTED_CALIBRATION = """version = 2
+l0_m = 0.060
+kb_nm2 = [2.0e-4, 2.0e-4]
+dx_m = [1.2e-3, 0.0, -1.2e-3, 0.0]
+dy_m = [0.0, 1.2e-3, 0.0, -1.2e-3]
+lt_m = [1.0, 1.0, 1.0, 1.0]
+kt_n = [6300.0, 6300.0, 6300.0, 6300.0]
+tmin_n = 0.5
+tmax_n = 30.0
+spool_ratio = 3.0
+stroke_m = 0.080
+motor_force_max_n = 10.0
+max_bending_angle_deg = 160.0
+"""
+FITTED_AXIS = """backlash_rising_deg = 4.0
+backlash_falling_deg = 4.0
+pi_offset_deg = 0.0
+pi_linear = 0.2
+pi_thresholds_deg = [2.0, 4.0]
+pi_weights = [0.4, 0.4]
+pi_rate_lag_s = 0.0
+"""
+
+
+def test_a_fitted_calibration_adds_the_fitted_row(tmp_path: pathlib.Path) -> None:
+    cal = tmp_path / "cal.toml"
+    cal.write_text(FITTED_CALIBRATION + "[ap]\n" + FITTED_AXIS + "[rl]\n" + FITTED_AXIS)
+    r = zs.run_experiment(
+        **{**SHORT_EXPERIMENT, "cycles": 1}, calibration=cal, out=tmp_path / "fitted.mcap"
+    )
+    hints = typing.get_type_hints(zs.ExperimentResult)
+    assert set(r) == set(hints)
+    assert set(r["fitted"]) == set(r["no_comp"]) == ROW_KEYS
+    assert set(r["fitted_reduction_pct"]) == set(typing.get_type_hints(zs.Reduction))
+    for key, red in (("angle_mae_deg", "angle"), ("position_mae_mm", "position")):
+        none, fitted = r["no_comp"][key], r["fitted"][key]
+        assert r["fitted_reduction_pct"][red] == pytest.approx(100.0 * (none - fitted) / none)
+    # A third condition: without, directional and fitted runs of the one AP trial.
+    assert len(r["runs"]) == 3
 
 
 def test_the_experiment_releases_the_gil(tmp_path: pathlib.Path) -> None:

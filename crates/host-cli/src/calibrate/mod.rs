@@ -39,8 +39,10 @@
 //! `g = a_c l0 / (a_p l0_c)`, so the plant's `a_p` follows and `Kb = (a_p - l0 S) / c` in one
 //! step ([`identify::stiffness_for_gain`]), at most a factor of 2 per iteration.
 //!
-//! **Layout.** `dphi = atan2((c_ap - c_rl) / 2, (g_ap + g_rl) / 2)` is added to the rotation of
-//! the initial layout: `(dx_i, dy_i) <- R(phi) (dx_i, dy_i)_0`.
+//! **Layout.** `dphi = atan2((c_ap - c_rl) / 2, (g_ap + g_rl) / 2)`, the in-phase couplings `c`
+//! over the in-phase gains `g` (`cov / var` both: the loop lowers both slopes alike, so the
+//! ratio stays the rotation's tangent), is added to the rotation of the initial layout:
+//! `(dx_i, dy_i) <- R(phi) (dx_i, dy_i)_0`.
 //!
 //! **Stop** when every relative change (`Kb` per axis, `l0`, `dphi`) is below `--tolerance`,
 //! or after `--iterations`. The file holds the last update, with the last iteration's
@@ -215,10 +217,12 @@ impl Iteration {
     /// The printed line.
     pub fn line(&self) -> String {
         format!(
-            "iter {}: static gain ap {:.4} rl {:.4} (plays {} {}, rate lag {:.3} {:.3} s, held-out RMS {:.2} {:.2} deg)  coupling ap->rl {:+.4} rl->ap {:+.4}  Kb [{:.4e}, {:.4e}] N m^2  l0 {:.2} mm  rotation {:+.3} deg  angle MAE {:.2} deg  -> Kb [{:.4e}, {:.4e}] l0 {:.2} mm rotation {:+.3} deg (change {:.2} %)",
+            "iter {}: static gain ap {:.4} rl {:.4}, in-phase {:.4} {:.4} (plays {} {}, rate lag {:.3} {:.3} s, held-out RMS {:.2} {:.2} deg)  coupling ap->rl {:+.4} rl->ap {:+.4}  Kb [{:.4e}, {:.4e}] N m^2  l0 {:.2} mm  rotation {:+.3} deg  angle MAE {:.2} deg  -> Kb [{:.4e}, {:.4e}] l0 {:.2} mm rotation {:+.3} deg (change {:.2} %)",
             self.index,
             self.models[0].model.static_gain(),
             self.models[1].model.static_gain(),
+            self.ap.gain,
+            self.rl.gain,
             self.models[0].model.count,
             self.models[1].model.count,
             self.models[0].model.rate_lag_s,
@@ -471,9 +475,9 @@ pub fn calibrate<T: Transport>(
             })?;
             *kb = found.clamp(*kb / MAX_KB_STEP, *kb * MAX_KB_STEP);
         }
-        // The rotation from the couplings, with the gains the hysteresis leaves unbiased.
-        let dphi = (0.5 * (ap.coupling - rl.coupling))
-            .atan2(0.5 * (ap_model.model.static_gain() + rl_model.model.static_gain()));
+        // The rotation from the in-phase couplings over the in-phase gains: the loop biases
+        // both slopes alike, so their ratio is the rotation's tangent.
+        let dphi = rotation_error(&ap, &rl);
         let next_rotation = rotation + dphi;
         let change = next_kb
             .iter()
@@ -512,7 +516,6 @@ pub fn calibrate<T: Transport>(
             break;
         }
     }
-    let _ = rotation_error;
     let end_tick = board.board_tick().unwrap_or(0);
     let status = board.status()?;
     rec.status(log, end_tick, &status, board.retransmissions())?;

@@ -36,13 +36,8 @@ fn failure(e: ExperimentError) -> CliError {
 /// `cal` holds fitted hysteresis models for both axes each trial also runs the fitted
 /// compensator. `--compensator fitted` without them is refused (exit code 2).
 pub fn plan(args: &ExperimentArgs, cal: &CatheterParams<4>) -> Result<Plan, CliError> {
-    let fitted = cal.hysteresis.iter().all(|h| h.model.is_some());
+    let fitted = args.compensation.fitted_models(cal)?;
     let compensator = match args.compensation.compensator {
-        Some(CompensatorKind::Fitted) if !fitted => {
-            return Err(CliError::input(
-                "--compensator fitted: the calibration holds no fitted hysteresis model for both axes (give --calibration FILE written by zeroslack calibrate)",
-            ));
-        }
         Some(CompensatorKind::None) => CompensatorConfig::None,
         _ => args.compensation.directional(cal),
     };

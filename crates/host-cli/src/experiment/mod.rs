@@ -363,6 +363,10 @@ fn interrupt<T: Transport>(
     Err(ExperimentError::Interrupted)
 }
 
+/// The run marker's compensator description of the fitted compensator: what the report sorts
+/// its runs by.
+pub const FITTED_DESCRIPTION: &str = "fitted prandtl-ishlinskii inverse";
+
 /// `none`, or `directional width=20deg deadband=0.5deg ramp=0s`.
 pub fn describe(c: &CompensatorConfig) -> String {
     match c {
@@ -376,7 +380,7 @@ pub fn describe(c: &CompensatorConfig) -> String {
             width.to_degrees(),
             deadband.to_degrees()
         ),
-        CompensatorConfig::Fitted => "fitted prandtl-ishlinskii inverse".to_owned(),
+        CompensatorConfig::Fitted => FITTED_DESCRIPTION.to_owned(),
         CompensatorConfig::Measured { deadband, ramp_s } => format!(
             "directional measured-backlash deadband={:.3}deg ramp={ramp_s}s",
             deadband.to_degrees()

@@ -57,8 +57,8 @@ class RunResult(ErrorRow):
     dead_zone_deg: Optional[float]
 
 
-class ExperimentResult(TypedDict):
-    """What ``run_experiment`` returns: the document ``zeroslack experiment --json`` writes."""
+class _ExperimentKeys(TypedDict):
+    """The keys every ``ExperimentResult`` has."""
 
     #: Table 1 without compensation, pooled over the runs.
     no_comp: ErrorRow
@@ -91,3 +91,17 @@ class ExperimentResult(TypedDict):
     log_bytes_per_tick: float
     #: The board: ``"in-process simulator"`` or its address.
     board: str
+
+
+class ExperimentResult(_ExperimentKeys, total=False):
+    """What ``run_experiment`` returns: the document ``zeroslack experiment --json`` writes.
+
+    ``fitted`` and ``fitted_reduction_pct`` are there only when the calibration (from
+    ``zeroslack calibrate``) holds a fitted hysteresis model for both axes: each trial then
+    also runs the fitted compensator, a third condition beside ``no_comp`` and ``comp``.
+    """
+
+    #: Table 1 with the fitted compensator (the keys of ``no_comp``).
+    fitted: ErrorRow
+    #: MAE reductions with the fitted compensator against none (%).
+    fitted_reduction_pct: Reduction
