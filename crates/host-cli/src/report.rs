@@ -49,7 +49,8 @@ pub const PAPER_REDUCTION: Reduction = Reduction {
 pub struct LoggedRuns {
     /// The runs without a compensator or with the directional one, in log order.
     pub runs: Vec<metrics::Run>,
-    /// The runs with the fitted compensator (marker `compensator = "fitted"`), in log order.
+    /// The runs with the fitted compensator (marker [`crate::experiment::FITTED_DESCRIPTION`]), in
+    /// log order.
     pub fitted: Vec<metrics::Run>,
     /// Board time the runs span (s).
     pub simulated_s: f64,
