@@ -281,9 +281,10 @@ def test_a_fitted_calibration_adds_the_fitted_row(tmp_path: pathlib.Path) -> Non
     assert set(r) == set(hints)
     assert set(r["fitted"]) == set(r["no_comp"]) == ROW_KEYS
     assert set(r["fitted_reduction_pct"]) == set(typing.get_type_hints(zs.Reduction))
+    m: Mapping[str, Any] = r
     for key, red in (("angle_mae_deg", "angle"), ("position_mae_mm", "position")):
-        none, fitted = r["no_comp"][key], r["fitted"][key]
-        assert r["fitted_reduction_pct"][red] == pytest.approx(100.0 * (none - fitted) / none)
+        none, fitted = m["no_comp"][key], m["fitted"][key]
+        assert m["fitted_reduction_pct"][red] == pytest.approx(100.0 * (none - fitted) / none)
     # A third condition: without, directional and fitted runs of the one AP trial.
     assert len(r["runs"]) == 3
 
