@@ -137,13 +137,73 @@ fn without_the_floor_the_guard_would_trip_on_friction_and_with_it_still_trips_on
     let r = rest(&mut b, 3_000, off.tension_low_ticks);
     println!("tension floor off: after the sinusoid at rest: {r:?}");
 
-    // Floor on, a tendon that reads 2 N low at rest: the floor pulls to its travel limit
+    // Floor on, a tendon that reads 3 N low at rest (9 N of tension, more than its travel can pull): the floor pulls to its travel limit
     // and cannot restore it; the guard latches TensionLow.
     let on = FirmwareConfig::default();
     let mut b = board(on);
     let mut faults = SensorFaults::default();
-    faults.force_offset_n[2] = -2.0;
+    faults.force_offset_n[2] = -3.0;
     b.transport_mut().sim_mut().set_sensor_faults(faults);
-    let r = rest(&mut b, 3_000, 0);
+    // The floor's travel at its rate, then the guard's allowance, with a margin.
+    let r = rest(&mut b, 5_000, 0);
+    println!(
+        "a sensor reading 3 N low at rest: floor {:.3} mm, tip moved {:.2} deg before {:?}",
+        r.max_floor_m * 1e3,
+        r.max_drift_rad.to_degrees(),
+        r.fault
+    );
     assert_eq!(r.fault, Some(FaultKind::TensionLow { motor: 2 }), "{r:?}");
+}
+
+/// The paper's sinusoid on AP cut off after `ticks` of it (a host that dies mid-motion): the
+/// board holds the last point it got, moving at up to the sinusoid's peak rate.
+fn sinusoid_cut(b: &mut Board<InProcess>, ticks: usize) {
+    let plan = Plan::default();
+    let targets = per_tick(&plan.sinusoid(Axis::Ap).unwrap(), b.tick_hz());
+    let lead = b.stream_lead(plan.lead_ticks);
+    b.stream(&targets[..ticks.min(targets.len())], lead, |b| {
+        b.inbox.telemetry.clear();
+        b.inbox.events.clear();
+        true
+    })
+    .unwrap();
+    b.wait_for(BoardState::Holding, 5_000).unwrap();
+}
+
+#[test]
+fn a_host_lost_mid_motion_leaves_the_board_holding_within_the_floors_travel() {
+    // Cut at every second of the first period (after the 2 s ease): the board holds the last
+    // point while moving at up to the sinusoid's peak rate; the sheath holds the tendon being
+    // paid out while its spool side goes slack. The floor takes the slack up within its
+    // travel, the guard stays quiet, and the tip does not move: the spool side is pulled only
+    // up to tmin, inside the band the sticking sheath holds.
+    let fw = FirmwareConfig::default();
+    let cal = CatheterParams::<4>::default();
+    let mut most_floor = 0f64;
+    let mut most_drift = 0f64;
+    for k in 2..=10 {
+        let mut b = board(fw);
+        sinusoid_cut(&mut b, k * 1000);
+        let restore_ms = (fw.floor_travel_m / fw.floor_speed_m_per_s * 1e3) as u32;
+        let r = rest(&mut b, 3_000, restore_ms + fw.tension_low_ticks);
+        assert_eq!(r.fault, None, "cut after {k} s: {r:?}");
+        assert_eq!(b.state(), Some(BoardState::Holding));
+        assert!(
+            r.min_tension_after >= 0.5 * cal.tmin,
+            "cut after {k} s: {r:?}"
+        );
+        assert!(
+            r.max_floor_m <= fw.floor_travel_m + 1e-12,
+            "cut after {k} s: {r:?}"
+        );
+        assert!(r.max_drift_rad.to_degrees() < 1.0, "cut after {k} s: {r:?}");
+        most_floor = most_floor.max(r.max_floor_m);
+        most_drift = most_drift.max(r.max_drift_rad);
+    }
+    println!(
+        "cut mid-motion at 2..=10 s: tension floor <= {:.3} mm of {:.3} mm, tip moved <= {:.3} deg",
+        most_floor * 1e3,
+        fw.floor_travel_m * 1e3,
+        most_drift.to_degrees()
+    );
 }

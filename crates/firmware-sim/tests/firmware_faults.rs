@@ -112,29 +112,38 @@ fn a_sticky_rod_guide_on_a_weak_driver_is_a_following_error_cleared_at_once() {
 }
 
 #[test]
-#[ignore = "the tension floor now restores this tendon's spool side within its 1 mm travel; \
-            whether a 1.5 N binding must still fault (a floor-saturation guard) is open"]
+#[ignore = "measured: with the floor's 3 mm travel and the guard's 2 s, a 1.5 N or 4 N binding \
+            after a 20 deg ramp, and 4 N after 40 deg, are restored by the floor and no \
+            TensionLow latches within 5 s; a detector of a binding the floor restores is open"]
 fn a_tendon_binding_in_its_sheath_is_tension_low_at_rest() {
     // Tendon 1 (at +y) pays out when bending toward +AP. With 1.5 N of Coulomb friction in
     // its sheath it stays put while its spool end pays out: at rest the spool side reads
-    // (nearly) slack. The tmin/2 guard watches tendons at rest only, for 500 ms.
+    // slack. The tension floor pulls its whole travel in and cannot restore it; the tmin/2
+    // guard latches it after the floor's travel at its rate and 500 ms.
+    let cfg = FirmwareConfig::default();
     let mut plant = quiet_plant();
     plant.sheath.coulomb_n[1] = 1.5;
     let mut host = TestHost::with_plant(plant);
     host.ready();
     one_frame_ramp(&mut host, [deg(20.0), 0.0], 400);
     host.request(HostMsg::EndTrajectory).unwrap();
-    assert!(host.run_until(S::Holding, 600), "{:?}", host.events);
+    assert!(host.run_until(S::Holding, 1000), "{:?}", host.events);
     let held_at = host.event_ticks(EventKind::StateChanged {
         from: S::Tracking,
         to: S::Holding,
     })[0];
-    let (kind, from) = until_fault(&mut host, 1000);
+    let (kind, from) = until_fault(&mut host, 5000);
     assert_eq!(kind, FaultKind::TensionLow { motor: 1 });
     assert_eq!(from, S::Holding);
     let faulted_at = host.event_ticks(EventKind::Fault(kind))[0];
+    // The floor's whole travel at its rate, then the guard's allowance.
+    let spend = (cfg.floor_travel_m / cfg.floor_speed_m_per_s * f64::from(cfg.tick_hz)) as u32;
+    println!(
+        "binding tendon: TensionLow {} ticks after the hold",
+        faulted_at - held_at
+    );
     assert!(
-        faulted_at - held_at >= 499,
+        faulted_at - held_at >= spend + cfg.tension_low_ticks - 1,
         "after {} ticks at rest",
         faulted_at - held_at
     );

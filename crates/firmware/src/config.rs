@@ -33,22 +33,26 @@ pub struct FirmwareConfig {
     /// Ticks a guard's violation must last before it faults (filters sensor noise).
     /// Default 5 ms.
     pub guard_ticks: u32,
-    /// Ticks the spool-side tension must stay below `tmin / 2` at rest before it faults.
-    /// Default 500 ms: longer than the creep of the sheath friction after a move.
+    /// Ticks the spool-side tension must stay below `tmin / 2` at rest, beyond the tension
+    /// floor's whole travel at its rate (`floor_travel_m / floor_speed_m_per_s`, 1.5 s),
+    /// before it faults. Default 500 ms: longer than the creep of the sheath friction after
+    /// a move. A slack tendon is so caught 2 s after it reads low.
     pub tension_low_ticks: u32,
     /// Duration of the ramp of `Stop` back to the straight, `tmin` pose (s). Default 1 s.
     pub stop_ramp_s: f64,
     /// Most motor travel (m) the tension floor may add to one tendon at rest (see the
-    /// `floor` module). Default 1 mm: a third of that along the tendon, several times what
-    /// sheath friction leaves relaxed on the spool side after the paper's sinusoid with the
-    /// default plant (`tests/tests/end_state.rs` prints it), and bounded so that a tendon
-    /// that really is slack, detached or broken still reads low and trips the `tmin / 2` guard.
+    /// `floor` module). Default 3 mm (1 mm along the tendon): sized from the sheath's
+    /// friction on the default plant, where a hold in mid-motion (a host lost at the
+    /// sinusoid's peak rate) leaves up to 1.9 mm of motor travel slack on the spool side of
+    /// the tendon being paid out, held by the sticking sheath (`tests/tests/end_state.rs`
+    /// prints it); bounded so that a tendon that really is slack, detached or broken still
+    /// reads low after the floor's travel and trips the `tmin / 2` guard.
     pub floor_travel_m: f64,
     /// Tension-floor gain (m/s of motor travel per N of spool-side tension below `tmin`).
     /// Default 4 mm/s per N.
     pub floor_gain_m_per_s_per_n: f64,
     /// Largest rate of the tension floor (m/s), pulling in at rest or bleeding off in motion.
-    /// Default 2 mm/s: its whole travel in 0.5 s.
+    /// Default 2 mm/s: its whole travel in 1.5 s.
     pub floor_speed_m_per_s: f64,
     /// Run-time configuration at boot.
     pub boot_config: BoardConfig,
@@ -71,7 +75,7 @@ impl Default for FirmwareConfig {
             guard_ticks: 5,
             tension_low_ticks: 500,
             stop_ramp_s: 1.0,
-            floor_travel_m: 0.001,
+            floor_travel_m: 0.003,
             floor_gain_m_per_s_per_n: 0.004,
             floor_speed_m_per_s: 0.002,
             boot_config: BoardConfig {

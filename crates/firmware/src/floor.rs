@@ -24,7 +24,12 @@
 //! the tension the sheath holds toward the tip, so the sticking sheath does not slip and the
 //! tip does not move (`tests/tests/end_state.rs` measures it on the plant); the `tmax`, force,
 //! stroke and following-error guards still watch every tick, and a tendon the floor cannot
-//! bring back to `tmin / 2` within its travel (slack, detached, broken) still trips the guard.
+//! bring back to `tmin / 2` within its travel (slack, detached, broken) still trips the guard,
+//! whose allowance covers the floor's whole travel at its rate. The travel is sized from the sheath's friction:
+//! a hold in mid-motion leaves the spool side of the tendon being paid out slack by what the
+//! motor ran ahead of the sticking sheath, up to 1.9 mm of motor travel on the default plant
+//! (`tests/tests/end_state.rs` measures it, and the tip moving by less than 1 degree while the
+//! floor takes it up).
 
 use zeroslack_core::protocol::BoardState;
 

@@ -10,6 +10,19 @@ use zeroslack_core::protocol::{BoardState, DriveMode, FaultKind};
 
 use crate::{Firmware, FirmwareConfig, TendonState};
 
+/// Ticks the tension floor needs for its whole travel at its rate (`floor_travel_m /
+/// floor_speed_m_per_s`), the part of the `tmin / 2` guard's allowance in which the floor
+/// may still be restoring the tendon; 0 with the floor off.
+fn floor_ticks(cfg: &FirmwareConfig) -> u32 {
+    let s = cfg.floor_travel_m / cfg.floor_speed_m_per_s * f64::from(cfg.tick_hz);
+    if s.is_finite() && s > 0.0 {
+        // Saturating cast: a huge ratio is u32::MAX, never a wrap.
+        s.ceil() as u32
+    } else {
+        0
+    }
+}
+
 /// One motor's consecutive-violation counters (ticks).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 struct Counters {
@@ -47,7 +60,10 @@ impl<const N: usize> Guards<N> {
     /// any.
     ///
     /// `tension_guard` enables the `t <= tmax` check (zero-slack drive once taut) and
-    /// `low_guard` the `t >= tmin / 2` one (the same, at rest: see `Firmware::low_tension_guard`).
+    /// `low_guard` the `t >= tmin / 2` one (the same, at rest: see `Firmware::low_tension_guard`),
+    /// whose allowance is `tension_low_ticks` plus the floor's whole travel at its rate: a low
+    /// reading the floor is still restoring is the sheath's relaxation, one it cannot restore
+    /// within its travel is a slack, detached or broken tendon.
     /// Forces (N) are the filtered motor forces; tensions are `spool_ratio` times them.
     pub(crate) fn check(
         &mut self,
@@ -59,6 +75,10 @@ impl<const N: usize> Guards<N> {
     ) -> Option<FaultKind> {
         let mut fault = None;
         let persist = cfg.guard_ticks.max(1);
+        let low_ticks = cfg
+            .tension_low_ticks
+            .saturating_add(floor_ticks(cfg))
+            .max(1);
         for (i, (tendon, c)) in tendons.iter().zip(self.counters.iter_mut()).enumerate() {
             let motor = i as u8;
             let (p, sp, f) = (tendon.pos, tendon.setpoint, tendon.force);
@@ -71,9 +91,7 @@ impl<const N: usize> Guards<N> {
                 Some(FaultKind::ForceLimit { motor })
             } else if count(&mut c.high, tension_guard && !(t <= cal.tmax)) >= persist {
                 Some(FaultKind::TensionHigh { motor })
-            } else if count(&mut c.low, low_guard && !(t >= 0.5 * cal.tmin))
-                >= cfg.tension_low_ticks.max(1)
-            {
+            } else if count(&mut c.low, low_guard && !(t >= 0.5 * cal.tmin)) >= low_ticks {
                 Some(FaultKind::TensionLow { motor })
             } else if count(&mut c.following, !((p - sp).abs() <= cfg.following_error_m))
                 >= cfg.following_error_ticks.max(1)

@@ -42,7 +42,8 @@
 //!   tension reads below `tmin` is pulled back up to it by the tension floor (`floor`), a
 //!   bounded, rate-limited correction of its motor setpoint that only pulls and bleeds off
 //!   once the catheter moves again; the `tmin / 2` guard then catches what the floor cannot
-//!   restore within its travel and the guard's 500 ms (a slack, detached or broken tendon).
+//!   restore within its travel at its rate and the guard's 500 ms (a slack, detached or
+//!   broken tendon).
 //!
 //! Where things live:
 //!

@@ -122,7 +122,6 @@ fn summary(name: &str, v: &mut [u32]) -> String {
 }
 
 #[test]
-#[ignore = "fails on the converged capstan-friction plant: after a host kill mid-motion the board latches TensionLow on one tendon (0.26 N < tmin/2) once the tension floor's 1 mm of travel is spent"]
 fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
     let cycles = env_u64("ZEROSLACK_FAULT_CYCLES", 100);
     let seed = env_u64("ZEROSLACK_FAULT_SEED", 12);
@@ -198,13 +197,25 @@ fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
             );
             latencies[fault as usize].push(after);
         }
-        // Every tendon within [tmin/2, tmax] while it holds, once the guard's allowance for
-        // the sheath's creep (500 ms) has passed and the tension floor has acted; no fault.
-        let from = held.state_since.wrapping_add(500);
-        let until = from.wrapping_add(100);
+        // Every tendon within [tmin/2, tmax] while it holds, once the guard's allowance (the
+        // tension floor's whole travel at its rate, then 500 ms) has passed; no fault.
+        // Counted from the hold now in force: a board found holding early may have resumed
+        // tracking on the host's next batch and held again when the fault came.
+        let settle = {
+            let fw = ServerConfig::default().firmware;
+            let floor_s = fw.floor_travel_m / fw.floor_speed_m_per_s;
+            fw.tension_low_ticks + (floor_s * f64::from(fw.tick_hz)).ceil() as u32
+        };
+        let deadline = Instant::now() + Duration::from_secs(10);
         loop {
             let s = h.snapshot();
-            if s.tick.wrapping_sub(from) > u32::MAX / 2 {
+            assert!(
+                Instant::now() < deadline,
+                "cycle {cycle}: {fault:?}: no steady hold: {s:?}"
+            );
+            let from = s.state_since.wrapping_add(settle);
+            let until = from.wrapping_add(100);
+            if s.state != BoardState::Holding || s.tick.wrapping_sub(from) > u32::MAX / 2 {
                 assert_ne!(
                     s.state,
                     BoardState::Fault,
