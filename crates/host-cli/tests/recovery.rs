@@ -63,9 +63,10 @@ fn a_fault_is_cleared_only_once_its_cause_is_gone() {
     let sim = Simulator::with_defaults().unwrap();
     let mut b = Board::connect(InProcess::new(sim)).unwrap();
     prepare(&mut b, &cal, DriveMode::ZeroSlack).unwrap();
-    // A force sensor that reads 2 N low on tendon 1: its tension looks slack at rest.
+    // A force sensor that reads 5 N low on tendon 1 (15 N of tension, more than the tension
+    // floor's travel can pull): its tension looks slack at rest.
     let mut faults = SensorFaults::default();
-    faults.force_offset_n[0] = -2.0;
+    faults.force_offset_n[0] = -5.0;
     b.transport_mut().sim_mut().set_sensor_faults(faults);
     b.wait_for(BoardState::Fault, 5_000).unwrap();
     let e = recover::settle(&mut b).unwrap_err().to_string();
