@@ -30,16 +30,7 @@ fn board(fw: FirmwareConfig) -> Board<InProcess> {
 
 /// The paper's sinusoid on `axis`, streamed to its end; the board then holds.
 fn sinusoid(b: &mut Board<InProcess>, axis: Axis) {
-    let plan = Plan::default();
-    let targets = per_tick(&plan.sinusoid(axis).unwrap(), b.tick_hz());
-    let lead = b.stream_lead(plan.lead_ticks);
-    b.stream(&targets, lead, |b| {
-        b.inbox.telemetry.clear();
-        b.inbox.events.clear();
-        true
-    })
-    .unwrap();
-    b.wait_for(BoardState::Holding, 5_000).unwrap();
+    sinusoid_cut(b, axis, usize::MAX);
 }
 
 #[derive(Debug, Default)]
@@ -155,11 +146,11 @@ fn without_the_floor_the_guard_would_trip_on_friction_and_with_it_still_trips_on
     assert_eq!(r.fault, Some(FaultKind::TensionLow { motor: 2 }), "{r:?}");
 }
 
-/// The paper's sinusoid on AP cut off after `ticks` of it (a host that dies mid-motion): the
-/// board holds the last point it got, moving at up to the sinusoid's peak rate.
-fn sinusoid_cut(b: &mut Board<InProcess>, ticks: usize) {
+/// The paper's sinusoid on `axis` cut off after `ticks` of it (a host that dies mid-motion):
+/// the board holds the last point it got, moving at up to the sinusoid's peak rate.
+fn sinusoid_cut(b: &mut Board<InProcess>, axis: Axis, ticks: usize) {
     let plan = Plan::default();
-    let targets = per_tick(&plan.sinusoid(Axis::Ap).unwrap(), b.tick_hz());
+    let targets = per_tick(&plan.sinusoid(axis).unwrap(), b.tick_hz());
     let lead = b.stream_lead(plan.lead_ticks);
     b.stream(&targets[..ticks.min(targets.len())], lead, |b| {
         b.inbox.telemetry.clear();
@@ -183,7 +174,7 @@ fn a_host_lost_mid_motion_leaves_the_board_holding_within_the_floors_travel() {
     let mut most_drift = 0f64;
     for k in 2..=10 {
         let mut b = board(fw);
-        sinusoid_cut(&mut b, k * 1000);
+        sinusoid_cut(&mut b, Axis::Ap, k * 1000);
         let restore_ms = (fw.floor_travel_m / fw.floor_speed_m_per_s * 1e3) as u32;
         let r = rest(&mut b, 3_000, restore_ms + fw.tension_low_ticks);
         assert_eq!(r.fault, None, "cut after {k} s: {r:?}");
