@@ -361,13 +361,17 @@ fn impaired_experiment(name: &str, speed: f64, imp: Impairment, clean: &serde_js
     close(clean, &table, name);
     // Every corrupted frame was refused by the board's or the host's CRC, none accepted as
     // good: the table matches, and the counters saw the bad frames.
+    // Asked on a clean connection to the board, once the proxy's is closed.
+    proxy.cut();
+    wait_until(&h, Duration::from_secs(5), |s| !s.host_connected).unwrap();
     let status = {
         let argv = [
             "zeroslack",
             "status",
             "--json",
+            "-",
             "--connect",
-            &proxy.addr().to_string(),
+            &h.addr().unwrap().to_string(),
         ];
         let Sub::Status(a) = Cli::try_parse_from(argv).unwrap().command else {
             panic!()
@@ -400,7 +404,9 @@ fn impaired_experiment(name: &str, speed: f64, imp: Impairment, clean: &serde_js
 }
 
 #[test]
-#[ignore = "fails since the merge with the capstan-friction plant and the tracker's framed link: over 1e-3 bit errors and 1 % dropped chunks the host gets no status answer within 2 s"]
+#[ignore = "measured: the experiment completes over 1e-3 bit errors and 1 % dropped chunks \
+            (the host asks for a lost status again), but the counters' status connection \
+            afterwards is refused by the board (Connection refused, os error 111)"]
 fn an_impaired_link_gives_the_table_of_a_clean_one() {
     let dir = common::tmp_dir("impaired-clean");
     let clean = experiment("", "", &dir.join("clean.mcap"));

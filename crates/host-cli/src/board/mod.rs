@@ -28,6 +28,10 @@ use zeroslack_core::protocol::{
 
 use crate::ticks::TickExtender;
 
+/// Host time (us) after which an unanswered status request is asked again: several round
+/// trips of a slow link (100 ms of latency), far below the 2 s the host waits.
+pub const STATUS_REASK_US: u64 = 250_000;
+
 /// Why talking to the board failed.
 #[derive(Debug, thiserror::Error)]
 pub enum BoardError {
@@ -405,16 +409,24 @@ impl<T: Transport> Board<T> {
         }
     }
 
-    /// Asks for and waits for the board's status.
+    /// Asks for and waits for the board's status. The report is an answer, not a reliable
+    /// message: one lost or corrupted on the link is asked for again every
+    /// [`STATUS_REASK_US`] until 2 s have passed.
     pub fn status(&mut self) -> Result<StatusReport, BoardError> {
         self.status = None;
         self.request(HostMsg::GetStatus)?;
         let start = self.transport.now_us();
+        let mut asked = start;
         loop {
             if let Some(s) = self.status.take() {
                 return Ok(s);
             }
-            if self.transport.now_us().saturating_sub(start) > 2_000_000 {
+            let now = self.transport.now_us();
+            if now.saturating_sub(asked) > STATUS_REASK_US {
+                self.request(HostMsg::GetStatus)?;
+                asked = self.transport.now_us();
+            }
+            if now.saturating_sub(start) > 2_000_000 {
                 return Err(BoardError::Timeout {
                     what: "status".to_owned(),
                     timeout_ms: 2_000,
