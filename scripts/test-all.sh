@@ -60,17 +60,18 @@ thumb_installed() {
 }
 
 # The Rust tests read every MCAP log they write back with the Python `mcap` package and check
-# each message against its JSON schema (crates/host-cli/tests/check_mcap.py); they use the
+# each JSON message against its JSON schema and decode each protobuf (Foxglove) message with
+# its schema (crates/host-cli/tests/check_mcap.py); they use the
 # interpreter named by ZEROSLACK_PYTHON and say they skipped that check when it is unset.
 section "python venv for the MCAP log checks"
 VENV="${ZEROSLACK_VENV:-$ROOT/.venv}"
 if [ -z "${ZEROSLACK_PYTHON:-}" ]; then
     if { [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"; } &&
-        "$VENV/bin/python" -m pip install -q mcap jsonschema; then
+        "$VENV/bin/python" -m pip install -q mcap mcap-protobuf-support jsonschema; then
         export ZEROSLACK_PYTHON="$VENV/bin/python"
         echo "ZEROSLACK_PYTHON=$ZEROSLACK_PYTHON"
     else
-        echo "SKIPPED: no python venv with mcap and jsonschema; the log checks will say they skipped"
+        echo "SKIPPED: no python venv with mcap, mcap-protobuf-support and jsonschema; the log checks will say they skipped"
         skipped+=("python log checks")
     fi
 fi

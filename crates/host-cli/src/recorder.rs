@@ -8,7 +8,7 @@ use zeroslack_core::protocol::{
     BoardState, EventKind, StatusReport, Telemetry, TrackerSample, TrackerStats,
 };
 
-use crate::log::foxglove::{self, FrameTransform, SceneUpdate};
+use crate::log::foxglove::{self, Severity};
 use crate::log::records::{
     EventRecord, MotorsRecord, StateRecord, StatusRecord, TargetRecord, TendonsRecord,
     TipMeasuredRecord, TipModelRecord,
@@ -20,6 +20,27 @@ use crate::ticks::{s_to_ns, ticks_to_ns};
 
 /// Rate of the 3D scene (`SceneUpdate` of the bending section), Hz.
 pub const SCENE_HZ: u32 = 50;
+
+/// Writes a board event at log time `ns`: its record on `/board/events` and, for Foxglove's
+/// Log panel, a `foxglove.Log` line on `/board/log`.
+fn write_event(
+    log: &mut LogWriter,
+    ns: u64,
+    tick: u64,
+    kind: &str,
+    detail: String,
+    severity: Severity,
+) -> Result<(), LogError> {
+    log.write(ns, &foxglove::board_log(ns, severity, kind, &detail))?;
+    log.write(
+        ns,
+        &EventRecord {
+            tick: tick as u32,
+            kind: kind.to_owned(),
+            detail,
+        },
+    )
+}
 
 /// Writes a session's messages into a log.
 #[derive(Debug)]
@@ -109,8 +130,7 @@ impl Recorder {
             )?;
         }
         if tick.is_multiple_of(self.scene_every)
-            && let Ok(scene) =
-                SceneUpdate::bending_section(ns, self.l0, desired, self.last_measured)
+            && let Ok(scene) = foxglove::bending_section(ns, self.l0, desired, self.last_measured)
         {
             log.write(ns, &scene)?;
         }
@@ -124,27 +144,24 @@ impl Recorder {
         tick: u64,
         kind: &EventKind,
     ) -> Result<(), LogError> {
-        let (name, detail) = match kind {
-            EventKind::StateChanged { from, to } => {
-                ("state_changed", format!("{} -> {}", from.name(), to.name()))
-            }
-            EventKind::Fault(f) => ("fault", format!("{f:?}")),
-            EventKind::FaultCleared => ("fault_cleared", String::new()),
-            EventKind::Underrun => ("underrun", String::new()),
-            EventKind::WatchdogHold => ("watchdog_hold", String::new()),
-            EventKind::CalibrationLoaded { checksum } => {
-                ("calibration_loaded", format!("checksum {checksum:#010x}"))
-            }
-            EventKind::Configured => ("configured", String::new()),
+        let (name, detail, severity) = match kind {
+            EventKind::StateChanged { from, to } => (
+                "state_changed",
+                format!("{} -> {}", from.name(), to.name()),
+                Severity::Info,
+            ),
+            EventKind::Fault(f) => ("fault", format!("{f:?}"), Severity::Error),
+            EventKind::FaultCleared => ("fault_cleared", String::new(), Severity::Info),
+            EventKind::Underrun => ("underrun", String::new(), Severity::Warning),
+            EventKind::WatchdogHold => ("watchdog_hold", String::new(), Severity::Warning),
+            EventKind::CalibrationLoaded { checksum } => (
+                "calibration_loaded",
+                format!("checksum {checksum:#010x}"),
+                Severity::Info,
+            ),
+            EventKind::Configured => ("configured", String::new(), Severity::Info),
         };
-        log.write(
-            self.ns(tick),
-            &EventRecord {
-                tick: tick as u32,
-                kind: name.to_owned(),
-                detail,
-            },
-        )
+        write_event(log, self.ns(tick), tick, name, detail, severity)
     }
 
     /// One status report, with the host's retransmission count.
@@ -185,7 +202,7 @@ impl Recorder {
         log.write(ns, &measured)?;
         log.write(
             ns,
-            &FrameTransform::in_base(ns, foxglove::TIP_MEASURED_FRAME, s.position_m, s.quaternion),
+            &foxglove::in_base(ns, foxglove::TIP_MEASURED_FRAME, s.position_m, s.quaternion),
         )?;
         self.pending.push_back((*s, measured));
         self.write_models(log)
@@ -199,13 +216,13 @@ impl Recorder {
             return Ok(());
         }
         self.tracker_reported = now;
-        log.write(
+        write_event(
+            log,
             self.ns(self.last_tick),
-            &EventRecord {
-                tick: self.last_tick as u32,
-                kind: "tracker_link".to_owned(),
-                detail: crate::board::tracker::describe_stats(st),
-            },
+            self.last_tick,
+            "tracker_link",
+            crate::board::tracker::describe_stats(st),
+            Severity::Warning,
         )
     }
 
@@ -230,12 +247,7 @@ impl Recorder {
                 log.write(ns, &model)?;
                 log.write(
                     ns,
-                    &FrameTransform::in_base(
-                        ns,
-                        foxglove::TIP_MODEL_FRAME,
-                        tip.position,
-                        tip.quaternion,
-                    ),
+                    &foxglove::in_base(ns, foxglove::TIP_MODEL_FRAME, tip.position, tip.quaternion),
                 )?;
             }
             self.pending.pop_front();

@@ -1,8 +1,10 @@
 #!/usr/bin/env python3
-"""Independent check of zeroslack MCAP logs with the Python `mcap` and `jsonschema` packages.
+"""Independent check of zeroslack MCAP logs with the Python `mcap`, `mcap-protobuf-support` and
+`jsonschema` packages.
 
-Reads every message of each file given, decodes it as JSON and validates it against its
-channel's `jsonschema` schema. Exits 1 on the first file with a problem, printing the file,
+Reads every message of each file given. A JSON message is decoded and validated against its
+channel's `jsonschema` schema; a protobuf message (Foxglove's own types) is decoded with the
+`protobuf` schema its channel carries, which must be a `foxglove.*` type. Exits 1 on the first file with a problem, printing the file,
 topic, message index and the validation error.
 
 Usage: check_mcap.py [--partial] FILE.mcap...
@@ -17,10 +19,12 @@ from collections import Counter
 
 import jsonschema
 from mcap.reader import NonSeekingReader, make_reader
+from mcap_protobuf.decoder import DecoderFactory
 
 
 def check(path: str, partial: bool) -> str | None:
     validators: dict[int, jsonschema.protocols.Validator] = {}
+    protobuf = DecoderFactory()
     counts: Counter[str] = Counter()
     with open(path, "rb") as f:
         reader = NonSeekingReader(f, validate_crcs=True) if partial else make_reader(f)
@@ -35,6 +39,12 @@ def check(path: str, partial: bool) -> str | None:
                     break
                 return f"{path}: cannot read: {e!r}"
             topic = channel.topic
+            if schema is not None and schema.encoding == "protobuf":
+                problem = check_protobuf(protobuf, schema, channel, message)
+                if problem:
+                    return f"{path}: {topic} message {counts[topic]}: {problem}"
+                counts[topic] += 1
+                continue
             if schema is None or schema.encoding != "jsonschema":
                 return f"{path}: {topic}: no jsonschema schema"
             if channel.message_encoding != "json":
@@ -62,6 +72,24 @@ def check(path: str, partial: bool) -> str | None:
     total = sum(counts.values())
     summary = ", ".join(f"{t} {n}" for t, n in sorted(counts.items()))
     print(f"{path}: {total} messages valid against their schemas ({summary})")
+    return None
+
+
+def check_protobuf(factory: DecoderFactory, schema, channel, message) -> str | None:
+    """Decodes one protobuf message of a Foxglove channel; returns the problem, if any."""
+    if not schema.name.startswith("foxglove."):
+        return f"protobuf schema {schema.name!r} is not a Foxglove type"
+    if channel.message_encoding != "protobuf":
+        return f"encoding {channel.message_encoding!r}, expected protobuf"
+    decoder = factory.decoder_for("protobuf", schema)
+    if decoder is None:
+        return "no protobuf decoder for its schema"
+    try:
+        decoded = decoder(message.data)
+    except Exception as e:  # a message that does not parse as its type
+        return f"does not decode as {schema.name}: {e!r}"
+    if decoded.DESCRIPTOR.full_name != schema.name:
+        return f"decoded as {decoded.DESCRIPTOR.full_name}, schema says {schema.name}"
     return None
 
 

@@ -52,7 +52,9 @@ fn check_path(path: &str) -> Topic {
         Some((n, i)) => (n, Some(i.trim_end_matches(']').parse::<u64>().unwrap())),
         None => (field, None),
     };
-    let schema = topic.schema();
+    let schema = topic
+        .json_schema()
+        .unwrap_or_else(|| panic!("{path}: fields of {} are not plotted", topic.schema_name()));
     let prop = &schema["properties"][name];
     assert!(
         prop.is_object(),
@@ -95,7 +97,7 @@ fn every_panel_is_placed_and_configured() {
     for id in &placed {
         let kind = id.split('!').next().unwrap();
         assert!(
-            ["Plot", "3D", "StateTransitions", "RawMessages"].contains(&kind),
+            ["Plot", "3D", "StateTransitions", "RawMessages", "RosOut"].contains(&kind),
             "{id}: unexpected panel type"
         );
         // Foxglove's key for a panel's title; a `title` key is ignored by Foxglove.
@@ -133,6 +135,15 @@ fn every_message_path_names_a_logged_field() {
             check_path(topic);
             checked += 1;
         }
+        // Foxglove's Log panel (`RosOut`) reads a `foxglove.Log` channel.
+        if let Some(topic) = cfg.get("topicToRender").and_then(Value::as_str) {
+            assert_eq!(
+                check_path(topic).schema_name(),
+                "foxglove.Log",
+                "{id}: {topic}"
+            );
+            checked += 1;
+        }
         if let Some(topics) = cfg.get("topics").and_then(Value::as_object) {
             for t in topics.keys() {
                 let topic = check_path(t);
@@ -156,6 +167,7 @@ fn every_message_path_names_a_logged_field() {
         "/motors.position_mm[0]",
         "/tendons.tension_n[3]",
         "/scene",
+        "/board/log",
     ] {
         assert!(text.contains(needle), "{needle}");
     }

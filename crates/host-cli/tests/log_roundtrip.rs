@@ -14,6 +14,8 @@ use std::path::Path;
 
 use common::{python_check, tmp_dir};
 
+use foxglove::Encode;
+use host_cli::log::foxglove::{self as fox, Severity};
 use host_cli::log::synthetic::{self, SyntheticRun};
 use host_cli::log::{
     EventRecord, Log, LogOptions, LogWriter, StatusRecord, TipMeasuredRecord, Topic,
@@ -29,6 +31,11 @@ fn write_all_channels(path: &Path, run: &SyntheticRun) -> u64 {
             kind: "state_changed".into(),
             detail: "tracking -> holding".into(),
         },
+    )
+    .unwrap();
+    log.write(
+        end,
+        &fox::board_log(end, Severity::Error, "fault", "OverTension"),
     )
     .unwrap();
     log.write(
@@ -53,7 +60,7 @@ fn write_all_channels(path: &Path, run: &SyntheticRun) -> u64 {
     log.write_metadata("calibration", meta).unwrap();
     assert!(log.partial_path().exists() && !path.exists());
     let summary = log.finish().unwrap();
-    assert_eq!(summary.total_messages(), w.messages + 2);
+    assert_eq!(summary.total_messages(), w.messages + 3);
     assert!(path.exists());
     assert!(!host_cli::log::writer::partial_path(path).unwrap().exists());
     w.ticks
@@ -95,6 +102,54 @@ fn every_channel_round_trips_and_meets_the_size_target() {
     );
     assert!(per_tick <= 300.0, "{per_tick:.1} bytes/tick > 300");
 
+    python_check(&[&path], &[]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The Foxglove channels carry exactly the schemas and encoding the Foxglove SDK gives for
+/// its types, and their messages decode as those types.
+#[test]
+fn foxglove_channels_carry_the_sdks_schemas() {
+    let dir = tmp_dir("foxglove-schemas");
+    let path = dir.join("fox.mcap");
+    let run = SyntheticRun {
+        duration_s: 1.0,
+        ..SyntheticRun::default()
+    };
+    write_all_channels(&path, &run);
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let sdk = [
+        ("/transforms", fox::FrameTransform::get_schema().unwrap()),
+        ("/scene", fox::SceneUpdate::get_schema().unwrap()),
+        ("/board/log", fox::LogMessage::get_schema().unwrap()),
+    ];
+    for (topic, want) in &sdk {
+        let channel = summary
+            .channels
+            .values()
+            .find(|c| c.topic == *topic)
+            .unwrap_or_else(|| panic!("no channel {topic}"));
+        let got = channel.schema.as_ref().unwrap();
+        assert_eq!(got.name, want.name, "{topic}");
+        assert_eq!(got.encoding, want.encoding, "{topic}");
+        assert_eq!(
+            got.data.as_ref(),
+            want.data.as_ref(),
+            "{topic}: schema bytes differ"
+        );
+        assert_eq!(
+            channel.message_encoding,
+            fox::FrameTransform::get_message_encoding(),
+            "{topic}"
+        );
+    }
+    let log = Log::read(&path).unwrap();
+    assert_eq!(log.transforms.len() as u64, log.count(Topic::Transforms));
+    assert_eq!(log.scenes.len() as u64, log.count(Topic::Scene));
+    let (_, line) = &log.board_log[0];
+    assert_eq!(line.message, "fault: OverTension");
+    assert_eq!(line.level, foxglove::schemas::log::Level::Error as i32);
     python_check(&[&path], &[]);
     std::fs::remove_dir_all(&dir).unwrap();
 }

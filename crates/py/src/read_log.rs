@@ -66,6 +66,7 @@ fn topic_table(log: &Log, topic: Topic) -> Result<Option<Table>, String> {
         Topic::ExperimentRun => table(topic, &log.runs),
         Topic::Transforms => table(topic, &log.transforms),
         Topic::Scene => table(topic, &log.scenes),
+        Topic::Log => table(topic, &log.board_log),
     }
 }
 

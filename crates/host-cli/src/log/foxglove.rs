@@ -1,20 +1,23 @@
-//! Foxglove's well-known message types for the 3D panel, in their JSON form:
-//! `foxglove.FrameTransform` (the measured and model tip frames) and `foxglove.SceneUpdate`
-//! (the bending section drawn as a line strip along its constant-curvature arc).
+//! Foxglove's well-known message types, as the Foxglove SDK defines them (protobuf messages
+//! with the SDK's protobuf schemas): `foxglove.FrameTransform` (the measured and model tip
+//! frames), `foxglove.SceneUpdate` (the bending section drawn as a line strip along its
+//! constant-curvature arc) and `foxglove.Log` (board events, for Foxglove's Log panel).
 //!
-//! Field names and nesting follow Foxglove's schema definitions so that the 3D panel
-//! recognises them by schema name; lengths are in metres, as Foxglove expects. Coordinates
-//! are rounded to 1 um and quaternion components to 1e-6 (see [`super::round`]).
+//! Lengths are in metres, as Foxglove expects. Times are log time (board time) split into
+//! seconds and nanoseconds.
 //!
 //! Frames: `base` is the base of the bending section (z along the undeformed section);
 //! `tip_measured` is the EM tracker's tip frame, `tip_model` the model's tip for the desired
 //! angle.
 
-use serde::{Deserialize, Serialize};
+use ::foxglove::schemas::{
+    Color, Duration, LinePrimitive, Point3, Pose, Quaternion, SceneEntity, Timestamp, Vector3,
+    line_primitive, log,
+};
+pub use ::foxglove::schemas::{FrameTransform, Log as LogMessage, SceneUpdate};
 use zeroslack_core::geometry::GeometryError;
 
-use super::round;
-use super::topics::{Record, Topic};
+use super::topics::{EncodeError, Record, Topic};
 use crate::pose;
 
 /// Frame of the bending section's base.
@@ -23,216 +26,66 @@ pub const BASE_FRAME: &str = "base";
 pub const TIP_MEASURED_FRAME: &str = "tip_measured";
 /// Frame of the model tip.
 pub const TIP_MODEL_FRAME: &str = "tip_model";
-/// Points per arc in [`SceneUpdate::bending_section`]: fractions `0, 1/16, ..., 1` of `l0`.
+/// Points per arc in [`bending_section`]: fractions `0, 1/16, ..., 1` of `l0`.
 pub const ARC_POINTS: usize = 17;
+/// The `name` of the board's [`LogMessage`]s.
+pub const BOARD_LOG_NAME: &str = "board";
 
-/// Foxglove `time`: seconds and nanoseconds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Time {
-    /// Whole seconds.
-    pub sec: u64,
-    /// Nanoseconds, `0..1e9`.
-    pub nsec: u32,
+/// Foxglove `Timestamp` of log time `ns` (seconds saturate at `u32::MAX`, 136 years).
+pub fn timestamp(ns: u64) -> Timestamp {
+    let sec = u32::try_from(ns / 1_000_000_000).unwrap_or(u32::MAX);
+    let nsec = (ns % 1_000_000_000) as u32;
+    Timestamp::new_checked(sec, nsec).unwrap_or(Timestamp::MAX)
 }
 
-impl Time {
-    /// From log time (ns).
-    pub fn from_ns(ns: u64) -> Self {
-        Self {
-            sec: ns / 1_000_000_000,
-            nsec: (ns % 1_000_000_000) as u32,
-        }
+/// `child`'s pose in [`BASE_FRAME`] at log time `ns`: `position` (m), orientation
+/// `[w, x, y, z]` (core's order).
+pub fn in_base(ns: u64, child: &str, position: [f64; 3], [w, x, y, z]: [f64; 4]) -> FrameTransform {
+    let [px, py, pz] = position;
+    FrameTransform {
+        timestamp: Some(timestamp(ns)),
+        parent_frame_id: BASE_FRAME.to_owned(),
+        child_frame_id: child.to_owned(),
+        translation: Some(Vector3 {
+            x: px,
+            y: py,
+            z: pz,
+        }),
+        rotation: Some(Quaternion { x, y, z, w }),
     }
 }
 
-/// Foxglove `duration`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-pub struct Duration {
-    /// Seconds.
-    pub sec: i64,
-    /// Nanoseconds, `0..1e9`.
-    pub nsec: u32,
+/// Severity of a board event in the Log panel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Severity {
+    /// Normal operation (state changes, configuration).
+    Info,
+    /// Something the run survives but the operator should see (underrun, lost samples).
+    Warning,
+    /// A fault.
+    Error,
 }
 
-/// `foxglove.Vector3` / `foxglove.Point3` (m).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Vector3 {
-    /// x (m).
-    #[serde(serialize_with = "round::e6")]
-    pub x: f64,
-    /// y (m).
-    #[serde(serialize_with = "round::e6")]
-    pub y: f64,
-    /// z (m).
-    #[serde(serialize_with = "round::e6")]
-    pub z: f64,
-}
-
-impl From<[f64; 3]> for Vector3 {
-    fn from([x, y, z]: [f64; 3]) -> Self {
-        Self { x, y, z }
-    }
-}
-
-/// `foxglove.Quaternion`, `{x, y, z, w}`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Quaternion {
-    /// x.
-    #[serde(serialize_with = "round::e6")]
-    pub x: f64,
-    /// y.
-    #[serde(serialize_with = "round::e6")]
-    pub y: f64,
-    /// z.
-    #[serde(serialize_with = "round::e6")]
-    pub z: f64,
-    /// w.
-    #[serde(serialize_with = "round::e6")]
-    pub w: f64,
-}
-
-impl Quaternion {
-    /// From `[w, x, y, z]` (core's order).
-    pub fn from_wxyz([w, x, y, z]: [f64; 4]) -> Self {
-        Self { x, y, z, w }
-    }
-
-    /// The identity rotation.
-    pub const IDENTITY: Self = Self {
-        x: 0.0,
-        y: 0.0,
-        z: 0.0,
-        w: 1.0,
+/// The board event `kind` (snake case) with `detail` at log time `ns`, as a `foxglove.Log`
+/// named [`BOARD_LOG_NAME`]; the message is `kind` or `kind: detail`.
+pub fn board_log(ns: u64, severity: Severity, kind: &str, detail: &str) -> LogMessage {
+    let level = match severity {
+        Severity::Info => log::Level::Info,
+        Severity::Warning => log::Level::Warning,
+        Severity::Error => log::Level::Error,
     };
-}
-
-/// `foxglove.Color`, components in [0, 1].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Color {
-    /// Red.
-    pub r: f64,
-    /// Green.
-    pub g: f64,
-    /// Blue.
-    pub b: f64,
-    /// Alpha.
-    pub a: f64,
-}
-
-/// `foxglove.Pose`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Pose {
-    /// Position (m).
-    pub position: Vector3,
-    /// Orientation.
-    pub orientation: Quaternion,
-}
-
-/// `foxglove.FrameTransform`: `child_frame_id`'s pose in `parent_frame_id`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FrameTransform {
-    /// Time of the transform.
-    pub timestamp: Time,
-    /// Parent frame.
-    pub parent_frame_id: String,
-    /// Child frame.
-    pub child_frame_id: String,
-    /// Child origin in the parent frame (m).
-    pub translation: Vector3,
-    /// Child orientation in the parent frame.
-    pub rotation: Quaternion,
-}
-
-impl FrameTransform {
-    /// `child`'s pose in [`BASE_FRAME`] at log time `ns`: `position` (m), orientation
-    /// `[w, x, y, z]`.
-    pub fn in_base(ns: u64, child: &str, position: [f64; 3], quaternion_wxyz: [f64; 4]) -> Self {
-        Self {
-            timestamp: Time::from_ns(ns),
-            parent_frame_id: BASE_FRAME.to_owned(),
-            child_frame_id: child.to_owned(),
-            translation: position.into(),
-            rotation: Quaternion::from_wxyz(quaternion_wxyz),
-        }
+    LogMessage {
+        timestamp: Some(timestamp(ns)),
+        level: level as i32,
+        message: if detail.is_empty() {
+            kind.to_owned()
+        } else {
+            format!("{kind}: {detail}")
+        },
+        name: BOARD_LOG_NAME.to_owned(),
+        file: String::new(),
+        line: 0,
     }
-}
-
-impl Record for FrameTransform {
-    const TOPIC: Topic = Topic::Transforms;
-}
-
-/// `foxglove.KeyValuePair`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct KeyValuePair {
-    /// Key.
-    pub key: String,
-    /// Value.
-    pub value: String,
-}
-
-/// `foxglove.LinePrimitive` (the fields Foxglove requires).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LinePrimitive {
-    /// 0 = line strip, 1 = line loop, 2 = line list.
-    #[serde(rename = "type")]
-    pub line_type: u8,
-    /// Origin of the points in the entity's frame.
-    pub pose: Pose,
-    /// Thickness (m, or pixels if `scale_invariant`).
-    pub thickness: f64,
-    /// Whether `thickness` is in screen pixels.
-    pub scale_invariant: bool,
-    /// Points (m).
-    pub points: Vec<Vector3>,
-    /// Colour of the whole line.
-    pub color: Color,
-    /// Per-point colours (empty: use `color`).
-    pub colors: Vec<Color>,
-    /// Indices into `points` (empty: all in order).
-    pub indices: Vec<u32>,
-}
-
-/// `foxglove.SceneEntity` with line primitives only; the other primitive lists are always
-/// empty (they are required by Foxglove's schema, so they are written as `[]`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SceneEntity {
-    /// Time of the entity.
-    pub timestamp: Time,
-    /// Frame of the entity.
-    pub frame_id: String,
-    /// Identifier: replaces the previous entity with this id on the topic.
-    pub id: String,
-    /// Lifetime; zero keeps it until replaced.
-    pub lifetime: Duration,
-    /// Whether it follows `frame_id` as that frame moves.
-    pub frame_locked: bool,
-    /// Key-value metadata.
-    pub metadata: Vec<KeyValuePair>,
-    /// Unused, always empty.
-    pub arrows: [u8; 0],
-    /// Unused, always empty.
-    pub cubes: [u8; 0],
-    /// Unused, always empty.
-    pub spheres: [u8; 0],
-    /// Unused, always empty.
-    pub cylinders: [u8; 0],
-    /// Line primitives.
-    pub lines: Vec<LinePrimitive>,
-    /// Unused, always empty.
-    pub triangles: [u8; 0],
-    /// Unused, always empty.
-    pub texts: [u8; 0],
-    /// Unused, always empty.
-    pub models: [u8; 0],
-}
-
-/// `foxglove.SceneUpdate` (no deletions: entities are replaced by id).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SceneUpdate {
-    /// Unused, always empty.
-    pub deletions: [u8; 0],
-    /// Entities to add or replace.
-    pub entities: Vec<SceneEntity>,
 }
 
 /// Colour of the model (desired) arc: blue.
@@ -266,61 +119,72 @@ pub fn arc_points(angles: [f64; 2], l0: f64, n: usize) -> Result<Vec<[f64; 3]>, 
 
 fn arc_line(points: Vec<[f64; 3]>, color: Color) -> LinePrimitive {
     LinePrimitive {
-        line_type: 0,
-        pose: Pose {
-            position: [0.0; 3].into(),
-            orientation: Quaternion::IDENTITY,
-        },
+        r#type: line_primitive::Type::LineStrip as i32,
+        pose: Some(Pose {
+            position: Some(Vector3::default()),
+            orientation: Some(Quaternion {
+                w: 1.0,
+                ..Quaternion::default()
+            }),
+        }),
         thickness: 0.0012,
         scale_invariant: false,
-        points: points.into_iter().map(Vector3::from).collect(),
-        color,
+        points: points
+            .into_iter()
+            .map(|[x, y, z]| Point3 { x, y, z })
+            .collect(),
+        color: Some(color),
         colors: Vec::new(),
         indices: Vec::new(),
     }
 }
 
-impl SceneUpdate {
-    /// The bending section at log time `ns` as entity `bending_section` in [`BASE_FRAME`]:
-    /// the model arc for the desired angles (blue) and, when given, the arc of constant
-    /// curvature through the measured tip direction (orange). Angles `[ap, rl]` in rad, `l0`
-    /// in m. Each arc has [`ARC_POINTS`] points.
-    pub fn bending_section(
-        ns: u64,
-        l0: f64,
-        desired: [f64; 2],
-        measured: Option<[f64; 2]>,
-    ) -> Result<Self, GeometryError> {
-        let _ = pose::model_tip(desired, l0)?; // validates angles and l0
-        let mut lines = vec![arc_line(arc_points(desired, l0, ARC_POINTS)?, MODEL_COLOR)];
-        if let Some(m) = measured {
-            lines.push(arc_line(arc_points(m, l0, ARC_POINTS)?, MEASURED_COLOR));
-        }
-        Ok(Self {
-            deletions: [],
-            entities: vec![SceneEntity {
-                timestamp: Time::from_ns(ns),
-                frame_id: BASE_FRAME.to_owned(),
-                id: "bending_section".to_owned(),
-                lifetime: Duration::default(),
-                frame_locked: false,
-                metadata: Vec::new(),
-                arrows: [],
-                cubes: [],
-                spheres: [],
-                cylinders: [],
-                lines,
-                triangles: [],
-                texts: [],
-                models: [],
-            }],
-        })
+/// The bending section at log time `ns` as entity `bending_section` in [`BASE_FRAME`]: the
+/// model arc for the desired angles (blue) and, when given, the arc of constant curvature
+/// through the measured tip direction (orange). Angles `[ap, rl]` in rad, `l0` in m. Each arc
+/// has [`ARC_POINTS`] points; the entity lives until replaced (zero lifetime).
+pub fn bending_section(
+    ns: u64,
+    l0: f64,
+    desired: [f64; 2],
+    measured: Option<[f64; 2]>,
+) -> Result<SceneUpdate, GeometryError> {
+    let _ = pose::model_tip(desired, l0)?; // validates angles and l0
+    let mut lines = vec![arc_line(arc_points(desired, l0, ARC_POINTS)?, MODEL_COLOR)];
+    if let Some(m) = measured {
+        lines.push(arc_line(arc_points(m, l0, ARC_POINTS)?, MEASURED_COLOR));
     }
+    Ok(SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![SceneEntity {
+            timestamp: Some(timestamp(ns)),
+            frame_id: BASE_FRAME.to_owned(),
+            id: "bending_section".to_owned(),
+            lifetime: Some(Duration::default()),
+            lines,
+            ..SceneEntity::default()
+        }],
+    })
 }
 
-impl Record for SceneUpdate {
-    const TOPIC: Topic = Topic::Scene;
+/// A Foxglove message on its channel, encoded as the SDK encodes it.
+macro_rules! foxglove_record {
+    ($($ty:ty => $topic:expr),* $(,)?) => {$(
+        impl Record for $ty {
+            const TOPIC: Topic = $topic;
+
+            fn encode(&self, buf: &mut Vec<u8>) -> Result<(), EncodeError> {
+                ::foxglove::Encode::encode(self, buf).map_err(Into::into)
+            }
+        }
+    )*};
 }
+
+foxglove_record!(
+    FrameTransform => Topic::Transforms,
+    SceneUpdate => Topic::Scene,
+    LogMessage => Topic::Log,
+);
 
 #[cfg(test)]
 mod tests {
@@ -353,27 +217,31 @@ mod tests {
     }
 
     #[test]
-    fn scene_json_has_every_required_list() {
-        let s = SceneUpdate::bending_section(1_500_000_000, 0.06, [0.3, 0.0], Some([0.2, 0.0]))
-            .unwrap();
-        let v: serde_json::Value = serde_json::to_value(&s).unwrap();
-        let e = &v["entities"][0];
-        for k in [
-            "arrows",
-            "cubes",
-            "spheres",
-            "cylinders",
-            "triangles",
-            "texts",
-            "models",
-        ] {
-            assert_eq!(e[k], serde_json::json!([]), "{k}");
-        }
+    fn scene_has_both_arcs_at_the_time() {
+        let s = bending_section(1_500_000_000, 0.06, [0.3, 0.0], Some([0.2, 0.0])).unwrap();
+        let e = &s.entities[0];
+        let t = e.timestamp.unwrap();
+        assert_eq!((t.sec(), t.nsec()), (1, 500_000_000));
+        assert_eq!(e.lines.len(), 2);
+        assert_eq!(e.lines[0].points.len(), ARC_POINTS);
+        assert_eq!(e.lines[1].color, Some(MEASURED_COLOR));
+    }
+
+    #[test]
+    fn timestamps_split_and_saturate() {
+        let t = timestamp(3_000_000_007);
+        assert_eq!((t.sec(), t.nsec()), (3, 7));
+        assert_eq!(timestamp(u64::MAX).sec(), u32::MAX);
+    }
+
+    #[test]
+    fn board_log_levels_and_text() {
+        let l = board_log(5, Severity::Error, "fault", "OverTension");
+        assert_eq!(l.level, log::Level::Error as i32);
+        assert_eq!(l.message, "fault: OverTension");
         assert_eq!(
-            e["timestamp"],
-            serde_json::json!({"sec": 1, "nsec": 500_000_000})
+            board_log(5, Severity::Info, "configured", "").message,
+            "configured"
         );
-        assert_eq!(e["lines"].as_array().unwrap().len(), 2);
-        assert_eq!(e["lines"][0]["type"], 0);
     }
 }

@@ -1,5 +1,6 @@
-//! MCAP logs: one JSON channel per message type with `jsonschema` schemas, so Foxglove plots
-//! them without plugins, plus Foxglove's `FrameTransform` and `SceneUpdate` for the 3D view.
+//! MCAP logs: one JSON channel per zeroslack record with `jsonschema` schemas, so Foxglove
+//! plots them without plugins, plus Foxglove's own `FrameTransform` and `SceneUpdate` for the
+//! 3D view and `Log` for the Log panel (protobuf, with the Foxglove SDK's schemas).
 //!
 //! Log time is board time (ns): the board's `u32` tick extended to 64 bits by
 //! [`crate::ticks::BoardClock`]. Chunks are zstd-compressed. See [`writer`] for flushing and
@@ -19,6 +20,7 @@
 //! | `/experiment/run` | [`RunMarker`]           | `zeroslack.RunMarker`     | run start/end |
 //! | `/transforms`     | [`FrameTransform`]      | `foxglove.FrameTransform` | tracker       |
 //! | `/scene`          | [`SceneUpdate`]         | `foxglove.SceneUpdate`    | e.g. 50 Hz    |
+//! | `/board/log`      | [`LogMessage`]          | `foxglove.Log`            | on event      |
 
 pub mod foxglove;
 pub mod provenance;
@@ -32,11 +34,11 @@ pub mod synthetic;
 pub mod topics;
 pub mod writer;
 
-pub use foxglove::{FrameTransform, SceneUpdate};
+pub use foxglove::{FrameTransform, LogMessage, SceneUpdate};
 pub use read::{Log, ReadError};
 pub use records::{
     EventRecord, MotorsRecord, RunMarker, RunPhase, StateRecord, StatusRecord, TargetRecord,
     TendonsRecord, TipMeasuredRecord, TipModelRecord,
 };
-pub use topics::{Record, Topic};
+pub use topics::{EncodeError, JsonRecord, Record, Topic};
 pub use writer::{LogError, LogOptions, LogSummary, LogWriter};

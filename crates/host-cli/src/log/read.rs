@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
 
-use super::foxglove::{FrameTransform, SceneUpdate};
+use super::foxglove::{FrameTransform, LogMessage, SceneUpdate};
 use super::records::{
     EventRecord, MotorsRecord, RunMarker, StateRecord, StatusRecord, TargetRecord, TendonsRecord,
     TipMeasuredRecord, TipModelRecord,
@@ -45,7 +45,8 @@ pub enum ReadError {
         /// Why.
         source: mcap::McapError,
     },
-    /// A message on a zeroslack channel does not decode as its record.
+    /// A message on a zeroslack channel does not decode as its record (JSON) or as its
+    /// Foxglove message (protobuf).
     #[error("{path}: {topic} message at {time_s:.6} s: {source}")]
     Decode {
         /// The file.
@@ -55,7 +56,7 @@ pub enum ReadError {
         /// Its log time (s).
         time_s: f64,
         /// Why.
-        source: serde_json::Error,
+        source: super::topics::EncodeError,
     },
 }
 
@@ -192,8 +193,24 @@ pub struct Log {
     pub transforms: Vec<(u64, FrameTransform)>,
     /// `/scene`.
     pub scenes: Vec<(u64, SceneUpdate)>,
+    /// `/board/log`.
+    pub board_log: Vec<(u64, LogMessage)>,
 }
 
+fn decode_err(
+    path: &Path,
+    topic: Topic,
+    log_time_ns: u64,
+) -> impl Fn(super::topics::EncodeError) -> ReadError {
+    move |source| ReadError::Decode {
+        path: path.to_path_buf(),
+        topic: topic.name().to_owned(),
+        time_s: crate::ticks::ns_to_s(log_time_ns),
+        source,
+    }
+}
+
+/// A JSON record.
 fn decode<R: DeserializeOwned>(
     path: &Path,
     topic: Topic,
@@ -202,12 +219,22 @@ fn decode<R: DeserializeOwned>(
 ) -> Result<(u64, R), ReadError> {
     serde_json::from_slice(data)
         .map(|r| (log_time_ns, r))
-        .map_err(|source| ReadError::Decode {
-            path: path.to_path_buf(),
-            topic: topic.name().to_owned(),
-            time_s: crate::ticks::ns_to_s(log_time_ns),
-            source,
-        })
+        .map_err(|e| decode_err(path, topic, log_time_ns)(e.into()))
+}
+
+/// A Foxglove protobuf message.
+fn decode_pb<R: ::foxglove::Decode>(
+    path: &Path,
+    topic: Topic,
+    log_time_ns: u64,
+    data: &[u8],
+) -> Result<(u64, R), ReadError>
+where
+    R::Error: Send + Sync + 'static,
+{
+    R::decode(data)
+        .map(|r| (log_time_ns, r))
+        .map_err(|e| decode_err(path, topic, log_time_ns)(e.into()))
 }
 
 /// The summary of the complete file `file` (`len` bytes), if it has one with statistics and
@@ -357,8 +384,9 @@ impl Log {
             Topic::BoardEvents => self.events.push(decode(p, topic, t, data)?),
             Topic::BoardStatus => self.statuses.push(decode(p, topic, t, data)?),
             Topic::ExperimentRun => self.runs.push(decode(p, topic, t, data)?),
-            Topic::Transforms => self.transforms.push(decode(p, topic, t, data)?),
-            Topic::Scene => self.scenes.push(decode(p, topic, t, data)?),
+            Topic::Transforms => self.transforms.push(decode_pb(p, topic, t, data)?),
+            Topic::Scene => self.scenes.push(decode_pb(p, topic, t, data)?),
+            Topic::Log => self.board_log.push(decode_pb(p, topic, t, data)?),
         }
         Ok(())
     }

@@ -14,7 +14,7 @@ use zeroslack_core::protocol::DriveMode;
 use zeroslack_core::protocol::TrackerSample;
 
 use super::round;
-use super::topics::{Record, Topic};
+use super::topics::{JsonRecord, Topic};
 use crate::pose;
 
 const M_TO_MM: f64 = 1e3;
@@ -61,7 +61,7 @@ impl TargetRecord {
     }
 }
 
-impl Record for TargetRecord {
+impl JsonRecord for TargetRecord {
     const TOPIC: Topic = Topic::Target;
 }
 
@@ -110,7 +110,7 @@ impl TipMeasuredRecord {
     }
 }
 
-impl Record for TipMeasuredRecord {
+impl JsonRecord for TipMeasuredRecord {
     const TOPIC: Topic = Topic::TipMeasured;
 }
 
@@ -165,7 +165,7 @@ impl TipModelRecord {
     }
 }
 
-impl Record for TipModelRecord {
+impl JsonRecord for TipModelRecord {
     const TOPIC: Topic = Topic::TipModel;
 }
 
@@ -195,7 +195,7 @@ impl MotorsRecord {
     }
 }
 
-impl Record for MotorsRecord {
+impl JsonRecord for MotorsRecord {
     const TOPIC: Topic = Topic::Motors;
 }
 
@@ -208,7 +208,7 @@ pub struct TendonsRecord {
     pub tension_n: Vec<f64>,
 }
 
-impl Record for TendonsRecord {
+impl JsonRecord for TendonsRecord {
     const TOPIC: Topic = Topic::Tendons;
 }
 
@@ -221,7 +221,7 @@ pub struct StateRecord {
     pub tick: u32,
 }
 
-impl Record for StateRecord {
+impl JsonRecord for StateRecord {
     const TOPIC: Topic = Topic::BoardState;
 }
 
@@ -236,7 +236,7 @@ pub struct EventRecord {
     pub detail: String,
 }
 
-impl Record for EventRecord {
+impl JsonRecord for EventRecord {
     const TOPIC: Topic = Topic::BoardEvents;
 }
 
@@ -267,7 +267,7 @@ pub struct StatusRecord {
     pub fault: String,
 }
 
-impl Record for StatusRecord {
+impl JsonRecord for StatusRecord {
     const TOPIC: Topic = Topic::BoardStatus;
 }
 
@@ -320,7 +320,7 @@ pub struct RunMarker {
     pub wall_s: Option<f64>,
 }
 
-impl Record for RunMarker {
+impl JsonRecord for RunMarker {
     const TOPIC: Topic = Topic::ExperimentRun;
 }
 

@@ -10,7 +10,7 @@
 use zeroslack_core::geometry::{Axis, GeometryError};
 use zeroslack_core::protocol::TrackerSample;
 
-use super::foxglove::{self, FrameTransform, SceneUpdate};
+use super::foxglove;
 use super::records::{
     MotorsRecord, RunMarker, RunPhase, StateRecord, TargetRecord, TendonsRecord, TipMeasuredRecord,
     TipModelRecord,
@@ -236,17 +236,16 @@ pub fn write_run(
             log.write(ns, &model)?;
             log.write(
                 ns,
-                &FrameTransform::in_base(ns, foxglove::TIP_MEASURED_FRAME, pos, p.quaternion),
+                &foxglove::in_base(ns, foxglove::TIP_MEASURED_FRAME, pos, p.quaternion),
             )?;
             log.write(
                 ns,
-                &FrameTransform::in_base(ns, foxglove::TIP_MODEL_FRAME, mp.position, mp.quaternion),
+                &foxglove::in_base(ns, foxglove::TIP_MODEL_FRAME, mp.position, mp.quaternion),
             )?;
             w.messages += 4;
         }
         if k % scene_every == 0 {
-            let scene =
-                SceneUpdate::bending_section(ns, l0, on_axis(desired), Some(measured_angles))?;
+            let scene = foxglove::bending_section(ns, l0, on_axis(desired), Some(measured_angles))?;
             log.write(ns, &scene)?;
             w.messages += 1;
         }

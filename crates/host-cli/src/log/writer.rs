@@ -80,7 +80,7 @@ pub enum LogError {
         /// Why.
         source: mcap::McapError,
     },
-    /// A message could not be encoded as JSON (a NaN or infinite value).
+    /// A message could not be encoded (a NaN or infinite value in a JSON record).
     #[error("{path}: {topic}: cannot encode message: {source}")]
     Encode {
         /// The file.
@@ -88,7 +88,7 @@ pub enum LogError {
         /// The channel.
         topic: &'static str,
         /// Why.
-        source: serde_json::Error,
+        source: super::topics::EncodeError,
     },
     /// Closing, syncing or renaming the finished file failed.
     #[error("{path}: finishing log failed: {source}")]
@@ -150,7 +150,7 @@ impl LogSummary {
     }
 }
 
-/// Writes a zeroslack MCAP log: one JSON channel per [`Topic`], zstd chunks, periodic
+/// Writes a zeroslack MCAP log: one channel per [`Topic`], zstd chunks, periodic
 /// flushes, atomic rename on [`finish`](Self::finish). See the module docs.
 pub struct LogWriter {
     mcap: mcap::Writer<BufWriter<File>>,
@@ -205,17 +205,17 @@ impl LogWriter {
             .map_err(mcap_err)?;
         let mut channels = [0u16; Topic::ALL.len()];
         for (slot, topic) in channels.iter_mut().zip(Topic::ALL) {
-            let schema =
-                serde_json::to_vec(&topic.schema()).map_err(|source| LogError::Encode {
-                    path: partial.clone(),
-                    topic: topic.name(),
-                    source,
-                })?;
+            let schema = topic.schema();
             let schema_id = mcap
-                .add_schema(topic.schema_name(), "jsonschema", &schema)
+                .add_schema(&schema.name, &schema.encoding, &schema.data)
                 .map_err(mcap_err)?;
             *slot = mcap
-                .add_channel(schema_id, topic.name(), "json", &BTreeMap::new())
+                .add_channel(
+                    schema_id,
+                    topic.name(),
+                    &topic.message_encoding(),
+                    &BTreeMap::new(),
+                )
                 .map_err(mcap_err)?;
         }
         let flush_every_ns = if options.flush_every_s.is_finite() && options.flush_every_s > 0.0 {
@@ -300,7 +300,7 @@ impl LogWriter {
     pub fn write<R: Record>(&mut self, log_time_ns: u64, record: &R) -> Result<(), LogError> {
         let topic = R::TOPIC;
         self.buf.clear();
-        if let Err(source) = serde_json::to_writer(&mut self.buf, record) {
+        if let Err(source) = record.encode(&mut self.buf) {
             return Err(LogError::Encode {
                 path: self.partial.clone(),
                 topic: topic.name(),

@@ -13,12 +13,14 @@ pub fn tmp_dir(name: &str) -> PathBuf {
     d
 }
 
-/// Runs `tests/check_mcap.py` (the Python `mcap` reader plus `jsonschema`: every message of
+/// Runs `tests/check_mcap.py` (the Python `mcap` reader plus `jsonschema` and `mcap-protobuf-support`: every message of
 /// every file must validate against its channel's schema) with the interpreter named by
 /// `ZEROSLACK_PYTHON`; prints a notice and returns when it is not set.
 pub fn python_check(files: &[&Path], extra: &[&str]) {
     let Ok(python) = std::env::var("ZEROSLACK_PYTHON") else {
-        println!("skipped: set ZEROSLACK_PYTHON to a python with `mcap` and `jsonschema`");
+        println!(
+            "skipped: set ZEROSLACK_PYTHON to a python with `mcap`, `mcap-protobuf-support` and `jsonschema`"
+        );
         return;
     };
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/check_mcap.py");
