@@ -28,7 +28,6 @@ pub mod read;
 pub mod records;
 pub mod recover;
 pub mod round;
-pub mod schema;
 #[cfg(any(test, feature = "test-support"))]
 pub mod synthetic;
 pub mod topics;

@@ -8,6 +8,7 @@
 //!
 //! Per-motor and per-tendon lists have one entry per tendon, in the board's tendon order.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use zeroslack_core::geometry::{self, Axis, GeometryError};
 use zeroslack_core::protocol::DriveMode;
@@ -25,7 +26,8 @@ fn deg(rad: f64) -> f64 {
 
 /// `/target`: the board's target for one tick. `desired` is the trajectory's bending angle,
 /// `commanded` the angle after hysteresis compensation (what the allocation sees).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "zeroslack.Target", deny_unknown_fields)]
 pub struct TargetRecord {
     /// Desired AP bending angle (deg).
     #[serde(serialize_with = "round::e4")]
@@ -68,7 +70,8 @@ impl JsonRecord for TargetRecord {
 /// `/tip/measured`: one EM tracker sample of the tip, in the frame of the bending section's
 /// base (z along the undeformed section), and the per-axis bending angles of its orientation
 /// under the constant-curvature assumption ([`geometry::angles_from_direction`]).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "zeroslack.TipMeasured", deny_unknown_fields)]
 pub struct TipMeasuredRecord {
     /// The tracker's sample number (0, 1, ...); a gap means samples were lost on its link.
     pub seq: u64,
@@ -117,7 +120,8 @@ impl JsonRecord for TipMeasuredRecord {
 /// `/tip/model`: the constant-curvature model's tip for the desired angle at the time of a
 /// tracker sample, and its errors against that sample (the quantities of the paper's
 /// Table 1, sample by sample).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "zeroslack.TipModel", deny_unknown_fields)]
 pub struct TipModelRecord {
     /// Model tip position `[x, y, z]` (mm).
     #[serde(serialize_with = "round::e4_seq")]
@@ -171,7 +175,8 @@ impl JsonRecord for TipModelRecord {
 
 /// `/motors`: per-motor setpoint, measured position and force for one tick. Positions are
 /// the board's motor positions (the firmware's offsets included).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "zeroslack.Motors", deny_unknown_fields)]
 pub struct MotorsRecord {
     /// Position setpoints (mm).
     #[serde(serialize_with = "round::e4_seq")]
@@ -201,7 +206,8 @@ impl JsonRecord for MotorsRecord {
 
 /// `/tendons`: per-tendon tension for one tick (the allocation's tensions as the board
 /// reports them).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "zeroslack.Tendons", deny_unknown_fields)]
 pub struct TendonsRecord {
     /// Tensions (N).
     #[serde(serialize_with = "round::e4_seq")]
@@ -213,7 +219,8 @@ impl JsonRecord for TendonsRecord {
 }
 
 /// `/board/state`: the board's state name (for example `holding`, snake case) and tick.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "zeroslack.BoardState", deny_unknown_fields)]
 pub struct StateRecord {
     /// State name.
     pub state: String,
@@ -226,7 +233,8 @@ impl JsonRecord for StateRecord {
 }
 
 /// `/board/events`: something the board reported once (a state change, a fault, ...).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "zeroslack.BoardEvent", deny_unknown_fields)]
 pub struct EventRecord {
     /// Board clock tick of the event.
     pub tick: u32,
@@ -241,7 +249,8 @@ impl JsonRecord for EventRecord {
 }
 
 /// `/board/status`: the board's status report and the link counters.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "zeroslack.BoardStatus", deny_unknown_fields)]
 pub struct StatusRecord {
     /// State name, as in [`StateRecord`].
     pub state: String,
@@ -272,7 +281,7 @@ impl JsonRecord for StatusRecord {
 }
 
 /// Start or end of an experiment run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum RunPhase {
     /// The run's trajectory starts at this marker's log time.
@@ -283,7 +292,8 @@ pub enum RunPhase {
 
 /// `/experiment/run`: brackets one run of the paper's validation (one axis, one trial, with or
 /// without compensation) and carries what a report needs to evaluate it from the log alone.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "zeroslack.RunMarker", deny_unknown_fields)]
 pub struct RunMarker {
     /// Start or end.
     pub phase: RunPhase,
@@ -291,6 +301,7 @@ pub struct RunMarker {
     pub run: u32,
     /// Axis the sinusoid moves: `ap` or `rl`.
     #[serde(with = "axis_name")]
+    #[schemars(schema_with = "axis_schema")]
     pub axis: Axis,
     /// Trial number, from 1.
     pub trial: u32,
@@ -299,6 +310,7 @@ pub struct RunMarker {
     /// How the board drove the tendons: `zero-slack` or `knob` (logs without the field are
     /// zero-slack).
     #[serde(with = "drive_name", default = "drive_name::default")]
+    #[schemars(schema_with = "drive_schema")]
     pub drive: DriveMode,
     /// Compensator description (`none`, `directional width=20deg ...`).
     pub compensator: String,
@@ -322,6 +334,16 @@ pub struct RunMarker {
 
 impl JsonRecord for RunMarker {
     const TOPIC: Topic = Topic::ExperimentRun;
+}
+
+/// The schema of [`axis_name`]'s text.
+fn axis_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+    schemars::json_schema!({"type": "string", "enum": ["ap", "rl"]})
+}
+
+/// The schema of [`drive_name`]'s text.
+fn drive_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+    schemars::json_schema!({"type": "string", "enum": ["zero-slack", "knob"]})
 }
 
 /// Drive names in logs and on the command line: `zero-slack`, `knob`.

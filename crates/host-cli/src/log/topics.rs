@@ -4,7 +4,6 @@ use ::foxglove::{Encode, Schema};
 use serde::Serialize;
 
 use super::foxglove::{FrameTransform, LogMessage, SceneUpdate};
-use super::schema;
 
 /// Why a message could not be encoded (a NaN or infinite value in a JSON record).
 pub type EncodeError = Box<dyn std::error::Error + Send + Sync>;
@@ -18,8 +17,9 @@ pub trait Record {
     fn encode(&self, buf: &mut Vec<u8>) -> Result<(), EncodeError>;
 }
 
-/// A zeroslack record: a JSON message on its channel.
-pub trait JsonRecord: Serialize {
+/// A zeroslack record: a JSON message on its channel, with the JSON schema derived from its
+/// type.
+pub trait JsonRecord: Serialize + schemars::JsonSchema {
     /// The channel it is written to.
     const TOPIC: Topic;
 }
@@ -164,18 +164,20 @@ impl Topic {
     /// The JSON schema (draft 2020-12 compatible) of a `zeroslack.*` channel; `None` for the
     /// `foxglove.*` channels.
     pub fn json_schema(self) -> Option<serde_json::Value> {
-        Some(match self {
-            Topic::Target => schema::target(),
-            Topic::TipMeasured => schema::tip_measured(),
-            Topic::TipModel => schema::tip_model(),
-            Topic::Motors => schema::motors(),
-            Topic::Tendons => schema::tendons(),
-            Topic::BoardState => schema::board_state(),
-            Topic::BoardEvents => schema::board_event(),
-            Topic::BoardStatus => schema::board_status(),
-            Topic::ExperimentRun => schema::run_marker(),
+        use super::records::*;
+        let schema = match self {
+            Topic::Target => schemars::schema_for!(TargetRecord),
+            Topic::TipMeasured => schemars::schema_for!(TipMeasuredRecord),
+            Topic::TipModel => schemars::schema_for!(TipModelRecord),
+            Topic::Motors => schemars::schema_for!(MotorsRecord),
+            Topic::Tendons => schemars::schema_for!(TendonsRecord),
+            Topic::BoardState => schemars::schema_for!(StateRecord),
+            Topic::BoardEvents => schemars::schema_for!(EventRecord),
+            Topic::BoardStatus => schemars::schema_for!(StatusRecord),
+            Topic::ExperimentRun => schemars::schema_for!(RunMarker),
             Topic::Transforms | Topic::Scene | Topic::Log => return None,
-        })
+        };
+        Some(schema.to_value())
     }
 }
 
@@ -194,5 +196,73 @@ mod tests {
             }
         }
         assert_eq!(Topic::from_name("/nope"), None);
+    }
+
+    /// A record's derived schema is closed (no other field) and names exactly the fields the
+    /// record writes, each required except the optional ones.
+    fn schema_matches<R: JsonRecord>(record: &R, optional: &[&str]) {
+        let schema = R::TOPIC.json_schema().unwrap_or_default();
+        let value = serde_json::to_value(record).unwrap_or_default();
+        assert_eq!(schema["additionalProperties"], false, "{}", R::TOPIC.name());
+        let written: Vec<&String> = value
+            .as_object()
+            .map(|o| o.keys().collect())
+            .unwrap_or_default();
+        let props: Vec<&String> = schema["properties"]
+            .as_object()
+            .map(|o| o.keys().collect())
+            .unwrap_or_default();
+        for k in &written {
+            assert!(props.contains(k), "{}: {k} not in schema", R::TOPIC.name());
+        }
+        let required = schema["required"].as_array().cloned().unwrap_or_default();
+        for k in &props {
+            let req = required.iter().any(|r| r == k.as_str());
+            assert_eq!(
+                req,
+                !optional.contains(&k.as_str()),
+                "{}: {k}",
+                R::TOPIC.name()
+            );
+        }
+    }
+
+    #[test]
+    fn derived_schemas_describe_the_records() {
+        use crate::log::records::*;
+        schema_matches(&TargetRecord::from_rad([0.1, 0.2], [0.3, 0.4]), &[]);
+        schema_matches(
+            &EventRecord {
+                tick: 3,
+                kind: "fault".into(),
+                detail: String::new(),
+            },
+            &[],
+        );
+        schema_matches(
+            &MotorsRecord {
+                setpoint_mm: vec![1.0],
+                position_mm: vec![1.0],
+                force_n: vec![2.0],
+            },
+            &[],
+        );
+        let tip = TipMeasuredRecord::from_sample(&zeroslack_core::protocol::TrackerSample {
+            seq: 1,
+            time_s: 0.5,
+            position_m: [0.0, 0.01, 0.05],
+            quaternion: [1.0, 0.0, 0.0, 0.0],
+        });
+        if let Ok(tip) = tip {
+            schema_matches(&tip, &[]);
+        }
+        let s = Topic::TipMeasured.json_schema().unwrap_or_default();
+        assert_eq!(s["properties"]["position_mm"]["maxItems"], 3);
+        assert_eq!(s["title"], "zeroslack.TipMeasured");
+        let run = Topic::ExperimentRun.json_schema().unwrap_or_default();
+        assert_eq!(
+            run["properties"]["axis"]["enum"],
+            serde_json::json!(["ap", "rl"])
+        );
     }
 }
