@@ -3,7 +3,7 @@
 //! force estimates). The plant itself knows nothing of the firmware; this is the wiring
 //! between them.
 
-use zeroslack_firmware::hal::Motors;
+use zeroslack_firmware::hal::{Connector, Motors};
 
 use crate::plant::{Plant, TENDONS};
 
@@ -19,6 +19,12 @@ impl Motors<TENDONS> for Plant {
     }
     fn forces(&self) -> [f64; TENDONS] {
         self.force_readings()
+    }
+    fn connector(&self) -> Connector {
+        Connector {
+            attached: self.attached(),
+            id: self.catheter_id(),
+        }
     }
 }
 
@@ -47,5 +53,8 @@ impl Motors<TENDONS> for MotorPort<'_> {
     }
     fn forces(&self) -> [f64; TENDONS] {
         Motors::forces(self.plant)
+    }
+    fn connector(&self) -> Connector {
+        Motors::connector(self.plant)
     }
 }

@@ -5,6 +5,7 @@
 //! firmware-sim --pty --tracker-pty                board and tracker on pseudo-terminals
 //! firmware-sim --listen 127.0.0.1:7373 --speed 10 ten times real time
 //! firmware-sim --plant my-plant.toml              another world
+//! firmware-sim --catheter b.toml --catheter none  at each release, the next catheter
 //! firmware-sim --print-default-plant              the default plant file
 //! ZEROSLACK_TOKEN=secret firmware-sim --listen 0.0.0.0:7373   reachable from other machines
 //! firmware-sim --listen 0.0.0.0:7373 --token-file /etc/zeroslack/token
@@ -29,7 +30,7 @@ use clap::Parser;
 use std::time::Duration;
 
 use firmware_sim::pil::PilServer;
-use firmware_sim::plant::{PlantConfig, default_toml};
+use firmware_sim::plant::{FrontConfig, PlantConfig, default_toml};
 use firmware_sim::server::{BoardPort, Pty, Server, ServerConfig};
 use firmware_sim::tracker_server::TrackerPort;
 
@@ -55,6 +56,11 @@ struct Args {
     /// The plant file (TOML); default: the built-in plant (`--print-default-plant`).
     #[arg(long, value_name = "FILE")]
     plant: Option<PathBuf>,
+    /// A catheter file (the front portion's sections of a plant file) the bench attaches
+    /// after a release, in turn after the plant's own, cycling; `none` leaves none attached.
+    /// Repeatable.
+    #[arg(long, value_name = "FILE")]
+    catheter: Vec<PathBuf>,
     /// Print the default plant file and exit.
     #[arg(long)]
     print_default_plant: bool,
@@ -126,6 +132,19 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         Some(path) => PlantConfig::load(path).map_err(|e| usage(e.to_string()))?,
         None => PlantConfig::default(),
     };
+    let mut catheters = Vec::new();
+    for path in &args.catheter {
+        catheters.push(if path.as_os_str() == "none" {
+            None
+        } else {
+            let front = FrontConfig::load(path).map_err(|e| usage(e.to_string()))?;
+            front
+                .on(&plant)
+                .validate()
+                .map_err(|e| usage(format!("{}: {e}", path.display())))?;
+            Some(front)
+        });
+    }
     let token = token(args.token_file.as_deref()).map_err(usage)?;
     if !args.pty {
         let addr: SocketAddr = args
@@ -143,6 +162,7 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         plant,
         speed: args.speed,
         token,
+        catheters,
         ..ServerConfig::default()
     };
     if let Some(addr) = &args.pil {

@@ -33,6 +33,13 @@
 //! beyond [`TX_BACKLOG`] bytes; telemetry is lossy by design and the reliable sender recovers
 //! lost answers.
 //!
+//! **Catheters.** Between patients the catheter is released and another attached. With
+//! [`ServerConfig::catheters`] the bench does it: every time the board reaches released
+//! (after `Release`, its rods retracted into the fan lock), the catheter attached is detached
+//! and the next in the list attached (`None`: none), cycling through the plant file's own
+//! catheter and the list. The swap happens at the only moment the fan lock allows it and
+//! needs no second channel: the host's `Release` is the request.
+//!
 //! The tracker is a separate device ([`crate::tracker_server`]), never reached through the
 //! board's protocol.
 //!
@@ -52,7 +59,7 @@ use std::time::{Duration, Instant};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{BoardState, FaultKind};
 
-use crate::plant::{PlantConfig, TENDONS};
+use crate::plant::{FrontConfig, PlantConfig, TENDONS};
 use crate::sim::{SimError, Simulator};
 use crate::tracker_server::TrackerPort;
 use zeroslack_firmware::FirmwareConfig;
@@ -83,6 +90,9 @@ pub struct ServerConfig {
     pub speed: f64,
     /// The pre-shared token a TCP host must present, if any (see the module docs).
     pub token: Option<String>,
+    /// The catheters the bench attaches in turn after the plant's own, one at each release
+    /// (`None`: leave none attached); empty: the plant's own stays (see the module docs).
+    pub catheters: Vec<Option<FrontConfig>>,
 }
 
 impl Default for ServerConfig {
@@ -93,6 +103,7 @@ impl Default for ServerConfig {
             firmware: FirmwareConfig::default(),
             speed: 1.0,
             token: None,
+            catheters: Vec::new(),
         }
     }
 }
@@ -519,6 +530,9 @@ pub struct Server {
     state: BoardState,
     state_since: u32,
     last_rx_tick: u32,
+    /// The bench's catheters, the plant's own first, and the index of the attached one.
+    bench: Vec<Option<FrontConfig>>,
+    attached: usize,
 }
 
 impl Server {
@@ -530,6 +544,11 @@ impl Server {
     ) -> Result<Self, ServerError> {
         if !(config.speed.is_finite() && config.speed > 0.0) {
             return Err(ServerError::Speed(config.speed));
+        }
+        let mut bench = Vec::new();
+        if !config.catheters.is_empty() {
+            bench.push(Some(FrontConfig::of(&config.plant)));
+            bench.extend(config.catheters);
         }
         let sim = Simulator::new(config.plant, config.calibration, config.firmware)?;
         let snapshot = Snapshot {
@@ -554,7 +573,37 @@ impl Server {
             state: snapshot.state,
             state_since: 0,
             last_rx_tick: 0,
+            bench,
+            attached: 0,
         })
+    }
+
+    /// Swaps the catheter for the bench's next one, the board being released. A swap the
+    /// plant refuses (a rod forward) leaves the catheter in place, and says so on stderr.
+    fn swap_catheter(&mut self) {
+        if self.bench.is_empty() {
+            return;
+        }
+        let next = (self.attached + 1) % self.bench.len();
+        let result = match self.sim.plant().attached() {
+            true => self.sim.detach_catheter().map(|_| ()),
+            false => Ok(()),
+        }
+        .and_then(|()| match self.bench.get(next) {
+            Some(Some(front)) => self.sim.attach_catheter(front),
+            _ => Ok(()),
+        });
+        match result {
+            Ok(()) => {
+                self.attached = next;
+                let id = match self.bench.get(next) {
+                    Some(Some(f)) => f.id().map_or("no id".to_owned(), |i| format!("id {i}")),
+                    _ => "none".to_owned(),
+                };
+                eprintln!("firmware-sim: bench: catheter {next} attached ({id})");
+            }
+            Err(e) => eprintln!("firmware-sim: bench: catheter not swapped: {e}"),
+        }
     }
 
     /// The board's TCP address, if it listens on one.
@@ -634,6 +683,9 @@ impl Server {
                 if state != self.state {
                     self.state = state;
                     self.state_since = self.sim.board_tick().wrapping_sub(1);
+                    if state == BoardState::Released {
+                        self.swap_catheter();
+                    }
                 }
             }
             out.clear();

@@ -10,8 +10,8 @@ use std::collections::VecDeque;
 use zeroslack_core::control::ConfigError;
 use zeroslack_core::params::CatheterParams;
 
-use crate::plant::{Plant, PlantConfig, PlantError, TENDONS, TrackerSample};
-use zeroslack_firmware::hal::{Clock, Link, Motors};
+use crate::plant::{AttachError, FrontConfig, Plant, PlantConfig, PlantError, TENDONS, TrackerSample};
+use zeroslack_firmware::hal::{Clock, Connector, Link, Motors};
 use zeroslack_firmware::{Firmware, FirmwareConfig};
 
 /// Why a simulator could not be built or advanced.
@@ -111,6 +111,9 @@ impl Motors<TENDONS> for Sensed<'_> {
             *v += o;
         }
         f
+    }
+    fn connector(&self) -> Connector {
+        Motors::connector(self.plant)
     }
 }
 
@@ -260,5 +263,16 @@ impl Simulator {
     /// The plant's truth (for tests and evaluation, never for control).
     pub fn plant(&self) -> &Plant {
         &self.plant
+    }
+
+    /// The bench operation between patients: detaches the catheter (every rod retracted
+    /// into the fan lock, as after `Release`) and returns its values.
+    pub fn detach_catheter(&mut self) -> Result<FrontConfig, AttachError> {
+        self.plant.detach()
+    }
+
+    /// Attaches the catheter `front` (none attached, every rod retracted).
+    pub fn attach_catheter(&mut self, front: &FrontConfig) -> Result<(), AttachError> {
+        self.plant.attach(front)
     }
 }

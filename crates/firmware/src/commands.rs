@@ -35,13 +35,15 @@ impl<const N: usize> Firmware<N> {
             }
             HostMsg::LoadCalibration { cal, checksum } => self.load_calibration(cal, *checksum),
             HostMsg::Configure(board) => self.configure(board),
+            HostMsg::Release => self.release(),
         }
     }
 
-    /// `Engage`: search every motor's magnetic contact, from idle or stopped, not engaged.
+    /// `Engage`: search every motor's magnetic contact, from idle, released or stopped, not
+    /// engaged.
     fn engage(&mut self) -> Result<(), NackReason> {
         match self.state {
-            S::Idle | S::Stopped if self.engagement.offsets.is_none() => {
+            S::Idle | S::Stopped | S::Released if self.engagement.offsets.is_none() => {
                 self.procedure = Procedure::new(self.now, self.positions());
                 self.transition(S::Engaging);
                 Ok(())
@@ -100,16 +102,17 @@ impl<const N: usize> Firmware<N> {
                 };
                 self.transition(S::Stopping);
             }
-            S::Boot | S::Idle | S::Engaging | S::Pretensioning => {
+            S::Boot | S::Idle | S::Engaging | S::Pretensioning | S::Releasing => {
                 // Stop where the rods are. Pretensioning keeps the contacts found (so
-                // `Pretension` resumes); engaging forgets its partial search.
+                // `Pretension` resumes); engaging forgets its partial search; releasing has
+                // forgotten the catheter already (`Release` or `Engage` lead on).
                 self.hold_here();
                 if self.state == S::Engaging {
                     self.engagement.offsets = None;
                 }
                 self.transition(S::Stopped);
             }
-            S::Stopping | S::Stopped | S::Fault => {}
+            S::Stopping | S::Stopped | S::Fault | S::Released => {}
         }
     }
 
@@ -230,7 +233,7 @@ impl<const N: usize> Firmware<N> {
     /// same bend.
     fn load_calibration(&mut self, cal: &WireCalibration, checksum: u32) -> Result<(), NackReason> {
         match self.state {
-            S::Idle | S::Ready | S::Stopped | S::Boot => {}
+            S::Idle | S::Ready | S::Stopped | S::Boot | S::Released => {}
             S::Holding if self.is_straight() => {}
             _ => return Err(NackReason::WrongState),
         }
@@ -261,11 +264,12 @@ impl<const N: usize> Firmware<N> {
     fn configure(&mut self, board: &BoardConfig) -> Result<(), NackReason> {
         if matches!(
             self.state,
-            S::Tracking | S::Stopping | S::Engaging | S::Pretensioning
+            S::Tracking | S::Stopping | S::Engaging | S::Pretensioning | S::Releasing
         ) {
             return Err(NackReason::WrongState);
         }
-        if board.drive != self.board.drive && !matches!(self.state, S::Idle | S::Boot) {
+        if board.drive != self.board.drive && !matches!(self.state, S::Idle | S::Boot | S::Released)
+        {
             return Err(NackReason::WrongState);
         }
         let control = ControlStep::new(self.cal, &board.compensator)

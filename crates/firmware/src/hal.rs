@@ -16,6 +16,23 @@ pub trait Motors<const N: usize> {
     fn positions(&self) -> [f64; N];
     /// Measured motor forces (N).
     fn forces(&self) -> [f64; N];
+    /// What the catheter's connector reports. A board that cannot sense it reports a
+    /// catheter attached, without an id.
+    fn connector(&self) -> Connector {
+        Connector {
+            attached: true,
+            id: None,
+        }
+    }
+}
+
+/// The catheter (front portion) as its connector shows it to the back portion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Connector {
+    /// Whether a catheter is attached.
+    pub attached: bool,
+    /// The id stored in the catheter's connector memory, if it has one.
+    pub id: Option<u32>,
 }
 
 /// The board's tick clock.

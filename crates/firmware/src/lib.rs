@@ -12,6 +12,8 @@
 //! boot -> idle -> engaging -> pretensioning -> ready -> tracking <-> holding
 //!   any -> fault (latched; clear-fault leaves it once the cause is gone)
 //!   ready | tracking | holding -> stopping (ramp to straight, tmin) -> stopped
+//!   idle | ready | stopped | holding straight -> releasing (rods retract) -> released
+//!   released -> engaging (a new catheter)
 //! ```
 //!
 //! `Engage` runs engaging and, under zero-slack drive, pretensioning right after it;
@@ -37,6 +39,13 @@
 //! - `LoadCalibration` only while the catheter is straight (idle, ready, stopped, or holding
 //!   straight): a new calibration moves the motors for the same bend. `Configure` never while
 //!   moving; the drive mode only before engaging.
+//! - `Release` only with the catheter straight and at rest (idle, ready, stopped, holding
+//!   straight; refused `WrongState` otherwise, nothing moves): every rod retracts to the
+//!   retracted end of its stroke at `engage_speed_m_per_s` (its tension falls to zero on the
+//!   way and the rod leaves its anchor), and the board forgets the contacts, the taut positions
+//!   and every motor's zero; once all rods are back it is released, whence only `Engage`.
+//!   Engaging with no catheter attached meets no magnet within `engage_travel_m` and latches
+//!   `EngageFailed`, holding where it is (never a run to the end of the stroke).
 //! - No driver ever gets a non-finite setpoint, whatever the encoders read.
 //! - At rest (ready, holding, stopped; zero-slack drive, taut) a tendon whose spool-side
 //!   tension reads below `tmin` is pulled back up to it by the tension floor (`floor`), a
@@ -54,6 +63,7 @@
 //! | `commands`    | one function per host message                                       |
 //! | `machine`     | moving between states: transitions, the fault latch, holds          |
 //! | `procedures`  | engaging, pretensioning and the stop ramp                           |
+//! | `release`     | letting go of the catheter: retracting the rods, forgetting it      |
 //! | `tracking`    | following the setpoint queue through the core's control step        |
 //! | `guards`      | the conditions that latch a fault                                   |
 //! | `floor`       | the tension floor: spool-side tension back to `tmin` at rest        |
@@ -70,6 +80,7 @@ mod link;
 mod machine;
 mod procedures;
 mod queue;
+mod release;
 mod tracking;
 
 pub use config::FirmwareConfig;
@@ -140,6 +151,8 @@ pub struct Firmware<const N: usize = 4> {
     guards: Guards<N>,
     now: u32,
     booted: bool,
+    /// The catheter's connector as read this tick.
+    connector: hal::Connector,
 }
 
 impl<const N: usize> Firmware<N> {
@@ -175,6 +188,10 @@ impl<const N: usize> Firmware<N> {
             guards: Guards::new(),
             now: 0,
             booted: false,
+            connector: hal::Connector {
+                attached: false,
+                id: None,
+            },
         })
     }
 
@@ -265,6 +282,7 @@ impl<const N: usize> Firmware<N> {
             t.pos = p;
             t.force_raw = f;
         }
+        self.connector = motors.connector();
         if !self.booted {
             self.booted = true;
             for t in &mut self.tendons {

@@ -196,6 +196,8 @@ impl<const N: usize> Firmware<N> {
             queue_depth: u16::try_from(self.queue.len()).unwrap_or(u16::MAX),
             counters: self.comms.receiver.counters(self.comms.decoder.stats()),
             fault: self.fault,
+            catheter_attached: self.connector.attached,
+            catheter_id: self.connector.id,
         }
     }
 

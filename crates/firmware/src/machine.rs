@@ -14,7 +14,8 @@ impl<const N: usize> Firmware<N> {
             S::Pretensioning => self.pretension_step(),
             S::Tracking => self.track_step(),
             S::Stopping => self.stop_step(),
-            S::Boot | S::Idle | S::Ready | S::Holding | S::Stopped | S::Fault => {}
+            S::Releasing => self.release_step(),
+            S::Boot | S::Idle | S::Ready | S::Holding | S::Stopped | S::Fault | S::Released => {}
         }
     }
 

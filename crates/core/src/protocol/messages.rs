@@ -109,6 +109,11 @@ pub enum HostMsg {
     /// holding) without reporting an underrun, and stop expecting motion frames (the watchdog
     /// rests until the next trajectory).
     EndTrajectory,
+    /// Let go of the catheter, accepted only with it straight and at rest (idle, ready,
+    /// stopped, or holding straight): the rods retract to the retracted end of their stroke,
+    /// clear of the anchors (the tensions fall to zero on the way), and the board forgets the
+    /// contacts and the zero of every motor (state releasing, then released).
+    Release,
 }
 
 /// The board's safety state machine's states.
@@ -134,11 +139,16 @@ pub enum BoardState {
     Stopped,
     /// Latched fault; only `ClearFault` leaves it, once the cause is gone.
     Fault,
+    /// Rods retracting from the anchors after `Release`.
+    Releasing,
+    /// Rods retracted, no catheter engaged, nothing known of the last one: only `Engage`
+    /// leads on.
+    Released,
 }
 
 impl BoardState {
     /// Every state, in declaration order.
-    pub const ALL: [Self; 10] = [
+    pub const ALL: [Self; 12] = [
         Self::Boot,
         Self::Idle,
         Self::Engaging,
@@ -149,6 +159,8 @@ impl BoardState {
         Self::Stopping,
         Self::Stopped,
         Self::Fault,
+        Self::Releasing,
+        Self::Released,
     ];
 
     /// Lowercase name, as printed by the CLI and Python (`"holding"`).
@@ -164,6 +176,8 @@ impl BoardState {
             Self::Stopping => "stopping",
             Self::Stopped => "stopped",
             Self::Fault => "fault",
+            Self::Releasing => "releasing",
+            Self::Released => "released",
         }
     }
 
@@ -319,6 +333,10 @@ pub struct StatusReport {
     pub counters: Counters,
     /// The latched fault, if any.
     pub fault: Option<FaultKind>,
+    /// Whether a catheter (front portion) is attached, as its connector reports.
+    pub catheter_attached: bool,
+    /// The attached catheter's id, from the memory in its connector (none without one).
+    pub catheter_id: Option<u32>,
 }
 
 /// One tick's control values, sent every `telemetry_every_ticks` ticks (lossy).

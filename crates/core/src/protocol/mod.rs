@@ -45,7 +45,7 @@ pub use tracker::{
 };
 
 /// Version of the protocol. Bump it with every change to the message table or the framing.
-pub const PROTOCOL_VERSION: u16 = 2;
+pub const PROTOCOL_VERSION: u16 = 3;
 
 /// The board's check of a `Hello`: `Ok` when the host speaks this protocol version and message
 /// schema, else the nack reason (version first: a different version implies a different hash).

@@ -293,6 +293,18 @@ pub struct PlantConfig {
     pub catheter: CatheterConfig,
     /// EM tracker.
     pub tracker: TrackerConfig,
+    /// The catheter's identity (the front portion's other values are in the sections above:
+    /// see [`super::front`]).
+    pub front: FrontSection,
+}
+
+/// The catheter's identity, as the memory in its connector holds it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct FrontSection {
+    /// The catheter's id (none: a catheter without connector memory).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub id: Option<u32>,
 }
 
 impl Default for SimConfig {
@@ -604,6 +616,12 @@ position_rms_mm = 0.5
 orientation_rms_deg = 0.3
 # Seed of the noise generator.
 seed = 42
+
+[front]
+# The catheter (front portion) is [front], motors.contact_gap_mm, [tendons], [sheath],
+# [shaft], [drift] and [catheter]; a catheter file for firmware-sim --catheter holds only
+# those. Its id, as the memory in its connector holds it (leave it out: no id).
+# id = 1
 "##;
 
 impl PlantConfig {

@@ -25,6 +25,7 @@
 pub mod catheter;
 pub mod config;
 pub mod drift;
+pub mod front;
 pub mod lanes;
 pub mod motor;
 pub mod routing;
@@ -39,7 +40,8 @@ pub use catheter::TipPose;
 use catheter::{Bending, Section};
 pub use config::{InvalidValue, PlantConfig, PlantConfigError, TENDONS, default_toml};
 use drift::Drift;
-use lanes::Lanes;
+pub use front::{AttachError, FAN_LOCK_M, FrontConfig};
+use lanes::{Lanes, Mask};
 use motor::{Drives, MotorParams};
 use routing::{Schedule, arms_from_offsets_mm};
 pub use tendon::SolveStats;
@@ -99,7 +101,12 @@ pub struct Plant {
     mu: Lanes,
     drift: Drift,
     drift_countdown: u32,
+    /// Whether the catheter (front portion) is attached.
+    attached: bool,
 }
+
+/// Where a rod would meet an anchor with no catheter attached (m): beyond any stroke.
+const DETACHED_CONTACT_M: f64 = 1.0;
 
 /// Quasi-static solves between updates of the drifts (10 ms at the default rates; they move
 /// over tens of seconds).
@@ -231,6 +238,7 @@ impl Plant {
             mu: Lanes::new(sh.friction_coefficient),
             drift,
             drift_countdown: 0,
+            attached: true,
             config,
         };
         plant.update_world(0.0);
@@ -266,9 +274,68 @@ impl Plant {
         self.tendons.stats()
     }
 
-    /// The configuration the plant was built from.
+    /// The configuration the plant was built from, with the front portion of the catheter
+    /// attached last (see [`Self::attached`]).
     pub fn config(&self) -> &PlantConfig {
         &self.config
+    }
+
+    /// Whether a catheter is attached.
+    pub fn attached(&self) -> bool {
+        self.attached
+    }
+
+    /// The attached catheter's id (`[front] id`), if one is attached and has an id.
+    pub fn catheter_id(&self) -> Option<u32> {
+        self.config.front.id.filter(|_| self.attached)
+    }
+
+    /// A latched rod retracted into the fan lock parts from its anchor, which stays there.
+    fn fan_lock(&mut self) {
+        let caught = self.drives.latched & self.drives.positions().le(Lanes::splat(FAN_LOCK_M));
+        if caught.any() {
+            self.drives.latched = self.drives.latched & !caught;
+        }
+    }
+
+    /// Detaches the catheter, every rod being in the fan lock; returns its values. The rods
+    /// then meet no anchor.
+    pub fn detach(&mut self) -> Result<FrontConfig, AttachError> {
+        if !self.attached {
+            return Err(AttachError::Empty);
+        }
+        front::rod_forward(&self.rod_positions())?;
+        self.attached = false;
+        self.drives.contact = Lanes::splat(DETACHED_CONTACT_M);
+        self.drives.latched = Mask::splat(false);
+        self.tendon_ends = Lanes::splat(0.0);
+        Ok(FrontConfig::of(&self.config))
+    }
+
+    /// Attaches the catheter `front` (no catheter being attached, every rod in the fan lock):
+    /// its tendons unloaded, its bending section straight, its drifts from their start. The
+    /// back portion (rods, drivers, tracker) and the clock carry on.
+    pub fn attach(&mut self, front: &FrontConfig) -> Result<(), AttachError> {
+        if self.attached {
+            return Err(AttachError::Occupied);
+        }
+        front::rod_forward(&self.rod_positions())?;
+        let config = front.on(&self.config);
+        config.validate()?;
+        let mut fresh = Self::build(config);
+        fresh.drives = self.drives.clone();
+        fresh.drives.contact = Lanes::new(front.contact_gap_mm.map(|g| g * 1e-3));
+        fresh.drives.latched = Mask::splat(false);
+        fresh.tracker = self.tracker.clone();
+        fresh.time = self.time;
+        fresh.substeps = self.substeps;
+        fresh.qs_count = self.qs_count;
+        fresh.qs_elapsed = self.qs_elapsed;
+        fresh.routing_phase = None;
+        fresh.drift_countdown = 0;
+        fresh.update_world(fresh.time);
+        *self = fresh;
+        Ok(())
     }
 
     /// The substep (s): `1 / sim.substep_hz`.
@@ -364,6 +431,7 @@ impl Plant {
             self.qs_count = 0;
             self.qs_elapsed = 0.0;
             self.update_world(self.time);
+            self.fan_lock();
             self.drift.track(self.tendon_ends);
             let ends = self.bending.tendon_ends();
             self.tendons
