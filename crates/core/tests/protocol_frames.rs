@@ -51,7 +51,7 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
         (
             0,
             HostMsg::hello(SESSION),
-            "0101011502c5c9f1a2d39ac8c2e501f8acd19101fdd089d800",
+            "0101011503a7b98ae7c781c995b501f8acd19101e1cfe72900",
         ),
         (1, HostMsg::Engage, "02010601b383848900"),
         (
@@ -118,6 +118,7 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
             HostMsg::load_calibration(&calibration_with_hysteresis()).unwrap(),
             "02083c08b81e85eb51b8ae3f2d431cebe2362a3f2d431cebe2362a3f04613255302aa9533f406798d9e6aff53b613255302aa953bf704d3223ed4310bc04010101010101011a613255302aa9533f406798d9e6af053c613255302aa953bf04010101010103f03f010101010103f03f010101010103f03f010101010104f03f0401010101049cb84001010101049cb84001010101049cb84001010101049cb840010101010103e03f0101010101033e4001010101010b08407b14ae47e17ab43f01010101013d24408744e74a18570640019a9999999999b93f9a9999999999a93f017b14ae47e17a843f333333333333d33f9a9999999999a93f9a9999999999b93f01010101010101010101010101010101010101010101010101010101010101119a9999999999d93f333333333333d33f010101010101010101010101010101010101010101010101010101010101010a027b14ae47e17a943f010a839394d209ec6c799400",
         ),
+        (9, HostMsg::Release, "0209060b153b426700"),
     ]
 }
 
@@ -152,7 +153,7 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
                 tendons: 4,
                 tick_hz: 1000,
             },
-            "0101011802c5c9f1a2d39ac8c2e501f8acd1910104e8074983cb5800",
+            "0101011803a7b98ae7c781c995b501f8acd1910104e8076d9ba72a00",
         ),
         (1, BoardMsg::Ack { seq: 1 }, "0201070101aeb9e4f700"),
         (
@@ -200,9 +201,22 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
                     out_of_order: 5,
                 },
                 fault: None,
+                catheter_attached: true,
+                catheter_id: Some(2),
             }),
             "02050e03068827046f12833a6f1203bb010101066f12033a040103803f01010240010340400104804004\
-             010340400103c04001031041010a4041030a0102030405053eadf2f500",
+             010340400103c04001031041010a4041030a010203040508010102b37a796f00",
+        ),
+        (
+            6,
+            BoardMsg::Event {
+                tick: 77,
+                kind: EventKind::StateChanged {
+                    from: BoardState::Releasing,
+                    to: BoardState::Released,
+                },
+            },
+            "020603054d070a0bd6d41f3200",
         ),
     ]
 }
@@ -211,8 +225,8 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
 fn schema_hash_and_version_are_pinned() {
     // Changing any message changes the hash. When this fails on purpose: bump
     // PROTOCOL_VERSION, pin the new hash here and regenerate the golden frames.
-    assert_eq!(SCHEMA_HASH, 0xe585_20d5_345c_64c5);
-    assert_eq!(PROTOCOL_VERSION, 2);
+    assert_eq!(SCHEMA_HASH, 0xb52b_240c_7ce2_9ca7);
+    assert_eq!(PROTOCOL_VERSION, 3);
     assert_eq!(MAX_FRAME, 507);
 }
 
@@ -521,6 +535,7 @@ fn every_host_msg() -> Vec<HostMsg> {
             drive: DriveMode::Knob,
         }),
         HostMsg::EndTrajectory,
+        HostMsg::Release,
     ]
 }
 
@@ -600,6 +615,8 @@ fn every_board_msg() -> Vec<BoardMsg> {
                 out_of_order: 5,
             },
             fault: Some(fault),
+            catheter_attached: false,
+            catheter_id: None,
         }));
     }
     for (i, state) in BoardState::ALL.into_iter().enumerate() {
@@ -672,7 +689,9 @@ fn state_names() {
             "holding",
             "stopping",
             "stopped",
-            "fault"
+            "fault",
+            "releasing",
+            "released"
         ]
     );
     for s in BoardState::ALL {

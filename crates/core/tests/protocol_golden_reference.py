@@ -5,8 +5,8 @@ CRC-32 and a plain COBS encoder: nothing from the Rust crate. Run `python3 FILE`
 the printed hex with the test's pinned strings. H is SCHEMA_HASH (pinned in the test too).
 """
 import struct, zlib
-H = 0xe58520d5345c64c5
-VERSION = 2
+H = 0xb52b240c7ce29ca7
+VERSION = 3
 def v(n):
     out = bytearray()
     while True:
@@ -54,6 +54,8 @@ host = [
  (7, b'\x09' + b'\x03' + f64(0.01) + f64(0.05) + v(1) + v(100) + b'\x00'),
  # LoadCalibration (variant 8) of the default catheter with AP hysteresis measured.
  (8, b'\x08' + CAL + v(zlib.crc32(CAL))),
+ # Release (variant 11).
+ (9, b'\x0b'),
 ]
 board = [
  (0, b'\x00' + v(VERSION) + v(H) + v(0x12345678) + b'\x04' + v(1000)),
@@ -65,7 +67,11 @@ board = [
    + v(4) + b''.join(f32(x) for x in [0.001, -0.002, 0.0, 0.0005])
    + v(4) + b''.join(f32(x) for x in [1.0, 2.0, 3.0, 4.0])
    + v(4) + b''.join(f32(x) for x in [3.0, 6.0, 9.0, 12.0])
-   + v(3) + v(10) + v(1) + v(2) + v(3) + v(4) + v(5) + b'\x00'),
+   + v(3) + v(10) + v(1) + v(2) + v(3) + v(4) + v(5) + b'\x00'
+   # catheter attached, id Some(2)
+   + b'\x01' + b'\x01' + v(2)),
+ # StateChanged releasing (10) -> released (11).
+ (6, b'\x05' + v(77) + b'\x00' + b'\x0a' + b'\x0b'),
 ]
 for name, msgs in [('HOST', host), ('BOARD', board)]:
     print(name)

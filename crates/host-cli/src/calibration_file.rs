@@ -18,6 +18,7 @@
 //! stroke_m = 0.080
 //! motor_force_max_n = 10.0
 //! max_bending_angle_deg = 160.0
+//! catheter_id = 2            # optional: the catheter it was identified on
 //!
 //! [ap]                       # optional: the AP axis's hysteresis (same keys under [rl])
 //! backlash_rising_deg = 4.1  # lag of the tip while the command rises
@@ -80,6 +81,10 @@ pub struct CalibrationFile {
     pub motor_force_max_n: f64,
     /// Bending envelope (deg).
     pub max_bending_angle_deg: f64,
+    /// The id of the catheter the calibration was identified on (from the board's status),
+    /// if it had one. Loading the file onto another catheter is refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub catheter_id: Option<u32>,
     /// Hysteresis of the AP axis.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ap: Option<AxisTable>,
@@ -241,6 +246,7 @@ impl CalibrationFile {
             stroke_m: p.stroke,
             motor_force_max_n: p.motor_force_max,
             max_bending_angle_deg: p.max_bending_angle.to_degrees(),
+            catheter_id: None,
             ap: AxisTable::from_hysteresis(ap),
             rl: AxisTable::from_hysteresis(rl),
             identified: (!report.identified.is_empty()).then(|| report.identified.clone()),
@@ -256,7 +262,21 @@ pub fn to_toml(
     report: &FitReport,
     header: &str,
 ) -> Result<String, CliError> {
-    let body = toml::to_string(&CalibrationFile::new(params, report)).map_err(CliError::failure)?;
+    to_toml_for(params, report, header, None)
+}
+
+/// [`to_toml`] of a calibration identified on the catheter `catheter_id`.
+pub fn to_toml_for(
+    params: &CatheterParams<4>,
+    report: &FitReport,
+    header: &str,
+    catheter_id: Option<u32>,
+) -> Result<String, CliError> {
+    let file = CalibrationFile {
+        catheter_id,
+        ..CalibrationFile::new(params, report)
+    };
+    let body = toml::to_string(&file).map_err(CliError::failure)?;
     let mut text = String::new();
     for line in header.lines() {
         text.push_str("# ");
@@ -297,6 +317,43 @@ pub fn load(path: &Path) -> Result<CatheterParams<4>, CliError> {
     parse(&name.to_string(), &text)
 }
 
+/// The catheter id a calibration file records (`catheter_id`), if any; errors name the file.
+pub fn catheter_id(path: &Path) -> Result<Option<u32>, CliError> {
+    let name = path.display();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::input(format!("{name}: cannot read: {e}")))?;
+    parse(&name.to_string(), &text)?;
+    let file: CalibrationFile =
+        toml::from_str(&text).map_err(|e| CliError::input(format!("{name}: {e}")))?;
+    Ok(file.catheter_id)
+}
+
+/// Refuses a calibration identified on catheter `file_id` for a board whose connector
+/// reports `attached` and `board_id`, naming both; `override_id` accepts it anyway. A file
+/// without an id fits any catheter.
+pub fn check_catheter(
+    name: &str,
+    file_id: Option<u32>,
+    attached: bool,
+    board_id: Option<u32>,
+    override_id: bool,
+) -> Result<(), CliError> {
+    let Some(want) = file_id else {
+        return Ok(());
+    };
+    if override_id || board_id == Some(want) {
+        return Ok(());
+    }
+    let have = match (attached, board_id) {
+        (false, _) => "no catheter attached".to_owned(),
+        (true, None) => "a catheter without an id attached".to_owned(),
+        (true, Some(id)) => format!("catheter {id} attached"),
+    };
+    Err(CliError::input(format!(
+        "--calibration {name}: identified on catheter {want}, but the board has {have};          calibrate this catheter (zeroslack calibrate), or pass --ignore-catheter-id to load it          anyway"
+    )))
+}
+
 /// Parses and validates the text of a calibration file named `name` in errors.
 pub fn parse(name: &str, text: &str) -> Result<CatheterParams<4>, CliError> {
     parse_text(text).map_err(|e| CliError::input(format!("{name}: {}", e.trim_end())))
@@ -308,6 +365,32 @@ mod tests {
 
     fn full() -> String {
         to_toml(&CatheterParams::<4>::default(), &FitReport::default(), "").unwrap()
+    }
+
+    #[test]
+    fn the_catheter_id_is_written_and_a_mismatch_is_refused_naming_both() {
+        let p = CatheterParams::<4>::default();
+        let text = to_toml_for(&p, &FitReport::default(), "", Some(1)).unwrap();
+        assert!(text.contains("catheter_id = 1"), "{text}");
+        assert_eq!(parse_text(&text).unwrap(), p);
+        let file: CalibrationFile = toml::from_str(&text).unwrap();
+        assert_eq!(file.catheter_id, Some(1));
+        assert!(!full().contains("catheter_id"));
+        let e = check_catheter("a.toml", Some(1), true, Some(2), false)
+            .unwrap_err()
+            .message;
+        assert!(
+            e.contains("a.toml") && e.contains("catheter 1") && e.contains("catheter 2"),
+            "{e}"
+        );
+        assert!(e.contains("--ignore-catheter-id"), "{e}");
+        let e = check_catheter("a.toml", Some(1), false, None, false)
+            .unwrap_err()
+            .message;
+        assert!(e.contains("no catheter attached"), "{e}");
+        assert!(check_catheter("a.toml", Some(1), true, Some(2), true).is_ok());
+        assert!(check_catheter("a.toml", Some(1), true, Some(1), false).is_ok());
+        assert!(check_catheter("a.toml", None, true, Some(2), false).is_ok());
     }
 
     #[test]

@@ -1,5 +1,5 @@
 //! The command line: `zeroslack experiment | calibrate | stream | status | clear-fault | stop |
-//! report | recover`.
+//! release | engage | report | recover`.
 //!
 //! Flags carry their unit in their name (`--amplitude-deg`, `--period-s`). Numbers are checked
 //! as they are parsed (finite, positive where it matters), so a bad flag ends with clap's usage
@@ -30,6 +30,8 @@ Examples:
   zeroslack status --json -                  the board's state as JSON on standard output
   zeroslack clear-fault --connect 127.0.0.1:7373   leave a latched fault once its cause is gone
   zeroslack stop --connect 127.0.0.1:7373          straighten and release to tmin
+  zeroslack release --connect 127.0.0.1:7373       let go of the catheter (between patients)
+  zeroslack engage --connect 127.0.0.1:7373        engage the catheter attached
   zeroslack report runs/experiment.mcap --plot fig2.png --json table.json
   zeroslack recover runs/killed.mcap.partial       a killed run's log, complete and indexed
   zeroslack completions bash > ~/.local/share/bash-completion/completions/zeroslack";
@@ -98,6 +100,22 @@ Examples:
   zeroslack stop --connect 127.0.0.1:7373
   zeroslack stop --serial /dev/ttyACM0")]
     Stop(BoardCommandArgs),
+    /// Release the catheter between patients: only straight and at rest (ready, stopped,
+    /// idle or holding straight), the rods retract clear of the anchors and the board forgets
+    /// the catheter's contacts and zeros. Waits until the board reports released.
+    #[command(after_help = "\
+Examples:
+  zeroslack release --connect 127.0.0.1:7373
+  zeroslack engage --connect 127.0.0.1:7373    the next catheter, once attached")]
+    Release(BoardCommandArgs),
+    /// Engage the attached catheter: find every tendon anchor by magnetic contact and
+    /// pretension (from idle, stopped or released). Waits until the board is ready; with no
+    /// catheter attached it faults and says so.
+    #[command(after_help = "\
+Examples:
+  zeroslack engage --connect 127.0.0.1:7373
+  zeroslack calibrate --connect 127.0.0.1:7373 --write-calibration b.toml")]
+    Engage(BoardCommandArgs),
     /// Recompute Table 1 and the hysteresis loops from a log alone; optionally draw the
     /// paper's Fig. 2 and write the table as JSON.
     #[command(after_help = "\
@@ -191,8 +209,12 @@ pub struct BoardArgs {
     #[arg(long, value_name = "FILE", conflicts_with_all = ["connect", "serial"])]
     pub plant: Option<PathBuf>,
     /// Controller calibration (TOML) to load into the board; default: the paper's defaults.
+    /// One identified on another catheter than the board's is refused.
     #[arg(long, value_name = "FILE")]
     pub calibration: Option<PathBuf>,
+    /// Load --calibration even if it was identified on another catheter than the attached one.
+    #[arg(long, requires = "calibration")]
+    pub ignore_catheter_id: bool,
     /// The bench's EM tracker: HOST:PORT or a device path [default with --connect: the
     /// board's port + 1].
     #[arg(long, value_name = "HOST:PORT|PATH", conflicts_with = "plant")]

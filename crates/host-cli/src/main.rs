@@ -90,6 +90,14 @@ fn run(cli: Cli) -> Result<(), CliError> {
             print!("{}", host_cli::control::stop(&args)?);
             Ok(())
         }
+        Command::Release(args) => {
+            print!("{}", host_cli::control::release(&args)?);
+            Ok(())
+        }
+        Command::Engage(args) => {
+            print!("{}", host_cli::control::engage(&args)?);
+            Ok(())
+        }
         Command::Recover(args) => {
             print!(
                 "{}",

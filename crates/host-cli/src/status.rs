@@ -35,6 +35,8 @@ pub fn run(args: &StatusArgs) -> Result<String, CliError> {
             "motor_force_n": s.motor_force_n.iter().map(|v| f64::from(*v)).collect::<Vec<_>>(),
             "tension_n": s.tension_n.iter().map(|v| f64::from(*v)).collect::<Vec<_>>(),
             "board": board.transport().describe(),
+            "catheter_attached": s.catheter_attached,
+            "catheter_id": s.catheter_id,
         });
         write_bytes_atomic(path, format!("{v}\n").as_bytes()).map_err(|e| {
             CliError::input(format!("--json {}: cannot write: {e}", path.display()))
@@ -50,10 +52,11 @@ pub fn run(args: &StatusArgs) -> Result<String, CliError> {
             .join(", ")
     };
     Ok(format!(
-        "board: {}\nstate: {}{}\ntick: {}\nmotor positions (mm): {}\nmotor forces (N): {}\ntensions (N): {}\nqueue depth: {}\nframes {} | crc errors {} | malformed {} | nacks {} | duplicates {} | out of order {} | retransmissions {}\n",
+        "board: {}\nstate: {}{}\ncatheter: {}\ntick: {}\nmotor positions (mm): {}\nmotor forces (N): {}\ntensions (N): {}\nqueue depth: {}\nframes {} | crc errors {} | malformed {} | nacks {} | duplicates {} | out of order {} | retransmissions {}\n",
         board.transport().describe(),
         s.state.name(),
         fault.map(|f| format!(" ({f})")).unwrap_or_default(),
+        crate::control::catheter_words(&s),
         s.tick,
         list(&s.motor_pos_m, 1e3),
         list(&s.motor_force_n, 1.0),

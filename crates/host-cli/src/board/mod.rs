@@ -82,6 +82,7 @@ pub fn msg_name(msg: &HostMsg) -> &'static str {
         HostMsg::LoadCalibration { .. } => "load-calibration",
         HostMsg::Configure(_) => "configure",
         HostMsg::EndTrajectory => "end-trajectory",
+        HostMsg::Release => "release",
     }
 }
 

@@ -101,5 +101,22 @@ pub fn open(args: &BoardArgs, cal: &CatheterParams<4>) -> Result<Board<DynTransp
         ),
     };
     let what = transport.describe();
-    Board::connect(transport).map_err(|e| CliError::input(format!("{what}: {e}")))
+    let mut board =
+        Board::connect(transport).map_err(|e| CliError::input(format!("{what}: {e}")))?;
+    if let Some(path) = &args.calibration {
+        let file_id = crate::calibration_file::catheter_id(path)?;
+        if file_id.is_some() {
+            let s = board
+                .status()
+                .map_err(|e| CliError::failure(format!("{what}: {e}")))?;
+            crate::calibration_file::check_catheter(
+                &path.display().to_string(),
+                file_id,
+                s.catheter_attached,
+                s.catheter_id,
+                args.ignore_catheter_id,
+            )?;
+        }
+    }
+    Ok(board)
 }
