@@ -10,7 +10,9 @@ use std::collections::VecDeque;
 use zeroslack_core::control::ConfigError;
 use zeroslack_core::params::CatheterParams;
 
-use crate::plant::{AttachError, FrontConfig, Plant, PlantConfig, PlantError, TENDONS, TrackerSample};
+use crate::plant::{
+    AttachError, FrontConfig, Plant, PlantConfig, PlantError, TENDONS, TrackerSample,
+};
 use zeroslack_firmware::hal::{Clock, Connector, Link, Motors};
 use zeroslack_firmware::{Firmware, FirmwareConfig};
 

@@ -54,15 +54,24 @@ fn refused_and_nothing_moves(host: &mut TestHost) {
     for _ in 0..30 {
         host.run(1);
         twin.run(1);
-        assert_eq!(host.sim.firmware().setpoints(), twin.sim.firmware().setpoints());
-        assert_eq!(host.sim.plant().rod_positions(), twin.sim.plant().rod_positions());
+        assert_eq!(
+            host.sim.firmware().setpoints(),
+            twin.sim.firmware().setpoints()
+        );
+        assert_eq!(
+            host.sim.plant().rod_positions(),
+            twin.sim.plant().rod_positions()
+        );
     }
     assert_eq!(host.state(), twin.state());
     assert_ne!(host.state(), S::Releasing, "was {state:?}");
 }
 
 fn max_abs(a: &[f64; 4], b: &[f64; 4]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -76,14 +85,21 @@ fn release_retracts_every_rod_off_its_anchor_and_forgets_the_zero() {
     for (i, x) in plant.rod_positions().iter().enumerate() {
         assert!(*x <= FAN_LOCK_M, "rod {i} at {x} m");
     }
-    assert_eq!(plant.latched(), [false; 4], "the anchors stay in the fan lock");
+    assert_eq!(
+        plant.latched(),
+        [false; 4],
+        "the anchors stay in the fan lock"
+    );
     for t in plant.proximal_tensions() {
         assert!(t.abs() < 1e-6, "tension {t} N after release");
     }
     assert!(host.sim.firmware().offsets().is_none());
     assert_eq!(host.faults(), vec![]);
     // Released: only Engage leads on.
-    assert_eq!(host.request(HostMsg::Pretension), Err(NackReason::WrongState));
+    assert_eq!(
+        host.request(HostMsg::Pretension),
+        Err(NackReason::WrongState)
+    );
     assert_eq!(host.request(HostMsg::Hold), Err(NackReason::WrongState));
     let status = host.get_status();
     assert_eq!(status.state, S::Released);
@@ -210,7 +226,10 @@ fn the_fan_lock_refuses_detaching_or_attaching_with_a_rod_forward() {
     host.ready();
     let before = host.sim.plant().rod_positions();
     let err = host.sim.detach_catheter().unwrap_err();
-    assert!(matches!(err, AttachError::RodForward { motor: 0, .. }), "{err}");
+    assert!(
+        matches!(err, AttachError::RodForward { motor: 0, .. }),
+        "{err}"
+    );
     assert!(err.to_string().contains("Release"), "{err}");
     assert!(host.sim.plant().attached());
     assert_eq!(
@@ -232,12 +251,21 @@ fn a_catheter_file_holds_only_the_front_portion() {
     assert_eq!(f.id(), Some(7));
     assert_eq!(f.contact_gap_mm, [13.0; 4]);
     let back = "[motors]\nstroke_mm = 60.0\n";
-    let e = FrontConfig::from_toml_str(back, "b.toml").unwrap_err().to_string();
+    let e = FrontConfig::from_toml_str(back, "b.toml")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("b.toml") && e.contains("motors"), "{e}");
     let spools = "[spools]\nratio = 2.0\n";
-    let e = FrontConfig::from_toml_str(spools, "b.toml").unwrap_err().to_string();
+    let e = FrontConfig::from_toml_str(spools, "b.toml")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("spools"), "{e}");
     let bad = "[tendons]\nslack_mm = [0.5, -0.5, 0.5, 0.5]\n";
-    let e = FrontConfig::from_toml_str(bad, "b.toml").unwrap_err().to_string();
-    assert!(e.contains("b.toml") && e.contains("tendons.slack_mm"), "{e}");
+    let e = FrontConfig::from_toml_str(bad, "b.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("b.toml") && e.contains("tendons.slack_mm"),
+        "{e}"
+    );
 }

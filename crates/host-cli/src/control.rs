@@ -126,7 +126,12 @@ pub fn release_on<T: Transport>(board: &mut Board<T>) -> Result<String, CliError
             let why = match before.state {
                 BoardState::Fault => before.fault.map_or_else(
                     || "in a latched fault".to_owned(),
-                    |f| format!("in a latched fault ({}): run clear-fault first", describe_fault(f)),
+                    |f| {
+                        format!(
+                            "in a latched fault ({}): run clear-fault first",
+                            describe_fault(f)
+                        )
+                    },
                 ),
                 BoardState::Holding => {
                     "holding bent: straighten it first (zeroslack stop)".to_owned()

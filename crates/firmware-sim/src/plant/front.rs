@@ -17,7 +17,7 @@ use std::path::Path;
 
 use super::config::{
     CatheterConfig, DriftConfig, FrontSection, InvalidValue, PlantConfig, PlantConfigError,
-    SheathConfig, ShaftConfig, TENDONS, TendonConfig,
+    ShaftConfig, SheathConfig, TENDONS, TendonConfig,
 };
 
 /// A rod within this distance (m) of its retracted end is in the fan lock: its anchor stays

@@ -700,8 +700,7 @@ pub fn run_report(
         .status()
         .map_err(|e| CliError::failure(format!("{}: {e}", board.transport().describe())))?
         .catheter_id;
-    let text =
-        crate::calibration_file::to_toml_for(&outcome.params, &report, &header, catheter)?;
+    let text = crate::calibration_file::to_toml_for(&outcome.params, &report, &header, catheter)?;
     let path = &args.write_calibration;
     crate::output::write_bytes_atomic(path, text.as_bytes()).map_err(|e| {
         CliError::input(format!(
