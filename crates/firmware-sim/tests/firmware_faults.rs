@@ -315,6 +315,16 @@ fn board_in(state: S) -> TestHost {
             host.request(HostMsg::Stop).unwrap();
             assert!(host.run_until(S::Stopped, 1200));
         }
+        S::Releasing => {
+            host.ready();
+            host.request(HostMsg::Release).unwrap();
+            host.run(20);
+        }
+        S::Released => {
+            host.ready();
+            host.request(HostMsg::Release).unwrap();
+            assert!(host.run_until(S::Released, 3000));
+        }
         S::Boot | S::Fault => unreachable!(),
     }
     assert_eq!(host.state(), state);
@@ -327,6 +337,8 @@ fn every_state_faults_and_clears_only_once_the_cause_is_gone() {
     // state the board can be in after boot.
     for (state, after_clear) in [
         (S::Idle, S::Idle),
+        (S::Releasing, S::Idle),
+        (S::Released, S::Idle),
         (S::Engaging, S::Idle),
         (S::Pretensioning, S::Stopped),
         (S::Ready, S::Holding),
