@@ -21,7 +21,7 @@ fn tensions(s: &StatusReport) -> String {
 /// cause the board still sees) while the cause is present.
 pub fn clear_fault(args: &BoardCommandArgs) -> Result<String, CliError> {
     let cal = open::calibration(&args.board)?;
-    let mut board = open::open(&args.board, &cal)?;
+    let mut board = open::open_control(&args.board, &cal)?;
     clear_fault_on(&mut board)
 }
 
@@ -75,7 +75,7 @@ pub fn clear_fault_on<T: Transport>(board: &mut Board<T>) -> Result<String, CliE
 /// returns what to print.
 pub fn stop(args: &BoardCommandArgs) -> Result<String, CliError> {
     let cal = open::calibration(&args.board)?;
-    let mut board = open::open(&args.board, &cal)?;
+    let mut board = open::open_control(&args.board, &cal)?;
     stop_on(&mut board)
 }
 
@@ -111,7 +111,7 @@ pub fn catheter_words(s: &StatusReport) -> String {
 /// or moving.
 pub fn release(args: &BoardCommandArgs) -> Result<String, CliError> {
     let cal = open::calibration(&args.board)?;
-    let mut board = open::open(&args.board, &cal)?;
+    let mut board = open::open_control(&args.board, &cal)?;
     release_on(&mut board)
 }
 
@@ -162,7 +162,7 @@ pub fn release_on<T: Transport>(board: &mut Board<T>) -> Result<String, CliError
 /// engage travel) and this says so.
 pub fn engage(args: &BoardCommandArgs) -> Result<String, CliError> {
     let cal = open::calibration(&args.board)?;
-    let mut board = open::open(&args.board, &cal)?;
+    let mut board = open::open_control(&args.board, &cal)?;
     engage_on(&mut board)
 }
 

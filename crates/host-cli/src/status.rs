@@ -12,7 +12,7 @@ pub fn run(args: &StatusArgs) -> Result<String, CliError> {
         check_output("--json", path)?;
     }
     let cal = open::calibration(&args.board)?;
-    let mut board = open::open(&args.board, &cal)?;
+    let mut board = open::open_control(&args.board, &cal)?;
     let s = board
         .status()
         .map_err(|e| CliError::failure(format!("{}: {e}", board.transport().describe())))?;

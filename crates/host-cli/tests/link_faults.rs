@@ -365,19 +365,20 @@ fn impaired_experiment(name: &str, speed: f64, imp: Impairment, clean: &serde_js
     proxy.cut();
     wait_until(&h, Duration::from_secs(5), |s| !s.host_connected).unwrap();
     let status = {
+        let json = dir.join(format!("{name}-status.json"));
         let argv = [
             "zeroslack",
             "status",
             "--json",
-            "-",
+            json.to_str().unwrap(),
             "--connect",
             &h.addr().unwrap().to_string(),
         ];
         let Sub::Status(a) = Cli::try_parse_from(argv).unwrap().command else {
             panic!()
         };
-        let text = host_cli::status::run(&a).unwrap();
-        serde_json::from_str::<serde_json::Value>(&text).unwrap()
+        host_cli::status::run(&a).unwrap();
+        serde_json::from_slice::<serde_json::Value>(&std::fs::read(&json).unwrap()).unwrap()
     };
     let bad = status["crc_errors"].as_u64().unwrap() + status["malformed"].as_u64().unwrap();
     let events = proxy.to_board.events();
@@ -404,9 +405,6 @@ fn impaired_experiment(name: &str, speed: f64, imp: Impairment, clean: &serde_js
 }
 
 #[test]
-#[ignore = "measured: the experiment completes over 1e-3 bit errors and 1 % dropped chunks \
-            (the host asks for a lost status again), but the counters' status connection \
-            afterwards is refused by the board (Connection refused, os error 111)"]
 fn an_impaired_link_gives_the_table_of_a_clean_one() {
     let dir = common::tmp_dir("impaired-clean");
     let clean = experiment("", "", &dir.join("clean.mcap"));

@@ -28,7 +28,12 @@ struct Remote {
 impl Remote {
     fn open(tracker: Option<&str>) -> io::Result<Self> {
         Ok(Self {
-            tracker: tracker.map(TrackerLink::open).transpose()?,
+            tracker: tracker
+                .map(|t| {
+                    TrackerLink::open(t)
+                        .map_err(|e| io::Error::new(e.kind(), format!("the tracker at {t}: {e}")))
+                })
+                .transpose()?,
             start: Instant::now(),
         })
     }
@@ -80,7 +85,8 @@ impl Tcp {
     /// [`Serial::open`] for the forms it takes). With a token ([`token`]) the session opens
     /// with the board's authentication line, `ZSAUTH <token>`.
     pub fn connect(addr: &str, tracker_addr: Option<&str>) -> io::Result<Self> {
-        let mut stream = TcpStream::connect(addr)?;
+        let mut stream = TcpStream::connect(addr)
+            .map_err(|e| io::Error::new(e.kind(), format!("cannot reach the board: {e}")))?;
         stream.set_nodelay(true)?;
         stream.set_read_timeout(Some(Duration::from_millis(1)))?;
         if let Some(t) = token()? {
@@ -248,5 +254,35 @@ impl Transport for Serial {
     }
     fn describe(&self) -> String {
         format!("serial {}", self.path)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::net::TcpListener;
+
+    /// A port on loopback that nothing listens on (bound, then closed).
+    fn closed_port() -> String {
+        let l = TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = l.local_addr().unwrap().to_string();
+        drop(l);
+        addr
+    }
+
+    #[test]
+    fn an_unreachable_tracker_is_named_as_the_tracker_and_an_unreachable_board_as_the_board() {
+        let board = TcpListener::bind("127.0.0.1:0").unwrap();
+        let board_addr = board.local_addr().unwrap().to_string();
+        let tracker = closed_port();
+        let e = Tcp::connect(&board_addr, Some(&tracker)).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with(&format!("the tracker at {tracker}: ")),
+            "{e}"
+        );
+        let e = Tcp::connect(&closed_port(), None).unwrap_err();
+        assert!(e.to_string().starts_with("cannot reach the board: "), "{e}");
+        assert!(Tcp::connect(&board_addr, None).is_ok());
     }
 }

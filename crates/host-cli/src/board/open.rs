@@ -67,8 +67,26 @@ fn plant(path: Option<&Path>) -> Result<PlantConfig, CliError> {
     }
 }
 
-/// Opens a session with the board `args` name, whose controller is calibrated with `cal`.
+/// Opens a session with the board `args` name, whose controller is calibrated with `cal`,
+/// and with its EM tracker (`--tracker`, or the board's port + 1 with `--connect`).
 pub fn open(args: &BoardArgs, cal: &CatheterParams<4>) -> Result<Board<DynTransport>, CliError> {
+    open_with(args, cal, true)
+}
+
+/// Opens a session for a command that reads no tracker samples (status, stop, release, ...):
+/// the tracker is connected only when `--tracker` names it.
+pub fn open_control(
+    args: &BoardArgs,
+    cal: &CatheterParams<4>,
+) -> Result<Board<DynTransport>, CliError> {
+    open_with(args, cal, false)
+}
+
+fn open_with(
+    args: &BoardArgs,
+    cal: &CatheterParams<4>,
+    default_tracker_too: bool,
+) -> Result<Board<DynTransport>, CliError> {
     let transport: DynTransport = match args.target() {
         #[cfg(feature = "sim")]
         BoardTarget::InProcess { plant: file } => {
@@ -86,10 +104,15 @@ pub fn open(args: &BoardArgs, cal: &CatheterParams<4>) -> Result<Board<DynTransp
             ));
         }
         BoardTarget::Tcp(addr) => {
-            let tracker = args.tracker.clone().or_else(|| default_tracker(&addr));
-            Box::new(Tcp::connect(&addr, tracker.as_deref()).map_err(|e| {
-                CliError::input(format!("--connect {addr}: cannot reach the board: {e}"))
-            })?)
+            let tracker = args.tracker.clone().or_else(|| {
+                default_tracker_too
+                    .then(|| default_tracker(&addr))
+                    .flatten()
+            });
+            Box::new(
+                Tcp::connect(&addr, tracker.as_deref())
+                    .map_err(|e| CliError::input(format!("--connect {addr}: {e}")))?,
+            )
         }
         BoardTarget::Serial(path) => Box::new(
             Serial::open(&path.to_string_lossy(), args.tracker.as_deref()).map_err(|e| {
