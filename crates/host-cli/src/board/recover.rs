@@ -5,7 +5,9 @@
 //! | state found                  | what the host does                                     |
 //! |------------------------------|--------------------------------------------------------|
 //! | boot, idle, ready, stopped   | nothing: the run prepares it as usual                  |
+//! | released                     | nothing: the run engages the catheter attached         |
 //! | engaging, pretensioning      | waits for the procedure to end (ready)                 |
+//! | releasing                    | waits for the rods to retract (released)               |
 //! | tracking                     | `Hold` (a stream nobody feeds any more), then holding  |
 //! | stopping                     | waits for the stop ramp to end (stopped)               |
 //! | holding, bent                | `Stop`: straightens along the stop ramp to `tmin`      |
@@ -65,8 +67,9 @@ pub fn fault_advice(status: &StatusReport, board: &str) -> String {
     )
 }
 
-/// Brings a board found in any state to one a run can prepare from (boot, idle, ready,
-/// stopped or holding straight), as the module's table says; returns the state it left.
+/// Brings a board found in any state to one a run can prepare from (boot, idle, released,
+/// ready, stopped or holding straight), as the module's table says; returns the state it
+/// left.
 /// A latched fault is an error carrying [`fault_advice`].
 pub fn settle<T: Transport>(board: &mut Board<T>) -> Result<BoardState, BoardError> {
     let status = board.status()?;
@@ -87,6 +90,10 @@ pub fn settle<T: Transport>(board: &mut Board<T>) -> Result<BoardState, BoardErr
         BoardState::Stopping => {
             board.wait_for(BoardState::Stopped, STOP_WAIT_MS)?;
             Ok(BoardState::Stopped)
+        }
+        BoardState::Releasing => {
+            board.wait_for(BoardState::Released, PROCEDURE_WAIT_MS)?;
+            Ok(BoardState::Released)
         }
         other => Ok(other),
     }

@@ -208,7 +208,7 @@ pub fn prepare<T: Transport>(
         other => other?,
     }
     match board.state() {
-        Some(BoardState::Idle | BoardState::Boot) => {
+        Some(BoardState::Idle | BoardState::Boot | BoardState::Released) => {
             board.request(HostMsg::Engage)?;
             board.wait_for(BoardState::Ready, recover::PROCEDURE_WAIT_MS)?;
         }
