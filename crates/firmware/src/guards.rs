@@ -16,8 +16,14 @@ use crate::{Firmware, FirmwareConfig, TendonState};
 fn floor_ticks(cfg: &FirmwareConfig) -> u32 {
     let s = cfg.floor_travel_m / cfg.floor_speed_m_per_s * f64::from(cfg.tick_hz);
     if s.is_finite() && s > 0.0 {
-        // Saturating cast: a huge ratio is u32::MAX, never a wrap.
-        s.ceil() as u32
+        // Rounded up without libm (`f64::ceil` is std's); the cast saturates, so a huge
+        // ratio is u32::MAX, never a wrap.
+        let t = s as u32;
+        if f64::from(t) < s {
+            t.saturating_add(1)
+        } else {
+            t
+        }
     } else {
         0
     }
