@@ -216,7 +216,8 @@ impl Done {
 /// in-process simulator unless ``connect`` (``HOST:PORT``) or ``serial`` (a device path)
 /// names a standalone one; ``plant`` (a plant file) is for the in-process board only and
 /// ``tracker`` (``HOST:PORT`` or a device path) for a standalone one; ``calibration`` is the
-/// controller's calibration file. ``axes`` is ``"ap"``, ``"rl"``, ``"ap,rl"`` or a sequence
+/// controller's calibration file, refused when it was identified on another catheter than
+/// the attached one unless ``ignore_catheter_id``. ``axes`` is ``"ap"``, ``"rl"``, ``"ap,rl"`` or a sequence
 /// of them, in the order to run. ``compensator`` (default ``"directional"``, the paper's) and
 /// ``comp_width_deg``, ``comp_deadband_deg``, ``comp_ramp_s`` set the compensated runs.
 /// ``drive`` is ``"zero-slack"`` (the paper's) or ``"knob"`` (the conventional drive).
@@ -235,13 +236,13 @@ impl Done {
 #[pyfunction]
 #[pyo3(
     signature = (
-        *, connect = None, serial = None, plant = None, calibration = None, tracker = None,
-        amplitude_deg = None, period_s = None, cycles = None, trials = None, axes = None,
+        *, connect = None, serial = None, plant = None, calibration = None,
+        ignore_catheter_id = None, tracker = None, amplitude_deg = None, period_s = None, cycles = None, trials = None, axes = None,
         ease_s = None, compensator = None, comp_width_deg = None, comp_deadband_deg = None,
         comp_ramp_s = None, drive = None, out, json = None, no_progress = None
     ),
     text_signature = "(*, connect=None, serial=None, plant=None, calibration=None, \
-        tracker=None, amplitude_deg=60.0, period_s=8.0, cycles=2.0, trials=3, \
+        ignore_catheter_id=False, tracker=None, amplitude_deg=60.0, period_s=8.0, cycles=2.0, trials=3, \
         axes=('ap', 'rl'), ease_s=2.0, compensator=None, comp_width_deg=None, \
         comp_deadband_deg=0.5, comp_ramp_s=0.0, drive='zero-slack', out, json=None, \
         no_progress=False)"
@@ -253,6 +254,7 @@ pub fn run_experiment<'py>(
     serial: Option<PathBuf>,
     plant: Option<PathBuf>,
     calibration: Option<PathBuf>,
+    ignore_catheter_id: Option<bool>,
     tracker: Option<PathBuf>,
     amplitude_deg: Option<f64>,
     period_s: Option<f64>,
@@ -275,6 +277,9 @@ pub fn run_experiment<'py>(
     board.serial = serial.or(board.serial.take());
     board.plant = plant.or(board.plant.take());
     board.calibration = calibration.or(board.calibration.take());
+    if let Some(ignore) = ignore_catheter_id {
+        board.ignore_catheter_id = ignore;
+    }
     if let Some(tracker) = tracker {
         board.tracker = Some(path_text("tracker", tracker)?);
     }

@@ -19,6 +19,7 @@ TOPICS = {
     "/tendons",
     "/board/state",
     "/board/events",
+    "/board/log",
     "/board/status",
     "/experiment/run",
     "/transforms",

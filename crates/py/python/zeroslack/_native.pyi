@@ -358,6 +358,7 @@ def run_experiment(
     serial: _Path | None = None,
     plant: _Path | None = None,
     calibration: _Path | None = None,
+    ignore_catheter_id: bool = False,
     tracker: str | _Path | None = None,
     amplitude_deg: float = 60.0,
     period_s: float = 8.0,
@@ -384,7 +385,8 @@ def run_experiment(
     in-process simulator unless ``connect`` (``HOST:PORT``) or ``serial`` (a device path)
     names a standalone one; ``plant`` (a plant file) is for the in-process board only and
     ``tracker`` (``HOST:PORT`` or a device path) for a standalone one; ``calibration`` is the
-    controller's calibration file. ``axes`` is ``"ap"``, ``"rl"``, ``"ap,rl"`` or a sequence
+    controller's calibration file, refused when it was identified on another catheter than
+    the attached one unless ``ignore_catheter_id``. ``axes`` is ``"ap"``, ``"rl"``, ``"ap,rl"`` or a sequence
     of them, in the order to run. ``compensator`` (default ``"directional"``, the paper's) and
     ``comp_width_deg``, ``comp_deadband_deg``, ``comp_ramp_s`` set the compensated runs.
     ``drive`` is ``"zero-slack"`` (the paper's) or ``"knob"`` (the conventional drive).
