@@ -640,11 +640,7 @@ impl PlantConfig {
 
     /// Reads, parses and validates a plant file.
     pub fn load(path: &Path) -> Result<Self, PlantConfigError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| PlantConfigError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let (text, file) = read_file(path)?;
         Self::from_toml_str(&text, &file)
     }
 
@@ -971,4 +967,14 @@ fn each(
         check(&format!("{key}[{i}]"), *v)?;
     }
     Ok(())
+}
+
+/// The text of the file at `path` and its name as errors show it.
+pub(super) fn read_file(path: &Path) -> Result<(String, String), PlantConfigError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| PlantConfigError::Io {
+        file: file.clone(),
+        source,
+    })?;
+    Ok((text, file))
 }

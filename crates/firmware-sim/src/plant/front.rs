@@ -110,11 +110,7 @@ impl FrontConfig {
 
     /// Reads and parses a catheter file.
     pub fn load(path: &Path) -> Result<Self, PlantConfigError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| PlantConfigError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let (text, file) = super::config::read_file(path)?;
         Self::from_toml_str(&text, &file)
     }
 }
