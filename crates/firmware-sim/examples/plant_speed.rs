@@ -1,4 +1,5 @@
 //! Quick timing of the plant alone (not a benchmark: see `benches/plant.rs`).
+//! `cargo run --release -p firmware-sim --example plant_speed -- [nodes] [quasi_static_every]`
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
 use firmware_sim::plant::{Plant, PlantConfig};
 use std::time::Instant;
@@ -11,6 +12,9 @@ fn main() {
         .unwrap_or(16);
     let mut cfg = PlantConfig::default();
     cfg.tendons.friction_nodes = n;
+    if let Some(every) = std::env::args().nth(2).and_then(|a| a.parse().ok()) {
+        cfg.sim.quasi_static_every = every;
+    }
     let mut plant = Plant::new(cfg).unwrap();
     plant.set_enabled(true);
     let contact = plant.contact_positions();

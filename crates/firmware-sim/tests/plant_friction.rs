@@ -103,6 +103,39 @@ fn the_loop_does_not_depend_on_the_time_step() {
     }
 }
 
+/// The quasi-static solve's error is first order in its interval `h` (the chain and the
+/// section are solved at the interval's end, the rods in between feel the last solve): the
+/// mean gap moves by about twice as much from 2 to 4 substeps per solve as from 1 to 2
+/// (checked: between 1.5 and 2.5 times). The default (2, 5 kHz) then lies `|f(1) - f(2)|`
+/// from the `h -> 0` limit `2 f(1) - f(2)` (Richardson; printed, about 3 % of the mean gap),
+/// and a solve every 4 or 5 substeps (2.5 or 2 kHz) moves the mean gap by 2.6 % or 3.8 %
+/// against the default (measured), which is why the rate is not lowered for speed.
+#[test]
+fn the_quasi_static_error_is_first_order_in_its_interval() {
+    let figures = |every: u32| {
+        let mut cfg = PlantConfig::default();
+        cfg.sim.quasi_static_every = every;
+        let r = run(cfg, 8.0);
+        let (max, mid) = widths(&r);
+        [max, mid, r.truth_mae() / DEG, r.position_mae() * 1e3]
+    };
+    let f: Vec<[f64; 4]> = [1, 2, 4].into_iter().map(figures).collect();
+    for (every, v) in [1, 2, 4].iter().zip(&f) {
+        println!(
+            "solve every {every} substeps: loop {:.3} / {:.3} deg (largest / mean gap), angle \
+             MAE {:.3} deg (noiseless), position MAE {:.3} mm",
+            v[0], v[1], v[2], v[3]
+        );
+    }
+    let (d1, d2) = (f[1][1] - f[0][1], f[2][1] - f[1][1]);
+    assert!(d2 / d1 > 1.5 && d2 / d1 < 2.5, "order: {d1} then {d2}");
+    let limit = 2.0 * f[0][1] - f[1][1];
+    println!(
+        "mean gap at h -> 0: {limit:.3} deg; the default is {:.2} % off",
+        100.0 * rel(f[1][1], limit)
+    );
+}
+
 /// Coulomb friction with a small viscous part: the loop changes by at most 25 % between
 /// sinusoids of 4 s and 32 s on the default plant.
 #[test]
