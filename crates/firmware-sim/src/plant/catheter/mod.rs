@@ -163,6 +163,18 @@ struct TendonState {
     compression: f64,
 }
 
+/// What a Newton step's Jacobian leaves for the sensitivities: the tensions, the moment law's
+/// Jacobian `J` per segment with `1 / det J`, and the Schur matrix `I - mean(J^-1 A)` with its
+/// determinant.
+#[derive(Clone, Copy)]
+struct LastJacobian {
+    t: [f64; TENDONS],
+    j: [Seg; 4],
+    inv_det: Seg,
+    m: [f64; 4],
+    det: f64,
+}
+
 /// The bending section's state and its per-step solve.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bending {
@@ -459,7 +471,8 @@ impl Bending {
         // changes which tendons are taut, the piecewise-linear tensions can make full steps
         // cycle between two taut sets.
         let mut last: Option<(Seg, Seg, f64)> = None;
-        let mut sens = [0.0; TENDONS];
+        // The last full step's Jacobian, for the friction directions' sensitivities.
+        let mut jac: Option<LastJacobian> = None;
         let l = self.section.length;
         for _ in 0..MAX_ITER {
             let ub = [0.25 * ux.reduce_add(), 0.25 * uy.reduce_add()];
@@ -521,24 +534,18 @@ impl Bending {
             ux += dux;
             uy += duy;
             let step = max_lane(dux.abs().max(duy.abs()));
-            // d w_k / d lambda_k at this Jacobian: the friction factors' change
-            // dr_j = -T_k f_kj mu_k phi_j d_k moves the mean curvature by
-            // -(I - mean X)^-1 mean(J^-1 dr).
-            for (k, sk) in sens.iter_mut().enumerate() {
-                let c = at(&ts.t, k) * at(&self.section.lumen_friction, k);
-                let w = at_seg(&self.friction, k) * self.phi * Seg::splat(-c);
-                let (dx, dy) = (at(&self.arm_x, k), at(&self.arm_y, k));
-                let (rx, ry) = (w * dx, w * dy);
-                let v0 = 0.25 * ((j11 * rx - j01 * ry) * inv_det).reduce_add();
-                let v1 = 0.25 * ((j00 * ry - j10 * rx) * inv_det).reduce_add();
-                let bx = (m01 * v1 - m11 * v0) / det;
-                let by = (m10 * v0 - m00 * v1) / det;
-                *sk = l * (dx * bx + dy * by);
-            }
+            jac = Some(LastJacobian {
+                t: ts.t,
+                j: [j00, j01, j10, j11],
+                inv_det,
+                m: [m00, m01, m10, m11],
+                det,
+            });
             if step < STEP_TOL || step.is_nan() {
                 break;
             }
         }
+        let sens = jac.map_or([0.0; TENDONS], |j| self.sensitivities(&j));
         let ub = [0.25 * ux.reduce_add(), 0.25 * uy.reduce_add()];
         let ts = self.tendons(load, ub);
         let ends: [f64; TENDONS] = std::array::from_fn(|i| {
@@ -556,6 +563,28 @@ impl Bending {
         self.ends = Lanes::new(ends);
         self.sensitivity = sens;
         true
+    }
+
+    /// `d w_k / d lambda_k` (m) at the Jacobian of a Newton step: the friction factors'
+    /// change `dr_j = -T_k f_kj mu_k phi_j d_k` moves the mean curvature by
+    /// `-(I - mean X)^-1 mean(J^-1 dr)`.
+    #[inline(always)]
+    fn sensitivities(&self, jac: &LastJacobian) -> [f64; TENDONS] {
+        let [j00, j01, j10, j11] = jac.j;
+        let [m00, m01, m10, m11] = jac.m;
+        let (inv_det, det) = (jac.inv_det, jac.det);
+        let l = self.section.length;
+        std::array::from_fn(|k| {
+            let c = at(&jac.t, k) * at(&self.section.lumen_friction, k);
+            let w = at_seg(&self.friction, k) * self.phi * Seg::splat(-c);
+            let (dx, dy) = (at(&self.arm_x, k), at(&self.arm_y, k));
+            let (rx, ry) = (w * dx, w * dy);
+            let v0 = 0.25 * ((j11 * rx - j01 * ry) * inv_det).reduce_add();
+            let v1 = 0.25 * ((j00 * ry - j10 * rx) * inv_det).reduce_add();
+            let bx = (m01 * v1 - m11 * v0) / det;
+            let by = (m10 * v0 - m00 * v1) / det;
+            l * (dx * bx + dy * by)
+        })
     }
 
     /// Capstan factors `exp(lambda_i mu_i phi_j)`, `phi_j` the angle turned through from the
