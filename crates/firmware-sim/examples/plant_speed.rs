@@ -40,4 +40,11 @@ fn main() {
         (s1.solves - s0.solves) as f64 / (s1.steps - s0.steps) as f64,
         s1.most_solves
     );
+    println!(
+        "state (full precision, for comparing builds): rods {:?} curvature {:?} distal \
+         tensions {:?}",
+        plant.rod_positions(),
+        plant.curvature(),
+        plant.distal_tensions()
+    );
 }
