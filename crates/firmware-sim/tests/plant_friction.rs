@@ -184,12 +184,9 @@ fn the_loop_grows_with_friction_wrap_and_pretension() {
     assert!(pre > 0.9 * base, "{pre} vs {base}");
 }
 
-/// Re-routing the shaft while the rods hold still changes the tensions and the bend exactly
-/// as paying out the tendons on the inside of the new bend (and pulling those outside) by
-/// `r theta` at the spools: the shaft's path-length effect, on a frictionless, incompressible
-/// shaft.
-#[test]
-fn rerouting_during_a_run_acts_as_a_change_of_tendon_length() {
+/// The default plant without drifts, sheath friction, shaft compression or force noise, on a
+/// straight shaft: nothing in it dissipates but the drivers' position loops.
+fn frictionless_straight() -> PlantConfig {
     let mut cfg = steady();
     cfg.sheath.friction_coefficient = [0.0; 4];
     cfg.sheath.coulomb_n = [0.0; 4];
@@ -201,6 +198,45 @@ fn rerouting_during_a_run_acts_as_a_change_of_tendon_length() {
         ramp_s: 0.0,
         pieces: vec![],
     }];
+    cfg
+}
+
+/// A plant whose rods hold still comes to rest: with no friction to damp it, the staggered
+/// quasi-static solve (chain, then section) must not sustain an oscillation of its own. The
+/// distal tensions, sampled every 0.5 ms over the last 20 ms of 10 s held, stay within
+/// 3e-4 N (measured: 3e-5 N; solving the chain against the section's ends extrapolated from
+/// its last two solves instead sustains an oscillation of period 7 solves, 3e-3 N).
+#[test]
+fn a_held_plant_without_friction_comes_to_rest() {
+    let mut bench = ZeroSlack::new(frictionless_straight(), CatheterParams::default());
+    use zeroslack_firmware::hal::Motors;
+    let hold = bench.plant.rod_positions();
+    bench.plant.set_positions(&hold);
+    bench.plant.advance(10.0).unwrap();
+    let (mut lo, mut hi) = ([f64::MAX; 4], [f64::MIN; 4]);
+    for _ in 0..40 {
+        bench.plant.advance(0.5e-3).unwrap();
+        for (i, t) in bench.plant.distal_tensions().iter().enumerate() {
+            lo[i] = lo[i].min(*t);
+            hi[i] = hi[i].max(*t);
+        }
+    }
+    let spread: Vec<f64> = hi.iter().zip(&lo).map(|(h, l)| h - l).collect();
+    println!(
+        "held 10 s: distal tensions {:?}, spread {spread:?} N",
+        bench.plant.distal_tensions()
+    );
+    assert!(spread.iter().all(|s| *s < 3e-4), "{spread:?}");
+    assert_eq!(bench.plant.friction_stats().unconverged, 0);
+}
+
+/// Re-routing the shaft while the rods hold still changes the tensions and the bend exactly
+/// as paying out the tendons on the inside of the new bend (and pulling those outside) by
+/// `r theta` at the spools: the shaft's path-length effect, on a frictionless, incompressible
+/// shaft.
+#[test]
+fn rerouting_during_a_run_acts_as_a_change_of_tendon_length() {
+    let cfg = frictionless_straight();
     let theta = 40.0_f64;
     let mut rerouted = cfg.clone();
     rerouted
