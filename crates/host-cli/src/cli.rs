@@ -382,6 +382,9 @@ pub struct ExperimentArgs {
     /// MCAP log to write [default: runs/experiment-UNIXTIME.mcap].
     #[arg(long, value_name = "FILE.mcap")]
     pub out: Option<PathBuf>,
+    /// The live view.
+    #[command(flatten)]
+    pub live: LiveArgs,
     /// Also write Table 1 as JSON (keys no_comp, comp, reduction_pct, hysteresis_width_deg,
     /// simulated_s, wall_s; fitted and fitted_reduction_pct with a fitted calibration); `-` is
     /// standard output (the table then goes to standard error).
@@ -433,6 +436,9 @@ pub struct CalibrateArgs {
     /// MCAP log to write [default: runs/calibrate-UNIXTIME.mcap].
     #[arg(long, value_name = "FILE.mcap")]
     pub out: Option<PathBuf>,
+    /// The live view.
+    #[command(flatten)]
+    pub live: LiveArgs,
     /// Calibration file (TOML) to write with the identified parameters.
     #[arg(long, value_name = "FILE.toml", required = true)]
     pub write_calibration: PathBuf,
@@ -465,6 +471,9 @@ pub struct StreamArgs {
     /// MCAP log to write [default: runs/stream-UNIXTIME.mcap].
     #[arg(long, value_name = "FILE.mcap")]
     pub out: Option<PathBuf>,
+    /// The live view.
+    #[command(flatten)]
+    pub live: LiveArgs,
     /// No progress line.
     #[arg(long)]
     pub no_progress: bool,
@@ -482,6 +491,66 @@ impl StreamArgs {
             .clone()
             .unwrap_or_else(|| default_log_path("stream"))
     }
+}
+
+/// `--live [ADDR]`, shared by the commands that write a run's log.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Args)]
+pub struct LiveArgs {
+    /// Also serve the run live over Foxglove's WebSocket protocol at ADDR (IP:PORT; port 0
+    /// picks a free one), with the log's channels: in Foxglove, "Open connection" ->
+    /// ws://ADDR. A viewer never slows the run (a client that does not keep up loses messages).
+    #[arg(
+        long,
+        value_name = "ADDR",
+        num_args = 0..=1,
+        default_missing_value = LIVE_DEFAULT_ADDR,
+        value_parser = parse_socket_addr,
+    )]
+    pub live: Option<std::net::SocketAddr>,
+}
+
+/// `--live` without a value: loopback, Foxglove's default port.
+pub const LIVE_DEFAULT_ADDR: &str = "127.0.0.1:8765";
+
+impl LiveArgs {
+    /// With `--live`, starts the live view and makes `log` publish to it (its address goes to
+    /// standard error); on an error (the address in use, or a build without the `live`
+    /// feature) `log` is discarded.
+    pub fn serve(&self, log: crate::log::LogWriter) -> Result<crate::log::LogWriter, CliError> {
+        let Some(addr) = self.live else {
+            return Ok(log);
+        };
+        #[cfg(feature = "live")]
+        {
+            let mut log = log;
+            match crate::log::live::LiveView::serve(addr) {
+                Ok(live) => {
+                    eprintln!("live view: {} (in Foxglove: Open connection)", live.url());
+                    log.serve_live(live);
+                    Ok(log)
+                }
+                Err(e) => {
+                    let _ = log.discard();
+                    Err(CliError::input(e))
+                }
+            }
+        }
+        #[cfg(not(feature = "live"))]
+        {
+            let _ = log.discard();
+            Err(CliError::input(format!(
+                "--live {addr}: this zeroslack was built without the live view (cargo feature \
+                 `live` of host-cli)"
+            )))
+        }
+    }
+}
+
+/// `IP:PORT` (IPv6 as `[::1]:8765`).
+fn parse_socket_addr(s: &str) -> Result<std::net::SocketAddr, String> {
+    s.trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not IP:PORT (for example {LIVE_DEFAULT_ADDR})"))
 }
 
 /// `zeroslack sweep`.

@@ -72,8 +72,9 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
     let hz = board.tick_hz();
     let targets = resample(&points, hz)
         .map_err(|e| CliError::input(format!("{}: {e}", args.trajectory.display())))?;
-    let mut log = LogWriter::create(&out)
+    let log = LogWriter::create(&out)
         .map_err(|e| CliError::input(format!("--out {}: {e}", out.display())))?;
+    let mut log = args.live.serve(log)?;
     crate::log::provenance::record_session(&mut log, &args.board, &cal, &mut board)
         .map_err(CliError::failure)?;
     let mut rec = Recorder::new(hz, cal.l0);

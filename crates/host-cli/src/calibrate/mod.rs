@@ -667,8 +667,9 @@ pub fn run_report(
     let out = args.out_path();
     prepare_log_output(args.out.is_some(), &out)?;
     let mut board = open::open(&args.board, &initial)?;
-    let mut log = LogWriter::create(&out)
+    let log = LogWriter::create(&out)
         .map_err(|e| CliError::input(format!("--out {}: {e}", out.display())))?;
+    let mut log = args.live.serve(log)?;
     crate::log::provenance::record_session(&mut log, &args.board, &initial, &mut board)
         .map_err(CliError::failure)?;
     let result = calibrate(&mut board, &plan, &initial, &mut log, stop, &mut |it| {

@@ -85,12 +85,16 @@ pub fn run_checked(
         check_output("--json", json).map_err(|e| RunError::about("json", e))?;
     }
     let mut board = open::open(&args.board, &cal)?;
-    let mut log = LogWriter::create(&out).map_err(|e| {
+    let log = LogWriter::create(&out).map_err(|e| {
         RunError::about(
             "out",
             CliError::input(format!("--out {}: {e}", out.display())),
         )
     })?;
+    let mut log = args
+        .live
+        .serve(log)
+        .map_err(|e| RunError::about("live", e))?;
     crate::log::provenance::record_session(&mut log, &args.board, &cal, &mut board)
         .map_err(CliError::failure)?;
     let bar = if show_progress {

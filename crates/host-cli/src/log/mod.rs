@@ -23,6 +23,8 @@
 //! | `/board/log`      | [`LogMessage`]          | `foxglove.Log`            | on event      |
 
 pub mod foxglove;
+#[cfg(feature = "live")]
+pub mod live;
 pub mod provenance;
 pub mod read;
 pub mod records;

@@ -26,6 +26,12 @@
 //!
 //! Every [`Topic`] gets its schema and channel when the file is created, so every log has the
 //! same channels (a Foxglove layout finds them all even when a run wrote none of some).
+//!
+//! # Live view
+//!
+//! With the `live` feature, [`LogWriter::serve_live`] adds a second sink: every message
+//! written to the file is also published, as the same bytes at the same log time, on the
+//! [`super::live::LiveView`]'s channel of its topic.
 
 use std::collections::BTreeMap;
 use std::fs::{self, File};
@@ -166,6 +172,8 @@ pub struct LogWriter {
     last_flush_wall: std::time::Instant,
     unflushed: u32,
     time_range_ns: Option<(u64, u64)>,
+    #[cfg(feature = "live")]
+    live: Option<super::live::LiveView>,
 }
 
 /// `run.mcap` -> `run.mcap.partial`.
@@ -237,7 +245,22 @@ impl LogWriter {
             last_flush_wall: std::time::Instant::now(),
             unflushed: 0,
             time_range_ns: None,
+            #[cfg(feature = "live")]
+            live: None,
         })
+    }
+
+    /// Also publishes every message written from now on to `live` (see the module docs);
+    /// the live view is closed when the writer finishes or is discarded.
+    #[cfg(feature = "live")]
+    pub fn serve_live(&mut self, live: super::live::LiveView) {
+        self.live = Some(live);
+    }
+
+    /// The live view this writer publishes to, if any.
+    #[cfg(feature = "live")]
+    pub fn live(&self) -> Option<&super::live::LiveView> {
+        self.live.as_ref()
     }
 
     /// The final path (exists only after [`finish`](Self::finish)).
@@ -323,6 +346,10 @@ impl LogWriter {
         if let Err(e) = self.mcap.write_to_known_channel(&header, &self.buf) {
             return Err(self.mcap_err(e));
         }
+        #[cfg(feature = "live")]
+        if let Some(live) = &self.live {
+            live.publish(topic, log_time_ns, &self.buf);
+        }
         if let Some(c) = self.counts.get_mut(i) {
             *c += 1;
         }
@@ -380,6 +407,10 @@ impl LogWriter {
     /// Writes the summary and footer, syncs the file and renames it to its final name.
     /// On error the `.partial` file is left as it is.
     pub fn finish(mut self) -> Result<LogSummary, LogError> {
+        #[cfg(feature = "live")]
+        if let Some(live) = self.live.take() {
+            live.close();
+        }
         if let Err(e) = self.mcap.finish() {
             return Err(self.mcap_err(e));
         }

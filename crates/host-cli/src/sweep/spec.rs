@@ -31,7 +31,7 @@ pub struct SpecError {
 }
 
 /// Experiment options the sweep sets itself, so a sweep file may not.
-const RESERVED: [&str; 10] = [
+const RESERVED: [&str; 11] = [
     "plant",
     "write_calibration",
     "calibration",
@@ -41,6 +41,7 @@ const RESERVED: [&str; 10] = [
     "out",
     "json",
     "no_progress",
+    "live",
     "help",
 ];
 
