@@ -11,6 +11,8 @@
 #                                         self-check, which leaks std on purpose in a copy
 #   5. host-cli without the simulator     `zeroslack` built with --no-default-features: a host
 #                                         that talks to real hardware (TCP, serial) alone
+#      host-cli with the live view        `--live` (feature `live`, off by default): its tests
+#                                         and lints
 #   6. scripts/test-python.sh             the Python package (when the script exists)
 #
 # Every step runs even when an earlier one fails; the script prints a summary and exits
@@ -78,10 +80,16 @@ fi
 
 run "cargo test --workspace" cargo test --workspace
 
+# The live view is an optional feature of host-cli (the SDK's WebSocket server and tokio).
+run "host-cli live view (--features live)" \
+    cargo test -p host-cli --features live --test live
+
 if [ "${ZEROSLACK_SKIP_CLIPPY:-0}" = 1 ]; then
     skip "cargo clippy --workspace" "ZEROSLACK_SKIP_CLIPPY=1"
 else
     run "cargo clippy --workspace" cargo clippy --workspace --all-targets -- -D warnings
+    run "cargo clippy host-cli --features live" \
+        cargo clippy -p host-cli --features live --all-targets -- -D warnings
 fi
 
 section "rustup target add $THUMB"

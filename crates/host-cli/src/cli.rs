@@ -899,6 +899,35 @@ mod tests {
     }
 
     #[test]
+    fn live_is_off_unless_asked_loopback_by_default_and_any_ip_port_given() {
+        let live = |args: &[&str]| match parse(args).unwrap().command {
+            Command::Experiment(a) => a.live.live,
+            Command::Stream(a) => a.live.live,
+            Command::Calibrate(a) => a.live.live,
+            other => panic!("{other:?}"),
+        };
+        for command in [
+            &["experiment"][..],
+            &["stream", "t.csv"],
+            &["calibrate", "--write-calibration", "c.toml"],
+        ] {
+            let with = |extra: &[&'static str]| [command, extra].concat();
+            assert_eq!(live(command), None, "{command:?}");
+            let default = live(&with(&["--live"])).unwrap();
+            assert!(default.ip().is_loopback(), "{command:?}");
+            assert_eq!(default.port(), 8765, "{command:?}");
+            assert_eq!(
+                live(&with(&["--live", "[::1]:9000"])),
+                Some("[::1]:9000".parse().unwrap())
+            );
+            assert_eq!(
+                live(&with(&["--live=0.0.0.0:0"])),
+                Some("0.0.0.0:0".parse().unwrap())
+            );
+        }
+    }
+
+    #[test]
     fn completions_cover_every_command() {
         for shell in ["bash", "zsh", "fish"] {
             let Command::Completions(a) = parse(&["completions", shell]).unwrap().command else {
