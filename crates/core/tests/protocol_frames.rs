@@ -51,7 +51,7 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
         (
             0,
             HostMsg::hello(SESSION),
-            "0101011503a7b98ae7c781c995b501f8acd19101e1cfe72900",
+            "0101011503e0d6d8f2d6baa3f29901f8acd191013b0b2cbb00",
         ),
         (1, HostMsg::Engage, "02010601b383848900"),
         (
@@ -86,8 +86,9 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
                 telemetry_every_ticks: 10,
                 watchdog_ms: 100,
                 drive: DriveMode::Knob,
+                telemetry_fields: zeroslack_core::protocol::TelemetryFields::ALL,
             }),
-            "0204130901666666666666d63f7b14ae47e17a843f01010101010101080a64017f2ff56600",
+            "0204130901666666666666d63f7b14ae47e17a843f010101010101010c0a6401010101011bb3713b00",
         ),
         (5, HostMsg::Stop, "0205060576efe08900"),
         (
@@ -97,8 +98,9 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
                 telemetry_every_ticks: 1,
                 watchdog_ms: 100,
                 drive: DriveMode::ZeroSlack,
+                telemetry_fields: zeroslack_core::protocol::TelemetryFields::ALL,
             }),
-            "02060509020164052a84f65900",
+            "020605090201640901010101f480c48f00",
         ),
         (
             7,
@@ -110,8 +112,9 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
                 telemetry_every_ticks: 1,
                 watchdog_ms: 100,
                 drive: DriveMode::ZeroSlack,
+                telemetry_fields: zeroslack_core::protocol::TelemetryFields::ALL,
             }),
-            "02071509037b14ae47e17a843f9a9999999999a93f016405f1d0b8ae00",
+            "02071509037b14ae47e17a843f9a9999999999a93f01640901010101343d075800",
         ),
         (
             8,
@@ -153,7 +156,7 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
                 tendons: 4,
                 tick_hz: 1000,
             },
-            "0101011803a7b98ae7c781c995b501f8acd1910104e8076d9ba72a00",
+            "0101011803e0d6d8f2d6baa3f29901f8acd1910104e8076b22990900",
         ),
         (1, BoardMsg::Ack { seq: 1 }, "0201070101aeb9e4f700"),
         (
@@ -225,7 +228,7 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
 fn schema_hash_and_version_are_pinned() {
     // Changing any message changes the hash. When this fails on purpose: bump
     // PROTOCOL_VERSION, pin the new hash here and regenerate the golden frames.
-    assert_eq!(SCHEMA_HASH, 0xb52b_240c_7ce2_9ca7);
+    assert_eq!(SCHEMA_HASH, 0x99e4_8dd5_6e56_2b60);
     assert_eq!(PROTOCOL_VERSION, 3);
     assert_eq!(MAX_FRAME, 507);
 }
@@ -527,12 +530,14 @@ fn every_host_msg() -> Vec<HostMsg> {
             telemetry_every_ticks: 0,
             watchdog_ms: u16::MAX,
             drive: DriveMode::ZeroSlack,
+            telemetry_fields: zeroslack_core::protocol::TelemetryFields::ALL,
         }),
         HostMsg::Configure(BoardConfig {
             compensator: CompensatorConfig::None,
             telemetry_every_ticks: 1,
             watchdog_ms: 0,
             drive: DriveMode::Knob,
+            telemetry_fields: zeroslack_core::protocol::TelemetryFields::ALL,
         }),
         HostMsg::EndTrajectory,
         HostMsg::Release,

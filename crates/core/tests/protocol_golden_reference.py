@@ -5,7 +5,7 @@ CRC-32 and a plain COBS encoder: nothing from the Rust crate. Run `python3 FILE`
 the printed hex with the test's pinned strings. H is SCHEMA_HASH (pinned in the test too).
 """
 import struct, zlib
-H = 0xb52b240c7ce29ca7
+H = 0x99e48dd56e562b60
 VERSION = 3
 def v(n):
     out = bytearray()
@@ -47,11 +47,12 @@ host = [
  (1, b'\x01'),
  (2, b'\x03' + v(2) + v(1000) + f32(0.1) + f32(-0.2) + v(1010) + f32(0.15) + f32(-0.25)),
  (3, b'\x07'),
- (4, b'\x09' + b'\x01' + f64(0.35) + f64(0.01) + f64(0.0) + v(10) + v(100) + b'\x01'),
+ (4, b'\x09' + b'\x01' + f64(0.35) + f64(0.01) + f64(0.0) + v(10) + v(100) + b'\x01' + b'\x01' * 4),
  (5, b'\x05'),
- # Configure with the fitted compensator (variant 2), then the measured one (3).
- (6, b'\x09' + b'\x02' + v(1) + v(100) + b'\x00'),
- (7, b'\x09' + b'\x03' + f64(0.01) + f64(0.05) + v(1) + v(100) + b'\x00'),
+ # Configure with the fitted compensator (variant 2), then the measured one (3); every
+ # telemetry field selected (four bools at the end).
+ (6, b'\x09' + b'\x02' + v(1) + v(100) + b'\x00' + b'\x01' * 4),
+ (7, b'\x09' + b'\x03' + f64(0.01) + f64(0.05) + v(1) + v(100) + b'\x00' + b'\x01' * 4),
  # LoadCalibration (variant 8) of the default catheter with AP hysteresis measured.
  (8, b'\x08' + CAL + v(zlib.crc32(CAL))),
  # Release (variant 11).

@@ -160,6 +160,7 @@ fn any_msg() -> impl Strategy<Value = HostMsg> {
                 } else {
                     zeroslack_core::protocol::DriveMode::ZeroSlack
                 },
+                telemetry_fields: zeroslack_core::protocol::TelemetryFields::ALL,
             })
         }),
         (any::<f64>(), any::<u32>(), any::<bool>()).prop_map(|(l0, checksum, right)| {

@@ -83,6 +83,7 @@ impl Default for FirmwareConfig {
                 telemetry_every_ticks: 1,
                 watchdog_ms: 100,
                 drive: DriveMode::ZeroSlack,
+                telemetry_fields: zeroslack_core::protocol::TelemetryFields::ALL,
             },
         }
     }

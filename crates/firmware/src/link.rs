@@ -152,6 +152,16 @@ impl<const N: usize> Firmware<N> {
         values.iter().map(|v| *v as f32).collect()
     }
 
+    /// The per-tendon values `values` gives when the field is selected, else an empty list
+    /// (see [`zeroslack_core::protocol::TelemetryFields`]).
+    fn selected(on: bool, values: impl FnOnce() -> [f64; N]) -> PerTendon<f32> {
+        if on {
+            Self::per_tendon(&values())
+        } else {
+            PerTendon::new()
+        }
+    }
+
     /// Absolute motor positions `abs` (m) relative to each motor's zero, once engaged.
     fn relative(&self, abs: &[f64; N]) -> [f64; N] {
         match &self.engagement.offsets {
@@ -166,19 +176,23 @@ impl<const N: usize> Firmware<N> {
         }
     }
 
-    /// Queues this tick's telemetry frame, every `telemetry_every_ticks` ticks.
+    /// Queues this tick's telemetry frame, every `telemetry_every_ticks` ticks, with the
+    /// selected `telemetry_fields`.
     pub(crate) fn send_telemetry(&mut self) {
         if !self.comms.telemetry_due(self.board.telemetry_every_ticks) {
             return;
         }
+        let fields = self.board.telemetry_fields;
         let t = Telemetry {
             tick: self.now,
             desired_rad: self.desired.map(|v| v as f32),
             commanded_rad: self.commanded.map(|v| v as f32),
-            motor_setpoint_m: Self::per_tendon(&self.relative(&self.setpoints())),
-            motor_pos_m: Self::per_tendon(&self.relative(&self.positions())),
-            motor_force_n: Self::per_tendon(&self.tendons.map(|t| t.force)),
-            tension_n: Self::per_tendon(&self.tensions()),
+            motor_setpoint_m: Self::selected(fields.motor_setpoint, || {
+                self.relative(&self.setpoints())
+            }),
+            motor_pos_m: Self::selected(fields.motor_pos, || self.relative(&self.positions())),
+            motor_force_n: Self::selected(fields.motor_force, || self.tendons.map(|t| t.force)),
+            tension_n: Self::selected(fields.tension, || self.tensions()),
             state: self.state,
         };
         self.comms

@@ -144,6 +144,45 @@ mod tests {
         assert!(tick_before(u32::MAX, 3));
     }
 
+    /// Largest |linear interpolation - sinusoid| (rad) over two periods of `a sin(w t)`, the
+    /// points every `every` ticks at 1 kHz.
+    fn sinusoid_error(a: f64, period_s: f64, every: u32) -> f64 {
+        let w = 2.0 * core::f64::consts::PI / period_s;
+        let target = |tick: u32| a * (w * f64::from(tick) * 1e-3).sin();
+        let end = (2.0 * period_s * 1000.0) as u32;
+        let mut q = SetpointQueue::new(0, [0.0, 0.0]);
+        let mut worst = 0.0f64;
+        let mut next = every;
+        for now in 1..=end {
+            while q.room() > 0 && next <= end + every && q.len() < 8 {
+                assert!(q.extend(&[pt(next, target(next) as f32)]));
+                next += every;
+            }
+            let sample = q.sample(now);
+            assert!(matches!(sample, Sample::Target(_)), "drained at {now}");
+            let (Sample::Target([ap, _]) | Sample::Drained([ap, _])) = sample;
+            worst = worst.max((ap - target(now)).abs());
+        }
+        worst
+    }
+
+    #[test]
+    fn sparse_points_of_a_sinusoid_are_off_by_the_chord_error() {
+        // The chord of a curve of curvature a w^2 over a span h sits at most a w^2 h^2 / 8
+        // from it; near the sinusoid's peaks that bound is reached.
+        let (a, period_s) = (60f64.to_radians(), 8.0);
+        let w = 2.0 * core::f64::consts::PI / period_s;
+        for every in [5u32, 10, 20, 40] {
+            let h = f64::from(every) * 1e-3;
+            let bound = a * w * w * h * h / 8.0;
+            let err = sinusoid_error(a, period_s, every);
+            // f32 points add up to half an ulp of the amplitude.
+            let ulp = f64::from(f32::EPSILON) * a;
+            assert!(err <= bound + ulp, "every {every}: {err} > {bound}");
+            assert!(err >= 0.95 * bound, "every {every}: {err} << {bound}");
+        }
+    }
+
     #[test]
     fn refuses_what_does_not_fit() {
         let mut q = SetpointQueue::new(0, [0.0, 0.0]);

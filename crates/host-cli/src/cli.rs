@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use zeroslack_core::compensate::CompensatorConfig;
 use zeroslack_core::geometry::Axis;
-use zeroslack_core::protocol::DriveMode;
+use zeroslack_core::protocol::{DriveMode, TelemetryFields};
 
 use crate::error::CliError;
 use crate::report::ReportOptions;
@@ -271,6 +271,46 @@ impl DriveArg {
     }
 }
 
+/// The link budget of an experiment: how much telemetry the board sends and how densely the
+/// host sends the trajectory. The defaults (every tick, every field, a point per tick) need
+/// about 125 kB/s board -> host; `--telemetry-every 10 --telemetry-fields angles
+/// --point-every 20` fits a 921,600-baud UART (92 kB/s) with room to spare.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Args)]
+pub struct LinkArgs {
+    /// Telemetry every this many board ticks (the log's desired angles are interpolated
+    /// linearly between two frames).
+    #[arg(long, value_name = "TICKS", default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=1000))]
+    pub telemetry_every: u16,
+    /// The per-motor fields telemetry carries (Table 1 and Fig. 2 need only the angles).
+    #[arg(long, value_enum, default_value_t = TelemetryFieldsArg::All)]
+    pub telemetry_fields: TelemetryFieldsArg,
+    /// One trajectory point every this many ticks; the board interpolates linearly between
+    /// them (off by at most A w^2 (TICKS / 1 kHz)^2 / 8 on a sinusoid of amplitude A, angular
+    /// frequency w).
+    #[arg(long, value_name = "TICKS", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub point_every: u32,
+}
+
+/// `--telemetry-fields`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
+pub enum TelemetryFieldsArg {
+    /// Angles, motor setpoints, positions, forces and tensions.
+    #[default]
+    All,
+    /// The desired and commanded angles only (with the tick and the state).
+    Angles,
+}
+
+impl TelemetryFieldsArg {
+    /// The board's field selection.
+    pub fn fields(self) -> TelemetryFields {
+        match self {
+            Self::All => TelemetryFields::ALL,
+            Self::Angles => TelemetryFields::ANGLES,
+        }
+    }
+}
+
 /// Hysteresis compensator kinds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum CompensatorKind {
@@ -379,6 +419,9 @@ pub struct ExperimentArgs {
     /// is already engaged keeps its drive).
     #[arg(long, value_enum, default_value_t = DriveArg::ZeroSlack)]
     pub drive: DriveArg,
+    /// What crosses the link each way.
+    #[command(flatten)]
+    pub link: LinkArgs,
     /// MCAP log to write [default: runs/experiment-UNIXTIME.mcap].
     #[arg(long, value_name = "FILE.mcap")]
     pub out: Option<PathBuf>,

@@ -105,20 +105,28 @@ impl Recorder {
         self.desired.push((ns as f64 * 1e-9, desired));
         self.write_models(log)?;
         log.write(ns, &TargetRecord::from_rad(desired, commanded))?;
-        log.write(
-            ns,
-            &MotorsRecord::from_si(
-                &f64s(&t.motor_setpoint_m),
-                &f64s(&t.motor_pos_m),
-                &f64s(&t.motor_force_n),
-            ),
-        )?;
-        log.write(
-            ns,
-            &TendonsRecord {
-                tension_n: f64s(&t.tension_n),
-            },
-        )?;
+        // Fields the board was configured not to send arrive empty and are not logged.
+        if !(t.motor_setpoint_m.is_empty()
+            && t.motor_pos_m.is_empty()
+            && t.motor_force_n.is_empty())
+        {
+            log.write(
+                ns,
+                &MotorsRecord::from_si(
+                    &f64s(&t.motor_setpoint_m),
+                    &f64s(&t.motor_pos_m),
+                    &f64s(&t.motor_force_n),
+                ),
+            )?;
+        }
+        if !t.tension_n.is_empty() {
+            log.write(
+                ns,
+                &TendonsRecord {
+                    tension_n: f64s(&t.tension_n),
+                },
+            )?;
+        }
         if self.last_state != Some(t.state) {
             self.last_state = Some(t.state);
             log.write(

@@ -4,7 +4,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use indicatif::{ProgressBar, ProgressStyle};
-use zeroslack_core::protocol::{BoardConfig, BoardState, HostMsg};
+use zeroslack_core::protocol::{BoardConfig, BoardState, HostMsg, TelemetryFields};
 
 use crate::board::open;
 use crate::cli::{StreamArgs, prepare_log_output};
@@ -95,6 +95,7 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
                     telemetry_every_ticks: 1,
                     watchdog_ms: 100,
                     drive,
+                    telemetry_fields: TelemetryFields::ALL,
                 }))
                 .map_err(|e| CliError::failure(e.to_string()))
         });

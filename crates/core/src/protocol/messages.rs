@@ -60,6 +60,42 @@ pub struct BoardConfig {
     pub watchdog_ms: u16,
     /// Zero-slack or knob-style drive.
     pub drive: DriveMode,
+    /// Which per-motor fields [`BoardMsg::Telemetry`] carries (the angles, tick and state
+    /// are always sent).
+    pub telemetry_fields: TelemetryFields,
+}
+
+/// The per-motor fields of a [`Telemetry`] frame the board fills; an unselected field goes
+/// out as an empty list (1 byte instead of 17 for four motors). The angles, the tick and the
+/// state are always sent: they are what Table 1 and Fig. 2 are computed from, with the
+/// tracker's samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Schema)]
+pub struct TelemetryFields {
+    /// [`Telemetry::motor_setpoint_m`].
+    pub motor_setpoint: bool,
+    /// [`Telemetry::motor_pos_m`].
+    pub motor_pos: bool,
+    /// [`Telemetry::motor_force_n`].
+    pub motor_force: bool,
+    /// [`Telemetry::tension_n`].
+    pub tension: bool,
+}
+
+impl TelemetryFields {
+    /// Every field.
+    pub const ALL: Self = Self {
+        motor_setpoint: true,
+        motor_pos: true,
+        motor_force: true,
+        tension: true,
+    };
+    /// None of the per-motor fields: angles, tick and state only.
+    pub const ANGLES: Self = Self {
+        motor_setpoint: false,
+        motor_pos: false,
+        motor_force: false,
+        tension: false,
+    };
 }
 
 /// Host -> board messages. Every one is sent reliably (acked, retransmitted, applied once and

@@ -131,7 +131,7 @@ pub struct Board<T: Transport> {
 pub struct Streamed {
     /// Board tick (64-bit) of the first point.
     pub first: u64,
-    /// Points sent.
+    /// Targets (one per tick) covered by the points sent.
     pub sent: u64,
     /// Points dropped as late: skipped by the host, or refused by the board (`TimeInPast`).
     pub late: u64,
@@ -479,8 +479,24 @@ impl<T: Transport> Board<T> {
         &mut self,
         targets: &[[f64; 2]],
         lead_ticks: u32,
+        each_pump: impl FnMut(&mut Self) -> bool,
+    ) -> Result<Streamed, BoardError> {
+        self.stream_every(targets, 1, lead_ticks, each_pump)
+    }
+
+    /// [`Self::stream`] sending only every `every`-th target (and the last), so that the
+    /// board interpolates linearly across the `every` ticks between two points: for a
+    /// sinusoid of amplitude `A` and angular frequency `w` the interpolated target is off by
+    /// at most `A w^2 (every / tick_hz)^2 / 8`. `every` 0 counts as 1.
+    pub fn stream_every(
+        &mut self,
+        targets: &[[f64; 2]],
+        every: u32,
+        lead_ticks: u32,
         mut each_pump: impl FnMut(&mut Self) -> bool,
     ) -> Result<Streamed, BoardError> {
+        let every = every.max(1) as usize;
+        let last = targets.len().saturating_sub(1);
         let first = self.board_tick().unwrap_or(0) + u64::from(lead_ticks);
         let mut done = Streamed {
             first,
@@ -508,7 +524,14 @@ impl<T: Transport> Board<T> {
                     continue;
                 }
                 let mut points: heapless::Vec<TrajPoint, TRAJ_POINTS_MAX> = heapless::Vec::new();
-                for (i, a) in targets.iter().enumerate().skip(next).take(TRAJ_POINTS_MAX) {
+                let mut end = next;
+                let chosen = targets
+                    .iter()
+                    .enumerate()
+                    .skip(next)
+                    .filter(|(i, _)| i % every == 0 || *i == last)
+                    .take(TRAJ_POINTS_MAX);
+                for (i, a) in chosen {
                     let p = TrajPoint {
                         tick: (first + i as u64) as u32,
                         ap_rad: a[0] as f32,
@@ -517,12 +540,13 @@ impl<T: Transport> Board<T> {
                     if points.push(p).is_err() {
                         break;
                     }
+                    end = i + 1;
                 }
-                let n = points.len();
-                next += n;
+                let n = (end - next) as u64;
+                next = end;
                 let seq = self.send(&HostMsg::Trajectory { points })?;
-                batches.push_back((seq, n as u64));
-                done.sent += n as u64;
+                batches.push_back((seq, n));
+                done.sent += n;
             }
             self.pump()?;
             while let Some(&(seq, n)) = batches.front() {

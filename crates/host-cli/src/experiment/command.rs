@@ -7,7 +7,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use zeroslack_core::CatheterParams;
 use zeroslack_core::compensate::CompensatorConfig;
 
-use super::{ExperimentError, Plan, RunError, prepare, run};
+use super::{ExperimentError, Plan, RunError, prepare_reporting, run};
 use crate::board::open;
 use crate::cli::{CompensatorKind, ExperimentArgs, check_output, prepare_log_output};
 use crate::error::CliError;
@@ -51,6 +51,9 @@ pub fn plan(args: &ExperimentArgs, cal: &CatheterParams<4>) -> Result<Plan, CliE
         fitted,
         ease_s: args.ease_s,
         drive: args.drive.mode(),
+        telemetry_every_ticks: args.link.telemetry_every,
+        telemetry_fields: args.link.telemetry_fields.fields(),
+        point_every_ticks: args.link.point_every,
         ..Plan::default()
     })
 }
@@ -106,7 +109,14 @@ pub fn run_checked(
         None
     };
     let hz = f64::from(board.tick_hz());
-    let result = prepare(&mut board, &cal, plan.drive).and_then(|()| {
+    let result = prepare_reporting(
+        &mut board,
+        &cal,
+        plan.drive,
+        plan.telemetry_every_ticks,
+        plan.telemetry_fields,
+    )
+    .and_then(|()| {
         run(
             &mut board,
             &plan,

@@ -14,7 +14,9 @@ use std::time::Instant;
 use zeroslack_core::compensate::CompensatorConfig;
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::params::CatheterParams;
-use zeroslack_core::protocol::{BoardConfig, BoardState, DriveMode, HostMsg, NackReason};
+use zeroslack_core::protocol::{
+    BoardConfig, BoardState, DriveMode, HostMsg, NackReason, TelemetryFields,
+};
 use zeroslack_core::trajectory::{Sinusoid, Trajectory, TrajectoryError};
 
 use crate::board::{Board, BoardError, Transport, recover};
@@ -47,6 +49,13 @@ pub struct Plan {
     pub lead_ticks: u32,
     /// How the board drives the tendons. Default zero-slack control.
     pub drive: DriveMode,
+    /// Telemetry every this many ticks. Default 1.
+    pub telemetry_every_ticks: u16,
+    /// The per-motor fields telemetry carries. Default all.
+    pub telemetry_fields: TelemetryFields,
+    /// One trajectory point every this many ticks, interpolated linearly by the board.
+    /// Default 1 (a point per tick).
+    pub point_every_ticks: u32,
 }
 
 impl Default for Plan {
@@ -62,6 +71,9 @@ impl Default for Plan {
             ease_s: 2.0,
             lead_ticks: 60,
             drive: DriveMode::ZeroSlack,
+            telemetry_every_ticks: 1,
+            telemetry_fields: TelemetryFields::ALL,
+            point_every_ticks: 1,
         }
     }
 }
@@ -185,12 +197,25 @@ pub fn prepare<T: Transport>(
     cal: &CatheterParams<4>,
     drive: DriveMode,
 ) -> Result<(), ExperimentError> {
+    prepare_reporting(board, cal, drive, 1, TelemetryFields::ALL)
+}
+
+/// [`prepare`] with telemetry every `telemetry_every_ticks` ticks carrying `telemetry_fields`
+/// (a slow link's budget holds from the first frame).
+pub fn prepare_reporting<T: Transport>(
+    board: &mut Board<T>,
+    cal: &CatheterParams<4>,
+    drive: DriveMode,
+    telemetry_every_ticks: u16,
+    telemetry_fields: TelemetryFields,
+) -> Result<(), ExperimentError> {
     recover::settle(board)?;
     board.request(HostMsg::Configure(BoardConfig {
         compensator: CompensatorConfig::None,
-        telemetry_every_ticks: 1,
+        telemetry_every_ticks,
         watchdog_ms: 100,
         drive,
+        telemetry_fields,
     }))?;
     let load = HostMsg::load_calibration(cal).map_err(|e| BoardError::Send {
         what: "load-calibration".to_owned(),
@@ -254,9 +279,10 @@ pub fn run<T: Transport>(
                 let compensated = condition > 0;
                 board.request(HostMsg::Configure(BoardConfig {
                     compensator,
-                    telemetry_every_ticks: 1,
+                    telemetry_every_ticks: plan.telemetry_every_ticks,
                     watchdog_ms: 100,
                     drive: plan.drive,
+                    telemetry_fields: plan.telemetry_fields,
                 }))?;
                 let sinus = plan.sinusoid(axis)?;
                 let targets = per_tick(&sinus, hz);
@@ -286,7 +312,7 @@ pub fn run<T: Transport>(
                 let _ = rec.take_desired();
                 let mut tracker = Vec::new();
                 let mut failure = None;
-                let streamed = board.stream(&targets, lead, |b| {
+                let streamed = board.stream_every(&targets, plan.point_every_ticks, lead, |b| {
                     if let Err(e) = drain(b, &mut rec, log, &mut tracker) {
                         failure = Some(e);
                         return false;

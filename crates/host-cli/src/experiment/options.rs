@@ -72,6 +72,22 @@ fn non_negative(field: &'static str, v: f64) -> Result<(), OptionError> {
     }
 }
 
+/// Ticks the link options accept (`--telemetry-every`, `--point-every`).
+const LINK_TICKS: RangeInclusive<u32> = 1..=1000;
+
+fn in_ticks(field: &'static str, v: u32) -> Result<(), OptionError> {
+    if LINK_TICKS.contains(&v) {
+        Ok(())
+    } else {
+        let (lo, hi) = (LINK_TICKS.start(), LINK_TICKS.end());
+        Err(OptionError::new(
+            field,
+            v,
+            format!("must be from {lo} to {hi} ticks"),
+        ))
+    }
+}
+
 impl ExperimentArgs {
     /// The options of `zeroslack experiment` without flags: the command line's defaults, as
     /// its own parser gives them (an error here is a bug of the command line's definition).
@@ -108,6 +124,9 @@ impl ExperimentArgs {
             return Err(OptionError::new("axes", "[]", "name at least one axis"));
         }
         non_negative("ease_s", self.ease_s)?;
+        let link = &self.link;
+        in_ticks("telemetry_every", u32::from(link.telemetry_every))?;
+        in_ticks("point_every", link.point_every)?;
         let comp = &self.compensation;
         if let Some(w) = comp.comp_width_deg {
             non_negative("comp_width_deg", w)?;

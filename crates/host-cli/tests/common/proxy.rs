@@ -25,6 +25,8 @@ pub struct Impairment {
     pub latency: Duration,
     /// Extra delay, uniform in `[0, jitter]`, order kept.
     pub jitter: Duration,
+    /// Most bytes per second forwarded (a UART of `10 * rate` baud, 8N1); 0 is unlimited.
+    pub rate_bytes_per_s: f64,
 }
 
 /// Counts of one direction (wrapping never happens in a test).
@@ -38,6 +40,8 @@ pub struct Counts {
     pub dropped: AtomicU64,
     /// Chunks duplicated.
     pub duplicated: AtomicU64,
+    /// Bytes forwarded.
+    pub bytes: AtomicU64,
 }
 
 impl Counts {
@@ -230,7 +234,11 @@ fn pump(
                         }
                     }
                     let jitter = imp.jitter.mul_f64(rng.unit());
-                    let due = (Instant::now() + imp.latency + jitter).max(last_due);
+                    let mut due = (Instant::now() + imp.latency + jitter).max(last_due);
+                    if imp.rate_bytes_per_s > 0.0 {
+                        // A throttled line takes len / rate to carry the chunk once free.
+                        due += Duration::from_secs_f64(n as f64 / imp.rate_bytes_per_s);
+                    }
                     last_due = due;
                     if rng.chance(imp.dup_chunk) {
                         counts.duplicated.fetch_add(1, Ordering::Relaxed);
@@ -249,6 +257,9 @@ fn pump(
         let now = Instant::now();
         while queue.front().is_some_and(|(due, _)| *due <= now) {
             let (_, chunk) = queue.pop_front().unwrap();
+            counts
+                .bytes
+                .fetch_add(chunk.len() as u64, Ordering::Relaxed);
             if to.write_all(&chunk).is_err() {
                 close(&from, &to);
                 return;
