@@ -3,7 +3,8 @@
 # double-precision FPU on mps2-an500), prints flash and static RAM, and runs each in QEMU
 # processor-in-the-loop against `firmware-sim --pil DIR` for TICKS ticks (default 2000), printing
 # the image's own figures: instructions per tick (mean, worst; SysTick under -icount shift=0,
-# 40 instructions per count) and the stack's high-water mark.
+# 40 instructions per count), the worst tick broken down by part (sense, commands, control
+# step, report) and the stack's high-water mark.
 #
 #   scripts/board-qemu.sh [TICKS]
 set -euo pipefail
@@ -40,7 +41,11 @@ run() { # chip machine cpu image port
     wait "$qemu" 2>/dev/null || true
     echo "$ticks ticks in lockstep with the plant in ${wall} s of wall time"
     grep -q '^ticks' "$log" || { echo "board-qemu: $chip reported no figures:"; cat "$log"; rm -rf "$dir"; return 1; }
-    grep '^ticks' "$log" | tail -n 1 | awk '/ticks/ {printf "ticks %d: instructions per tick mean %d, worst %d (tick %d; budget 84000 on the M4F), stack high-water %d B\n", $2, $4, $6, $8, $10}'
+    grep '^ticks' "$log" | tail -n 1 | awk '/ticks/ {
+        printf "ticks %d: instructions per tick mean %d, worst %d (tick %d; budget 84000 on the M4F), stack high-water %d B\n", $2, $4, $6, $8, $10
+        printf "  worst tick by part: sense %d, commands (frames in, batch checks) %d, control step %d, report (telemetry, framing) %d\n", $13, $15, $17, $19
+        printf "  worst of each part in any tick: sense %d, commands %d, control step %d, report %d\n", $22, $24, $26, $28
+    }'
     rm -rf "$dir"
 }
 run "Cortex-M4F" mps2-an386 cortex-m4 "$(img m4)" 7410

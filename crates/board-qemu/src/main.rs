@@ -42,7 +42,7 @@ fn main() -> ! {
             tick: motors.tick(),
         };
         timer.begin();
-        firmware.tick(&mut motors, &clock, &mut host);
+        firmware.tick_marked(&mut motors, &clock, &mut host, &mut |part| timer.part(part));
         timer.end(clock.tick);
     }
 }

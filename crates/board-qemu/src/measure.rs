@@ -7,6 +7,7 @@
 
 use cortex_m::peripheral::SYST;
 use cortex_m::peripheral::syst::SystClkSource;
+use zeroslack_firmware::TickPart;
 
 /// Instructions per SysTick count under `-icount shift=0` on the MPS2 boards (1 GHz / 25 MHz).
 pub const INSTRUCTIONS_PER_COUNT: u32 = 40;
@@ -55,16 +56,33 @@ pub fn stack_high_water_bytes() -> usize {
     top as usize - p as usize
 }
 
-/// Times each tick with SysTick running free (a 24-bit down counter at the core clock).
+/// Parts of a tick timed ([`TickPart::ALL`]).
+const PARTS: usize = TickPart::ALL.len();
+
+/// Times each tick and its parts with SysTick running free (a 24-bit down counter at the
+/// core clock).
 pub struct TickTimer {
     syst: SYST,
     start: u32,
+    /// SysTick at the end of the last part marked.
+    mark: u32,
+    /// Instructions of each part of the present tick.
+    parts: [u32; PARTS],
     /// Ticks timed.
     pub count: u64,
     /// Sum of the instructions of the ticks timed.
     pub sum: u64,
     /// Most instructions of one tick, and its tick number.
     pub worst: (u32, u32),
+    /// The worst tick's parts.
+    pub worst_parts: [u32; PARTS],
+    /// Most instructions of each part in any tick.
+    pub part_worst: [u32; PARTS],
+}
+
+/// Instructions between two SysTick readings `from`, `to` (it counts down, 24 bits).
+fn instructions(from: u32, to: u32) -> u32 {
+    (from.wrapping_sub(to) & 0x00FF_FFFF) * INSTRUCTIONS_PER_COUNT
 }
 
 impl TickTimer {
@@ -83,37 +101,64 @@ impl TickTimer {
         Self {
             syst,
             start: 0,
+            mark: 0,
+            parts: [0; PARTS],
             count: 0,
             sum: 0,
             worst: (0, 0),
+            worst_parts: [0; PARTS],
+            part_worst: [0; PARTS],
         }
     }
 
     /// Marks the start of a tick.
     pub fn begin(&mut self) {
         self.start = SYST::get_current();
+        self.mark = self.start;
+        self.parts = [0; PARTS];
+    }
+
+    /// Marks the end of `part` of the present tick.
+    pub fn part(&mut self, part: TickPart) {
+        let now = SYST::get_current();
+        if let Some(i) = TickPart::ALL.iter().position(|p| *p == part)
+            && let (Some(v), Some(w)) = (self.parts.get_mut(i), self.part_worst.get_mut(i))
+        {
+            *v = instructions(self.mark, now);
+            *w = (*w).max(*v);
+        }
+        self.mark = now;
     }
 
     /// Marks the end of tick `tick`.
     pub fn end(&mut self, tick: u32) {
-        let now = SYST::get_current();
-        let counts = self.start.wrapping_sub(now) & 0x00FF_FFFF;
-        let instr = counts * INSTRUCTIONS_PER_COUNT;
+        let instr = instructions(self.start, SYST::get_current());
         self.count += 1;
         self.sum += u64::from(instr);
         if instr > self.worst.0 {
             self.worst = (instr, tick);
+            self.worst_parts = self.parts;
         }
         let _ = &self.syst;
         #[cfg(feature = "measure")]
-        if tick % 1000 == 0 {
+        if tick.is_multiple_of(1000) {
+            let [s, c, k, r] = self.worst_parts;
+            let [ws, wc, wk, wr] = self.part_worst;
             cortex_m_semihosting::hprintln!(
-                "ticks {} mean_instr {} worst_instr {} worst_at_tick {} stack_bytes {}",
+                "ticks {} mean_instr {} worst_instr {} worst_at_tick {} stack_bytes {} worst_parts sense {} commands {} control {} report {} part_worst sense {} commands {} control {} report {}",
                 self.count,
                 self.sum / self.count.max(1),
                 self.worst.0,
                 self.worst.1,
-                stack_high_water_bytes()
+                stack_high_water_bytes(),
+                s,
+                c,
+                k,
+                r,
+                ws,
+                wc,
+                wk,
+                wr
             );
         }
     }

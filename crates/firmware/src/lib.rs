@@ -273,6 +273,17 @@ impl<const N: usize> Firmware<N> {
         clock: &C,
         link: &mut L,
     ) {
+        self.tick_marked(motors, clock, link, &mut |_| {});
+    }
+
+    /// [`Self::tick`], calling `mark` as each [`TickPart`] ends (a board times its parts).
+    pub fn tick_marked<M: Motors<N>, C: Clock, L: Link>(
+        &mut self,
+        motors: &mut M,
+        clock: &C,
+        link: &mut L,
+        mark: &mut impl FnMut(TickPart),
+    ) {
         self.now = clock.ticks();
         for ((t, p), f) in self
             .tendons
@@ -306,7 +317,9 @@ impl<const N: usize> Firmware<N> {
                 t.force += alpha * (t.force_raw - t.force);
             }
         }
+        mark(TickPart::Sense);
         self.receive(link);
+        mark(TickPart::Commands);
         self.advance();
         self.tension_floor_step();
         self.check_guards();
@@ -320,7 +333,28 @@ impl<const N: usize> Firmware<N> {
             }
         }
         motors.set_positions(&self.setpoints());
+        mark(TickPart::Control);
         self.send_telemetry();
         self.comms.flush(link);
+        mark(TickPart::Report);
     }
+}
+
+/// The parts of a tick, in order, as [`Firmware::tick_marked`] reports their ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TickPart {
+    /// Motor readings in, force filter.
+    Sense,
+    /// Host frames decoded and applied (a `Trajectory` batch's checks of every point).
+    Commands,
+    /// The state machine's step (the control step while tracking), tension floor, guards,
+    /// setpoints out.
+    Control,
+    /// Telemetry encoded and framed, the tick's frames written to the link.
+    Report,
+}
+
+impl TickPart {
+    /// Every part, in order.
+    pub const ALL: [Self; 4] = [Self::Sense, Self::Commands, Self::Control, Self::Report];
 }
