@@ -289,6 +289,10 @@ pub struct LinkArgs {
     /// frequency w).
     #[arg(long, value_name = "TICKS", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub point_every: u32,
+    /// Stream the trajectory at least this many ticks ahead of the board (more when the
+    /// measured round trip needs it); a slow link needs room for a batch's transfer time.
+    #[arg(long, value_name = "TICKS", default_value_t = 60, value_parser = clap::value_parser!(u32).range(1..=60_000))]
+    pub lead_ticks: u32,
 }
 
 /// `--telemetry-fields`.

@@ -127,6 +127,13 @@ impl ExperimentArgs {
         let link = &self.link;
         in_ticks("telemetry_every", u32::from(link.telemetry_every))?;
         in_ticks("point_every", link.point_every)?;
+        if !(1..=60_000).contains(&link.lead_ticks) {
+            return Err(OptionError::new(
+                "lead_ticks",
+                link.lead_ticks,
+                "must be from 1 to 60000 ticks",
+            ));
+        }
         let comp = &self.compensation;
         if let Some(w) = comp.comp_width_deg {
             non_negative("comp_width_deg", w)?;
