@@ -55,7 +55,6 @@ pub fn plan(args: &ExperimentArgs, cal: &CatheterParams<4>) -> Result<Plan, CliE
         telemetry_fields: args.link.telemetry_fields.fields(),
         point_every_ticks: args.link.point_every,
         lead_ticks: args.link.lead_ticks,
-        ..Plan::default()
     })
 }
 
