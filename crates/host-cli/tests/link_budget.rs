@@ -13,13 +13,11 @@
 mod common;
 
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::Instant;
 
-use clap::Parser;
 use common::proxy::{Impairment, Proxy};
 use firmware_sim::server::{self, ServerConfig};
-use host_cli::cli::{Cli, Command as Sub};
 use zeroslack_core::protocol::{
     BoardMsg, BoardState, HostMsg, PerTendon, TRAJ_POINTS_MAX, Telemetry, TrajPoint, encode_frame,
     frame::MAX_FRAME,
@@ -120,48 +118,8 @@ fn the_link_budget_by_message_type() {
     assert!((db / sb - 5.0).abs() < 0.5, "{db} vs {sb}");
 }
 
-/// One AP trial of the paper's experiment (4 s period, one cycle) on `addr` with `extra`
-/// flags, or in process with an empty `addr`; the `--json` table.
 fn experiment(addr: &str, tracker: &str, extra: &[&str], out: &Path) -> serde_json::Value {
-    let out_s = out.to_str().unwrap();
-    let mut argv = vec![
-        "zeroslack",
-        "experiment",
-        "--trials",
-        "1",
-        "--axes",
-        "ap",
-        "--period-s",
-        "4",
-        "--cycles",
-        "1",
-        "--ease-s",
-        "1",
-        "--no-progress",
-        "--out",
-        out_s,
-    ];
-    if !addr.is_empty() {
-        argv.extend_from_slice(&["--connect", addr, "--tracker", tracker]);
-    }
-    argv.extend_from_slice(extra);
-    let Sub::Experiment(args) = Cli::try_parse_from(argv).unwrap().command else {
-        panic!("not an experiment");
-    };
-    host_cli::experiment::run_command(&args, false, &AtomicBool::new(false)).unwrap()
-}
-
-/// Two tables agree within the simulated tracker's noise (its 0.1 mm, 0.1 deg scale).
-fn close(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
-    for row in ["no_comp", "comp"] {
-        for key in ["position_mae_mm", "angle_mae_deg"] {
-            let (x, y) = (a[row][key].as_f64().unwrap(), b[row][key].as_f64().unwrap());
-            assert!(
-                (x - y).abs() <= 0.12 * x.max(y) + 0.1,
-                "{what}: {row}.{key} {x} vs {y}"
-            );
-        }
-    }
+    common::short_experiment(addr, tracker, extra, out).unwrap()
 }
 
 #[test]
@@ -169,7 +127,7 @@ fn the_experiment_through_a_921600_baud_link_gives_the_table_of_the_dense_one() 
     let dir = common::tmp_dir("link-budget");
     let dense = experiment("", "", &[], &dir.join("dense.mcap"));
     let sparse = experiment("", "", &SPARSE, &dir.join("sparse.mcap"));
-    close(&dense, &sparse, "sparse in process");
+    common::tables_close(&dense, &sparse, "sparse in process");
 
     let h = server::spawn_tcp(ServerConfig::default(), "127.0.0.1:0", "127.0.0.1:0").unwrap();
     let proxy = Proxy::start(
@@ -197,7 +155,7 @@ fn the_experiment_through_a_921600_baud_link_gives_the_table_of_the_dense_one() 
         serde_json::json!({"no_comp": sparse["no_comp"], "comp": sparse["comp"]}),
         serde_json::json!({"no_comp": throttled["no_comp"], "comp": throttled["comp"]}),
     );
-    close(&dense, &throttled, "throttled to 921,600 baud");
+    common::tables_close(&dense, &throttled, "throttled to 921,600 baud");
     assert!(to_board < 0.5 * UART_BYTES_PER_S && to_host < 0.5 * UART_BYTES_PER_S);
     // The run left the board holding or ready.
     let s = h.snapshot();

@@ -18,7 +18,6 @@ mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
@@ -309,43 +308,7 @@ fn experiment_result(
     tracker: &str,
     out: &Path,
 ) -> Result<serde_json::Value, host_cli::error::CliError> {
-    let out_s = out.to_str().unwrap();
-    let mut argv = vec![
-        "zeroslack",
-        "experiment",
-        "--trials",
-        "1",
-        "--axes",
-        "ap",
-        "--period-s",
-        "4",
-        "--cycles",
-        "1",
-        "--ease-s",
-        "1",
-        "--no-progress",
-        "--out",
-        out_s,
-    ];
-    if !addr.is_empty() {
-        argv.extend_from_slice(&["--connect", addr, "--tracker", tracker]);
-    }
-    let Sub::Experiment(args) = Cli::try_parse_from(argv).unwrap().command else {
-        panic!("not an experiment");
-    };
-    host_cli::experiment::run_command(&args, false, &AtomicBool::new(false))
-}
-
-fn close(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
-    for row in ["no_comp", "comp"] {
-        for key in ["position_mae_mm", "angle_mae_deg"] {
-            let (x, y) = (a[row][key].as_f64().unwrap(), b[row][key].as_f64().unwrap());
-            assert!(
-                (x - y).abs() <= 0.12 * x.max(y) + 0.1,
-                "{what}: {row}.{key} {x} vs {y}"
-            );
-        }
-    }
+    common::short_experiment(addr, tracker, &[], out)
 }
 
 fn impaired_experiment(name: &str, speed: f64, imp: Impairment, clean: &serde_json::Value) {
@@ -358,7 +321,7 @@ fn impaired_experiment(name: &str, speed: f64, imp: Impairment, clean: &serde_js
         Ok(t) => t,
         Err(e) => panic!("{name}: {e}: the board: {:?}", h.snapshot()),
     };
-    close(clean, &table, name);
+    common::tables_close(clean, &table, name);
     // Every corrupted frame was refused by the board's or the host's CRC, none accepted as
     // good: the table matches, and the counters saw the bad frames.
     // Asked on a clean connection to the board, once the proxy's is closed.

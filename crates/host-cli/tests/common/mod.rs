@@ -38,3 +38,56 @@ pub fn python_check(files: &[&Path], extra: &[&str]) {
         "check_mcap.py failed:\n{stdout}\n{stderr}"
     );
 }
+
+/// One AP trial of the paper's experiment (4 s period, one cycle, 1 s ease) on the board at
+/// `addr` with its `tracker`, or in process with an empty `addr`, with `extra` flags, logged to
+/// `out`; the `--json` table.
+pub fn short_experiment(
+    addr: &str,
+    tracker: &str,
+    extra: &[&str],
+    out: &Path,
+) -> Result<serde_json::Value, host_cli::error::CliError> {
+    use clap::Parser;
+    use host_cli::cli::{Cli, Command as Sub};
+    let out_s = out.to_str().unwrap();
+    let mut argv = vec![
+        "zeroslack",
+        "experiment",
+        "--trials",
+        "1",
+        "--axes",
+        "ap",
+        "--period-s",
+        "4",
+        "--cycles",
+        "1",
+        "--ease-s",
+        "1",
+        "--no-progress",
+        "--out",
+        out_s,
+    ];
+    if !addr.is_empty() {
+        argv.extend_from_slice(&["--connect", addr, "--tracker", tracker]);
+    }
+    argv.extend_from_slice(extra);
+    let Sub::Experiment(args) = Cli::try_parse_from(argv).unwrap().command else {
+        panic!("not an experiment");
+    };
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    host_cli::experiment::run_command(&args, false, &stop)
+}
+
+/// Two tables' MAEs agree within the simulated tracker's noise: 12 % and 0.1 (mm or deg).
+pub fn tables_close(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
+    for row in ["no_comp", "comp"] {
+        for key in ["position_mae_mm", "angle_mae_deg"] {
+            let (x, y) = (a[row][key].as_f64().unwrap(), b[row][key].as_f64().unwrap());
+            assert!(
+                (x - y).abs() <= 0.12 * x.max(y) + 0.1,
+                "{what}: {row}.{key} {x} vs {y}"
+            );
+        }
+    }
+}
