@@ -2,8 +2,9 @@
 //! and the next host runs. After the paper's sinusoid the sheath's friction leaves the spool
 //! side of the tendons paid out last relaxed below `tmin / 2` while the tension toward the tip
 //! stays up; the firmware's tension floor pulls the spool side back to `tmin` without moving
-//! the tip. A tendon that is really slack (here: a force sensor reading 2 N low) is still
-//! caught by the `tmin / 2` guard.
+//! the tip. A reading that is not slack (here: a force sensor reading 3 N low) is still
+//! caught, by the plausibility guard on the floor (its reading is below what the encoder
+//! travel allows).
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,
@@ -43,6 +44,8 @@ struct Rest {
     max_drift_rad: f64,
     /// Lowest tip-side (distal) tension of the plant (N).
     min_distal_n: f64,
+    /// Smallest margin of the tension floor's plausibility guard (N).
+    min_margin_n: f64,
     /// The first fault, if one latched.
     fault: Option<FaultKind>,
 }
@@ -53,6 +56,7 @@ fn rest(b: &mut Board<InProcess>, ms: u32, after_ms: u32) -> Rest {
     let mut r = Rest {
         min_tension_after: f64::INFINITY,
         min_distal_n: f64::INFINITY,
+        min_margin_n: f64::INFINITY,
         ..Rest::default()
     };
     for i in 0..ms {
@@ -69,6 +73,9 @@ fn rest(b: &mut Board<InProcess>, ms: u32, after_ms: u32) -> Rest {
             for t in &fw.status().tension_n {
                 r.min_tension_after = r.min_tension_after.min(f64::from(*t));
             }
+        }
+        for m in fw.plausibility_margin() {
+            r.min_margin_n = r.min_margin_n.min(m);
         }
         for c in fw.tension_floor() {
             r.max_floor_m = r.max_floor_m.max(c);
@@ -101,6 +108,7 @@ fn after_the_papers_sinusoid_the_board_holds_and_the_next_run_starts() {
             r.max_drift_rad.to_degrees(),
             r.min_distal_n
         );
+        println!("{axis:?}: plausibility margin >= {:.3} N", r.min_margin_n);
         assert_eq!(r.fault, None, "{axis:?}: {r:?}");
         assert_eq!(b.state(), Some(BoardState::Holding));
         // The floor restored the spool side (within the guard's tmin/2 and near tmin), within
@@ -128,22 +136,28 @@ fn without_the_floor_the_guard_would_trip_on_friction_and_with_it_still_trips_on
     let r = rest(&mut b, 3_000, off.tension_low_ticks);
     println!("tension floor off: after the sinusoid at rest: {r:?}");
 
-    // Floor on, a tendon that reads 3 N low at rest (9 N of tension, more than its travel can pull): the floor pulls to its travel limit
-    // and cannot restore it; the guard latches TensionLow.
+    // Floor on, a motor force sensor reading 3 N low at rest (9 N of tension, beyond the
+    // sheath's friction range): the reading is below what the encoder travel allows, so the
+    // floor does not pull and the plausibility guard latches at once.
     let on = FirmwareConfig::default();
     let mut b = board(on);
     let mut faults = SensorFaults::default();
     faults.force_offset_n[2] = -3.0;
     b.transport_mut().sim_mut().set_sensor_faults(faults);
-    // The floor's travel at its rate, then the guard's allowance, with a margin.
     let r = rest(&mut b, 5_000, 0);
     println!(
-        "a sensor reading 3 N low at rest: floor {:.3} mm, tip moved {:.2} deg before {:?}",
+        "a sensor reading 3 N low at rest: floor {:.3} mm, tip moved {:.3} deg before {:?}",
         r.max_floor_m * 1e3,
         r.max_drift_rad.to_degrees(),
         r.fault
     );
-    assert_eq!(r.fault, Some(FaultKind::TensionLow { motor: 2 }), "{r:?}");
+    assert_eq!(
+        r.fault,
+        Some(FaultKind::TensionImplausible { motor: 2 }),
+        "{r:?}"
+    );
+    assert!(r.max_drift_rad.to_degrees() < 0.1, "{r:?}");
+    assert_eq!(b.transport().sim().firmware().tension_floor(), [0.0; 4]);
 }
 
 /// The paper's sinusoid on `axis` cut off after `ticks` of it (a host that dies mid-motion):
@@ -172,6 +186,7 @@ fn a_host_lost_mid_motion_leaves_the_board_holding_within_the_floors_travel() {
     let cal = CatheterParams::<4>::default();
     let mut most_floor = 0f64;
     let mut most_drift = 0f64;
+    let mut least_margin = f64::INFINITY;
     for k in 2..=10 {
         let mut b = board(fw);
         sinusoid_cut(&mut b, Axis::Ap, k * 1000);
@@ -188,13 +203,16 @@ fn a_host_lost_mid_motion_leaves_the_board_holding_within_the_floors_travel() {
             "cut after {k} s: {r:?}"
         );
         assert!(r.max_drift_rad.to_degrees() < 1.0, "cut after {k} s: {r:?}");
+        least_margin = least_margin.min(r.min_margin_n);
         most_floor = most_floor.max(r.max_floor_m);
         most_drift = most_drift.max(r.max_drift_rad);
     }
     println!(
-        "cut mid-motion at 2..=10 s: tension floor <= {:.3} mm of {:.3} mm, tip moved <= {:.3} deg",
+        "cut mid-motion at 2..=10 s: tension floor <= {:.3} mm of {:.3} mm, tip moved <= {:.3} deg, plausibility margin >= {:.3} N of {:.1} N",
         most_floor * 1e3,
         fw.floor_travel_m * 1e3,
-        most_drift.to_degrees()
+        most_drift.to_degrees(),
+        least_margin,
+        fw.sheath_friction_max_n
     );
 }

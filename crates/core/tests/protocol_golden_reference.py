@@ -5,7 +5,7 @@ CRC-32 and a plain COBS encoder: nothing from the Rust crate. Run `python3 FILE`
 the printed hex with the test's pinned strings. H is SCHEMA_HASH (pinned in the test too).
 """
 import struct, zlib
-H = 0xb52b240c7ce29ca7
+H = 0xf8887b23072d2ca4
 VERSION = 3
 def v(n):
     out = bytearray()

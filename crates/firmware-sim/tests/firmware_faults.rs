@@ -112,46 +112,85 @@ fn a_sticky_rod_guide_on_a_weak_driver_is_a_following_error_cleared_at_once() {
 }
 
 #[test]
-#[ignore = "measured: with the floor's 3 mm travel and the guard's 2 s, a 1.5 N or 4 N binding \
-            after a 20 deg ramp, and 4 N after 40 deg, are restored by the floor and no \
-            TensionLow latches within 5 s; a detector of a binding the floor restores is open"]
-fn a_tendon_binding_in_its_sheath_is_tension_low_at_rest() {
-    // Tendon 1 (at +y) pays out when bending toward +AP. With 1.5 N of Coulomb friction in
-    // its sheath it stays put while its spool end pays out: at rest the spool side reads
-    // slack. The tension floor pulls its whole travel in and cannot restore it; the tmin/2
-    // guard latches it after the floor's travel at its rate and 500 ms.
+fn a_tendon_binding_in_its_sheath_is_implausible_at_rest() {
+    // Tendon 1 (at +y) pays out when bending toward +AP. With Coulomb friction in its sheath
+    // beyond the catheter's stated friction range (0.5 N here: the quiet plant's sheath holds
+    // a few hundredths of a newton) the tendon stays put while its spool end pays out: at rest
+    // the spool side reads slack. The floor starts to take it up, but the travel it needs is
+    // more than the stated range can hold slack: the plausibility guard stops the floor and
+    // latches, long before the floor's travel is spent.
+    let cfg = FirmwareConfig {
+        sheath_friction_max_n: 0.5,
+        ..FirmwareConfig::default()
+    };
+    let cal = CatheterParams::default();
+    // The travel (m) the stated range can hold slack, with the reading at 0:
+    // (F - tmin + tmin) lt / kt * spool_ratio, plus the guard's persistence at the floor's rate.
+    let bound = cfg.sheath_friction_max_n * cal.lt[1] / cal.kt[1] * cal.spool_ratio
+        + f64::from(cfg.guard_ticks + 1) * cfg.floor_speed_m_per_s / f64::from(cfg.tick_hz);
+    for (binding_n, bend_deg) in [(1.5, 20.0), (4.0, 20.0), (4.0, 40.0)] {
+        let mut plant = quiet_plant();
+        plant.sheath.coulomb_n[1] = binding_n;
+        let mut host = TestHost::with(plant, cal, cfg);
+        host.ready();
+        one_frame_ramp(&mut host, [deg(bend_deg), 0.0], 400);
+        host.request(HostMsg::EndTrajectory).unwrap();
+        assert!(host.run_until(S::Holding, 1000), "{:?}", host.events);
+        let held_at = host.event_ticks(EventKind::StateChanged {
+            from: S::Tracking,
+            to: S::Holding,
+        })[0];
+        let tip = host.sim.plant().bending_angles();
+        let (kind, from) = until_fault(&mut host, 5000);
+        assert_eq!(kind, FaultKind::TensionImplausible { motor: 1 });
+        assert_eq!(from, S::Holding);
+        let faulted_at = host.event_ticks(EventKind::Fault(kind))[0];
+        let floor = host.sim.firmware().tension_floor()[1];
+        let moved = host.sim.plant().bending_angles()[0] - tip[0];
+        println!(
+            "{binding_n} N binding after {bend_deg} deg: TensionImplausible {} ticks after the hold, floor {:.3} mm (bound {:.3} mm), tip moved {:.3} deg",
+            faulted_at - held_at,
+            floor * 1e3,
+            bound * 1e3,
+            moved.to_degrees()
+        );
+        assert!(floor <= bound, "floor {floor} m");
+        assert!(floor < cfg.floor_travel_m / 4.0);
+        // The friction holds the tendon: the cause persists and the clear is refused.
+        host.run(300);
+        assert_eq!(
+            host.sim.firmware().tension_floor()[1],
+            floor,
+            "the floor stopped"
+        );
+        assert_eq!(host.request(HostMsg::ClearFault), Err(NackReason::Faulted));
+        assert_eq!(host.state(), S::Fault);
+    }
+}
+
+#[test]
+fn a_binding_within_the_stated_friction_range_is_restored_by_the_floor() {
+    // The same 1.5 N binding on a catheter whose stated range covers it (the default 5 N):
+    // the slack it holds is friction the floor may take up, and no fault latches.
     let cfg = FirmwareConfig::default();
     let mut plant = quiet_plant();
     plant.sheath.coulomb_n[1] = 1.5;
-    let mut host = TestHost::with_plant(plant);
+    let mut host = TestHost::with(plant, CatheterParams::default(), cfg);
     host.ready();
     one_frame_ramp(&mut host, [deg(20.0), 0.0], 400);
     host.request(HostMsg::EndTrajectory).unwrap();
     assert!(host.run_until(S::Holding, 1000), "{:?}", host.events);
-    let held_at = host.event_ticks(EventKind::StateChanged {
-        from: S::Tracking,
-        to: S::Holding,
-    })[0];
-    let (kind, from) = until_fault(&mut host, 5000);
-    assert_eq!(kind, FaultKind::TensionLow { motor: 1 });
-    assert_eq!(from, S::Holding);
-    let faulted_at = host.event_ticks(EventKind::Fault(kind))[0];
-    // The floor's whole travel at its rate, then the guard's allowance.
-    let spend = (cfg.floor_travel_m / cfg.floor_speed_m_per_s * f64::from(cfg.tick_hz)) as u32;
+    let mut least = f64::INFINITY;
+    for _ in 0..5000 {
+        host.run(1);
+        least = least.min(host.sim.firmware().plausibility_margin()[1]);
+    }
     println!(
-        "binding tendon: TensionLow {} ticks after the hold",
-        faulted_at - held_at
+        "1.5 N binding, 5 N range: floor {:.3} mm, plausibility margin >= {least:.3} N",
+        host.sim.firmware().tension_floor()[1] * 1e3
     );
-    assert!(
-        faulted_at - held_at >= spend + cfg.tension_low_ticks - 1,
-        "after {} ticks at rest",
-        faulted_at - held_at
-    );
-    assert!(host.sim.plant().proximal_tensions()[1] < 0.25);
-    // The friction holds the tendon: the cause persists and the clear is refused.
-    host.run(300);
-    assert_eq!(host.request(HostMsg::ClearFault), Err(NackReason::Faulted));
-    assert_eq!(host.state(), S::Fault);
+    assert_eq!(host.state(), S::Holding, "{:?}", host.faults());
+    assert!(least > 0.0);
 }
 
 #[test]
@@ -382,9 +421,10 @@ fn every_state_faults_and_clears_only_once_the_cause_is_gone() {
         host.request(HostMsg::ClearFault).unwrap();
         assert_eq!(host.state(), after_clear);
         if after_clear == S::Holding {
-            // Tracking resumes.
+            // Tracking resumes from the target held.
+            let held = host.sim.firmware().target().0;
             let t0 = host.tick() + 5;
-            host.batch(points(t0, 10, 5, |_| [0.0, 0.0])).unwrap();
+            host.batch(points(t0, 10, 5, |_| held)).unwrap();
             assert_eq!(host.state(), S::Tracking);
         }
     }

@@ -13,8 +13,8 @@ use support::{TestHost, points, quiet_plant};
 use zeroslack_core::compensate::CompensatorConfig;
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{
-    BoardConfig, BoardMsg, BoardState as S, FrameDecoder, HostMsg, NackReason, PROTOCOL_VERSION,
-    SCHEMA_HASH, TrajPoint, WireCalibration, encode_frame,
+    BoardConfig, BoardMsg, BoardState as S, FrameDecoder, HostMsg, MAX_BEND_RATE_RAD_PER_S,
+    NackReason, PROTOCOL_VERSION, SCHEMA_HASH, TrajPoint, WireCalibration, encode_frame,
 };
 use zeroslack_firmware::{FirmwareConfig, QUEUE_CAPACITY};
 
@@ -101,7 +101,8 @@ fn tracking_with(plant: firmware_sim::plant::PlantConfig) -> TestHost {
 fn non_finite_targets_are_refused_without_motion() {
     for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
         let mut host = ready();
-        let t = host.tick() + 10;
+        // 0.1 rad in 50 ms: within the rate limit.
+        let t = host.tick() + 50;
         let msg = batch(&[pt(t, 0.1, 0.0), pt(t + 5, bad, 0.0), pt(t + 10, 0.1, 0.0)]);
         refused_changes_nothing(&mut host, msg, NackReason::NonFiniteTarget, 100);
         assert_eq!(host.state(), S::Ready);
@@ -195,6 +196,49 @@ fn points_in_the_past_or_out_of_order_are_refused() {
         NackReason::TimeInPast,
         50,
     );
+}
+
+#[test]
+fn bends_faster_than_the_rate_limit_are_refused_without_motion() {
+    // The limit per tick (rad) at 1 kHz.
+    let step = MAX_BEND_RATE_RAD_PER_S / 1000.0;
+    let mut host = ready();
+    // (ticks from now, ap, rl)
+    for pts in [
+        // 0 -> 60 deg in 20 ms from the present (straight) target: 3000 deg/s.
+        vec![(20, deg(60.0), 0.0)],
+        // Slow to start, then one step past the limit in RL.
+        vec![(10, 0.0, 0.0), (20, 0.0, -10.5 * step)],
+        // Within it at 1 tick, past it at the next.
+        vec![(10, 0.0, 0.0), (11, 0.9 * step, 0.0), (12, 2.0 * step, 0.0)],
+    ] {
+        let now = host.tick();
+        let pts: Vec<_> = pts.iter().map(|&(d, ap, rl)| pt(now + d, ap, rl)).collect();
+        refused_changes_nothing(&mut host, batch(&pts), NackReason::BendRateLimit, 20);
+    }
+    assert_eq!(host.state(), S::Ready);
+    // At the limit is accepted: 10 deg at 360 deg/s takes 28 ticks.
+    let now = host.tick();
+    let ticks = (deg(10.0) / step).ceil() as u32;
+    host.batch(points(now + 5, ticks, 2, |t| {
+        [0.0, deg(10.0) * t * 1000.0 / f64::from(ticks)]
+    }))
+    .unwrap();
+    assert_eq!(host.state(), S::Tracking);
+    // While tracking, the first point is checked from the last queued one.
+    let mut host = tracking();
+    let last = host.sim.firmware().queue().iter().last().copied().unwrap();
+    refused_changes_nothing(
+        &mut host,
+        batch(&[pt(
+            last.tick + 10,
+            f64::from(last.ap_rad) + 11.0 * step,
+            0.0,
+        )]),
+        NackReason::BendRateLimit,
+        50,
+    );
+    assert_eq!(host.state(), S::Tracking);
 }
 
 #[test]

@@ -11,6 +11,7 @@ use crate::Firmware;
 use crate::guards::Guards;
 use crate::procedures::{Procedure, Ramp};
 use crate::queue::tick_before;
+use crate::rate_limit;
 
 impl<const N: usize> Firmware<N> {
     /// Applies one host message; `Err` means it changed nothing.
@@ -128,10 +129,12 @@ impl<const N: usize> Firmware<N> {
         // The batch is checked whole before anything is queued. Every point must lie after
         // the present tick and, while tracking, after the last queued point.
         let tracking = self.state == S::Tracking;
-        let mut prev = if tracking && tick_before(self.now, self.queue.last_tick()) {
-            self.queue.last_tick()
+        let (mut prev, mut from) = if tracking && tick_before(self.now, self.queue.last_tick()) {
+            let last = self.queue.iter().last();
+            let from = last.map_or(self.desired, |p| [f64::from(p.ap_rad), f64::from(p.rl_rad)]);
+            (self.queue.last_tick(), from)
         } else {
-            self.now
+            (self.now, self.desired)
         };
         for p in points {
             let a = [f64::from(p.ap_rad), f64::from(p.rl_rad)];
@@ -147,7 +150,11 @@ impl<const N: usize> Firmware<N> {
             if !tick_before(prev, p.tick) {
                 return Err(NackReason::TimeInPast);
             }
+            if !rate_limit::within(from, a, p.tick.wrapping_sub(prev), self.cfg.tick_hz) {
+                return Err(NackReason::BendRateLimit);
+            }
             prev = p.tick;
+            from = a;
         }
         if points.len() > self.queue.room() {
             return Err(NackReason::QueueFull);

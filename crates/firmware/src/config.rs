@@ -54,6 +54,13 @@ pub struct FirmwareConfig {
     /// Largest rate of the tension floor (m/s), pulling in at rest or bleeding off in motion.
     /// Default 2 mm/s: its whole travel in 1.5 s.
     pub floor_speed_m_per_s: f64,
+    /// Largest tension difference (N) the sheath's friction may hold between a tendon's
+    /// spool side and the rest of it, the catheter's friction range: the bound of the
+    /// tension-floor plausibility guard (see `guards`). Default 5 N: the default plant's
+    /// sheath holds the spool side of a tendon paid out at the sinusoid's peak rate slack by
+    /// up to 1.92 mm of motor travel, 4.03 N of stretch of a 1 m, 6.3 kN tendon at 3:1,
+    /// plus 1 N of margin for the force estimate and the shaft's compliance.
+    pub sheath_friction_max_n: f64,
     /// Run-time configuration at boot.
     pub boot_config: BoardConfig,
 }
@@ -78,6 +85,7 @@ impl Default for FirmwareConfig {
             floor_travel_m: 0.003,
             floor_gain_m_per_s_per_n: 0.004,
             floor_speed_m_per_s: 0.002,
+            sheath_friction_max_n: 5.0,
             boot_config: BoardConfig {
                 compensator: CompensatorConfig::None,
                 telemetry_every_ticks: 1,

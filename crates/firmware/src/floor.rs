@@ -25,7 +25,10 @@
 //! tip does not move (`tests/tests/end_state.rs` measures it on the plant); the `tmax`, force,
 //! stroke and following-error guards still watch every tick, and a tendon the floor cannot
 //! bring back to `tmin / 2` within its travel (slack, detached, broken) still trips the guard,
-//! whose allowance covers the floor's whole travel at its rate. The travel is sized from the sheath's friction:
+//! whose allowance covers the floor's whole travel at its rate. A reading the floor's own
+//! travel makes implausible (below `guards::implied_tension_min`: a force sensor reading low,
+//! a tendon binding in its sheath) stops the floor at once and latches `TensionImplausible`.
+//! The travel is sized from the sheath's friction:
 //! a hold in mid-motion leaves the spool side of the tendon being paid out slack by what the
 //! motor ran ahead of the sticking sheath, up to 1.9 mm of motor travel on the default plant
 //! (`tests/tests/end_state.rs` measures it, and the tip moving by less than 1 degree while the
@@ -34,6 +37,7 @@
 use zeroslack_core::protocol::BoardState;
 
 use super::Firmware;
+use crate::guards::implied_tension_min;
 
 impl<const N: usize> Firmware<N> {
     /// One tick of the tension floor (see the module docs).
@@ -50,10 +54,17 @@ impl<const N: usize> Firmware<N> {
         let v = self.cfg.floor_speed_m_per_s.max(0.0);
         let k = self.cfg.floor_gain_m_per_s_per_n;
         let c_max = self.cfg.floor_travel_m.max(0.0);
-        for t in &mut self.tendons {
+        for (i, t) in self.tendons.iter_mut().enumerate() {
             let rate = if rest {
                 let r = k * (tmin - t.force * ratio);
-                if r.is_finite() { r.clamp(-v, v) } else { 0.0 }
+                let r = if r.is_finite() { r.clamp(-v, v) } else { 0.0 };
+                // A reading below what the travel implies is no slack to take up: pull no
+                // further (the plausibility guard latches it).
+                if t.force * ratio >= implied_tension_min(&self.cfg, &self.cal, i, t) {
+                    r
+                } else {
+                    r.min(0.0)
+                }
             } else {
                 -v
             };

@@ -29,12 +29,51 @@ fn floor_ticks(cfg: &FirmwareConfig) -> u32 {
     }
 }
 
+/// The least spool-side tension (N) tendon `i`'s encoder travel allows at rest:
+///
+/// ```text
+/// t_implied = tmin + (kt / lt) x / spool_ratio - F,   x = pos - (setpoint - floor)
+/// ```
+///
+/// with `x` the motor travel (m) the encoder measures beyond the control step's plan (the
+/// tension floor's pull, as the rod followed it). The plan puts every tendon at or above
+/// `tmin` from the pretension reference (the taut positions); pulling `x` more stretches it
+/// by `x / spool_ratio`, at `kt / lt` for the whole tendon, the least stiff span (a sticking
+/// sheath shortens the span that stretches, which only stiffens it). `F` is the sheath's
+/// friction range (`FirmwareConfig::sheath_friction_max_n`): the spool side may read that
+/// much below the rest of the tendon, or be slack by the stretch that much tension holds.
+/// A reading below `t_implied` is not a tendon the floor is restoring but a force sensor
+/// reading low or a tendon binding in its sheath beyond its range.
+pub(crate) fn implied_tension_min<const N: usize>(
+    cfg: &FirmwareConfig,
+    cal: &CatheterParams<N>,
+    i: usize,
+    tendon: &TendonState,
+) -> f64 {
+    let (Some(kt), Some(lt)) = (cal.kt.get(i), cal.lt.get(i)) else {
+        return f64::NEG_INFINITY;
+    };
+    let x = tendon.pos - (tendon.setpoint - tendon.floor);
+    cal.tmin + kt / lt * x / cal.spool_ratio - cfg.sheath_friction_max_n
+}
+
+/// Whether tendon `i`'s tension reading is below what its travel implies (a NaN is).
+fn implausible<const N: usize>(
+    cfg: &FirmwareConfig,
+    cal: &CatheterParams<N>,
+    i: usize,
+    tendon: &TendonState,
+) -> bool {
+    !(tendon.force * cal.spool_ratio >= implied_tension_min(cfg, cal, i, tendon))
+}
+
 /// One motor's consecutive-violation counters (ticks).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 struct Counters {
     following: u32,
     force: u32,
     low: u32,
+    implausible: u32,
     high: u32,
     stroke: u32,
 }
@@ -97,6 +136,12 @@ impl<const N: usize> Guards<N> {
                 Some(FaultKind::ForceLimit { motor })
             } else if count(&mut c.high, tension_guard && !(t <= cal.tmax)) >= persist {
                 Some(FaultKind::TensionHigh { motor })
+            } else if count(
+                &mut c.implausible,
+                low_guard && implausible(cfg, cal, i, tendon),
+            ) >= persist
+            {
+                Some(FaultKind::TensionImplausible { motor })
             } else if count(&mut c.low, low_guard && !(t >= 0.5 * cal.tmin)) >= low_ticks {
                 Some(FaultKind::TensionLow { motor })
             } else if count(&mut c.following, !((p - sp).abs() <= cfg.following_error_m))
@@ -123,6 +168,7 @@ impl<const N: usize> Default for Guards<N> {
 /// The first guard violated by the present readings alone (no persistence): what must be
 /// gone before a fault may be cleared.
 fn instant<const N: usize>(
+    cfg: &FirmwareConfig,
     cal: &CatheterParams<N>,
     tension_guard: bool,
     tendons: &[TendonState; N],
@@ -141,6 +187,9 @@ fn instant<const N: usize>(
         if tension_guard && !(t <= cal.tmax) {
             return Some(FaultKind::TensionHigh { motor });
         }
+        if tension_guard && implausible(cfg, cal, i, tendon) {
+            return Some(FaultKind::TensionImplausible { motor });
+        }
         if tension_guard && !(t >= 0.5 * cal.tmin) {
             return Some(FaultKind::TensionLow { motor });
         }
@@ -149,9 +198,19 @@ fn instant<const N: usize>(
 }
 
 impl<const N: usize> Firmware<N> {
+    /// Each tendon's tension estimate less the least its encoder travel allows (N,
+    /// `implied_tension_min`): the plausibility guard's margin, negative when violated.
+    pub fn plausibility_margin(&self) -> [f64; N] {
+        let mut m = [0.0; N];
+        for (i, (m, t)) in m.iter_mut().zip(self.tendons.iter()).enumerate() {
+            *m = t.force * self.cal.spool_ratio - implied_tension_min(&self.cfg, &self.cal, i, t);
+        }
+        m
+    }
+
     /// The first guard the present readings violate, without persistence.
     pub(crate) fn instant_violation(&self) -> Option<FaultKind> {
-        instant(&self.cal, self.guarded_tension(), &self.tendons)
+        instant(&self.cfg, &self.cal, self.guarded_tension(), &self.tendons)
     }
 
     /// Whether the tension guards apply: zero-slack drive, proven taut, not before ready.

@@ -25,7 +25,9 @@
 //!   (`NonFiniteTarget`), inside the bending envelope (`OutOfEnvelope`), with a tension
 //!   allocation in `[tmin, tmax]` whose absolute motor setpoints stay in `[0, stroke]`
 //!   (`Infeasible`), after the present tick and, while tracking, after the last queued point
-//!   (`TimeInPast`), and fitting in the queue (`QueueFull`). A refused batch changes nothing.
+//!   (`TimeInPast`), no faster than the bend-rate limit from the point before it
+//!   (`BendRateLimit`, `rate_limit`), and fitting in the queue (`QueueFull`). A refused
+//!   batch changes nothing.
 //!   An empty batch while tracking only resets the watchdog (a keep-alive).
 //! - `Hold` (or an underrun, reported as `Underrun`, or the watchdog, reported as
 //!   `WatchdogHold`) drops the queue and holds the present target; `EndTrajectory` makes the
@@ -69,6 +71,7 @@
 //! | `guards`      | the conditions that latch a fault                                   |
 //! | `floor`       | the tension floor: spool-side tension back to `tmin` at rest        |
 //! | `queue`       | the time-stamped setpoint queue ([`SetpointQueue`])                 |
+//! | `rate_limit`  | the bend-rate limit a trajectory batch must keep                    |
 //! | `config`      | the firmware's fixed settings ([`FirmwareConfig`])                  |
 #![no_std]
 
@@ -81,6 +84,7 @@ mod link;
 mod machine;
 mod procedures;
 mod queue;
+mod rate_limit;
 mod release;
 mod tracking;
 

@@ -15,6 +15,8 @@
 //! - Every other line has one comma-separated value per column; spaces around values are
 //!   ignored. Values are decimal numbers (`1`, `-2.5`, `3e-2`) and must be finite.
 //! - Times start at 0 or later, strictly increase and end by [`MAX_T_S`] (one hour).
+//! - Between consecutive rows the bend is no faster, in either plane, than the board's rate
+//!   limit [`MAX_BEND_RATE_RAD_PER_S`] (360 deg/s): the board refuses a faster batch.
 //! - Each target may be checked against the catheter's bending envelope ([`bending_envelope`]
 //!   or any check passed to [`parse_with`]).
 //!
@@ -23,6 +25,8 @@
 
 use std::fmt;
 use std::path::Path;
+
+use zeroslack_core::protocol::MAX_BEND_RATE_RAD_PER_S;
 
 /// One target of the trajectory.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,6 +69,14 @@ impl std::error::Error for CsvError {}
 /// The latest time a trajectory file may give (s): one hour, 3.6 million board ticks at
 /// 1 kHz. A longer procedure is streamed as several files.
 pub const MAX_T_S: f64 = 3600.0;
+
+/// The bend rate (rad/s) from `prev` to angles `to` at `t_s`: the larger of the two planes'.
+fn bend_rate(prev: &TrajectoryPoint, t_s: f64, to: [f64; 2]) -> f64 {
+    let d = (to[0] - prev.angles[0])
+        .abs()
+        .max((to[1] - prev.angles[1]).abs());
+    d / (t_s - prev.t_s)
+}
 
 /// The columns, in the order of [`TrajectoryPoint`]'s values.
 pub const COLUMNS: [&str; 3] = ["t_s", "ap_deg", "rl_deg"];
@@ -226,6 +238,20 @@ pub fn parse_with(
         }
         let angles = [ap_deg.to_radians(), rl_deg.to_radians()];
         envelope(t_s, angles).map_err(|why| err(n, None, why))?;
+        if let Some(prev) = points.last() {
+            let rate = bend_rate(prev, t_s, angles);
+            if !(rate <= MAX_BEND_RATE_RAD_PER_S) {
+                return Err(err(
+                    n,
+                    None,
+                    format!(
+                        "bends at {:.1} deg/s from line {last_line}, faster than the board's rate limit of {:.1} deg/s",
+                        rate.to_degrees(),
+                        MAX_BEND_RATE_RAD_PER_S.to_degrees()
+                    ),
+                ));
+            }
+        }
         points.push(TrajectoryPoint { t_s, angles });
         last_line = n;
     }
@@ -256,6 +282,19 @@ mod tests {
         assert_eq!(p[1].t_s, 0.5);
         assert!((p[1].angles[0] - 10f64.to_radians()).abs() < 1e-15);
         assert!((p[1].angles[1] + 5f64.to_radians()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_bend_faster_than_the_boards_limit_names_its_line() {
+        let head = "t_s,ap_deg,rl_deg\n";
+        // 0 -> 60 deg in 1 ms: 60000 deg/s.
+        assert_eq!(
+            e(&format!("{head}0,0,0\n# c\n0.001,60,0\n")),
+            "traj.csv:4: bends at 60000.0 deg/s from line 2, faster than the board's rate limit of 360.0 deg/s"
+        );
+        // At the limit in either plane is accepted, just past it is not.
+        assert!(parse("t", &format!("{head}0,0,0\n1,360,-360\n")).is_ok());
+        assert!(parse("t", &format!("{head}0,0,0\n1,0,-360.1\n")).is_err());
     }
 
     #[test]

@@ -225,6 +225,9 @@ pub enum NackReason {
     Faulted,
     /// A message other than `Hello` before a session was opened.
     HandshakeRequired,
+    /// A trajectory point bends faster than the board's rate limit
+    /// ([`super::MAX_BEND_RATE_RAD_PER_S`]) from the point before it.
+    BendRateLimit,
 }
 
 impl NackReason {
@@ -245,6 +248,7 @@ impl NackReason {
             Self::Malformed => "malformed message",
             Self::Faulted => "board is in a latched fault",
             Self::HandshakeRequired => "no session: send Hello first",
+            Self::BendRateLimit => "target bends faster than the board's rate limit",
         }
     }
 }
@@ -295,6 +299,13 @@ pub enum FaultKind {
     },
     /// The setpoint queue ran dry while tracking.
     Underrun,
+    /// At rest, the spool-side tension reads lower than the motor's travel allows: the
+    /// encoder-implied stretch minus the sheath's friction range exceeds the measured
+    /// tension (a force sensor reading low, or a tendon binding in its sheath).
+    TensionImplausible {
+        /// Motor index.
+        motor: u8,
+    },
 }
 
 /// Frame and protocol counters since boot (wrapping).

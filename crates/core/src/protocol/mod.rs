@@ -47,6 +47,14 @@ pub use tracker::{
 /// Version of the protocol. Bump it with every change to the message table or the framing.
 pub const PROTOCOL_VERSION: u16 = 3;
 
+/// The fastest bend a trajectory may command (rad/s, in each of the AP and RL planes), the
+/// board's stated rate limit: 2 pi rad/s (360 deg/s), about ten times the paper's
+/// sinusoid's peak rate, 0.36 deg per tick at 1 kHz. The board refuses a `Trajectory` batch
+/// that exceeds it between consecutive points (the first from the present target) with
+/// [`NackReason::BendRateLimit`]; the host checks a trajectory file against it first.
+/// At 1.2 mm moment arms and a 3:1 spool it is 23 mm/s of motor travel.
+pub const MAX_BEND_RATE_RAD_PER_S: f64 = core::f64::consts::TAU;
+
 /// The board's check of a `Hello`: `Ok` when the host speaks this protocol version and message
 /// schema, else the nack reason (version first: a different version implies a different hash).
 pub fn check_hello(protocol_version: u16, schema_hash: u64) -> Result<(), NackReason> {
