@@ -158,6 +158,26 @@ fn without_the_floor_the_guard_would_trip_on_friction_and_with_it_still_trips_on
     );
     assert!(r.max_drift_rad.to_degrees() < 0.1, "{r:?}");
     assert_eq!(b.transport().sim().firmware().tension_floor(), [0.0; 4]);
+
+    // A sensor reading 1 N low (3 N of tension), inside the sheath's friction range: it looks
+    // like slack the sheath holds, and the floor restores it, but never by more travel than
+    // the range can hold slack, F lt / kt * spool_ratio (plus the guard's persistence).
+    let cal = CatheterParams::<4>::default();
+    let mut b = board(on);
+    let mut faults = SensorFaults::default();
+    faults.force_offset_n[2] = -1.0;
+    b.transport_mut().sim_mut().set_sensor_faults(faults);
+    let r = rest(&mut b, 5_000, 0);
+    let bound = on.sheath_friction_max_n * cal.lt[2] / cal.kt[2] * cal.spool_ratio
+        + f64::from(on.guard_ticks + 1) * on.floor_speed_m_per_s / f64::from(on.tick_hz);
+    println!(
+        "a sensor reading 1 N low at rest: floor {:.3} mm (bound {:.3} mm), tip moved {:.3} deg, {:?}",
+        r.max_floor_m * 1e3,
+        bound * 1e3,
+        r.max_drift_rad.to_degrees(),
+        r.fault
+    );
+    assert!(r.max_floor_m <= bound, "{r:?}");
 }
 
 /// The paper's sinusoid on `axis` cut off after `ticks` of it (a host that dies mid-motion):

@@ -217,7 +217,7 @@ fn bends_faster_than_the_rate_limit_are_refused_without_motion() {
         refused_changes_nothing(&mut host, batch(&pts), NackReason::BendRateLimit, 20);
     }
     assert_eq!(host.state(), S::Ready);
-    // At the limit is accepted: 10 deg at 360 deg/s takes 28 ticks.
+    // At the limit is accepted: 10 deg at the limit's rate.
     let now = host.tick();
     let ticks = (deg(10.0) / step).ceil() as u32;
     host.batch(points(now + 5, ticks, 2, |t| {

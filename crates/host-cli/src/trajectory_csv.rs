@@ -16,7 +16,7 @@
 //!   ignored. Values are decimal numbers (`1`, `-2.5`, `3e-2`) and must be finite.
 //! - Times start at 0 or later, strictly increase and end by [`MAX_T_S`] (one hour).
 //! - Between consecutive rows the bend is no faster, in either plane, than the board's rate
-//!   limit [`MAX_BEND_RATE_RAD_PER_S`] (360 deg/s): the board refuses a faster batch.
+//!   limit [`MAX_BEND_RATE_RAD_PER_S`] (720 deg/s): the board refuses a faster batch.
 //! - Each target may be checked against the catheter's bending envelope ([`bending_envelope`]
 //!   or any check passed to [`parse_with`]).
 //!
@@ -290,11 +290,11 @@ mod tests {
         // 0 -> 60 deg in 1 ms: 60000 deg/s.
         assert_eq!(
             e(&format!("{head}0,0,0\n# c\n0.001,60,0\n")),
-            "traj.csv:4: bends at 60000.0 deg/s from line 2, faster than the board's rate limit of 360.0 deg/s"
+            "traj.csv:4: bends at 60000.0 deg/s from line 2, faster than the board's rate limit of 720.0 deg/s"
         );
         // At the limit in either plane is accepted, just past it is not.
-        assert!(parse("t", &format!("{head}0,0,0\n1,360,-360\n")).is_ok());
-        assert!(parse("t", &format!("{head}0,0,0\n1,0,-360.1\n")).is_err());
+        assert!(parse("t", &format!("{head}0,0,0\n1,719.9,-719.9\n")).is_ok());
+        assert!(parse("t", &format!("{head}0,0,0\n1,0,-720.1\n")).is_err());
     }
 
     #[test]

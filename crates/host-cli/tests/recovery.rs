@@ -63,28 +63,29 @@ fn a_fault_is_cleared_only_once_its_cause_is_gone() {
     let sim = Simulator::with_defaults().unwrap();
     let mut b = Board::connect(InProcess::new(sim)).unwrap();
     prepare(&mut b, &cal, DriveMode::ZeroSlack).unwrap();
-    // A force sensor that reads 5 N low on tendon 1 (15 N of tension, more than the tension
-    // floor's travel can pull): its tension looks slack at rest.
+    // A force sensor that reads 5 N low on tendon 1 (15 N of tension, beyond the sheath's
+    // friction range): at rest it reads below what the motor travel allows.
     let mut faults = SensorFaults::default();
     faults.force_offset_n[0] = -5.0;
     b.transport_mut().sim_mut().set_sensor_faults(faults);
     b.wait_for(BoardState::Fault, 5_000).unwrap();
     let e = recover::settle(&mut b).unwrap_err().to_string();
     assert!(
-        e.contains("tension low on tendon 1") && e.contains("clear-fault"),
+        e.contains("tension implausible on tendon 1") && e.contains("clear-fault"),
         "{e}"
     );
     // Refused while the cause is there, with the cause.
     let e = control::clear_fault_on(&mut b).unwrap_err();
     assert_eq!(e.code, 1);
     assert!(
-        e.message.contains("still present: tension low on tendon 1"),
+        e.message
+            .contains("still present: tension implausible on tendon 1"),
         "{}",
         e.message
     );
     assert_eq!(
         b.status().unwrap().fault,
-        Some(FaultKind::TensionLow { motor: 0 })
+        Some(FaultKind::TensionImplausible { motor: 0 })
     );
     // Gone: cleared, and the next run prepares as usual.
     b.transport_mut()
@@ -172,6 +173,39 @@ fn a_new_host_carries_on_from_engaging_pretensioning_or_a_held_bend() {
     let o = zeroslack(&["stop", "--connect", &addr, "--tracker", &tracker]);
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(h.snapshot().state, BoardState::Stopped);
+}
+
+#[test]
+fn a_trajectory_faster_than_the_boards_rate_limit_is_refused_by_line_before_anything_moves() {
+    let dir = common::tmp_dir("rate-limit");
+    let h = board(1.0, None);
+    let addr = h.addr().unwrap().to_string();
+    let tracker = h.tracker_addr().unwrap().to_string();
+    // 0 -> 60 deg in 1 ms (line 3).
+    let fast = csv(&dir, "fast.csv", &[(0.0, 0.0), (0.001, 60.0)]);
+    let before = h.snapshot();
+    let o = zeroslack(&[
+        "stream",
+        fast.to_str().unwrap(),
+        "--connect",
+        &addr,
+        "--tracker",
+        &tracker,
+        "--no-progress",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("fast.csv:3: bends at 60000.0 deg/s from line 2"),
+        "{}",
+        text(&o)
+    );
+    // Nothing moved: the board is where it booted to.
+    let after = h.snapshot();
+    assert!(
+        matches!(after.state, BoardState::Boot | BoardState::Idle),
+        "{before:?} -> {after:?}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

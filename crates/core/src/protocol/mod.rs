@@ -48,12 +48,13 @@ pub use tracker::{
 pub const PROTOCOL_VERSION: u16 = 3;
 
 /// The fastest bend a trajectory may command (rad/s, in each of the AP and RL planes), the
-/// board's stated rate limit: 2 pi rad/s (360 deg/s), about ten times the paper's
-/// sinusoid's peak rate, 0.36 deg per tick at 1 kHz. The board refuses a `Trajectory` batch
-/// that exceeds it between consecutive points (the first from the present target) with
+/// board's stated rate limit: 4 pi rad/s (720 deg/s, 0.72 deg per tick at 1 kHz, 45 mm/s of
+/// motor travel at 1.2 mm moment arms and a 3:1 spool). About twice the fastest run the
+/// host asks for (calibration's quarter-period sinusoid at `--period-s 2`, 377 deg/s), and
+/// far below a step (0 -> 60 deg in 1 ms is 60 000 deg/s). The board refuses a `Trajectory`
+/// batch that exceeds it between consecutive points (the first from the present target) with
 /// [`NackReason::BendRateLimit`]; the host checks a trajectory file against it first.
-/// At 1.2 mm moment arms and a 3:1 spool it is 23 mm/s of motor travel.
-pub const MAX_BEND_RATE_RAD_PER_S: f64 = core::f64::consts::TAU;
+pub const MAX_BEND_RATE_RAD_PER_S: f64 = 2.0 * core::f64::consts::TAU;
 
 /// The board's check of a `Hello`: `Ok` when the host speaks this protocol version and message
 /// schema, else the nack reason (version first: a different version implies a different hash).

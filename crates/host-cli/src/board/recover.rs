@@ -38,6 +38,11 @@ pub fn describe_fault(f: FaultKind) -> String {
             "tension low on tendon {}: below tmin/2 at rest (slack, detached or broken tendon?)",
             n(motor)
         ),
+        FaultKind::TensionImplausible { motor } => format!(
+            "tension implausible on tendon {}: it reads below what its motor travel allows at rest \
+             (force sensor reading low, or the tendon binding in its sheath?)",
+            n(motor)
+        ),
         FaultKind::TensionHigh { motor } => {
             format!("tension high on tendon {}: above tmax", n(motor))
         }
