@@ -205,8 +205,8 @@ fn bends_faster_than_the_rate_limit_are_refused_without_motion() {
     let mut host = ready();
     // (ticks from now, ap, rl)
     for pts in [
-        // 0 -> 60 deg in 20 ms from the present (straight) target: 3000 deg/s.
-        vec![(20, deg(60.0), 0.0)],
+        // 0 -> 60 deg in 1 ms: 60 000 deg/s.
+        vec![(10, 0.0, 0.0), (11, deg(60.0), 0.0)],
         // Slow to start, then one step past the limit in RL.
         vec![(10, 0.0, 0.0), (20, 0.0, -10.5 * step)],
         // Within it at 1 tick, past it at the next.

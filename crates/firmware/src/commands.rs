@@ -129,12 +129,22 @@ impl<const N: usize> Firmware<N> {
         // The batch is checked whole before anything is queued. Every point must lie after
         // the present tick and, while tracking, after the last queued point.
         let tracking = self.state == S::Tracking;
-        let (mut prev, mut from) = if tracking && tick_before(self.now, self.queue.last_tick()) {
-            let last = self.queue.iter().last();
-            let from = last.map_or(self.desired, |p| [f64::from(p.ap_rad), f64::from(p.rl_rad)]);
-            (self.queue.last_tick(), from)
+        let ahead = tracking && tick_before(self.now, self.queue.last_tick());
+        let mut prev = if ahead {
+            self.queue.last_tick()
         } else {
-            (self.now, self.desired)
+            self.now
+        };
+        // The bend-rate limit applies from the last point queued ahead, then between the
+        // batch's points; from the present target (at rest, or a drained queue after late
+        // points were dropped) the first point is not checked.
+        let mut from = if ahead {
+            self.queue
+                .iter()
+                .last()
+                .map(|p| [f64::from(p.ap_rad), f64::from(p.rl_rad)])
+        } else {
+            None
         };
         for p in points {
             let a = [f64::from(p.ap_rad), f64::from(p.rl_rad)];
@@ -150,11 +160,13 @@ impl<const N: usize> Firmware<N> {
             if !tick_before(prev, p.tick) {
                 return Err(NackReason::TimeInPast);
             }
-            if !rate_limit::within(from, a, p.tick.wrapping_sub(prev), self.cfg.tick_hz) {
+            if let Some(from) = from
+                && !rate_limit::within(from, a, p.tick.wrapping_sub(prev), self.cfg.tick_hz)
+            {
                 return Err(NackReason::BendRateLimit);
             }
             prev = p.tick;
-            from = a;
+            from = Some(a);
         }
         if points.len() > self.queue.room() {
             return Err(NackReason::QueueFull);

@@ -52,7 +52,8 @@ pub const PROTOCOL_VERSION: u16 = 3;
 /// motor travel at 1.2 mm moment arms and a 3:1 spool). About twice the fastest run the
 /// host asks for (calibration's quarter-period sinusoid at `--period-s 2`, 377 deg/s), and
 /// far below a step (0 -> 60 deg in 1 ms is 60 000 deg/s). The board refuses a `Trajectory`
-/// batch that exceeds it between consecutive points (the first from the present target) with
+/// batch that exceeds it between consecutive points (the first from the last point queued
+/// ahead, if any) with
 /// [`NackReason::BendRateLimit`]; the host checks a trajectory file against it first.
 pub const MAX_BEND_RATE_RAD_PER_S: f64 = 2.0 * core::f64::consts::TAU;
 

@@ -470,8 +470,7 @@ impl<T: Transport> Board<T> {
     /// latest tick heard of (see [`Self::stream_lead`]): batches of up to 32 points are sent
     /// while less than `lead_ticks` of motion is queued ahead of the board's present tick (as
     /// the host estimates it), then `EndTrajectory`. A point that would reach the board after
-    /// its tick is dropped and counted instead of sent (before anything is sent, the whole
-    /// stream starts later instead), and a batch the board refuses as
+    /// its tick is dropped and counted instead of sent, and a batch the board refuses as
     /// `TimeInPast` is counted the same way: the board interpolates across the gap. Any other
     /// refusal ends the stream with an error. `each_pump` runs after every pump (to drain
     /// telemetry into a log, show progress, or stop early by returning false, in which case
@@ -482,7 +481,7 @@ impl<T: Transport> Board<T> {
         lead_ticks: u32,
         mut each_pump: impl FnMut(&mut Self) -> bool,
     ) -> Result<Streamed, BoardError> {
-        let mut first = self.board_tick().unwrap_or(0) + u64::from(lead_ticks);
+        let first = self.board_tick().unwrap_or(0) + u64::from(lead_ticks);
         let mut done = Streamed {
             first,
             sent: 0,
@@ -501,14 +500,6 @@ impl<T: Transport> Board<T> {
                 let late_until = (arrival + 1)
                     .saturating_sub(first)
                     .min(targets.len() as u64);
-                if (next as u64) < late_until && done.sent == 0 && batches.is_empty() {
-                    // Nothing sent yet: start the whole stream later instead of skipping its
-                    // start, which would jump from the present target faster than the
-                    // board's bend-rate limit allows.
-                    first = arrival + 1;
-                    done.first = first;
-                    continue;
-                }
                 if (next as u64) < late_until {
                     let skip = late_until as usize - next;
                     done.late += skip as u64;
