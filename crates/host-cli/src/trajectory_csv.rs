@@ -240,7 +240,7 @@ pub fn parse_with(
         envelope(t_s, angles).map_err(|why| err(n, None, why))?;
         if let Some(prev) = points.last() {
             let rate = bend_rate(prev, t_s, angles);
-            if !(rate <= MAX_BEND_RATE_RAD_PER_S) {
+            if rate > MAX_BEND_RATE_RAD_PER_S {
                 return Err(err(
                     n,
                     None,
