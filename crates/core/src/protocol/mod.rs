@@ -47,6 +47,16 @@ pub use tracker::{
 /// Version of the protocol. Bump it with every change to the message table or the framing.
 pub const PROTOCOL_VERSION: u16 = 3;
 
+/// The fastest bend a trajectory may command (rad/s, in each of the AP and RL planes), the
+/// board's stated rate limit: 4 pi rad/s (720 deg/s, 0.72 deg per tick at 1 kHz, 45 mm/s of
+/// motor travel at 1.2 mm moment arms and a 3:1 spool). About twice the fastest run the
+/// host asks for (calibration's quarter-period sinusoid at `--period-s 2`, 377 deg/s), and
+/// far below a step (0 -> 60 deg in 1 ms is 60 000 deg/s). The board refuses a `Trajectory`
+/// batch that exceeds it between consecutive points (the first from the last point queued
+/// ahead, if any) with
+/// [`NackReason::BendRateLimit`]; the host checks a trajectory file against it first.
+pub const MAX_BEND_RATE_RAD_PER_S: f64 = 2.0 * core::f64::consts::TAU;
+
 /// The board's check of a `Hello`: `Ok` when the host speaks this protocol version and message
 /// schema, else the nack reason (version first: a different version implies a different hash).
 pub fn check_hello(protocol_version: u16, schema_hash: u64) -> Result<(), NackReason> {
