@@ -51,7 +51,7 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
         (
             0,
             HostMsg::hello(SESSION),
-            "0101011503a7b98ae7c781c995b501f8acd19101e1cfe72900",
+            "0101011503d9c1c3889294f7ac8101f8acd19101ec21139300",
         ),
         (1, HostMsg::Engage, "02010601b383848900"),
         (
@@ -153,7 +153,7 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
                 tendons: 4,
                 tick_hz: 1000,
             },
-            "0101011803a7b98ae7c781c995b501f8acd1910104e8076d9ba72a00",
+            "0101011803d9c1c3889294f7ac8101f8acd1910104e807e3e0525800",
         ),
         (1, BoardMsg::Ack { seq: 1 }, "0201070101aeb9e4f700"),
         (
@@ -203,9 +203,13 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
                 fault: None,
                 catheter_attached: true,
                 catheter_id: Some(2),
+                pacing: Pacing {
+                    late_ticks: 7,
+                    max_lag_us: 12_345,
+                },
             }),
             "02050e03068827046f12833a6f1203bb010101066f12033a040103803f01010240010340400104804004\
-             010340400103c04001031041010a4041030a010203040508010102b37a796f00",
+             010340400103c04001031041010a4041030a01020304050b01010207b960fca3aab900",
         ),
         (
             6,
@@ -225,7 +229,7 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
 fn schema_hash_and_version_are_pinned() {
     // Changing any message changes the hash. When this fails on purpose: bump
     // PROTOCOL_VERSION, pin the new hash here and regenerate the golden frames.
-    assert_eq!(SCHEMA_HASH, 0xb52b_240c_7ce2_9ca7);
+    assert_eq!(SCHEMA_HASH, 0x8159_dca1_2110_e0d9);
     assert_eq!(PROTOCOL_VERSION, 3);
     assert_eq!(MAX_FRAME, 507);
 }
@@ -617,6 +621,10 @@ fn every_board_msg() -> Vec<BoardMsg> {
             fault: Some(fault),
             catheter_attached: false,
             catheter_id: None,
+            pacing: Pacing {
+                late_ticks: u32::MAX,
+                max_lag_us: u32::MAX,
+            },
         }));
     }
     for (i, state) in BoardState::ALL.into_iter().enumerate() {

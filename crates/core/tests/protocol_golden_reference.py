@@ -5,7 +5,7 @@ CRC-32 and a plain COBS encoder: nothing from the Rust crate. Run `python3 FILE`
 the printed hex with the test's pinned strings. H is SCHEMA_HASH (pinned in the test too).
 """
 import struct, zlib
-H = 0xb52b240c7ce29ca7
+H = 0x8159dca12110e0d9
 VERSION = 3
 def v(n):
     out = bytearray()
@@ -69,7 +69,9 @@ board = [
    + v(4) + b''.join(f32(x) for x in [3.0, 6.0, 9.0, 12.0])
    + v(3) + v(10) + v(1) + v(2) + v(3) + v(4) + v(5) + b'\x00'
    # catheter attached, id Some(2)
-   + b'\x01' + b'\x01' + v(2)),
+   + b'\x01' + b'\x01' + v(2)
+   # pacing: 7 late ticks, worst lag 12345 us
+   + v(7) + v(12345)),
  # StateChanged releasing (10) -> released (11).
  (6, b'\x05' + v(77) + b'\x00' + b'\x0a' + b'\x0b'),
 ]

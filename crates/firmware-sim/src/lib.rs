@@ -2,6 +2,7 @@
 //! drives, the in-process simulator and the standalone board servers.
 
 pub mod board_hal;
+pub mod pacing;
 pub mod pil;
 pub mod plant;
 pub mod server;

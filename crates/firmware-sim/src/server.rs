@@ -6,6 +6,10 @@
 //! schedule is absolute, so a slow iteration is caught up by running the ticks that are due
 //! (at most [`MAX_BURST`] between two polls of the links) and the simulated clock never
 //! drifts from the wall clock; a machine too slow for `speed` runs flat out and falls behind.
+//! How far behind is measured ([`crate::pacing`]): the ticks more than
+//! [`crate::pacing::LATE_BOUND`] late and the worst lag are in the board's status
+//! ([`zeroslack_core::protocol::Pacing`]) and the [`Snapshot`], and the board's log (stderr)
+//! says when it falls behind.
 //!
 //! **Hosts.** The board keeps running and keeps its state whether a host is connected or
 //! not, like a real board when its cable is pulled: the next host finds it as the last one
@@ -57,8 +61,9 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use zeroslack_core::params::CatheterParams;
-use zeroslack_core::protocol::{BoardState, FaultKind};
+use zeroslack_core::protocol::{BoardState, FaultKind, Pacing};
 
+use crate::pacing::{self, LagMeter};
 use crate::plant::{FrontConfig, PlantConfig, TENDONS};
 use crate::sim::{SimError, Simulator};
 use crate::tracker_server::TrackerPort;
@@ -516,6 +521,8 @@ pub struct Snapshot {
     pub tension_n: [f64; TENDONS],
     /// The board tick at which bytes from the host last reached the board.
     pub last_rx_tick: u32,
+    /// How far the ticks ran behind the wall clock.
+    pub pacing: Pacing,
 }
 
 /// The board, its links and its clock.
@@ -533,6 +540,7 @@ pub struct Server {
     /// The bench's catheters, the plant's own first, and the index of the attached one.
     bench: Vec<Option<FrontConfig>>,
     attached: usize,
+    lag: LagMeter,
 }
 
 impl Server {
@@ -562,6 +570,7 @@ impl Server {
             state_since: 0,
             tension_n: [0.0; TENDONS],
             last_rx_tick: 0,
+            pacing: Pacing::default(),
         };
         Ok(Self {
             sim,
@@ -575,6 +584,7 @@ impl Server {
             last_rx_tick: 0,
             bench,
             attached: 0,
+            lag: LagMeter::default(),
         })
     }
 
@@ -643,6 +653,7 @@ impl Server {
             state_since: self.state_since,
             tension_n: self.tensions(),
             last_rx_tick: self.last_rx_tick,
+            pacing: self.lag.pacing(),
         };
         *self.snapshot.lock().unwrap_or_else(PoisonError::into_inner) = s;
     }
@@ -676,6 +687,9 @@ impl Server {
             let due = (start.elapsed().as_secs_f64() * ticks_per_s) as u64;
             let mut burst = 0;
             while done < due && burst < MAX_BURST {
+                let due_at = Duration::from_secs_f64((done + 1) as f64 / ticks_per_s);
+                self.lag.record(start.elapsed().saturating_sub(due_at));
+                self.sim.set_pacing(self.lag.pacing());
                 self.sim.tick()?;
                 done += 1;
                 burst += 1;
@@ -694,6 +708,9 @@ impl Server {
             self.tracker.send(&self.sim.tracker_samples());
             if burst > 0 {
                 self.publish();
+                if let Some(line) = self.lag.log_line(Instant::now()) {
+                    eprintln!("firmware-sim: {line}");
+                }
             }
             if done >= due {
                 // Sleep until the next tick is due, but poll the links at least every ms.
@@ -703,6 +720,9 @@ impl Server {
             }
         }
         self.publish();
+        if self.lag.pacing().late_ticks > 0 {
+            eprintln!("firmware-sim: {}", pacing::describe(&self.lag.pacing()));
+        }
         Ok(self.sim)
     }
 }

@@ -9,6 +9,7 @@ use std::collections::VecDeque;
 
 use zeroslack_core::control::ConfigError;
 use zeroslack_core::params::CatheterParams;
+use zeroslack_core::protocol::Pacing;
 
 use crate::plant::{
     AttachError, FrontConfig, Plant, PlantConfig, PlantError, TENDONS, TrackerSample,
@@ -32,6 +33,7 @@ pub enum SimError {
 pub struct SimClock {
     ticks: u32,
     hz: u32,
+    pacing: Pacing,
 }
 
 impl Clock for SimClock {
@@ -40,6 +42,9 @@ impl Clock for SimClock {
     }
     fn tick_hz(&self) -> u32 {
         self.hz
+    }
+    fn pacing(&self) -> Pacing {
+        self.pacing
     }
 }
 
@@ -146,7 +151,11 @@ impl Simulator {
         Ok(Self {
             firmware,
             plant,
-            clock: SimClock { ticks: 0, hz },
+            clock: SimClock {
+                ticks: 0,
+                hz,
+                pacing: Pacing::default(),
+            },
             to_board: VecDeque::new(),
             to_host: Vec::new(),
             tick_s: 1.0 / f64::from(hz),
@@ -244,6 +253,12 @@ impl Simulator {
     /// Tick rate (Hz).
     pub fn tick_hz(&self) -> u32 {
         self.clock.hz
+    }
+
+    /// Sets what the board's clock reports of its lag (the standalone board's wall-clock
+    /// pacing measures it; in process the simulator has no schedule to fall behind).
+    pub fn set_pacing(&mut self, pacing: Pacing) {
+        self.clock.pacing = pacing;
     }
 
     /// Simulated time (s).

@@ -2,6 +2,8 @@
 //! implements them on its motor drivers, timer and UART/USB; the simulator implements them on
 //! the plant and an in-memory pipe or socket.
 
+pub use zeroslack_core::protocol::Pacing;
+
 /// The four (or `N`) linear motors with their drivers' position loops.
 ///
 /// Positions are the rod positions (m) along the stroke, 0 at the retracted end and increasing
@@ -41,6 +43,11 @@ pub trait Clock {
     fn ticks(&self) -> u32;
     /// Tick rate (Hz).
     fn tick_hz(&self) -> u32;
+    /// How far the ticks so far ran behind their due times, as the clock's driver measures
+    /// them. A clock that does not measure it reports none.
+    fn pacing(&self) -> Pacing {
+        Pacing::default()
+    }
 }
 
 /// A byte link to the host (UART, USB CDC, TCP in simulation). Never blocks.

@@ -154,6 +154,8 @@ pub struct Firmware<const N: usize = 4> {
     booted: bool,
     /// The catheter's connector as read this tick.
     connector: hal::Connector,
+    /// The clock's lag behind its due times as read this tick.
+    pacing: hal::Pacing,
 }
 
 impl<const N: usize> Firmware<N> {
@@ -193,6 +195,7 @@ impl<const N: usize> Firmware<N> {
                 attached: false,
                 id: None,
             },
+            pacing: hal::Pacing::default(),
         })
     }
 
@@ -284,6 +287,7 @@ impl<const N: usize> Firmware<N> {
             t.force_raw = f;
         }
         self.connector = motors.connector();
+        self.pacing = clock.pacing();
         if !self.booted {
             self.booted = true;
             for t in &mut self.tendons {

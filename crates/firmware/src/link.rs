@@ -198,6 +198,7 @@ impl<const N: usize> Firmware<N> {
             fault: self.fault,
             catheter_attached: self.connector.attached,
             catheter_id: self.connector.id,
+            pacing: self.pacing,
         }
     }
 

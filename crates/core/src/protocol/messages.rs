@@ -337,6 +337,19 @@ pub struct StatusReport {
     pub catheter_attached: bool,
     /// The attached catheter's id, from the memory in its connector (none without one).
     pub catheter_id: Option<u32>,
+    /// How far the board's ticks ran behind its clock.
+    pub pacing: Pacing,
+}
+
+/// Ticks that ran behind the board's clock since boot: a loop that overran its period, or a
+/// simulated board too slow for its speed. The bound a tick must exceed to count as late is
+/// the clock driver's (the standalone simulated board's is 10 ms of wall time).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, Schema)]
+pub struct Pacing {
+    /// Ticks that ran later than the bound after they were due (saturating).
+    pub late_ticks: u32,
+    /// The worst lag of a tick behind its due time (us of wall time, saturating).
+    pub max_lag_us: u32,
 }
 
 /// One tick's control values, sent every `telemetry_every_ticks` ticks (lossy).

@@ -34,7 +34,7 @@ pub use frame::{
 };
 pub use messages::{
     BoardConfig, BoardMsg, BoardState, Counters, DriveMode, EventKind, FaultKind, HostMsg,
-    NackReason, PerTendon, StatusReport, TRAJ_POINTS_MAX, Telemetry, TrajPoint,
+    NackReason, Pacing, PerTendon, StatusReport, TRAJ_POINTS_MAX, Telemetry, TrajPoint,
 };
 pub use reliable::{GapCounter, ReliableReceiver, ReliableSender, SeqCounter};
 pub use schema::SCHEMA_HASH;
