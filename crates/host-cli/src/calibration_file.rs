@@ -350,7 +350,9 @@ pub fn check_catheter(
         (true, Some(id)) => format!("catheter {id} attached"),
     };
     Err(CliError::input(format!(
-        "--calibration {name}: identified on catheter {want}, but the board has {have};          calibrate this catheter (zeroslack calibrate), or pass --ignore-catheter-id to load it          anyway"
+        "--calibration {name}: identified on catheter {want}, but the board has {have}; \
+         calibrate this catheter (zeroslack calibrate), or pass --ignore-catheter-id to load it \
+         anyway"
     )))
 }
 

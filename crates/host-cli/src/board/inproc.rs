@@ -2,7 +2,9 @@
 //! one board tick per poll, as fast as the machine allows.
 
 use std::io;
+use std::path::Path;
 
+use firmware_sim::plant::FrontConfig;
 use firmware_sim::sim::Simulator;
 use zeroslack_core::protocol::TrackerSample;
 
@@ -28,6 +30,25 @@ impl InProcess {
     /// The simulator, mutably (for tests that inject sensor faults).
     pub fn sim_mut(&mut self) -> &mut Simulator {
         &mut self.sim
+    }
+
+    /// The bench operation between patients: detaches the attached catheter (its rods
+    /// retracted, as after `Release`); the id it had. The error says why the fan lock refused.
+    pub fn detach_catheter(&mut self) -> Result<Option<u32>, String> {
+        self.sim
+            .detach_catheter()
+            .map(|front| front.id())
+            .map_err(|e| format!("detach refused: {e}"))
+    }
+
+    /// Attaches the catheter of the catheter file `path` (none attached, every rod
+    /// retracted); its id. The error names the file, or says why the fan lock refused.
+    pub fn attach_catheter_file(&mut self, path: &Path) -> Result<Option<u32>, String> {
+        let front = FrontConfig::load(path).map_err(|e| e.to_string())?;
+        self.sim
+            .attach_catheter(&front)
+            .map_err(|e| format!("attach {} refused: {e}", path.display()))?;
+        Ok(front.id())
     }
 }
 

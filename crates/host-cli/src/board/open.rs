@@ -67,6 +67,29 @@ fn plant(path: Option<&Path>) -> Result<PlantConfig, CliError> {
     }
 }
 
+#[cfg(feature = "sim")]
+fn in_process_sim(
+    plant_file: Option<&Path>,
+    cal: &CatheterParams<4>,
+) -> Result<super::InProcess, CliError> {
+    let sim = Simulator::new(plant(plant_file)?, *cal, FirmwareConfig::default())
+        .map_err(|e| CliError::input(format!("in-process simulator: {e}")))?;
+    Ok(super::InProcess::new(sim))
+}
+
+/// Opens a session with an in-process simulated board of the plant file `plant_file` (the
+/// default plant without), its controller calibrated with `cal`, kept by the caller between
+/// commands (the Python package's `SimulatedBoard`).
+#[cfg(feature = "sim")]
+pub fn in_process(
+    plant_file: Option<&Path>,
+    cal: &CatheterParams<4>,
+) -> Result<Board<super::InProcess>, CliError> {
+    let transport = in_process_sim(plant_file, cal)?;
+    let what = transport.describe();
+    Board::connect(transport).map_err(|e| CliError::input(format!("{what}: {e}")))
+}
+
 /// Opens a session with the board `args` name, whose controller is calibrated with `cal`,
 /// and with its EM tracker (`--tracker`, or the board's port + 1 with `--connect`).
 pub fn open(args: &BoardArgs, cal: &CatheterParams<4>) -> Result<Board<DynTransport>, CliError> {
@@ -89,11 +112,7 @@ fn open_with(
 ) -> Result<Board<DynTransport>, CliError> {
     let transport: DynTransport = match args.target() {
         #[cfg(feature = "sim")]
-        BoardTarget::InProcess { plant: file } => {
-            let sim = Simulator::new(plant(file.as_deref())?, *cal, FirmwareConfig::default())
-                .map_err(|e| CliError::input(format!("in-process simulator: {e}")))?;
-            Box::new(super::InProcess::new(sim))
-        }
+        BoardTarget::InProcess { plant: file } => Box::new(in_process_sim(file.as_deref(), cal)?),
         #[cfg(not(feature = "sim"))]
         BoardTarget::InProcess { .. } => {
             // The calibration is loaded into a remote board by the session, not here.
@@ -126,20 +145,31 @@ fn open_with(
     let what = transport.describe();
     let mut board =
         Board::connect(transport).map_err(|e| CliError::input(format!("{what}: {e}")))?;
-    if let Some(path) = &args.calibration {
-        let file_id = crate::calibration_file::catheter_id(path)?;
-        if file_id.is_some() {
-            let s = board
-                .status()
-                .map_err(|e| CliError::failure(format!("{what}: {e}")))?;
-            crate::calibration_file::check_catheter(
-                &path.display().to_string(),
-                file_id,
-                s.catheter_attached,
-                s.catheter_id,
-                args.ignore_catheter_id,
-            )?;
-        }
-    }
+    check_calibration_catheter(args, &mut board)?;
     Ok(board)
+}
+
+/// Refuses `--calibration` when its file was identified on another catheter than the one
+/// `board` reports attached, naming both (unless `--ignore-catheter-id`).
+pub fn check_calibration_catheter<T: Transport>(
+    args: &BoardArgs,
+    board: &mut Board<T>,
+) -> Result<(), CliError> {
+    let Some(path) = &args.calibration else {
+        return Ok(());
+    };
+    let file_id = crate::calibration_file::catheter_id(path)?;
+    if file_id.is_none() {
+        return Ok(());
+    }
+    let s = board
+        .status()
+        .map_err(|e| CliError::failure(format!("{}: {e}", board.transport().describe())))?;
+    crate::calibration_file::check_catheter(
+        &path.display().to_string(),
+        file_id,
+        s.catheter_attached,
+        s.catheter_id,
+        args.ignore_catheter_id,
+    )
 }

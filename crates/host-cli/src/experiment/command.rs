@@ -8,7 +8,7 @@ use zeroslack_core::CatheterParams;
 use zeroslack_core::compensate::CompensatorConfig;
 
 use super::{ExperimentError, Plan, RunError, prepare, run};
-use crate::board::open;
+use crate::board::{Board, Transport, open};
 use crate::cli::{CompensatorKind, ExperimentArgs, check_output, prepare_log_output};
 use crate::error::CliError;
 use crate::log::LogWriter;
@@ -73,25 +73,64 @@ pub fn run_checked(
     stop: &AtomicBool,
 ) -> Result<ExperimentReport, RunError> {
     let wall = Instant::now();
+    let (cal, plan) = checked(args)?;
+    let mut board = open::open(&args.board, &cal)?;
+    run_opened(args, &cal, &plan, &mut board, show_progress, stop, wall)
+}
+
+/// [`run_checked`] on a board the caller holds open (the Python package's in-process board):
+/// of the board options only the calibration (and `ignore_catheter_id`) apply, the
+/// calibration refused when it was identified on another catheter than the attached one.
+pub fn run_on<T: Transport>(
+    args: &ExperimentArgs,
+    board: &mut Board<T>,
+    show_progress: bool,
+    stop: &AtomicBool,
+) -> Result<ExperimentReport, RunError> {
+    let wall = Instant::now();
+    let (cal, plan) = checked(args)?;
+    open::check_calibration_catheter(&args.board, board)?;
+    run_opened(args, &cal, &plan, board, show_progress, stop, wall)
+}
+
+/// Checks the options, the calibration, the trajectory and the outputs before a board is
+/// touched; the calibration and the plan.
+fn checked(args: &ExperimentArgs) -> Result<(CatheterParams<4>, Plan), RunError> {
     args.check()?;
     let cal = open::calibration(&args.board).map_err(|e| RunError::about("calibration", e))?;
     args.check_envelope(cal.max_bending_angle)?;
     let plan = plan(args, &cal).map_err(|e| RunError::about("compensator", e))?;
     plan.sinusoid(zeroslack_core::geometry::Axis::Ap)
         .map_err(|e| CliError::input(format!("trajectory: {e}")))?;
-    let out = args.out_path();
-    prepare_log_output(args.out.is_some(), &out).map_err(|e| RunError::about("out", e))?;
+    prepare_log_output(args.out.is_some(), &args.out_path())
+        .map_err(|e| RunError::about("out", e))?;
     if let Some(json) = &args.json {
         check_output("--json", json).map_err(|e| RunError::about("json", e))?;
     }
-    let mut board = open::open(&args.board, &cal)?;
+    Ok((cal, plan))
+}
+
+/// Runs the checked experiment on the open `board` (see [`run_checked`]); `wall` is when
+/// the command started.
+fn run_opened<T: Transport>(
+    args: &ExperimentArgs,
+    cal: &CatheterParams<4>,
+    plan: &Plan,
+    board: &mut Board<T>,
+    show_progress: bool,
+    stop: &AtomicBool,
+    wall: Instant,
+) -> Result<ExperimentReport, RunError> {
+    let cal = *cal;
+    let out = args.out_path();
+    let late_before = late_ticks(board);
     let mut log = LogWriter::create(&out).map_err(|e| {
         RunError::about(
             "out",
             CliError::input(format!("--out {}: {e}", out.display())),
         )
     })?;
-    crate::log::provenance::record_session(&mut log, &args.board, &cal, &mut board)
+    crate::log::provenance::record_session(&mut log, &args.board, &cal, board)
         .map_err(CliError::failure)?;
     let bar = if show_progress {
         let bar = ProgressBar::new(plan.total_ticks(board.tick_hz()));
@@ -106,10 +145,10 @@ pub fn run_checked(
         None
     };
     let hz = f64::from(board.tick_hz());
-    let result = prepare(&mut board, &cal, plan.drive).and_then(|()| {
+    let result = prepare(board, &cal, plan.drive).and_then(|()| {
         run(
-            &mut board,
-            &plan,
+            board,
+            plan,
             &cal,
             &mut log,
             &mut |done, total| {
@@ -128,6 +167,9 @@ pub fn run_checked(
     // The log is finished whatever happened, so it keeps what ran.
     let summary = log.finish().map_err(CliError::failure)?;
     let outcome = result.map_err(failure)?;
+    let late = late_ticks(board)
+        .zip(late_before)
+        .map(|((n, worst), (b, _))| (n.saturating_sub(b), worst));
     let wall_s = wall.elapsed().as_secs_f64();
     let mut json = serde_json::to_value(table_json(
         &outcome.table,
@@ -144,6 +186,19 @@ pub fn run_checked(
         if let Some(st) = board.transport().tracker_stats() {
             obj.insert("tracker".to_owned(), tracker_json(&st));
         }
+        if let Some((n, worst_us)) = late {
+            obj.insert("board_late_ticks".to_owned(), n.into());
+            obj.insert(
+                "board_max_lag_ms".to_owned(),
+                (f64::from(worst_us) / 1e3).into(),
+            );
+        }
+    }
+    if let Some((n, worst_us)) = late.filter(|(n, _)| *n > 0) {
+        eprintln!(
+            "{}",
+            behind_warning(&board.transport().describe(), n, worst_us)
+        );
     }
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&json).map_err(CliError::failure)?;
@@ -169,6 +224,23 @@ pub fn run_checked(
         summary.bytes as f64 / (outcome.ticks.max(1) as f64),
     );
     Ok(ExperimentReport { json, text })
+}
+
+/// The board's late ticks and worst lag (us) since it started, when it answers.
+fn late_ticks<T: Transport>(board: &mut Board<T>) -> Option<(u32, u32)> {
+    board
+        .status()
+        .ok()
+        .map(|s| (s.pacing.late_ticks, s.pacing.max_lag_us))
+}
+
+/// The line the host prints on stderr after a run during which the board fell behind its
+/// clock by `late` ticks (the worst lag since it started `worst_us`).
+pub fn behind_warning(board: &str, late: u32, worst_us: u32) -> String {
+    format!(
+        "zeroslack: warning: {board} fell behind its clock during this run: {late} tick(s) ran          more than their bound late (worst lag since it started {:.1} ms); its timing, and so          these results, are not those of a real-time board. Run it slower (firmware-sim          --speed) or alone on the machine",
+        f64::from(worst_us) / 1e3
+    )
 }
 
 /// The tracker link's counters as the `tracker` object of `--json`.

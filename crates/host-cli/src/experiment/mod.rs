@@ -5,7 +5,9 @@
 mod command;
 mod options;
 
-pub use command::{ExperimentReport, plan, run_checked, run_command, run_report};
+pub use command::{
+    ExperimentReport, behind_warning, plan, run_checked, run_command, run_on, run_report,
+};
 pub use options::{OptionError, RunError, TRIALS};
 
 use std::sync::atomic::{AtomicBool, Ordering};

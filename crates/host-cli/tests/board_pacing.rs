@@ -1,0 +1,157 @@
+//! A standalone board that falls behind its clock says so: its status counts the ticks that
+//! ran more than the bound late (and the worst lag), `zeroslack status` shows them, and the
+//! host warns at the end of a run during which the board fell behind (a line on stderr and
+//! the count in `--json`). A board at real time reports none.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+mod common;
+
+use std::process::{Command, Output};
+use std::time::Duration;
+
+use firmware_sim::pacing::LATE_BOUND;
+use firmware_sim::server::{self, ServerConfig, ServerHandle};
+
+/// The tests of this file measure real-time boards: one at a time.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// A speed no machine keeps up with: 10^5 simulated seconds per wall second is 10^8 ticks
+/// per second, a few ns per tick of firmware and plant.
+const IMPOSSIBLE_SPEED: f64 = 100_000.0;
+
+fn zeroslack(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_zeroslack"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn board_at(speed: f64) -> ServerHandle {
+    let config = ServerConfig {
+        speed,
+        ..ServerConfig::default()
+    };
+    server::spawn_tcp(config, "127.0.0.1:0", "127.0.0.1:0").unwrap()
+}
+
+fn status_json(addr: &str) -> serde_json::Value {
+    let o = zeroslack(&["status", "--connect", addr, "--json", "-"]);
+    assert!(o.status.success(), "status: {}", text(&o));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn a_board_too_slow_for_its_speed_reports_its_lag_and_the_host_warns() {
+    let _one = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let handle = board_at(IMPOSSIBLE_SPEED);
+    let addr = handle.addr().unwrap().to_string();
+    let tracker = handle.tracker_addr().unwrap().to_string();
+    std::thread::sleep(Duration::from_millis(500));
+    let v = status_json(&addr);
+    let ticks = v["tick"].as_u64().unwrap();
+    let late = v["late_ticks"].as_u64().unwrap();
+    let worst_ms = v["max_lag_ms"].as_f64().unwrap();
+    eprintln!(
+        "at {IMPOSSIBLE_SPEED}x, 0.5 s in: {late} of {ticks} ticks late, worst {worst_ms} ms"
+    );
+    // Half a second in, the board's schedule is 5e7 ticks ahead of what it can have run;
+    // all but the first few ms of ticks are late.
+    assert!(late > ticks / 2, "{late} late of {ticks}");
+    assert!(
+        worst_ms > LATE_BOUND.as_secs_f64() * 1e3,
+        "worst lag {worst_ms} ms"
+    );
+    assert!(u64::from(handle.snapshot().pacing.late_ticks) >= late);
+    let o = zeroslack(&["status", "--connect", &addr]);
+    assert!(
+        text(&o).contains("pacing: BEHIND its clock"),
+        "{}",
+        text(&o)
+    );
+
+    // A run on it: the host says the board fell behind, on stderr and in --json.
+    let dir = common::tmp_dir("board_pacing");
+    let json = dir.join("run.json");
+    let log = dir.join("run.mcap");
+    let o = zeroslack(&[
+        "experiment",
+        "--connect",
+        &addr,
+        "--tracker",
+        &tracker,
+        "--trials",
+        "1",
+        "--axes",
+        "ap",
+        "--period-s",
+        "2",
+        "--cycles",
+        "1",
+        "--ease-s",
+        "0.5",
+        "--no-progress",
+        "--out",
+        log.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "experiment: {}", text(&o));
+    assert!(
+        stderr.contains("warning: tcp ") && stderr.contains("fell behind its clock"),
+        "{stderr}"
+    );
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    eprintln!(
+        "the run: {} ticks late, worst {} ms; {stderr}",
+        v["board_late_ticks"], v["board_max_lag_ms"]
+    );
+    assert!(v["board_late_ticks"].as_u64().unwrap() > 0, "{v}");
+    assert!(v["board_max_lag_ms"].as_f64().unwrap() >= worst_ms, "{v}");
+    handle.stop().unwrap();
+}
+
+#[test]
+fn a_board_at_real_time_reports_no_lag() {
+    let _one = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let handle = board_at(1.0);
+    let addr = handle.addr().unwrap().to_string();
+    std::thread::sleep(Duration::from_millis(1500));
+    let v = status_json(&addr);
+    let ticks = v["tick"].as_u64().unwrap();
+    let late = v["late_ticks"].as_u64().unwrap();
+    eprintln!(
+        "at 1x, 1.5 s in: {late} of {ticks} ticks late, worst {} ms",
+        v["max_lag_ms"]
+    );
+    // Generous: a loaded machine may delay a few polls past the 10 ms bound, but a board
+    // that keeps real time is on time for nearly every tick.
+    assert!(ticks >= 1000, "the board ran {ticks} ticks in 1.5 s");
+    assert!(
+        late * 20 < ticks,
+        "{late} of {ticks} ticks late at real time"
+    );
+    let o = zeroslack(&["status", "--connect", &addr]);
+    let t = text(&o);
+    if late == 0 {
+        assert!(t.contains("pacing: on time"), "{t}");
+    }
+    handle.stop().unwrap();
+}
