@@ -109,10 +109,10 @@ mod tests {
         let t0 = Instant::now();
         assert_eq!(m.log_line(t0), None, "nothing late, nothing to say");
         m.record(Duration::from_millis(30));
-        let line = m.log_line(t0).expect("a first late tick is logged at once");
+        let line = m.log_line(t0).unwrap_or_default();
         assert!(
             line.contains("1 tick(s)") && line.contains("30.0 ms"),
-            "{line}"
+            "a first late tick is logged at once: {line:?}"
         );
         m.record(Duration::from_millis(30));
         assert_eq!(m.log_line(t0 + Duration::from_secs(1)), None, "too soon");

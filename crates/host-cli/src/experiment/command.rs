@@ -123,7 +123,6 @@ fn run_opened<T: Transport>(
 ) -> Result<ExperimentReport, RunError> {
     let cal = *cal;
     let out = args.out_path();
-    let late_before = late_ticks(board);
     let mut log = LogWriter::create(&out).map_err(|e| {
         RunError::about(
             "out",
@@ -167,9 +166,8 @@ fn run_opened<T: Transport>(
     // The log is finished whatever happened, so it keeps what ran.
     let summary = log.finish().map_err(CliError::failure)?;
     let outcome = result.map_err(failure)?;
-    let late = late_ticks(board)
-        .zip(late_before)
-        .map(|((n, worst), (b, _))| (n.saturating_sub(b), worst));
+    // Read after the log is finished: the request changes nothing the run measured.
+    let late = late_ticks(board);
     let wall_s = wall.elapsed().as_secs_f64();
     let mut json = serde_json::to_value(table_json(
         &outcome.table,
@@ -234,11 +232,15 @@ fn late_ticks<T: Transport>(board: &mut Board<T>) -> Option<(u32, u32)> {
         .map(|s| (s.pacing.late_ticks, s.pacing.max_lag_us))
 }
 
-/// The line the host prints on stderr after a run during which the board fell behind its
-/// clock by `late` ticks (the worst lag since it started `worst_us`).
+/// The line the host prints on stderr after a run on a board that has fallen behind its
+/// clock: `late` ticks ran more than their bound late since it started, the worst by
+/// `worst_us`.
 pub fn behind_warning(board: &str, late: u32, worst_us: u32) -> String {
     format!(
-        "zeroslack: warning: {board} fell behind its clock during this run: {late} tick(s) ran          more than their bound late (worst lag since it started {:.1} ms); its timing, and so          these results, are not those of a real-time board. Run it slower (firmware-sim          --speed) or alone on the machine",
+        "zeroslack: warning: {board} fell behind its clock: {late} tick(s) ran more than their \
+         bound late since it started, the worst by {:.1} ms; its timing, and so the results of \
+         runs since then, are not those of a real-time board. Run it slower (firmware-sim \
+         --speed) or alone on the machine",
         f64::from(worst_us) / 1e3
     )
 }
