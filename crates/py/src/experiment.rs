@@ -19,13 +19,14 @@ use std::time::Duration;
 use clap::{CommandFactory, ValueEnum};
 use host_cli::cli::{Cli, CompensatorKind, DriveArg, ExperimentArgs};
 use host_cli::error::{CliError, EXIT_INPUT};
-use host_cli::experiment::{RunError, TRIALS};
+use host_cli::experiment::{ExperimentReport, RunError, TRIALS};
 use host_cli::log::records::axis_name;
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyList, PyString, PyTuple};
 use zeroslack_core::geometry::Axis;
 
+use crate::board::PySimulatedBoard;
 use crate::json::to_python;
 
 /// How often the waiting thread runs Python's signal handlers.
@@ -33,7 +34,7 @@ pub const POLL: Duration = Duration::from_millis(20);
 
 /// Bad input (exit code 2: a bad option, file or board address) is a `ValueError`; any
 /// other failure (the board, the log, an interruption) a `RuntimeError`.
-fn cli_error(e: CliError) -> PyErr {
+pub fn cli_error(e: CliError) -> PyErr {
     if e.code == EXIT_INPUT {
         PyValueError::new_err(e.message)
     } else {
@@ -217,7 +218,10 @@ impl Done {
 /// names a standalone one; ``plant`` (a plant file) is for the in-process board only and
 /// ``tracker`` (``HOST:PORT`` or a device path) for a standalone one; ``calibration`` is the
 /// controller's calibration file, refused when it was identified on another catheter than
-/// the attached one unless ``ignore_catheter_id``. ``axes`` is ``"ap"``, ``"rl"``, ``"ap,rl"`` or a sequence
+/// the attached one unless ``ignore_catheter_id``. ``board``, a ``SimulatedBoard``, runs the
+/// experiment on that board as it stands (its catheter engaged, or engaged first) instead of
+/// a fresh one, and leaves it ready for the next call; it cannot be combined with
+/// ``connect``, ``serial``, ``plant`` or ``tracker``. ``axes`` is ``"ap"``, ``"rl"``, ``"ap,rl"`` or a sequence
 /// of them, in the order to run. ``compensator`` (default ``"directional"``, the paper's) and
 /// ``comp_width_deg``, ``comp_deadband_deg``, ``comp_ramp_s`` set the compensated runs.
 /// ``drive`` is ``"zero-slack"`` (the paper's) or ``"knob"`` (the conventional drive).
@@ -239,13 +243,13 @@ impl Done {
         *, connect = None, serial = None, plant = None, calibration = None,
         ignore_catheter_id = None, tracker = None, amplitude_deg = None, period_s = None, cycles = None, trials = None, axes = None,
         ease_s = None, compensator = None, comp_width_deg = None, comp_deadband_deg = None,
-        comp_ramp_s = None, drive = None, out, json = None, no_progress = None
+        comp_ramp_s = None, drive = None, out, json = None, no_progress = None, board = None
     ),
     text_signature = "(*, connect=None, serial=None, plant=None, calibration=None, \
         ignore_catheter_id=False, tracker=None, amplitude_deg=60.0, period_s=8.0, cycles=2.0, trials=3, \
         axes=('ap', 'rl'), ease_s=2.0, compensator=None, comp_width_deg=None, \
         comp_deadband_deg=0.5, comp_ramp_s=0.0, drive='zero-slack', out, json=None, \
-        no_progress=False)"
+        no_progress=False, board=None)"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn run_experiment<'py>(
@@ -270,7 +274,17 @@ pub fn run_experiment<'py>(
     out: PathBuf,
     json: Option<PathBuf>,
     no_progress: Option<bool>,
+    board: Option<Bound<'py, PySimulatedBoard>>,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let simulated = board;
+    if simulated.is_some() {
+        refuse_with_board(&[
+            ("connect", connect.is_some()),
+            ("serial", serial.is_some()),
+            ("plant", plant.is_some()),
+            ("tracker", tracker.is_some()),
+        ])?;
+    }
     let mut args = ExperimentArgs::defaults().map_err(cli_error)?;
     let board = &mut args.board;
     board.connect = connect.or(board.connect.take());
@@ -316,18 +330,42 @@ pub fn run_experiment<'py>(
         args.no_progress = no_progress;
     }
     args.check().map_err(|e| run_error(e.into()))?;
-    run(py, &args)
+    let show_progress = !args.no_progress;
+    match simulated {
+        None => run(py, |stop| {
+            host_cli::experiment::run_checked(&args, show_progress, stop)
+        }),
+        Some(board) => {
+            let board = board.get();
+            run(py, |stop| {
+                host_cli::experiment::run_on(&args, &mut board.session(), show_progress, stop)
+            })
+        }
+    }
 }
 
-/// Runs the experiment `args` describe on a worker thread (see the module docs).
-fn run<'py>(py: Python<'py>, args: &ExperimentArgs) -> PyResult<Bound<'py, PyAny>> {
-    let show_progress = !args.no_progress;
+/// Refuses the board options a `SimulatedBoard` replaces, naming the first one given.
+fn refuse_with_board(given: &[(&str, bool)]) -> PyResult<()> {
+    match given.iter().find(|(_, set)| *set) {
+        Some((name, _)) => Err(PyValueError::new_err(format!(
+            "{name}: cannot be used with board (the experiment runs on the SimulatedBoard given)"
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// Runs `experiment` on a worker thread (see the module docs); it gets the stop flag that
+/// Ctrl-C sets.
+fn run<'py>(
+    py: Python<'py>,
+    experiment: impl FnOnce(&AtomicBool) -> Result<ExperimentReport, RunError> + Send,
+) -> PyResult<Bound<'py, PyAny>> {
     let stop = AtomicBool::new(false);
     let done = Done::default();
     let mut interrupt: Option<PyErr> = None;
     let joined = std::thread::scope(|scope| {
         let worker = scope.spawn(|| {
-            let result = host_cli::experiment::run_checked(args, show_progress, &stop);
+            let result = experiment(&stop);
             done.set();
             result
         });

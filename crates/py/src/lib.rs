@@ -16,6 +16,7 @@
 //! equal.
 
 mod arrays;
+mod board;
 mod columns;
 mod compensate;
 mod dispatch;
@@ -36,6 +37,8 @@ use pyo3::prelude::*;
 mod _native {
     use pyo3::prelude::*;
 
+    #[pymodule_export]
+    use crate::board::{PySimulatedBoard, write_calibration};
     #[pymodule_export]
     use crate::compensate::{PyDirectionalShift, PyNoCompensation};
     #[pymodule_export]

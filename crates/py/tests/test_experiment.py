@@ -106,9 +106,13 @@ def test_keyword_arguments_and_defaults_are_the_command_lines() -> None:
     cli = native._experiment_defaults()
     signature = inspect.signature(zs.run_experiment)
     parameters = signature.parameters
-    assert list(parameters) == list(cli) == _stub_options()
+    # And `board`, a SimulatedBoard to run on, which the command line has no use for.
+    assert list(parameters) == [*cli, "board"] == _stub_options()
     for name, parameter in parameters.items():
         assert parameter.kind is inspect.Parameter.KEYWORD_ONLY, name
+        if name == "board":
+            assert parameter.default is None
+            continue
         if name == "out":
             # Told where to write, never a folder of its own choosing.
             assert parameter.default is inspect.Parameter.empty
@@ -243,6 +247,7 @@ def test_the_result_is_the_typed_dict(experiment: Experiment) -> None:
         assert isinstance(r[key], float), key
     assert isinstance(r["log_bytes"], int) and isinstance(r["log"], str)
     assert isinstance(r["board"], str)
+    assert r["board_late_ticks"] == 0, "an in-process board has no clock to fall behind"
 
 
 #: A calibration with the defaults' values and one fitted play model per axis (unit static

@@ -16,6 +16,13 @@ The paper's validation runs through the host command line's library: ``run_exper
 (``zeroslack experiment``), ``read_mcap`` (its MCAP logs as numpy columns) and
 ``zeroslack.plot.figure2`` (Fig. 2 with matplotlib, an optional dependency); ``sweep`` runs
 the experiment over many plant parameters and options, in threads or on a Dask cluster.
+
+``SimulatedBoard`` keeps an in-process board between calls for the separable workflow:
+``release``, ``detach_catheter`` and ``attach_catheter`` (the bench between patients),
+``engage``, ``status`` (the catheter attached and its id), ``load_calibration`` (refused for
+another catheter's calibration unless told to ignore the id), and
+``run_experiment(board=...)``; ``write_calibration`` writes a calibration file for a
+catheter id.
 """
 
 from ._native import (
@@ -27,6 +34,7 @@ from ._native import (
     MinJerk,
     Model,
     NoCompensation,
+    SimulatedBoard,
     Sinusoid,
     __version__,
     angles_from_curvature,
@@ -34,12 +42,14 @@ from ._native import (
     read_mcap,
     run_experiment,
     tip_pose,
+    write_calibration,
 )
 from . import plot
-from ._results import ErrorRow, ExperimentResult, Reduction, RunResult, TipPose
+from ._results import BoardStatus, ErrorRow, ExperimentResult, Reduction, RunResult, TipPose
 from .sweep import SweepResult, sweep
 
 __all__ = [
+    "BoardStatus",
     "MAX_TENDONS",
     "MIN_TENDONS",
     "CatheterParams",
@@ -52,6 +62,7 @@ __all__ = [
     "NoCompensation",
     "Reduction",
     "RunResult",
+    "SimulatedBoard",
     "Sinusoid",
     "TipPose",
     "SweepResult",
@@ -63,4 +74,5 @@ __all__ = [
     "run_experiment",
     "sweep",
     "tip_pose",
+    "write_calibration",
 ]

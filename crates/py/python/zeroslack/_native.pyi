@@ -26,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 from typing_extensions import Self, TypeAlias
 
-from ._results import ExperimentResult, TipPose
+from ._results import BoardStatus, ExperimentResult, TipPose
 
 _FloatArray: TypeAlias = npt.NDArray[np.float64]
 _Path: TypeAlias = str | os.PathLike[str]
@@ -40,6 +40,7 @@ __all__ = [
     "MinJerk",
     "Model",
     "NoCompensation",
+    "SimulatedBoard",
     "Sinusoid",
     "__version__",
     "angles_from_curvature",
@@ -50,6 +51,7 @@ __all__ = [
     "sweep_run",
     "sweep_runs",
     "tip_pose",
+    "write_calibration",
     "_experiment_defaults",
 ]
 
@@ -374,6 +376,7 @@ def run_experiment(
     out: _Path,
     json: _Path | None = None,
     no_progress: bool = False,
+    board: SimulatedBoard | None = None,
 ) -> ExperimentResult:
     """Runs the paper's validation experiment (``zeroslack experiment``): per axis and trial an
     eased sinusoid of bending angle without and then with hysteresis compensation, the EM
@@ -386,7 +389,10 @@ def run_experiment(
     names a standalone one; ``plant`` (a plant file) is for the in-process board only and
     ``tracker`` (``HOST:PORT`` or a device path) for a standalone one; ``calibration`` is the
     controller's calibration file, refused when it was identified on another catheter than
-    the attached one unless ``ignore_catheter_id``. ``axes`` is ``"ap"``, ``"rl"``, ``"ap,rl"`` or a sequence
+    the attached one unless ``ignore_catheter_id``. ``board``, a ``SimulatedBoard``, runs the
+    experiment on that board as it stands (its catheter engaged, or engaged first) instead of
+    a fresh one, and leaves it ready for the next call; it cannot be combined with
+    ``connect``, ``serial``, ``plant`` or ``tracker``. ``axes`` is ``"ap"``, ``"rl"``, ``"ap,rl"`` or a sequence
     of them, in the order to run. ``compensator`` (default ``"directional"``, the paper's) and
     ``comp_width_deg``, ``comp_deadband_deg``, ``comp_ramp_s`` set the compensated runs.
     ``drive`` is ``"zero-slack"`` (the paper's) or ``"knob"`` (the conventional drive).
@@ -402,6 +408,68 @@ def run_experiment(
     arguments, an amplitude past the envelope, an output folder that does not exist, an
     unreadable calibration or an unreachable board, and ``RuntimeError`` when the board,
     the link or the log fails during the run."""
+
+@final
+class SimulatedBoard:
+    """A simulated board (firmware and plant) in this process that keeps its state between
+    calls: its catheter can be released, detached and another attached, then engaged, as
+    between two patients. ``plant`` is a plant file (the default plant without); the
+    controller starts with the default calibration.
+
+    ``zeroslack.run_experiment(board=...)`` runs the experiment on it. Operations the board
+    or the fan lock refuses raise ``RuntimeError`` saying what was refused and why; a bad
+    file raises ``ValueError`` naming it. Every call runs with the GIL released; one call at
+    a time (a call from another thread waits)."""
+
+    def __new__(cls, plant: _Path | None = None) -> Self: ...
+    def status(self) -> BoardStatus:
+        """The board's status (``zeroslack status --json``): its state, whether a catheter is
+        attached and its id, the counters, the motors and tensions, and how far its ticks
+        ran behind its clock (``late_ticks``, ``max_lag_ms``; an in-process board has no
+        clock to fall behind)."""
+    def release(self) -> BoardStatus:
+        """Releases the catheter (``zeroslack release``): tensions ramp down, the rods retract
+        clear of the anchors and the board forgets the contacts and zeros; returns the status
+        once released. Accepted only straight and at rest (stopped, ready, or holding
+        straight): otherwise ``RuntimeError`` with the board's state and what to do, and
+        nothing moves."""
+    def engage(self) -> BoardStatus:
+        """Engages the attached catheter (``zeroslack engage``): the rods find the anchors by
+        magnetic contact, then pretension; returns the status once ready. With no catheter
+        attached the board finds no contact within the engage travel and faults
+        (``EngageFailed``): ``RuntimeError`` saying so and what to do (``clear_fault``,
+        ``release``, attach a catheter, engage again)."""
+    def stop(self) -> BoardStatus:
+        """Stops the board straight, every tendon at ``tmin`` (``zeroslack stop``); returns the
+        status."""
+    def clear_fault(self) -> BoardStatus:
+        """Clears a latched fault (``zeroslack clear-fault``); returns the status.
+        ``RuntimeError`` while the cause is still present."""
+    def detach_catheter(self) -> int | None:
+        """The bench operation between patients: detaches the attached catheter and returns its
+        id (``None`` for a catheter without one). ``RuntimeError`` when none is attached or a
+        rod is forward of the fan lock (``release`` first)."""
+    def attach_catheter(self, catheter: _Path) -> int | None:
+        """Attaches the catheter of the catheter file ``catheter`` (a plant file's front portion:
+        ``[front]`` with its id, ``motors.contact_gap_mm``, ``[tendons]``, ``[sheath]``,
+        ``[shaft]``, ``[drift]``, ``[catheter]``) and returns its id. ``ValueError`` naming the
+        file and key when it cannot be read; ``RuntimeError`` when a catheter is attached
+        already or a rod is forward of the fan lock, as the fan lock would refuse it."""
+    def load_calibration(self, calibration: _Path, *, ignore_catheter_id: bool = False) -> None:
+        """Loads the calibration file ``calibration`` into the controller (the catheter straight:
+        released, idle, stopped or ready). A file identified on another catheter than the
+        attached one is refused with ``ValueError`` naming both ids, unless
+        ``ignore_catheter_id``; an unreadable file is a ``ValueError`` naming it, and a board
+        that refuses the load (the catheter bent) a ``RuntimeError``."""
+
+def write_calibration(
+    path: _Path, params: CatheterParams, *, catheter_id: int | None = None
+) -> None:
+    """Writes a calibration file (as ``zeroslack calibrate --write-calibration`` does) holding
+    ``params``, a catheter of 4 tendons, and, when given, the id of the catheter it was
+    identified on, ``catheter_id``: a board with another catheter attached refuses it unless
+    told to ignore the id. ``ValueError`` for another tendon count or a path that cannot be
+    written."""
 
 def _experiment_defaults() -> dict[str, str | list[str] | None]:
     """The options of ``zeroslack experiment`` with their defaults as its parser defines them:

@@ -1,4 +1,5 @@
-"""The typed results of ``tip_pose`` and ``run_experiment`` (re-exported by ``zeroslack``)."""
+"""The typed results of ``tip_pose``, ``run_experiment`` and ``SimulatedBoard.status``
+(re-exported by ``zeroslack``)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from typing import List, Literal, NamedTuple, Optional, TypedDict, Union
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["ErrorRow", "ExperimentResult", "Reduction", "RunResult", "TipPose"]
+__all__ = ["BoardStatus", "ErrorRow", "ExperimentResult", "Reduction", "RunResult", "TipPose"]
 
 
 class TipPose(NamedTuple):
@@ -91,6 +92,12 @@ class _ExperimentKeys(TypedDict):
     log_bytes_per_tick: float
     #: The board: ``"in-process simulator"`` or its address.
     board: str
+    #: Ticks the board ran more than its bound behind its clock since it started (a
+    #: standalone board too slow for its speed; 0 in process). When above 0 the host also
+    #: warns on stderr.
+    board_late_ticks: int
+    #: The board's worst lag behind its clock since it started (ms of wall time).
+    board_max_lag_ms: float
 
 
 class ExperimentResult(_ExperimentKeys, total=False):
@@ -105,3 +112,41 @@ class ExperimentResult(_ExperimentKeys, total=False):
     fitted: ErrorRow
     #: MAE reductions with the fitted compensator against none (%).
     fitted_reduction_pct: Reduction
+
+
+class BoardStatus(TypedDict):
+    """What ``SimulatedBoard.status`` (and its operations) return: the document
+    ``zeroslack status --json`` writes."""
+
+    #: The board's state: ``"idle"``, ``"ready"``, ``"released"``, ``"fault"``, ...
+    state: str
+    #: The board's tick.
+    tick: int
+    #: Frames received with a good CRC.
+    frames: int
+    crc_errors: int
+    malformed: int
+    nacks: int
+    duplicates: int
+    out_of_order: int
+    retransmissions: int
+    #: Trajectory points waiting in the board's queue.
+    queue_depth: int
+    #: The latched fault (``"EngageFailed { motor: 0 }"``), ``None`` without one.
+    fault: Optional[str]
+    #: Rod positions from the contact position (mm), one per motor.
+    motor_pos_mm: List[float]
+    #: Motor forces (N).
+    motor_force_n: List[float]
+    #: Tendon tension estimates (N).
+    tension_n: List[float]
+    #: ``"in-process simulator"`` or the board's address.
+    board: str
+    #: Whether a catheter is attached, as its connector reports.
+    catheter_attached: bool
+    #: The attached catheter's id (``None`` without one).
+    catheter_id: Optional[int]
+    #: Ticks that ran more than the clock's bound late since the board started.
+    late_ticks: int
+    #: The worst lag of a tick behind its clock since the board started (ms).
+    max_lag_ms: float
