@@ -8,7 +8,7 @@ use zeroslack_core::CatheterParams;
 use zeroslack_core::compensate::CompensatorConfig;
 
 use super::{ExperimentError, Plan, RunError, prepare_reporting, run};
-use crate::board::open;
+use crate::board::{Board, Transport, open};
 use crate::cli::{CompensatorKind, ExperimentArgs, check_output, prepare_log_output};
 use crate::error::CliError;
 use crate::log::LogWriter;
@@ -76,29 +76,58 @@ pub fn run_checked(
     stop: &AtomicBool,
 ) -> Result<ExperimentReport, RunError> {
     let wall = Instant::now();
+    let (cal, plan) = checked(args)?;
+    let mut board = open::open(&args.board, &cal)?;
+    run_opened(args, &cal, &plan, &mut board, show_progress, stop, wall)
+}
+
+/// [`run_checked`] on a board the caller holds open (the Python package's in-process board):
+/// of the board options only the calibration (and `ignore_catheter_id`) apply, the
+/// calibration refused when it was identified on another catheter than the attached one.
+pub fn run_on<T: Transport>(
+    args: &ExperimentArgs,
+    board: &mut Board<T>,
+    show_progress: bool,
+    stop: &AtomicBool,
+) -> Result<ExperimentReport, RunError> {
+    let wall = Instant::now();
+    let (cal, plan) = checked(args)?;
+    open::check_calibration_catheter(&args.board, board)?;
+    run_opened(args, &cal, &plan, board, show_progress, stop, wall)
+}
+
+/// Checks the options, the calibration, the trajectory and the outputs before a board is
+/// touched; the calibration and the plan.
+fn checked(args: &ExperimentArgs) -> Result<(CatheterParams<4>, Plan), RunError> {
     args.check()?;
     let cal = open::calibration(&args.board).map_err(|e| RunError::about("calibration", e))?;
     args.check_envelope(cal.max_bending_angle)?;
     let plan = plan(args, &cal).map_err(|e| RunError::about("compensator", e))?;
     plan.sinusoid(zeroslack_core::geometry::Axis::Ap)
         .map_err(|e| CliError::input(format!("trajectory: {e}")))?;
-    let out = args.out_path();
-    prepare_log_output(args.out.is_some(), &out).map_err(|e| RunError::about("out", e))?;
+    prepare_log_output(args.out.is_some(), &args.out_path())
+        .map_err(|e| RunError::about("out", e))?;
     if let Some(json) = &args.json {
         check_output("--json", json).map_err(|e| RunError::about("json", e))?;
     }
-    let mut board = open::open(&args.board, &cal)?;
-    let log = LogWriter::create(&out).map_err(|e| {
+    let mut log = args
+        .live
+        .serve(log)
+        .map_err(|e| RunError::about("live", e))?;
+    crate::log::provenance::record_session(&mut log, &args.board, &cal, board)
         RunError::about(
             "out",
             CliError::input(format!("--out {}: {e}", out.display())),
         )
     })?;
-    let mut log = args
-        .live
-        .serve(log)
-        .map_err(|e| RunError::about("live", e))?;
-    crate::log::provenance::record_session(&mut log, &args.board, &cal, &mut board)
+    let result = prepare_reporting(
+        board,
+        &cal,
+        plan.drive,
+        plan.telemetry_every_ticks,
+        plan.telemetry_fields,
+    )
+    .and_then(|()| {
         .map_err(CliError::failure)?;
     let bar = if show_progress {
         let bar = ProgressBar::new(plan.total_ticks(board.tick_hz()));
@@ -113,99 +142,3 @@ pub fn run_checked(
         None
     };
     let hz = f64::from(board.tick_hz());
-    let result = prepare_reporting(
-        &mut board,
-        &cal,
-        plan.drive,
-        plan.telemetry_every_ticks,
-        plan.telemetry_fields,
-    )
-    .and_then(|()| {
-        run(
-            &mut board,
-            &plan,
-            &cal,
-            &mut log,
-            &mut |done, total| {
-                if let Some(b) = &bar {
-                    b.set_length(total);
-                    b.set_position(done);
-                    b.set_message(format!("{:.1} s", done as f64 / hz));
-                }
-            },
-            stop,
-        )
-    });
-    if let Some(b) = &bar {
-        b.finish_and_clear();
-    }
-    // The log is finished whatever happened, so it keeps what ran.
-    let summary = log.finish().map_err(CliError::failure)?;
-    let outcome = result.map_err(failure)?;
-    let wall_s = wall.elapsed().as_secs_f64();
-    let mut json = serde_json::to_value(table_json(
-        &outcome.table,
-        outcome.simulated_s,
-        Some(wall_s),
-    ))
-    .map_err(CliError::failure)?;
-    if let Some(obj) = json.as_object_mut() {
-        obj.insert("log".to_owned(), summary.path.display().to_string().into());
-        obj.insert("log_bytes".to_owned(), summary.bytes.into());
-        let per_tick = summary.bytes as f64 / (outcome.ticks.max(1) as f64);
-        obj.insert("log_bytes_per_tick".to_owned(), per_tick.into());
-        obj.insert("board".to_owned(), board.transport().describe().into());
-        if let Some(st) = board.transport().tracker_stats() {
-            obj.insert("tracker".to_owned(), tracker_json(&st));
-        }
-    }
-    if let Some(path) = &args.json {
-        let text = serde_json::to_string_pretty(&json).map_err(CliError::failure)?;
-        crate::output::write_bytes_atomic(path, format!("{text}\n").as_bytes()).map_err(|e| {
-            let e = CliError::input(format!("--json {}: cannot write: {e}", path.display()));
-            RunError::about("json", e)
-        })?;
-    }
-    let tracker_line = board
-        .transport()
-        .tracker_stats()
-        .map(|st| format!("{}\n", crate::board::tracker::describe_stats(&st)))
-        .unwrap_or_default();
-    let text = format!(
-        "{}\n{} runs on {}: {:.1} s of board time in {:.2} s of wall time\n{tracker_line}log: {} ({} bytes, {:.0} bytes per tick)\n",
-        format_table(&outcome.table),
-        outcome.table.runs.len(),
-        board.transport().describe(),
-        outcome.simulated_s,
-        wall_s,
-        summary.path.display(),
-        summary.bytes,
-        summary.bytes as f64 / (outcome.ticks.max(1) as f64),
-    );
-    Ok(ExperimentReport { json, text })
-}
-
-/// The tracker link's counters as the `tracker` object of `--json`.
-fn tracker_json(st: &zeroslack_core::protocol::TrackerStats) -> serde_json::Value {
-    let f = &st.frames;
-    serde_json::json!({
-        "samples": st.samples,
-        "lost": st.lost,
-        "refused": st.refused(),
-        "crc_errors": f.crc_errors,
-        "framing_errors": f.cobs_errors.wrapping_add(f.too_short).wrapping_add(f.oversize),
-        "not_a_sample": f.malformed,
-        "invalid": st.invalid,
-        "stale": st.stale,
-    })
-}
-
-/// Runs the experiment and returns its `--json` document (what `zeroslack.run_experiment`
-/// returns in Python).
-pub fn run_command(
-    args: &ExperimentArgs,
-    show_progress: bool,
-    stop: &AtomicBool,
-) -> Result<serde_json::Value, CliError> {
-    run_report(args, show_progress, stop).map(|r| r.json)
-}
