@@ -9,12 +9,15 @@
 //! When a calibration measured the backlash, [`CompensatorConfig::Measured`] takes the shifts
 //! from it per axis and direction (`+rising` while the desired angle rises, `-falling` while it
 //! falls) instead of the constant width. [`CompensatorConfig::Fitted`] commands the exact
-//! inverse of the calibration's Prandtl-Ishlinskii model ([`crate::hysteresis`]), so the model
-//! maps the commanded angle back onto the desired one.
+//! inverse of the calibration's fitted model ([`crate::hysteresis`]: its envelope play where
+//! calibration selected one, else its Prandtl-Ishlinskii model), so the model maps the
+//! commanded angle back onto the desired one.
 //!
 //! Every compensator implements [`Compensator`].
 
-use crate::hysteresis::{AxisHysteresis, PiModel, PlaySum, RateEstimate};
+use crate::hysteresis::{
+    AxisHysteresis, EnvelopePlay, EnvelopeState, PiModel, PlaySum, RateEstimate,
+};
 
 /// A per-axis map from the desired bending angle to the commanded one.
 pub trait Compensator {
@@ -277,6 +280,39 @@ impl Compensator for PiInverse {
     }
 }
 
+/// The exact inverse of an [`EnvelopePlay`] (see [`crate::hysteresis`]), `v` the desired
+/// angle's rate (rad/s). Constant time, no allocation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvelopeInverse {
+    model: EnvelopePlay,
+    state: EnvelopeState,
+    rate: RateEstimate,
+}
+
+impl EnvelopeInverse {
+    /// The inverse of `model`, at rest; refused (`model`) when the model is invalid.
+    pub fn new(model: &EnvelopePlay) -> Result<Self, CompensatorError> {
+        model.validate().map_err(|_| CompensatorError("model"))?;
+        Ok(Self {
+            model: *model,
+            state: EnvelopeState::default(),
+            rate: RateEstimate::default(),
+        })
+    }
+}
+
+impl Compensator for EnvelopeInverse {
+    fn compensate(&mut self, desired: f64, dt: f64) -> f64 {
+        let rate = self.rate.update(desired, dt);
+        self.model.invert(&mut self.state, desired, rate)
+    }
+
+    fn reset(&mut self) {
+        self.state = EnvelopeState::default();
+        self.rate.reset();
+    }
+}
+
 /// The compensators the configuration can name, as one type for the control step. The fitted
 /// one is the largest; it stays inline (no heap on the board).
 #[allow(clippy::large_enum_variant)]
@@ -288,6 +324,8 @@ pub enum AnyCompensator {
     Directional(DirectionalShift),
     /// See [`PiInverse`].
     Fitted(PiInverse),
+    /// See [`EnvelopeInverse`].
+    Envelope(EnvelopeInverse),
 }
 
 impl AnyCompensator {
@@ -320,10 +358,11 @@ impl AnyCompensator {
                     ramp_s,
                 )?))
             }
-            CompensatorConfig::Fitted => {
-                let m = hysteresis.model.ok_or(CompensatorError("model"))?;
-                Ok(Self::Fitted(PiInverse::new(&m)?))
-            }
+            CompensatorConfig::Fitted => match (hysteresis.envelope, hysteresis.model) {
+                (Some(e), _) => Ok(Self::Envelope(EnvelopeInverse::new(&e)?)),
+                (None, Some(m)) => Ok(Self::Fitted(PiInverse::new(&m)?)),
+                (None, None) => Err(CompensatorError("model")),
+            },
         }
     }
 }
@@ -334,6 +373,7 @@ impl Compensator for AnyCompensator {
             Self::None(c) => c.compensate(desired, dt),
             Self::Directional(c) => c.compensate(desired, dt),
             Self::Fitted(c) => c.compensate(desired, dt),
+            Self::Envelope(c) => c.compensate(desired, dt),
         }
     }
     fn reset(&mut self) {
@@ -341,6 +381,7 @@ impl Compensator for AnyCompensator {
             Self::None(c) => c.reset(),
             Self::Directional(c) => c.reset(),
             Self::Fitted(c) => c.reset(),
+            Self::Envelope(c) => c.reset(),
         }
     }
 }

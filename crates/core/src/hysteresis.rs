@@ -35,6 +35,28 @@
 //! both starting at rest; exact for the same reference rate `v`.
 //!
 //! Every evaluation costs `n <= MAX_PLAYS` play updates and never allocates.
+//!
+//! # The envelope play
+//!
+//! A tendon-sheath drive's friction is proportional to the tension (the capstan law), and the
+//! tension to the angle it holds, so its loop widens with the angle: a play of fixed width
+//! (the PI model's) cannot follow it. [`EnvelopePlay`] is one generalised play whose half-width
+//! grows with the command:
+//!
+//! ```text
+//! y(t) = y0 + g z(t) - c v(t),
+//! z(t) = max(x - h(x), min(x + h(x), z(t-))),   h(x) = r + k |x|,   (rest state 0)
+//! ```
+//!
+//! with `g > 0` the gain of the loop's centre line `y = y0 + g x`, `r >= 0` (rad) the
+//! half-width at zero, `0 <= k < 1` its growth per radian. While `|x|` grows the output follows
+//! `g (1 - k) x - g r` (the pulled tendon stretches more), while it shrinks
+//! `g (1 + k) x + g r`, and after a reversal it holds until the other edge is reached.
+//!
+//! Its exact inverse takes the desired centre-line value `u = (y - y0 + c v) / g` and
+//! commands the edge that moves `z` to `u`: rising (`u > z`) the `x` with `x - h(x) = u`,
+//! `x = (u + r) / (1 - k sgn(u + r))`; falling the `x` with `x + h(x) = u`,
+//! `x = (u - r) / (1 + k sgn(u - r))`; unchanged while `u = z`.
 
 use postcard_schema::Schema;
 use serde::{Deserialize, Serialize};
@@ -84,8 +106,118 @@ pub struct Backlash {
 pub struct AxisHysteresis {
     /// Backlash per direction (the paper's directional compensator takes its shifts from it).
     pub backlash: Option<Backlash>,
-    /// The fitted PI model (the fitted compensator is its inverse).
+    /// The fitted PI model (the fitted compensator is its inverse unless `envelope` is set).
     pub model: Option<PiModel>,
+    /// The fitted envelope play, where calibration selected it over the PI model (the fitted
+    /// compensator is then its inverse).
+    pub envelope: Option<EnvelopePlay>,
+}
+
+/// One generalised play of half-width `r + k |x|` (module docs, "The envelope play").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Schema)]
+pub struct EnvelopePlay {
+    /// Zero offset `y0` (rad).
+    pub offset_rad: f64,
+    /// Gain `g` of the loop's centre line (> 0, dimensionless).
+    pub gain: f64,
+    /// Half-width `r` at zero command (rad, >= 0).
+    pub half_width_rad: f64,
+    /// Growth `k` of the half-width per radian of command (0 <= k < 1).
+    pub width_per_rad: f64,
+    /// Rate lag `c` (s), as in [`PiModel`].
+    pub rate_lag_s: f64,
+}
+
+/// The state of an [`EnvelopePlay`] or of its inverse: the play's output `z` (rad) and the
+/// last command (rad).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EnvelopeState {
+    z: f64,
+    x: f64,
+}
+
+impl EnvelopePlay {
+    /// Checks the constraints of the module docs; names the field.
+    pub fn validate(&self) -> Result<(), HysteresisError> {
+        for (name, v) in [
+            ("offset_rad", self.offset_rad),
+            ("gain", self.gain),
+            ("half_width_rad", self.half_width_rad),
+            ("width_per_rad", self.width_per_rad),
+            ("rate_lag_s", self.rate_lag_s),
+        ] {
+            if !v.is_finite() {
+                return Err(HysteresisError::NonFinite(name));
+            }
+        }
+        if self.gain <= 0.0 {
+            return Err(HysteresisError::Invalid("gain"));
+        }
+        if self.half_width_rad < 0.0 {
+            return Err(HysteresisError::Invalid("half_width_rad"));
+        }
+        if !(0.0..0.95).contains(&self.width_per_rad) {
+            return Err(HysteresisError::Invalid("width_per_rad"));
+        }
+        if self.rate_lag_s < 0.0 {
+            return Err(HysteresisError::Invalid("rate_lag_s"));
+        }
+        Ok(())
+    }
+
+    /// The half-width `h(x) = r + k |x|` (rad).
+    #[inline]
+    pub fn half_width(&self, x: f64) -> f64 {
+        self.half_width_rad + self.width_per_rad * x.abs()
+    }
+
+    /// The play alone (`g = 1`, no offset, no lag): the new `z` for command `x`.
+    #[inline]
+    pub fn play(&self, state: &mut EnvelopeState, x: f64) -> f64 {
+        let h = self.half_width(x);
+        state.z = (x - h).max((x + h).min(state.z));
+        state.x = x;
+        state.z
+    }
+
+    /// The model's output (rad) for command `x` (rad) at reference rate `rate` (rad/s).
+    #[inline]
+    pub fn output(&self, state: &mut EnvelopeState, x: f64, rate: f64) -> f64 {
+        self.offset_rad + self.gain * self.play(state, x) - lag(self.rate_lag_s, rate)
+    }
+
+    /// The command (rad) whose output is `y` (rad) at reference rate `rate` (rad/s): the exact
+    /// inverse of the module docs, advancing `state`.
+    #[inline]
+    pub fn invert(&self, state: &mut EnvelopeState, y: f64, rate: f64) -> f64 {
+        let u = (y - self.offset_rad + lag(self.rate_lag_s, rate)) / self.gain;
+        let (r, k) = (self.half_width_rad, self.width_per_rad);
+        let x = if u > state.z {
+            let a = u + r;
+            a / (1.0 - k * a.signum())
+        } else if u < state.z {
+            let a = u - r;
+            a / (1.0 + k * a.signum())
+        } else {
+            state.x
+        };
+        if x.is_finite() {
+            state.z = u;
+            state.x = x;
+        }
+        state.x
+    }
+}
+
+/// The rate lag `c v` (rad) within `+-MAX_RATE_LAG_RAD`; 0 for a non-finite product.
+#[inline]
+fn lag(c: f64, rate: f64) -> f64 {
+    let l = c * rate;
+    if l.is_finite() {
+        l.clamp(-MAX_RATE_LAG_RAD, MAX_RATE_LAG_RAD)
+    } else {
+        0.0
+    }
 }
 
 /// Why a hysteresis model was refused; names the field.
@@ -223,12 +355,7 @@ impl PiModel {
     /// `+-MAX_RATE_LAG_RAD`; 0 for a non-finite rate.
     #[inline]
     pub fn lag(&self, rate: f64) -> f64 {
-        let l = self.rate_lag_s * rate;
-        if l.is_finite() {
-            l.clamp(-MAX_RATE_LAG_RAD, MAX_RATE_LAG_RAD)
-        } else {
-            0.0
-        }
+        lag(self.rate_lag_s, rate)
     }
 
     /// The model's output (rad) for the command `x` (rad) at reference rate `rate` (rad/s),
@@ -312,6 +439,12 @@ impl Backlash {
 }
 
 impl AxisHysteresis {
+    /// Whether a fitted model (PI or envelope play) is present: the fitted compensator needs
+    /// one.
+    pub fn has_fitted_model(&self) -> bool {
+        self.model.is_some() || self.envelope.is_some()
+    }
+
     /// Checks whatever is present.
     pub fn validate(&self) -> Result<(), HysteresisError> {
         if let Some(b) = &self.backlash {
@@ -319,6 +452,9 @@ impl AxisHysteresis {
         }
         if let Some(m) = &self.model {
             m.validate()?;
+        }
+        if let Some(e) = &self.envelope {
+            e.validate()?;
         }
         Ok(())
     }
@@ -420,6 +556,66 @@ mod tests {
         m.linear = 1.0;
         m.count = MAX_PLAYS as u8 + 1;
         assert_eq!(m.validate(), Err(HysteresisError::TooManyPlays));
+    }
+
+    fn envelope(r: f64, k: f64) -> EnvelopePlay {
+        EnvelopePlay {
+            offset_rad: 0.01,
+            gain: 0.9,
+            half_width_rad: r,
+            width_per_rad: k,
+            rate_lag_s: 0.02,
+        }
+    }
+
+    #[test]
+    fn the_envelope_plays_edges_are_the_pulled_and_released_lines() {
+        // g = 1, r = 0.05, k = 0.2: rising from rest the output is (1 - k) x - r once engaged;
+        // after the reversal at 1.0 it holds 0.75 until (1 + k) x + r = 0.75, x = 0.583.
+        let m = EnvelopePlay {
+            offset_rad: 0.0,
+            gain: 1.0,
+            half_width_rad: 0.05,
+            width_per_rad: 0.2,
+            rate_lag_s: 0.0,
+        };
+        let mut s = EnvelopeState::default();
+        let mut y = 0.0;
+        for k in 0..=100 {
+            y = m.output(&mut s, k as f64 * 0.01, 0.0);
+        }
+        assert!((y - 0.75).abs() < 1e-12, "{y}");
+        assert!((m.output(&mut s, 0.6, 0.0) - 0.75).abs() < 1e-12);
+        let x = (0.75 - 0.05) / 1.2;
+        assert!((m.output(&mut s, x - 0.01, 0.0) - (1.2 * (x - 0.01) + 0.05)).abs() < 1e-12);
+        // Below zero the roles swap: still falling, |x| grows, the slope is 1 - k.
+        let y = m.output(&mut s, -0.5, 0.0);
+        assert!((y - (0.8 * -0.5 + 0.05)).abs() < 1e-12, "{y}");
+    }
+
+    #[test]
+    fn the_envelope_inverse_is_exact() {
+        let m = envelope(0.04, 0.25);
+        let (mut fwd, mut inv) = (EnvelopeState::default(), EnvelopeState::default());
+        let mut rate = RateEstimate::default();
+        let dt = 1e-3;
+        for k in 0..6000 {
+            let t = k as f64 * dt;
+            let y = 0.8 * (2.0 * core::f64::consts::PI * t / 2.0).sin()
+                + 0.2 * (2.0 * core::f64::consts::PI * t / 0.7).sin();
+            let v = rate.update(y, dt);
+            let x = m.invert(&mut inv, y, v);
+            let out = m.output(&mut fwd, x, v);
+            assert!((out - y).abs() < 1e-9, "t {t}: {out} for {y}");
+        }
+        assert_eq!(
+            envelope(0.0, 1.0).validate(),
+            Err(HysteresisError::Invalid("width_per_rad"))
+        );
+        assert_eq!(
+            envelope(-0.1, 0.1).validate(),
+            Err(HysteresisError::Invalid("half_width_rad"))
+        );
     }
 
     #[test]

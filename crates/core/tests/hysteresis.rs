@@ -161,6 +161,7 @@ fn the_control_step_builds_each_axis_from_its_own_calibration() {
             falling_rad: 0.05,
         }),
         model: Some(m),
+        envelope: None,
     };
     // Only AP is calibrated: the calibrated compensators name what RL lacks.
     let e = zeroslack_core::ControlStep::new(p, &CompensatorConfig::Fitted).unwrap_err();
@@ -189,6 +190,7 @@ fn a_four_tendon_calibration_with_full_models_fits_in_one_frame() {
             falling_rad: 0.1,
         }),
         model: Some(m),
+        envelope: None,
     };
     p.hysteresis = [h, h];
     let msg = zeroslack_core::protocol::HostMsg::load_calibration(&p).unwrap();

@@ -5,7 +5,7 @@ CRC-32 and a plain COBS encoder: nothing from the Rust crate. Run `python3 FILE`
 the printed hex with the test's pinned strings. H is SCHEMA_HASH (pinned in the test too).
 """
 import struct, zlib
-H = 0xb52b240c7ce29ca7
+H = 0xc3c46113a7d3743b
 VERSION = 3
 def v(n):
     out = bytearray()
@@ -41,7 +41,8 @@ CAL = (f64(0.060) + f64(2e-4) + f64(2e-4) + tendons(DX) + tendons(DY) + tendons(
        + tendons([6.3e3] * 4) + f64(0.5) + f64(30.0) + f64(3.0) + f64(0.080) + f64(10.0)
        + f64(math.radians(160.0))
        + b'\x01' + f64(0.1) + f64(0.05) + b'\x01' + PI_AP   # AP: backlash, model
-       + b'\x00' + b'\x00')                                # RL: nothing measured
+       + b'\x00'                                          # AP: no envelope play
+       + b'\x00' + b'\x00' + b'\x00')                     # RL: nothing measured
 host = [
  (0, b'\x00' + v(VERSION) + v(H) + v(0x12345678)),
  (1, b'\x01'),

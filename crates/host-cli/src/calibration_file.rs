@@ -29,6 +29,13 @@
 //! pi_weights = [0.3, 0.4, 0.1, 0.08]
 //! pi_rate_lag_s = 0.01
 //!
+//! [ap.envelope]              # optional: the envelope play, when calibration selected it
+//! offset_deg = 0.2
+//! gain = 1.0
+//! half_width_deg = 5.2       # r
+//! width_per_deg = 0.15       # k (per degree of command: dimensionless)
+//! rate_lag_s = 0.003
+//!
 //! [identified]               # optional, informational: each identified parameter
 //! l0_m = { value = 0.062, ci95_low = 0.0619, ci95_high = 0.0621 }
 //!
@@ -40,7 +47,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
-use zeroslack_core::hysteresis::{AxisHysteresis, Backlash, MAX_PLAYS, PiModel};
+use zeroslack_core::hysteresis::{AxisHysteresis, Backlash, EnvelopePlay, MAX_PLAYS, PiModel};
 use zeroslack_core::params::CatheterParams;
 
 use crate::error::CliError;
@@ -107,16 +114,42 @@ pub struct AxisTable {
     pub backlash_rising_deg: f64,
     /// Lead of the tip while the command falls (deg).
     pub backlash_falling_deg: f64,
+    // The PI model's keys: all present, or all absent where `envelope` is given
+    // (`hysteresis` names the one missing).
     /// Zero offset `y0` (deg).
-    pub pi_offset_deg: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pi_offset_deg: Option<f64>,
     /// Weight of the linear term `w0`.
-    pub pi_linear: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pi_linear: Option<f64>,
     /// Play thresholds (deg), increasing.
-    pub pi_thresholds_deg: Vec<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pi_thresholds_deg: Option<Vec<f64>>,
     /// Play weights, one per threshold.
-    pub pi_weights: Vec<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pi_weights: Option<Vec<f64>>,
     /// Rate lag `c` (s).
-    pub pi_rate_lag_s: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pi_rate_lag_s: Option<f64>,
+    /// The envelope play, where calibration selected it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub envelope: Option<EnvelopeTable>,
+}
+
+/// An envelope play in the file (angles in degrees).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvelopeTable {
+    /// Zero offset `y0` (deg).
+    pub offset_deg: f64,
+    /// Gain of the loop's centre line.
+    pub gain: f64,
+    /// Half-width `r` at zero command (deg).
+    pub half_width_deg: f64,
+    /// Growth `k` of the half-width per unit command (dimensionless).
+    pub width_per_deg: f64,
+    /// Rate lag `c` (s).
+    pub rate_lag_s: f64,
 }
 
 /// An identified value and its 95 % confidence interval.
@@ -151,50 +184,108 @@ fn tendons(key: &str, v: &[f64]) -> Result<[f64; TENDONS], String> {
 
 impl AxisTable {
     fn hysteresis(&self, axis: &str) -> Result<AxisHysteresis, String> {
-        let n = self.pi_thresholds_deg.len();
-        if n > MAX_PLAYS {
-            return Err(format!(
-                "key `{axis}.pi_thresholds_deg` has {n} entries, at most {MAX_PLAYS} are carried"
-            ));
-        }
-        if self.pi_weights.len() != n {
-            return Err(format!(
-                "key `{axis}.pi_weights` has {} entries, `{axis}.pi_thresholds_deg` has {n}",
-                self.pi_weights.len()
-            ));
-        }
-        let mut m = PiModel::identity();
-        m.offset_rad = self.pi_offset_deg.to_radians();
-        m.linear = self.pi_linear;
-        m.rate_lag_s = self.pi_rate_lag_s;
-        m.count = n as u8;
-        for (dst, src) in m.thresholds_rad.iter_mut().zip(&self.pi_thresholds_deg) {
-            *dst = src.to_radians();
-        }
-        for (dst, src) in m.weights.iter_mut().zip(&self.pi_weights) {
-            *dst = *src;
-        }
+        let p = self;
+        let present = [
+            ("pi_offset_deg", p.pi_offset_deg.is_some()),
+            ("pi_linear", p.pi_linear.is_some()),
+            ("pi_thresholds_deg", p.pi_thresholds_deg.is_some()),
+            ("pi_weights", p.pi_weights.is_some()),
+            ("pi_rate_lag_s", p.pi_rate_lag_s.is_some()),
+        ];
+        let model = match (
+            p.pi_offset_deg,
+            p.pi_linear,
+            &p.pi_thresholds_deg,
+            &p.pi_weights,
+            p.pi_rate_lag_s,
+        ) {
+            (Some(offset), Some(linear), Some(thresholds), Some(weights), Some(lag)) => Some(
+                Self::pi_model(axis, offset, linear, thresholds, weights, lag)?,
+            ),
+            _ if self.envelope.is_some() && present.iter().all(|(_, p)| !p) => None,
+            _ => {
+                let missing = present
+                    .iter()
+                    .find(|(_, p)| !p)
+                    .map_or("pi_linear", |(k, _)| *k);
+                return Err(format!(
+                    "missing key `{axis}.{missing}` (or give `[{axis}.envelope]` without the pi_ keys)"
+                ));
+            }
+        };
         let h = AxisHysteresis {
             backlash: Some(Backlash {
                 rising_rad: self.backlash_rising_deg.to_radians(),
                 falling_rad: self.backlash_falling_deg.to_radians(),
             }),
-            model: Some(m),
+            model,
+            envelope: self.envelope.map(|e| EnvelopePlay {
+                offset_rad: e.offset_deg.to_radians(),
+                gain: e.gain,
+                half_width_rad: e.half_width_deg.to_radians(),
+                width_per_rad: e.width_per_deg,
+                rate_lag_s: e.rate_lag_s,
+            }),
         };
         h.validate().map_err(|e| format!("[{axis}]: {e}"))?;
         Ok(h)
     }
 
+    fn pi_model(
+        axis: &str,
+        offset_deg: f64,
+        linear: f64,
+        thresholds_deg: &[f64],
+        weights: &[f64],
+        rate_lag_s: f64,
+    ) -> Result<PiModel, String> {
+        let n = thresholds_deg.len();
+        if n > MAX_PLAYS {
+            return Err(format!(
+                "key `{axis}.pi_thresholds_deg` has {n} entries, at most {MAX_PLAYS} are carried"
+            ));
+        }
+        if weights.len() != n {
+            return Err(format!(
+                "key `{axis}.pi_weights` has {} entries, `{axis}.pi_thresholds_deg` has {n}",
+                weights.len()
+            ));
+        }
+        let mut m = PiModel::identity();
+        m.offset_rad = offset_deg.to_radians();
+        m.linear = linear;
+        m.rate_lag_s = rate_lag_s;
+        m.count = n as u8;
+        for (dst, src) in m.thresholds_rad.iter_mut().zip(thresholds_deg) {
+            *dst = src.to_radians();
+        }
+        for (dst, src) in m.weights.iter_mut().zip(weights) {
+            *dst = *src;
+        }
+        Ok(m)
+    }
+
     fn from_hysteresis(h: &AxisHysteresis) -> Option<Self> {
-        let (b, m) = (h.backlash?, h.model?);
+        let b = h.backlash?;
+        if h.model.is_none() && h.envelope.is_none() {
+            return None;
+        }
+        let m = h.model;
         Some(Self {
             backlash_rising_deg: b.rising_rad.to_degrees(),
             backlash_falling_deg: b.falling_rad.to_degrees(),
-            pi_offset_deg: m.offset_rad.to_degrees(),
-            pi_linear: m.linear,
-            pi_thresholds_deg: m.plays().map(|(r, _)| r.to_degrees()).collect(),
-            pi_weights: m.plays().map(|(_, w)| w).collect(),
-            pi_rate_lag_s: m.rate_lag_s,
+            pi_offset_deg: m.map(|m| m.offset_rad.to_degrees()),
+            pi_linear: m.map(|m| m.linear),
+            pi_thresholds_deg: m.map(|m| m.plays().map(|(r, _)| r.to_degrees()).collect()),
+            pi_weights: m.map(|m| m.plays().map(|(_, w)| w).collect()),
+            pi_rate_lag_s: m.map(|m| m.rate_lag_s),
+            envelope: h.envelope.map(|e| EnvelopeTable {
+                offset_deg: e.offset_rad.to_degrees(),
+                gain: e.gain,
+                half_width_deg: e.half_width_rad.to_degrees(),
+                width_per_deg: e.width_per_rad,
+                rate_lag_s: e.rate_lag_s,
+            }),
         })
     }
 }
@@ -411,6 +502,7 @@ mod tests {
                 falling_rad: 0.06,
             }),
             model: Some(m),
+            envelope: None,
         };
         let mut report = FitReport::default();
         report.identified.insert(

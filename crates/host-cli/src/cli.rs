@@ -319,7 +319,7 @@ impl CompensatorArgs {
     /// Whether `cal` holds fitted hysteresis models for both axes; `--compensator fitted`
     /// without them is an input error (exit code 2) naming the flag.
     pub fn fitted_models(&self, cal: &zeroslack_core::CatheterParams<4>) -> Result<bool, CliError> {
-        let fitted = cal.hysteresis.iter().all(|h| h.model.is_some());
+        let fitted = cal.hysteresis.iter().all(|h| h.has_fitted_model());
         if self.compensator == Some(CompensatorKind::Fitted) && !fitted {
             return Err(CliError::input(
                 "--compensator fitted: the calibration holds no fitted hysteresis model for both axes (give --calibration FILE written by zeroslack calibrate)",

@@ -196,7 +196,7 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
         loaded
             .hysteresis
             .iter()
-            .all(|h| h.model.is_some() && h.backlash.is_some())
+            .all(|h| (h.model.is_some() || h.envelope.is_some()) && h.backlash.is_some())
     );
     let file: toml::Table = toml::from_str(&text).unwrap();
     let identified = file["identified"].as_table().unwrap();

@@ -51,6 +51,7 @@
 //! residuals. The intervals treat the tracker samples as independent, so they are optimistic
 //! where the residual is correlated in time.
 
+pub mod envelope_fit;
 pub mod identify;
 pub mod nnls;
 pub mod pi_fit;
@@ -59,11 +60,12 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use zeroslack_core::geometry::Axis;
-use zeroslack_core::hysteresis::{AxisHysteresis, PiModel};
+use zeroslack_core::hysteresis::{AxisHysteresis, EnvelopePlay, PiModel};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{BoardState, DriveMode, HostMsg};
 use zeroslack_core::trajectory::{Sinusoid, Trajectory, TrajectoryError};
 
+use self::envelope_fit::EnvelopeFit;
 use self::identify::{
     AxisFit, fit_axis, rotated, rotation_error, section_length, stiffness_for_gain,
 };
@@ -201,6 +203,9 @@ pub struct Iteration {
     pub rl: AxisFit,
     /// Hysteresis models fitted to the AP and RL runs.
     pub models: [PiFit; 2],
+    /// Envelope plays fitted to the AP and RL runs, where they predict the held-out runs
+    /// better than the PI models (the gain and the compensator then come from them).
+    pub envelopes: [Option<EnvelopeFit>; 2],
     /// Mean angle error of all runs (rad), as in Table 1.
     pub angle_mae: f64,
     /// The next `Kb` (N m^2).
@@ -217,7 +222,7 @@ impl Iteration {
     /// The printed line.
     pub fn line(&self) -> String {
         format!(
-            "iter {}: static gain ap {:.4} rl {:.4}, in-phase {:.4} {:.4} (plays {} {}, rate lag {:.3} {:.3} s, held-out RMS {:.2} {:.2} deg)  coupling ap->rl {:+.4} rl->ap {:+.4}  Kb [{:.4e}, {:.4e}] N m^2  l0 {:.2} mm  rotation {:+.3} deg  angle MAE {:.2} deg  -> Kb [{:.4e}, {:.4e}] l0 {:.2} mm rotation {:+.3} deg (change {:.2} %)",
+            "iter {}: static gain ap {:.4} rl {:.4}, in-phase {:.4} {:.4} (plays {} {}, rate lag {:.3} {:.3} s, held-out RMS {:.2} {:.2} deg; envelope play {} {})  coupling ap->rl {:+.4} rl->ap {:+.4}  Kb [{:.4e}, {:.4e}] N m^2  l0 {:.2} mm  rotation {:+.3} deg  angle MAE {:.2} deg  -> Kb [{:.4e}, {:.4e}] l0 {:.2} mm rotation {:+.3} deg (change {:.2} %)",
             self.index,
             self.models[0].model.static_gain(),
             self.models[1].model.static_gain(),
@@ -229,6 +234,8 @@ impl Iteration {
             self.models[1].model.rate_lag_s,
             self.models[0].heldout_rms.to_degrees(),
             self.models[1].heldout_rms.to_degrees(),
+            envelope_text(self.envelopes[0].as_ref()),
+            envelope_text(self.envelopes[1].as_ref()),
             self.ap.coupling,
             self.rl.coupling,
             self.kb[0],
@@ -243,6 +250,22 @@ impl Iteration {
             100.0 * self.change
         )
     }
+}
+
+/// An envelope play for the iteration line: gain, half-width, growth, held-out RMS.
+fn envelope_text(e: Option<&EnvelopeFit>) -> String {
+    e.map_or_else(
+        || "not selected".to_owned(),
+        |e| {
+            format!(
+                "[g {:.4} r {:.2} deg k {:.3} held-out {:.2} deg]",
+                e.model.gain,
+                e.model.half_width_rad.to_degrees(),
+                e.model.width_per_rad,
+                e.heldout_rms.to_degrees()
+            )
+        },
+    )
 }
 
 /// What the calibration found.
@@ -415,7 +438,7 @@ pub fn calibrate<T: Transport>(
         prepare(board, &params, DriveMode::ZeroSlack)?;
         let mut errors = Vec::new();
         let mut tracker = Vec::new();
-        let mut per_axis: Vec<(AxisFit, PiFit, Vec<AxisRun>)> = Vec::with_capacity(2);
+        let mut per_axis = Vec::with_capacity(2);
         for axis in [Axis::Ap, Axis::Rl] {
             let label = crate::experiment::axis_label(axis);
             let fit_error = |reason: String| CalibrateError::Fit {
@@ -448,10 +471,16 @@ pub fn calibrate<T: Transport>(
             let model = select_and_fit(&runs, r_max).ok_or_else(|| {
                 fit_error("too few tracker samples for the hysteresis model".to_owned())
             })?;
-            per_axis.push((coupling, model, runs));
+            let envelope = envelope_fit::fit(&runs, 0.5 * r_max).filter(|e| {
+                bic(e.rms, 5, model.samples) < bic(model.rms, pi_parameters(&model), model.samples)
+            });
+            per_axis.push((coupling, model, envelope, runs));
         }
-        let [(ap, ap_model, ap_runs), (rl, rl_model, rl_runs)]: [(AxisFit, PiFit, Vec<AxisRun>);
-            2] = per_axis.try_into().map_err(|_| CalibrateError::Fit {
+        type PerAxis = (AxisFit, PiFit, Option<EnvelopeFit>, Vec<AxisRun>);
+        let [
+            (ap, ap_model, ap_env, ap_runs),
+            (rl, rl_model, rl_env, rl_runs),
+        ]: [PerAxis; 2] = per_axis.try_into().map_err(|_| CalibrateError::Fit {
             iteration,
             axis: "ap",
             reason: "missing axis".to_owned(),
@@ -462,8 +491,12 @@ pub fn calibrate<T: Transport>(
             reason: "no usable tracker position for the section length".to_owned(),
         })?;
         let mut next_kb = params.kb;
-        for (axis, (kb, fit)) in next_kb.iter_mut().zip([&ap_model, &rl_model]).enumerate() {
-            let gain = fit.model.static_gain();
+        for (axis, (kb, (fit, env))) in next_kb
+            .iter_mut()
+            .zip([(&ap_model, &ap_env), (&rl_model, &rl_env)])
+            .enumerate()
+        {
+            let (gain, _) = axis_gain(fit, env.as_ref());
             let found = stiffness_for_gain(&params, axis, gain, next_l0.0).ok_or_else(|| {
                 CalibrateError::Fit {
                     iteration,
@@ -494,6 +527,7 @@ pub fn calibrate<T: Transport>(
             ap,
             rl,
             models: [ap_model, rl_model],
+            envelopes: [ap_env, rl_env],
             angle_mae,
             next_kb,
             next_l0,
@@ -503,8 +537,8 @@ pub fn calibrate<T: Transport>(
         on_iteration(&it);
         iterations.push(it);
         let hysteresis = [
-            measured_hysteresis(&ap_model, &ap_runs),
-            measured_hysteresis(&rl_model, &rl_runs),
+            measured_hysteresis(&ap_model, ap_env.as_ref(), &ap_runs),
+            measured_hysteresis(&rl_model, rl_env.as_ref(), &rl_runs),
         ];
         params = rotated(initial, &params, next_rotation);
         params.kb = next_kb;
@@ -526,20 +560,64 @@ pub fn calibrate<T: Transport>(
     })
 }
 
-/// The hysteresis of an axis as the file stores it: the fitted model with its weights and
-/// lag divided by its static gain (the update removes the gain), and the backlash measured
-/// with that gain.
-fn measured_hysteresis(fit: &PiFit, runs: &[AxisRun]) -> AxisHysteresis {
-    let g = fit.model.static_gain();
-    let mut m: PiModel = fit.model;
-    m.linear /= g;
-    for w in m.weights.iter_mut() {
-        *w /= g;
+/// The Bayesian information criterion `n ln(rms^2) + p ln(n)` of a fit of `p` parameters
+/// to `n` samples with residual `rms`: the smaller wins.
+fn bic(rms: f64, p: usize, n: usize) -> f64 {
+    let n = n.max(1) as f64;
+    n * (rms * rms).max(f64::MIN_POSITIVE).ln() + p as f64 * n.ln()
+}
+
+/// The PI model's parameter count: `w0`, the play weights, the lag and the offset.
+fn pi_parameters(fit: &PiFit) -> usize {
+    3 + usize::from(fit.model.count)
+}
+
+/// The gain of an axis and its standard error: the envelope play's centre line where one
+/// was selected, else the PI model's static gain.
+pub fn axis_gain(fit: &PiFit, envelope: Option<&EnvelopeFit>) -> (f64, f64) {
+    match envelope {
+        Some(e) => (e.model.gain, e.gain_se),
+        None => (fit.model.static_gain(), fit.gain_se),
     }
-    m.rate_lag_s /= g;
+}
+
+/// The hysteresis of an axis as the file stores it, in the commands of the updated guess:
+/// the update removes the gain `g`, so a command `x` of the runs is `x' = g x` of the update,
+/// and a model `y = y0 + w F_r[x] - c v` becomes `y0 + (w / g) F_{g r}[x'] - (c / g) v'`
+/// (the envelope play: gain 1, half-width `g r`, the same growth `k`). The backlash is
+/// measured with that gain.
+fn measured_hysteresis(
+    fit: &PiFit,
+    envelope: Option<&EnvelopeFit>,
+    runs: &[AxisRun],
+) -> AxisHysteresis {
+    let (g, _) = axis_gain(fit, envelope);
+    let offset = envelope.map_or(fit.model.offset_rad, |e| e.model.offset_rad);
+    let mut m: PiModel = fit.model;
+    let pi_gain = m.static_gain();
+    m.linear /= pi_gain;
+    for w in m.weights.iter_mut() {
+        *w /= pi_gain;
+    }
+    for r in m.thresholds_rad.iter_mut() {
+        *r *= pi_gain;
+    }
+    m.rate_lag_s /= pi_gain;
+    let envelope = envelope.map(|e| EnvelopePlay {
+        gain: 1.0,
+        half_width_rad: e.model.half_width_rad * g,
+        rate_lag_s: e.model.rate_lag_s / g,
+        ..e.model
+    });
     AxisHysteresis {
-        backlash: backlash(runs, fit.model.offset_rad, g),
-        model: m.validate().is_ok().then_some(m),
+        backlash: backlash(runs, offset, g),
+        // The selected model only: both do not fit in one calibration frame.
+        model: m
+            .validate()
+            .is_ok()
+            .then_some(m)
+            .filter(|_| envelope.is_none()),
+        envelope: envelope.filter(|e| e.validate().is_ok()),
     }
 }
 
@@ -570,23 +648,28 @@ pub fn fit_report(initial: CatheterParams<4>, outcome: &Outcome) -> FitReport {
     let mut ran = rotated(&initial, &initial, it.rotation);
     ran.kb = it.kb;
     ran.l0 = it.l0;
-    for (axis, (key, fit)) in [("kb_x_nm2", &it.models[0]), ("kb_y_nm2", &it.models[1])]
-        .into_iter()
-        .enumerate()
+    for (axis, (key, (fit, env))) in [
+        ("kb_x_nm2", (&it.models[0], &it.envelopes[0])),
+        ("kb_y_nm2", (&it.models[1], &it.envelopes[1])),
+    ]
+    .into_iter()
+    .enumerate()
     {
-        let g = fit.model.static_gain();
+        let (g, gain_se) = axis_gain(fit, env.as_ref());
         let at = |gain: f64| stiffness_for_gain(&ran, axis, gain, l0).unwrap_or(f64::NAN);
         let kb = it.next_kb.get(axis).copied().unwrap_or(f64::NAN);
-        est(key, kb, at(g + z * fit.gain_se), at(g - z * fit.gain_se));
+        est(key, kb, at(g + z * gain_se), at(g - z * gain_se));
         let name = if axis == 0 { "ap" } else { "rl" };
         est(
             &format!("{name}_static_gain"),
             g,
-            g - z * fit.gain_se,
-            g + z * fit.gain_se,
+            g - z * gain_se,
+            g + z * gain_se,
         );
-        let y0 = fit.model.offset_rad.to_degrees();
-        let se = fit.offset_se.to_degrees();
+        let (y0, se) = env.map_or((fit.model.offset_rad, fit.offset_se), |e| {
+            (e.model.offset_rad, e.offset_se)
+        });
+        let (y0, se) = (y0.to_degrees(), se.to_degrees());
         est(
             &format!("{name}_zero_offset_deg"),
             y0,
@@ -594,7 +677,9 @@ pub fn fit_report(initial: CatheterParams<4>, outcome: &Outcome) -> FitReport {
             y0 + z * se,
         );
     }
-    let g = 0.5 * (it.models[0].model.static_gain() + it.models[1].model.static_gain());
+    let g = 0.5
+        * (axis_gain(&it.models[0], it.envelopes[0].as_ref()).0
+            + axis_gain(&it.models[1], it.envelopes[1].as_ref()).0);
     let rot_se = 0.5 * it.ap.coupling_se.hypot(it.rl.coupling_se) / g.max(1e-9);
     let rot = it.next_rotation.to_degrees();
     est(
@@ -610,6 +695,16 @@ pub fn fit_report(initial: CatheterParams<4>, outcome: &Outcome) -> FitReport {
         sym - z * rot_se * g,
         sym + z * rot_se * g,
     );
+    for (name, env) in [("ap", &it.envelopes[0]), ("rl", &it.envelopes[1])] {
+        if let Some(e) = env {
+            r.residuals
+                .insert(format!("{name}_envelope_deg"), e.rms.to_degrees());
+            r.residuals.insert(
+                format!("{name}_envelope_heldout_deg"),
+                e.heldout_rms.to_degrees(),
+            );
+        }
+    }
     for (name, fit) in [("ap", &it.models[0]), ("rl", &it.models[1])] {
         r.residuals
             .insert(format!("{name}_hysteresis_deg"), fit.rms.to_degrees());

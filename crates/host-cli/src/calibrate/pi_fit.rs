@@ -115,7 +115,7 @@ fn rows(run: &AxisRun, s: &Structure) -> Vec<(Vec<f64>, f64)> {
 }
 
 /// The solution of `n` (unscaled) by NNLS on unit-scaled columns.
-fn solve(n: &Normal) -> Vec<f64> {
+pub(super) fn solve(n: &Normal) -> Vec<f64> {
     let d = n.scales();
     let mut scaled = n.clone();
     let k = n.k();
