@@ -19,8 +19,13 @@
 //! - the symmetric cross-coupling is reported (the residual slope into the other axis);
 //! - the zero offsets `y0` per axis (the measured angle at zero command), as the offsets of
 //!   the hysteresis models;
-//! - the hysteresis per axis: a Prandtl-Ishlinskii model ([`pi_fit`]) and the backlash per
-//!   direction.
+//! - the hysteresis per axis: a Prandtl-Ishlinskii model ([`pi_fit`]), an envelope play
+//!   ([`envelope_fit`], a play whose half-width `r + k |x|` grows with the angle, as the
+//!   sheath's capstan friction grows with the tension that holds it), and the backlash per
+//!   direction. The model of the smaller Bayesian information criterion
+//!   `n ln(rms^2) + p ln(n)` is kept (only one fits in the calibration frame); where it is the
+//!   envelope play, the gain of the update is its centre line `g` (the mean of the slopes
+//!   while `|x|` grows and shrinks), not biased by the loop.
 //!
 //! The tension bounds, spool ratio, stroke and force limit are held.
 //!
