@@ -51,7 +51,7 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
         (
             0,
             HostMsg::hello(SESSION),
-            "0101011503e0d6d8f2d6baa3f29901f8acd191013b0b2cbb00",
+            "010101150491fee191f2bacdfdf201f8acd191010b611a2a00",
         ),
         (1, HostMsg::Engage, "02010601b383848900"),
         (
@@ -119,7 +119,7 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
         (
             8,
             HostMsg::load_calibration(&calibration_with_hysteresis()).unwrap(),
-            "02083c08b81e85eb51b8ae3f2d431cebe2362a3f2d431cebe2362a3f04613255302aa9533f406798d9e6aff53b613255302aa953bf704d3223ed4310bc04010101010101011a613255302aa9533f406798d9e6af053c613255302aa953bf04010101010103f03f010101010103f03f010101010103f03f010101010104f03f0401010101049cb84001010101049cb84001010101049cb84001010101049cb840010101010103e03f0101010101033e4001010101010b08407b14ae47e17ab43f01010101013d24408744e74a18570640019a9999999999b93f9a9999999999a93f017b14ae47e17a843f333333333333d33f9a9999999999a93f9a9999999999b93f01010101010101010101010101010101010101010101010101010101010101119a9999999999d93f333333333333d33f010101010101010101010101010101010101010101010101010101010101010a027b14ae47e17a943f010a839394d209ec6c799400",
+            "02083c08b81e85eb51b8ae3f2d431cebe2362a3f2d431cebe2362a3f04613255302aa9533f406798d9e6aff53b613255302aa953bf704d3223ed4310bc04010101010101011a613255302aa9533f406798d9e6af053c613255302aa953bf04010101010103f03f010101010103f03f010101010103f03f010101010104f03f0401010101049cb84001010101049cb84001010101049cb84001010101049cb840010101010103e03f0101010101033e4001010101010b08407b14ae47e17ab43f01010101013d24408744e74a18570640019a9999999999b93f9a9999999999a93f017b14ae47e17a843f333333333333d33f9a9999999999a93f9a9999999999b93f01010101010101010101010101010101010101010101010101010101010101119a9999999999d93f333333333333d33f010101010101010101010101010101010101010101010101010101010101010a027b14ae47e17a943f0101010a96f7afc5020eec40bd00",
         ),
         (9, HostMsg::Release, "0209060b153b426700"),
     ]
@@ -141,6 +141,7 @@ fn calibration_with_hysteresis() -> CatheterParams<4> {
             falling_rad: 0.05,
         }),
         model: Some(m),
+        envelope: None,
     };
     p
 }
@@ -156,7 +157,7 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
                 tendons: 4,
                 tick_hz: 1000,
             },
-            "0101011803e0d6d8f2d6baa3f29901f8acd1910104e8076b22990900",
+            "010101180491fee191f2bacdfdf201f8acd1910104e807ded15a7d00",
         ),
         (1, BoardMsg::Ack { seq: 1 }, "0201070101aeb9e4f700"),
         (
@@ -206,9 +207,13 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
                 fault: None,
                 catheter_attached: true,
                 catheter_id: Some(2),
+                pacing: Pacing {
+                    late_ticks: 7,
+                    max_lag_us: 12_345,
+                },
             }),
             "02050e03068827046f12833a6f1203bb010101066f12033a040103803f01010240010340400104804004\
-             010340400103c04001031041010a4041030a010203040508010102b37a796f00",
+             010340400103c04001031041010a4041030a01020304050b01010207b960fca3aab900",
         ),
         (
             6,
@@ -228,8 +233,8 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
 fn schema_hash_and_version_are_pinned() {
     // Changing any message changes the hash. When this fails on purpose: bump
     // PROTOCOL_VERSION, pin the new hash here and regenerate the golden frames.
-    assert_eq!(SCHEMA_HASH, 0x99e4_8dd5_6e56_2b60);
-    assert_eq!(PROTOCOL_VERSION, 3);
+    assert_eq!(SCHEMA_HASH, 0xf2fb_35d7_2238_7f11);
+    assert_eq!(PROTOCOL_VERSION, 4);
     assert_eq!(MAX_FRAME, 507);
 }
 
@@ -622,6 +627,10 @@ fn every_board_msg() -> Vec<BoardMsg> {
             fault: Some(fault),
             catheter_attached: false,
             catheter_id: None,
+            pacing: Pacing {
+                late_ticks: u32::MAX,
+                max_lag_us: u32::MAX,
+            },
         }));
     }
     for (i, state) in BoardState::ALL.into_iter().enumerate() {

@@ -5,8 +5,8 @@ CRC-32 and a plain COBS encoder: nothing from the Rust crate. Run `python3 FILE`
 the printed hex with the test's pinned strings. H is SCHEMA_HASH (pinned in the test too).
 """
 import struct, zlib
-H = 0x99e48dd56e562b60
-VERSION = 3
+H = 0xf2fb35d722387f11
+VERSION = 4
 def v(n):
     out = bytearray()
     while True:
@@ -41,7 +41,8 @@ CAL = (f64(0.060) + f64(2e-4) + f64(2e-4) + tendons(DX) + tendons(DY) + tendons(
        + tendons([6.3e3] * 4) + f64(0.5) + f64(30.0) + f64(3.0) + f64(0.080) + f64(10.0)
        + f64(math.radians(160.0))
        + b'\x01' + f64(0.1) + f64(0.05) + b'\x01' + PI_AP   # AP: backlash, model
-       + b'\x00' + b'\x00')                                # RL: nothing measured
+       + b'\x00'                                          # AP: no envelope play
+       + b'\x00' + b'\x00' + b'\x00')                     # RL: nothing measured
 host = [
  (0, b'\x00' + v(VERSION) + v(H) + v(0x12345678)),
  (1, b'\x01'),
@@ -70,7 +71,9 @@ board = [
    + v(4) + b''.join(f32(x) for x in [3.0, 6.0, 9.0, 12.0])
    + v(3) + v(10) + v(1) + v(2) + v(3) + v(4) + v(5) + b'\x00'
    # catheter attached, id Some(2)
-   + b'\x01' + b'\x01' + v(2)),
+   + b'\x01' + b'\x01' + v(2)
+   # pacing: 7 late ticks, worst lag 12345 us
+   + v(7) + v(12345)),
  # StateChanged releasing (10) -> released (11).
  (6, b'\x05' + v(77) + b'\x00' + b'\x0a' + b'\x0b'),
 ]
