@@ -17,7 +17,7 @@ use std::sync::{Condvar, Mutex, PoisonError};
 use std::time::Duration;
 
 use clap::{CommandFactory, ValueEnum};
-use host_cli::cli::{Cli, CompensatorKind, DriveArg, ExperimentArgs};
+use host_cli::cli::{Cli, CompensatorKind, DriveArg, ExperimentArgs, TelemetryFieldsArg};
 use host_cli::error::{CliError, EXIT_INPUT};
 use host_cli::experiment::{ExperimentReport, RunError, TRIALS};
 use host_cli::log::records::axis_name;
@@ -155,25 +155,59 @@ fn read_drive(name: &str) -> PyResult<DriveArg> {
 
 /// `trials`: an integer (anything with `__index__`, not a bool) in [`TRIALS`].
 fn read_trials(value: &Bound<'_, PyAny>) -> PyResult<u32> {
-    let refuse = || {
-        PyValueError::new_err(format!(
-            "trials = {}: must be from {} to {}",
-            value
-                .repr()
-                .map_or_else(|_| "?".to_owned(), |r| r.to_string()),
-            TRIALS.start(),
-            TRIALS.end()
-        ))
-    };
+    let n = read_index("trials", value)?;
+    n.extract::<i128>()
+        .ok()
+        .and_then(|wide| u32::try_from(wide).ok())
+        .filter(|n| TRIALS.contains(n))
+        .ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "trials = {}: must be from {} to {}",
+                repr(&n),
+                TRIALS.start(),
+                TRIALS.end()
+            ))
+        })
+}
+
+/// The integer argument `name` (anything with `__index__`, not a bool) as an `N`; a value
+/// outside `N`'s range is refused naming it (the option's own range is checked with the
+/// other options).
+fn read_int<N: TryFrom<i128>>(name: &str, value: &Bound<'_, PyAny>) -> PyResult<N> {
+    let n = read_index(name, value)?;
+    n.extract::<i128>()
+        .ok()
+        .and_then(|wide| N::try_from(wide).ok())
+        .ok_or_else(|| PyValueError::new_err(format!("{name} = {}: out of range", repr(&n))))
+}
+
+/// `value` through `operator.index` (an int, or anything with `__index__`), refusing a bool.
+fn read_index<'py>(name: &str, value: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
     if value.is_instance_of::<PyBool>() {
-        return Err(PyTypeError::new_err("trials: expected an int, got bool"));
+        return Err(PyTypeError::new_err(format!(
+            "{name}: expected an int, got bool"
+        )));
     }
     let index = value.py().import("operator")?.getattr("index")?;
-    let n = index.call1((value,)).map_err(|_| {
-        PyTypeError::new_err(format!("trials: expected an int, got {}", type_name(value)))
-    })?;
-    let n: i128 = n.extract().map_err(|_| refuse())?;
-    u32::try_from(n).map_err(|_| refuse())
+    index.call1((value,)).map_err(|_| {
+        PyTypeError::new_err(format!("{name}: expected an int, got {}", type_name(value)))
+    })
+}
+
+/// `repr(value)`, or `?` when Python cannot give one.
+fn repr(value: &Bound<'_, PyAny>) -> String {
+    value
+        .repr()
+        .map_or_else(|_| "?".to_owned(), |r| r.to_string())
+}
+
+/// `telemetry_fields`: `"all"` or `"angles"`.
+fn read_telemetry_fields(name: &str) -> PyResult<TelemetryFieldsArg> {
+    TelemetryFieldsArg::from_str(name, true).map_err(|_| {
+        PyValueError::new_err(format!(
+            "telemetry_fields = '{name}': not one of 'all', 'angles'"
+        ))
+    })
 }
 
 /// `path` as text: `tracker` is a `HOST:PORT` or a device path.
@@ -225,6 +259,11 @@ impl Done {
 /// of them, in the order to run. ``compensator`` (default ``"directional"``, the paper's) and
 /// ``comp_width_deg``, ``comp_deadband_deg``, ``comp_ramp_s`` set the compensated runs.
 /// ``drive`` is ``"zero-slack"`` (the paper's) or ``"knob"`` (the conventional drive).
+/// ``telemetry_every`` (board ticks between telemetry frames), ``telemetry_fields``
+/// (``"all"`` or ``"angles"``), ``point_every`` (ticks between trajectory points, which the
+/// board interpolates) and ``lead_ticks`` size the link for a slow board or UART. ``live``
+/// (``"IP:PORT"``) also serves the run to Foxglove over its WebSocket protocol, in a build
+/// with the live view.
 /// The log is written to ``out`` only (no other file or folder is created); ``json`` also
 /// writes the result there as JSON.
 ///
@@ -243,12 +282,15 @@ impl Done {
         *, connect = None, serial = None, plant = None, calibration = None,
         ignore_catheter_id = None, tracker = None, amplitude_deg = None, period_s = None, cycles = None, trials = None, axes = None,
         ease_s = None, compensator = None, comp_width_deg = None, comp_deadband_deg = None,
-        comp_ramp_s = None, drive = None, out, json = None, no_progress = None, board = None
+        comp_ramp_s = None, drive = None, telemetry_every = None, telemetry_fields = None,
+        point_every = None, lead_ticks = None, out, live = None, json = None, no_progress = None,
+        board = None
     ),
     text_signature = "(*, connect=None, serial=None, plant=None, calibration=None, \
         ignore_catheter_id=False, tracker=None, amplitude_deg=60.0, period_s=8.0, cycles=2.0, trials=3, \
         axes=('ap', 'rl'), ease_s=2.0, compensator=None, comp_width_deg=None, \
-        comp_deadband_deg=0.5, comp_ramp_s=0.0, drive='zero-slack', out, json=None, \
+        comp_deadband_deg=0.5, comp_ramp_s=0.0, drive='zero-slack', telemetry_every=1, \
+        telemetry_fields='all', point_every=1, lead_ticks=60, out, live=None, json=None, \
         no_progress=False, board=None)"
 )]
 #[allow(clippy::too_many_arguments)]
@@ -271,7 +313,12 @@ pub fn run_experiment<'py>(
     comp_deadband_deg: Option<f64>,
     comp_ramp_s: Option<f64>,
     drive: Option<String>,
+    telemetry_every: Option<Bound<'py, PyAny>>,
+    telemetry_fields: Option<String>,
+    point_every: Option<Bound<'py, PyAny>>,
+    lead_ticks: Option<Bound<'py, PyAny>>,
     out: PathBuf,
+    live: Option<String>,
     json: Option<PathBuf>,
     no_progress: Option<bool>,
     board: Option<Bound<'py, PySimulatedBoard>>,
@@ -324,7 +371,27 @@ pub fn run_experiment<'py>(
     if let Some(drive) = drive {
         args.drive = read_drive(&drive)?;
     }
+    let link = &mut args.link;
+    if let Some(n) = telemetry_every {
+        link.telemetry_every = read_int("telemetry_every", &n)?;
+    }
+    if let Some(name) = telemetry_fields {
+        link.telemetry_fields = read_telemetry_fields(&name)?;
+    }
+    if let Some(n) = point_every {
+        link.point_every = read_int("point_every", &n)?;
+    }
+    if let Some(n) = lead_ticks {
+        link.lead_ticks = read_int("lead_ticks", &n)?;
+    }
     args.out = Some(out);
+    if let Some(addr) = live {
+        args.live.live = Some(addr.parse().map_err(|_| {
+            PyValueError::new_err(format!(
+                "live = {addr}: not IP:PORT (such as 127.0.0.1:8765)"
+            ))
+        })?);
+    }
     args.json = json.or(args.json.take());
     if let Some(no_progress) = no_progress {
         args.no_progress = no_progress;

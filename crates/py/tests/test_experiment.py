@@ -90,7 +90,7 @@ def _python_default(cli_default: str | list[str] | None, name: str) -> object:
         return tuple(cli_default)
     if cli_default in ("true", "false"):
         return cli_default == "true"
-    if name == "trials":
+    if name in ("trials", "telemetry_every", "point_every", "lead_ticks"):
         return int(cli_default)
     if name == "axes":
         return tuple(cli_default.split(","))

@@ -110,24 +110,33 @@ fn checked(args: &ExperimentArgs) -> Result<(CatheterParams<4>, Plan), RunError>
     if let Some(json) = &args.json {
         check_output("--json", json).map_err(|e| RunError::about("json", e))?;
     }
-    let mut log = args
-        .live
-        .serve(log)
-        .map_err(|e| RunError::about("live", e))?;
-    crate::log::provenance::record_session(&mut log, &args.board, &cal, board)
+    Ok((cal, plan))
+}
+
+/// Runs the checked experiment on the open `board` (see [`run_checked`]); `wall` is when
+/// the command started.
+fn run_opened<T: Transport>(
+    args: &ExperimentArgs,
+    cal: &CatheterParams<4>,
+    plan: &Plan,
+    board: &mut Board<T>,
+    show_progress: bool,
+    stop: &AtomicBool,
+    wall: Instant,
+) -> Result<ExperimentReport, RunError> {
+    let cal = *cal;
+    let out = args.out_path();
+    let log = LogWriter::create(&out).map_err(|e| {
         RunError::about(
             "out",
             CliError::input(format!("--out {}: {e}", out.display())),
         )
     })?;
-    let result = prepare_reporting(
-        board,
-        &cal,
-        plan.drive,
-        plan.telemetry_every_ticks,
-        plan.telemetry_fields,
-    )
-    .and_then(|()| {
+    let mut log = args
+        .live
+        .serve(log)
+        .map_err(|e| RunError::about("live", e))?;
+    crate::log::provenance::record_session(&mut log, &args.board, &cal, board)
         .map_err(CliError::failure)?;
     let bar = if show_progress {
         let bar = ProgressBar::new(plan.total_ticks(board.tick_hz()));
@@ -142,3 +151,135 @@ fn checked(args: &ExperimentArgs) -> Result<(CatheterParams<4>, Plan), RunError>
         None
     };
     let hz = f64::from(board.tick_hz());
+    let result = prepare_reporting(
+        board,
+        &cal,
+        plan.drive,
+        plan.telemetry_every_ticks,
+        plan.telemetry_fields,
+    )
+    .and_then(|()| {
+        run(
+            board,
+            plan,
+            &cal,
+            &mut log,
+            &mut |done, total| {
+                if let Some(b) = &bar {
+                    b.set_length(total);
+                    b.set_position(done);
+                    b.set_message(format!("{:.1} s", done as f64 / hz));
+                }
+            },
+            stop,
+        )
+    });
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    // The log is finished whatever happened, so it keeps what ran.
+    let summary = log.finish().map_err(CliError::failure)?;
+    let outcome = result.map_err(failure)?;
+    // Read after the log is finished: the request changes nothing the run measured.
+    let late = late_ticks(board);
+    let wall_s = wall.elapsed().as_secs_f64();
+    let mut json = serde_json::to_value(table_json(
+        &outcome.table,
+        outcome.simulated_s,
+        Some(wall_s),
+    ))
+    .map_err(CliError::failure)?;
+    if let Some(obj) = json.as_object_mut() {
+        obj.insert("log".to_owned(), summary.path.display().to_string().into());
+        obj.insert("log_bytes".to_owned(), summary.bytes.into());
+        let per_tick = summary.bytes as f64 / (outcome.ticks.max(1) as f64);
+        obj.insert("log_bytes_per_tick".to_owned(), per_tick.into());
+        obj.insert("board".to_owned(), board.transport().describe().into());
+        if let Some(st) = board.transport().tracker_stats() {
+            obj.insert("tracker".to_owned(), tracker_json(&st));
+        }
+        if let Some((n, worst_us)) = late {
+            obj.insert("board_late_ticks".to_owned(), n.into());
+            obj.insert(
+                "board_max_lag_ms".to_owned(),
+                (f64::from(worst_us) / 1e3).into(),
+            );
+        }
+    }
+    if let Some((n, worst_us)) = late.filter(|(n, _)| *n > 0) {
+        eprintln!(
+            "{}",
+            behind_warning(&board.transport().describe(), n, worst_us)
+        );
+    }
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&json).map_err(CliError::failure)?;
+        crate::output::write_bytes_atomic(path, format!("{text}\n").as_bytes()).map_err(|e| {
+            let e = CliError::input(format!("--json {}: cannot write: {e}", path.display()));
+            RunError::about("json", e)
+        })?;
+    }
+    let tracker_line = board
+        .transport()
+        .tracker_stats()
+        .map(|st| format!("{}\n", crate::board::tracker::describe_stats(&st)))
+        .unwrap_or_default();
+    let text = format!(
+        "{}\n{} runs on {}: {:.1} s of board time in {:.2} s of wall time\n{tracker_line}log: {} ({} bytes, {:.0} bytes per tick)\n",
+        format_table(&outcome.table),
+        outcome.table.runs.len(),
+        board.transport().describe(),
+        outcome.simulated_s,
+        wall_s,
+        summary.path.display(),
+        summary.bytes,
+        summary.bytes as f64 / (outcome.ticks.max(1) as f64),
+    );
+    Ok(ExperimentReport { json, text })
+}
+
+/// The board's late ticks and worst lag (us) since it started, when it answers.
+fn late_ticks<T: Transport>(board: &mut Board<T>) -> Option<(u32, u32)> {
+    board
+        .status()
+        .ok()
+        .map(|s| (s.pacing.late_ticks, s.pacing.max_lag_us))
+}
+
+/// The line the host prints on stderr after a run on a board that has fallen behind its
+/// clock: `late` ticks ran more than their bound late since it started, the worst by
+/// `worst_us`.
+pub fn behind_warning(board: &str, late: u32, worst_us: u32) -> String {
+    format!(
+        "zeroslack: warning: {board} fell behind its clock: {late} tick(s) ran more than their \
+         bound late since it started, the worst by {:.1} ms; its timing, and so the results of \
+         runs since then, are not those of a real-time board. Run it slower (firmware-sim \
+         --speed) or alone on the machine",
+        f64::from(worst_us) / 1e3
+    )
+}
+
+/// The tracker link's counters as the `tracker` object of `--json`.
+fn tracker_json(st: &zeroslack_core::protocol::TrackerStats) -> serde_json::Value {
+    let f = &st.frames;
+    serde_json::json!({
+        "samples": st.samples,
+        "lost": st.lost,
+        "refused": st.refused(),
+        "crc_errors": f.crc_errors,
+        "framing_errors": f.cobs_errors.wrapping_add(f.too_short).wrapping_add(f.oversize),
+        "not_a_sample": f.malformed,
+        "invalid": st.invalid,
+        "stale": st.stale,
+    })
+}
+
+/// Runs the experiment and returns its `--json` document (what `zeroslack.run_experiment`
+/// returns in Python).
+pub fn run_command(
+    args: &ExperimentArgs,
+    show_progress: bool,
+    stop: &AtomicBool,
+) -> Result<serde_json::Value, CliError> {
+    run_report(args, show_progress, stop).map(|r| r.json)
+}
