@@ -79,7 +79,15 @@ fn alone(r: &RunRecord, dir: &Path) -> serde_json::Value {
 /// The document without what depends on the host's clock.
 fn figures(mut v: serde_json::Value) -> serde_json::Value {
     let obj = v.as_object_mut().unwrap();
-    for k in ["wall_s", "log", "log_bytes", "log_bytes_per_tick", "board"] {
+    for k in [
+        "wall_s",
+        "log",
+        "log_bytes",
+        "log_bytes_per_tick",
+        "board",
+        "board_late_ticks",
+        "board_max_lag_ms",
+    ] {
         obj.remove(k);
     }
     v

@@ -22,8 +22,8 @@ use std::io;
 
 use zeroslack_core::protocol::reliable::{Outcome, SendError};
 use zeroslack_core::protocol::{
-    BoardMsg, BoardState, EventKind, FrameDecoder, GapCounter, HostMsg, NackReason, ReliableSender,
-    StatusReport, TRAJ_POINTS_MAX, Telemetry, TrajPoint,
+    BoardMsg, BoardState, EventKind, FrameDecoder, GapCounter, HostMsg, NackReason, Pacing,
+    ReliableSender, StatusReport, TRAJ_POINTS_MAX, Telemetry, TrajPoint,
 };
 
 use crate::ticks::TickExtender;
@@ -109,6 +109,8 @@ pub struct Board<T: Transport> {
     rx: Vec<u8>,
     outcomes: Vec<Outcome>,
     status: Option<StatusReport>,
+    /// The board's pacing counters in the latest status report heard.
+    pacing: Option<Pacing>,
     ticks: TickExtender,
     state: Option<BoardState>,
     /// What arrived and was not taken yet.
@@ -149,6 +151,7 @@ impl<T: Transport> Board<T> {
             rx: Vec::new(),
             outcomes: Vec::new(),
             status: None,
+            pacing: None,
             ticks: TickExtender::new(),
             state: None,
             inbox: Inbox::default(),
@@ -286,6 +289,7 @@ impl<T: Transport> Board<T> {
             BoardMsg::Status(s) => {
                 self.heard(s.tick, now_us);
                 self.state = Some(s.state);
+                self.pacing = Some(s.pacing);
                 self.status = Some(s);
             }
             BoardMsg::Telemetry(t) => {
@@ -408,6 +412,12 @@ impl<T: Transport> Board<T> {
             }
             self.pump()?;
         }
+    }
+
+    /// The board's pacing counters (ticks run late, worst lag) as of the latest status
+    /// report heard, if any was.
+    pub fn last_pacing(&self) -> Option<Pacing> {
+        self.pacing
     }
 
     /// Asks for and waits for the board's status. The report is an answer, not a reliable

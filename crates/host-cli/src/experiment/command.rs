@@ -6,6 +6,7 @@ use std::time::Instant;
 use indicatif::{ProgressBar, ProgressStyle};
 use zeroslack_core::CatheterParams;
 use zeroslack_core::compensate::CompensatorConfig;
+use zeroslack_core::protocol::Pacing;
 
 use super::{ExperimentError, Plan, RunError, prepare_reporting, run};
 use crate::board::{Board, Transport, open};
@@ -151,6 +152,7 @@ fn run_opened<T: Transport>(
         None
     };
     let hz = f64::from(board.tick_hz());
+    let pacing_before = board.last_pacing();
     let result = prepare_reporting(
         board,
         &cal,
@@ -181,7 +183,7 @@ fn run_opened<T: Transport>(
     let summary = log.finish().map_err(CliError::failure)?;
     let outcome = result.map_err(failure)?;
     // Read after the log is finished: the request changes nothing the run measured.
-    let late = late_ticks(board);
+    let late = late_ticks(board, pacing_before);
     let wall_s = wall.elapsed().as_secs_f64();
     let mut json = serde_json::to_value(table_json(
         &outcome.table,
@@ -238,22 +240,27 @@ fn run_opened<T: Transport>(
     Ok(ExperimentReport { json, text })
 }
 
-/// The board's late ticks and worst lag (us) since it started, when it answers.
-fn late_ticks<T: Transport>(board: &mut Board<T>) -> Option<(u32, u32)> {
-    board
-        .status()
-        .ok()
-        .map(|s| (s.pacing.late_ticks, s.pacing.max_lag_us))
+/// The ticks the board ran late during the run (its count now less the count in the last
+/// status heard before the run, or since it started when none was) and its worst lag (us)
+/// since it started, when it answers.
+fn late_ticks<T: Transport>(board: &mut Board<T>, before: Option<Pacing>) -> Option<(u32, u32)> {
+    let before = before.map_or(0, |p| p.late_ticks);
+    board.status().ok().map(|s| {
+        (
+            s.pacing.late_ticks.saturating_sub(before),
+            s.pacing.max_lag_us,
+        )
+    })
 }
 
-/// The line the host prints on stderr after a run on a board that has fallen behind its
-/// clock: `late` ticks ran more than their bound late since it started, the worst by
-/// `worst_us`.
+/// The line the host prints on stderr after a run on a board that fell behind its clock:
+/// `late` ticks of the run ran more than their bound late; `worst_us` is the worst lag since
+/// the board started.
 pub fn behind_warning(board: &str, late: u32, worst_us: u32) -> String {
     format!(
-        "zeroslack: warning: {board} fell behind its clock: {late} tick(s) ran more than their \
-         bound late since it started, the worst by {:.1} ms; its timing, and so the results of \
-         runs since then, are not those of a real-time board. Run it slower (firmware-sim \
+        "zeroslack: warning: {board} fell behind its clock: {late} tick(s) of this run ran more \
+         than their bound late (the worst lag since it started: {:.1} ms); its timing, and so \
+         this run's results, are not those of a real-time board. Run it slower (firmware-sim \
          --speed) or alone on the machine",
         f64::from(worst_us) / 1e3
     )
