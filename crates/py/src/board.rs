@@ -8,6 +8,7 @@
 //! with the GIL released.
 
 use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use host_cli::board::{Board, InProcess, Transport, open};
@@ -34,7 +35,9 @@ use crate::params::{AnyParams, PyCatheterParams};
 /// a time (a call from another thread waits).
 #[pyclass(module = "zeroslack", name = "SimulatedBoard", frozen)]
 pub struct PySimulatedBoard {
-    board: Mutex<Board<InProcess>>,
+    // Boxed: the simulator holds SIMD values aligned to 32 bytes, and a Python object's
+    // storage is aligned to 16 only.
+    board: Box<Mutex<Board<InProcess>>>,
 }
 
 impl PySimulatedBoard {
@@ -87,7 +90,7 @@ impl PySimulatedBoard {
                 None => cli_error(e),
             })?;
         Ok(Self {
-            board: Mutex::new(board),
+            board: Box::new(Mutex::new(board)),
         })
     }
 
@@ -188,6 +191,103 @@ impl PySimulatedBoard {
                 .request(msg)
                 .map_err(|e| CliError::failure(format!("{what}: load-calibration refused: {e}")))
         })
+    }
+
+    /// Calibrates the attached catheter (``zeroslack calibrate``): per iteration and axis an
+    /// uncompensated sinusoid of ``amplitude_deg`` and ``period_s`` and one of half the
+    /// amplitude and a quarter of the period, the parameters and the hysteresis model fitted
+    /// from the tracker's data, logged to the MCAP file ``out``; writes the calibration file
+    /// ``write_calibration`` with the attached catheter's id and returns a dict:
+    /// ``converged``, ``iterations``, ``kb`` (N m^2 per axis), ``rotation_deg`` (the
+    /// layout's identified rotation), ``catheter_id``, ``calibration`` and ``log`` (the two
+    /// paths) and ``text`` (what the command prints). ``calibration`` is the initial guess
+    /// (the default calibration without), refused when identified on another catheter unless
+    /// ``ignore_catheter_id``. The controller keeps its calibration: load the written file
+    /// with ``load_calibration``. ``ValueError`` names a bad argument or file,
+    /// ``RuntimeError`` a refusal or failure of the board; nothing is written then.
+    #[pyo3(signature = (
+        write_calibration, *, out, iterations = 2, tolerance = 0.01, amplitude_deg = 60.0,
+        period_s = 8.0, cycles = 1.0, ease_s = 1.0, calibration = None,
+        ignore_catheter_id = false
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn calibrate<'py>(
+        &self,
+        py: Python<'py>,
+        write_calibration: PathBuf,
+        out: PathBuf,
+        iterations: u32,
+        tolerance: f64,
+        amplitude_deg: f64,
+        period_s: f64,
+        cycles: f64,
+        ease_s: f64,
+        calibration: Option<PathBuf>,
+        ignore_catheter_id: bool,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        if !(1..=100).contains(&iterations) {
+            return Err(PyValueError::new_err(format!(
+                "iterations = {iterations}: must be from 1 to 100"
+            )));
+        }
+        for (name, v, zero_ok) in [
+            ("tolerance", tolerance, false),
+            ("amplitude_deg", amplitude_deg, false),
+            ("period_s", period_s, false),
+            ("cycles", cycles, false),
+            ("ease_s", ease_s, true),
+        ] {
+            let ok = v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0));
+            if !ok {
+                let bound = if zero_ok {
+                    "0 or more"
+                } else {
+                    "greater than 0"
+                };
+                return Err(PyValueError::new_err(format!(
+                    "{name} = {v}: must be finite and {bound}"
+                )));
+            }
+        }
+        let args = host_cli::cli::CalibrateArgs {
+            board: host_cli::cli::BoardArgs {
+                connect: None,
+                serial: None,
+                plant: None,
+                calibration,
+                ignore_catheter_id,
+                tracker: None,
+            },
+            iterations,
+            tolerance,
+            amplitude_deg,
+            period_s,
+            cycles,
+            ease_s,
+            out: Some(out),
+            live: host_cli::cli::LiveArgs { live: None },
+            write_calibration,
+        };
+        let stop = AtomicBool::new(false);
+        let value = self.with(py, |board| {
+            let report = host_cli::calibrate::run_on(&args, board, &stop, &mut |_| {})?;
+            let catheter_id = board
+                .status()
+                .map_err(|e| CliError::failure(format!("{}: {e}", board.transport().describe())))?
+                .catheter_id;
+            let o = &report.outcome;
+            Ok(serde_json::json!({
+                "converged": o.converged,
+                "iterations": o.iterations.len(),
+                "kb": o.params.kb,
+                "rotation_deg": o.iterations.last().map_or(0.0, |i| i.next_rotation.to_degrees()),
+                "catheter_id": catheter_id,
+                "calibration": args.write_calibration.display().to_string(),
+                "log": args.out_path().display().to_string(),
+                "text": report.text,
+            }))
+        })?;
+        to_python(py, &value)
     }
 
     fn __repr__(&self, py: Python<'_>) -> String {

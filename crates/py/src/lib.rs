@@ -32,6 +32,19 @@ mod trajectory;
 
 use pyo3::prelude::*;
 
+// A Python object's storage is aligned to 16 bytes only: a class holding anything aligned
+// more (the simulator's SIMD lanes) must box it, or an aligned load faults.
+const _: () = {
+    use std::mem::align_of;
+    assert!(align_of::<board::PySimulatedBoard>() <= 16);
+    assert!(align_of::<compensate::PyDirectionalShift>() <= 16);
+    assert!(align_of::<compensate::PyNoCompensation>() <= 16);
+    assert!(align_of::<model::PyModel>() <= 16);
+    assert!(align_of::<params::PyCatheterParams>() <= 16);
+    assert!(align_of::<trajectory::PySinusoid>() <= 16);
+    assert!(align_of::<trajectory::PyMinJerk>() <= 16);
+};
+
 /// The native module: classes and functions re-exported by `zeroslack/__init__.py`.
 #[pymodule]
 mod _native {

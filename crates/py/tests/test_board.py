@@ -180,3 +180,39 @@ def test_run_experiment_on_a_board_refuses_other_board_options(
     with pytest.raises(ValueError, match="plant: cannot be used with board"):
         zs.run_experiment(board=board, plant="p.toml", out=tmp_path / "x.mcap")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_calibrate_on_a_swapped_catheter_writes_its_id(
+    files: dict[str, pathlib.Path], tmp_path: pathlib.Path
+) -> None:
+    board = zs.SimulatedBoard(plant=files["plant_a"])
+    board.release()
+    board.detach_catheter()
+    board.attach_catheter(files["catheter_b"])
+    board.engage()
+    cal = tmp_path / "cal_b_identified.toml"
+    short: dict[str, Any] = {
+        "iterations": 1,
+        "amplitude_deg": 30.0,
+        "period_s": 4.0,
+        "ease_s": 0.5,
+    }
+    # A's calibration as the initial guess is refused on B by id; nothing is written.
+    refused = "identified on catheter 1, but the board has catheter 2"
+    with pytest.raises(ValueError, match=refused):
+        board.calibrate(cal, out=tmp_path / "x.mcap", calibration=files["cal_a"], **short)
+    with pytest.raises(ValueError, match="iterations = 0: must be from 1 to 100"):
+        board.calibrate(cal, out=tmp_path / "x.mcap", iterations=0)
+    assert not cal.exists() and not (tmp_path / "x.mcap").exists()
+
+    result = board.calibrate(cal, out=tmp_path / "cal.mcap", **short)
+    assert set(result) == set(typing.get_type_hints(zs.CalibrationResult))
+    assert (result["iterations"], result["catheter_id"]) == (1, 2)
+    assert result["calibration"] == str(cal) and (tmp_path / "cal.mcap").exists()
+    # Identified from B's tracker data: a positive, finite stiffness per axis.
+    assert all(0.0 < kb < 1e-2 for kb in result["kb"]), result
+    assert "catheter_id = 2" in cal.read_text()
+    # The board is at rest, and B's own calibration loads and runs.
+    assert board.status()["state"] in ("ready", "holding")
+    board.load_calibration(cal)
+    _row_ok(zs.run_experiment(**ONE_TRIAL, board=board, calibration=cal, out=tmp_path / "b.mcap"))

@@ -21,7 +21,15 @@ import zeroslack._native as native
 HERE = pathlib.Path(__file__).resolve().parent
 
 
-RESULT_TYPES = {"BoardStatus", "ErrorRow", "ExperimentResult", "Reduction", "RunResult", "TipPose"}
+RESULT_TYPES = {
+    "BoardStatus",
+    "CalibrationResult",
+    "ErrorRow",
+    "ExperimentResult",
+    "Reduction",
+    "RunResult",
+    "TipPose",
+}
 
 
 def test_public_names() -> None:

@@ -752,6 +752,28 @@ pub fn run_report(
     stop: &AtomicBool,
     on_line: &mut dyn FnMut(&str),
 ) -> Result<CalibrateReport, CliError> {
+    let (initial, plan) = checked(args)?;
+    let mut board = open::open(&args.board, &initial)?;
+    run_opened(args, &initial, &plan, &mut board, stop, on_line)
+}
+
+/// [`run_report`] on a board the caller holds open (the Python package's in-process board):
+/// of the board options only the initial calibration (and `ignore_catheter_id`) apply, the
+/// calibration refused when it was identified on another catheter than the attached one.
+pub fn run_on<T: Transport>(
+    args: &CalibrateArgs,
+    board: &mut Board<T>,
+    stop: &AtomicBool,
+    on_line: &mut dyn FnMut(&str),
+) -> Result<CalibrateReport, CliError> {
+    let (initial, plan) = checked(args)?;
+    open::check_calibration_catheter(&args.board, board)?;
+    run_opened(args, &initial, &plan, board, stop, on_line)
+}
+
+/// Checks the options, the initial calibration, the trajectory and the outputs before a
+/// board is touched; the initial calibration and the plan.
+fn checked(args: &CalibrateArgs) -> Result<(CatheterParams<4>, CalibrationPlan), CliError> {
     let initial = open::calibration(&args.board)?;
     let plan = CalibrationPlan::from_args(args);
     if plan.amplitude > initial.max_bending_angle {
@@ -766,13 +788,26 @@ pub fn run_report(
     check_writable("--write-calibration", &args.write_calibration)?;
     let out = args.out_path();
     prepare_log_output(args.out.is_some(), &out)?;
-    let mut board = open::open(&args.board, &initial)?;
+    Ok((initial, plan))
+}
+
+/// Runs the checked calibration on the open `board` (see [`run_report`]).
+fn run_opened<T: Transport>(
+    args: &CalibrateArgs,
+    initial: &CatheterParams<4>,
+    plan: &CalibrationPlan,
+    board: &mut Board<T>,
+    stop: &AtomicBool,
+    on_line: &mut dyn FnMut(&str),
+) -> Result<CalibrateReport, CliError> {
+    let (initial, plan) = (*initial, plan);
+    let out = args.out_path();
     let log = LogWriter::create(&out)
         .map_err(|e| CliError::input(format!("--out {}: {e}", out.display())))?;
     let mut log = args.live.serve(log)?;
-    crate::log::provenance::record_session(&mut log, &args.board, &initial, &mut board)
+    crate::log::provenance::record_session(&mut log, &args.board, &initial, board)
         .map_err(CliError::failure)?;
-    let result = calibrate(&mut board, &plan, &initial, &mut log, stop, &mut |it| {
+    let result = calibrate(board, plan, &initial, &mut log, stop, &mut |it| {
         on_line(&it.line());
     });
     // The log is finished whatever happened, so it keeps what ran.

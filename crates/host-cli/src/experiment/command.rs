@@ -181,9 +181,16 @@ fn run_opened<T: Transport>(
     }
     // The log is finished whatever happened, so it keeps what ran.
     let summary = log.finish().map_err(CliError::failure)?;
-    let outcome = result.map_err(failure)?;
-    // Read after the log is finished: the request changes nothing the run measured.
+    // Read after the log is finished: the request changes nothing the run measured. A run
+    // that failed on a board that fell behind says so too (the lag may be why it failed).
     let late = late_ticks(board, pacing_before);
+    if let Some((n, worst_us)) = late.filter(|(n, _)| *n > 0) {
+        eprintln!(
+            "{}",
+            behind_warning(&board.transport().describe(), n, worst_us)
+        );
+    }
+    let outcome = result.map_err(failure)?;
     let wall_s = wall.elapsed().as_secs_f64();
     let mut json = serde_json::to_value(table_json(
         &outcome.table,
@@ -207,12 +214,6 @@ fn run_opened<T: Transport>(
                 (f64::from(worst_us) / 1e3).into(),
             );
         }
-    }
-    if let Some((n, worst_us)) = late.filter(|(n, _)| *n > 0) {
-        eprintln!(
-            "{}",
-            behind_warning(&board.transport().describe(), n, worst_us)
-        );
     }
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&json).map_err(CliError::failure)?;

@@ -45,11 +45,12 @@ from ._native import (
     write_calibration,
 )
 from . import plot
-from ._results import BoardStatus, ErrorRow, ExperimentResult, Reduction, RunResult, TipPose
+from ._results import BoardStatus, CalibrationResult, ErrorRow, ExperimentResult, Reduction, RunResult, TipPose
 from .sweep import SweepResult, sweep
 
 __all__ = [
     "BoardStatus",
+    "CalibrationResult",
     "MAX_TENDONS",
     "MIN_TENDONS",
     "CatheterParams",

@@ -26,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 from typing_extensions import Self, TypeAlias
 
-from ._results import BoardStatus, ExperimentResult, TipPose
+from ._results import BoardStatus, CalibrationResult, ExperimentResult, TipPose
 
 _FloatArray: TypeAlias = npt.NDArray[np.float64]
 _Path: TypeAlias = str | os.PathLike[str]
@@ -401,6 +401,11 @@ def run_experiment(
     of them, in the order to run. ``compensator`` (default ``"directional"``, the paper's) and
     ``comp_width_deg``, ``comp_deadband_deg``, ``comp_ramp_s`` set the compensated runs.
     ``drive`` is ``"zero-slack"`` (the paper's) or ``"knob"`` (the conventional drive).
+    ``telemetry_every`` (board ticks between telemetry frames), ``telemetry_fields``
+    (``"all"`` or ``"angles"``), ``point_every`` (ticks between trajectory points, which the
+    board interpolates) and ``lead_ticks`` size the link for a slow board or UART. ``live``
+    (``"IP:PORT"``) also serves the run to Foxglove over its WebSocket protocol, in a build
+    with the live view.
     The log is written to ``out`` only (no other file or folder is created); ``json`` also
     writes the result there as JSON.
 
@@ -466,6 +471,32 @@ class SimulatedBoard:
         attached one is refused with ``ValueError`` naming both ids, unless
         ``ignore_catheter_id``; an unreadable file is a ``ValueError`` naming it, and a board
         that refuses the load (the catheter bent) a ``RuntimeError``."""
+    def calibrate(
+        self,
+        write_calibration: _Path,
+        *,
+        out: _Path,
+        iterations: int = 2,
+        tolerance: float = 0.01,
+        amplitude_deg: float = 60.0,
+        period_s: float = 8.0,
+        cycles: float = 1.0,
+        ease_s: float = 1.0,
+        calibration: _Path | None = None,
+        ignore_catheter_id: bool = False,
+    ) -> CalibrationResult:
+        """Calibrates the attached catheter (``zeroslack calibrate``): per iteration and axis an
+        uncompensated sinusoid of ``amplitude_deg`` and ``period_s`` and one of half the
+        amplitude and a quarter of the period, the parameters and the hysteresis model fitted
+        from the tracker's data, logged to the MCAP file ``out``; writes the calibration file
+        ``write_calibration`` with the attached catheter's id and returns a dict:
+        ``converged``, ``iterations``, ``kb`` (N m^2 per axis), ``rotation_deg`` (the
+        layout's identified rotation), ``catheter_id``, ``calibration`` and ``log`` (the two
+        paths) and ``text`` (what the command prints). ``calibration`` is the initial guess
+        (the default calibration without), refused when identified on another catheter unless
+        ``ignore_catheter_id``. The controller keeps its calibration: load the written file
+        with ``load_calibration``. ``ValueError`` names a bad argument or file,
+        ``RuntimeError`` a refusal or failure of the board; nothing is written then."""
 
 def write_calibration(
     path: _Path, params: CatheterParams, *, catheter_id: int | None = None

@@ -150,3 +150,25 @@ class BoardStatus(TypedDict):
     late_ticks: int
     #: The worst lag of a tick behind its clock since the board started (ms).
     max_lag_ms: float
+
+
+class CalibrationResult(TypedDict):
+    """What ``SimulatedBoard.calibrate`` returns (the calibration itself is in the file it
+    wrote)."""
+
+    #: Whether the last iteration changed every parameter by less than the tolerance.
+    converged: bool
+    #: Iterations run.
+    iterations: int
+    #: The identified bending stiffness per axis (AP, RL), N m^2.
+    kb: List[float]
+    #: The identified rotation of the tendon layout (deg).
+    rotation_deg: float
+    #: The id of the catheter it was identified on (``None`` for one without an id).
+    catheter_id: Optional[int]
+    #: The calibration file written.
+    calibration: str
+    #: The MCAP log written.
+    log: str
+    #: The summary ``zeroslack calibrate`` prints.
+    text: str
