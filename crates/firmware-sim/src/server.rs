@@ -523,6 +523,8 @@ pub struct Snapshot {
     pub last_rx_tick: u32,
     /// How far the ticks ran behind the wall clock.
     pub pacing: Pacing,
+    /// The watchdog time the host configured (ms of board time; 0: off).
+    pub watchdog_ms: u16,
 }
 
 /// The board, its links and its clock.
@@ -571,6 +573,7 @@ impl Server {
             tension_n: [0.0; TENDONS],
             last_rx_tick: 0,
             pacing: Pacing::default(),
+            watchdog_ms: sim.firmware().board_config().watchdog_ms,
         };
         Ok(Self {
             sim,
@@ -654,6 +657,7 @@ impl Server {
             tension_n: self.tensions(),
             last_rx_tick: self.last_rx_tick,
             pacing: self.lag.pacing(),
+            watchdog_ms: self.sim.firmware().board_config().watchdog_ms,
         };
         *self.snapshot.lock().unwrap_or_else(PoisonError::into_inner) = s;
     }

@@ -42,6 +42,28 @@ fn write_event(
     )
 }
 
+/// Why the board stopped following a trajectory before its end, as the host saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HoldCause {
+    /// The board's watchdog: no motion frame for its watchdog time.
+    Watchdog,
+    /// The setpoint queue ran dry before the trajectory's end.
+    Underrun,
+    /// Telemetry showed the board holding (its event was lost on the way).
+    Holding,
+}
+
+impl HoldCause {
+    /// What it means, for messages.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Watchdog => "its watchdog fired (no motion frame reached it in time)",
+            Self::Underrun => "its setpoint queue ran dry",
+            Self::Holding => "it was holding",
+        }
+    }
+}
+
 /// Writes a session's messages into a log.
 #[derive(Debug)]
 pub struct Recorder {
@@ -59,6 +81,8 @@ pub struct Recorder {
     last_tick: u64,
     /// Refused and lost tracker samples already reported in the log.
     tracker_reported: (u64, u64),
+    /// Holds seen since the last [`Self::take_holds`]: (64-bit board tick, cause).
+    holds: Vec<(u64, HoldCause)>,
 }
 
 fn f64s(v: &[f32]) -> Vec<f64> {
@@ -78,6 +102,7 @@ impl Recorder {
             desired: Vec::new(),
             last_tick: 0,
             tracker_reported: (0, 0),
+            holds: Vec::new(),
         }
     }
 
@@ -89,6 +114,12 @@ impl Recorder {
     /// Takes the desired series gathered since the last call.
     pub fn take_desired(&mut self) -> Vec<(f64, [f64; 2])> {
         std::mem::take(&mut self.desired)
+    }
+
+    /// Takes the holds seen since the last call: every watchdog hold and underrun the board
+    /// reported, and every change to `holding` its telemetry showed, by board tick.
+    pub fn take_holds(&mut self) -> Vec<(u64, HoldCause)> {
+        std::mem::take(&mut self.holds)
     }
 
     /// One telemetry frame at the 64-bit board tick `tick`.
@@ -129,6 +160,9 @@ impl Recorder {
         }
         if self.last_state != Some(t.state) {
             self.last_state = Some(t.state);
+            if t.state == BoardState::Holding {
+                self.holds.push((tick, HoldCause::Holding));
+            }
             log.write(
                 ns,
                 &StateRecord {
@@ -160,8 +194,14 @@ impl Recorder {
             ),
             EventKind::Fault(f) => ("fault", format!("{f:?}"), Severity::Error),
             EventKind::FaultCleared => ("fault_cleared", String::new(), Severity::Info),
-            EventKind::Underrun => ("underrun", String::new(), Severity::Warning),
-            EventKind::WatchdogHold => ("watchdog_hold", String::new(), Severity::Warning),
+            EventKind::Underrun => {
+                self.holds.push((tick, HoldCause::Underrun));
+                ("underrun", String::new(), Severity::Warning)
+            }
+            EventKind::WatchdogHold => {
+                self.holds.push((tick, HoldCause::Watchdog));
+                ("watchdog_hold", String::new(), Severity::Warning)
+            }
             EventKind::CalibrationLoaded { checksum } => (
                 "calibration_loaded",
                 format!("checksum {checksum:#010x}"),

@@ -9,7 +9,7 @@ use zeroslack_core::protocol::{BoardConfig, BoardState, HostMsg, TelemetryFields
 use crate::board::open;
 use crate::cli::{StreamArgs, prepare_log_output};
 use crate::error::CliError;
-use crate::experiment::prepare;
+use crate::experiment::{check_followed, prepare};
 use crate::log::LogWriter;
 use crate::recorder::Recorder;
 use crate::trajectory_csv::{self, TrajectoryPoint};
@@ -94,7 +94,7 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
                 .request(HostMsg::Configure(BoardConfig {
                     compensator: args.compensator(),
                     telemetry_every_ticks: 1,
-                    watchdog_ms: 100,
+                    watchdog_ms: board.watchdog_ms(),
                     drive,
                     telemetry_fields: TelemetryFields::ALL,
                 }))
@@ -102,6 +102,7 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
         });
     let mut log_error = None;
     let mut late = 0u64;
+    let mut held = None;
     if result.is_ok() {
         let lead = board.stream_lead(60);
         let first = board.board_tick().unwrap_or(0) + u64::from(lead);
@@ -154,6 +155,10 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
         while let Some((tick, e)) = board.inbox.events.pop_front() {
             let _ = rec.event(&mut log, tick, &e);
         }
+        held = check_followed(&mut rec, first, targets.len(), board.tick_hz(), || {
+            "the stream".to_owned()
+        })
+        .err();
     }
     if let Some(b) = &bar {
         b.finish_and_clear();
@@ -170,8 +175,9 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
     } else {
         String::new()
     };
+    let held_note = held.map_or(String::new(), |e| format!("warning: {e}\n"));
     Ok(format!(
-        "streamed {} ({} ticks) to {}{late_note}; the board holds the last target\nlog: {} ({} bytes)\n",
+        "{held_note}streamed {} ({} ticks) to {}{late_note}; the board holds the last target\nlog: {} ({} bytes)\n",
         args.trajectory.display(),
         targets.len(),
         board.transport().describe(),

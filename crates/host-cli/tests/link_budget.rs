@@ -25,11 +25,7 @@ use zeroslack_core::protocol::{
 
 /// A 921,600-baud UART, 10 bits per byte.
 const UART_BYTES_PER_S: f64 = 92_160.0;
-/// The link options of the throttled run. Sparser points than every 5 ticks move this short
-/// run's table by more than the tracker's noise (measured: every 10 ticks 14.3 vs 14.9 deg
-/// without compensation, every 40 ticks 5.9 vs 9.6 deg with), far more than the interpolation
-/// error (0.03 deg at 40 ticks): the plant's sheath friction responds to the steps of the
-/// setpoint's velocity at every point of a piecewise-linear target.
+/// The link options of the throttled run.
 const SPARSE: [&str; 6] = [
     "--telemetry-every",
     "10",
@@ -66,9 +62,9 @@ fn telemetry(full: bool) -> BoardMsg {
     })
 }
 
-/// A full batch of the paper's sinusoid, a point every `every` ticks.
-fn batch(every: u32) -> HostMsg {
-    let points = (0..TRAJ_POINTS_MAX as u32)
+/// A batch of `points` points of the paper's sinusoid, a point every `every` ticks.
+fn batch(every: u32, points: u32) -> HostMsg {
+    let points = (0..points)
         .map(|i| {
             let tick = 300_000 + i * every;
             let a =
@@ -83,12 +79,20 @@ fn batch(every: u32) -> HostMsg {
     HostMsg::Trajectory { points }
 }
 
+/// The batch the host sends for a point every `every` ticks: the points of
+/// `max(TRAJ_POINTS_MAX, every)` ticks (`Board::stream_every`), and that span (ticks).
+fn stream_batch(every: u32) -> (HostMsg, u32) {
+    let span = every.max(TRAJ_POINTS_MAX as u32);
+    (batch(every, span.div_ceil(every)), span)
+}
+
 /// Bytes per second of board time each way at 1 kHz: telemetry every `telemetry_every` ticks
-/// (`full` fields or the angles), a trajectory point every `point_every` ticks in full
+/// (`full` fields or the angles), a trajectory point every `point_every` ticks in the host's
 /// batches, each batch acked.
 fn budget(telemetry_every: u32, full: bool, point_every: u32) -> (f64, f64) {
-    let batch_s = f64::from(point_every) * TRAJ_POINTS_MAX as f64 / 1000.0;
-    let to_board = frame_len(&batch(point_every)) as f64 / batch_s;
+    let (frame, span) = stream_batch(point_every);
+    let batch_s = f64::from(span) / 1000.0;
+    let to_board = frame_len(&frame) as f64 / batch_s;
     let ack = frame_len(&BoardMsg::Ack { seq: 0x7fff }) as f64 / batch_s;
     let to_host = frame_len(&telemetry(full)) as f64 * 1000.0 / f64::from(telemetry_every) + ack;
     (to_board, to_host)
@@ -98,10 +102,10 @@ fn budget(telemetry_every: u32, full: bool, point_every: u32) -> (f64, f64) {
 fn the_link_budget_by_message_type() {
     let full = frame_len(&telemetry(true));
     let angles = frame_len(&telemetry(false));
-    let dense = frame_len(&batch(1));
-    let sparse = frame_len(&batch(20));
+    let dense = frame_len(&stream_batch(1).0);
+    let sparse = frame_len(&stream_batch(5).0);
     println!(
-        "frames: telemetry {full} B (every field), {angles} B (angles); trajectory batch of {TRAJ_POINTS_MAX} points {dense} B (a point per tick), {sparse} B (every 20 ticks); ack {} B",
+        "frames: telemetry {full} B (every field), {angles} B (angles); trajectory batch of {TRAJ_POINTS_MAX} ticks {dense} B (a point per tick), {sparse} B (a point every 5 ticks); ack {} B",
         frame_len(&BoardMsg::Ack { seq: 0x7fff })
     );
     let (db, dh) = budget(1, true, 1);
@@ -114,8 +118,8 @@ fn the_link_budget_by_message_type() {
     assert!(sh < 0.1 * UART_BYTES_PER_S && sb < 0.1 * UART_BYTES_PER_S);
     // Angles-only frames drop the four per-motor lists of four f32s (16 B each, 64 B).
     assert!(full - angles >= 60, "{full} vs {angles}");
-    // A sparse batch costs what a dense one does, spread over 5 times the time.
-    assert!((db / sb - 5.0).abs() < 0.5, "{db} vs {sb}");
+    // A point every 5 ticks: a fifth of the points, each batch's own bytes the same.
+    assert!(db / sb > 3.0 && db / sb < 5.0, "{db} vs {sb}");
 }
 
 fn experiment(addr: &str, tracker: &str, extra: &[&str], out: &Path) -> serde_json::Value {
@@ -164,4 +168,30 @@ fn the_experiment_through_a_921600_baud_link_gives_the_table_of_the_dense_one() 
         "the board after the run: {s:?}"
     );
     common::python_check(&[&log], &[]);
+}
+
+/// A point every 100 ticks (the short run's 60 deg at a 4 s period): batches of one point
+/// each 100 ms, so the board's watchdog must allow for their interval; the table is the dense
+/// one within the interpolation's error, `A w^2 h^2 / 8`.
+#[test]
+fn points_far_apart_give_the_dense_table_within_the_interpolation_error() {
+    let dir = common::tmp_dir("link-budget-sparse");
+    let dense = experiment("", "", &[], &dir.join("dense.mcap"));
+    let sparse = experiment("", "", &["--point-every", "100"], &dir.join("sparse.mcap"));
+    let amplitude_deg = 60.0f64;
+    let w = 2.0 * std::f64::consts::PI / 4.0;
+    let bound_deg = amplitude_deg * w * w * 0.1 * 0.1 / 8.0;
+    for row in ["no_comp", "comp"] {
+        let (a, b) = (
+            dense[row]["angle_mae_deg"].as_f64().unwrap(),
+            sparse[row]["angle_mae_deg"].as_f64().unwrap(),
+        );
+        println!(
+            "{row}: angle MAE dense {a:.4} deg, a point every 100 ticks {b:.4} deg (bound {bound_deg:.4})"
+        );
+        assert!(
+            (a - b).abs() <= bound_deg,
+            "{row}: {a} vs {b}, bound {bound_deg}"
+        );
+    }
 }

@@ -28,8 +28,6 @@ use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::BoardState;
 
 const SPEED: f64 = 10.0;
-/// The host's watchdog setting (ms of board time) and so ticks at 1 kHz.
-const WATCHDOG_TICKS: u32 = 100;
 
 fn env_u64(name: &str, default: u64) -> u64 {
     std::env::var(name)
@@ -185,13 +183,15 @@ fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
         );
         // Measured on the board's clock from the last bytes that reached it. The board may
         // have been holding already when the fault came (its watchdog fired on a hiccup of the
-        // host, 10 ms of wall time at 10x): counted.
+        // host longer than the watchdog): counted.
         if held.state_since.wrapping_sub(at) as i32 <= 0 {
             early += 1;
         } else {
+            // The host's watchdog setting (ms of board time), so ticks at 1 kHz.
+            let watchdog_ticks = u32::from(held.watchdog_ms);
             let after = held.state_since.wrapping_sub(held.last_rx_tick);
             assert!(
-                after <= WATCHDOG_TICKS + 2,
+                after <= watchdog_ticks + 2,
                 "cycle {cycle}: {fault:?}: held {after} ticks after the last bytes arrived: {held:?}"
             );
             latencies[fault as usize].push(after);
@@ -373,7 +373,11 @@ fn an_impaired_link_gives_the_table_of_a_clean_one() {
     let clean = experiment("", "", &dir.join("clean.mcap"));
     impaired_experiment(
         "bit errors 1e-3, 1 % dropped and duplicated chunks",
-        5.0,
+        // Real time, as a bench's link is: at 1e-3 per byte a third of the 32-point batches
+        // are corrupted, and each loss costs the go-back-N link a round of retransmissions;
+        // at a few times real time those rounds outlast the queue (the experiment then fails
+        // naming the underrun).
+        1.0,
         Impairment {
             bit_error_per_byte: 1e-3,
             drop_chunk: 0.01,

@@ -14,6 +14,13 @@
 //!   point sent when the host last heard of the board at `now` still arrives before its tick
 //!   when the link is as slow as its measured worst; clamped to [`LEAD_MIN_TICKS`,
 //!   [`LEAD_MAX_TICKS`]].
+//! - Watchdog (ms of board time): `ceil((rto + srtt + 4 rttvar + margin) * board ticks per
+//!   host second * 1000 / tick_hz)`, so that a batch as late as the lead allows, and then
+//!   lost once more, still reaches the board before it holds; clamped to
+//!   [`WATCHDOG_MIN_MS`, `WATCHDOG_MAX_MS`]. A board simulated faster than real time gets a
+//!   longer watchdog in its own time, since the host's delays are in real time.
+//! - The margin is the caller's: the host's own scheduling and, on a link that can lose
+//!   frames, a number of retransmission timeouts (see `Board::stream_lead`).
 
 /// Smallest retransmission timeout (us).
 pub const RTO_MIN_US: u64 = 20_000;
@@ -31,6 +38,10 @@ pub const MAX_EXTRAPOLATION_US: u64 = 250_000;
 /// Most ticks of lead: three quarters of the board's setpoint queue (1024 points), so a batch
 /// always fits.
 pub const LEAD_MAX_TICKS: u32 = 768;
+/// Shortest watchdog (ms of board time): the hold after a host vanished on a fast link.
+pub const WATCHDOG_MIN_MS: u16 = 100;
+/// Longest watchdog (ms of board time).
+pub const WATCHDOG_MAX_MS: u16 = 2_000;
 
 /// Round-trip and clock estimates of one session.
 #[derive(Debug, Clone, PartialEq)]
@@ -130,6 +141,21 @@ impl LinkTiming {
         }
     }
 
+    /// The watchdog (ms of board time) for a host whose own scheduling may delay a batch by
+    /// `margin_us` (see the module docs).
+    pub fn watchdog_ms(&self, margin_us: u64) -> u16 {
+        let host_us = self.rto_us() as f64
+            + self.srtt_us.unwrap_or(0.0)
+            + 4.0 * self.rttvar_us
+            + margin_us as f64;
+        let board_ms = (host_us * 1e-3 * self.ticks_per_host_s() / f64::from(self.tick_hz)).ceil();
+        if board_ms.is_finite() {
+            (board_ms.max(0.0).min(f64::from(WATCHDOG_MAX_MS)) as u16).max(WATCHDOG_MIN_MS)
+        } else {
+            WATCHDOG_MAX_MS
+        }
+    }
+
     /// The board tick the host expects the board to be at, at host time `host_us`, from the
     /// last tick heard `tick` at `heard_us`: `tick + (host_us - heard_us) * rate + srtt / 2 *
     /// rate` (the report was half a round trip old when it arrived), the age capped at
@@ -186,6 +212,28 @@ mod tests {
         l.clock_sample(2_000_000, 1_000_000);
         assert_eq!(l.lead_ticks(0), LEAD_MAX_TICKS);
         assert_eq!(LinkTiming::new(1000).lead_ticks(0), LEAD_MIN_TICKS);
+    }
+
+    #[test]
+    fn watchdog_outlasts_a_retransmission_on_the_board_clock() {
+        let mut l = LinkTiming::new(1000);
+        // A fast link to a real-time board: the floor.
+        for _ in 0..100 {
+            l.rtt_sample(500);
+        }
+        assert_eq!(l.watchdog_ms(0), WATCHDOG_MIN_MS);
+        // 50 ms of scheduling margin: rto 20 ms + 0.5 ms + 50 ms, about 71 ms: still the floor;
+        // 150 ms: 171 ms.
+        assert_eq!(l.watchdog_ms(150_000), 171);
+        // The same host to a board 5x faster than real time: five times the board's ms.
+        l.clock_sample(0, 0);
+        l.clock_sample(1_000_000, 5_000);
+        assert_eq!(l.watchdog_ms(150_000), 853);
+        // Clamped: a board far faster than the host keeps a bounded hold time.
+        l.clock_sample(2_000_000, 1_000_000);
+        assert_eq!(l.watchdog_ms(150_000), WATCHDOG_MAX_MS);
+        // Before any round trip, the handshake's timeout: 200 ms on a real-time board.
+        assert_eq!(LinkTiming::new(1000).watchdog_ms(0), 200);
     }
 
     #[test]

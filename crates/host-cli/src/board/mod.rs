@@ -31,6 +31,11 @@ use crate::ticks::TickExtender;
 /// Host time (us) after which an unanswered status request is asked again: several round
 /// trips of a slow link (100 ms of latency), far below the 2 s the host waits.
 pub const STATUS_REASK_US: u64 = 250_000;
+/// Retransmission rounds the lead and the watchdog allow for on a link that can lose
+/// frames. At a third of the frames lost (32-point batches at 1e-3 bit errors per byte)
+/// a batch needs more than these and the scheduling margin's rounds with a probability of
+/// about `0.3^10`, 6e-6.
+pub const LOSS_ROUNDS: u64 = 6;
 
 /// Why talking to the board failed.
 #[derive(Debug, thiserror::Error)]
@@ -226,8 +231,35 @@ impl<T: Transport> Board<T> {
     /// link needs (see [`link`]).
     pub fn stream_lead(&self, min_ticks: u32) -> u32 {
         self.timing
-            .lead_ticks(self.transport.scheduling_margin_us())
+            .lead_ticks(self.recovery_margin_us())
             .max(min_ticks)
+    }
+
+    /// The watchdog (ms of board time) to configure: long enough for a lost batch to be sent
+    /// again over this link ([`LinkTiming::watchdog_ms`]).
+    pub fn watchdog_ms(&self) -> u16 {
+        self.watchdog_ms_every(1)
+    }
+
+    /// [`Self::watchdog_ms`] for a stream with a point every `every` ticks
+    /// ([`Self::stream_every`]): its motion frames are up to `max(TRAJ_POINTS_MAX, every)`
+    /// ticks apart, which the watchdog adds.
+    pub fn watchdog_ms_every(&self, every: u32) -> u16 {
+        let frame_gap_ms =
+            u64::from(every.max(TRAJ_POINTS_MAX as u32)) * 1000 / u64::from(self.tick_hz().max(1));
+        let ms = u64::from(self.timing.watchdog_ms(self.recovery_margin_us())) + frame_gap_ms;
+        u16::try_from(ms).unwrap_or(u16::MAX)
+    }
+
+    /// What the lead and the watchdog allow beyond one round trip (us): the host's own
+    /// scheduling, and on a link that can lose frames, [`LOSS_ROUNDS`] retransmission timeouts.
+    fn recovery_margin_us(&self) -> u64 {
+        let rounds = if self.transport.may_lose_frames() {
+            LOSS_ROUNDS
+        } else {
+            0
+        };
+        self.transport.scheduling_margin_us() + rounds * self.timing.rto_us()
     }
 
     /// The board tick the host expects the board to be at now (extrapolated from the last
@@ -497,7 +529,9 @@ impl<T: Transport> Board<T> {
     /// [`Self::stream`] sending only every `every`-th target (and the last), so that the
     /// board interpolates linearly across the `every` ticks between two points: for a
     /// sinusoid of amplitude `A` and angular frequency `w` the interpolated target is off by
-    /// at most `A w^2 (every / tick_hz)^2 / 8`. `every` 0 counts as 1.
+    /// at most `A w^2 (every / tick_hz)^2 / 8`. `every` 0 counts as 1. A batch spans at most
+    /// `max(TRAJ_POINTS_MAX, every)` ticks, so motion frames follow each other at that
+    /// interval however sparse the points (the watchdog, [`Self::watchdog_ms`], allows for it).
     pub fn stream_every(
         &mut self,
         targets: &[[f64; 2]],
@@ -535,10 +569,12 @@ impl<T: Transport> Board<T> {
                 }
                 let mut points: heapless::Vec<TrajPoint, TRAJ_POINTS_MAX> = heapless::Vec::new();
                 let mut end = next;
+                let span_end = next + TRAJ_POINTS_MAX.max(every);
                 let chosen = targets
                     .iter()
                     .enumerate()
                     .skip(next)
+                    .take_while(|(i, _)| *i < span_end)
                     .filter(|(i, _)| i % every == 0 || *i == last)
                     .take(TRAJ_POINTS_MAX);
                 for (i, a) in chosen {

@@ -165,6 +165,9 @@ impl Transport for Tcp {
     fn scheduling_margin_us(&self) -> u64 {
         REMOTE_SCHEDULING_MARGIN_US
     }
+    fn may_lose_frames(&self) -> bool {
+        true
+    }
     fn describe(&self) -> String {
         format!("tcp {}", self.addr)
     }
@@ -251,6 +254,9 @@ impl Transport for Serial {
     }
     fn scheduling_margin_us(&self) -> u64 {
         REMOTE_SCHEDULING_MARGIN_US
+    }
+    fn may_lose_frames(&self) -> bool {
+        true
     }
     fn describe(&self) -> String {
         format!("serial {}", self.path)

@@ -39,6 +39,9 @@ impl Transport for DynTransport {
     fn scheduling_margin_us(&self) -> u64 {
         (**self).scheduling_margin_us()
     }
+    fn may_lose_frames(&self) -> bool {
+        (**self).may_lose_frames()
+    }
     fn describe(&self) -> String {
         (**self).describe()
     }

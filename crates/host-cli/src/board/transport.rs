@@ -29,6 +29,11 @@ pub trait Transport {
     fn scheduling_margin_us(&self) -> u64 {
         0
     }
+    /// Whether frames can be lost or corrupted on the way (a wire: TCP to a board, a serial
+    /// line), so that the lead and the watchdog allow for retransmissions. False in process.
+    fn may_lose_frames(&self) -> bool {
+        false
+    }
     /// A short description for messages (`in-process simulator`, `tcp 127.0.0.1:7373`, ...).
     fn describe(&self) -> String;
 }

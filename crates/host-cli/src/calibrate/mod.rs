@@ -79,8 +79,8 @@ use crate::board::{Board, BoardError, Transport, open};
 use crate::calibration_file::{Estimate, FitReport};
 use crate::cli::{CalibrateArgs, check_output, prepare_log_output};
 use crate::error::CliError;
-use crate::experiment::{ExperimentError, drain, per_tick, prepare};
-use crate::log::records::{RunMarker, RunPhase};
+use crate::experiment::{ExperimentError, check_followed, drain, per_tick, prepare};
+use crate::log::records::{RunMarker, RunPhase, axis_name};
 use crate::log::{LogError, LogWriter};
 use crate::metrics::{self, MetricsError};
 use crate::pose::{angles_from_quaternion, on_axis};
@@ -379,6 +379,14 @@ fn run_axis<T: Transport>(
     }
     board.wait_for(BoardState::Holding, 5_000 + u64::from(lead))?;
     drain(board, rec, log, &mut tracker)?;
+    check_followed(rec, first, targets.len(), hz, || {
+        format!(
+            "calibration run {} ({} iteration {})",
+            id.index,
+            axis_name::as_str(id.axis),
+            id.iteration
+        )
+    })?;
     let end = board.board_tick().unwrap_or(first);
     log.write(
         rec.ns(end),

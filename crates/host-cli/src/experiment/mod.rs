@@ -25,7 +25,7 @@ use crate::board::{Board, BoardError, Transport, recover};
 use crate::log::records::{RunMarker, RunPhase, axis_name};
 use crate::log::{LogError, LogWriter};
 use crate::metrics::{self, MetricsError, Table1};
-use crate::recorder::Recorder;
+use crate::recorder::{HoldCause, Recorder};
 
 /// What one experiment does.
 #[derive(Debug, Clone, PartialEq)]
@@ -143,6 +143,59 @@ pub enum ExperimentError {
     /// Ctrl-C: the board was held and stopped, the log finished.
     #[error("interrupted: the board was held and stopped; the log holds what ran")]
     Interrupted,
+    /// The board held before the end of a run's trajectory, so what the tracker measured is
+    /// not the response to the trajectory asked for.
+    #[error(
+        "{run}: the board stopped following the trajectory {at_s:.3} s into it ({holds} time(s)): \
+         {cause}; its figures would not be of the trajectory asked for (a lossy or slow link, \
+         or a loaded host: see the log's board events and the board's pacing)",
+        cause = cause.describe()
+    )]
+    Held {
+        /// The run.
+        run: String,
+        /// Board time from the trajectory's first point to the first hold (s).
+        at_s: f64,
+        /// Why, as the board reported it.
+        cause: HoldCause,
+        /// Holds during the trajectory.
+        holds: usize,
+    },
+}
+
+/// The trajectory streamed from board tick `first` over `ticks` ticks ran to its last point
+/// without a hold; otherwise [`ExperimentError::Held`] for the run `label`. Each hold the
+/// board reports as an event and its telemetry shows as a change of state: either is enough,
+/// as either may be lost on the way.
+pub(crate) fn check_followed(
+    rec: &mut Recorder,
+    first: u64,
+    ticks: usize,
+    tick_hz: u32,
+    label: impl FnOnce() -> String,
+) -> Result<(), ExperimentError> {
+    let last = first + (ticks as u64).saturating_sub(1);
+    let holds: Vec<(u64, HoldCause)> = rec
+        .take_holds()
+        .into_iter()
+        .filter(|(t, _)| (first..last).contains(t))
+        .collect();
+    let Some(&(tick, _)) = holds.iter().min_by_key(|h| h.0) else {
+        return Ok(());
+    };
+    let reported = holds.iter().filter(|h| h.1 != HoldCause::Holding).count();
+    let seen = holds.len() - reported;
+    let cause = holds
+        .iter()
+        .map(|h| h.1)
+        .find(|c| *c != HoldCause::Holding)
+        .unwrap_or(HoldCause::Holding);
+    Err(ExperimentError::Held {
+        run: label(),
+        at_s: (tick - first) as f64 / f64::from(tick_hz.max(1)),
+        cause,
+        holds: reported.max(seen),
+    })
 }
 
 /// What the experiment measured.
@@ -215,7 +268,7 @@ pub fn prepare_reporting<T: Transport>(
     board.request(HostMsg::Configure(BoardConfig {
         compensator: CompensatorConfig::None,
         telemetry_every_ticks,
-        watchdog_ms: 100,
+        watchdog_ms: board.watchdog_ms(),
         drive,
         telemetry_fields,
     }))?;
@@ -282,7 +335,7 @@ pub fn run<T: Transport>(
                 board.request(HostMsg::Configure(BoardConfig {
                     compensator,
                     telemetry_every_ticks: plan.telemetry_every_ticks,
-                    watchdog_ms: 100,
+                    watchdog_ms: board.watchdog_ms_every(plan.point_every_ticks),
                     drive: plan.drive,
                     telemetry_fields: plan.telemetry_fields,
                 }))?;
@@ -334,6 +387,9 @@ pub fn run<T: Transport>(
                 // Let the board reach the last point and hold there.
                 board.wait_for(BoardState::Holding, 5_000 + u64::from(lead))?;
                 drain(board, &mut rec, log, &mut tracker)?;
+                check_followed(&mut rec, first, n, hz, || {
+                    metrics::run_label(axis, trial, compensated)
+                })?;
                 let end = board.board_tick().unwrap_or(first);
                 log.write(
                     rec.ns(end),

@@ -79,13 +79,18 @@ pub struct Run {
 impl Run {
     /// `ap trial 2 (comp)`.
     pub fn label(&self) -> String {
-        format!(
-            "{} trial {} ({})",
-            axis_name::as_str(self.axis),
-            self.trial,
-            if self.compensated { "comp" } else { "no comp" }
-        )
+        run_label(self.axis, self.trial, self.compensated)
     }
+}
+
+/// A run's name in messages: `ap trial 2 (comp)`.
+pub fn run_label(axis: Axis, trial: u32, compensated: bool) -> String {
+    format!(
+        "{} trial {} ({})",
+        axis_name::as_str(axis),
+        trial,
+        if compensated { "comp" } else { "no comp" }
+    )
 }
 
 /// Why the evaluation failed.
