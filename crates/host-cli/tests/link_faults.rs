@@ -1,12 +1,11 @@
 //! Link faults end to end: the real `zeroslack` binary streams to the standalone board through
 //! a seeded proxy that cuts, stalls or outlives the host (SIGKILL). Every time the board must
 //! hold within its watchdog time with every tendon between tmin/2 and tmax, and the next host
-//! must run. An impaired link (bit errors, dropped and duplicated chunks) must give the
-//! experiment's table of a clean one.
+//! must run. An impaired link (bit errors with dropped and duplicated chunks; 100 ms of
+//! latency with jitter; the board at 50x) must give the experiment's table of a clean one.
 //!
 //! `ZEROSLACK_FAULT_CYCLES` sets the number of faults (default 100), `ZEROSLACK_FAULT_SEED`
-//! the seed, `ZEROSLACK_LONG_TESTS=1` adds the slow impaired cases (100 ms of latency with
-//! jitter at real time; the board at 50x).
+//! the seed.
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,
@@ -300,24 +299,26 @@ fn end_state_is_ready(h: &ServerHandle) {
 
 /// A short experiment over `addr` with its tracker; the `--json` table.
 fn experiment(addr: &str, tracker: &str, out: &Path) -> serde_json::Value {
-    experiment_result(addr, tracker, out).unwrap()
+    common::short_experiment(addr, tracker, &[], out).unwrap()
 }
 
-fn experiment_result(
-    addr: &str,
-    tracker: &str,
-    out: &Path,
-) -> Result<serde_json::Value, host_cli::error::CliError> {
-    common::short_experiment(addr, tracker, &[], out)
-}
-
-fn impaired_experiment(name: &str, speed: f64, imp: Impairment, clean: &serde_json::Value) {
+/// The short experiment with `extra` flags on a board at `speed` through a proxy impairing
+/// its link by `imp`: the table of the clean in-process run, the board's counters seeing the
+/// bad frames, the board ready afterwards.
+fn impaired_experiment(
+    name: &str,
+    speed: f64,
+    imp: Impairment,
+    extra: &[&str],
+    clean: &serde_json::Value,
+) {
     let dir = common::tmp_dir("impaired");
     let h = board(speed);
     let proxy = Proxy::start(h.addr().unwrap(), imp, 7);
     let tracker = h.tracker_addr().unwrap().to_string();
     let log = dir.join(format!("{name}.mcap"));
-    let table = match experiment_result(&proxy.addr().to_string(), &tracker, &log) {
+    let result = common::short_experiment(&proxy.addr().to_string(), &tracker, extra, &log);
+    let table = match result {
         Ok(t) => t,
         Err(e) => panic!("{name}: {e}: the board: {:?}", h.snapshot()),
     };
@@ -384,19 +385,28 @@ fn an_impaired_link_gives_the_table_of_a_clean_one() {
             dup_chunk: 0.01,
             ..Impairment::default()
         },
+        &[],
         &clean,
     );
-    if std::env::var("ZEROSLACK_LONG_TESTS").is_ok_and(|v| v == "1") {
-        impaired_experiment(
-            "100 ms latency, 20 ms jitter, real time",
-            1.0,
-            Impairment {
-                latency: Duration::from_millis(100),
-                jitter: Duration::from_millis(20),
-                ..Impairment::default()
-            },
-            &clean,
-        );
-        impaired_experiment("board at 50x", 50.0, Impairment::default(), &clean);
-    }
+    impaired_experiment(
+        "100 ms latency, 20 ms jitter, real time",
+        1.0,
+        Impairment {
+            latency: Duration::from_millis(100),
+            jitter: Duration::from_millis(20),
+            ..Impairment::default()
+        },
+        &[],
+        &clean,
+    );
+    // At 50x the host reads and logs every tick's telemetry 50 times as fast; a frame every
+    // 10 ticks keeps that within a loaded machine's reach (the desired angles are linear
+    // between frames, as the log records them).
+    impaired_experiment(
+        "board at 50x",
+        50.0,
+        Impairment::default(),
+        &["--telemetry-every", "10"],
+        &clean,
+    );
 }

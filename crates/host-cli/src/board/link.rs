@@ -8,8 +8,9 @@
 //!   answered without a retransmission in between are sampled (Karn's rule).
 //! - Retransmission timeout: `rto = srtt + 4 rttvar`, clamped to [`RTO_MIN_US`, `RTO_MAX_US`].
 //! - Board clock: board ticks per host second, `(tick_b - tick_a) / (t_b - t_a)` over the
-//!   last window of at least [`CLOCK_WINDOW_US`] of host time; `tick_hz` (real time) until a
-//!   window has been seen.
+//!   last window of at least [`CLOCK_WINDOW_US`] of host time, the first estimate after
+//!   [`CLOCK_FIRST_WINDOW_US`] (a board simulated at 50x has engaged and pretensioned within
+//!   the first 50 ms); `tick_hz` (real time) until then.
 //! - Lead (ticks): `ceil((srtt + 4 rttvar + margin) * board ticks per host second)`, so a
 //!   point sent when the host last heard of the board at `now` still arrives before its tick
 //!   when the link is as slow as its measured worst; clamped to [`LEAD_MIN_TICKS`,
@@ -30,6 +31,8 @@ pub const RTO_MAX_US: u64 = 2_000_000;
 pub const RTO_INITIAL_US: u64 = 200_000;
 /// Host time over which the board's clock rate is measured (us).
 pub const CLOCK_WINDOW_US: u64 = 200_000;
+/// Host time before the first estimate of the board's clock rate (us).
+pub const CLOCK_FIRST_WINDOW_US: u64 = 20_000;
 /// Fewest ticks of lead.
 pub const LEAD_MIN_TICKS: u32 = 60;
 /// Longest extrapolation of the board's clock past its last report (us): a host that hears
@@ -95,7 +98,12 @@ impl LinkTiming {
             return;
         };
         let span = host_us.saturating_sub(a_us);
-        if span >= CLOCK_WINDOW_US && tick >= a_tick {
+        let window = if self.ticks_per_host_s.is_some() {
+            CLOCK_WINDOW_US
+        } else {
+            CLOCK_FIRST_WINDOW_US
+        };
+        if span >= window && tick >= a_tick {
             let rate = (tick - a_tick) as f64 * 1e6 / span as f64;
             self.ticks_per_host_s = Some(rate);
             self.clock_anchor = Some((host_us, tick));
@@ -234,6 +242,22 @@ mod tests {
         assert_eq!(l.watchdog_ms(150_000), WATCHDOG_MAX_MS);
         // Before any round trip, the handshake's timeout: 200 ms on a real-time board.
         assert_eq!(LinkTiming::new(1000).watchdog_ms(0), 200);
+    }
+
+    #[test]
+    fn the_clock_rate_is_estimated_early_then_over_longer_windows() {
+        let mut l = LinkTiming::new(1000);
+        // A board at 50x: 10 ms of host time is too short a window, 20 ms gives a first rate.
+        l.clock_sample(0, 0);
+        l.clock_sample(10_000, 500);
+        assert_eq!(l.ticks_per_host_s(), 1000.0);
+        l.clock_sample(20_000, 1_000);
+        assert!((l.ticks_per_host_s() - 50_000.0).abs() < 1e-6);
+        // Later estimates wait for the longer window: a 20 ms jitter spike does not move it.
+        l.clock_sample(40_000, 1_100);
+        assert!((l.ticks_per_host_s() - 50_000.0).abs() < 1e-6);
+        l.clock_sample(220_000, 1_000 + 200 * 50);
+        assert!((l.ticks_per_host_s() - 50_000.0).abs() < 1e-6);
     }
 
     #[test]
