@@ -322,13 +322,25 @@ def test_the_experiment_releases_the_gil(tmp_path: pathlib.Path) -> None:
 def test_ctrl_c_stops_the_experiment_and_finishes_the_log(tmp_path: pathlib.Path) -> None:
     # The paper's full experiment (12 runs of 20 s) interrupted early, as Ctrl-C would.
     out = tmp_path / "interrupted.mcap"
-    timer = threading.Timer(0.3, _thread.interrupt_main)
-    timer.start()
+    partial = tmp_path / "interrupted.mcap.partial"
+    stop = threading.Event()
+
+    def interrupt_once_running() -> None:
+        # Ctrl-C once the log is being written, so that it lands mid-run however loaded the
+        # machine is.
+        while not stop.wait(0.01):
+            if partial.exists():
+                _thread.interrupt_main()
+                return
+
+    watcher = threading.Thread(target=interrupt_once_running)
+    watcher.start()
     try:
         with pytest.raises(KeyboardInterrupt):
             zs.run_experiment(out=out, no_progress=True)
     finally:
-        timer.cancel()
+        stop.set()
+        watcher.join()
     # The log was finished (not left as .partial) and holds fewer runs than planned.
     log = zs.read_mcap(out)
     phases = list(log["/experiment/run"]["phase"]) if "/experiment/run" in log else []
