@@ -16,11 +16,12 @@ use std::time::{Duration, Instant};
 
 use firmware_sim::server::{self, ServerConfig};
 use firmware_sim::sim::Simulator;
-use host_cli::board::{Board, InProcess, Tcp};
+use host_cli::board::{Board, InProcess, Tcp, Transport};
 use host_cli::experiment::{Plan, per_tick, prepare};
+use host_cli::{metrics, pose};
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::params::CatheterParams;
-use zeroslack_core::protocol::{BoardState, DriveMode};
+use zeroslack_core::protocol::{BoardState, DriveMode, TrackerSample};
 
 fn long() -> bool {
     std::env::var("ZEROSLACK_LONG_TESTS").is_ok_and(|v| v == "1")
@@ -94,13 +95,32 @@ fn track(b: &mut Board<InProcess>, targets: &[[f64; 2]], window: u64) -> (Vec<f6
     (minutes, rss)
 }
 
+/// Mean of the larger per-axis |desired - measured| bending angle (deg) over the tracker
+/// `samples` inside the `desired` series (time s, [ap, rl] rad).
+fn tracking_error_deg(desired: &[(f64, [f64; 2])], samples: &[TrackerSample]) -> f64 {
+    let errors: Vec<f64> = samples
+        .iter()
+        .filter_map(|s| {
+            let d = metrics::desired_at(desired, s.time_s)?;
+            let m = pose::angles_from_quaternion(s.quaternion).ok()?;
+            Some((d[0] - m[0]).abs().max((d[1] - m[1]).abs()).to_degrees())
+        })
+        .collect();
+    assert!(
+        errors.len() > 100,
+        "{} tracker samples on the trajectory",
+        errors.len()
+    );
+    errors.iter().sum::<f64>() / errors.len() as f64
+}
+
 fn no_drift(minutes: &[f64], what: &str) {
     // The first minute against the last: the same motion, the same error (within 20 %).
     let (first, last) = (minutes[0], minutes[minutes.len() - 1]);
-    println!("{what}: tracking error per minute (deg): {minutes:.2?}");
+    println!("{what}: tracking error (deg): {minutes:.2?}");
     assert!(
         last <= 1.2 * first + 0.2 && first <= 1.2 * last + 0.2,
-        "{what}: first minute {first:.3} deg, last {last:.3} deg"
+        "{what}: first {first:.3} deg, last {last:.3} deg"
     );
 }
 
@@ -165,6 +185,7 @@ fn hosts_come_and_go_against_a_fast_standalone_board() {
     };
     let h = server::spawn_tcp(config, "127.0.0.1:0", "127.0.0.1:0").unwrap();
     let addr = h.addr().unwrap().to_string();
+    let tracker = h.tracker_addr().unwrap().to_string();
     let cal = CatheterParams::<4>::default();
     let wall = if long() {
         Duration::from_secs(30 * 60)
@@ -174,21 +195,30 @@ fn hosts_come_and_go_against_a_fast_standalone_board() {
     let start = Instant::now();
     let mut hosts = 0u32;
     let mut rss = Vec::new();
+    let mut errors = Vec::new();
     while hosts < 8 || start.elapsed() < wall {
-        let mut b = Board::connect(Tcp::connect(&addr, None).unwrap()).unwrap();
+        let mut b = Board::connect(Tcp::connect(&addr, Some(&tracker)).unwrap()).unwrap();
         prepare(&mut b, &cal, DriveMode::ZeroSlack)
             .unwrap_or_else(|e| panic!("host {hosts}: {e}: {:?}", h.snapshot()));
         let t = targets(1, b.tick_hz());
         let lead = b.stream_lead(60);
+        let hz = f64::from(b.tick_hz());
+        let (mut desired, mut samples) = (Vec::new(), Vec::new());
         let s = b
             .stream(&t, lead, |b| {
-                b.inbox.telemetry.clear();
+                while let Some((tick, tel)) = b.inbox.telemetry.pop_front() {
+                    if tel.state == BoardState::Tracking {
+                        desired.push((tick as f64 / hz, tel.desired_rad.map(f64::from)));
+                    }
+                }
                 b.inbox.events.clear();
+                samples.extend(b.transport_mut().tracker().unwrap_or_default());
                 true
             })
             .unwrap_or_else(|e| panic!("host {hosts}: {e}: {:?}", h.snapshot()));
         b.wait_for(BoardState::Holding, 10_000).unwrap();
         assert_eq!(h.snapshot().fault, None, "host {hosts}");
+        errors.push(tracking_error_deg(&desired, &samples));
         if s.late > 0 {
             println!("host {hosts}: {} of {} points late", s.late, t.len());
         }
@@ -210,6 +240,10 @@ fn hosts_come_and_go_against_a_fast_standalone_board() {
         rss[0],
         rss[rss.len() - 1]
     );
+    // The first host's cycle starts from the freshly pretensioned catheter, its sheath not
+    // yet in the friction loop the others start from: the drift is judged from the second.
+    println!("first host's tracking error {:.2} deg", errors[0]);
+    no_drift(&errors[1..], &format!("hosts 2 to {hosts}, one cycle each"));
     assert_eq!(snap.hosts_served, u64::from(hosts));
     assert!(rss[rss.len() - 1] <= rss[0] + 16 * 1024, "{rss:?}");
     assert!(matches!(
