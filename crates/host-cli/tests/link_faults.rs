@@ -328,8 +328,8 @@ fn impaired_experiment(
     // Asked on a clean connection to the board, once the proxy's is closed.
     proxy.cut();
     wait_until(&h, Duration::from_secs(5), |s| !s.host_connected).unwrap();
-    let status = {
-        let json = dir.join(format!("{name}-status.json"));
+    let status = |k: u32| {
+        let json = dir.join(format!("{name}-status-{k}.json"));
         let argv = [
             "zeroslack",
             "status",
@@ -342,28 +342,39 @@ fn impaired_experiment(
             panic!()
         };
         host_cli::status::run(&a).unwrap();
-        serde_json::from_slice::<serde_json::Value>(&std::fs::read(&json).unwrap()).unwrap()
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+        wait_until(&h, Duration::from_secs(5), |s| !s.host_connected).unwrap();
+        let n = |key: &str| v[key].as_u64().unwrap();
+        (
+            n("frames"),
+            n("crc_errors") + n("malformed"),
+            n("duplicates"),
+        )
     };
-    let bad = status["crc_errors"].as_u64().unwrap() + status["malformed"].as_u64().unwrap();
-    let events = proxy.to_board.events();
+    // The board's counters are its own since it booted: this run's and then those of each
+    // status session, which a second one measures.
+    let (ok1, bad1, duplicates) = status(1);
+    let (ok2, bad2, _) = status(2);
+    let (proxied_ok, proxied_bad) = (ok1 - (ok2 - ok1), bad1 - (bad2 - bad1));
+    let get = |c: &std::sync::atomic::AtomicU64| c.load(std::sync::atomic::Ordering::Relaxed);
+    let (frames, clean) = (
+        get(&proxy.to_board.frames),
+        get(&proxy.to_board.clean_frames),
+    );
     println!(
-        "{name}: host->board {} impairments, board counted {bad} bad frames, {} duplicates; board->host {} impairments; table {}",
-        events,
-        status["duplicates"],
+        "{name}: host->board {} impairments, {frames} frames delivered of which {clean} clean; the board accepted {proxied_ok} and refused {proxied_bad} ({duplicates} duplicates); board->host {} impairments; table {}",
+        proxy.to_board.events(),
         proxy.to_host.events(),
         serde_json::json!({"no_comp": table["no_comp"], "comp": table["comp"]}),
     );
-    if proxy
-        .to_board
-        .flipped
-        .load(std::sync::atomic::Ordering::Relaxed)
-        > 0
-    {
-        assert!(
-            bad > 0,
-            "{name}: bit errors reached the board but none was counted"
-        );
-    }
+    // Every frame the proxy delivered intact was accepted and every other one refused: the
+    // counters account for each.
+    assert_eq!(
+        (proxied_ok, proxied_bad),
+        (clean, frames - clean),
+        "{name}: the board's (accepted, refused) against the proxy's (clean, damaged) frames"
+    );
+    assert_eq!(bad2, bad1, "a clean status session counted bad frames");
     end_state_is_ready(&h);
     common::python_check(&[&log], &[]);
 }

@@ -4,7 +4,7 @@
 //! counted per direction.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::collections::VecDeque;
+use std::collections::{HashSet, VecDeque};
 use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::Arc;
@@ -42,6 +42,12 @@ pub struct Counts {
     pub duplicated: AtomicU64,
     /// Bytes forwarded.
     pub bytes: AtomicU64,
+    /// Non-empty frames delivered (bytes between two frame delimiters, 0x00), as the far
+    /// end's decoder splits what arrives.
+    pub frames: AtomicU64,
+    /// Of those, the ones byte for byte equal to a frame the near end sent: what a decoder
+    /// must accept, every other frame delivered being one it must refuse.
+    pub clean_frames: AtomicU64,
 }
 
 impl Counts {
@@ -50,6 +56,29 @@ impl Counts {
         self.flipped.load(Ordering::Relaxed)
             + self.dropped.load(Ordering::Relaxed)
             + self.duplicated.load(Ordering::Relaxed)
+    }
+}
+
+/// Splits a byte stream into frames at the delimiter 0x00, across chunks.
+#[derive(Debug, Default)]
+struct Framer {
+    partial: Vec<u8>,
+}
+
+impl Framer {
+    /// The non-empty frames `bytes` completes.
+    fn frames(&mut self, bytes: &[u8]) -> Vec<Vec<u8>> {
+        let mut out = Vec::new();
+        for &b in bytes {
+            if b == 0 {
+                if !self.partial.is_empty() {
+                    out.push(std::mem::take(&mut self.partial));
+                }
+            } else {
+                self.partial.push(b);
+            }
+        }
+        out
     }
 }
 
@@ -199,6 +228,9 @@ fn pump(
     let mut queue: VecDeque<(Instant, Vec<u8>)> = VecDeque::new();
     let mut last_due = Instant::now();
     let mut buf = [0u8; 4096];
+    // The frames read, and the frames delivered, for the clean-frame count.
+    let (mut read_framer, mut sent_framer) = (Framer::default(), Framer::default());
+    let mut sent_frames: HashSet<Vec<u8>> = HashSet::new();
     let close = |from: &TcpStream, to: &TcpStream| {
         let _ = from.shutdown(std::net::Shutdown::Both);
         let _ = to.shutdown(std::net::Shutdown::Both);
@@ -216,13 +248,14 @@ fn pump(
             Ok(0) => {
                 // Deliver what is queued, then close.
                 for (_, chunk) in queue.drain(..) {
-                    let _ = to.write_all(&chunk);
+                    let _ = deliver(&mut to, &chunk, counts, &mut sent_framer, &sent_frames);
                 }
                 close(&from, &to);
                 return;
             }
             Ok(n) => {
                 counts.chunks.fetch_add(1, Ordering::Relaxed);
+                sent_frames.extend(read_framer.frames(&buf[..n]));
                 if rng.chance(imp.drop_chunk) {
                     counts.dropped.fetch_add(1, Ordering::Relaxed);
                 } else {
@@ -257,13 +290,31 @@ fn pump(
         let now = Instant::now();
         while queue.front().is_some_and(|(due, _)| *due <= now) {
             let (_, chunk) = queue.pop_front().unwrap();
-            counts
-                .bytes
-                .fetch_add(chunk.len() as u64, Ordering::Relaxed);
-            if to.write_all(&chunk).is_err() {
+            if !deliver(&mut to, &chunk, counts, &mut sent_framer, &sent_frames) {
                 close(&from, &to);
                 return;
             }
         }
     }
+}
+
+/// Writes `chunk` to `to`, counting the bytes and the frames it completes (clean ones: equal
+/// to a frame in `sent`); false when `to` is gone.
+fn deliver(
+    to: &mut TcpStream,
+    chunk: &[u8],
+    counts: &Counts,
+    framer: &mut Framer,
+    sent: &HashSet<Vec<u8>>,
+) -> bool {
+    counts
+        .bytes
+        .fetch_add(chunk.len() as u64, Ordering::Relaxed);
+    for f in framer.frames(chunk) {
+        counts.frames.fetch_add(1, Ordering::Relaxed);
+        if sent.contains(&f) {
+            counts.clean_frames.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+    to.write_all(chunk).is_ok()
 }
