@@ -211,6 +211,8 @@ fn bends_faster_than_the_rate_limit_are_refused_without_motion() {
         vec![(10, 0.0, 0.0), (20, 0.0, -10.5 * step)],
         // Within it at 1 tick, past it at the next.
         vec![(10, 0.0, 0.0), (11, 0.9 * step, 0.0), (12, 2.0 * step, 0.0)],
+        // The first point from the present target (straight, at rest): 40 deg in 10 ticks.
+        vec![(10, deg(40.0), 0.0), (11, deg(40.0), 0.0)],
     ] {
         let now = host.tick();
         let pts: Vec<_> = pts.iter().map(|&(d, ap, rl)| pt(now + d, ap, rl)).collect();

@@ -135,16 +135,16 @@ impl<const N: usize> Firmware<N> {
         } else {
             self.now
         };
-        // The bend-rate limit applies from the last point queued ahead, then between the
-        // batch's points; from the present target (at rest, or a drained queue after late
-        // points were dropped) the first point is not checked.
+        // The bend-rate limit applies from the last point queued ahead, else from the present
+        // target at the present tick (at rest, or a queue that ran dry), then between the
+        // batch's points.
         let mut from = if ahead {
             self.queue
                 .iter()
                 .last()
                 .map(|p| [f64::from(p.ap_rad), f64::from(p.rl_rad)])
         } else {
-            None
+            Some(self.desired)
         };
         for p in points {
             let a = [f64::from(p.ap_rad), f64::from(p.rl_rad)];

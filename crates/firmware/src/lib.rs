@@ -26,7 +26,8 @@
 //!   allocation in `[tmin, tmax]` whose absolute motor setpoints stay in `[0, stroke]`
 //!   (`Infeasible`), after the present tick and, while tracking, after the last queued point
 //!   (`TimeInPast`), no faster than the bend-rate limit from the point before it (the
-//!   first from the last one queued ahead; `BendRateLimit`, `rate_limit`), and fitting in
+//!   first from the last one queued ahead, else from the present target; `BendRateLimit`,
+//!   `rate_limit`), and fitting in
 //!   the queue (`QueueFull`). A refused batch changes nothing.
 //!   An empty batch while tracking only resets the watchdog (a keep-alive).
 //! - `Hold` (or an underrun, reported as `Underrun`, or the watchdog, reported as

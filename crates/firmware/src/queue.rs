@@ -4,8 +4,8 @@
 use heapless::Deque;
 use zeroslack_core::protocol::TrajPoint;
 
-/// Points the queue holds: 1 s at 1 kHz with one point per tick.
-pub const QUEUE_CAPACITY: usize = 1024;
+/// Points the queue holds, as the protocol states them.
+pub const QUEUE_CAPACITY: usize = zeroslack_core::protocol::SETPOINT_QUEUE_POINTS;
 
 /// What the queue yields at a tick.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -6,9 +6,9 @@
 //! |a_k - a_(k-1)| > r_max (tick_k - tick_(k-1)) / tick_hz + eps     in either plane
 //! ```
 //!
-//! with `a_0` the last point queued ahead while tracking (from the present target, at rest
-//! or after a drained queue, the first point is not checked: the host drops late points and
-//! the board interpolates across the gap), `r_max` =
+//! with `a_0` the last point queued ahead while tracking, else the present target at the
+//! present tick (at rest, or after the queue ran dry: a point far from where the board holds
+//! is refused rather than ramped to at once), `r_max` =
 //! [`MAX_BEND_RATE_RAD_PER_S`] and `eps` the rounding of two `f32` angles. With one tick
 //! between points it is the per-tick step limit, `r_max / tick_hz`.
 

@@ -11,11 +11,11 @@
 
 mod common;
 
-use std::process::{Command, Output};
+use common::{board_at, status_json, text, zeroslack};
+
 use std::time::Duration;
 
 use firmware_sim::pacing::LATE_BOUND;
-use firmware_sim::server::{self, ServerConfig, ServerHandle};
 
 /// The tests of this file measure real-time boards: one at a time.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
@@ -23,35 +23,6 @@ static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 /// A speed no machine keeps up with: 10^5 simulated seconds per wall second is 10^8 ticks
 /// per second, a few ns per tick of firmware and plant.
 const IMPOSSIBLE_SPEED: f64 = 100_000.0;
-
-fn zeroslack(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zeroslack"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-fn board_at(speed: f64) -> ServerHandle {
-    let config = ServerConfig {
-        speed,
-        ..ServerConfig::default()
-    };
-    server::spawn_tcp(config, "127.0.0.1:0", "127.0.0.1:0").unwrap()
-}
-
-fn status_json(addr: &str) -> serde_json::Value {
-    let o = zeroslack(&["status", "--connect", addr, "--json", "-"]);
-    assert!(o.status.success(), "status: {}", text(&o));
-    serde_json::from_slice(&o.stdout).unwrap()
-}
 
 #[test]
 fn a_board_too_slow_for_its_speed_reports_its_lag_and_the_host_warns() {

@@ -13,20 +13,12 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-use common::tmp_dir;
+use common::{tmp_dir, zeroslack};
 use zeroslack_core::params::CatheterParams;
 
 /// The default plant's slack at magnetic contact (mm), `[tendons] slack_mm`.
 const SLACK_MM: [f64; 4] = [0.35, 0.25, 0.45, 0.30];
-
-fn zeroslack(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zeroslack"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 fn experiment(dir: &Path, drive: &str, plant: Option<&Path>) -> (serde_json::Value, String) {
     let name = match plant {

@@ -21,7 +21,8 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use common::proxy::{Impairment, Proxy, Rng};
-use firmware_sim::server::{self, ServerConfig, ServerHandle, Snapshot};
+use common::{board_at, wait_until};
+use firmware_sim::server::{ServerConfig, ServerHandle};
 use host_cli::cli::{Cli, Command as Sub};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::BoardState;
@@ -33,14 +34,6 @@ fn env_u64(name: &str, default: u64) -> u64 {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(default)
-}
-
-fn board(speed: f64) -> ServerHandle {
-    let config = ServerConfig {
-        speed,
-        ..ServerConfig::default()
-    };
-    server::spawn_tcp(config, "127.0.0.1:0", "127.0.0.1:0").unwrap()
 }
 
 /// A 30-degree AP sinusoid of `secs` seconds (eased in by starting from 0).
@@ -61,22 +54,6 @@ fn zeroslack(args: &[&str]) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_zeroslack"));
     c.args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
     c
-}
-
-fn wait_until(
-    h: &ServerHandle,
-    timeout: Duration,
-    ok: impl Fn(&Snapshot) -> bool,
-) -> Option<Snapshot> {
-    let start = Instant::now();
-    while start.elapsed() < timeout {
-        let s = h.snapshot();
-        if ok(&s) {
-            return Some(s);
-        }
-        std::thread::sleep(Duration::from_micros(200));
-    }
-    None
 }
 
 fn finish(mut child: Child, timeout: Duration) -> String {
@@ -123,7 +100,7 @@ fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
     let seed = env_u64("ZEROSLACK_FAULT_SEED", 12);
     let dir = common::tmp_dir("link-faults");
     let traj = trajectory(&dir, 30.0);
-    let h = board(SPEED);
+    let h = board_at(SPEED);
     let proxy = Proxy::start(h.addr().unwrap(), Impairment::default(), seed);
     let addr = proxy.addr().to_string();
     let tracker = h.tracker_addr().unwrap().to_string();
@@ -313,7 +290,7 @@ fn impaired_experiment(
     clean: &serde_json::Value,
 ) {
     let dir = common::tmp_dir("impaired");
-    let h = board(speed);
+    let h = board_at(speed);
     let proxy = Proxy::start(h.addr().unwrap(), imp, 7);
     let tracker = h.tracker_addr().unwrap().to_string();
     let log = dir.join(format!("{name}.mcap"));
@@ -410,14 +387,15 @@ fn an_impaired_link_gives_the_table_of_a_clean_one() {
         &[],
         &clean,
     );
-    // At 50x the host reads and logs every tick's telemetry 50 times as fast; a frame every
-    // 10 ticks keeps that within a loaded machine's reach (the desired angles are linear
-    // between frames, as the log records them).
+    // At 50x the host reads and logs every tick's telemetry 50 times as fast, and the 768
+    // points of lead are 15 ms of wall time: a frame every 10 ticks and a point every 4 (the
+    // lead then 61 ms; off by at most 0.0003 deg from the dense trajectory) keep that within
+    // a loaded machine's reach.
     impaired_experiment(
         "board at 50x",
         50.0,
         Impairment::default(),
-        &["--telemetry-every", "10"],
+        &["--telemetry-every", "10", "--point-every", "4"],
         &clean,
     );
 }

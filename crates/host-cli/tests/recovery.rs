@@ -11,11 +11,13 @@
 
 mod common;
 
+use common::{text, zeroslack};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use firmware_sim::server::{self, ServerConfig, ServerHandle};
+use firmware_sim::server::{ServerConfig, ServerHandle};
 use firmware_sim::sim::{SensorFaults, Simulator};
 use host_cli::board::{Board, InProcess, Tcp, recover};
 use host_cli::control;
@@ -23,28 +25,12 @@ use host_cli::experiment::prepare;
 use host_cli::log::Log;
 use zeroslack_core::protocol::{BoardState, DriveMode, FaultKind, HostMsg};
 
-fn zeroslack(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zeroslack"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
 fn board(speed: f64, token: Option<&str>) -> ServerHandle {
-    let config = ServerConfig {
+    common::board_with(ServerConfig {
         speed,
         token: token.map(str::to_owned),
         ..ServerConfig::default()
-    };
-    server::spawn_tcp(config, "127.0.0.1:0", "127.0.0.1:0").unwrap()
+    })
 }
 
 fn csv(dir: &Path, name: &str, rows: &[(f64, f64)]) -> PathBuf {

@@ -9,7 +9,9 @@
     clippy::indexing_slicing
 )]
 
-use std::process::{Command, Output};
+mod common;
+
+use common::{text, zeroslack};
 
 use firmware_sim::plant::{FrontConfig, PlantConfig};
 use firmware_sim::server::{self, ServerConfig};
@@ -20,21 +22,6 @@ use zeroslack_core::protocol::BoardState;
 /// The tests of this file share the machine's cores with their real-time boards: one at a
 /// time, so neither board falls behind its clock.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn zeroslack(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zeroslack"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
 
 #[test]
 fn release_swap_engage_and_the_calibration_of_another_catheter_is_refused() {

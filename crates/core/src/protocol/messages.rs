@@ -23,6 +23,11 @@ use crate::compensate::CompensatorConfig;
 /// on the wire, so a full batch fits in one frame).
 pub const TRAJ_POINTS_MAX: usize = 32;
 
+/// Trajectory points a board's setpoint queue holds (1 s at 1 kHz, a point per tick): a host
+/// keeps fewer than this queued ahead of the board, or its batches are refused
+/// ([`NackReason::QueueFull`]).
+pub const SETPOINT_QUEUE_POINTS: usize = 1024;
+
 /// Per-tendon (or per-motor) list of values as carried on the wire.
 pub type PerTendon<T> = Vec<T, MAX_TENDONS>;
 

@@ -34,8 +34,8 @@ pub use frame::{
 };
 pub use messages::{
     BoardConfig, BoardMsg, BoardState, Counters, DriveMode, EventKind, FaultKind, HostMsg,
-    NackReason, Pacing, PerTendon, StatusReport, TRAJ_POINTS_MAX, Telemetry, TelemetryFields,
-    TrajPoint,
+    NackReason, Pacing, PerTendon, SETPOINT_QUEUE_POINTS, StatusReport, TRAJ_POINTS_MAX, Telemetry,
+    TelemetryFields, TrajPoint,
 };
 pub use reliable::{GapCounter, ReliableReceiver, ReliableSender, SeqCounter};
 pub use schema::SCHEMA_HASH;

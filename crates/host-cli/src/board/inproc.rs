@@ -53,6 +53,9 @@ impl InProcess {
 }
 
 impl Transport for InProcess {
+    fn clock_is_the_boards(&self) -> bool {
+        true
+    }
     fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
         self.sim.host_write(bytes);
         Ok(())

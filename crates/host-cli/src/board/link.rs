@@ -8,9 +8,8 @@
 //!   answered without a retransmission in between are sampled (Karn's rule).
 //! - Retransmission timeout: `rto = srtt + 4 rttvar`, clamped to [`RTO_MIN_US`, `RTO_MAX_US`].
 //! - Board clock: board ticks per host second, `(tick_b - tick_a) / (t_b - t_a)` over the
-//!   last window of at least [`CLOCK_WINDOW_US`] of host time, the first estimate after
-//!   [`CLOCK_FIRST_WINDOW_US`] (a board simulated at 50x has engaged and pretensioned within
-//!   the first 50 ms); `tick_hz` (real time) until then.
+//!   last window of at least [`CLOCK_WINDOW_US`] of host time; `tick_hz` (real time) until a
+//!   window has been seen (a host waits for one before it streams: `Board::measure_clock`).
 //! - Lead (ticks): `ceil((srtt + 4 rttvar + margin) * board ticks per host second)`, so a
 //!   point sent when the host last heard of the board at `now` still arrives before its tick
 //!   when the link is as slow as its measured worst; clamped to [`LEAD_MIN_TICKS`,
@@ -23,6 +22,8 @@
 //! - The margin is the caller's: the host's own scheduling and, on a link that can lose
 //!   frames, a number of retransmission timeouts (see `Board::stream_lead`).
 
+use zeroslack_core::protocol::SETPOINT_QUEUE_POINTS;
+
 /// Smallest retransmission timeout (us).
 pub const RTO_MIN_US: u64 = 20_000;
 /// Largest retransmission timeout (us).
@@ -31,16 +32,14 @@ pub const RTO_MAX_US: u64 = 2_000_000;
 pub const RTO_INITIAL_US: u64 = 200_000;
 /// Host time over which the board's clock rate is measured (us).
 pub const CLOCK_WINDOW_US: u64 = 200_000;
-/// Host time before the first estimate of the board's clock rate (us).
-pub const CLOCK_FIRST_WINDOW_US: u64 = 20_000;
 /// Fewest ticks of lead.
 pub const LEAD_MIN_TICKS: u32 = 60;
 /// Longest extrapolation of the board's clock past its last report (us): a host that hears
 /// nothing for longer (a stalled link, a host descheduled) does not assume the board raced on.
 pub const MAX_EXTRAPOLATION_US: u64 = 250_000;
-/// Most ticks of lead: three quarters of the board's setpoint queue (1024 points), so a batch
-/// always fits.
-pub const LEAD_MAX_TICKS: u32 = 768;
+/// Most ticks of lead: three quarters of the board's setpoint queue
+/// ([`SETPOINT_QUEUE_POINTS`]), so a batch always fits.
+pub const LEAD_MAX_TICKS: u32 = (SETPOINT_QUEUE_POINTS * 3 / 4) as u32;
 /// Shortest watchdog (ms of board time): the hold after a host vanished on a fast link.
 pub const WATCHDOG_MIN_MS: u16 = 100;
 /// Longest watchdog (ms of board time).
@@ -98,12 +97,7 @@ impl LinkTiming {
             return;
         };
         let span = host_us.saturating_sub(a_us);
-        let window = if self.ticks_per_host_s.is_some() {
-            CLOCK_WINDOW_US
-        } else {
-            CLOCK_FIRST_WINDOW_US
-        };
-        if span >= window && tick >= a_tick {
+        if span >= CLOCK_WINDOW_US && tick >= a_tick {
             let rate = (tick - a_tick) as f64 * 1e6 / span as f64;
             self.ticks_per_host_s = Some(rate);
             self.clock_anchor = Some((host_us, tick));
@@ -125,6 +119,11 @@ impl LinkTiming {
         self.samples
     }
 
+    /// Whether the board's clock rate has been measured.
+    pub fn clock_measured(&self) -> bool {
+        self.ticks_per_host_s.is_some()
+    }
+
     /// Board ticks per second of host time: measured, else the nominal rate.
     pub fn ticks_per_host_s(&self) -> f64 {
         self.ticks_per_host_s.unwrap_or(f64::from(self.tick_hz))
@@ -140,12 +139,19 @@ impl LinkTiming {
 
     /// The lead (ticks) for a host whose own scheduling may delay a batch by `margin_us`.
     pub fn lead_ticks(&self, margin_us: u64) -> u32 {
+        self.lead_ticks_every(margin_us, 1)
+    }
+
+    /// [`Self::lead_ticks`] for a stream with a point every `every` ticks: the board's queue
+    /// holds points, so the most lead is [`LEAD_MAX_TICKS`] points, `every` times the ticks.
+    pub fn lead_ticks_every(&self, margin_us: u64, every: u32) -> u32 {
+        let most = LEAD_MAX_TICKS.saturating_mul(every.max(1));
         let rtt = self.srtt_us.unwrap_or(0.0) + 4.0 * self.rttvar_us;
         let ticks = ((rtt + margin_us as f64) * 1e-6 * self.ticks_per_host_s()).ceil();
         if ticks.is_finite() {
-            (ticks.max(0.0) as u32).clamp(LEAD_MIN_TICKS, LEAD_MAX_TICKS)
+            (ticks.clamp(0.0, f64::from(most)) as u32).max(LEAD_MIN_TICKS)
         } else {
-            LEAD_MAX_TICKS
+            most
         }
     }
 
@@ -219,6 +225,8 @@ mod tests {
         // Clamped to what the queue holds, and never below the floor.
         l.clock_sample(2_000_000, 1_000_000);
         assert_eq!(l.lead_ticks(0), LEAD_MAX_TICKS);
+        // With a point every 4 ticks the queue's points cover four times the ticks.
+        assert_eq!(l.lead_ticks_every(0, 4), 4 * LEAD_MAX_TICKS);
         assert_eq!(LinkTiming::new(1000).lead_ticks(0), LEAD_MIN_TICKS);
     }
 
@@ -242,22 +250,6 @@ mod tests {
         assert_eq!(l.watchdog_ms(150_000), WATCHDOG_MAX_MS);
         // Before any round trip, the handshake's timeout: 200 ms on a real-time board.
         assert_eq!(LinkTiming::new(1000).watchdog_ms(0), 200);
-    }
-
-    #[test]
-    fn the_clock_rate_is_estimated_early_then_over_longer_windows() {
-        let mut l = LinkTiming::new(1000);
-        // A board at 50x: 10 ms of host time is too short a window, 20 ms gives a first rate.
-        l.clock_sample(0, 0);
-        l.clock_sample(10_000, 500);
-        assert_eq!(l.ticks_per_host_s(), 1000.0);
-        l.clock_sample(20_000, 1_000);
-        assert!((l.ticks_per_host_s() - 50_000.0).abs() < 1e-6);
-        // Later estimates wait for the longer window: a 20 ms jitter spike does not move it.
-        l.clock_sample(40_000, 1_100);
-        assert!((l.ticks_per_host_s() - 50_000.0).abs() < 1e-6);
-        l.clock_sample(220_000, 1_000 + 200 * 50);
-        assert!((l.ticks_per_host_s() - 50_000.0).abs() < 1e-6);
     }
 
     #[test]

@@ -23,7 +23,7 @@ use std::io;
 use zeroslack_core::protocol::reliable::{Outcome, SendError};
 use zeroslack_core::protocol::{
     BoardMsg, BoardState, EventKind, FrameDecoder, GapCounter, HostMsg, NackReason, Pacing,
-    ReliableSender, StatusReport, TRAJ_POINTS_MAX, Telemetry, TrajPoint,
+    ReliableSender, SETPOINT_QUEUE_POINTS, StatusReport, TRAJ_POINTS_MAX, Telemetry, TrajPoint,
 };
 
 use crate::ticks::TickExtender;
@@ -227,11 +227,32 @@ impl<T: Transport> Board<T> {
         self.late_points
     }
 
+    /// Pumps until the board's clock rate against the host's has been measured (one window
+    /// of [`link::CLOCK_WINDOW_US`]; at most two), so that a stream's lead and the host's
+    /// estimate of the board's tick follow a board faster or slower than real time from its
+    /// first point. Nothing to measure when the host's clock is the board's.
+    pub fn measure_clock(&mut self) -> Result<(), BoardError> {
+        let start = self.transport.now_us();
+        while !self.transport.clock_is_the_boards()
+            && !self.timing.clock_measured()
+            && self.transport.now_us().saturating_sub(start) < 2 * link::CLOCK_WINDOW_US
+        {
+            self.pump()?;
+        }
+        Ok(())
+    }
+
     /// The lead (ticks) a stream should use now: at least `min_ticks`, and what the measured
     /// link needs (see [`link`]).
     pub fn stream_lead(&self, min_ticks: u32) -> u32 {
+        self.stream_lead_every(min_ticks, 1)
+    }
+
+    /// [`Self::stream_lead`] for a stream with a point every `every` ticks
+    /// ([`Self::stream_every`]), whose points the board's queue holds over longer.
+    pub fn stream_lead_every(&self, min_ticks: u32, every: u32) -> u32 {
         self.timing
-            .lead_ticks(self.recovery_margin_us())
+            .lead_ticks_every(self.recovery_margin_us(), every)
             .max(min_ticks)
     }
 
@@ -511,7 +532,8 @@ impl<T: Transport> Board<T> {
     /// Streams targets `[ap, rl]` (rad), one per board tick, the first `lead_ticks` after the
     /// latest tick heard of (see [`Self::stream_lead`]): batches of up to 32 points are sent
     /// while less than `lead_ticks` of motion is queued ahead of the board's present tick (as
-    /// the host estimates it), then `EndTrajectory`. A point that would reach the board after
+    /// the host estimates it) and the points past the last tick heard of leave room for a
+    /// batch in the board's queue ([`SETPOINT_QUEUE_POINTS`]), then `EndTrajectory`. A point that would reach the board after
     /// its tick is dropped and counted instead of sent, and a batch the board refuses as
     /// `TimeInPast` is counted the same way: the board interpolates across the gap. Any other
     /// refusal ends the stream with an error. `each_pump` runs after every pump (to drain
@@ -555,7 +577,15 @@ impl<T: Transport> Board<T> {
             let transit =
                 self.timing.srtt_us().unwrap_or(0.0) * 0.5e-6 * self.timing.ticks_per_host_s();
             let arrival = board_now.saturating_add(transit.max(0.0) as u64);
-            while next < targets.len() && first + next as u64 <= board_now + u64::from(lead_ticks) {
+            // The points queued past the last tick heard of bound what the board holds: an
+            // estimate of its clock that runs ahead (a board that stalled, then caught up)
+            // never overfills its queue.
+            let heard = self.board_tick().unwrap_or(first).max(first) - first;
+            let queued = |next: usize| (next as u64).saturating_sub(heard).div_ceil(every as u64);
+            while next < targets.len()
+                && first + next as u64 <= board_now + u64::from(lead_ticks)
+                && queued(next) + (TRAJ_POINTS_MAX as u64) < SETPOINT_QUEUE_POINTS as u64
+            {
                 // Late points are skipped, never sent to be refused.
                 let late_until = (arrival + 1)
                     .saturating_sub(first)

@@ -42,6 +42,9 @@ impl Transport for DynTransport {
     fn may_lose_frames(&self) -> bool {
         (**self).may_lose_frames()
     }
+    fn clock_is_the_boards(&self) -> bool {
+        (**self).clock_is_the_boards()
+    }
     fn describe(&self) -> String {
         (**self).describe()
     }

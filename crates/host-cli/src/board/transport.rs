@@ -34,6 +34,11 @@ pub trait Transport {
     fn may_lose_frames(&self) -> bool {
         false
     }
+    /// Whether [`Self::now_us`] is the board's own clock (the in-process simulator, which
+    /// runs a tick per poll), so that its rate needs no measuring.
+    fn clock_is_the_boards(&self) -> bool {
+        false
+    }
     /// A short description for messages (`in-process simulator`, `tcp 127.0.0.1:7373`, ...).
     fn describe(&self) -> String;
 }

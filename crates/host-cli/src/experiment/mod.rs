@@ -246,7 +246,8 @@ pub(crate) fn drain<T: Transport>(
 /// left it and settles it ([`recover::settle`]: waits for a procedure, holds a stream, says
 /// what to do about a fault), configures it, loads the calibration (straightening a held
 /// bend along the stop ramp first, since a calibration may only change while straight),
-/// then engages and pretensions as needed.
+/// then engages and pretensions as needed, and measures the board's clock
+/// ([`Board::measure_clock`]).
 pub fn prepare<T: Transport>(
     board: &mut Board<T>,
     cal: &CatheterParams<4>,
@@ -305,6 +306,7 @@ pub fn prepare_reporting<T: Transport>(
         }
         _ => {}
     }
+    board.measure_clock()?;
     Ok(())
 }
 
@@ -343,7 +345,7 @@ pub fn run<T: Transport>(
                 let targets = per_tick(&sinus, hz);
                 let n = targets.len();
                 let (w0, w1) = sinus.window();
-                let lead = board.stream_lead(plan.lead_ticks);
+                let lead = board.stream_lead_every(plan.lead_ticks, plan.point_every_ticks);
                 let first = board.board_tick().unwrap_or(0) + u64::from(lead);
                 let t_first = first as f64 / f64::from(hz);
                 let marker = |phase, wall_s| RunMarker {

@@ -4,7 +4,64 @@
 pub mod proxy;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+use firmware_sim::server::{self, ServerConfig, ServerHandle, Snapshot};
+
+/// Runs the `zeroslack` binary with `args` to its end.
+pub fn zeroslack(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_zeroslack"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// What a finished command wrote, stdout then stderr, for messages.
+pub fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// A standalone board with `config` on loopback, host and tracker ports chosen by the system.
+pub fn board_with(config: ServerConfig) -> ServerHandle {
+    server::spawn_tcp(config, "127.0.0.1:0", "127.0.0.1:0").unwrap()
+}
+
+/// A standalone default board at `speed` times real time (see [`board_with`]).
+pub fn board_at(speed: f64) -> ServerHandle {
+    board_with(ServerConfig {
+        speed,
+        ..ServerConfig::default()
+    })
+}
+
+/// The first snapshot of the board `h` within `timeout` for which `ok` holds.
+pub fn wait_until(
+    h: &ServerHandle,
+    timeout: Duration,
+    ok: impl Fn(&Snapshot) -> bool,
+) -> Option<Snapshot> {
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        let s = h.snapshot();
+        if ok(&s) {
+            return Some(s);
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    None
+}
+
+/// `zeroslack status --json -` of the board at `addr`.
+pub fn status_json(addr: &str) -> serde_json::Value {
+    let o = zeroslack(&["status", "--connect", addr, "--json", "-"]);
+    assert!(o.status.success(), "status: {}", text(&o));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
 
 /// A fresh directory under the system temp dir, unique to this test process.
 pub fn tmp_dir(name: &str) -> PathBuf {
