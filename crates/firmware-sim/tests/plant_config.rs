@@ -140,7 +140,7 @@ fn bad_values_are_refused_by_key() {
     assert!(err("[tracker]\nrate_hz = 0\n").contains("tracker.rate_hz"));
     assert_eq!(
         err("[sim]\nquasi_static_every = 0\n"),
-        "plant.toml: sim.quasi_static_every must be in 1 ..= 10"
+        "plant.toml: sim.quasi_static_every must be in 1 ..= 50"
     );
 }
 

@@ -103,37 +103,53 @@ fn the_loop_does_not_depend_on_the_time_step() {
     }
 }
 
-/// The quasi-static solve's error is first order in its interval `h` (the chain and the
-/// section are solved at the interval's end, the rods in between feel the last solve): the
-/// mean gap moves by about twice as much from 2 to 4 substeps per solve as from 1 to 2
-/// (checked: between 1.5 and 2.5 times). The default (2, 5 kHz) then lies `|f(1) - f(2)|`
-/// from the `h -> 0` limit `2 f(1) - f(2)` (Richardson; printed, about 3 % of the mean gap),
-/// and a solve every 4 or 5 substeps (2.5 or 2 kHz) moves the mean gap by 2.6 % or 3.8 %
-/// against the default (measured), which is why the rate is not lowered for speed.
+/// The chain and the bending section are solved together (`Tendons::solve_with_end`), so the
+/// quasi-static solve's only lag is the rods' between solves, and its interval `h` can grow:
+/// solving every 1, 2, 5, 10, 20 substeps (0.1 to 2 ms at 10 kHz; the default is 10) moves the
+/// loop (largest and mean gap) by less than 1 % from solving every substep, at periods of 8 s
+/// and 4 s (the fastest in the README's tables). Measured: the mean gap moves by 0.001 / 0.08 /
+/// 0.46 % every 5 / 10 / 20 at 8 s (every 25 / 50: 0.72 / 1.5 %), by 0.07 / 0.66 % every 10 / 20
+/// at 4 s. Before the joint solve
+/// (the chain solved against the section's previous ends) the error was first order, 0.22 deg
+/// of mean gap per substep of interval (15.02 / 15.24 / 15.64 deg every 1 / 2 / 4): 4 deg at
+/// 20. The change from 10 to 20 is also less than half the first-order change from 1 to 2.
+/// The default stays at 10 (one board tick): between solves the rods feel the proximal
+/// segment's stiffness alone, and at 20 the spool tension steps by 0.11 N in a tick of the
+/// stop ramp (`firmware_states.rs` bounds it at 20 mN; 4 mN at 10).
 #[test]
-fn the_quasi_static_error_is_first_order_in_its_interval() {
-    let figures = |every: u32| {
-        let mut cfg = PlantConfig::default();
-        cfg.sim.quasi_static_every = every;
-        let r = run(cfg, 8.0);
-        let (max, mid) = widths(&r);
-        [max, mid, r.truth_mae() / DEG, r.position_mae() * 1e3]
-    };
-    let f: Vec<[f64; 4]> = [1, 2, 4].into_iter().map(figures).collect();
-    for (every, v) in [1, 2, 4].iter().zip(&f) {
-        println!(
-            "solve every {every} substeps: loop {:.3} / {:.3} deg (largest / mean gap), angle \
-             MAE {:.3} deg (noiseless), position MAE {:.3} mm",
-            v[0], v[1], v[2], v[3]
-        );
+fn the_quasi_static_error_stays_within_a_percent_up_to_the_default_interval() {
+    let default_every = PlantConfig::default().sim.quasi_static_every;
+    assert_eq!(default_every, 10);
+    for period in [8.0, 4.0] {
+        let figures = |every: u32| {
+            let mut cfg = PlantConfig::default();
+            cfg.sim.quasi_static_every = every;
+            let r = run(cfg, period);
+            let (max, mid) = widths(&r);
+            [max, mid, r.truth_mae() / DEG, r.position_mae() * 1e3]
+        };
+        let intervals = [1, 2, 5, 10, 20];
+        let f: Vec<[f64; 4]> = intervals.into_iter().map(figures).collect();
+        for (every, v) in intervals.iter().zip(&f) {
+            println!(
+                "period {period} s, solve every {every:>2} substeps: loop {:.3} / {:.3} deg \
+                 (largest / mean gap; {:+.3} / {:+.3} %), angle MAE {:.3} deg (noiseless), \
+                 position MAE {:.3} mm",
+                v[0],
+                v[1],
+                100.0 * (v[0] - f[0][0]) / f[0][0],
+                100.0 * (v[1] - f[0][1]) / f[0][1],
+                v[2],
+                v[3]
+            );
+            assert!(rel(v[0], f[0][0]) < 0.01 && rel(v[1], f[0][1]) < 0.01);
+        }
+        if period == 8.0 {
+            let (d12, d1020) = (f[1][1] - f[0][1], f[4][1] - f[3][1]);
+            println!("mean gap changes: 1 -> 2 {d12:.5} deg, 10 -> 20 {d1020:.5} deg");
+            assert!(d1020.abs() < 0.5 * 0.22, "{d1020}");
+        }
     }
-    let (d1, d2) = (f[1][1] - f[0][1], f[2][1] - f[1][1]);
-    assert!(d2 / d1 > 1.5 && d2 / d1 < 2.5, "order: {d1} then {d2}");
-    let limit = 2.0 * f[0][1] - f[1][1];
-    println!(
-        "mean gap at h -> 0: {limit:.3} deg; the default is {:.2} % off",
-        100.0 * rel(f[1][1], limit)
-    );
 }
 
 /// Coulomb friction with a small viscous part: the loop changes by at most 25 % between

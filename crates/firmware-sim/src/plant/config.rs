@@ -87,7 +87,7 @@ pub struct SimConfig {
     /// Plant substep rate (Hz), 10 kHz ..= 1 MHz. Rods and drivers advance every substep.
     pub substep_hz: f64,
     /// The quasi-static parts (tendon friction nodes and the bending section's moment
-    /// balance) are solved every this many substeps (1 ..= 10), over the time since the last
+    /// balance) are solved together every this many substeps (1 ..= 50), over the time since the last
     /// solve; the rods in between feel the proximal segment's tension from their own fresh
     /// position and the latest node positions.
     pub quasi_static_every: u32,
@@ -311,7 +311,7 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             substep_hz: 10_000.0,
-            quasi_static_every: 2,
+            quasi_static_every: 10,
         }
     }
 }
@@ -451,8 +451,11 @@ const DEFAULT_TOML: &str = r##"# zeroslack simulated plant: the world the firmwa
 # Plant integration rate (Hz), 10 kHz ..= 1 MHz.
 substep_hz = 10000.0
 # Solve the quasi-static parts (tendon friction, bending section) every this many substeps
-# (1 ..= 10); the rods and drivers always advance every substep.
-quasi_static_every = 2
+# (1 ..= 50); the rods and drivers always advance every substep. Every 10 (1 ms, one board
+# tick) moves the loop by under 0.1 % from every substep, every 20 by under 1 %
+# (tests/plant_friction.rs); between solves the rods feel the proximal segment's stiffness
+# alone, so the spool tension steps by 0.11 N per tick at 20 and 4 mN at 10.
+quasi_static_every = 10
 
 [motors]
 # Faulhaber LM 1483-080-11-C linear motors with their drivers' position loops.
@@ -675,8 +678,8 @@ impl PlantConfig {
             MIN_SUBSTEP_HZ,
             MAX_SUBSTEP_HZ,
         )?;
-        if !(1..=10).contains(&s.quasi_static_every) {
-            return Err(invalid("sim.quasi_static_every", "must be in 1 ..= 10"));
+        if !(1..=50).contains(&s.quasi_static_every) {
+            return Err(invalid("sim.quasi_static_every", "must be in 1 ..= 50"));
         }
 
         let m = &self.motors;

@@ -12,7 +12,9 @@
 //! [`Plant::step`] advances one substep (at least 10 kHz): each driver computes its force from
 //! the encoder, each rod moves under driver force, tendon load and magnet attraction; every
 //! `sim.quasi_static_every` substeps each tendon's chain is solved to its exact stick-slip
-//! equilibrium ([`tendon`]) and the bending section solves its statics ([`catheter`]); the
+//! equilibrium ([`tendon`]) together with the bending section's statics ([`catheter`]) at its
+//! distal end (the chain's distal segment is a spring of the section for each stick-slip set,
+//! [`tendon::Tendons::solve_with_end`]); the
 //! tracker samples when due. Friction and bending stiffness drift slowly ([`drift`]).
 //!
 //! The firmware reaches the plant only through the drivers' commands and readings
@@ -108,7 +110,7 @@ pub struct Plant {
 /// Where a rod would meet an anchor with no catheter attached (m): beyond any stroke.
 const DETACHED_CONTACT_M: f64 = 1.0;
 
-/// Quasi-static solves between updates of the drifts (10 ms at the default rates; they move
+/// Quasi-static solves between updates of the drifts (100 ms at the default rates; they move
 /// over tens of seconds).
 const DRIFT_EVERY: u32 = 50;
 
@@ -421,9 +423,9 @@ impl Plant {
         self.drives
             .step(dt, tensions, inv_ratio, &self.motor_params);
         self.tendon_ends = self.drives.tendon_ends(inv_ratio);
-        // 2. Tendon friction nodes relax given the new proximal and present distal ends, and
-        // 3. the bending section's moment balance: every `quasi_static_every` substeps, over
-        // the time since the last solve (the drag is implicit in that step).
+        // 2. Tendon friction nodes and 3. the bending section's moment balance, solved together
+        // for the new proximal ends: every `quasi_static_every` substeps, over the time since
+        // the last solve (the drag is implicit in that step).
         self.qs_count += 1;
         self.qs_elapsed += dt;
         if self.qs_count >= self.qs_every {
@@ -433,10 +435,13 @@ impl Plant {
             self.update_world(self.time);
             self.fan_lock();
             self.drift.track(self.tendon_ends);
-            let ends = self.bending.tendon_ends();
+            let bending = &mut self.bending;
             self.tendons
-                .solve(self.tendon_ends, ends, h, &self.tendon_params);
-            self.bending.solve(self.tendons.last_nodes());
+                .solve_with_end(self.tendon_ends, h, &self.tendon_params, |spring| {
+                    bending.equilibrium(spring.a, spring.k);
+                    bending.tendon_ends()
+                });
+            bending.follow_slide();
         }
         self.time += dt;
         self.substeps += 1;

@@ -63,6 +63,13 @@
 //! The four tendons are four lanes of one solve ([`Lanes`]), each with its own set; the
 //! chain is stored node-major.
 //!
+//! The distal end `w` is not fixed: it is where the bending section settles under the distal
+//! tensions. For a set the last node is affine in it after the forward sweep
+//! (`u_n = d_n + b_n w`, `b_n = beta_n / pivot_n`), so each solve hands the section the
+//! distal segment as a spring ([`EndSpring`]), the section solves its equilibrium against it
+//! (coupling the lanes), and the back substitution completes the chain for the `w` it
+//! returns: chain and section agree at every solve ([`Tendons::solve_with_end`]).
+//!
 //! The tridiagonal matrix depends only on the set, the friction factors `a_j`, the stiffnesses
 //! and the step `h`, not on the positions or the prestretch. Its factorisation (each row's
 //! `alpha`, `beta`, `1 / pivot` and `g`) is kept and reused until one of those changes, which
@@ -121,6 +128,16 @@ impl TendonParams {
     pub fn distal_k(&self) -> Lanes {
         self.k.last().copied().unwrap_or_default()
     }
+}
+
+/// A chain's distal segment seen from its distal end `w` (m), for the present set:
+/// tension `max(a - k w, 0)` (N).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EndSpring {
+    /// Tension at `w = 0` (N).
+    pub a: Lanes,
+    /// Stiffness (N/m): the distal segment's in series with the chain behind it.
+    pub k: Lanes,
 }
 
 /// How the solves went since the tendons were built.
@@ -302,17 +319,36 @@ impl Tendons {
     }
 
     /// Solves every tendon's chain to equilibrium over a step of `h` (s), proximal ends at
-    /// `u0` and distal ends at `w` (m), then relaxes the shaft's compression toward the new
-    /// tensions. Returns the number of tridiagonal solves made.
-    #[inline(always)]
+    /// `u0` and distal ends held at `w` (m), then relaxes the shaft's compression toward the
+    /// new tensions. Returns the number of tridiagonal solves made.
     pub fn solve(&mut self, u0: Lanes, w: Lanes, h: f64, p: &TendonParams) -> u32 {
+        self.solve_with_end(u0, h, p, |_| w)
+    }
+
+    /// Solves every tendon's chain together with what its distal end is attached to: for a
+    /// set, the chain's last node is affine in the distal end, `u_n = d_n + b_n w`, so the
+    /// distal segment is a spring of the end, `T_n = k_n max(u_n + p_n - w, 0)
+    /// = max(A - K w, 0)` with `A = k_n (d_n + p_n)` and `K = k_n (1 - b_n)` (N, N/m;
+    /// `b_n = 0` on a held node). `end` takes that [`EndSpring`] and returns where the distal
+    /// end settles under it (m); the chain is then completed for that end. The equilibrium of
+    /// chain and end is solved exactly for each set, so the set search ([`max_solves`]) is the
+    /// only iteration. Returns the number of tridiagonal solves made.
+    #[inline(always)]
+    pub fn solve_with_end(
+        &mut self,
+        u0: Lanes,
+        h: f64,
+        p: &TendonParams,
+        mut end: impl FnMut(EndSpring) -> Lanes,
+    ) -> u32 {
         let c = p.cv * (1.0 / h);
         let mut solves = 0;
         let mut consistent = false;
         let bound = max_solves(self.u.len());
+        let mut w = Lanes::splat(0.0);
         while solves < bound {
             solves += 1;
-            self.thomas(u0, w, c, p);
+            w = self.thomas(u0, c, p, &mut end);
             if !self.update_set(u0, w, p, solves <= FLIP_ALL_SOLVES) {
                 consistent = true;
                 break;
@@ -335,27 +371,62 @@ impl Tendons {
         solves
     }
 
-    /// One Thomas solve of the chain for the present set. Stuck rows (and rows whose pivot
-    /// vanishes: a slipping piece held by no taut segment and no drag, which cannot move) keep
-    /// their node in place. The previous positions are the present ones.
+    /// One Thomas solve of the chain for the present set, its distal end where `end` puts it
+    /// (returned, m). Stuck rows (and rows whose pivot vanishes: a slipping piece held by no
+    /// taut segment and no drag, which cannot move) keep their node in place. The previous
+    /// positions are the present ones.
     #[inline(always)]
-    fn thomas(&mut self, u0: Lanes, w: Lanes, c: Lanes, p: &TendonParams) {
+    fn thomas(
+        &mut self,
+        u0: Lanes,
+        c: Lanes,
+        p: &TendonParams,
+        end: &mut impl FnMut(EndSpring) -> Lanes,
+    ) -> Lanes {
         if self.factor_c == Some(c) {
             if self.all_held {
-                // The solution is the present positions: nothing moves.
+                // Nothing moves: only the end settles against the held chain.
+                let w = end(self.end_spring(p));
                 self.d.fill(Lanes::splat(0.0));
-            } else {
-                self.substitute(u0, w, c, p);
+                return w;
             }
-            return;
+            self.substitute(u0, c, p);
+        } else {
+            self.factorise(u0, c, p);
+            self.factor_c = Some(c);
         }
-        self.factorise_and_solve(u0, w, c, p);
-        self.factor_c = Some(c);
+        let w = end(self.end_spring(p));
+        if let (Some(d), Some(f)) = (self.d.last_mut(), self.factor.last()) {
+            *d = f.held.select(*d, *d + f.beta * f.inv_pivot * w);
+        }
+        self.back_substitute();
+        w
     }
 
-    /// [`Self::thomas`] with the factorisation made afresh and kept.
+    /// The distal segment as a spring of the distal end, after the forward substitution
+    /// (`d_n` without the end's term; see [`Self::solve_with_end`]).
     #[inline(always)]
-    fn factorise_and_solve(&mut self, u0: Lanes, w: Lanes, c: Lanes, p: &TendonParams) {
+    fn end_spring(&self, p: &TendonParams) -> EndSpring {
+        let k = p.distal_k();
+        let pre = self.pre.last().copied().unwrap_or_default();
+        let (d, b) = match (self.d.last(), self.factor.last()) {
+            (Some(d), Some(f)) if !self.all_held => {
+                (*d, f.held.select(Lanes::splat(0.0), f.beta * f.inv_pivot))
+            }
+            _ => (
+                self.u.last().copied().unwrap_or_default(),
+                Lanes::splat(0.0),
+            ),
+        };
+        EndSpring {
+            a: k * (d + pre),
+            k: k * (Lanes::splat(1.0) - b),
+        }
+    }
+
+    /// The forward sweep of [`Self::thomas`] with the factorisation made afresh and kept.
+    #[inline(always)]
+    fn factorise(&mut self, u0: Lanes, c: Lanes, p: &TendonParams) {
         let n = self.u.len();
         let mut all_held = Mask::splat(true);
         let zero = Lanes::splat(0.0);
@@ -381,21 +452,15 @@ impl Tendons {
             let beta = tr.keep(kr * (one + s * a));
             let diag = alpha + beta + c;
             let mut r = c * prev - s * p.f + alpha * pl - beta * pr;
-            // Known ends move to the right side.
-            let (alpha_in, beta_in) = (
-                if j == 0 {
-                    r = r + alpha * u0;
-                    zero
-                } else {
-                    alpha
-                },
-                if j + 1 == n {
-                    r = r + beta * w;
-                    zero
-                } else {
-                    beta
-                },
-            );
+            // The known proximal end moves to the right side; the distal end's term is added
+            // once it is known (`Self::thomas`).
+            let alpha_in = if j == 0 {
+                r = r + alpha * u0;
+                zero
+            } else {
+                alpha
+            };
+            let beta_in = if j + 1 == n { zero } else { beta };
             let pivot = diag - alpha_in * g_prev;
             // A node between two slack segments feels no force: it stays. A frictionless node
             // always slides (its rows for either sign are the same).
@@ -425,14 +490,12 @@ impl Tendons {
             d_prev = d;
         }
         self.all_held = all_held.all();
-        self.back_substitute();
     }
 
-    /// [`Self::thomas`] on the kept factorisation: the right side's forward substitution,
-    /// then the back substitution. Every operation is the one [`Self::factorise_and_solve`]
-    /// makes on the same values.
+    /// [`Self::thomas`]'s forward substitution of the right side on the kept factorisation.
+    /// Every operation is the one [`Self::factorise`] makes on the same values.
     #[inline(always)]
-    fn substitute(&mut self, u0: Lanes, w: Lanes, c: Lanes, p: &TendonParams) {
+    fn substitute(&mut self, u0: Lanes, c: Lanes, p: &TendonParams) {
         let n = self.u.len();
         let zero = Lanes::splat(0.0);
         let mut d_prev = zero;
@@ -452,16 +515,12 @@ impl Tendons {
             } else {
                 f.alpha
             };
-            if j + 1 == n {
-                r = r + f.beta * w;
-            }
             let d = f.held.select(prev, (r + alpha_in * d_prev) * f.inv_pivot);
             if let Some(dj) = self.d.get_mut(j) {
                 *dj = d;
             }
             d_prev = d;
         }
-        self.back_substitute();
     }
 
     /// The back substitution `u_j = d_j + g_j u_{j+1}`; leaves in `d_j` how far node `j` moved.

@@ -146,8 +146,8 @@ impl Section {
 /// What loads the tendons in a solve.
 #[derive(Clone, Copy)]
 enum Load {
-    /// The sheath: base tension `k_i max(z_i - w_i, 0)` for the last nodes at `z_i` (m).
-    Sheath(Lanes),
+    /// The sheath: base tension `max(a_i - k_i w_i, 0)` (`a` in N, `k` in N/m).
+    Sheath { a: Lanes, k: Lanes },
     /// Given base tensions (N).
     Given([f64; TENDONS]),
 }
@@ -332,9 +332,24 @@ impl Bending {
     /// that would produce a non-finite state changes nothing.
     #[inline]
     pub fn solve(&mut self, z: Lanes) {
-        if !self.newton(Load::Sheath(z)) {
-            return;
+        let k = Lanes::new(self.k);
+        if self.equilibrium(k * z, k) {
+            self.follow_slide();
         }
+    }
+
+    /// Solves the section's equilibrium for base tensions `max(a_i - k_i w_i, 0)` (N) from the
+    /// present solution, friction factors and gravity as they are; returns whether it was
+    /// finite (else nothing changed). [`Self::follow_slide`] completes the step.
+    #[inline(always)]
+    pub fn equilibrium(&mut self, a: Lanes, k: Lanes) -> bool {
+        self.newton(Load::Sheath { a, k })
+    }
+
+    /// Moves each tendon's friction direction by its slide since the last call and evaluates
+    /// friction factors and gravity at the present solution, for the next solve.
+    #[inline(always)]
+    pub fn follow_slide(&mut self) {
         // The play operator, implicit in the change its own update causes: with the slide
         // `dw = w - w_ref` at fixed friction factors and `s = d w / d lambda`,
         // `d lambda = -2 (dw + s d lambda) / band`, i.e. `d lambda = -2 dw / (band + 2 s)`.
@@ -402,12 +417,14 @@ impl Bending {
                     compression: c * s,
                 }
             }
-            Load::Sheath(z) => {
-                let z = z.to_array();
+            Load::Sheath { a, k } => {
+                let (a, kk) = (a.to_array(), k.to_array());
+                // Tension before compression, `e_i = a_i - k_i L d_i . ub` (N).
                 let e: [f64; TENDONS] = std::array::from_fn(|i| {
-                    at(&z, i) - l * (at(&self.arm_x, i) * ub[0] + at(&self.arm_y, i) * ub[1])
+                    at(&a, i)
+                        - at(&kk, i) * l * (at(&self.arm_x, i) * ub[0] + at(&self.arm_y, i) * ub[1])
                 });
-                // The taut set and the compressive force `S` on it: `S = sum f k (e - c S)`.
+                // The taut set and the compressive force `S` on it: `S = sum f (e - k c S)`.
                 let mut taut = e.map(|v| v > 0.0);
                 let mut s = 0.0;
                 let mut den = 1.0;
@@ -415,14 +432,14 @@ impl Bending {
                     let (mut num, mut d) = (0.0, 1.0);
                     for i in 0..TENDONS {
                         if at_b(&taut, i) {
-                            let fk = at(&fbar, i) * at(&self.k, i);
-                            num += fk * at(&e, i);
-                            d += c * fk;
+                            let f = at(&fbar, i);
+                            num += f * at(&e, i);
+                            d += c * f * at(&kk, i);
                         }
                     }
                     s = num / d;
                     den = d;
-                    let next = e.map(|v| v - c * s > 0.0);
+                    let next = std::array::from_fn(|i| at(&e, i) - at(&kk, i) * c * s > 0.0);
                     if next == taut {
                         break;
                     }
@@ -432,7 +449,7 @@ impl Bending {
                 let (mut sx, mut sy) = (0.0, 0.0);
                 for i in 0..TENDONS {
                     if at_b(&taut, i) {
-                        let fk = at(&fbar, i) * at(&self.k, i);
+                        let fk = at(&fbar, i) * at(&kk, i);
                         sx -= l * fk * at(&self.arm_x, i) / den;
                         sy -= l * fk * at(&self.arm_y, i) / den;
                     }
@@ -441,8 +458,8 @@ impl Bending {
                 let mut grad = [[0.0; 2]; TENDONS];
                 for (i, (ti, gi)) in t.iter_mut().zip(grad.iter_mut()).enumerate() {
                     if at_b(&taut, i) {
-                        let k = at(&self.k, i);
-                        *ti = k * (at(&e, i) - c * s);
+                        let k = at(&kk, i);
+                        *ti = at(&e, i) - k * c * s;
                         *gi = [
                             -k * (l * at(&self.arm_x, i) + c * sx),
                             -k * (l * at(&self.arm_y, i) + c * sy),
