@@ -385,12 +385,28 @@ fn stiffness_scale_multiplies_the_bending_stiffness() {
     assert_eq!(b.section().kb, [0.9e-4, 0.9e-4]);
 }
 
-/// The default plant at rest (tendons slack) droops under gravity toward -y (the base's +y is
-/// up), by the cantilever's tip angle `q L^3 / (6 EI) + P L^2 / (2 EI)` of a section this
-/// soft, within the segments' midpoint rule and the large-deflection change.
+/// The default plant at rest with its tendons slack droops under gravity toward -y (the
+/// base's +y is up), by the cantilever's tip angle `q L^3 / (6 EI) + P L^2 / (2 EI)` of a
+/// section this soft, within the segments' midpoint rule and the large-deflection change. The
+/// shaft is straight and its sheaths frictionless, so that the tendons slide freely as the
+/// plant settles (the default routing stretches the outer tendons past their slack, and the
+/// sheaths' friction holds tendon 1 stretched by the droop at 0.14 N).
 #[test]
 fn default_plant_droops_under_gravity() {
-    let plant = Plant::default();
+    let mut cfg = firmware_sim::plant::PlantConfig::default();
+    cfg.shaft.routing = vec![firmware_sim::plant::routing::Routing {
+        at_s: 0.0,
+        ramp_s: 0.0,
+        pieces: vec![],
+    }];
+    cfg.sheath.friction_coefficient = [0.0; 4];
+    cfg.sheath.coulomb_n = [0.0; 4];
+    let plant = Plant::new(cfg).unwrap();
+    assert!(
+        plant.distal_tensions().iter().all(|t| *t < 1e-6),
+        "{:?}",
+        plant.distal_tensions()
+    );
     let c = &plant.config().catheter;
     let (l, ei) = (c.length_mm * 1e-3, c.kb_nm2[0]);
     let q = c.mass_per_length_g_per_m * 1e-3 * 9.81;
@@ -398,13 +414,13 @@ fn default_plant_droops_under_gravity() {
     let slope = q * l.powi(3) / (6.0 * ei) + p * l * l / (2.0 * ei);
     let pose = plant.tip_pose();
     assert!(
-        pose.position[1] < 0.0 && pose.position[0].abs() < 1e-12,
+        pose.position[1] < 0.0 && pose.position[0].abs() < 1e-9,
         "{:?}",
         pose.position
     );
     let a = plant.bending_angles();
     assert!(rel(a[0], slope) < 0.05, "{a:?} vs {slope}");
-    assert!(a[1].abs() < 1e-12);
+    assert!(a[1].abs() < 1e-9, "{a:?}");
 }
 
 #[test]

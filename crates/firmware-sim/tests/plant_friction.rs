@@ -362,3 +362,48 @@ fn knob_drive_has_a_dead_zone_that_zero_slack_removes() {
         assert!(dk > 3.0 * dz.max(1.0 * DEG), "knob dead zone {}", dk / DEG);
     }
 }
+
+/// The plant is built at rest on its sheaths: with the drivers disabled, the first quasi-static
+/// solves after it is built each find the stick-slip set of the last one consistent (one
+/// tridiagonal solve per step) and move no node, at the default element count and the most the
+/// file allows. Measured before the plant settled when built: 12, 1, 3 solves in the first
+/// three steps at 16 elements and 60, 25 in the first two at 64, the nodes moving by 4.2 and
+/// 4.7 um (the routed shaft loads the tendons, and the section hangs under its weight); the
+/// settling takes 11 steps (24 / 94 solves).
+#[test]
+fn the_plant_is_built_at_rest() {
+    let mut results = Vec::new();
+    for n in [16, 64] {
+        let mut cfg = PlantConfig::default();
+        cfg.tendons.friction_nodes = n;
+        let mut plant = firmware_sim::plant::Plant::new(cfg).unwrap();
+        let every = plant.config().sim.quasi_static_every;
+        let nodes: Vec<Vec<f64>> = (0..4).map(|i| plant.tendon_nodes(i).unwrap()).collect();
+        let mut per_step = Vec::new();
+        for _ in 0..10 {
+            let before = plant.friction_stats();
+            for _ in 0..every {
+                plant.step(plant.substep_s()).unwrap();
+            }
+            let after = plant.friction_stats();
+            assert_eq!(after.steps, before.steps + 1);
+            per_step.push(after.solves - before.solves);
+        }
+        println!("{n} elements: tridiagonal solves in the first 10 steps {per_step:?}");
+        let moved = (0..4)
+            .flat_map(|i| {
+                let now = plant.tendon_nodes(i).unwrap();
+                now.into_iter()
+                    .zip(nodes[i].clone())
+                    .map(|(a, b)| (a - b).abs())
+            })
+            .fold(0.0, f64::max);
+        println!("{n} elements: largest node move {moved:e} m");
+        assert_eq!(plant.friction_stats().unconverged, 0);
+        results.push((per_step, moved));
+    }
+    for (per_step, moved) in results {
+        assert!(per_step.iter().all(|s| *s == 1), "{per_step:?}");
+        assert!(moved < 1e-12, "{moved}");
+    }
+}

@@ -107,6 +107,13 @@ pub struct Plant {
     attached: bool,
 }
 
+/// Most quasi-static solves [`Plant::settle`] makes when the plant is built.
+const REST_SOLVES: usize = 1000;
+
+/// A solve that moves no friction node and no tendon end by more than this (m) finds the
+/// plant at rest.
+const REST_TOL_M: f64 = 1e-14;
+
 /// Where a rod would meet an anchor with no catheter attached (m): beyond any stroke.
 const DETACHED_CONTACT_M: f64 = 1.0;
 
@@ -123,7 +130,8 @@ impl Default for Plant {
 
 impl Plant {
     /// Validates `config` and builds the plant at rest: rods retracted at 0, drivers
-    /// disabled, tendons unloaded (slack), bending section straight, time 0.
+    /// disabled, the tendons slack at the spools and settled on their routed sheaths with the
+    /// bending section under its own weight ([`Self::settle`]), time 0.
     pub fn new(config: PlantConfig) -> Result<Self, PlantError> {
         config.validate()?;
         Ok(Self::build(config))
@@ -244,7 +252,41 @@ impl Plant {
             config,
         };
         plant.update_world(0.0);
+        plant.settle();
         plant
+    }
+
+    /// Solves the tendons' chains and the bending section together over an interval of `h`
+    /// (s) for the present proximal ends.
+    #[inline(always)]
+    fn solve_quasi_static(&mut self, h: f64) {
+        let bending = &mut self.bending;
+        self.tendons
+            .solve_with_end(self.tendon_ends, h, &self.tendon_params, |spring| {
+                bending.equilibrium(spring.a, spring.k);
+                bending.tendon_ends()
+            });
+        bending.follow_slide();
+    }
+
+    /// Brings the tendons and the section to rest where they were built (the shaft routed, the
+    /// section under its weight, the shaft compressed under whatever load the routing puts
+    /// on the tendons), as if held so before time 0 with the drivers disabled: quasi-static
+    /// solves at the plant's interval until one moves no node and no tendon end by more than
+    /// [`REST_TOL_M`], at most [`REST_SOLVES`]. The solver's statistics start after it.
+    fn settle(&mut self) {
+        let h = self.substep * f64::from(self.qs_every);
+        for _ in 0..REST_SOLVES {
+            let nodes = self.tendons.all_nodes();
+            let ends = self.bending.tendon_ends();
+            self.solve_quasi_static(h);
+            let moved = self.tendons.largest_move_since(&nodes);
+            let end_moved = (self.bending.tendon_ends() - ends).abs().to_array();
+            if moved.max(end_moved.iter().copied().fold(0.0, f64::max)) <= REST_TOL_M {
+                break;
+            }
+        }
+        self.tendons.reset_stats();
     }
 
     /// Applies the shaft's routing at time `t` (s) where it changed, and the drifts when due.
@@ -435,13 +477,7 @@ impl Plant {
             self.update_world(self.time);
             self.fan_lock();
             self.drift.track(self.tendon_ends);
-            let bending = &mut self.bending;
-            self.tendons
-                .solve_with_end(self.tendon_ends, h, &self.tendon_params, |spring| {
-                    bending.equilibrium(spring.a, spring.k);
-                    bending.tendon_ends()
-                });
-            bending.follow_slide();
+            self.solve_quasi_static(h);
         }
         self.time += dt;
         self.substeps += 1;

@@ -272,6 +272,25 @@ impl Tendons {
         }
     }
 
+    /// Every node's displacements (m), proximal first.
+    pub fn all_nodes(&self) -> Vec<Lanes> {
+        self.u.clone()
+    }
+
+    /// The largest distance (m) any node of any lane is from where `nodes` has it.
+    pub fn largest_move_since(&self, nodes: &[Lanes]) -> f64 {
+        self.u
+            .iter()
+            .zip(nodes)
+            .flat_map(|(a, b)| (*a - *b).abs().to_array())
+            .fold(0.0, f64::max)
+    }
+
+    /// Starts the solve statistics afresh.
+    pub fn reset_stats(&mut self) {
+        self.stats = SolveStats::default();
+    }
+
     /// Displacements (m) of every friction node of tendon `i`, proximal first.
     pub fn nodes(&self, i: usize) -> Vec<f64> {
         self.u.iter().map(|n| lane(n, i)).collect()
