@@ -217,11 +217,11 @@ fn frictionless_straight() -> PlantConfig {
     cfg
 }
 
-/// A plant whose rods hold still comes to rest: with no friction to damp it, the staggered
-/// quasi-static solve (chain, then section) must not sustain an oscillation of its own. The
-/// distal tensions, sampled every 0.5 ms over the last 20 ms of 10 s held, stay within
-/// 3e-4 N (measured: 3e-5 N; solving the chain against the section's ends extrapolated from
-/// its last two solves instead sustains an oscillation of period 7 solves, 3e-3 N).
+/// A plant whose rods hold still comes to rest: with no friction to damp it, the quasi-static
+/// solve must not sustain an oscillation of its own. The distal tensions, sampled every 0.5 ms
+/// over the last 20 ms of 10 s held, stay within 3e-4 N (measured: 5e-5 N with chain and
+/// section solved together every 1 ms; solving the chain against the section's ends
+/// extrapolated from its last two solves sustained an oscillation of period 7 solves, 3e-3 N).
 #[test]
 fn a_held_plant_without_friction_comes_to_rest() {
     let mut bench = ZeroSlack::new(frictionless_straight(), CatheterParams::default());
