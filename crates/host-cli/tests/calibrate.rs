@@ -244,7 +244,7 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
 /// `F` = 2.69 pulled, 0.53 released on the default routing), so the reference depends on
 /// which `F` the identified static gain sees; the figures are printed for both.
 #[test]
-#[ignore = "measured on the capstan-sheath plant with the envelope play's centre-line gain: identified Kb_x 3.61e-4 [3.57e-4, 3.66e-4] N m^2 against the frictionless 1.91e-4, pulled 5.15e-4 and mean-over-direction 3.08e-4; in displacement per curvature +12.9 % / -9.3 % / +3.7 %: the closed-form reference of the centre line (harmonic mean of the pulled and released transmissions) is not yet written"]
+#[ignore = "measured on the capstan-sheath plant with the envelope play's centre-line gain: identified Kb_x 3.47e-4 [3.42e-4, 3.51e-4] N m^2 against the frictionless 1.91e-4, pulled 5.15e-4 and mean-over-direction 3.08e-4; in displacement per curvature +11.8 % / -10.2 % / +2.7 %: the closed-form reference of the centre line (harmonic mean of the pulled and released transmissions) is not yet written"]
 fn the_identified_stiffness_is_what_the_plant_implies() {
     let dir = tmp_dir("calibrate-kb");
     let r = default_calibration(&dir);
@@ -286,7 +286,7 @@ fn the_identified_stiffness_is_what_the_plant_implies() {
 }
 
 #[test]
-#[ignore = "measured on the capstan-sheath plant with the envelope play's centre-line gain: rotation 21.3 deg after 3 iterations (plant 15 deg; Kb 4.3e-4, change 6.8 %, not converged): the rotation estimate from in-phase couplings is still biased by the direction-dependent transmission"]
+#[ignore = "measured on the capstan-sheath plant with the envelope play's centre-line gain: rotation 21.3 deg after 3 iterations (plant 15 deg; Kb 4.2e-4, change 7.8 %, not converged): the rotation estimate from in-phase couplings is still biased by the direction-dependent transmission"]
 fn a_rotated_tendon_layout_is_identified() {
     let dir = tmp_dir("calibrate-rot");
     let mut plant = PlantConfig::default();
