@@ -1,7 +1,7 @@
 //! Cost of the bending section's per-step solve ([`Bending::solve`]) on the default section,
-//! along the motion the plant makes at its 5 kHz quasi-static rate: the tendons' last sheath
-//! nodes follow a 30 degree two-plane sinusoid of 8 s period, with gravity and lumen friction
-//! on; and, for scale, one reference Cosserat-rod solve of a pose of that motion.
+//! along a motion sampled at 5 kHz (the plant solves at 1 kHz by default): the tendons' last
+//! sheath nodes follow a 30 degree two-plane sinusoid of 8 s period, with gravity and lumen
+//! friction on; and, for scale, one reference Cosserat-rod solve of a pose of that motion.
 //!
 //! Run: `cargo bench -p firmware-sim --bench bending`. Criterion reports the time for 1000
 //! solves (0.2 s of plant time); the bench also prints the best and the median per solve of 20
