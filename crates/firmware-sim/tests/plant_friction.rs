@@ -103,19 +103,18 @@ fn the_loop_does_not_depend_on_the_time_step() {
     }
 }
 
-/// The chain and the bending section are solved together (`Tendons::solve_with_end`), so the
-/// quasi-static solve's only lag is the rods' between solves, and its interval `h` can grow:
-/// solving every 1, 2, 5, 10, 20 substeps (0.1 to 2 ms at 10 kHz; the default is 10) moves the
-/// loop (largest and mean gap) by less than 1 % from solving every substep, at periods of 8 s
-/// and 4 s (the fastest in the README's tables). Measured: the mean gap moves by 0.001 / 0.08 /
-/// 0.46 % every 5 / 10 / 20 at 8 s (every 25 / 50: 0.72 / 1.5 %), by 0.07 / 0.66 % every 10 / 20
-/// at 4 s. Before the joint solve
-/// (the chain solved against the section's previous ends) the error was first order, 0.22 deg
-/// of mean gap per substep of interval (15.02 / 15.24 / 15.64 deg every 1 / 2 / 4): 4 deg at
-/// 20. The change from 10 to 20 is also less than half the first-order change from 1 to 2.
-/// The default stays at 10 (one board tick): between solves the rods feel the proximal
-/// segment's stiffness alone, and at 20 the spool tension steps by 0.11 N in a tick of the
-/// stop ramp (`firmware_states.rs` bounds it at 20 mN; 4 mN at 10).
+/// The chain and the bending section are solved together (`Tendons::solve_with_end`), and
+/// between solves the spool feels the chain's linear response (`Tendons::first_node`), so the
+/// quasi-static solve's interval `h` can grow: solving every 1, 2, 5, 10, 20 substeps (0.1 to
+/// 2 ms at 10 kHz; the default is 10) moves the loop (largest and mean gap) by less than 1 %
+/// from solving every substep, at periods of 8 s and 4 s (the fastest in the README's tables).
+/// Measured: the mean gap moves by 0.001 / 0.003 / 0.26 % every 5 / 10 / 20 at 8 s, by 0.001
+/// / 0.48 % every 10 / 20 at 4 s. Before the joint solve (the chain solved against the
+/// section's previous ends) the error was first order, 0.22 deg of mean gap per substep of
+/// interval (15.02 / 15.24 / 15.64 deg every 1 / 2 / 4): 4 deg at 20. The change from 10 to 20
+/// is also less than half the first-order change from 1 to 2. The default stays at 10 (one
+/// board tick): at 20 the spool tension steps by up to 16 mN in a tick of the stop ramp, 4 mN
+/// at 10 (`firmware_states.rs` bounds it at 20 mN), against a force noise of 10 mN.
 #[test]
 fn the_quasi_static_error_stays_within_a_percent_up_to_the_default_interval() {
     let default_every = PlantConfig::default().sim.quasi_static_every;

@@ -452,9 +452,10 @@ const DEFAULT_TOML: &str = r##"# zeroslack simulated plant: the world the firmwa
 substep_hz = 10000.0
 # Solve the quasi-static parts (tendon friction, bending section) every this many substeps
 # (1 ..= 50); the rods and drivers always advance every substep. Every 10 (1 ms, one board
-# tick) moves the loop by under 0.1 % from every substep, every 20 by under 1 %
-# (tests/plant_friction.rs); between solves the rods feel the proximal segment's stiffness
-# alone, so the spool tension steps by 0.11 N per tick at 20 and 4 mN at 10.
+# tick) moves the loop by under 0.01 % from every substep, every 20 by under 0.5 %
+# (tests/plant_friction.rs); between solves the spool feels the chain's linear response with
+# the section held, so the spool tension steps by up to 16 mN in a tick of the stop ramp at
+# 20 and 4 mN at 10 (tests/firmware_states.rs).
 quasi_static_every = 10
 
 [motors]

@@ -178,6 +178,11 @@ pub struct Tendons {
     factor_c: Option<Lanes>,
     /// Every node of every lane is held under the kept factorisation.
     all_held: bool,
+    /// The proximal ends of the last solve (m) and `c = d u_1 / d u_0` there: between solves
+    /// the first node follows the spool as `u_1 + c (u_0 - u_0^solve)`, the chain's linear
+    /// response for its set with the distal ends held.
+    solved_u0: Lanes,
+    follow: Lanes,
     stats: SolveStats,
 }
 
@@ -226,6 +231,8 @@ impl Tendons {
             factor: vec![Factor::default(); n],
             factor_c: None,
             all_held: false,
+            solved_u0: zero,
+            follow: zero,
             stats: SolveStats::default(),
         }
     }
@@ -304,13 +311,22 @@ impl Tendons {
     }
 
     /// Tensions (N) of the proximal segments for proximal-end displacements `u0` (m): what the
-    /// spools carry. `T_0 = k_0 max(u_0 - u_1 + p_0, 0)`.
+    /// spools carry. `T_0 = k_0 max(u_0 - u_1 + p_0, 0)`, the first node `u_1` following the
+    /// spool since the last solve by the chain's linear response ([`Self::first_node`]).
     #[inline(always)]
     pub fn proximal_tensions(&self, u0: Lanes, p: &TendonParams) -> Lanes {
         let k0 = p.k.first().copied().unwrap_or_default();
-        let u1 = self.u.first().copied().unwrap_or_default();
         let p0 = self.pre.first().copied().unwrap_or_default();
-        k0 * (u0 - u1 + p0).positive_part()
+        k0 * (u0 - self.first_node(u0) + p0).positive_part()
+    }
+
+    /// Where the first node is (m) for proximal ends at `u0` (m): the last solve's, moved by
+    /// `c (u_0 - u_0^solve)` with `c = d u_1 / d u_0` of the chain's equations for its set
+    /// with the distal ends held (0 where the first node sticks), so that between solves the
+    /// spool feels the chain's stiffness for its set, not the proximal segment's alone.
+    #[inline(always)]
+    pub fn first_node(&self, u0: Lanes) -> Lanes {
+        self.u.first().copied().unwrap_or_default() + self.follow * (u0 - self.solved_u0)
     }
 
     /// Tensions (N) of the distal segments for distal-end displacements `w` (m).
@@ -329,7 +345,11 @@ impl Tendons {
                 } else {
                     self.u.get(j - 1).map_or(0.0, |v| lane(v, i))
                 };
-                let right = self.u.get(j).map_or(w, |v| lane(v, i));
+                let right = if j == 0 {
+                    lane(&self.first_node(Lanes::splat(u0)), i)
+                } else {
+                    self.u.get(j).map_or(w, |v| lane(v, i))
+                };
                 let k = p.k.get(j).map_or(0.0, |v| lane(v, i));
                 let pre = self.pre.get(j).map_or(0.0, |v| lane(v, i));
                 k * positive_part(left - right + pre)
@@ -380,6 +400,12 @@ impl Tendons {
         if p.shaft_compliance > 0.0 {
             self.relax_compression(u0, w, p);
         }
+        self.solved_u0 = u0;
+        self.follow = if self.all_held {
+            Lanes::splat(0.0)
+        } else {
+            self.first_node_response()
+        };
         let s = &mut self.stats;
         s.steps += 1;
         s.solves += u64::from(solves);
@@ -540,6 +566,24 @@ impl Tendons {
             }
             d_prev = d;
         }
+    }
+
+    /// `d u_1 / d u_0` per lane for the kept factorisation, the distal ends held: the forward
+    /// sweep of a unit proximal end (`e_0 = alpha_0 / pivot_0`, `e_j = alpha_j e_{j-1} /
+    /// pivot_j`, 0 on held rows), then the back substitution `v_j = e_j + g_j v_{j+1}`.
+    #[inline(always)]
+    fn first_node_response(&mut self) -> Lanes {
+        let zero = Lanes::splat(0.0);
+        let mut e = Lanes::splat(1.0);
+        for (f, scratch) in self.factor.iter().zip(self.d.iter_mut()) {
+            e = f.held.select(zero, f.alpha * e * f.inv_pivot);
+            *scratch = e;
+        }
+        let mut next = zero;
+        for (g, v) in self.g.iter().zip(self.d.iter()).rev() {
+            next = *v + *g * next;
+        }
+        next
     }
 
     /// The back substitution `u_j = d_j + g_j u_{j+1}`; leaves in `d_j` how far node `j` moved.
