@@ -12,7 +12,9 @@
 //! [`Plant::step`] advances one substep (at least 10 kHz): each driver computes its force from
 //! the encoder, each rod moves under driver force, tendon load and magnet attraction; every
 //! `sim.quasi_static_every` substeps each tendon's chain is solved to its exact stick-slip
-//! equilibrium ([`tendon`]) and the bending section solves its statics ([`catheter`]); the
+//! equilibrium ([`tendon`]) together with the bending section's statics ([`catheter`]) at its
+//! distal end (the chain's distal segment is a spring of the section for each stick-slip set,
+//! [`tendon::Tendons::solve_with_end`]); the
 //! tracker samples when due. Friction and bending stiffness drift slowly ([`drift`]).
 //!
 //! The firmware reaches the plant only through the drivers' commands and readings
@@ -105,10 +107,17 @@ pub struct Plant {
     attached: bool,
 }
 
+/// Most quasi-static solves [`Plant::settle`] makes when the plant is built.
+const REST_SOLVES: usize = 1000;
+
+/// A solve that moves no friction node and no tendon end by more than this (m) finds the
+/// plant at rest.
+const REST_TOL_M: f64 = 1e-14;
+
 /// Where a rod would meet an anchor with no catheter attached (m): beyond any stroke.
 const DETACHED_CONTACT_M: f64 = 1.0;
 
-/// Quasi-static solves between updates of the drifts (10 ms at the default rates; they move
+/// Quasi-static solves between updates of the drifts (100 ms at the default rates; they move
 /// over tens of seconds).
 const DRIFT_EVERY: u32 = 50;
 
@@ -121,7 +130,8 @@ impl Default for Plant {
 
 impl Plant {
     /// Validates `config` and builds the plant at rest: rods retracted at 0, drivers
-    /// disabled, tendons unloaded (slack), bending section straight, time 0.
+    /// disabled, the tendons slack at the spools and settled on their routed sheaths with the
+    /// bending section under its own weight ([`Self::settle`]), time 0.
     pub fn new(config: PlantConfig) -> Result<Self, PlantError> {
         config.validate()?;
         Ok(Self::build(config))
@@ -242,7 +252,41 @@ impl Plant {
             config,
         };
         plant.update_world(0.0);
+        plant.settle();
         plant
+    }
+
+    /// Solves the tendons' chains and the bending section together over an interval of `h`
+    /// (s) for the present proximal ends.
+    #[inline(always)]
+    fn solve_quasi_static(&mut self, h: f64) {
+        let bending = &mut self.bending;
+        self.tendons
+            .solve_with_end(self.tendon_ends, h, &self.tendon_params, |spring| {
+                bending.equilibrium(spring.a, spring.k);
+                bending.tendon_ends()
+            });
+        bending.follow_slide();
+    }
+
+    /// Brings the tendons and the section to rest where they were built (the shaft routed, the
+    /// section under its weight, the shaft compressed under whatever load the routing puts
+    /// on the tendons), as if held so before time 0 with the drivers disabled: quasi-static
+    /// solves at the plant's interval until one moves no node and no tendon end by more than
+    /// [`REST_TOL_M`], at most [`REST_SOLVES`]. The solver's statistics start after it.
+    fn settle(&mut self) {
+        let h = self.substep * f64::from(self.qs_every);
+        for _ in 0..REST_SOLVES {
+            let nodes = self.tendons.all_nodes();
+            let ends = self.bending.tendon_ends();
+            self.solve_quasi_static(h);
+            let moved = self.tendons.largest_move_since(&nodes);
+            let end_moved = (self.bending.tendon_ends() - ends).abs().to_array();
+            if moved.max(end_moved.iter().copied().fold(0.0, f64::max)) <= REST_TOL_M {
+                break;
+            }
+        }
+        self.tendons.reset_stats();
     }
 
     /// Applies the shaft's routing at time `t` (s) where it changed, and the drifts when due.
@@ -421,9 +465,9 @@ impl Plant {
         self.drives
             .step(dt, tensions, inv_ratio, &self.motor_params);
         self.tendon_ends = self.drives.tendon_ends(inv_ratio);
-        // 2. Tendon friction nodes relax given the new proximal and present distal ends, and
-        // 3. the bending section's moment balance: every `quasi_static_every` substeps, over
-        // the time since the last solve (the drag is implicit in that step).
+        // 2. Tendon friction nodes and 3. the bending section's moment balance, solved together
+        // for the new proximal ends: every `quasi_static_every` substeps, over the time since
+        // the last solve (the drag is implicit in that step).
         self.qs_count += 1;
         self.qs_elapsed += dt;
         if self.qs_count >= self.qs_every {
@@ -433,10 +477,7 @@ impl Plant {
             self.update_world(self.time);
             self.fan_lock();
             self.drift.track(self.tendon_ends);
-            let ends = self.bending.tendon_ends();
-            self.tendons
-                .solve(self.tendon_ends, ends, h, &self.tendon_params);
-            self.bending.solve(self.tendons.last_nodes());
+            self.solve_quasi_static(h);
         }
         self.time += dt;
         self.substeps += 1;

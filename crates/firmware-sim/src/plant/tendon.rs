@@ -63,6 +63,13 @@
 //! The four tendons are four lanes of one solve ([`Lanes`]), each with its own set; the
 //! chain is stored node-major.
 //!
+//! The distal end `w` is not fixed: it is where the bending section settles under the distal
+//! tensions. For a set the last node is affine in it after the forward sweep
+//! (`u_n = d_n + b_n w`, `b_n = beta_n / pivot_n`), so each solve hands the section the
+//! distal segment as a spring ([`EndSpring`]), the section solves its equilibrium against it
+//! (coupling the lanes), and the back substitution completes the chain for the `w` it
+//! returns: chain and section agree at every solve ([`Tendons::solve_with_end`]).
+//!
 //! The tridiagonal matrix depends only on the set, the friction factors `a_j`, the stiffnesses
 //! and the step `h`, not on the positions or the prestretch. Its factorisation (each row's
 //! `alpha`, `beta`, `1 / pivot` and `g`) is kept and reused until one of those changes, which
@@ -123,6 +130,16 @@ impl TendonParams {
     }
 }
 
+/// A chain's distal segment seen from its distal end `w` (m), for the present set:
+/// tension `max(a - k w, 0)` (N).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EndSpring {
+    /// Tension at `w = 0` (N).
+    pub a: Lanes,
+    /// Stiffness (N/m): the distal segment's in series with the chain behind it.
+    pub k: Lanes,
+}
+
 /// How the solves went since the tendons were built.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct SolveStats {
@@ -161,6 +178,11 @@ pub struct Tendons {
     factor_c: Option<Lanes>,
     /// Every node of every lane is held under the kept factorisation.
     all_held: bool,
+    /// The proximal ends of the last solve (m) and `c = d u_1 / d u_0` there: between solves
+    /// the first node follows the spool as `u_1 + c (u_0 - u_0^solve)`, the chain's linear
+    /// response for its set with the distal ends held.
+    solved_u0: Lanes,
+    follow: Lanes,
     stats: SolveStats,
 }
 
@@ -209,6 +231,8 @@ impl Tendons {
             factor: vec![Factor::default(); n],
             factor_c: None,
             all_held: false,
+            solved_u0: zero,
+            follow: zero,
             stats: SolveStats::default(),
         }
     }
@@ -255,6 +279,25 @@ impl Tendons {
         }
     }
 
+    /// Every node's displacements (m), proximal first.
+    pub fn all_nodes(&self) -> Vec<Lanes> {
+        self.u.clone()
+    }
+
+    /// The largest distance (m) any node of any lane is from where `nodes` has it.
+    pub fn largest_move_since(&self, nodes: &[Lanes]) -> f64 {
+        self.u
+            .iter()
+            .zip(nodes)
+            .flat_map(|(a, b)| (*a - *b).abs().to_array())
+            .fold(0.0, f64::max)
+    }
+
+    /// Starts the solve statistics afresh.
+    pub fn reset_stats(&mut self) {
+        self.stats = SolveStats::default();
+    }
+
     /// Displacements (m) of every friction node of tendon `i`, proximal first.
     pub fn nodes(&self, i: usize) -> Vec<f64> {
         self.u.iter().map(|n| lane(n, i)).collect()
@@ -268,13 +311,22 @@ impl Tendons {
     }
 
     /// Tensions (N) of the proximal segments for proximal-end displacements `u0` (m): what the
-    /// spools carry. `T_0 = k_0 max(u_0 - u_1 + p_0, 0)`.
+    /// spools carry. `T_0 = k_0 max(u_0 - u_1 + p_0, 0)`, the first node `u_1` following the
+    /// spool since the last solve by the chain's linear response ([`Self::first_node`]).
     #[inline(always)]
     pub fn proximal_tensions(&self, u0: Lanes, p: &TendonParams) -> Lanes {
         let k0 = p.k.first().copied().unwrap_or_default();
-        let u1 = self.u.first().copied().unwrap_or_default();
         let p0 = self.pre.first().copied().unwrap_or_default();
-        k0 * (u0 - u1 + p0).positive_part()
+        k0 * (u0 - self.first_node(u0) + p0).positive_part()
+    }
+
+    /// Where the first node is (m) for proximal ends at `u0` (m): the last solve's, moved by
+    /// `c (u_0 - u_0^solve)` with `c = d u_1 / d u_0` of the chain's equations for its set
+    /// with the distal ends held (0 where the first node sticks), so that between solves the
+    /// spool feels the chain's stiffness for its set, not the proximal segment's alone.
+    #[inline(always)]
+    pub fn first_node(&self, u0: Lanes) -> Lanes {
+        self.u.first().copied().unwrap_or_default() + self.follow * (u0 - self.solved_u0)
     }
 
     /// Tensions (N) of the distal segments for distal-end displacements `w` (m).
@@ -293,7 +345,11 @@ impl Tendons {
                 } else {
                     self.u.get(j - 1).map_or(0.0, |v| lane(v, i))
                 };
-                let right = self.u.get(j).map_or(w, |v| lane(v, i));
+                let right = if j == 0 {
+                    lane(&self.first_node(Lanes::splat(u0)), i)
+                } else {
+                    self.u.get(j).map_or(w, |v| lane(v, i))
+                };
                 let k = p.k.get(j).map_or(0.0, |v| lane(v, i));
                 let pre = self.pre.get(j).map_or(0.0, |v| lane(v, i));
                 k * positive_part(left - right + pre)
@@ -302,17 +358,36 @@ impl Tendons {
     }
 
     /// Solves every tendon's chain to equilibrium over a step of `h` (s), proximal ends at
-    /// `u0` and distal ends at `w` (m), then relaxes the shaft's compression toward the new
-    /// tensions. Returns the number of tridiagonal solves made.
-    #[inline(always)]
+    /// `u0` and distal ends held at `w` (m), then relaxes the shaft's compression toward the
+    /// new tensions. Returns the number of tridiagonal solves made.
     pub fn solve(&mut self, u0: Lanes, w: Lanes, h: f64, p: &TendonParams) -> u32 {
+        self.solve_with_end(u0, h, p, |_| w)
+    }
+
+    /// Solves every tendon's chain together with what its distal end is attached to: for a
+    /// set, the chain's last node is affine in the distal end, `u_n = d_n + b_n w`, so the
+    /// distal segment is a spring of the end, `T_n = k_n max(u_n + p_n - w, 0)
+    /// = max(A - K w, 0)` with `A = k_n (d_n + p_n)` and `K = k_n (1 - b_n)` (N, N/m;
+    /// `b_n = 0` on a held node). `end` takes that [`EndSpring`] and returns where the distal
+    /// end settles under it (m); the chain is then completed for that end. The equilibrium of
+    /// chain and end is solved exactly for each set, so the set search ([`max_solves`]) is the
+    /// only iteration. Returns the number of tridiagonal solves made.
+    #[inline(always)]
+    pub fn solve_with_end(
+        &mut self,
+        u0: Lanes,
+        h: f64,
+        p: &TendonParams,
+        mut end: impl FnMut(EndSpring) -> Lanes,
+    ) -> u32 {
         let c = p.cv * (1.0 / h);
         let mut solves = 0;
         let mut consistent = false;
         let bound = max_solves(self.u.len());
+        let mut w = Lanes::splat(0.0);
         while solves < bound {
             solves += 1;
-            self.thomas(u0, w, c, p);
+            w = self.thomas(u0, c, p, &mut end);
             if !self.update_set(u0, w, p, solves <= FLIP_ALL_SOLVES) {
                 consistent = true;
                 break;
@@ -325,6 +400,12 @@ impl Tendons {
         if p.shaft_compliance > 0.0 {
             self.relax_compression(u0, w, p);
         }
+        self.solved_u0 = u0;
+        self.follow = if self.all_held {
+            Lanes::splat(0.0)
+        } else {
+            self.first_node_response()
+        };
         let s = &mut self.stats;
         s.steps += 1;
         s.solves += u64::from(solves);
@@ -335,27 +416,62 @@ impl Tendons {
         solves
     }
 
-    /// One Thomas solve of the chain for the present set. Stuck rows (and rows whose pivot
-    /// vanishes: a slipping piece held by no taut segment and no drag, which cannot move) keep
-    /// their node in place. The previous positions are the present ones.
+    /// One Thomas solve of the chain for the present set, its distal end where `end` puts it
+    /// (returned, m). Stuck rows (and rows whose pivot vanishes: a slipping piece held by no
+    /// taut segment and no drag, which cannot move) keep their node in place. The previous
+    /// positions are the present ones.
     #[inline(always)]
-    fn thomas(&mut self, u0: Lanes, w: Lanes, c: Lanes, p: &TendonParams) {
+    fn thomas(
+        &mut self,
+        u0: Lanes,
+        c: Lanes,
+        p: &TendonParams,
+        end: &mut impl FnMut(EndSpring) -> Lanes,
+    ) -> Lanes {
         if self.factor_c == Some(c) {
             if self.all_held {
-                // The solution is the present positions: nothing moves.
+                // Nothing moves: only the end settles against the held chain.
+                let w = end(self.end_spring(p));
                 self.d.fill(Lanes::splat(0.0));
-            } else {
-                self.substitute(u0, w, c, p);
+                return w;
             }
-            return;
+            self.substitute(u0, c, p);
+        } else {
+            self.factorise(u0, c, p);
+            self.factor_c = Some(c);
         }
-        self.factorise_and_solve(u0, w, c, p);
-        self.factor_c = Some(c);
+        let w = end(self.end_spring(p));
+        if let (Some(d), Some(f)) = (self.d.last_mut(), self.factor.last()) {
+            *d = f.held.select(*d, *d + f.beta * f.inv_pivot * w);
+        }
+        self.back_substitute();
+        w
     }
 
-    /// [`Self::thomas`] with the factorisation made afresh and kept.
+    /// The distal segment as a spring of the distal end, after the forward substitution
+    /// (`d_n` without the end's term; see [`Self::solve_with_end`]).
     #[inline(always)]
-    fn factorise_and_solve(&mut self, u0: Lanes, w: Lanes, c: Lanes, p: &TendonParams) {
+    fn end_spring(&self, p: &TendonParams) -> EndSpring {
+        let k = p.distal_k();
+        let pre = self.pre.last().copied().unwrap_or_default();
+        let (d, b) = match (self.d.last(), self.factor.last()) {
+            (Some(d), Some(f)) if !self.all_held => {
+                (*d, f.held.select(Lanes::splat(0.0), f.beta * f.inv_pivot))
+            }
+            _ => (
+                self.u.last().copied().unwrap_or_default(),
+                Lanes::splat(0.0),
+            ),
+        };
+        EndSpring {
+            a: k * (d + pre),
+            k: k * (Lanes::splat(1.0) - b),
+        }
+    }
+
+    /// The forward sweep of [`Self::thomas`] with the factorisation made afresh and kept.
+    #[inline(always)]
+    fn factorise(&mut self, u0: Lanes, c: Lanes, p: &TendonParams) {
         let n = self.u.len();
         let mut all_held = Mask::splat(true);
         let zero = Lanes::splat(0.0);
@@ -381,21 +497,15 @@ impl Tendons {
             let beta = tr.keep(kr * (one + s * a));
             let diag = alpha + beta + c;
             let mut r = c * prev - s * p.f + alpha * pl - beta * pr;
-            // Known ends move to the right side.
-            let (alpha_in, beta_in) = (
-                if j == 0 {
-                    r = r + alpha * u0;
-                    zero
-                } else {
-                    alpha
-                },
-                if j + 1 == n {
-                    r = r + beta * w;
-                    zero
-                } else {
-                    beta
-                },
-            );
+            // The known proximal end moves to the right side; the distal end's term is added
+            // once it is known (`Self::thomas`).
+            let alpha_in = if j == 0 {
+                r = r + alpha * u0;
+                zero
+            } else {
+                alpha
+            };
+            let beta_in = if j + 1 == n { zero } else { beta };
             let pivot = diag - alpha_in * g_prev;
             // A node between two slack segments feels no force: it stays. A frictionless node
             // always slides (its rows for either sign are the same).
@@ -425,14 +535,12 @@ impl Tendons {
             d_prev = d;
         }
         self.all_held = all_held.all();
-        self.back_substitute();
     }
 
-    /// [`Self::thomas`] on the kept factorisation: the right side's forward substitution,
-    /// then the back substitution. Every operation is the one [`Self::factorise_and_solve`]
-    /// makes on the same values.
+    /// [`Self::thomas`]'s forward substitution of the right side on the kept factorisation.
+    /// Every operation is the one [`Self::factorise`] makes on the same values.
     #[inline(always)]
-    fn substitute(&mut self, u0: Lanes, w: Lanes, c: Lanes, p: &TendonParams) {
+    fn substitute(&mut self, u0: Lanes, c: Lanes, p: &TendonParams) {
         let n = self.u.len();
         let zero = Lanes::splat(0.0);
         let mut d_prev = zero;
@@ -452,16 +560,30 @@ impl Tendons {
             } else {
                 f.alpha
             };
-            if j + 1 == n {
-                r = r + f.beta * w;
-            }
             let d = f.held.select(prev, (r + alpha_in * d_prev) * f.inv_pivot);
             if let Some(dj) = self.d.get_mut(j) {
                 *dj = d;
             }
             d_prev = d;
         }
-        self.back_substitute();
+    }
+
+    /// `d u_1 / d u_0` per lane for the kept factorisation, the distal ends held: the forward
+    /// sweep of a unit proximal end (`e_0 = alpha_0 / pivot_0`, `e_j = alpha_j e_{j-1} /
+    /// pivot_j`, 0 on held rows), then the back substitution `v_j = e_j + g_j v_{j+1}`.
+    #[inline(always)]
+    fn first_node_response(&mut self) -> Lanes {
+        let zero = Lanes::splat(0.0);
+        let mut e = Lanes::splat(1.0);
+        for (f, scratch) in self.factor.iter().zip(self.d.iter_mut()) {
+            e = f.held.select(zero, f.alpha * e * f.inv_pivot);
+            *scratch = e;
+        }
+        let mut next = zero;
+        for (g, v) in self.g.iter().zip(self.d.iter()).rev() {
+            next = *v + *g * next;
+        }
+        next
     }
 
     /// The back substitution `u_j = d_j + g_j u_{j+1}`; leaves in `d_j` how far node `j` moved.
