@@ -9,6 +9,10 @@
 #   4. nostd-guard                        fails if std leaks into zeroslack-core or
 #                                         zeroslack-firmware, and its
 #                                         self-check, which leaks std on purpose in a copy
+#      board-qemu (with qemu-system-arm)  the board image for both emulated chips, run
+#                                         processor-in-the-loop (scripts/board-qemu.sh), and
+#                                         the experiment through the host CLI against it, a
+#                                         host killed mid-stream (tests/tests/qemu_pil.rs)
 #   5. host-cli without the simulator     `zeroslack` built with --no-default-features: a host
 #                                         that talks to real hardware (TCP, serial) alone
 #      host-cli with the live view        `--live` (feature `live`, off by default): its tests
@@ -114,12 +118,19 @@ run "nostd-guard (std must not leak into zeroslack-core)" \
 run "nostd-guard self-check (a leak is caught)" bash crates/nostd-guard/self-check.sh
 
 # The board image, built for both emulated chips (its own target and linker script, outside
-# the workspace), and run processor-in-the-loop in QEMU for a few hundred ticks.
+# the workspace), and run processor-in-the-loop in QEMU for a few thousand ticks; then the
+# end-to-end test: the experiment through the host CLI against the M4F image, and a host
+# killed mid-stream (tests/tests/qemu_pil.rs, which skips without ZEROSLACK_BOARD_IMAGE).
 if command -v qemu-system-arm >/dev/null && rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
     run "board-qemu images (M4F, M7) build and run PIL (scripts/board-qemu.sh 2001)" \
         bash scripts/board-qemu.sh 2001
+    m4f_image="$ROOT/crates/board-qemu/target/m4/$THUMB/release/board-qemu"
+    run "board-qemu end to end: the experiment against the M4F image, a host killed (qemu_pil)" \
+        bash -c "cargo build -p host-cli --bin zeroslack &&
+            ZEROSLACK_BOARD_IMAGE='$m4f_image' cargo test -p zeroslack-e2e --test qemu_pil -- --nocapture"
 else
     skip "board-qemu" "qemu-system-arm or the thumbv7em-none-eabihf target is not installed"
+    skip "board-qemu end to end" "qemu-system-arm or the thumbv7em-none-eabihf target is not installed"
 fi
 
 # Built on its own: in a workspace build another member's dependency turns `sim` back on.

@@ -9,12 +9,9 @@
 )]
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
 
-use clap::Parser;
 use firmware_sim::server::{self, BoardPort, Pty, Server, ServerConfig};
 use firmware_sim::tracker_server::TrackerPort;
-use host_cli::cli::{Cli, Command as Sub};
 
 mod common;
 use common::python_check;
@@ -30,29 +27,7 @@ fn tmp(name: &str) -> PathBuf {
 
 /// A short experiment (one AP trial, one 4 s cycle) with the given board flags.
 fn experiment(board: &[&str], out: &Path) -> serde_json::Value {
-    let mut argv = vec![
-        "zeroslack",
-        "experiment",
-        "--trials",
-        "1",
-        "--axes",
-        "ap",
-        "--period-s",
-        "4",
-        "--cycles",
-        "1",
-        "--ease-s",
-        "1",
-        "--no-progress",
-        "--out",
-    ];
-    let out_s = out.to_str().unwrap();
-    argv.push(out_s);
-    argv.extend_from_slice(board);
-    let Sub::Experiment(args) = Cli::try_parse_from(argv).unwrap().command else {
-        panic!("not an experiment");
-    };
-    host_cli::experiment::run_command(&args, false, &AtomicBool::new(false)).unwrap()
+    common::run_experiment(&common::short_experiment_args(out, board))
 }
 
 fn mae(v: &serde_json::Value, row: &str, key: &str) -> f64 {

@@ -2,7 +2,7 @@
 //! `SYS_WRITE`; QEMU runs with `-semihosting-config enable=on,target=native`): the
 //! processor-in-the-loop motor port.
 //!
-//! The motor port is a pair of named pipes rather than a UART because QEMU's model of the
+//! The motor port is a pair of files rather than a UART because QEMU's model of the
 //! CMSDK UART holds one received byte and does not ask its character backend for the next one
 //! when the guest reads it; the next byte waits for QEMU's main loop to wake for another
 //! reason, about 0.75 ms per byte (measured: 16 lockstep ticks per second with ~80-byte
@@ -40,8 +40,8 @@ impl HostFile {
         }
     }
 
-    /// Reads what is waiting into `buf`, waiting for at least one byte; returns the number of
-    /// bytes read (0 at the end of the file).
+    /// Reads what is waiting into `buf`; returns the number of bytes read (0 at the end of a
+    /// regular file, at once; a pipe's read waits for a byte, holding QEMU's global lock).
     pub fn read(&self, buf: &mut [u8]) -> usize {
         // SAFETY: SYS_READ writes at most `buf.len()` bytes into `buf`; it returns the number of
         // bytes it did not read.

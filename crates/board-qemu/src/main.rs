@@ -1,7 +1,7 @@
 //! The zeroslack board image for QEMU's MPS2 boards: the `zeroslack-firmware` loop with the
 //! host link on UART0 and the motors (and the tick clock) on a semihosting motor port,
 //! processor-in-the-loop against `firmware-sim --pil DIR`, which steps the plant one tick per
-//! exchange (QEMU runs in `DIR`, where the port's named pipes are).
+//! exchange (QEMU runs in `DIR`, where the port's files are).
 //!
 //! Build: `cargo build --release` (Cortex-M4F, mps2-an386) or with
 //! `RUSTFLAGS="-C target-cpu=cortex-m7 -C link-arg=-Tlink.x"` (Cortex-M7, mps2-an500; that
@@ -23,6 +23,10 @@ use zeroslack_firmware::{Firmware, FirmwareConfig};
 use pil::{PilClock, PilMotors};
 use uart::{UART0, Uart};
 
+/// UART polls between two polls of the motor port: a semihosting call costs far more than a
+/// register read, and between the reads QEMU's main loop delivers the next byte.
+const UART_POLLS_PER_SAMPLE_POLL: u32 = 64;
+
 #[entry]
 fn main() -> ! {
     measure::paint_stack();
@@ -36,14 +40,25 @@ fn main() -> ! {
             cortex_m::asm::wfi();
         }
     };
+    let mut states = measure::StateLog::new();
     loop {
-        motors.wait_sample();
+        // While the plant steps, the host's bytes go into the UART's ring.
+        while !motors.poll_sample() {
+            for _ in 0..UART_POLLS_PER_SAMPLE_POLL {
+                host.poll_rx();
+            }
+        }
         let clock = PilClock {
             tick: motors.tick(),
         };
         timer.begin();
         firmware.tick_marked(&mut motors, &clock, &mut host, &mut |part| timer.part(part));
         timer.end(clock.tick);
+        states.observe(
+            clock.tick,
+            firmware.state(),
+            firmware.board_config().watchdog_ms,
+        );
     }
 }
 

@@ -3,10 +3,13 @@
 //! 25 MHz, so one count is 40 instructions) and the stack's high-water mark (the stack is
 //! painted at boot; the deepest word no longer holding the paint is the high-water mark).
 //!
-//! With the `measure` feature the figures are printed over semihosting every 1000 ticks.
+//! With the `measure` feature the figures are printed over semihosting every 1000 ticks, and
+//! each change of the board's state or motion watchdog as it happens (a bench's view of the
+//! board, for the end-to-end test that watches it hold after its host dies).
 
 use cortex_m::peripheral::SYST;
 use cortex_m::peripheral::syst::SystClkSource;
+use zeroslack_core::protocol::BoardState;
 use zeroslack_firmware::TickPart;
 
 /// Instructions per SysTick count under `-icount shift=0` on the MPS2 boards (1 GHz / 25 MHz).
@@ -161,5 +164,34 @@ impl TickTimer {
                 wr
             );
         }
+    }
+}
+
+/// Prints the board's state and motion watchdog whenever either changes:
+/// `state NAME at_tick T watchdog_ms W`.
+pub struct StateLog {
+    last: Option<(BoardState, u16)>,
+}
+
+impl StateLog {
+    /// Nothing printed yet.
+    pub const fn new() -> Self {
+        Self { last: None }
+    }
+
+    /// The state and watchdog (ms) at the end of tick `tick`.
+    pub fn observe(&mut self, tick: u32, state: BoardState, watchdog_ms: u16) {
+        if self.last == Some((state, watchdog_ms)) {
+            return;
+        }
+        self.last = Some((state, watchdog_ms));
+        #[cfg(feature = "measure")]
+        cortex_m_semihosting::hprintln!(
+            "state {} at_tick {} watchdog_ms {}",
+            state.name(),
+            tick,
+            watchdog_ms
+        );
+        let _ = tick;
     }
 }

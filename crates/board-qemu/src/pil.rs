@@ -1,13 +1,20 @@
-//! Motors and tick clock of the processor-in-the-loop board: a pair of named pipes to a plant
-//! server (`firmware-sim --pil DIR`, QEMU started in `DIR`), one [`PilSample`] in and one
+//! Motors and tick clock of the processor-in-the-loop board: two files of a plant server
+//! (`firmware-sim --pil DIR`, QEMU started in `DIR`), one [`PilSample`] in and one
 //! [`PilCommand`] out per tick.
+//!
+//! The samples come in a regular file the server appends to, read without blocking (a read at
+//! its end returns nothing), so the board can keep its UART served while the plant steps:
+//! QEMU runs a semihosting call holding its global lock, and a read that blocked until the
+//! next sample would keep the UART's bytes from arriving (measured: 1.3-6 kB/s from the host,
+//! short of what the stream sends when retransmissions start). The commands go out on a named
+//! pipe, which takes a tick's frame without blocking.
 
 use crate::hostfile::HostFile;
 use zeroslack_core::protocol::pil::{PIL_TENDONS, PilCommand, PilSample};
 use zeroslack_core::protocol::{FrameDecoder, MAX_FRAME, encode_frame};
 use zeroslack_firmware::hal::{Clock, Motors};
 
-/// The pipe the plant's samples come in on.
+/// The file the plant's samples come in on.
 pub const TO_BOARD: &[u8] = b"pil-to-board\0";
 /// The pipe the board's commands go out on.
 pub const TO_PLANT: &[u8] = b"pil-to-plant\0";
@@ -26,7 +33,7 @@ pub struct PilMotors {
 }
 
 impl PilMotors {
-    /// Opens the motor port (waiting for the plant server's pipes), before the first sample.
+    /// Opens the motor port (waiting for the plant server's files), before the first sample.
     pub fn open() -> Self {
         let rx = HostFile::open_read(TO_BOARD);
         let tx = HostFile::open_write(TO_PLANT);
@@ -46,23 +53,23 @@ impl PilMotors {
         }
     }
 
-    /// Waits for the plant's next sample (the start of a tick) and keeps it.
-    pub fn wait_sample(&mut self) {
-        loop {
-            if self.start == self.end {
-                self.start = 0;
-                self.end = self.rx.read(&mut self.pending);
-            }
-            let bytes = self.pending.get(self.start..self.end).unwrap_or_default();
-            for (i, &b) in bytes.iter().enumerate() {
-                if let Some(Ok((_, s))) = self.decoder.push_msg::<PilSample>(b) {
-                    self.start += i + 1;
-                    self.last = s;
-                    return;
-                }
-            }
-            self.start = self.end;
+    /// Takes the plant's next sample (the start of a tick) if it has come, and keeps it;
+    /// returns whether it had. Never blocks.
+    pub fn poll_sample(&mut self) -> bool {
+        if self.start == self.end {
+            self.start = 0;
+            self.end = self.rx.read(&mut self.pending);
         }
+        let bytes = self.pending.get(self.start..self.end).unwrap_or_default();
+        for (i, &b) in bytes.iter().enumerate() {
+            if let Some(Ok((_, s))) = self.decoder.push_msg::<PilSample>(b) {
+                self.start += i + 1;
+                self.last = s;
+                return true;
+            }
+        }
+        self.start = self.end;
+        false
     }
 
     /// Sends the commands of this tick to the plant.

@@ -1,5 +1,7 @@
 //! The CMSDK APB UART of QEMU's MPS2 boards (UART0 at 0x4000_4000 on mps2-an386 and
-//! mps2-an500): one data register and a one-byte buffer each way.
+//! mps2-an500): one data register and a one-byte buffer each way, and a receive ring in RAM
+//! that [`Uart::poll_rx`] fills while the board waits for its next tick (what a real board's
+//! receive interrupt or DMA would do).
 
 use core::ptr::{read_volatile, write_volatile};
 use zeroslack_firmware::hal::Link;
@@ -15,16 +17,28 @@ const CTRL_RX_EN: u32 = 1 << 1;
 
 /// UART0: the host link.
 pub const UART0: usize = 0x4000_4000;
+/// Bytes the receive ring holds: 1.5 s of a 921,600-baud line's worth of the host's sparse
+/// stream (about 650 B/s), and more than a tick's longest frame.
+const RX_RING: usize = 1024;
 
 /// One CMSDK UART at its base address.
 pub struct Uart {
     base: usize,
+    /// Received bytes not yet read, `ring[head..head + len]` (wrapping).
+    ring: [u8; RX_RING],
+    head: usize,
+    len: usize,
 }
 
 impl Uart {
     /// Enables transmitter and receiver of the UART at `base` (such as [`UART0`]).
     pub fn new(base: usize) -> Self {
-        let u = Self { base };
+        let u = Self {
+            base,
+            ring: [0; RX_RING],
+            head: 0,
+            len: 0,
+        };
         // The divider only matters to a real UART (25 MHz / 27 ~ 921,600 baud); QEMU needs >= 16.
         u.write_reg(BAUDDIV, 27);
         u.write_reg(CTRL, CTRL_TX_EN | CTRL_RX_EN);
@@ -54,6 +68,22 @@ impl Uart {
         }
     }
 
+    /// Moves the byte waiting in the receive buffer, if any, into the ring (dropped when the
+    /// ring is full: the frame's CRC fails and the host sends it again); returns whether there
+    /// was one.
+    pub fn poll_rx(&mut self) -> bool {
+        let Some(b) = self.try_read() else {
+            return false;
+        };
+        if self.len < RX_RING
+            && let Some(slot) = self.ring.get_mut((self.head + self.len) % RX_RING)
+        {
+            *slot = b;
+            self.len += 1;
+        }
+        true
+    }
+
     /// Sends `b` when the transmit buffer has room; returns whether it did.
     pub fn try_write(&self, b: u8) -> bool {
         if self.read_reg(STATE) & STATE_TX_FULL != 0 {
@@ -72,10 +102,19 @@ impl Uart {
 }
 
 impl Link for Uart {
+    /// The ring's bytes first, then what waits in the receive buffer.
     fn read(&mut self, buf: &mut [u8]) -> usize {
         let mut n = 0;
         for slot in buf.iter_mut() {
-            match self.try_read() {
+            let byte = if self.len > 0 {
+                let b = self.ring.get(self.head).copied().unwrap_or_default();
+                self.head = (self.head + 1) % RX_RING;
+                self.len -= 1;
+                Some(b)
+            } else {
+                self.try_read()
+            };
+            match byte {
                 Some(b) => {
                     *slot = b;
                     n += 1;

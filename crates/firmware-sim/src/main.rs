@@ -69,9 +69,10 @@ struct Args {
     /// environment variable ZEROSLACK_TOKEN). Required to listen on a non-loopback address.
     #[arg(long, value_name = "FILE")]
     token_file: Option<PathBuf>,
-    /// Processor-in-the-loop: be the plant behind a board image's motor port, the named pipes
-    /// `pil-to-board` and `pil-to-plant` in DIR (created if missing; start QEMU in DIR), one
-    /// tick per exchange; the tracker is served as with `--listen`.
+    /// Processor-in-the-loop: be the plant behind a board image's motor port, the files
+    /// `pil-to-board` (samples, created afresh) and `pil-to-plant` (a named pipe, created if
+    /// missing) in DIR (start QEMU in DIR), one tick per exchange; the tracker is served as
+    /// with `--listen`.
     #[arg(long, value_name = "DIR", conflicts_with = "pty")]
     pil: Option<PathBuf>,
     /// With `--pil`: stop after this many ticks (default: when the board stops answering).

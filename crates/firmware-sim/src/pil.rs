@@ -1,11 +1,13 @@
 //! Processor-in-the-loop plant server (`firmware-sim --pil DIR`): the plant behind a board
 //! image's motor port, stepped one tick per exchange.
 //!
-//! The port is two named pipes in `DIR`, `pil-to-board` and `pil-to-plant`, which the server
-//! creates and the board image opens through semihosting (QEMU started in `DIR`); see the
-//! board image's `hostfile` module for why a pipe pair and not a UART. The server holds each
-//! pipe open for reading and writing, so neither side's open waits for the other and a board
-//! that has not started yet is a timeout, not a hang.
+//! The port is two files in `DIR`, which the server creates and the board image opens through
+//! semihosting (QEMU started in `DIR`); see the board image's `hostfile` and `pil` modules for
+//! why files and not a UART. `pil-to-board` is a regular file the server appends each sample
+//! to (the board polls it without blocking; about 80 bytes a tick, 290 MB an hour);
+//! `pil-to-plant` a named pipe the board writes its commands to, which the server holds open
+//! for reading and writing, so neither side's open waits for the other and a board that has
+//! not started yet is a timeout, not a hang.
 //!
 //! Per tick: send the drivers' readings ([`PilSample`]: tick, encoder positions, force
 //! estimates), wait for the board's [`PilCommand`], apply it, advance the plant by one tick,
@@ -17,6 +19,8 @@ use std::fs::{File, OpenOptions};
 use std::io::{self, ErrorKind, Read, Write};
 use std::os::fd::AsFd;
 use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
@@ -51,6 +55,8 @@ pub struct PilServer {
     tracker: TrackerPort,
     tick_s: f64,
     tick: u32,
+    /// The plant's tick, for whoever watches the run from another thread.
+    shared_tick: Arc<AtomicU32>,
     timeout: Duration,
 }
 
@@ -66,15 +72,26 @@ impl PilServer {
         timeout: Duration,
     ) -> Result<Self, PilError> {
         let plant = Plant::new(config)?;
+        // The pipe first: the board opens it (creating a regular file if it is missing) once
+        // it has found the samples file.
+        let to_plant = open_pipe(&dir.join(TO_PLANT))?;
+        let to_board = create_samples_file(&dir.join(TO_BOARD))?;
         Ok(Self {
             plant,
-            to_board: open_pipe(&dir.join(TO_BOARD))?,
-            to_plant: open_pipe(&dir.join(TO_PLANT))?,
+            to_board,
+            to_plant,
             tracker,
             tick_s: 1.0 / f64::from(tick_hz.max(1)),
             tick: 0,
+            shared_tick: Arc::new(AtomicU32::new(0)),
             timeout,
         })
+    }
+
+    /// The plant's tick (the board's clock) as the run advances it, readable from another
+    /// thread (a test or a bench display).
+    pub fn shared_tick(&self) -> Arc<AtomicU32> {
+        Arc::clone(&self.shared_tick)
     }
 
     /// The tracker's port.
@@ -109,6 +126,7 @@ impl PilServer {
             self.plant.set_setpoints(&cmd.setpoints_m);
             self.plant.advance(self.tick_s)?;
             self.tick = self.tick.wrapping_add(1);
+            self.shared_tick.store(self.tick, Ordering::Relaxed);
             self.tracker.accept();
             let samples: Vec<_> = std::iter::from_fn(|| self.plant.tracker_sample()).collect();
             self.tracker.send(&samples);
@@ -145,10 +163,32 @@ impl PilServer {
     }
 }
 
-/// The pipe the plant's samples go out on (the board's input).
+/// The file the plant's samples go out on (the board's input).
 pub const TO_BOARD: &str = "pil-to-board";
 /// The pipe the board's commands come in on.
 pub const TO_PLANT: &str = "pil-to-plant";
+
+/// Creates the samples file at `path`, empty (replacing a file or pipe of an earlier run).
+fn create_samples_file(path: &Path) -> Result<File, PilError> {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.is_dir() => {
+            return Err(io::Error::new(
+                ErrorKind::AlreadyExists,
+                format!("{} is a directory", path.display()),
+            )
+            .into());
+        }
+        Ok(_) => std::fs::remove_file(path)
+            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())))?,
+        Err(e) if e.kind() == ErrorKind::NotFound => {}
+        Err(e) => return Err(e.into()),
+    }
+    OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(path)
+        .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())).into())
+}
 
 /// Opens the named pipe at `path` for reading and writing, creating it (mode 0600) if it is
 /// missing; a path that exists and is not a pipe is refused.
