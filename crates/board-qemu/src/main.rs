@@ -18,6 +18,7 @@ mod uart;
 use core::panic::PanicInfo;
 use cortex_m_rt::entry;
 use zeroslack_core::params::CatheterParams;
+use zeroslack_core::protocol::BoardState;
 use zeroslack_firmware::{Firmware, FirmwareConfig};
 
 use pil::{PilClock, PilMotors};
@@ -53,7 +54,7 @@ fn main() -> ! {
         };
         timer.begin();
         firmware.tick_marked(&mut motors, &clock, &mut host, &mut |part| timer.part(part));
-        timer.end(clock.tick);
+        timer.end(clock.tick, firmware.state() == BoardState::Tracking);
         states.observe(
             clock.tick,
             firmware.state(),

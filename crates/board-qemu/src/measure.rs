@@ -81,6 +81,8 @@ pub struct TickTimer {
     pub worst_parts: [u32; PARTS],
     /// Most instructions of each part in any tick.
     pub part_worst: [u32; PARTS],
+    /// The worst tick while tracking (a stream's batches arriving), its tick and parts.
+    pub worst_tracking: (u32, u32, [u32; PARTS]),
 }
 
 /// Instructions between two SysTick readings `from`, `to` (it counts down, 24 bits).
@@ -111,6 +113,7 @@ impl TickTimer {
             worst: (0, 0),
             worst_parts: [0; PARTS],
             part_worst: [0; PARTS],
+            worst_tracking: (0, 0, [0; PARTS]),
         }
     }
 
@@ -133,8 +136,8 @@ impl TickTimer {
         self.mark = now;
     }
 
-    /// Marks the end of tick `tick`.
-    pub fn end(&mut self, tick: u32) {
+    /// Marks the end of tick `tick`, in which the board was tracking or not.
+    pub fn end(&mut self, tick: u32, tracking: bool) {
         let instr = instructions(self.start, SYST::get_current());
         self.count += 1;
         self.sum += u64::from(instr);
@@ -142,13 +145,17 @@ impl TickTimer {
             self.worst = (instr, tick);
             self.worst_parts = self.parts;
         }
+        if tracking && instr > self.worst_tracking.0 {
+            self.worst_tracking = (instr, tick, self.parts);
+        }
         let _ = &self.syst;
         #[cfg(feature = "measure")]
         if tick.is_multiple_of(1000) {
             let [s, c, k, r] = self.worst_parts;
             let [ws, wc, wk, wr] = self.part_worst;
+            let (tw, tt, [ts, tc, tk, tr]) = self.worst_tracking;
             cortex_m_semihosting::hprintln!(
-                "ticks {} mean_instr {} worst_instr {} worst_at_tick {} stack_bytes {} worst_parts sense {} commands {} control {} report {} part_worst sense {} commands {} control {} report {}",
+                "ticks {} mean_instr {} worst_instr {} worst_at_tick {} stack_bytes {} worst_parts sense {} commands {} control {} report {} part_worst sense {} commands {} control {} report {} tracking_worst {} at_tick {} parts sense {} commands {} control {} report {}",
                 self.count,
                 self.sum / self.count.max(1),
                 self.worst.0,
@@ -161,7 +168,13 @@ impl TickTimer {
                 ws,
                 wc,
                 wk,
-                wr
+                wr,
+                tw,
+                tt,
+                ts,
+                tc,
+                tk,
+                tr
             );
         }
     }

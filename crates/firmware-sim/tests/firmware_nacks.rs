@@ -16,7 +16,7 @@ use zeroslack_core::protocol::{
     BoardConfig, BoardMsg, BoardState as S, FrameDecoder, HostMsg, MAX_BEND_RATE_RAD_PER_S,
     NackReason, PROTOCOL_VERSION, SCHEMA_HASH, TrajPoint, WireCalibration, encode_frame,
 };
-use zeroslack_firmware::{FirmwareConfig, QUEUE_CAPACITY};
+use zeroslack_firmware::{FEASIBILITY_CHECKS_PER_TICK, FirmwareConfig, QUEUE_CAPACITY};
 
 fn deg(d: f64) -> f64 {
     d.to_radians()
@@ -113,23 +113,49 @@ fn non_finite_targets_are_refused_without_motion() {
     }
 }
 
+/// A point past the envelope is accepted (the envelope is checked after queueing, with the
+/// allocation) and the board holds before it moves toward it.
 #[test]
-fn targets_past_the_envelope_are_refused_without_motion() {
-    let mut host = ready();
+fn targets_past_the_envelope_are_held_before_motion() {
     // 170 degrees in AP; then 120 + 120 degrees combined (past 160).
     for (ap, rl) in [(170.0, 0.0), (0.0, -170.0), (120.0, 120.0)] {
+        let mut host = ready();
         let t = host.tick() + 10;
-        let msg = batch(&[pt(t, 0.0, 0.0), pt(t + 10, deg(ap), deg(rl))]);
-        refused_changes_nothing(&mut host, msg, NackReason::OutOfEnvelope, 50);
+        // 300 ms ahead: within the bend-rate limit (and a first point from rest is not
+        // checked against it); checked in the tick the batch arrives.
+        let msg = batch(&[pt(t + 300, deg(ap), deg(rl))]);
+        held_without_motion(&mut host, msg, 50);
     }
-    let mut host = tracking();
-    let t = host.tick() + 700;
-    let msg = batch(&[pt(t, deg(-161.0), 0.0)]);
-    refused_changes_nothing(&mut host, msg, NackReason::OutOfEnvelope, 100);
 }
 
+/// Sends `msg` (accepted; one point, checked in the tick it arrives) to `host` at rest: it
+/// must hold at once, and move exactly as a twin copy of the board that never got the frame
+/// for `ticks` ticks (same target, setpoints, plant).
+fn held_without_motion(host: &mut TestHost, msg: HostMsg, ticks: u32) {
+    let mut twin = host.clone();
+    assert_eq!(host.request(msg.clone()), Ok(()), "{msg:?}");
+    twin.run(host.tick() - twin.tick());
+    for _ in 0..ticks {
+        assert_eq!(host.state(), S::Holding);
+        assert_eq!(host.sim.firmware().target(), twin.sim.firmware().target());
+        assert_eq!(
+            host.sim.firmware().setpoints(),
+            twin.sim.firmware().setpoints()
+        );
+        assert_eq!(host.sim.firmware().queue_depth(), 0);
+        assert_eq!(
+            host.sim.plant().rod_positions(),
+            twin.sim.plant().rod_positions()
+        );
+        host.run(1);
+        twin.run(1);
+    }
+}
+
+/// A point with no feasible allocation is accepted (the allocation is checked after
+/// queueing, a few points a tick) and the board holds before it moves toward it.
 #[test]
-fn infeasible_targets_are_refused_without_motion() {
+fn infeasible_targets_are_held_before_motion() {
     // Tensions: with tmax = 2 N, a 60 degree bend needs more than tmax.
     let cal = CatheterParams {
         tmax: 2.0,
@@ -138,17 +164,29 @@ fn infeasible_targets_are_refused_without_motion() {
     let mut host = TestHost::with(quiet_plant(), cal, FirmwareConfig::default());
     host.ready();
     let t = host.tick() + 10;
-    let msg = batch(&[pt(t, 0.0, deg(60.0))]);
-    refused_changes_nothing(&mut host, msg, NackReason::Infeasible, 50);
+    held_without_motion(&mut host, batch(&[pt(t, 0.0, deg(60.0))]), 50);
     // Stroke: with motor 1's anchor 3 mm from its retracted end, a 90 degree AP bend (which
     // pays out 1.2 mm of tendon per radian, ~5.6 mm of rod at the 3:1 spool) would take its
-    // rod past the end of its stroke.
+    // rod past the end of its stroke. Behind 31 feasible points at the ramp's end, the
+    // infeasible one is checked within 16 ticks of the batch's arrival, long before it is due.
     let mut plant = quiet_plant();
     plant.motors.contact_gap_mm[1] = 3.0;
     let mut host = tracking_with(plant);
-    let t = host.tick() + 700;
-    let msg = batch(&[pt(t, deg(90.0), 0.0)]);
-    refused_changes_nothing(&mut host, msg, NackReason::Infeasible, 100);
+    let last = host.sim.firmware().queue().iter().last().unwrap().tick;
+    let end = deg(20.0);
+    let mut pts: Vec<TrajPoint> = (1..=31).map(|k| pt(last + 2 * k, end, 0.0)).collect();
+    let due = last + 62 + 150;
+    pts.push(pt(due, deg(90.0), 0.0));
+    let sent = host.tick();
+    assert_eq!(host.request(batch(&pts)), Ok(()));
+    let checks = 32usize.div_ceil(FEASIBILITY_CHECKS_PER_TICK) as u32;
+    while host.state() == S::Tracking && host.tick() <= sent + checks + 2 {
+        host.run(1);
+    }
+    assert_eq!(host.state(), S::Holding);
+    assert!(host.tick() <= sent + checks + 2 && host.tick() < due);
+    let held = host.sim.firmware().target().0[0];
+    assert!(held <= end + 1e-6, "held at {} deg", held.to_degrees());
 }
 
 #[test]

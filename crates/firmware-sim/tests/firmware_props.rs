@@ -402,7 +402,11 @@ proptest! {
         let queued: Vec<TrajPoint> = sim.firmware().queue().iter().copied().collect();
         prop_assert_eq!(queued, expected);
         prop_assert_eq!(sim.firmware().state(), BoardState::Tracking);
-        // Every corrupted host frame was counted as a bad frame (CRC or malformed).
+        // Every corrupted host frame was counted as a bad frame (CRC or malformed), once the
+        // board has read what is still on its way (it reads a bounded number of bytes a tick).
+        while sim.host_pending() > 0 {
+            sim.tick().unwrap();
+        }
         let c = sim.firmware().status().counters;
         prop_assert_eq!(c.crc_errors + c.malformed, up.corrupted);
         host.sim = sim;

@@ -121,7 +121,9 @@ impl<const N: usize> Firmware<N> {
         self.desired[0].abs() < 1e-9 && self.desired[1].abs() < 1e-9
     }
 
-    /// `Trajectory`: checks the batch whole, then queues it (and starts tracking).
+    /// `Trajectory`: checks the batch whole (all but the envelope and the allocation, which
+    /// [`Self::check_queued_points`] checks a few points a tick), then queues it (and starts
+    /// tracking).
     fn accept_points(&mut self, points: &[TrajPoint]) -> Result<(), NackReason> {
         if !matches!(self.state, S::Ready | S::Tracking | S::Holding) {
             return Err(NackReason::WrongState);
@@ -139,34 +141,25 @@ impl<const N: usize> Firmware<N> {
         // batch's points; from the present target (at rest, or a drained queue after late
         // points were dropped) the first point is not checked.
         let mut from = if ahead {
-            self.queue
-                .iter()
-                .last()
-                .map(|p| [f64::from(p.ap_rad), f64::from(p.rl_rad)])
+            self.queue.iter().last().map(|p| [p.ap_rad, p.rl_rad])
         } else {
             None
         };
         for p in points {
-            let a = [f64::from(p.ap_rad), f64::from(p.rl_rad)];
-            if !(a[0].is_finite() && a[1].is_finite()) {
+            if !(p.ap_rad.is_finite() && p.rl_rad.is_finite()) {
                 return Err(NackReason::NonFiniteTarget);
-            }
-            self.control
-                .check_target(a)
-                .map_err(|_| NackReason::OutOfEnvelope)?;
-            if !self.reachable(a) {
-                return Err(NackReason::Infeasible);
             }
             if !tick_before(prev, p.tick) {
                 return Err(NackReason::TimeInPast);
             }
+            let wire = [p.ap_rad, p.rl_rad];
             if let Some(from) = from
-                && !rate_limit::within(from, a, p.tick.wrapping_sub(prev), self.cfg.tick_hz)
+                && !rate_limit::within(from, wire, p.tick.wrapping_sub(prev), self.cfg.tick_hz)
             {
                 return Err(NackReason::BendRateLimit);
             }
             prev = p.tick;
-            from = Some(a);
+            from = Some(wire);
         }
         if points.len() > self.queue.room() {
             return Err(NackReason::QueueFull);
@@ -189,7 +182,7 @@ impl<const N: usize> Firmware<N> {
     /// `[tmin, tmax]` whose absolute motor setpoints (offset + relative) lie in the stroke
     /// `[0, stroke]` (zero-slack drive); under the knob drive, whether the pair motion stays
     /// in the stroke.
-    fn reachable(&self, a: [f64; 2]) -> bool {
+    pub(crate) fn reachable(&self, a: [f64; 2]) -> bool {
         let off = self.engagement.offsets.unwrap_or([0.0; N]);
         let stroke = self.cal.stroke;
         let in_stroke = |x: f64| (0.0..=stroke).contains(&x);

@@ -22,13 +22,21 @@
 //!
 //! Rules the tests pin down:
 //! - A trajectory batch is checked whole before anything is queued: every point finite
-//!   (`NonFiniteTarget`), inside the bending envelope (`OutOfEnvelope`), with a tension
-//!   allocation in `[tmin, tmax]` whose absolute motor setpoints stay in `[0, stroke]`
-//!   (`Infeasible`), after the present tick and, while tracking, after the last queued point
-//!   (`TimeInPast`), no faster than the bend-rate limit from the point before it (the
-//!   first from the last one queued ahead; `BendRateLimit`, `rate_limit`), and fitting in
-//!   the queue (`QueueFull`). A refused batch changes nothing.
-//!   An empty batch while tracking only resets the watchdog (a keep-alive).
+//!   (`NonFiniteTarget`), after the present tick and, while tracking, after the last queued
+//!   point (`TimeInPast`), no faster than the bend-rate limit from the point before it (the
+//!   first from the last one queued ahead; `BendRateLimit`, `rate_limit`), and fitting in the
+//!   queue (`QueueFull`). A refused batch changes nothing. An empty batch while tracking only
+//!   resets the watchdog (a keep-alive).
+//! - Whether each queued point lies inside the bending envelope and has a tension allocation
+//!   in `[tmin, tmax]` whose absolute motor setpoints stay in `[0, stroke]` is checked after
+//!   it is queued, [`FEASIBILITY_CHECKS_PER_TICK`] points a tick (one in a tick that decoded a
+//!   batch), oldest first, from the tick the batch arrives: on a Cortex-M4F (f64 in software) an allocation costs about 19,500
+//!   instructions and the envelope about 1,300, so a 32-point batch checked whole on arrival
+//!   took 646,600 in one tick, 7.7 times the budget of half a 1 ms tick at 168 MHz. A point
+//!   that fails makes the board hold at once, before it reaches the point, dropping the
+//!   queue; a batch of up to that many points is so stopped before any of it moves. A point
+//!   that comes due before its check (a lead shorter than the backlog) meets the control
+//!   step's own checks, which hold on the same failures.
 //! - `Hold` (or an underrun, reported as `Underrun`, or the watchdog, reported as
 //!   `WatchdogHold`) drops the queue and holds the present target; `EndTrajectory` makes the
 //!   end of the queue a hold without an underrun and rests the watchdog until the next batch.
@@ -90,6 +98,7 @@ mod tracking;
 
 pub use config::FirmwareConfig;
 pub use queue::{QUEUE_CAPACITY, SetpointQueue};
+pub use tracking::FEASIBILITY_CHECKS_PER_TICK;
 
 use zeroslack_core::control::{ConfigError, ControlStep};
 use zeroslack_core::params::CatheterParams;
@@ -326,7 +335,12 @@ impl<const N: usize> Firmware<N> {
             }
         }
         mark(TickPart::Sense);
-        self.receive(link);
+        let batch = self.receive(link);
+        self.check_queued_points(if batch {
+            1
+        } else {
+            FEASIBILITY_CHECKS_PER_TICK
+        });
         mark(TickPart::Commands);
         self.advance();
         self.tension_floor_step();
@@ -353,7 +367,8 @@ impl<const N: usize> Firmware<N> {
 pub enum TickPart {
     /// Motor readings in, force filter.
     Sense,
-    /// Host frames decoded and applied (a `Trajectory` batch's checks of every point).
+    /// Host frames decoded and applied (a `Trajectory` batch's checks of every point), and
+    /// the allocation checks of queued points.
     Commands,
     /// The state machine's step (the control step while tracking), tension floor, guards,
     /// setpoints out.

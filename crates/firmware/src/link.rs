@@ -14,8 +14,12 @@ use crate::hal::Link;
 
 /// Bytes of outgoing frames one tick may queue (answers, events, telemetry).
 const TX_CAPACITY: usize = 4096;
-/// Bytes read from the link per tick at most (a 1 Mbit/s UART delivers ~100 per ms).
-const RX_BUDGET: usize = 2048;
+/// Bytes read from the link per tick at most: a 921,600-baud UART delivers 92 per ms, so
+/// this is five times the line's rate and still takes a whole 32-point `Trajectory` batch
+/// (362 bytes) in one tick; it bounds what one tick decodes and checks to two batches,
+/// whatever burst a faster link (TCP to the simulated board, an emulated UART without a baud
+/// rate) delivers at once.
+const RX_BUDGET: usize = 512;
 
 /// The frames queued for this tick's write to the link.
 #[derive(Clone)]
@@ -217,10 +221,11 @@ impl<const N: usize> Firmware<N> {
     }
 
     /// Reads what has arrived (at most [`RX_BUDGET`] bytes), applies every complete command
-    /// and queues its answer.
-    pub(crate) fn receive<L: Link>(&mut self, link: &mut L) {
+    /// and queues its answer; returns whether a `Trajectory` batch was among them.
+    pub(crate) fn receive<L: Link>(&mut self, link: &mut L) -> bool {
         let mut buf = [0u8; 256];
         let mut budget = RX_BUDGET;
+        let mut batch = false;
         while budget > 0 {
             let want = budget.min(buf.len());
             let n = link.read(buf.get_mut(..want).unwrap_or(&mut []));
@@ -234,6 +239,7 @@ impl<const N: usize> Firmware<N> {
                 };
                 match self.comms.receiver.on_frame(frame) {
                     Received::Apply { seq, msg } => {
+                        batch |= matches!(msg, HostMsg::Trajectory { .. });
                         let outcome = self.apply(&msg);
                         let answer = self.comms.receiver.complete(seq, outcome);
                         self.answer(&msg, outcome.is_ok(), &answer);
@@ -243,6 +249,7 @@ impl<const N: usize> Firmware<N> {
                 }
             }
         }
+        batch
     }
 
     /// Sends the answer to `msg`; a `Hello` accepted is answered with the handshake, a

@@ -22,6 +22,9 @@ pub struct SetpointQueue {
     points: Deque<TrajPoint, QUEUE_CAPACITY>,
     /// The point before the front: `(tick, [ap, rl] rad)`.
     from: (u32, [f64; 2]),
+    /// Points at the back not yet checked for a feasible tension allocation (the board
+    /// checks a few per tick, oldest first).
+    unchecked: usize,
 }
 
 /// Wrapping tick order: `a` is before `b`.
@@ -36,6 +39,7 @@ impl SetpointQueue {
         Self {
             points: Deque::new(),
             from: (tick, angles),
+            unchecked: 0,
         }
     }
 
@@ -68,6 +72,27 @@ impl SetpointQueue {
     pub fn clear(&mut self, tick: u32, angles: [f64; 2]) {
         self.points.clear();
         self.from = (tick, angles);
+        self.unchecked = 0;
+    }
+
+    /// The oldest point not yet checked for a feasible allocation, if any.
+    pub fn next_unchecked(&self) -> Option<&TrajPoint> {
+        let i = self.points.len().checked_sub(self.unchecked)?;
+        let (front, back) = self.points.as_slices();
+        match i.checked_sub(front.len()) {
+            None => front.get(i),
+            Some(j) => back.get(j),
+        }
+    }
+
+    /// Marks [`Self::next_unchecked`] as checked.
+    pub fn mark_checked(&mut self) {
+        self.unchecked = self.unchecked.saturating_sub(1);
+    }
+
+    /// Points waiting that have not been checked for a feasible allocation.
+    pub fn unchecked(&self) -> usize {
+        self.unchecked
     }
 
     /// Appends points already checked to be in time order after [`Self::last_tick`]; returns
@@ -80,6 +105,7 @@ impl SetpointQueue {
             if self.points.push_back(*p).is_err() {
                 return false;
             }
+            self.unchecked += 1;
         }
         true
     }
@@ -101,6 +127,7 @@ impl SetpointQueue {
             }
             let p = *front;
             self.points.pop_front();
+            self.unchecked = self.unchecked.min(self.points.len());
             self.from = (p.tick, [f64::from(p.ap_rad), f64::from(p.rl_rad)]);
         }
         if now == self.from.0 {
@@ -133,6 +160,27 @@ mod tests {
         assert_eq!(q.sample(15), Sample::Target([0.5, 0.0]));
         assert_eq!(q.sample(20), Sample::Target([0.0, 0.0]));
         assert_eq!(q.sample(21), Sample::Drained([0.0, 0.0]));
+    }
+
+    #[test]
+    fn points_are_checked_oldest_first_and_passed_points_need_no_check() {
+        let mut q = SetpointQueue::new(0, [0.0, 0.0]);
+        assert!(q.extend(&[pt(10, 1.0), pt(20, 2.0), pt(30, 3.0)]));
+        assert_eq!(q.unchecked(), 3);
+        assert_eq!(q.next_unchecked().map(|p| p.tick), Some(10));
+        q.mark_checked();
+        assert_eq!(q.next_unchecked().map(|p| p.tick), Some(20));
+        // Past tick 20 the points at 10 and 20 have left; the one at 30 is still unchecked.
+        q.sample(25);
+        assert_eq!(q.unchecked(), 1);
+        assert_eq!(q.next_unchecked().map(|p| p.tick), Some(30));
+        assert!(q.extend(&[pt(40, 4.0)]));
+        q.mark_checked();
+        assert_eq!(q.next_unchecked().map(|p| p.tick), Some(40));
+        q.mark_checked();
+        assert_eq!(q.next_unchecked(), None);
+        q.clear(50, [0.0; 2]);
+        assert_eq!(q.unchecked(), 0);
     }
 
     #[test]

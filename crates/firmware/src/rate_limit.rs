@@ -14,13 +14,16 @@
 
 use zeroslack_core::protocol::MAX_BEND_RATE_RAD_PER_S;
 
-/// Rounding allowance (rad): twice an `f32` ulp at pi, the angles' wire precision.
-const EPS_RAD: f64 = 1e-6;
+/// Rounding allowance (rad): twice an `f32` ulp at pi, the angles' wire precision; it also
+/// covers the rounding of the bound and of the difference, both computed in `f32`.
+const EPS_RAD: f32 = 1e-6;
 
 /// Whether bending from `from` (rad) to `to` (rad) in `ticks` ticks of `1 / tick_hz` s stays
-/// within the rate limit in both planes.
-pub(crate) fn within(from: [f64; 2], to: [f64; 2], ticks: u32, tick_hz: u32) -> bool {
-    let most = MAX_BEND_RATE_RAD_PER_S * f64::from(ticks) / f64::from(tick_hz.max(1)) + EPS_RAD;
+/// within the rate limit in both planes. In `f32`, the points' own precision: a Cortex-M4F
+/// computes it in its single-precision FPU, where `f64` in software costs hundreds of
+/// instructions per operation and the check runs for every point of every batch on arrival.
+pub(crate) fn within(from: [f32; 2], to: [f32; 2], ticks: u32, tick_hz: u32) -> bool {
+    let most = MAX_BEND_RATE_RAD_PER_S as f32 * ticks as f32 / tick_hz.max(1) as f32 + EPS_RAD;
     from.iter()
         .zip(to.iter())
         .all(|(a, b)| (b - a).abs() <= most)
@@ -32,12 +35,15 @@ mod tests {
 
     #[test]
     fn the_limit_scales_with_the_tick_spacing() {
-        let step = MAX_BEND_RATE_RAD_PER_S / 1000.0;
+        let step = (MAX_BEND_RATE_RAD_PER_S / 1000.0) as f32;
         assert!(within([0.0; 2], [step, -step], 1, 1000));
         assert!(!within([0.0; 2], [step * 1.01, 0.0], 1, 1000));
         assert!(within([0.0; 2], [0.0, 10.0 * step], 10, 1000));
         assert!(!within([0.0; 2], [0.0, 10.5 * step], 10, 1000));
-        assert!(!within([0.0; 2], [f64::NAN, 0.0], 10, 1000));
+        assert!(!within([0.0; 2], [f32::NAN, 0.0], 10, 1000));
         assert!(!within([0.0; 2], [1.0, 0.0], 0, 1000));
+        // Far from 0, where an f32 ulp is 2.4e-7 rad: the limit still holds to its allowance.
+        assert!(within([3.0; 2], [3.0 + step, 3.0 - step], 1, 1000));
+        assert!(!within([3.0; 2], [3.0 + step * 1.01, 3.0], 1, 1000));
     }
 }

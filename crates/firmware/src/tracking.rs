@@ -1,11 +1,20 @@
 //! Tracking: every tick the setpoint queue's target goes through the core's control step
 //! (zero-slack drive) or the knob-style pair drive to absolute motor setpoints; the watchdog
-//! and an underrun turn tracking into a hold.
+//! and an underrun turn tracking into a hold; queued points are checked for a feasible
+//! allocation a few a tick.
 
-use zeroslack_core::protocol::{DriveMode, EventKind};
+use zeroslack_core::protocol::{BoardState, DriveMode, EventKind};
 
 use crate::Firmware;
 use crate::queue::Sample;
+
+/// Queued points checked against the envelope and for a feasible tension allocation per
+/// tick, one in a tick that decoded a `Trajectory` batch: on a Cortex-M4F a check costs about
+/// 21,000 instructions and decoding and checking a 32-point batch on arrival about 25,000, so
+/// either fits beside the rest of a tick (control step 19,000-27,000, report 2,000-8,000,
+/// sense 2,000) in the 84,000 of half a 1 ms tick at 168 MHz; two a tick get ahead of a
+/// stream of a point per tick.
+pub const FEASIBILITY_CHECKS_PER_TICK: usize = 2;
 
 impl<const N: usize> Firmware<N> {
     /// Motor setpoints (absolute, m) for desired angles `desired` (rad): the core's control
@@ -40,6 +49,26 @@ impl<const N: usize> Firmware<N> {
             t.setpoint = a + t.floor;
         }
         Ok(())
+    }
+
+    /// Checks up to `count` queued points, oldest first, against the
+    /// bending envelope and for a feasible allocation ([`Self::reachable`]); at the first
+    /// that fails the board holds the present target, dropping the queue.
+    pub(crate) fn check_queued_points(&mut self, count: usize) {
+        if self.state != BoardState::Tracking {
+            return;
+        }
+        for _ in 0..count {
+            let Some(p) = self.queue.next_unchecked() else {
+                return;
+            };
+            let a = [f64::from(p.ap_rad), f64::from(p.rl_rad)];
+            if self.control.check_target(a).is_err() || !self.reachable(a) {
+                self.hold();
+                return;
+            }
+            self.queue.mark_checked();
+        }
     }
 
     /// One tick of tracking: the watchdog, then the queue's target at this tick.
