@@ -178,8 +178,7 @@ fn create_samples_file(path: &Path) -> Result<File, PilError> {
             )
             .into());
         }
-        Ok(_) => std::fs::remove_file(path)
-            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())))?,
+        Ok(_) => std::fs::remove_file(path).map_err(|e| naming(path, &e))?,
         Err(e) if e.kind() == ErrorKind::NotFound => {}
         Err(e) => return Err(e.into()),
     }
@@ -187,7 +186,12 @@ fn create_samples_file(path: &Path) -> Result<File, PilError> {
         .write(true)
         .create_new(true)
         .open(path)
-        .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())).into())
+        .map_err(|e| naming(path, &e).into())
+}
+
+/// `e`, its message naming `path`.
+fn naming(path: &Path, e: &io::Error) -> io::Error {
+    io::Error::new(e.kind(), format!("{}: {e}", path.display()))
 }
 
 /// Opens the named pipe at `path` for reading and writing, creating it (mode 0600) if it is
@@ -213,5 +217,5 @@ fn open_pipe(path: &Path) -> Result<File, PilError> {
         .read(true)
         .write(true)
         .open(path)
-        .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())).into())
+        .map_err(|e| naming(path, &e).into())
 }
