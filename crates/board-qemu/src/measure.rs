@@ -3,10 +3,13 @@
 //! 25 MHz, so one count is 40 instructions) and the stack's high-water mark (the stack is
 //! painted at boot; the deepest word no longer holding the paint is the high-water mark).
 //!
-//! With the `measure` feature the figures are printed over semihosting every 1000 ticks.
+//! With the `measure` feature the figures are printed over semihosting every 1000 ticks, and
+//! each change of the board's state or motion watchdog as it happens (a bench's view of the
+//! board, for the end-to-end test that watches it hold after its host dies).
 
 use cortex_m::peripheral::SYST;
 use cortex_m::peripheral::syst::SystClkSource;
+use zeroslack_core::protocol::BoardState;
 use zeroslack_firmware::TickPart;
 
 /// Instructions per SysTick count under `-icount shift=0` on the MPS2 boards (1 GHz / 25 MHz).
@@ -78,6 +81,8 @@ pub struct TickTimer {
     pub worst_parts: [u32; PARTS],
     /// Most instructions of each part in any tick.
     pub part_worst: [u32; PARTS],
+    /// The worst tick while tracking (a stream's batches arriving), its tick and parts.
+    pub worst_tracking: (u32, u32, [u32; PARTS]),
 }
 
 /// Instructions between two SysTick readings `from`, `to` (it counts down, 24 bits).
@@ -108,6 +113,7 @@ impl TickTimer {
             worst: (0, 0),
             worst_parts: [0; PARTS],
             part_worst: [0; PARTS],
+            worst_tracking: (0, 0, [0; PARTS]),
         }
     }
 
@@ -130,8 +136,8 @@ impl TickTimer {
         self.mark = now;
     }
 
-    /// Marks the end of tick `tick`.
-    pub fn end(&mut self, tick: u32) {
+    /// Marks the end of tick `tick`, in which the board was tracking or not.
+    pub fn end(&mut self, tick: u32, tracking: bool) {
         let instr = instructions(self.start, SYST::get_current());
         self.count += 1;
         self.sum += u64::from(instr);
@@ -139,13 +145,17 @@ impl TickTimer {
             self.worst = (instr, tick);
             self.worst_parts = self.parts;
         }
+        if tracking && instr > self.worst_tracking.0 {
+            self.worst_tracking = (instr, tick, self.parts);
+        }
         let _ = &self.syst;
         #[cfg(feature = "measure")]
         if tick.is_multiple_of(1000) {
             let [s, c, k, r] = self.worst_parts;
             let [ws, wc, wk, wr] = self.part_worst;
+            let (tw, tt, [ts, tc, tk, tr]) = self.worst_tracking;
             cortex_m_semihosting::hprintln!(
-                "ticks {} mean_instr {} worst_instr {} worst_at_tick {} stack_bytes {} worst_parts sense {} commands {} control {} report {} part_worst sense {} commands {} control {} report {}",
+                "ticks {} mean_instr {} worst_instr {} worst_at_tick {} stack_bytes {} worst_parts sense {} commands {} control {} report {} part_worst sense {} commands {} control {} report {} tracking_worst {} at_tick {} parts sense {} commands {} control {} report {}",
                 self.count,
                 self.sum / self.count.max(1),
                 self.worst.0,
@@ -158,8 +168,43 @@ impl TickTimer {
                 ws,
                 wc,
                 wk,
-                wr
+                wr,
+                tw,
+                tt,
+                ts,
+                tc,
+                tk,
+                tr
             );
         }
+    }
+}
+
+/// Prints the board's state and motion watchdog whenever either changes:
+/// `state NAME at_tick T watchdog_ms W`.
+pub struct StateLog {
+    last: Option<(BoardState, u16)>,
+}
+
+impl StateLog {
+    /// Nothing printed yet.
+    pub const fn new() -> Self {
+        Self { last: None }
+    }
+
+    /// The state and watchdog (ms) at the end of tick `tick`.
+    pub fn observe(&mut self, tick: u32, state: BoardState, watchdog_ms: u16) {
+        if self.last == Some((state, watchdog_ms)) {
+            return;
+        }
+        self.last = Some((state, watchdog_ms));
+        #[cfg(feature = "measure")]
+        cortex_m_semihosting::hprintln!(
+            "state {} at_tick {} watchdog_ms {}",
+            state.name(),
+            tick,
+            watchdog_ms
+        );
+        let _ = tick;
     }
 }
