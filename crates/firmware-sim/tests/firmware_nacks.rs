@@ -121,8 +121,8 @@ fn targets_past_the_envelope_are_held_before_motion() {
     for (ap, rl) in [(170.0, 0.0), (0.0, -170.0), (120.0, 120.0)] {
         let mut host = ready();
         let t = host.tick() + 10;
-        // 300 ms ahead: within the bend-rate limit (and a first point from rest is not
-        // checked against it); checked in the tick the batch arrives.
+        // 300 ms ahead: within the bend-rate limit from the straight target at rest;
+        // checked in the tick the batch arrives.
         let msg = batch(&[pt(t + 300, deg(ap), deg(rl))]);
         held_without_motion(&mut host, msg, 50);
     }
@@ -163,7 +163,8 @@ fn infeasible_targets_are_held_before_motion() {
     };
     let mut host = TestHost::with(quiet_plant(), cal, FirmwareConfig::default());
     host.ready();
-    let t = host.tick() + 10;
+    // 150 ms ahead: within the bend-rate limit from the straight target at rest.
+    let t = host.tick() + 150;
     held_without_motion(&mut host, batch(&[pt(t, 0.0, deg(60.0))]), 50);
     // Stroke: with motor 1's anchor 3 mm from its retracted end, a 90 degree AP bend (which
     // pays out 1.2 mm of tendon per radian, ~5.6 mm of rod at the 3:1 spool) would take its
