@@ -219,6 +219,15 @@ fn hosts_come_and_go_against_a_fast_standalone_board() {
         b.wait_for(BoardState::Holding, 10_000).unwrap();
         assert_eq!(h.snapshot().fault, None, "host {hosts}");
         errors.push(tracking_error_deg(&desired, &samples));
+        if hosts.is_multiple_of(10) {
+            let snap = h.snapshot();
+            println!(
+                "host {hosts}: tick {}, tracking error {:.2} deg, holding with tensions {:.3?} N",
+                snap.tick,
+                errors[errors.len() - 1],
+                snap.tension_n
+            );
+        }
         if s.late > 0 {
             println!("host {hosts}: {} of {} points late", s.late, t.len());
         }

@@ -499,3 +499,45 @@ fn unparsable_payloads_and_gaps_are_nacked() {
     let c = host.sim.firmware().status().counters;
     assert_eq!((c.malformed, c.out_of_order, c.nacks), (1, 1, 2));
 }
+
+/// Holding a bend, the board accepts the calibration it already has (it changes nothing, so a
+/// host that left the catheter bent does not make the next straighten, release and pretension
+/// it to load it again) and refuses another, which would move the motors for the same bend.
+#[test]
+fn a_held_bend_accepts_only_the_calibration_already_loaded() {
+    let mut host = tracking();
+    host.request(HostMsg::Hold).unwrap();
+    host.run(20);
+    assert_eq!(host.state(), S::Holding);
+    assert!(host.sim.firmware().target().0[0] > deg(1.0));
+    let loaded = WireCalibration::from_params(host.sim.firmware().calibration());
+    let checksum = loaded.checksum().unwrap();
+    // Against a twin that never got the frame: the same target and setpoints.
+    let mut twin = host.clone();
+    host.request(HostMsg::LoadCalibration {
+        cal: loaded,
+        checksum,
+    })
+    .unwrap();
+    twin.run(host.tick() - twin.tick());
+    host.run(20);
+    twin.run(20);
+    assert_eq!(host.state(), S::Holding);
+    assert_eq!(host.sim.firmware().target(), twin.sim.firmware().target());
+    assert_eq!(
+        host.sim.firmware().setpoints(),
+        twin.sim.firmware().setpoints()
+    );
+    let other = CatheterParams::<4> {
+        kb: host.sim.firmware().calibration().kb.map(|k| 1.2 * k),
+        ..*host.sim.firmware().calibration()
+    };
+    let cal = WireCalibration::from_params(&other);
+    let checksum = cal.checksum().unwrap();
+    refused_changes_nothing(
+        &mut host,
+        HostMsg::LoadCalibration { cal, checksum },
+        NackReason::WrongState,
+        50,
+    );
+}

@@ -242,15 +242,22 @@ impl<const N: usize> Firmware<N> {
     }
 
     /// `LoadCalibration`, only while straight: a new calibration moves the motors for the
-    /// same bend.
+    /// same bend. The calibration already loaded (same checksum) changes nothing, so it is
+    /// accepted while holding a bend too: a host that left the catheter bent does not make
+    /// the next one straighten, release and pretension it again to load what it has.
     fn load_calibration(&mut self, cal: &WireCalibration, checksum: u32) -> Result<(), NackReason> {
+        let loaded = checksum == self.cal_checksum && cal.verify(checksum);
         match self.state {
             S::Idle | S::Ready | S::Stopped | S::Boot | S::Released => {}
-            S::Holding if self.is_straight() => {}
+            S::Holding if loaded || self.is_straight() => {}
             _ => return Err(NackReason::WrongState),
         }
         if !cal.verify(checksum) {
             return Err(NackReason::BadChecksum);
+        }
+        if loaded {
+            self.event(EventKind::CalibrationLoaded { checksum });
+            return Ok(());
         }
         let params = cal
             .to_params::<N>()

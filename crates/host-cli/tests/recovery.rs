@@ -141,7 +141,7 @@ fn a_new_host_carries_on_from_engaging_pretensioning_or_a_held_bend() {
     ]);
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(h.snapshot().state, BoardState::Holding);
-    // The next straightens the held bend (a calibration loads only straight) and runs.
+    // The next runs from the held bend (the calibration it loads is the one the board has).
     let out = dir.join("b.mcap");
     let o = zeroslack(&[
         "stream",
