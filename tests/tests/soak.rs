@@ -14,6 +14,7 @@
 
 use std::time::{Duration, Instant};
 
+use firmware_sim::plant::PlantConfig;
 use firmware_sim::server::{self, ServerConfig};
 use firmware_sim::sim::Simulator;
 use host_cli::board::{Board, InProcess, Tcp, Transport};
@@ -179,7 +180,15 @@ fn hosts_come_and_go_against_a_fast_standalone_board() {
     let _one = SERIAL
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
+    // The plant's own drifts off (friction and stiffness wandering, friction growing with
+    // use: over 30 minutes at 20x, ten hours of board time, they move the tracking error
+    // between 11 and 18 deg): what drifts then is the software's.
+    let mut plant = PlantConfig::default();
+    plant.drift.friction_rms = 0.0;
+    plant.drift.stiffness_rms = 0.0;
+    plant.drift.friction_wear_per_m = 0.0;
     let config = ServerConfig {
+        plant,
         speed: 20.0,
         ..ServerConfig::default()
     };
