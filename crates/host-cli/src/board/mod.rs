@@ -533,12 +533,12 @@ impl<T: Transport> Board<T> {
     /// latest tick heard of (see [`Self::stream_lead`]): batches of up to 32 points are sent
     /// while less than `lead_ticks` of motion is queued ahead of the board's present tick (as
     /// the host estimates it) and the points past the last tick heard of leave room for a
-    /// batch in the board's queue ([`SETPOINT_QUEUE_POINTS`]), then `EndTrajectory`. A point that would reach the board after
-    /// its tick is dropped and counted instead of sent, and a batch the board refuses as
-    /// `TimeInPast` is counted the same way: the board interpolates across the gap. Any other
-    /// refusal ends the stream with an error. `each_pump` runs after every pump (to drain
-    /// telemetry into a log, show progress, or stop early by returning false, in which case
-    /// the stream is cut short with `Hold`).
+    /// batch in the board's queue ([`SETPOINT_QUEUE_POINTS`]), then `EndTrajectory`. A point
+    /// that would reach the board after its tick is dropped and counted instead of sent, and
+    /// a batch the board refuses as `TimeInPast` is counted the same way: the board
+    /// interpolates across the gap. Any other refusal ends the stream with an error.
+    /// `each_pump` runs after every pump (to drain telemetry into a log, show progress, or
+    /// stop early by returning false, in which case the stream is cut short with `Hold`).
     pub fn stream(
         &mut self,
         targets: &[[f64; 2]],
