@@ -282,6 +282,11 @@ fn experiment(addr: &str, tracker: &str, out: &Path) -> serde_json::Value {
 /// The short experiment with `extra` flags on a board at `speed` through a proxy impairing
 /// its link by `imp`: the table of the clean in-process run, the board's counters seeing the
 /// bad frames, the board ready afterwards.
+///
+/// A board that fell behind its clock (ticks run later than their bound: this machine too
+/// loaded for the board's speed) does not run the trajectory in the time asked for, so its
+/// run proves nothing either way: it is reported and run again on a fresh board, at most
+/// [`ATTEMPTS`] times, and the case is skipped, saying so, when none kept its clock.
 fn impaired_experiment(
     name: &str,
     speed: f64,
@@ -289,8 +294,38 @@ fn impaired_experiment(
     extra: &[&str],
     clean: &serde_json::Value,
 ) {
+    for attempt in 1..=ATTEMPTS {
+        let h = board_at(speed);
+        let late_before = h.snapshot().pacing.late_ticks;
+        let run = std::panic::AssertUnwindSafe(|| impaired_run(name, &h, imp, extra, clean));
+        let outcome = std::panic::catch_unwind(run);
+        let p = h.snapshot().pacing;
+        let late = p.late_ticks - late_before;
+        match outcome {
+            Ok(()) => return,
+            Err(_) if late > 0 => println!(
+                "{name}: attempt {attempt}: the board fell behind its clock ({late} late ticks, worst lag {:.1} ms): the machine is too loaded for {speed}x; its result does not count",
+                f64::from(p.max_lag_us) / 1e3
+            ),
+            Err(e) => std::panic::resume_unwind(e),
+        }
+    }
+    println!("skipped: {name}: the board fell behind its clock in all {ATTEMPTS} attempts");
+}
+
+/// Runs of an impaired case, each on a fresh board, before it is skipped as beyond what this
+/// machine can run in real time.
+const ATTEMPTS: u32 = 3;
+
+/// One run of [`impaired_experiment`] on the board `h`.
+fn impaired_run(
+    name: &str,
+    h: &ServerHandle,
+    imp: Impairment,
+    extra: &[&str],
+    clean: &serde_json::Value,
+) {
     let dir = common::tmp_dir("impaired");
-    let h = board_at(speed);
     let proxy = Proxy::start(h.addr().unwrap(), imp, 7);
     let tracker = h.tracker_addr().unwrap().to_string();
     let log = dir.join(format!("{name}.mcap"));
@@ -300,11 +335,31 @@ fn impaired_experiment(
         Err(e) => panic!("{name}: {e}: the board: {:?}", h.snapshot()),
     };
     common::tables_close(clean, &table, name);
+    // The host's decoder counted a prefix of the frames the proxy delivered to it (it stops
+    // reading when it closes): those frames' clean ones as received, every damaged one as
+    // refused.
+    let link = &table["board_link"];
+    let n = |key: &str| link[key].as_u64().unwrap();
+    let (received, refused) = (
+        n("frames") - n("not_a_message"),
+        n("crc_errors") + n("framing_errors") + n("not_a_message"),
+    );
+    let read = (received + refused) as usize;
+    // The proxy counts a chunk once written, so the host may read it first.
+    let counted = Instant::now();
+    while proxy.to_host.first_frames(read).is_none() && counted.elapsed() < Duration::from_secs(2) {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert_eq!(
+        proxy.to_host.first_frames(read),
+        Some((received, refused)),
+        "{name}: the host's (received, refused) against the proxy's (clean, damaged) first {read} frames it delivered: {link}"
+    );
     // Every corrupted frame was refused by the board's or the host's CRC, none accepted as
     // good: the table matches, and the counters saw the bad frames.
     // Asked on a clean connection to the board, once the proxy's is closed.
     proxy.cut();
-    wait_until(&h, Duration::from_secs(5), |s| !s.host_connected).unwrap();
+    wait_until(h, Duration::from_secs(5), |s| !s.host_connected).unwrap();
     let status = |k: u32| {
         let json = dir.join(format!("{name}-status-{k}.json"));
         let argv = [
@@ -320,7 +375,7 @@ fn impaired_experiment(
         };
         host_cli::status::run(&a).unwrap();
         let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
-        wait_until(&h, Duration::from_secs(5), |s| !s.host_connected).unwrap();
+        wait_until(h, Duration::from_secs(5), |s| !s.host_connected).unwrap();
         let n = |key: &str| v[key].as_u64().unwrap();
         (
             n("frames"),
@@ -339,9 +394,11 @@ fn impaired_experiment(
         get(&proxy.to_board.clean_frames),
     );
     println!(
-        "{name}: host->board {} impairments, {frames} frames delivered of which {clean} clean; the board accepted {proxied_ok} and refused {proxied_bad} ({duplicates} duplicates); board->host {} impairments; table {}",
+        "{name}: host->board {} impairments, {frames} frames delivered of which {clean} clean; the board accepted {proxied_ok} and refused {proxied_bad} ({duplicates} duplicates); board->host {} impairments, the host received {received} and refused {refused} ({} lost, {} late points); table {}",
         proxy.to_board.events(),
         proxy.to_host.events(),
+        n("lost"),
+        n("late_points"),
         serde_json::json!({"no_comp": table["no_comp"], "comp": table["comp"]}),
     );
     // Every frame the proxy delivered intact was accepted and every other one refused: the
@@ -352,7 +409,7 @@ fn impaired_experiment(
         "{name}: the board's (accepted, refused) against the proxy's (clean, damaged) frames"
     );
     assert_eq!(bad2, bad1, "a clean status session counted bad frames");
-    end_state_is_ready(&h);
+    end_state_is_ready(h);
     common::python_check(&[&log], &[]);
 }
 

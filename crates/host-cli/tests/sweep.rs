@@ -76,7 +76,8 @@ fn alone(r: &RunRecord, dir: &Path) -> serde_json::Value {
     host_cli::experiment::run_command(&args, false, &AtomicBool::new(false)).unwrap()
 }
 
-/// The document without what depends on the host's clock.
+/// The document without what depends on the host's clock, the log or the link (a sweep's
+/// record keeps the table).
 fn figures(mut v: serde_json::Value) -> serde_json::Value {
     let obj = v.as_object_mut().unwrap();
     for k in [
@@ -85,6 +86,7 @@ fn figures(mut v: serde_json::Value) -> serde_json::Value {
         "log_bytes",
         "log_bytes_per_tick",
         "board",
+        "board_link",
         "board_late_ticks",
         "board_max_lag_ms",
     ] {

@@ -247,6 +247,10 @@ def test_the_result_is_the_typed_dict(experiment: Experiment) -> None:
         assert isinstance(r[key], float), key
     assert isinstance(r["log_bytes"], int) and isinstance(r["log"], str)
     assert isinstance(r["board"], str)
+    link = r["board_link"]
+    assert set(link) == set(typing.get_type_hints(zs.BoardLink))
+    assert link["frames"] > 0 and all(isinstance(v, int) for v in link.values())
+    assert link["crc_errors"] == link["framing_errors"] == link["lost"] == 0, link
     assert r["board_late_ticks"] == 0, "an in-process board has no clock to fall behind"
 
 

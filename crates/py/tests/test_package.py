@@ -22,6 +22,7 @@ HERE = pathlib.Path(__file__).resolve().parent
 
 
 RESULT_TYPES = {
+    "BoardLink",
     "BoardStatus",
     "CalibrationResult",
     "ErrorRow",

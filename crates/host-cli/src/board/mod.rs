@@ -22,8 +22,9 @@ use std::io;
 
 use zeroslack_core::protocol::reliable::{Outcome, SendError};
 use zeroslack_core::protocol::{
-    BoardMsg, BoardState, EventKind, FrameDecoder, GapCounter, HostMsg, NackReason, Pacing,
-    ReliableSender, SETPOINT_QUEUE_POINTS, StatusReport, TRAJ_POINTS_MAX, Telemetry, TrajPoint,
+    BoardMsg, BoardState, EventKind, FrameDecoder, FrameStats, GapCounter, HostMsg, NackReason,
+    Pacing, ReliableSender, SETPOINT_QUEUE_POINTS, StatusReport, TRAJ_POINTS_MAX, Telemetry,
+    TrajPoint,
 };
 
 use crate::ticks::TickExtender;
@@ -133,6 +134,53 @@ pub struct Board<T: Transport> {
     motion_open: bool,
 }
 
+/// The host's counters of its link to the board, since it connected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LinkStats {
+    /// Frames from the board: decoded, and refused by CRC, COBS, length or parse.
+    pub received: FrameStats,
+    /// Board frames lost on the way (gaps in the board's sequence numbers).
+    pub lost: u64,
+    /// Host frames sent again.
+    pub retransmissions: u32,
+    /// Trajectory points dropped as late, by the host or by the board.
+    pub late_points: u64,
+}
+
+impl LinkStats {
+    /// The counters as the `board_link` object of `--json`.
+    pub fn to_json(&self) -> serde_json::Value {
+        let f = &self.received;
+        serde_json::json!({
+            "frames": f.frames_ok,
+            "crc_errors": f.crc_errors,
+            "framing_errors": f.cobs_errors.wrapping_add(f.too_short).wrapping_add(f.oversize),
+            "not_a_message": f.malformed,
+            "lost": self.lost,
+            "retransmissions": self.retransmissions,
+            "late_points": self.late_points,
+        })
+    }
+
+    /// One line for the terminal.
+    pub fn describe(&self) -> String {
+        let f = &self.received;
+        format!(
+            "board link: {} frames received, {} refused (crc {}, framing {}, not a message {}), {} lost, {} retransmissions, {} late points dropped",
+            f.frames_ok,
+            f.bad_total(),
+            f.crc_errors,
+            f.cobs_errors
+                .wrapping_add(f.too_short)
+                .wrapping_add(f.oversize),
+            f.malformed,
+            self.lost,
+            self.retransmissions,
+            self.late_points,
+        )
+    }
+}
+
 /// What a stream did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Streamed {
@@ -212,9 +260,14 @@ impl<T: Transport> Board<T> {
         u64::from(self.gaps.lost)
     }
 
-    /// Bytes and frames from the board the decoder refused (bad CRC, bad COBS, too long).
-    pub fn rx_errors(&self) -> zeroslack_core::protocol::FrameStats {
-        *self.decoder.stats()
+    /// What the host's end of the link counted since it connected.
+    pub fn link_stats(&self) -> LinkStats {
+        LinkStats {
+            received: *self.decoder.stats(),
+            lost: self.lost_frames(),
+            retransmissions: self.retransmissions(),
+            late_points: self.late_points,
+        }
     }
 
     /// The link's measured round trip and clock.

@@ -191,6 +191,7 @@ fn run_opened<T: Transport>(
         );
     }
     let outcome = result.map_err(failure)?;
+    let link = board.link_stats();
     let wall_s = wall.elapsed().as_secs_f64();
     let mut json = serde_json::to_value(table_json(
         &outcome.table,
@@ -204,6 +205,7 @@ fn run_opened<T: Transport>(
         let per_tick = summary.bytes as f64 / (outcome.ticks.max(1) as f64);
         obj.insert("log_bytes_per_tick".to_owned(), per_tick.into());
         obj.insert("board".to_owned(), board.transport().describe().into());
+        obj.insert("board_link".to_owned(), link.to_json());
         if let Some(st) = board.transport().tracker_stats() {
             obj.insert("tracker".to_owned(), tracker_json(&st));
         }
@@ -228,12 +230,13 @@ fn run_opened<T: Transport>(
         .map(|st| format!("{}\n", crate::board::tracker::describe_stats(&st)))
         .unwrap_or_default();
     let text = format!(
-        "{}\n{} runs on {}: {:.1} s of board time in {:.2} s of wall time\n{tracker_line}log: {} ({} bytes, {:.0} bytes per tick)\n",
+        "{}\n{} runs on {}: {:.1} s of board time in {:.2} s of wall time\n{}\n{tracker_line}log: {} ({} bytes, {:.0} bytes per tick)\n",
         format_table(&outcome.table),
         outcome.table.runs.len(),
         board.transport().describe(),
         outcome.simulated_s,
         wall_s,
+        link.describe(),
         summary.path.display(),
         summary.bytes,
         summary.bytes as f64 / (outcome.ticks.max(1) as f64),

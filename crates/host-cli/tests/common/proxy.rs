@@ -7,8 +7,8 @@
 use std::collections::{HashSet, VecDeque};
 use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -48,6 +48,8 @@ pub struct Counts {
     /// Of those, the ones byte for byte equal to a frame the near end sent: what a decoder
     /// must accept, every other frame delivered being one it must refuse.
     pub clean_frames: AtomicU64,
+    /// Each frame delivered, in order: whether it was clean.
+    pub history: Mutex<Vec<bool>>,
 }
 
 impl Counts {
@@ -56,6 +58,14 @@ impl Counts {
         self.flipped.load(Ordering::Relaxed)
             + self.dropped.load(Ordering::Relaxed)
             + self.duplicated.load(Ordering::Relaxed)
+    }
+
+    /// Of the first `n` frames delivered: (clean, damaged); `None` when fewer were delivered.
+    pub fn first_frames(&self, n: usize) -> Option<(u64, u64)> {
+        let history = self.history.lock().unwrap();
+        let first = history.get(..n)?;
+        let clean = first.iter().filter(|&&c| c).count() as u64;
+        Some((clean, n as u64 - clean))
     }
 }
 
@@ -298,8 +308,9 @@ fn pump(
     }
 }
 
-/// Writes `chunk` to `to`, counting the bytes and the frames it completes (clean ones: equal
-/// to a frame in `sent`); false when `to` is gone.
+/// Writes `chunk` to `to` and counts the bytes and the frames it completes (clean ones: equal
+/// to a frame in `sent`); false, counting nothing, when `to` is gone (the other direction's
+/// pump may close it first), so that only what the far end can read is counted.
 fn deliver(
     to: &mut TcpStream,
     chunk: &[u8],
@@ -307,14 +318,19 @@ fn deliver(
     framer: &mut Framer,
     sent: &HashSet<Vec<u8>>,
 ) -> bool {
+    if to.write_all(chunk).is_err() {
+        return false;
+    }
     counts
         .bytes
         .fetch_add(chunk.len() as u64, Ordering::Relaxed);
     for f in framer.frames(chunk) {
         counts.frames.fetch_add(1, Ordering::Relaxed);
-        if sent.contains(&f) {
+        let clean = sent.contains(&f);
+        if clean {
             counts.clean_frames.fetch_add(1, Ordering::Relaxed);
         }
+        counts.history.lock().unwrap().push(clean);
     }
-    to.write_all(chunk).is_ok()
+    true
 }

@@ -45,10 +45,11 @@ from ._native import (
     write_calibration,
 )
 from . import plot
-from ._results import BoardStatus, CalibrationResult, ErrorRow, ExperimentResult, Reduction, RunResult, TipPose
+from ._results import BoardLink, BoardStatus, CalibrationResult, ErrorRow, ExperimentResult, Reduction, RunResult, TipPose
 from .sweep import SweepResult, sweep
 
 __all__ = [
+    "BoardLink",
     "BoardStatus",
     "CalibrationResult",
     "MAX_TENDONS",

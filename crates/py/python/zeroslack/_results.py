@@ -58,6 +58,25 @@ class RunResult(ErrorRow):
     dead_zone_deg: Optional[float]
 
 
+class BoardLink(TypedDict):
+    """The host's counters of its link to the board, over the experiment's connection."""
+
+    #: Frames received from the board with a good CRC.
+    frames: int
+    #: Frames refused for a bad CRC.
+    crc_errors: int
+    #: Frames refused for bad COBS, a short frame or one too long.
+    framing_errors: int
+    #: Good-CRC frames that were not a board message.
+    not_a_message: int
+    #: Board frames lost on the way (gaps in the board's sequence numbers).
+    lost: int
+    #: Host frames sent again.
+    retransmissions: int
+    #: Trajectory points dropped as late, by the host or by the board.
+    late_points: int
+
+
 class _ExperimentKeys(TypedDict):
     """The keys every ``ExperimentResult`` has."""
 
@@ -92,6 +111,8 @@ class _ExperimentKeys(TypedDict):
     log_bytes_per_tick: float
     #: The board: ``"in-process simulator"`` or its address.
     board: str
+    #: The host's counters of its link to the board.
+    board_link: BoardLink
     #: Ticks the board ran more than its bound behind its clock since it started (a
     #: standalone board too slow for its speed; 0 in process). When above 0 the host also
     #: warns on stderr.
