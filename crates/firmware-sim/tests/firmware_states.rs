@@ -369,3 +369,39 @@ fn simulators_with_the_same_inputs_agree() {
     };
     assert_eq!(run(), run());
 }
+
+/// Pretensioning again goes back to the taut positions this engagement found: under the
+/// default plant's sheath friction a second search would take the bend the last motion left
+/// (the loop's half-width at a straight command) for straight, each cycle adding its residue
+/// to the next. Eight cycles of the paper's 60 degree sinusoid, stop and pretension leave
+/// every motor's zero where it was and the bend at rest where the first cycle left it.
+#[test]
+fn pretensioning_again_keeps_the_engagements_zero_through_bend_stop_cycles() {
+    let mut plant = firmware_sim::plant::PlantConfig::default();
+    plant.drift.friction_rms = 0.0;
+    plant.drift.stiffness_rms = 0.0;
+    plant.drift.friction_wear_per_m = 0.0;
+    let mut host = TestHost::with_plant(plant);
+    host.ready();
+    let zero = *host.sim.firmware().offsets().unwrap();
+    let mut rest = Vec::new();
+    for _ in 0..8 {
+        host.stream(8_000, |t| {
+            [deg(60.0) * (std::f64::consts::TAU * t / 8.0).sin(), 0.0]
+        });
+        assert!(host.run_until(S::Holding, 2_000), "{:?}", host.events);
+        rest.push(host.sim.plant().bending_angles()[0].to_degrees());
+        host.request(HostMsg::Stop).unwrap();
+        assert!(host.run_until(S::Stopped, 10_000), "{:?}", host.events);
+        host.request(HostMsg::Pretension).unwrap();
+        assert!(host.run_until(S::Ready, 10_000), "{:?}", host.events);
+        assert_eq!(*host.sim.firmware().offsets().unwrap(), zero);
+    }
+    println!("bend at rest after each cycle (deg): {rest:.3?}");
+    // The residue is the loop's, a few degrees, the same every cycle (it settles as the
+    // sheath's friction state does); searching again it grew by about 1 degree a cycle.
+    assert!(rest[0].abs() > 1.0, "{rest:?}");
+    for r in &rest {
+        assert!((r - rest[0]).abs() < 0.3, "{rest:?}");
+    }
+}

@@ -53,8 +53,8 @@ impl<const N: usize> Firmware<N> {
         }
     }
 
-    /// `Pretension` (zero-slack drive): find the taut positions again from a straight,
-    /// engaged catheter; while engaging it is already what follows.
+    /// `Pretension` (zero-slack drive): from a straight, engaged catheter, back to its taut
+    /// positions (see [`Self::begin_pretension`]); while engaging it is already what follows.
     fn pretension(&mut self) -> Result<(), NackReason> {
         match (self.state, self.board.drive) {
             (S::Engaging, DriveMode::ZeroSlack) => Ok(()),

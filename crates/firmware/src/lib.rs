@@ -17,7 +17,8 @@
 //! ```
 //!
 //! `Engage` runs engaging and, under zero-slack drive, pretensioning right after it;
-//! `Pretension` repeats pretensioning from a straight, stopped or ready catheter. Under the
+//! `Pretension` from a straight, stopped or ready catheter goes back to the taut positions
+//! this engagement found (searching again only when the calibration's `tmin` changed). Under the
 //! knob-style drive there is no pretension: the zero of each motor is its contact position.
 //!
 //! Rules the tests pin down:

@@ -26,6 +26,9 @@ pub(crate) struct TendonProgress {
 pub(crate) struct Procedure<const N: usize> {
     start_tick: u32,
     tendons: [TendonProgress; N],
+    /// Pretensioning again with the taut positions of this engagement known: the rods go
+    /// back to them rather than search again.
+    return_to: Option<[f64; N]>,
 }
 
 impl<const N: usize> Procedure<N> {
@@ -39,9 +42,14 @@ impl<const N: usize> Procedure<N> {
                 contact: None,
                 settled: 0,
             }),
+            return_to: None,
         }
     }
 }
+
+/// How close (m) a rod going back to its taut position must come to count as there: a
+/// tenth of a millimetre of motor travel, well inside the following-error bound.
+const RETURN_TOLERANCE_M: f64 = 1e-4;
 
 /// The ramp of `Stop`: from `from` (rad) at `start` to straight over `ticks`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,9 +70,22 @@ impl Default for Ramp {
 }
 
 impl<const N: usize> Firmware<N> {
-    /// Starts pretensioning from where the rods are.
+    /// Starts pretensioning from where the rods are: a search for the taut positions or,
+    /// when this engagement has found them at the calibration's `tmin`, the way back to
+    /// them.
+    ///
+    /// A second search would not find the same positions: the sheath's friction holds
+    /// whatever bend the last motion left (the hysteresis loop's half-width at a straight
+    /// command), a force loop on the spool-side tension cannot see it, and every search
+    /// would take the catheter as bent as it was then for straight, each bend adding its
+    /// residue to the next (measured in `firmware_states`). The taut positions found from
+    /// the catheter just engaged are the zero its calibration was identified against.
     pub(crate) fn begin_pretension(&mut self) {
         self.procedure = Procedure::new(self.now, self.positions());
+        self.procedure.return_to = self
+            .engagement
+            .taut
+            .filter(|_| self.engagement.taut_tmin == self.cal.tmin);
         self.hold_here();
         self.transition(BoardState::Pretensioning);
     }
@@ -140,6 +161,10 @@ impl<const N: usize> Firmware<N> {
     /// Pretensioning: a force loop drives every tendon's tension to `tmin`; once all have
     /// stayed within the band for `pretension_settle_ticks`, the positions are the taut ones
     /// and the offsets follow from them. Longer than `pretension_timeout_ticks` is a fault.
+    ///
+    /// Going back to known taut positions, each rod's setpoint moves to its taut position at
+    /// `pretension_speed_m_per_s`; once every rod has been within `RETURN_TOLERANCE_M` of it
+    /// for `pretension_settle_ticks`, those positions are the taut ones again.
     pub(crate) fn pretension_step(&mut self) {
         let dt = self.dt();
         let tmin = self.cal.tmin;
@@ -147,14 +172,23 @@ impl<const N: usize> Firmware<N> {
         let band = self.cfg.pretension_tolerance * tmin.max(1e-3);
         let vmax = self.cfg.pretension_speed_m_per_s;
         let gain = self.cfg.pretension_gain_m_per_s_per_n;
-        for (t, p) in self
+        let return_to = self.procedure.return_to;
+        for (i, (t, p)) in self
             .tendons
             .iter_mut()
             .zip(self.procedure.tendons.iter_mut())
+            .enumerate()
         {
-            let err = tmin - t.force * ratio;
-            t.setpoint += (gain * err).clamp(-vmax, vmax) * dt;
-            p.settled = if err.abs() <= band {
+            let within = if let Some(taut) = &return_to {
+                let goal = taut.get(i).copied().unwrap_or(t.setpoint);
+                t.setpoint += (goal - t.setpoint).clamp(-vmax * dt, vmax * dt);
+                (t.pos - goal).abs() <= RETURN_TOLERANCE_M
+            } else {
+                let err = tmin - t.force * ratio;
+                t.setpoint += (gain * err).clamp(-vmax, vmax) * dt;
+                err.abs() <= band
+            };
+            p.settled = if within {
                 p.settled.saturating_add(1)
             } else {
                 0
@@ -162,7 +196,7 @@ impl<const N: usize> Firmware<N> {
         }
         let settle = self.cfg.pretension_settle_ticks;
         if self.procedure.tendons.iter().all(|p| p.settled >= settle) {
-            let taut = self.positions();
+            let taut = return_to.unwrap_or_else(|| self.positions());
             match Self::offsets_from_taut(&self.control, &taut, tmin) {
                 Some(off) => {
                     self.engagement = Engagement {
