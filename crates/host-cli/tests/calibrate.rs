@@ -123,26 +123,21 @@ fn calibrate_with(args: &[&str], stop: bool) -> Result<CalibrateReport, host_cli
     calibrate_full(args, stop, false)
 }
 
-/// The `--json` document of a short one-trial experiment.
-fn experiment_json(dir: &Path, calibration: Option<&Path>, name: &str) -> serde_json::Value {
+/// The `--json` document of `zeroslack experiment --no-progress --out DIR/NAME.mcap ARGS`,
+/// with `--calibration` where given.
+fn experiment_json_with(
+    dir: &Path,
+    calibration: Option<&Path>,
+    name: &str,
+    extra: &[&str],
+) -> serde_json::Value {
     let out = dir.join(format!("{name}.mcap"));
-    let mut args: Vec<String> = [
-        "zeroslack",
-        "experiment",
-        "--trials",
-        "1",
-        "--cycles",
-        "1",
-        "--amplitude-deg",
-        "45",
-        "--no-progress",
-        "--out",
-    ]
-    .iter()
-    .map(|s| (*s).to_owned())
-    .collect();
+    let mut args: Vec<String> = ["zeroslack", "experiment", "--no-progress", "--out"]
+        .iter()
+        .map(|s| (*s).to_owned())
+        .collect();
     args.push(out.display().to_string());
-    args.extend(SHORT.iter().map(|s| (*s).to_owned()));
+    args.extend(extra.iter().map(|s| (*s).to_owned()));
     if let Some(c) = calibration {
         args.push("--calibration".to_owned());
         args.push(c.display().to_string());
@@ -151,6 +146,13 @@ fn experiment_json(dir: &Path, calibration: Option<&Path>, name: &str) -> serde_
         panic!()
     };
     host_cli::experiment::run_command(&a, false, &AtomicBool::new(false)).unwrap()
+}
+
+/// The `--json` document of a short one-trial experiment.
+fn experiment_json(dir: &Path, calibration: Option<&Path>, name: &str) -> serde_json::Value {
+    let mut args = vec!["--trials", "1", "--cycles", "1", "--amplitude-deg", "45"];
+    args.extend(SHORT);
+    experiment_json_with(dir, calibration, name, &args)
 }
 
 /// `zeroslack calibrate` with its default plan (60 and 30 deg at 8 and 2 s periods, two
@@ -330,6 +332,71 @@ fn a_rotated_tendon_layout_is_identified() {
     let antisym = |i: &calibrate::Iteration| (i.ap.coupling - i.rl.coupling).abs();
     assert!(antisym(last) < 0.1 * antisym(first), "{first:?}\n{last:?}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn long() -> bool {
+    std::env::var("ZEROSLACK_LONG_TESTS").is_ok_and(|v| v == "1")
+}
+
+/// Out of sample: the default plant calibrated once (its board and wall time printed), then
+/// the paper's protocol (3 trials per axis, two cycles) at every period and amplitude of the
+/// table, with none, the directional shift of the measured width and the fitted compensator.
+/// The fitted one must never be worse than none in angle. Prints the README's table. With
+/// `ZEROSLACK_LONG_TESTS=1` only (about 4,300 s of board time).
+#[test]
+fn out_of_sample_the_fitted_compensator_is_never_worse_than_none() {
+    if !long() {
+        eprintln!("skipped: set ZEROSLACK_LONG_TESTS=1");
+        return;
+    }
+    let dir = tmp_dir("calibrate-oos");
+    let wall = std::time::Instant::now();
+    let r = default_calibration(&dir);
+    let wall_s = wall.elapsed().as_secs_f64();
+    let board_s = r.outcome.iterations.len() as f64
+        * host_cli::calibrate::CalibrationPlan::from_args(&default_args()).iteration_s();
+    eprintln!(
+        "calibration: {} iterations, {board_s:.1} s of board time (runs), {wall_s:.2} s wall",
+        r.outcome.iterations.len()
+    );
+    let cal = dir.join("cal.toml");
+    let mut worse = Vec::new();
+    eprintln!("| period | amplitude | angle MAE none / directional / fitted (deg) | position MAE none / directional / fitted (mm) |");
+    eprintln!("|---|---|---|---|");
+    for period in ["4", "8", "16", "32"] {
+        for amplitude in ["30", "60"] {
+            let json = experiment_json_with(
+                &dir,
+                Some(&cal),
+                "oos",
+                &["--period-s", period, "--amplitude-deg", amplitude],
+            );
+            let f = |row: &str, key: &str| json[row][key].as_f64().unwrap();
+            eprintln!(
+                "| {period} s | {amplitude} deg | {:.2} / {:.2} / {:.2} | {:.2} / {:.2} / {:.2} |",
+                f("no_comp", "angle_mae_deg"),
+                f("comp", "angle_mae_deg"),
+                f("fitted", "angle_mae_deg"),
+                f("no_comp", "position_mae_mm"),
+                f("comp", "position_mae_mm"),
+                f("fitted", "position_mae_mm"),
+            );
+            if f("fitted", "angle_mae_deg") > f("no_comp", "angle_mae_deg") {
+                worse.push(format!("{period} s, {amplitude} deg"));
+            }
+        }
+    }
+    assert!(worse.is_empty(), "fitted worse than none at {worse:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The default options of `zeroslack calibrate`.
+fn default_args() -> host_cli::cli::CalibrateArgs {
+    let cli = Cli::try_parse_from(["zeroslack", "calibrate", "--write-calibration", "x"]).unwrap();
+    let Sub::Calibrate(a) = cli.command else {
+        panic!()
+    };
+    a
 }
 
 /// The nominal calibration with a two-play model per axis of unit static gain, as
