@@ -282,11 +282,18 @@ impl Compensator for PiInverse {
 
 /// The exact inverse of an [`EnvelopePlay`] (see [`crate::hysteresis`]), `v` the desired
 /// angle's rate (rad/s). Constant time, no allocation.
+///
+/// The plant's play state when the compensator starts is unknown: anywhere in the band that
+/// the command at rest (0) can hold. The first call takes the state of that band nearest the
+/// desired angle ([`EnvelopePlay::holding`]), so a desired angle the plant may already be at
+/// commands no motion: an idle axis is not driven across its play to correct a zero offset
+/// the play may have absorbed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EnvelopeInverse {
     model: EnvelopePlay,
     state: EnvelopeState,
     rate: RateEstimate,
+    started: bool,
 }
 
 impl EnvelopeInverse {
@@ -297,6 +304,7 @@ impl EnvelopeInverse {
             model: *model,
             state: EnvelopeState::default(),
             rate: RateEstimate::default(),
+            started: false,
         })
     }
 }
@@ -304,12 +312,17 @@ impl EnvelopeInverse {
 impl Compensator for EnvelopeInverse {
     fn compensate(&mut self, desired: f64, dt: f64) -> f64 {
         let rate = self.rate.update(desired, dt);
+        if !self.started {
+            self.state = self.model.holding(0.0, desired, rate);
+            self.started = true;
+        }
         self.model.invert(&mut self.state, desired, rate)
     }
 
     fn reset(&mut self) {
         self.state = EnvelopeState::default();
         self.rate.reset();
+        self.started = false;
     }
 }
 
@@ -465,6 +478,33 @@ mod tests {
             AnyCompensator::from_config(&CompensatorConfig::Fitted),
             Err(CompensatorError("model"))
         );
+    }
+
+    /// From reset, a desired angle inside the band the rest command holds commands no
+    /// motion; past it the command is the exact inverse from that state.
+    #[test]
+    fn the_envelope_inverse_starts_where_the_play_can_hold() {
+        let m = EnvelopePlay {
+            offset_rad: 1.5 * DEG,
+            gain: 1.0,
+            half_width_rad: 5.0 * DEG,
+            width_per_rad: 0.15,
+            rate_lag_s: 0.0,
+        };
+        let mut c = EnvelopeInverse::new(&m).unwrap();
+        for _ in 0..100 {
+            assert_eq!(c.compensate(0.0, 1e-3), 0.0);
+        }
+        // The forward model from the state the inverse assumed reproduces the desired angle.
+        let mut fwd = m.holding(0.0, 0.0, 0.0);
+        for i in 1..=400 {
+            let y = i as f64 * 0.1 * DEG;
+            let x = c.compensate(y, 1e-3);
+            assert!((m.output(&mut fwd, x, 0.0) - y).abs() < 1e-12, "{i}");
+        }
+        // Desired beyond the band: the command moves at once.
+        c.reset();
+        assert!(c.compensate(-10.0 * DEG, 1e-3) < -10.0 * DEG);
     }
 
     #[test]

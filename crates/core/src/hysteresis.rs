@@ -180,6 +180,21 @@ impl EnvelopePlay {
         state.z
     }
 
+    /// The state nearest to output `y` (rad, at reference rate `rate`) that command `x` (rad)
+    /// can hold: `z = clamp(u, x - h(x), x + h(x))`, `u` the centre-line value of `y` as in
+    /// [`Self::invert`]. A play's state after an unknown history is anywhere in that band;
+    /// this one moves the command least.
+    pub fn holding(&self, x: f64, y: f64, rate: f64) -> EnvelopeState {
+        let u = (y - self.offset_rad + lag(self.rate_lag_s, rate)) / self.gain;
+        let h = self.half_width(x);
+        let z = if u.is_finite() {
+            u.clamp(x - h, x + h)
+        } else {
+            x
+        };
+        EnvelopeState { z, x }
+    }
+
     /// The model's output (rad) for command `x` (rad) at reference rate `rate` (rad/s).
     #[inline]
     pub fn output(&self, state: &mut EnvelopeState, x: f64, rate: f64) -> f64 {

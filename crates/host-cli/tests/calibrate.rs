@@ -361,7 +361,9 @@ fn out_of_sample_the_fitted_compensator_is_never_worse_than_none() {
     );
     let cal = dir.join("cal.toml");
     let mut worse = Vec::new();
-    eprintln!("| period | amplitude | angle MAE none / directional / fitted (deg) | position MAE none / directional / fitted (mm) |");
+    eprintln!(
+        "| period | amplitude | angle MAE none / directional / fitted (deg) | position MAE none / directional / fitted (mm) |"
+    );
     eprintln!("|---|---|---|---|");
     for period in ["4", "8", "16", "32"] {
         for amplitude in ["30", "60"] {
