@@ -30,34 +30,44 @@ use common::tmp_dir;
 const SHORT: [&str; 4] = ["--period-s", "4", "--ease-s", "1"];
 
 /// The stiffness (N m^2) of `axis` that the controller's model needs to bend like `plant`,
-/// with the controller's tendon radius and compliance held at `cal`'s: equal displacement per
-/// curvature, `l0 S_c + c_c Kb = l0 S_p + c_p Kb_p (1 + s t^2)`, the plant's stiffening taken at
-/// the RMS angle `t` of a sinusoid of amplitude `amplitude` (rad).
+/// with the controller's tendon radius and compliance held at `cal`'s: unit gain from the
+/// commanded to the plant's curvature. The controller commands `Delta_i = d_ci (l0 + c_c Kb /
+/// S_c) q` (eq 1-2 with its own arms `d_c`, `S_c = sum d_ci^2`); the plant bends by
+/// `q_p = sum d_pi Delta_i / (l0 S_p + c_p Kb_p (1 + s t^2))`, so unit gain needs
+/// `Kb = (S_c / c_c) ((l0 S_p + c_p Kb_p (1 + s t^2)) / P - l0)`, `P = sum d_pi d_ci`, the
+/// plant's stiffening taken at the RMS angle `t` of a sinusoid of amplitude `amplitude` (rad).
 fn implied_kb(
     plant: &PlantConfig,
     cal: &zeroslack_core::CatheterParams<4>,
     axis: usize,
     amplitude: f64,
 ) -> f64 {
-    let sum_sq = |v: [f64; 4]| v.iter().map(|x| x * x).sum::<f64>();
-    let (sp, sc) = if axis == 0 {
-        (
-            sum_sq(plant.catheter.offset_y_mm.map(|v| v * 1e-3)),
-            sum_sq(cal.dy),
-        )
+    implied_kb_through(plant, cal, axis, amplitude, 1.0)
+}
+
+/// [`implied_kb`] with the plant's tendon stretch `c_p Kb_p` scaled by `sheath`, the sheath's
+/// transmission factor ([`sheath_factor`]).
+fn implied_kb_through(
+    plant: &PlantConfig,
+    cal: &zeroslack_core::CatheterParams<4>,
+    axis: usize,
+    amplitude: f64,
+    sheath: f64,
+) -> f64 {
+    let dot = |a: [f64; 4], b: [f64; 4]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let (dp, dc) = if axis == 0 {
+        (plant.catheter.offset_y_mm.map(|v| v * 1e-3), cal.dy)
     } else {
-        (
-            sum_sq(plant.catheter.offset_x_mm.map(|v| v * 1e-3)),
-            sum_sq(cal.dx),
-        )
+        (plant.catheter.offset_x_mm.map(|v| v * 1e-3), cal.dx)
     };
+    let (sp, sc, cross) = (dot(dp, dp), dot(dc, dc), dot(dp, dc));
     let mean_c = |l: [f64; 4], k: [f64; 4]| l.iter().zip(k).map(|(l, k)| l / k).sum::<f64>() / 4.0;
     let cp = mean_c(plant.tendons.length_m, plant.tendons.axial_stiffness_n);
     let cc = mean_c(cal.lt, cal.kt);
     let l0 = plant.catheter.length_mm * 1e-3;
     let t2 = 0.5 * amplitude * amplitude;
     let kb = plant.catheter.kb_nm2[axis] * (1.0 + plant.catheter.stiffening_per_rad2 * t2);
-    (l0 * sp + cp * kb - l0 * sc) / cc
+    sc / cc * ((l0 * sp + sheath * cp * kb) / cross - l0)
 }
 
 /// The stretch of a tendon per unit tension at its distal end, relative to the stretch of a
@@ -131,6 +141,16 @@ fn experiment_json_with(
     name: &str,
     extra: &[&str],
 ) -> serde_json::Value {
+    try_experiment_json(dir, calibration, name, extra).unwrap()
+}
+
+/// [`experiment_json_with`], its error returned.
+fn try_experiment_json(
+    dir: &Path,
+    calibration: Option<&Path>,
+    name: &str,
+    extra: &[&str],
+) -> Result<serde_json::Value, host_cli::error::CliError> {
     let out = dir.join(format!("{name}.mcap"));
     let mut args: Vec<String> = ["zeroslack", "experiment", "--no-progress", "--out"]
         .iter()
@@ -145,7 +165,7 @@ fn experiment_json_with(
     let Sub::Experiment(a) = Cli::try_parse_from(args).unwrap().command else {
         panic!()
     };
-    host_cli::experiment::run_command(&a, false, &AtomicBool::new(false)).unwrap()
+    host_cli::experiment::run_command(&a, false, &AtomicBool::new(false))
 }
 
 /// The `--json` document of a short one-trial experiment.
@@ -389,6 +409,250 @@ fn out_of_sample_the_fitted_compensator_is_never_worse_than_none() {
         }
     }
     assert!(worse.is_empty(), "fitted worse than none at {worse:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A seeded plant variant: its name and how it differs from the default plant.
+struct Variant {
+    name: &'static str,
+    change: fn(&mut PlantConfig),
+    /// The experiment's amplitude (deg) where the paper's 60 is past what the motors can
+    /// pull through the variant's friction.
+    amplitude_deg: Option<&'static str>,
+}
+
+/// The plant variants the calibration must handle as a user's own catheter: each parameter
+/// family the issue names, one change per variant.
+fn variants() -> Vec<Variant> {
+    fn rotate(p: &mut PlantConfig) {
+        let (s, c) = 15f64.to_radians().sin_cos();
+        let (x, y) = (p.catheter.offset_x_mm, p.catheter.offset_y_mm);
+        for i in 0..4 {
+            p.catheter.offset_x_mm[i] = c * x[i] - s * y[i];
+            p.catheter.offset_y_mm[i] = s * x[i] + c * y[i];
+        }
+    }
+    fn scale_offsets(p: &mut PlantConfig, f: f64) {
+        p.catheter.offset_x_mm = p.catheter.offset_x_mm.map(|v| v * f);
+        p.catheter.offset_y_mm = p.catheter.offset_y_mm.map(|v| v * f);
+    }
+    vec![
+        Variant {
+            name: "kb +30 %",
+            change: |p| p.catheter.kb_nm2 = p.catheter.kb_nm2.map(|v| v * 1.3),
+            amplitude_deg: None,
+        },
+        Variant {
+            name: "kb -30 %",
+            change: |p| p.catheter.kb_nm2 = p.catheter.kb_nm2.map(|v| v * 0.7),
+            amplitude_deg: None,
+        },
+        Variant {
+            name: "offsets +20 %",
+            change: |p| scale_offsets(p, 1.2),
+            amplitude_deg: None,
+        },
+        Variant {
+            name: "offsets -20 %",
+            change: |p| scale_offsets(p, 0.8),
+            amplitude_deg: None,
+        },
+        Variant {
+            name: "layout rotated 15 deg",
+            change: rotate,
+            amplitude_deg: None,
+        },
+        Variant {
+            name: "low friction",
+            change: |p| {
+                p.sheath.friction_coefficient = p.sheath.friction_coefficient.map(|v| v * 0.7)
+            },
+            amplitude_deg: None,
+        },
+        Variant {
+            name: "high friction",
+            change: |p| {
+                p.sheath.friction_coefficient = p.sheath.friction_coefficient.map(|v| v * 1.3)
+            },
+            amplitude_deg: Some("40"),
+        },
+        Variant {
+            name: "softer tendons",
+            change: |p| p.tendons.axial_stiffness_n = p.tendons.axial_stiffness_n.map(|v| v * 0.5),
+            amplitude_deg: None,
+        },
+        Variant {
+            name: "one U-turn routing",
+            change: |p| {
+                let piece = |length_mm, bend_deg, toward_deg| firmware_sim::plant::routing::Piece {
+                    length_mm,
+                    bend_deg,
+                    toward_deg,
+                };
+                if let Some(r) = p.shaft.routing.first_mut() {
+                    r.pieces = vec![
+                        piece(300.0, 0.0, 0.0),
+                        piece(320.0, 180.0, 45.0),
+                        piece(180.0, 0.0, 0.0),
+                    ];
+                }
+            },
+            amplitude_deg: None,
+        },
+    ]
+}
+
+/// The mean rotation (rad) of `plant`'s tendon layout from the nominal one (tendon `i` at
+/// `i` quarter turns from +x).
+fn layout_rotation(plant: &PlantConfig) -> f64 {
+    let (mut s, mut c) = (0.0, 0.0);
+    for i in 0..4 {
+        let nominal = i as f64 * std::f64::consts::FRAC_PI_2;
+        let a = plant.catheter.offset_y_mm[i].atan2(plant.catheter.offset_x_mm[i]) - nominal;
+        s += a.sin();
+        c += a.cos();
+    }
+    s.atan2(c)
+}
+
+/// What one variant gave: the identified parameters against the plant's, and Table 1.
+struct VariantResult {
+    line: String,
+    reduction_pct: f64,
+    l0_error: f64,
+    fitted_not_worse: bool,
+}
+
+/// Calibrates `variant` from the paper's defaults (the default plan) and runs `protocol`
+/// with the calibration.
+fn run_variant(dir: &Path, variant: &Variant, protocol: &[&str]) -> VariantResult {
+    let mut plant = PlantConfig::default();
+    (variant.change)(&mut plant);
+    let plant_file = dir.join("plant.toml");
+    std::fs::write(&plant_file, plant.to_toml().unwrap()).unwrap();
+    let cal = dir.join("cal.toml");
+    let r = calibrate_full(
+        &[
+            "--plant",
+            plant_file.to_str().unwrap(),
+            "--write-calibration",
+            cal.to_str().unwrap(),
+            "--out",
+            dir.join("cal.mcap").to_str().unwrap(),
+        ],
+        false,
+        true,
+    )
+    .unwrap();
+    let p = &r.outcome.params;
+    let last = r.outcome.iterations.last().unwrap();
+    let l0 = plant.catheter.length_mm * 1e-3;
+    // The stiffness the plant implies for the controller's frictionless tendons, with the
+    // sheath's stretch taken as the mean of the pulled and released transmissions (the
+    // reference of `the_identified_stiffness_is_what_the_plant_implies`), compared in
+    // displacement per curvature, the observable.
+    let f = 0.5 * (sheath_factor(&plant, 1, 1.0) + sheath_factor(&plant, 1, -1.0));
+    let kb_dev: Vec<String> = (0..2)
+        .map(|axis| {
+            let want = implied_kb_through(&plant, p, axis, 60f64.to_radians() / 2.0, f);
+            let (s, c) = host_cli::calibrate::identify::axis_terms(p, axis);
+            let a = |kb: f64| p.l0 * s + c * kb;
+            format!(
+                "{:.3e} ({:+.1} %)",
+                p.kb[axis],
+                100.0 * (a(p.kb[axis]) / a(want) - 1.0)
+            )
+        })
+        .collect();
+    let mut args = vec!["--plant", plant_file.to_str().unwrap()];
+    args.extend(protocol);
+    if let Some(a) = variant.amplitude_deg {
+        args.extend(["--amplitude-deg", a]);
+    }
+    let json = match try_experiment_json(dir, Some(&cal), "variant", &args) {
+        Ok(j) => j,
+        Err(e) => {
+            let line = format!(
+                "| {} | the experiment failed: {} |",
+                variant.name, e.message
+            );
+            eprintln!("{line}");
+            return VariantResult {
+                line,
+                reduction_pct: f64::NAN,
+                l0_error: (p.l0 / l0 - 1.0).abs(),
+                fitted_not_worse: false,
+            };
+        }
+    };
+    let mae = |k: &str| json[k]["angle_mae_deg"].as_f64().unwrap();
+    let reduction_pct = 100.0 * (1.0 - mae("fitted") / mae("no_comp"));
+    let line = format!(
+        "| {} | {:.2} / {:.2} | {} / {} | {:+.2} / {:+.2} | {:.1} | {:.2} / {:.2} / {:.2} | {:.0} % |",
+        variant.name,
+        p.l0 * 1e3,
+        l0 * 1e3,
+        kb_dev[0],
+        kb_dev[1],
+        last.next_rotation.to_degrees(),
+        layout_rotation(&plant).to_degrees(),
+        json["hysteresis_width_deg"].as_f64().unwrap_or(f64::NAN),
+        mae("no_comp"),
+        mae("comp"),
+        mae("fitted"),
+        reduction_pct,
+    );
+    eprintln!("{line}");
+    VariantResult {
+        line,
+        reduction_pct,
+        l0_error: (p.l0 / l0 - 1.0).abs(),
+        fitted_not_worse: mae("fitted") <= mae("no_comp"),
+    }
+}
+
+const VARIANT_HEADER: &str = "| variant | l0 found / plant (mm) | Kb x / y (N m^2; vs the mean-direction reference) | rotation found / plant (deg) | loop (deg) | angle MAE none / directional / fitted (deg) | fitted vs none |";
+
+/// Every seeded plant variant (`ZEROSLACK_LONG_TESTS=1`; otherwise the first alone, on a
+/// short protocol), each calibrated from scratch: the section length within 5 % of the
+/// plant's, and the fitted compensator never worse than none in angle. Prints the README's
+/// table with the reduction against none (70 % is met on some variants, not all: reported,
+/// not asserted); the stiffness (against the mean-over-direction reference) and the rotation
+/// are reported too (see the two ignored tests).
+#[test]
+fn seeded_variants_are_identified_and_compensated() {
+    let dir = tmp_dir("calibrate-variants");
+    let all = variants();
+    let (chosen, protocol): (&[Variant], Vec<&str>) = if long() {
+        (&all, vec![])
+    } else {
+        let mut p = vec!["--trials", "1", "--cycles", "1", "--amplitude-deg", "45"];
+        p.extend(SHORT);
+        (&all[..1], p)
+    };
+    eprintln!("{VARIANT_HEADER}\n|---|---|---|---|---|---|---|");
+    // `ZEROSLACK_VARIANT=NAME` runs that variant alone; each keeps its files in its own
+    // directory until the test passes.
+    let only = std::env::var("ZEROSLACK_VARIANT").ok();
+    let results: Vec<VariantResult> = chosen
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| only.as_deref().is_none_or(|n| n == v.name))
+        .map(|(i, v)| {
+            let d = dir.join(format!("variant-{i}"));
+            std::fs::create_dir_all(&d).unwrap();
+            run_variant(&d, v, &protocol)
+        })
+        .collect();
+    let met = results.iter().filter(|r| r.reduction_pct >= 70.0).count();
+    eprintln!(
+        "fitted at least 70 % better than none on {met} of {}",
+        results.len()
+    );
+    for r in &results {
+        assert!(r.l0_error < 0.05, "{}", r.line);
+        assert!(r.fitted_not_worse, "{}", r.line);
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
