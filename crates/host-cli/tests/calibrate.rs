@@ -307,36 +307,46 @@ fn the_identified_stiffness_is_what_the_plant_implies() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-#[test]
-#[ignore = "measured on the capstan-sheath plant with the envelope play's centre-line gain: rotation 21.3 deg after 3 iterations (plant 15 deg; Kb 4.2e-4, change 7.8 %, not converged): the rotation estimate from in-phase couplings is still biased by the direction-dependent transmission"]
-fn a_rotated_tendon_layout_is_identified() {
-    let dir = tmp_dir("calibrate-rot");
-    let mut plant = PlantConfig::default();
-    let angle = 15f64.to_radians();
-    let (s, c) = angle.sin_cos();
+/// Rotates `plant`'s tendon layout by `deg` degrees about the section's axis.
+fn rotate_layout(plant: &mut PlantConfig, deg: f64) {
+    let (s, c) = deg.to_radians().sin_cos();
     let (x, y) = (plant.catheter.offset_x_mm, plant.catheter.offset_y_mm);
     for i in 0..4 {
         plant.catheter.offset_x_mm[i] = c * x[i] - s * y[i];
         plant.catheter.offset_y_mm[i] = s * x[i] + c * y[i];
     }
+}
+
+/// Writes `plant` to `dir/plant.toml` and calibrates it from the paper's defaults with the
+/// default plan and `extra` flags, into `dir/cal.toml` and `dir/cal.mcap`.
+fn calibrate_plant(
+    dir: &Path,
+    plant: &PlantConfig,
+    extra: &[&str],
+) -> (std::path::PathBuf, CalibrateReport) {
     let plant_file = dir.join("plant.toml");
     std::fs::write(&plant_file, plant.to_toml().unwrap()).unwrap();
-    let cal = dir.join("cal.toml");
-    let r = calibrate_full(
-        &[
-            "--iterations",
-            "3",
-            "--plant",
-            plant_file.to_str().unwrap(),
-            "--write-calibration",
-            cal.to_str().unwrap(),
-            "--out",
-            dir.join("cal.mcap").to_str().unwrap(),
-        ],
-        false,
-        true,
-    )
-    .unwrap();
+    let (cal, log) = (dir.join("cal.toml"), dir.join("cal.mcap"));
+    let mut args = vec![
+        "--plant",
+        plant_file.to_str().unwrap(),
+        "--write-calibration",
+        cal.to_str().unwrap(),
+        "--out",
+        log.to_str().unwrap(),
+    ];
+    args.extend(extra);
+    let r = calibrate_full(&args, false, true).unwrap();
+    (plant_file, r)
+}
+
+#[test]
+#[ignore = "measured on the capstan-sheath plant with the envelope play's centre-line gain: rotation 21.3 deg after 3 iterations (plant 15 deg; Kb 4.2e-4, change 7.8 %, not converged): the rotation estimate from in-phase couplings is still biased by the direction-dependent transmission"]
+fn a_rotated_tendon_layout_is_identified() {
+    let dir = tmp_dir("calibrate-rot");
+    let mut plant = PlantConfig::default();
+    rotate_layout(&mut plant, 15.0);
+    let (_, r) = calibrate_plant(&dir, &plant, &["--iterations", "3"]);
     let its = &r.outcome.iterations;
     let first = its.first().unwrap();
     let last = its.last().unwrap();
@@ -424,14 +434,6 @@ struct Variant {
 /// The plant variants the calibration must handle as a user's own catheter: each parameter
 /// family the issue names, one change per variant.
 fn variants() -> Vec<Variant> {
-    fn rotate(p: &mut PlantConfig) {
-        let (s, c) = 15f64.to_radians().sin_cos();
-        let (x, y) = (p.catheter.offset_x_mm, p.catheter.offset_y_mm);
-        for i in 0..4 {
-            p.catheter.offset_x_mm[i] = c * x[i] - s * y[i];
-            p.catheter.offset_y_mm[i] = s * x[i] + c * y[i];
-        }
-    }
     fn scale_offsets(p: &mut PlantConfig, f: f64) {
         p.catheter.offset_x_mm = p.catheter.offset_x_mm.map(|v| v * f);
         p.catheter.offset_y_mm = p.catheter.offset_y_mm.map(|v| v * f);
@@ -459,7 +461,7 @@ fn variants() -> Vec<Variant> {
         },
         Variant {
             name: "layout rotated 15 deg",
-            change: rotate,
+            change: |p| rotate_layout(p, 15.0),
             amplitude_deg: None,
         },
         Variant {
@@ -528,22 +530,8 @@ struct VariantResult {
 fn run_variant(dir: &Path, variant: &Variant, protocol: &[&str]) -> VariantResult {
     let mut plant = PlantConfig::default();
     (variant.change)(&mut plant);
-    let plant_file = dir.join("plant.toml");
-    std::fs::write(&plant_file, plant.to_toml().unwrap()).unwrap();
+    let (plant_file, r) = calibrate_plant(dir, &plant, &[]);
     let cal = dir.join("cal.toml");
-    let r = calibrate_full(
-        &[
-            "--plant",
-            plant_file.to_str().unwrap(),
-            "--write-calibration",
-            cal.to_str().unwrap(),
-            "--out",
-            dir.join("cal.mcap").to_str().unwrap(),
-        ],
-        false,
-        true,
-    )
-    .unwrap();
     let p = &r.outcome.params;
     let last = r.outcome.iterations.last().unwrap();
     let l0 = plant.catheter.length_mm * 1e-3;
