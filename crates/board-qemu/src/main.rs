@@ -32,6 +32,8 @@ const UART_POLLS_PER_SAMPLE_POLL: u32 = 64;
 fn main() -> ! {
     measure::paint_stack();
     let mut timer = measure::TickTimer::start();
+    #[cfg(feature = "measure")]
+    measure::profile_load_calibration();
     let mut host = Uart::new(UART0);
     let mut motors = PilMotors::open();
     let Ok(mut firmware) = Firmware::<4>::new(CatheterParams::default(), FirmwareConfig::default())

@@ -208,3 +208,69 @@ impl StateLog {
         let _ = tick;
     }
 }
+
+/// Instructions `f` takes (SysTick must be running, [`TickTimer::start`]).
+#[cfg(feature = "measure")]
+fn cost<T>(f: impl FnOnce() -> T) -> (u32, T) {
+    let from = SYST::get_current();
+    let out = core::hint::black_box(f());
+    (instructions(from, SYST::get_current()), out)
+}
+
+/// Prints what each step of taking a `LoadCalibration` (the default calibration) costs:
+/// `loadcal frame_last_byte F verify V to_params P model M allocator A compensators C
+/// control_step S offsets O`.
+#[cfg(feature = "measure")]
+pub fn profile_load_calibration() {
+    use zeroslack_core::compensate::AnyCompensator;
+    use zeroslack_core::protocol::{FrameDecoder, HostMsg, MAX_FRAME, encode_frame};
+    use zeroslack_core::{Allocator, CatheterParams, ControlStep, Model};
+    let params = CatheterParams::<4>::default();
+    let Ok(msg) = HostMsg::load_calibration(&params) else {
+        return;
+    };
+    let mut buf = [0u8; MAX_FRAME];
+    let Ok(frame) = encode_frame(1, &msg, &mut buf) else {
+        return;
+    };
+    let mut decoder = FrameDecoder::new();
+    let (last, body) = frame.split_last().unwrap_or((&0, &[]));
+    for b in body {
+        let _ = decoder.push_msg::<HostMsg>(*b);
+    }
+    let (decode, decoded) = cost(|| decoder.push_msg::<HostMsg>(*last));
+    let Some(Ok((_, HostMsg::LoadCalibration { cal, checksum }))) = decoded else {
+        return;
+    };
+    let (verify, _) = cost(|| cal.verify(checksum));
+    let (to_params, p) = cost(|| cal.to_params::<4>());
+    let Ok(p) = p else { return };
+    let (model, m) = cost(|| Model::new(p));
+    let (allocator, _) = cost(|| Allocator::new(&p));
+    let config = zeroslack_firmware::FirmwareConfig::default()
+        .boot_config
+        .compensator;
+    let (compensators, _) = cost(|| {
+        p.hysteresis
+            .map(|h| AnyCompensator::for_axis(&config, &h).is_ok())
+    });
+    let (step, _) = cost(|| ControlStep::new(p, &config).is_ok());
+    let (offsets, _) = cost(|| {
+        m.as_ref().ok().and_then(|m| {
+            let s = m.tendon_displacement(&[p.tmin; 4]).ok()?;
+            Some(m.motor_from_tendon(&s))
+        })
+    });
+    cortex_m_semihosting::hprintln!(
+        "loadcal frame_bytes {} frame_last_byte {} verify {} to_params {} model {} allocator {} compensators {} control_step {} offsets {}",
+        frame.len(),
+        decode,
+        verify,
+        to_params,
+        model,
+        allocator,
+        compensators,
+        step,
+        offsets
+    );
+}

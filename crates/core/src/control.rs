@@ -120,12 +120,45 @@ impl<const N: usize> ControlStep<N, AnyCompensator> {
     /// A control step for `params` with the compensator `config` describes on both axes
     /// (the calibrated ones from each axis's `params.hysteresis`).
     pub fn new(params: CatheterParams<N>, config: &CompensatorConfig) -> Result<Self, ConfigError> {
+        let c = Self::compensators(&params, config)?;
+        Ok(Self::with_compensators(params, c)?)
+    }
+
+    /// [`Self::new`] from a model and an allocator already built, each for the model's
+    /// parameters (`Allocator::new(model.params())`): a board builds them in separate ticks.
+    pub fn from_parts(
+        model: Model<N>,
+        allocator: Allocator<N>,
+        config: &CompensatorConfig,
+    ) -> Result<Self, CompensatorError> {
+        let compensators = Self::compensators(model.params(), config)?;
+        Ok(Self {
+            model,
+            allocator,
+            compensators,
+            last_active: [Bound::Lower; N],
+        })
+    }
+
+    /// Replaces both axes' compensators with fresh ones `config` describes and forgets the
+    /// step's history, as [`Self::new`] with the same parameters would, without rebuilding the
+    /// model and the allocator. A refused `config` changes nothing.
+    pub fn reconfigure(&mut self, config: &CompensatorConfig) -> Result<(), CompensatorError> {
+        self.compensators = Self::compensators(self.model.params(), config)?;
+        self.last_active = [Bound::Lower; N];
+        Ok(())
+    }
+
+    /// The compensators `config` describes for `params`' hysteresis, `[ap, rl]`.
+    fn compensators(
+        params: &CatheterParams<N>,
+        config: &CompensatorConfig,
+    ) -> Result<[AnyCompensator; 2], CompensatorError> {
         let [h_ap, h_rl] = &params.hysteresis;
-        let c = [
+        Ok([
             AnyCompensator::for_axis(config, h_ap)?,
             AnyCompensator::for_axis(config, h_rl)?,
-        ];
-        Ok(Self::with_compensators(params, c)?)
+        ])
     }
 }
 
@@ -282,5 +315,41 @@ mod tests {
             sp = s.step([i as f64 * 0.002, 0.0], 1e-3).unwrap();
         }
         assert!((sp.commanded[0] - sp.desired[0] - 10f64.to_radians()).abs() < 1e-12);
+    }
+
+    /// Steps of `s` along a ramp to 0.2 rad and back (the compensator's branch changes).
+    fn ramp_steps(s: &mut ControlStep<4>) -> Vec<Setpoint<4>> {
+        (0..200)
+            .map(|i| {
+                let a = 0.002 * f64::from(if i < 100 { i } else { 200 - i });
+                s.step([a, -0.5 * a], 1e-3).unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn built_from_parts_or_reconfigured_it_steps_as_new() {
+        let p = CatheterParams::<4>::default();
+        let paper = CompensatorConfig::paper();
+        let mut whole = ControlStep::<4>::new(p, &paper).unwrap();
+        let model = Model::new(p).unwrap();
+        let alloc = Allocator::new(&p).unwrap();
+        let mut parts = ControlStep::<4>::from_parts(model, alloc, &paper).unwrap();
+        assert_eq!(ramp_steps(&mut whole), ramp_steps(&mut parts));
+        // Reconfigured after steps under another compensator: its history is forgotten.
+        let mut re = ControlStep::<4>::new(p, &CompensatorConfig::None).unwrap();
+        ramp_steps(&mut re);
+        re.reconfigure(&paper).unwrap();
+        let mut fresh = ControlStep::<4>::new(p, &paper).unwrap();
+        assert_eq!(ramp_steps(&mut re), ramp_steps(&mut fresh));
+        // A refused configuration changes nothing.
+        let bad = CompensatorConfig::Directional {
+            width: f64::NAN,
+            deadband: 0.0,
+            ramp_s: 0.0,
+        };
+        let before = re.clone();
+        assert!(re.reconfigure(&bad).is_err());
+        assert_eq!(ramp_steps(&mut re), ramp_steps(&mut before.clone()));
     }
 }

@@ -541,3 +541,95 @@ fn a_held_bend_accepts_only_the_calibration_already_loaded() {
         50,
     );
 }
+
+/// Ticks from sending `msg` to its answer, the calibration in force at each tick before it
+/// (`sent` first), and the answer.
+fn ticks_to_answer(
+    host: &mut TestHost,
+    msg: &HostMsg,
+) -> (u32, Vec<CatheterParams<4>>, Result<(), NackReason>) {
+    let seq = host.send(msg);
+    let start = host.tick();
+    let mut before = Vec::new();
+    loop {
+        if let Some(i) = host.outcomes.iter().position(|o| o.seq == seq) {
+            return (host.tick() - start, before, host.outcomes.remove(i).result);
+        }
+        assert!(host.tick() - start < 100, "no answer to {msg:?}");
+        before.push(*host.sim.firmware().calibration());
+        host.run(1);
+    }
+}
+
+/// A calibration other than the default: 10 % stiffer.
+fn stiffer() -> CatheterParams<4> {
+    let cal = CatheterParams::<4>::default();
+    CatheterParams {
+        kb: cal.kb.map(|k| 1.1 * k),
+        ..cal
+    }
+}
+
+/// A load is answered two ticks later than a command answered at once (its model and its
+/// allocator are built in ticks of their own), and the calibration in force until the
+/// answer is the old one.
+#[test]
+fn a_calibration_is_answered_once_in_force_two_ticks_after_arrival() {
+    let mut host = ready();
+    let old = *host.sim.firmware().calibration();
+    let (at_once, _, status) = ticks_to_answer(&mut host, &HostMsg::GetStatus);
+    assert_eq!(status, Ok(()));
+    let new = stiffer();
+    let load = HostMsg::load_calibration(&new).unwrap();
+    let (staged, before, answer) = ticks_to_answer(&mut host, &load);
+    assert_eq!(answer, Ok(()));
+    assert_eq!(staged, at_once + 2);
+    assert!(before.iter().all(|c| *c == old));
+    assert_eq!(*host.sim.firmware().calibration(), new);
+    assert_eq!(host.state(), S::Ready);
+    // Loading it again is answered at once (nothing to build).
+    let (again, _, answer) = ticks_to_answer(&mut host, &load);
+    assert_eq!((again, answer), (at_once, Ok(())));
+}
+
+/// A calibration whose parameters pass their checks but whose compliance matrix overflows (a
+/// subnormal tendon stiffness) is refused when its model is built, with its reason, and the
+/// old calibration stays in force: nothing moves differently from a twin that never got it.
+#[test]
+fn a_calibration_refused_while_staged_leaves_the_old_in_force() {
+    let mut host = ready();
+    let old = *host.sim.firmware().calibration();
+    let mut bad = old;
+    bad.kt[1] = 1e-320;
+    assert_eq!(bad.validate(), Ok(()));
+    let msg = HostMsg::load_calibration(&bad).unwrap();
+    refused_changes_nothing(&mut host, msg, NackReason::BadCalibration, 50);
+    assert_eq!(*host.sim.firmware().calibration(), old);
+    // The one in force is still the one the board reports having (loading it changes nothing).
+    let (_, _, answer) = ticks_to_answer(&mut host, &HostMsg::load_calibration(&old).unwrap());
+    assert_eq!(answer, Ok(()));
+}
+
+/// A batch sent right behind a load (both in one tick's bytes) applies after it: the load is
+/// completed first, answered first, and the board tracks with the new calibration.
+#[test]
+fn a_command_right_behind_a_load_applies_after_it() {
+    let mut host = ready();
+    let new = stiffer();
+    let load = host.send(&HostMsg::load_calibration(&new).unwrap());
+    let t = host.tick() + 50;
+    let stream = host.send(&batch(&[pt(t, 0.0, 0.0), pt(t + 100, deg(1.0), 0.0)]));
+    assert_eq!(host.wait(stream), Ok(()));
+    assert_eq!(host.wait(load), Ok(()));
+    let order: Vec<u16> = host
+        .log
+        .iter()
+        .filter_map(|m| match m {
+            BoardMsg::Ack { seq } if [load, stream].contains(seq) => Some(*seq),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(order, [load, stream]);
+    assert_eq!(*host.sim.firmware().calibration(), new);
+    assert_eq!(host.state(), S::Tracking);
+}

@@ -1,10 +1,8 @@
 //! The host's commands: one function per message. Each either does what the message asks or
 //! returns the reason it was refused, having changed nothing.
 
-use zeroslack_core::control::ControlStep;
 use zeroslack_core::protocol::{
-    BoardConfig, BoardState as S, DriveMode, EventKind, HostMsg, NackReason, TrajPoint,
-    WireCalibration, check_hello,
+    BoardConfig, BoardState as S, DriveMode, EventKind, HostMsg, NackReason, TrajPoint, check_hello,
 };
 
 use crate::Firmware;
@@ -14,8 +12,19 @@ use crate::queue::tick_before;
 use crate::rate_limit;
 
 impl<const N: usize> Firmware<N> {
-    /// Applies one host message; `Err` means it changed nothing.
-    pub(crate) fn apply(&mut self, msg: &HostMsg) -> Result<(), NackReason> {
+    /// Applies host message `msg` (frame `seq`); `Err` means it changed nothing, `Ok(true)`
+    /// that it is staged and answered later (a `LoadCalibration`, `calibration_load`).
+    pub(crate) fn apply(&mut self, seq: u16, msg: &HostMsg) -> Result<bool, NackReason> {
+        match msg {
+            HostMsg::LoadCalibration { cal, checksum } => {
+                self.load_calibration(seq, cal, *checksum)
+            }
+            _ => self.apply_now(msg).map(|()| false),
+        }
+    }
+
+    /// Applies a host message answered in the same tick; `Err` means it changed nothing.
+    fn apply_now(&mut self, msg: &HostMsg) -> Result<(), NackReason> {
         match msg {
             HostMsg::Hello {
                 protocol_version,
@@ -34,7 +43,8 @@ impl<const N: usize> Firmware<N> {
                 self.stop();
                 Ok(())
             }
-            HostMsg::LoadCalibration { cal, checksum } => self.load_calibration(cal, *checksum),
+            // Staged: `Self::apply` hands it to `load_calibration`.
+            HostMsg::LoadCalibration { .. } => Err(NackReason::WrongState),
             HostMsg::Configure(board) => self.configure(board),
             HostMsg::Release => self.release(),
         }
@@ -241,44 +251,6 @@ impl<const N: usize> Firmware<N> {
         Ok(())
     }
 
-    /// `LoadCalibration`, only while straight: a new calibration moves the motors for the
-    /// same bend. The calibration already loaded (same checksum) changes nothing, so it is
-    /// accepted while holding a bend too: a host that left the catheter bent does not make
-    /// the next one straighten, release and pretension it again to load what it has.
-    fn load_calibration(&mut self, cal: &WireCalibration, checksum: u32) -> Result<(), NackReason> {
-        let loaded = checksum == self.cal_checksum && cal.verify(checksum);
-        match self.state {
-            S::Idle | S::Ready | S::Stopped | S::Boot | S::Released => {}
-            S::Holding if loaded || self.is_straight() => {}
-            _ => return Err(NackReason::WrongState),
-        }
-        if !cal.verify(checksum) {
-            return Err(NackReason::BadChecksum);
-        }
-        if loaded {
-            self.event(EventKind::CalibrationLoaded { checksum });
-            return Ok(());
-        }
-        let params = cal
-            .to_params::<N>()
-            .map_err(|_| NackReason::BadCalibration)?;
-        let control = ControlStep::new(params, &self.board.compensator)
-            .map_err(|_| NackReason::BadCalibration)?;
-        let offsets = match (self.board.drive, self.engagement.taut) {
-            (DriveMode::ZeroSlack, Some(taut)) => Some(
-                Self::offsets_from_taut(&control, &taut, self.engagement.taut_tmin)
-                    .ok_or(NackReason::BadCalibration)?,
-            ),
-            _ => self.engagement.offsets,
-        };
-        self.cal = params;
-        self.cal_checksum = checksum;
-        self.control = control;
-        self.engagement.offsets = offsets;
-        self.event(EventKind::CalibrationLoaded { checksum });
-        Ok(())
-    }
-
     /// `Configure`: never while moving; the drive mode only before engaging.
     fn configure(&mut self, board: &BoardConfig) -> Result<(), NackReason> {
         if matches!(
@@ -291,9 +263,9 @@ impl<const N: usize> Firmware<N> {
         {
             return Err(NackReason::WrongState);
         }
-        let control = ControlStep::new(self.cal, &board.compensator)
+        self.control
+            .reconfigure(&board.compensator)
             .map_err(|_| NackReason::BadCalibration)?;
-        self.control = control;
         self.board = *board;
         self.comms.restart_telemetry();
         self.event(EventKind::Configured);

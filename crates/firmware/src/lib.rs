@@ -47,7 +47,8 @@
 //!   instantaneous guard still fails; accepted, it leads to holding when engaged and taut,
 //!   to stopped when engaged but not taut (then `Pretension`), else to idle.
 //! - `LoadCalibration` only while the catheter is straight (idle, ready, stopped, or holding
-//!   straight): a new calibration moves the motors for the same bend. `Configure` never while
+//!   straight): a new calibration moves the motors for the same bend. It is checked on
+//!   arrival, built over the next two ticks and answered when in force (`calibration_load`). `Configure` never while
 //!   moving; the drive mode only before engaging.
 //! - `Release` only with the catheter straight and at rest (idle, ready, stopped, holding
 //!   straight; refused `WrongState` otherwise, nothing moves): every rod retracts to the
@@ -72,6 +73,7 @@
 //! | [`hal`]       | the traits the loop runs on (motors, tick clock, byte link)         |
 //! | `link`        | frames in and out: receiving, answers, events, telemetry, status    |
 //! | `commands`    | one function per host message                                       |
+//! | `calibration_load` | `LoadCalibration`, checked on arrival, built over two more ticks |
 //! | `machine`     | moving between states: transitions, the fault latch, holds          |
 //! | `procedures`  | engaging, pretensioning and the stop ramp                           |
 //! | `release`     | letting go of the catheter: retracting the rods, forgetting it      |
@@ -83,6 +85,7 @@
 //! | `config`      | the firmware's fixed settings ([`FirmwareConfig`])                  |
 #![no_std]
 
+mod calibration_load;
 mod commands;
 mod config;
 mod floor;
@@ -149,6 +152,8 @@ pub struct Firmware<const N: usize = 4> {
     cal: CatheterParams<N>,
     cal_checksum: u32,
     control: ControlStep<N>,
+    /// A `LoadCalibration` checked on arrival, completed over the next ticks.
+    staged_calibration: Option<calibration_load::StagedCalibration<N>>,
     state: BoardState,
     fault: Option<FaultKind>,
     comms: Comms,
@@ -185,6 +190,7 @@ impl<const N: usize> Firmware<N> {
             cal,
             cal_checksum: checksum,
             control,
+            staged_calibration: None,
             state: BoardState::Boot,
             fault: None,
             comms: Comms::new(),
@@ -335,6 +341,7 @@ impl<const N: usize> Firmware<N> {
             }
         }
         mark(TickPart::Sense);
+        self.step_calibration_load();
         let batch = self.receive(link);
         self.check_queued_points(if batch {
             1

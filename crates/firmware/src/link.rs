@@ -4,9 +4,9 @@
 
 use zeroslack_core::protocol::reliable::Received;
 use zeroslack_core::protocol::{
-    BoardMsg, EventKind, FrameDecoder, HostMsg, PROTOCOL_VERSION, PerTendon, ReliableReceiver,
-    SCHEMA_HASH, SeqCounter, StatusReport, Telemetry, encode_frame, encode_telemetry_frame,
-    frame::EncodeError,
+    BoardMsg, EventKind, FrameDecoder, HostMsg, NackReason, PROTOCOL_VERSION, PerTendon,
+    ReliableReceiver, SCHEMA_HASH, SeqCounter, StatusReport, Telemetry, encode_frame,
+    encode_telemetry_frame, frame::EncodeError,
 };
 
 use crate::Firmware;
@@ -127,6 +127,11 @@ impl Comms {
         }
     }
 
+    /// Records the outcome of applying frame `seq` and returns its answer.
+    pub(crate) fn complete(&mut self, seq: u16, outcome: Result<(), NackReason>) -> BoardMsg {
+        self.receiver.complete(seq, outcome)
+    }
+
     /// Writes this tick's frames to the link.
     pub(crate) fn flush<L: Link>(&mut self, link: &mut L) {
         let bytes = self.tx.as_slice();
@@ -237,11 +242,17 @@ impl<const N: usize> Firmware<N> {
                 let Some(frame) = self.comms.decoder.push_msg::<HostMsg>(b) else {
                     continue;
                 };
+                // Frames apply in order and a staged load's answer comes first.
+                self.finish_calibration_load();
                 match self.comms.receiver.on_frame(frame) {
                     Received::Apply { seq, msg } => {
                         batch |= matches!(msg, HostMsg::Trajectory { .. });
-                        let outcome = self.apply(&msg);
-                        let answer = self.comms.receiver.complete(seq, outcome);
+                        let outcome = self.apply(seq, &msg);
+                        if outcome == Ok(true) {
+                            continue;
+                        }
+                        let outcome = outcome.map(|_| ());
+                        let answer = self.comms.complete(seq, outcome);
                         self.answer(&msg, outcome.is_ok(), &answer);
                     }
                     Received::Reply(answer) => self.send(&answer),
