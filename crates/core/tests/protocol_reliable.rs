@@ -287,9 +287,40 @@ fn timeout_resends_every_unanswered_frame_oldest_first() {
     assert_eq!(again, vec![u16::MAX, 1, 2]);
     assert_eq!(s.stats().retransmissions, 3);
     assert_eq!(s.stats().timeouts, 1);
-    // The timer restarted with the resend.
-    assert_eq!(s.poll(1_000 + 2 * RTO_US - 1), None);
-    assert!(s.poll(1_000 + 2 * RTO_US).is_some());
+    // The timer restarted with the resend, backed off to twice the timeout, then four times.
+    assert_eq!(s.poll(1_000 + 3 * RTO_US - 1), None);
+    assert!(s.poll(1_000 + 3 * RTO_US).is_some());
+    while s.poll(1_000 + 3 * RTO_US).is_some() {}
+    assert_eq!(s.poll(1_000 + 7 * RTO_US - 1), None);
+    assert!(s.poll(1_000 + 7 * RTO_US).is_some());
+    assert_eq!(s.stats().timeouts, 3);
+    // A fresh estimate ends the back-off.
+    while s.poll(1_000 + 7 * RTO_US).is_some() {}
+    s.set_rto_us(RTO_US);
+    assert_eq!(s.poll(1_000 + 8 * RTO_US - 1), None);
+    assert!(s.poll(1_000 + 8 * RTO_US).is_some());
+}
+
+#[test]
+fn backing_off_stops_at_the_largest_timeout() {
+    let mut s = open_sender(0);
+    s.send(&point(0), 0).unwrap();
+    let mut now = 0;
+    let mut gaps = Vec::new();
+    for _ in 0..20 {
+        let mut t = now;
+        while s.poll(t).is_none() {
+            t += 1_000;
+        }
+        while s.poll(t).is_some() {}
+        gaps.push(t - now);
+        now = t;
+    }
+    assert!(gaps.windows(2).all(|w| w[1] >= w[0]));
+    assert_eq!(
+        gaps.last(),
+        Some(&zeroslack_core::protocol::reliable::RTO_MAX_US)
+    );
 }
 
 #[test]

@@ -17,7 +17,8 @@
 //! **Host ([`ReliableSender`]).** Assigns sequence numbers, keeps up to [`WINDOW`] unanswered
 //! frames as encoded bytes, and retransmits every unanswered frame from the oldest when the
 //! oldest has waited for its answer longer than the retransmission timeout, or at once on an
-//! `OutOfOrder` nack. Answers are per frame (not cumulative), so the reason of a nack is never
+//! `OutOfOrder` nack. Each timeout doubles the timeout (up to [`RTO_MAX_US`]) until the host
+//! sets a new one from a fresh round-trip sample. Answers are per frame (not cumulative), so the reason of a nack is never
 //! lost: a frame leaves the window only with its own answer. Since the window spans at most
 //! `WINDOW <= HISTORY` sequence numbers, the board still remembers the answer of every frame
 //! the host may retransmit.
@@ -31,6 +32,8 @@ use super::messages::{BoardMsg, Counters, HostMsg, NackReason};
 pub const WINDOW: usize = 8;
 /// Answers the board remembers, to answer retransmissions of applied frames.
 pub const HISTORY: usize = 16;
+/// Longest retransmission timeout a sender backs off to (us).
+pub const RTO_MAX_US: u64 = 2_000_000;
 
 const _: () = assert!(WINDOW <= HISTORY);
 
@@ -562,6 +565,14 @@ impl ReliableSender {
             if due {
                 self.stats.timeouts = self.stats.timeouts.wrapping_add(1);
                 self.resend_from = Some(self.base);
+                // Back off (RFC 6298, 5.5) until `set_rto_us` gives a fresh estimate: a host
+                // that samples only frames sent once (Karn's rule) gets no sample while every
+                // frame is retransmitted, and a timeout shorter than the link's round trip
+                // would then resend the whole window for ever, the link's queue growing.
+                self.rto_us = self
+                    .rto_us
+                    .saturating_mul(2)
+                    .min(RTO_MAX_US.max(self.rto_us));
             }
         }
         let mut seq = self.resend_from?;

@@ -26,8 +26,8 @@ use zeroslack_core::protocol::SETPOINT_QUEUE_POINTS;
 
 /// Smallest retransmission timeout (us).
 pub const RTO_MIN_US: u64 = 20_000;
-/// Largest retransmission timeout (us).
-pub const RTO_MAX_US: u64 = 2_000_000;
+/// Largest retransmission timeout (us), as far as the sender backs off.
+pub const RTO_MAX_US: u64 = zeroslack_core::protocol::reliable::RTO_MAX_US;
 /// Timeout before the first sample (us): the handshake's.
 pub const RTO_INITIAL_US: u64 = 200_000;
 /// Host time over which the board's clock rate is measured (us).
