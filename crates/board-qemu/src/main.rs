@@ -56,7 +56,11 @@ fn main() -> ! {
         };
         timer.begin();
         firmware.tick_marked(&mut motors, &clock, &mut host, &mut |part| timer.part(part));
-        timer.end(clock.tick, firmware.state() == BoardState::Tracking);
+        timer.end(
+            clock.tick,
+            firmware.state() == BoardState::Tracking,
+            (host.dropped + host.overruns, firmware.tx_dropped()),
+        );
         states.observe(
             clock.tick,
             firmware.state(),

@@ -136,8 +136,10 @@ impl TickTimer {
         self.mark = now;
     }
 
-    /// Marks the end of tick `tick`, in which the board was tracking or not.
-    pub fn end(&mut self, tick: u32, tracking: bool) {
+    /// Marks the end of tick `tick`, in which the board was tracking or not; `link` counts
+    /// what the host link lost so far (received bytes the ring had no room for, outgoing
+    /// frames dropped).
+    pub fn end(&mut self, tick: u32, tracking: bool, link: (u32, u32)) {
         let instr = instructions(self.start, SYST::get_current());
         self.count += 1;
         self.sum += u64::from(instr);
@@ -148,14 +150,14 @@ impl TickTimer {
         if tracking && instr > self.worst_tracking.0 {
             self.worst_tracking = (instr, tick, self.parts);
         }
-        let _ = &self.syst;
+        let _ = (&self.syst, link);
         #[cfg(feature = "measure")]
         if tick.is_multiple_of(1000) {
             let [s, c, k, r] = self.worst_parts;
             let [ws, wc, wk, wr] = self.part_worst;
             let (tw, tt, [ts, tc, tk, tr]) = self.worst_tracking;
             cortex_m_semihosting::hprintln!(
-                "ticks {} mean_instr {} worst_instr {} worst_at_tick {} stack_bytes {} worst_parts sense {} commands {} control {} report {} part_worst sense {} commands {} control {} report {} tracking_worst {} at_tick {} parts sense {} commands {} control {} report {}",
+                "ticks {} mean_instr {} worst_instr {} worst_at_tick {} stack_bytes {} worst_parts sense {} commands {} control {} report {} part_worst sense {} commands {} control {} report {} tracking_worst {} at_tick {} parts sense {} commands {} control {} report {} rx_dropped {} tx_dropped {}",
                 self.count,
                 self.sum / self.count.max(1),
                 self.worst.0,
@@ -174,7 +176,9 @@ impl TickTimer {
                 ts,
                 tc,
                 tk,
-                tr
+                tr,
+                link.0,
+                link.1
             );
         }
     }
@@ -233,6 +237,7 @@ pub fn profile_load_calibration() {
     let Ok(frame) = encode_frame(1, &msg, &mut buf) else {
         return;
     };
+    let cal_frame_bytes = frame.len();
     let mut decoder = FrameDecoder::new();
     let (last, body) = frame.split_last().unwrap_or((&0, &[]));
     for b in body {
@@ -261,9 +266,31 @@ pub fn profile_load_calibration() {
             Some(m.motor_from_tendon(&s))
         })
     });
+    let points = (0..32u32).map(|i| zeroslack_core::protocol::TrajPoint {
+        tick: 1000 + i,
+        ap_rad: 0.01 * i as f32,
+        rl_rad: 0.0,
+    });
+    let batch = HostMsg::Trajectory {
+        points: points.collect(),
+    };
+    let mut buf = [0u8; MAX_FRAME];
+    let Ok(frame) = encode_frame(2, &batch, &mut buf) else {
+        return;
+    };
+    let (last, body) = frame.split_last().unwrap_or((&0, &[]));
+    for b in body {
+        let _ = decoder.push_msg::<HostMsg>(*b);
+    }
+    let (batch_decode, _) = cost(|| decoder.push_msg::<HostMsg>(*last).is_some());
+    cortex_m_semihosting::hprintln!(
+        "batch frame_bytes {} frame_last_byte {}",
+        frame.len(),
+        batch_decode
+    );
     cortex_m_semihosting::hprintln!(
         "loadcal frame_bytes {} frame_last_byte {} verify {} to_params {} model {} allocator {} compensators {} control_step {} offsets {}",
-        frame.len(),
+        cal_frame_bytes,
         decode,
         verify,
         to_params,

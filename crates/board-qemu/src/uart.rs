@@ -12,6 +12,7 @@ const CTRL: usize = 0x08;
 const BAUDDIV: usize = 0x10;
 const STATE_TX_FULL: u32 = 1 << 0;
 const STATE_RX_FULL: u32 = 1 << 1;
+const STATE_RX_OVERRUN: u32 = 1 << 3;
 const CTRL_TX_EN: u32 = 1 << 0;
 const CTRL_RX_EN: u32 = 1 << 1;
 
@@ -28,6 +29,10 @@ pub struct Uart {
     ring: [u8; RX_RING],
     head: usize,
     len: usize,
+    /// Bytes received while the ring was full (lost).
+    pub dropped: u32,
+    /// Bytes the UART itself lost: one arrived while its buffer held another (overrun).
+    pub overruns: u32,
 }
 
 impl Uart {
@@ -38,6 +43,8 @@ impl Uart {
             ring: [0; RX_RING],
             head: 0,
             len: 0,
+            dropped: 0,
+            overruns: 0,
         };
         // The divider only matters to a real UART (25 MHz / 27 ~ 921,600 baud); QEMU needs >= 16.
         u.write_reg(BAUDDIV, 27);
@@ -60,8 +67,14 @@ impl Uart {
     }
 
     /// The byte waiting in the receive buffer, if any.
-    pub fn try_read(&self) -> Option<u8> {
-        if self.read_reg(STATE) & STATE_RX_FULL != 0 {
+    pub fn try_read(&mut self) -> Option<u8> {
+        let state = self.read_reg(STATE);
+        if state & STATE_RX_OVERRUN != 0 {
+            // Write one to clear.
+            self.write_reg(STATE, STATE_RX_OVERRUN);
+            self.overruns = self.overruns.wrapping_add(1);
+        }
+        if state & STATE_RX_FULL != 0 {
             Some(self.read_reg(DATA) as u8)
         } else {
             None
@@ -80,6 +93,8 @@ impl Uart {
         {
             *slot = b;
             self.len += 1;
+        } else {
+            self.dropped = self.dropped.wrapping_add(1);
         }
         true
     }

@@ -29,8 +29,9 @@
 //!   resets the watchdog (a keep-alive).
 //! - Whether each queued point lies inside the bending envelope and has a tension allocation
 //!   in `[tmin, tmax]` whose absolute motor setpoints stay in `[0, stroke]` is checked after
-//!   it is queued, [`FEASIBILITY_CHECKS_PER_TICK`] points a tick (one in a tick that decoded a
-//!   batch), oldest first, from the tick the batch arrives: on a Cortex-M4F (f64 in
+//!   it is queued, [`FEASIBILITY_CHECKS_PER_TICK`] points a tick (in a tick that decoded a
+//!   batch, one if it started the motion, else none), oldest first, from the tick the batch
+//!   arrives: on a Cortex-M4F (f64 in
 //!   software) an allocation costs about 19,500 instructions and the envelope about 1,300, so a 32-point batch checked whole on arrival
 //!   took 646,600 in one tick, 7.7 times the budget of half a 1 ms tick at 168 MHz. A point
 //!   that fails makes the board hold at once, before it reaches the point, dropping the
@@ -342,11 +343,14 @@ impl<const N: usize> Firmware<N> {
         }
         mark(TickPart::Sense);
         self.step_calibration_load();
+        let tracking = self.state == BoardState::Tracking;
         let batch = self.receive(link);
-        self.check_queued_points(if batch {
-            1
-        } else {
-            FEASIBILITY_CHECKS_PER_TICK
+        // A batch that starts the motion gets its first point checked before it moves; one
+        // joining a tracking queue is checked from the next tick, well before it comes due.
+        self.check_queued_points(match (batch, tracking) {
+            (false, _) => FEASIBILITY_CHECKS_PER_TICK,
+            (true, false) => 1,
+            (true, true) => 0,
         });
         mark(TickPart::Commands);
         self.advance();

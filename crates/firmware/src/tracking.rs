@@ -9,11 +9,14 @@ use crate::Firmware;
 use crate::queue::Sample;
 
 /// Queued points checked against the envelope and for a feasible tension allocation per
-/// tick, one in a tick that decoded a `Trajectory` batch: on a Cortex-M4F a check costs about
-/// 21,000 instructions and decoding and checking a 32-point batch on arrival about 25,000, so
-/// either fits beside the rest of a tick (control step 19,000-27,000, report 2,000-8,000,
-/// sense 2,000) in the 84,000 of half a 1 ms tick at 168 MHz; two a tick get ahead of a
-/// stream of a point per tick.
+/// tick; in a tick that decoded a `Trajectory` batch, one if the batch started the motion (its
+/// first point is checked before anything moves), else none: on a Cortex-M4F a check costs about
+/// 21,000 instructions, and a tick that takes a 32-point batch 48,000-63,000 in its commands
+/// part (the frame's bytes, 15,000 for its CRC and parsing, its checks on arrival; more when
+/// a retransmitted copy arrives in the same tick), so a check beside it took the tick to
+/// 83,840-87,520 while tracking, against the 84,000 of half a 1 ms tick at 168 MHz. Two a
+/// tick in the other ticks get ahead of a stream of a point per tick (62 checks per 32-point
+/// batch).
 pub const FEASIBILITY_CHECKS_PER_TICK: usize = 2;
 
 impl<const N: usize> Firmware<N> {
