@@ -6,8 +6,8 @@
 # against it (`zeroslack experiment --connect`, a point per tick, telemetry every 10 ticks with
 # the angles only), printing the image's own figures: instructions per tick (mean, worst; SysTick
 # under -icount shift=0, 40 instructions per count), the worst tick broken down by part (sense,
-# commands, control step, report), the worst tick while tracking (a stream's batches arriving)
-# and the stack's high-water mark.
+# commands, control step, report), the worst tick while tracking (a stream's batches arriving),
+# the stack's high-water mark (the loop's and boot's), and what the host link lost.
 #
 #   scripts/board-qemu.sh [TICKS]
 #   scripts/board-qemu.sh experiment
@@ -66,10 +66,11 @@ run() { # chip machine cpu image port
     echo "${ticks:-all} ticks in lockstep with the plant in ${wall} s of wall time"
     grep -q '^ticks' "$log" || { echo "board-qemu: $chip reported no figures:"; cat "$log"; rm -rf "$dir"; return 1; }
     grep '^ticks' "$log" | tail -n 1 | awk '/ticks/ {
-        printf "ticks %d: instructions per tick mean %d, worst %d (tick %d; budget 84000 on the M4F), stack high-water %d B\n", $2, $4, $6, $8, $10
+        printf "ticks %d: instructions per tick mean %d, worst %d (tick %d; budget 84000 on the M4F), stack high-water %d B in the loop, %d B at boot\n", $2, $4, $6, $8, $10, $47
         printf "  worst tick by part: sense %d, commands (frames in, batch checks) %d, control step %d, report (telemetry, framing) %d\n", $13, $15, $17, $19
         printf "  worst of each part in any tick: sense %d, commands %d, control step %d, report %d\n", $22, $24, $26, $28
         printf "  worst tick while tracking %d (tick %d): sense %d, commands %d, control step %d, report %d\n", $30, $32, $35, $37, $39, $41
+        printf "  host link: UART0 bytes lost (ring full or overrun) %d, outgoing frames dropped %d\n", $43, $45
     }'
     rm -rf "$dir"
 }

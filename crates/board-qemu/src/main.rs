@@ -15,7 +15,9 @@ mod measure;
 mod pil;
 mod uart;
 
+use core::mem::MaybeUninit;
 use core::panic::PanicInfo;
+use core::sync::atomic::{AtomicBool, Ordering};
 use cortex_m_rt::entry;
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::BoardState;
@@ -33,17 +35,23 @@ fn main() -> ! {
     measure::paint_stack();
     let mut timer = measure::TickTimer::start();
     #[cfg(feature = "measure")]
-    measure::profile_load_calibration();
+    {
+        measure::profile_load_calibration();
+        // The profile's own stack is no part of the board's.
+        measure::paint_stack();
+    }
     let mut host = Uart::new(UART0);
     let mut motors = PilMotors::open();
-    let Ok(mut firmware) = Firmware::<4>::new(CatheterParams::default(), FirmwareConfig::default())
-    else {
+    let Some(firmware) = firmware_in_static() else {
         host.write_all(b"board-qemu: the default calibration was refused\n\0");
         loop {
             cortex_m::asm::wfi();
         }
     };
     let mut states = measure::StateLog::new();
+    // The loop's own high-water mark from here, boot's kept apart.
+    timer.boot_stack_bytes = measure::stack_high_water_bytes();
+    measure::paint_stack();
     loop {
         // While the plant steps, the host's bytes go into the UART's ring.
         while !motors.poll_sample() {
@@ -66,6 +74,25 @@ fn main() -> ! {
             firmware.state(),
             firmware.board_config().watchdog_ms,
         );
+    }
+}
+
+/// The firmware, built once in a `static` rather than on `main`'s stack (its state, the
+/// setpoint queue and the transmit buffer among it, is most of the board's RAM); `None` when
+/// the default calibration is refused, or on a second call. Not inlined, so that what is
+/// built on the stack before it is written to the static stays out of `main`'s frame.
+#[inline(never)]
+fn firmware_in_static() -> Option<&'static mut Firmware<4>> {
+    static mut FIRMWARE: MaybeUninit<Firmware<4>> = MaybeUninit::uninit();
+    static TAKEN: AtomicBool = AtomicBool::new(false);
+    if TAKEN.swap(true, Ordering::AcqRel) {
+        return None;
+    }
+    // SAFETY: `TAKEN` lets this run once, so this is the only reference to `FIRMWARE`.
+    let slot = unsafe { &mut *core::ptr::addr_of_mut!(FIRMWARE) };
+    match Firmware::<4>::new(CatheterParams::default(), FirmwareConfig::default()) {
+        Ok(firmware) => Some(slot.write(firmware)),
+        Err(_) => None,
     }
 }
 

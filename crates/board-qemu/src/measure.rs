@@ -28,7 +28,6 @@ fn stack_bottom() -> *mut u32 {
     core::ptr::addr_of_mut!(__sheap)
 }
 
-#[allow(dead_code)]
 fn stack_top() -> *const u32 {
     // SAFETY: as above.
     core::ptr::addr_of!(_stack_start)
@@ -48,7 +47,6 @@ pub fn paint_stack() {
 }
 
 /// Bytes of stack used at most since boot.
-#[allow(dead_code)]
 pub fn stack_high_water_bytes() -> usize {
     let mut p = stack_bottom() as *const u32;
     let top = stack_top();
@@ -83,6 +81,9 @@ pub struct TickTimer {
     pub part_worst: [u32; PARTS],
     /// The worst tick while tracking (a stream's batches arriving), its tick and parts.
     pub worst_tracking: (u32, u32, [u32; PARTS]),
+    /// The stack's high-water mark (bytes) over boot, before the loop (whose own the stack
+    /// is painted again for).
+    pub boot_stack_bytes: usize,
 }
 
 /// Instructions between two SysTick readings `from`, `to` (it counts down, 24 bits).
@@ -114,6 +115,7 @@ impl TickTimer {
             worst_parts: [0; PARTS],
             part_worst: [0; PARTS],
             worst_tracking: (0, 0, [0; PARTS]),
+            boot_stack_bytes: 0,
         }
     }
 
@@ -157,7 +159,7 @@ impl TickTimer {
             let [ws, wc, wk, wr] = self.part_worst;
             let (tw, tt, [ts, tc, tk, tr]) = self.worst_tracking;
             cortex_m_semihosting::hprintln!(
-                "ticks {} mean_instr {} worst_instr {} worst_at_tick {} stack_bytes {} worst_parts sense {} commands {} control {} report {} part_worst sense {} commands {} control {} report {} tracking_worst {} at_tick {} parts sense {} commands {} control {} report {} rx_dropped {} tx_dropped {}",
+                "ticks {} mean_instr {} worst_instr {} worst_at_tick {} stack_bytes {} worst_parts sense {} commands {} control {} report {} part_worst sense {} commands {} control {} report {} tracking_worst {} at_tick {} parts sense {} commands {} control {} report {} rx_dropped {} tx_dropped {} boot_stack_bytes {}",
                 self.count,
                 self.sum / self.count.max(1),
                 self.worst.0,
@@ -178,7 +180,8 @@ impl TickTimer {
                 tk,
                 tr,
                 link.0,
-                link.1
+                link.1,
+                self.boot_stack_bytes
             );
         }
     }
@@ -284,9 +287,10 @@ pub fn profile_load_calibration() {
     }
     let (batch_decode, _) = cost(|| decoder.push_msg::<HostMsg>(*last).is_some());
     cortex_m_semihosting::hprintln!(
-        "batch frame_bytes {} frame_last_byte {}",
+        "batch frame_bytes {} frame_last_byte {} firmware_bytes {}",
         frame.len(),
-        batch_decode
+        batch_decode,
+        core::mem::size_of::<zeroslack_firmware::Firmware<4>>()
     );
     cortex_m_semihosting::hprintln!(
         "loadcal frame_bytes {} frame_last_byte {} verify {} to_params {} model {} allocator {} compensators {} control_step {} offsets {}",
