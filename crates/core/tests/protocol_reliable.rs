@@ -287,40 +287,57 @@ fn timeout_resends_every_unanswered_frame_oldest_first() {
     assert_eq!(again, vec![u16::MAX, 1, 2]);
     assert_eq!(s.stats().retransmissions, 3);
     assert_eq!(s.stats().timeouts, 1);
-    // The timer restarted with the resend, backed off to twice the timeout, then four times.
-    assert_eq!(s.poll(1_000 + 3 * RTO_US - 1), None);
-    assert!(s.poll(1_000 + 3 * RTO_US).is_some());
-    while s.poll(1_000 + 3 * RTO_US).is_some() {}
-    assert_eq!(s.poll(1_000 + 7 * RTO_US - 1), None);
-    assert!(s.poll(1_000 + 7 * RTO_US).is_some());
-    assert_eq!(s.stats().timeouts, 3);
-    // A fresh estimate ends the back-off.
-    while s.poll(1_000 + 7 * RTO_US).is_some() {}
-    s.set_rto_us(RTO_US);
-    assert_eq!(s.poll(1_000 + 8 * RTO_US - 1), None);
-    assert!(s.poll(1_000 + 8 * RTO_US).is_some());
+    // The timer restarted with the resend; a lost frame's timeout keeps the timeout.
+    assert_eq!(s.poll(1_000 + 2 * RTO_US - 1), None);
+    assert!(s.poll(1_000 + 2 * RTO_US).is_some());
+}
+
+/// When `s` next resends at or after `from` (us, in steps of 1 ms); sends the whole round.
+fn resend_after(s: &mut ReliableSender, from: u64) -> u64 {
+    let mut t = from;
+    while s.poll(t).is_none() {
+        t += 1_000;
+    }
+    while s.poll(t).is_some() {}
+    t
 }
 
 #[test]
-fn backing_off_stops_at_the_largest_timeout() {
+fn spurious_retransmissions_back_off_the_timeout_up_to_its_largest() {
+    let max = zeroslack_core::protocol::reliable::RTO_MAX_US;
     let mut s = open_sender(0);
-    s.send(&point(0), 0).unwrap();
+    let (mut seq, _) = s.send(&point(0), 0).unwrap();
     let mut now = 0;
     let mut gaps = Vec::new();
-    for _ in 0..20 {
-        let mut t = now;
-        while s.poll(t).is_none() {
-            t += 1_000;
-        }
-        while s.poll(t).is_some() {}
+    for i in 1..20 {
+        let t = resend_after(&mut s, now);
         gaps.push(t - now);
+        // Both copies answered (the first copy was not lost): one back-off however many
+        // stale answers come.
+        for _ in 0..3 {
+            s.on_board_msg(&ack(seq));
+        }
         now = t;
+        seq = s.send(&point(i), now).unwrap().0;
     }
-    assert!(gaps.windows(2).all(|w| w[1] >= w[0]));
-    assert_eq!(
-        gaps.last(),
-        Some(&zeroslack_core::protocol::reliable::RTO_MAX_US)
-    );
+    let expected: Vec<u64> = (0..19).map(|k| (RTO_US << k.min(20)).min(max)).collect();
+    assert_eq!(gaps, expected);
+    // A frame sent once and answered ends the back-off.
+    s.on_board_msg(&ack(seq));
+    let (_, _) = s.send(&point(99), now).unwrap();
+    assert_eq!(resend_after(&mut s, now) - now, RTO_US);
+}
+
+#[test]
+fn a_lost_frame_keeps_the_timeout() {
+    let mut s = open_sender(0);
+    let (a, _) = s.send(&point(0), 0).unwrap();
+    assert_eq!(resend_after(&mut s, 0), RTO_US);
+    assert_eq!(resend_after(&mut s, RTO_US), 2 * RTO_US);
+    // Only the last copy arrived: one answer, no back-off.
+    s.on_board_msg(&ack(a));
+    s.send(&point(1), 2 * RTO_US).unwrap();
+    assert_eq!(resend_after(&mut s, 2 * RTO_US), 3 * RTO_US);
 }
 
 #[test]

@@ -17,8 +17,9 @@
 //! **Host ([`ReliableSender`]).** Assigns sequence numbers, keeps up to [`WINDOW`] unanswered
 //! frames as encoded bytes, and retransmits every unanswered frame from the oldest when the
 //! oldest has waited for its answer longer than the retransmission timeout, or at once on an
-//! `OutOfOrder` nack. Each timeout doubles the timeout (up to [`RTO_MAX_US`]) until the host
-//! sets a new one from a fresh round-trip sample. Answers are per frame (not cumulative), so the reason of a nack is never
+//! `OutOfOrder` nack. A round whose retransmissions prove spurious (a frame answered twice)
+//! doubles the timeout (up to [`RTO_MAX_US`]) until a frame sent only once is answered or the
+//! host sets a new one from a fresh round-trip sample. Answers are per frame (not cumulative), so the reason of a nack is never
 //! lost: a frame leaves the window only with its own answer. Since the window spans at most
 //! `WINDOW <= HISTORY` sequence numbers, the board still remembers the answer of every frame
 //! the host may retransmit.
@@ -354,6 +355,8 @@ struct Slot {
     used: bool,
     seq: u16,
     sent_at_us: u64,
+    /// Sent more than once.
+    resent: bool,
     len: usize,
     bytes: [u8; MAX_FRAME],
 }
@@ -363,6 +366,7 @@ impl Slot {
         used: false,
         seq: 0,
         sent_at_us: 0,
+        resent: false,
         len: 0,
         bytes: [0; MAX_FRAME],
     };
@@ -387,7 +391,13 @@ pub struct ReliableSender {
     /// Oldest unanswered seq, or `next_seq` when none.
     base: u16,
     session: SessionState,
+    /// The timeout, backed off from `base_rto_us` by the spurious retransmissions since a
+    /// frame sent once was answered.
     rto_us: u64,
+    /// The timeout last set (us).
+    base_rto_us: u64,
+    /// Backed off since the last round of retransmissions began.
+    backed_off: bool,
     /// Next seq to retransmit in a go-back-N round.
     resend_from: Option<u16>,
     stats: SenderStats,
@@ -403,6 +413,8 @@ impl ReliableSender {
             base: first_seq,
             session: SessionState::None,
             rto_us,
+            base_rto_us: rto_us,
+            backed_off: false,
             resend_from: None,
             stats: SenderStats::default(),
         }
@@ -411,6 +423,7 @@ impl ReliableSender {
     /// Changes the retransmission timeout (us), for a host that measures its link.
     pub fn set_rto_us(&mut self, rto_us: u64) {
         self.rto_us = rto_us;
+        self.base_rto_us = rto_us;
     }
 
     /// What it has counted.
@@ -476,6 +489,7 @@ impl ReliableSender {
         slot.used = true;
         slot.seq = seq;
         slot.sent_at_us = now_us;
+        slot.resent = false;
         slot.len = len;
         if let Some(id) = hello_id {
             self.session = SessionState::Opening { id, hello_seq: seq };
@@ -529,10 +543,27 @@ impl ReliableSender {
     fn finish(&mut self, seq: u16, result: Result<(), NackReason>) -> Option<Outcome> {
         if !self.is_in_flight(seq) {
             self.stats.stale_answers = self.stats.stale_answers.wrapping_add(1);
+            // A second answer: a retransmission was spurious, the timeout shorter than the
+            // round trip. Back off, once per round, until a frame sent once is answered or
+            // `set_rto_us` gives a fresh estimate: a host that samples only frames sent once
+            // (Karn's rule) gets no sample while every frame is retransmitted, and would
+            // resend the whole window for ever, the link's queue growing. A timeout after a
+            // lost frame, answered once, keeps the timeout.
+            if !self.backed_off {
+                self.backed_off = true;
+                self.rto_us = self
+                    .rto_us
+                    .saturating_mul(2)
+                    .min(RTO_MAX_US.max(self.rto_us));
+            }
             return None;
         }
         if let Some(s) = self.slot_mut(seq) {
             s.used = false;
+            // Answered within the timeout it was sent with: the back-off is over.
+            if !s.resent {
+                self.rto_us = self.base_rto_us;
+            }
         }
         match self.session {
             SessionState::Opening { id, hello_seq } if hello_seq == seq => {
@@ -565,14 +596,7 @@ impl ReliableSender {
             if due {
                 self.stats.timeouts = self.stats.timeouts.wrapping_add(1);
                 self.resend_from = Some(self.base);
-                // Back off (RFC 6298, 5.5) until `set_rto_us` gives a fresh estimate: a host
-                // that samples only frames sent once (Karn's rule) gets no sample while every
-                // frame is retransmitted, and a timeout shorter than the link's round trip
-                // would then resend the whole window for ever, the link's queue growing.
-                self.rto_us = self
-                    .rto_us
-                    .saturating_mul(2)
-                    .min(RTO_MAX_US.max(self.rto_us));
+                self.backed_off = false;
             }
         }
         let mut seq = self.resend_from?;
@@ -588,6 +612,7 @@ impl ReliableSender {
         self.stats.retransmissions = self.stats.retransmissions.wrapping_add(1);
         let slot = self.slot_mut(seq)?;
         slot.sent_at_us = now_us;
+        slot.resent = true;
         Some(slot.frame())
     }
 
