@@ -28,7 +28,6 @@ fn stack_bottom() -> *mut u32 {
     core::ptr::addr_of_mut!(__sheap)
 }
 
-#[allow(dead_code)]
 fn stack_top() -> *const u32 {
     // SAFETY: as above.
     core::ptr::addr_of!(_stack_start)
@@ -48,7 +47,6 @@ pub fn paint_stack() {
 }
 
 /// Bytes of stack used at most since boot.
-#[allow(dead_code)]
 pub fn stack_high_water_bytes() -> usize {
     let mut p = stack_bottom() as *const u32;
     let top = stack_top();
@@ -83,6 +81,9 @@ pub struct TickTimer {
     pub part_worst: [u32; PARTS],
     /// The worst tick while tracking (a stream's batches arriving), its tick and parts.
     pub worst_tracking: (u32, u32, [u32; PARTS]),
+    /// The stack's high-water mark (bytes) over boot, before the loop (whose own the stack
+    /// is painted again for).
+    pub boot_stack_bytes: usize,
 }
 
 /// Instructions between two SysTick readings `from`, `to` (it counts down, 24 bits).
@@ -114,6 +115,7 @@ impl TickTimer {
             worst_parts: [0; PARTS],
             part_worst: [0; PARTS],
             worst_tracking: (0, 0, [0; PARTS]),
+            boot_stack_bytes: 0,
         }
     }
 
@@ -136,8 +138,10 @@ impl TickTimer {
         self.mark = now;
     }
 
-    /// Marks the end of tick `tick`, in which the board was tracking or not.
-    pub fn end(&mut self, tick: u32, tracking: bool) {
+    /// Marks the end of tick `tick`, in which the board was tracking or not; `link` counts
+    /// what the host link lost so far (received bytes the ring had no room for, outgoing
+    /// frames dropped).
+    pub fn end(&mut self, tick: u32, tracking: bool, link: (u32, u32)) {
         let instr = instructions(self.start, SYST::get_current());
         self.count += 1;
         self.sum += u64::from(instr);
@@ -148,14 +152,14 @@ impl TickTimer {
         if tracking && instr > self.worst_tracking.0 {
             self.worst_tracking = (instr, tick, self.parts);
         }
-        let _ = &self.syst;
+        let _ = (&self.syst, link);
         #[cfg(feature = "measure")]
         if tick.is_multiple_of(1000) {
             let [s, c, k, r] = self.worst_parts;
             let [ws, wc, wk, wr] = self.part_worst;
             let (tw, tt, [ts, tc, tk, tr]) = self.worst_tracking;
             cortex_m_semihosting::hprintln!(
-                "ticks {} mean_instr {} worst_instr {} worst_at_tick {} stack_bytes {} worst_parts sense {} commands {} control {} report {} part_worst sense {} commands {} control {} report {} tracking_worst {} at_tick {} parts sense {} commands {} control {} report {}",
+                "ticks {} mean_instr {} worst_instr {} worst_at_tick {} stack_bytes {} worst_parts sense {} commands {} control {} report {} part_worst sense {} commands {} control {} report {} tracking_worst {} at_tick {} parts sense {} commands {} control {} report {} rx_dropped {} tx_dropped {} boot_stack_bytes {}",
                 self.count,
                 self.sum / self.count.max(1),
                 self.worst.0,
@@ -174,7 +178,10 @@ impl TickTimer {
                 ts,
                 tc,
                 tk,
-                tr
+                tr,
+                link.0,
+                link.1,
+                self.boot_stack_bytes
             );
         }
     }
@@ -207,4 +214,94 @@ impl StateLog {
         );
         let _ = tick;
     }
+}
+
+/// Instructions `f` takes (SysTick must be running, [`TickTimer::start`]).
+#[cfg(feature = "measure")]
+fn cost<T>(f: impl FnOnce() -> T) -> (u32, T) {
+    let from = SYST::get_current();
+    let out = core::hint::black_box(f());
+    (instructions(from, SYST::get_current()), out)
+}
+
+/// Prints what each step of taking a `LoadCalibration` (the default calibration) costs:
+/// `loadcal frame_last_byte F verify V to_params P model M allocator A compensators C
+/// control_step S offsets O`.
+#[cfg(feature = "measure")]
+pub fn profile_load_calibration() {
+    use zeroslack_core::compensate::AnyCompensator;
+    use zeroslack_core::protocol::{FrameDecoder, HostMsg, MAX_FRAME, encode_frame};
+    use zeroslack_core::{Allocator, CatheterParams, ControlStep, Model};
+    let params = CatheterParams::<4>::default();
+    let Ok(msg) = HostMsg::load_calibration(&params) else {
+        return;
+    };
+    let mut buf = [0u8; MAX_FRAME];
+    let Ok(frame) = encode_frame(1, &msg, &mut buf) else {
+        return;
+    };
+    let cal_frame_bytes = frame.len();
+    let mut decoder = FrameDecoder::new();
+    let (last, body) = frame.split_last().unwrap_or((&0, &[]));
+    for b in body {
+        let _ = decoder.push_msg::<HostMsg>(*b);
+    }
+    let (decode, decoded) = cost(|| decoder.push_msg::<HostMsg>(*last));
+    let Some(Ok((_, HostMsg::LoadCalibration { cal, checksum }))) = decoded else {
+        return;
+    };
+    let (verify, _) = cost(|| cal.verify(checksum));
+    let (to_params, p) = cost(|| cal.to_params::<4>());
+    let Ok(p) = p else { return };
+    let (model, m) = cost(|| Model::new(p));
+    let (allocator, _) = cost(|| Allocator::new(&p));
+    let config = zeroslack_firmware::FirmwareConfig::default()
+        .boot_config
+        .compensator;
+    let (compensators, _) = cost(|| {
+        p.hysteresis
+            .map(|h| AnyCompensator::for_axis(&config, &h).is_ok())
+    });
+    let (step, _) = cost(|| ControlStep::new(p, &config).is_ok());
+    let (offsets, _) = cost(|| {
+        m.as_ref().ok().and_then(|m| {
+            let s = m.tendon_displacement(&[p.tmin; 4]).ok()?;
+            Some(m.motor_from_tendon(&s))
+        })
+    });
+    let points = (0..32u32).map(|i| zeroslack_core::protocol::TrajPoint {
+        tick: 1000 + i,
+        ap_rad: 0.01 * i as f32,
+        rl_rad: 0.0,
+    });
+    let batch = HostMsg::Trajectory {
+        points: points.collect(),
+    };
+    let mut buf = [0u8; MAX_FRAME];
+    let Ok(frame) = encode_frame(2, &batch, &mut buf) else {
+        return;
+    };
+    let (last, body) = frame.split_last().unwrap_or((&0, &[]));
+    for b in body {
+        let _ = decoder.push_msg::<HostMsg>(*b);
+    }
+    let (batch_decode, _) = cost(|| decoder.push_msg::<HostMsg>(*last).is_some());
+    cortex_m_semihosting::hprintln!(
+        "batch frame_bytes {} frame_last_byte {} firmware_bytes {}",
+        frame.len(),
+        batch_decode,
+        core::mem::size_of::<zeroslack_firmware::Firmware<4>>()
+    );
+    cortex_m_semihosting::hprintln!(
+        "loadcal frame_bytes {} frame_last_byte {} verify {} to_params {} model {} allocator {} compensators {} control_step {} offsets {}",
+        cal_frame_bytes,
+        decode,
+        verify,
+        to_params,
+        model,
+        allocator,
+        compensators,
+        step,
+        offsets
+    );
 }

@@ -30,8 +30,9 @@
 //!   resets the watchdog (a keep-alive).
 //! - Whether each queued point lies inside the bending envelope and has a tension allocation
 //!   in `[tmin, tmax]` whose absolute motor setpoints stay in `[0, stroke]` is checked after
-//!   it is queued, [`FEASIBILITY_CHECKS_PER_TICK`] points a tick (one in a tick that decoded a
-//!   batch), oldest first, from the tick the batch arrives: on a Cortex-M4F (f64 in
+//!   it is queued, [`FEASIBILITY_CHECKS_PER_TICK`] points a tick (in a tick that decoded a
+//!   batch, one if it started the motion, else none), oldest first, from the tick the batch
+//!   arrives: on a Cortex-M4F (f64 in
 //!   software) an allocation costs about 19,500 instructions and the envelope about 1,300, so a 32-point batch checked whole on arrival
 //!   took 646,600 in one tick, 7.7 times the budget of half a 1 ms tick at 168 MHz. A point
 //!   that fails makes the board hold at once, before it reaches the point, dropping the
@@ -48,7 +49,8 @@
 //!   instantaneous guard still fails; accepted, it leads to holding when engaged and taut,
 //!   to stopped when engaged but not taut (then `Pretension`), else to idle.
 //! - `LoadCalibration` only while the catheter is straight (idle, ready, stopped, or holding
-//!   straight): a new calibration moves the motors for the same bend. `Configure` never while
+//!   straight): a new calibration moves the motors for the same bend. It is checked on
+//!   arrival, built over the next two ticks and answered when in force (`calibration_load`). `Configure` never while
 //!   moving; the drive mode only before engaging.
 //! - `Release` only with the catheter straight and at rest (idle, ready, stopped, holding
 //!   straight; refused `WrongState` otherwise, nothing moves): every rod retracts to the
@@ -73,6 +75,7 @@
 //! | [`hal`]       | the traits the loop runs on (motors, tick clock, byte link)         |
 //! | `link`        | frames in and out: receiving, answers, events, telemetry, status    |
 //! | `commands`    | one function per host message                                       |
+//! | `calibration_load` | `LoadCalibration`, checked on arrival, built over two more ticks |
 //! | `machine`     | moving between states: transitions, the fault latch, holds          |
 //! | `procedures`  | engaging, pretensioning and the stop ramp                           |
 //! | `release`     | letting go of the catheter: retracting the rods, forgetting it      |
@@ -84,6 +87,7 @@
 //! | `config`      | the firmware's fixed settings ([`FirmwareConfig`])                  |
 #![no_std]
 
+mod calibration_load;
 mod commands;
 mod config;
 mod floor;
@@ -150,6 +154,8 @@ pub struct Firmware<const N: usize = 4> {
     cal: CatheterParams<N>,
     cal_checksum: u32,
     control: ControlStep<N>,
+    /// A `LoadCalibration` checked on arrival, completed over the next ticks.
+    staged_calibration: Option<calibration_load::StagedCalibration<N>>,
     state: BoardState,
     fault: Option<FaultKind>,
     comms: Comms,
@@ -186,6 +192,7 @@ impl<const N: usize> Firmware<N> {
             cal,
             cal_checksum: checksum,
             control,
+            staged_calibration: None,
             state: BoardState::Boot,
             fault: None,
             comms: Comms::new(),
@@ -336,11 +343,15 @@ impl<const N: usize> Firmware<N> {
             }
         }
         mark(TickPart::Sense);
+        self.step_calibration_load();
+        let tracking = self.state == BoardState::Tracking;
         let batch = self.receive(link);
-        self.check_queued_points(if batch {
-            1
-        } else {
-            FEASIBILITY_CHECKS_PER_TICK
+        // A batch that starts the motion gets its first point checked before it moves; one
+        // joining a tracking queue is checked from the next tick, well before it comes due.
+        self.check_queued_points(match (batch, tracking) {
+            (false, _) => FEASIBILITY_CHECKS_PER_TICK,
+            (true, false) => 1,
+            (true, true) => 0,
         });
         mark(TickPart::Commands);
         self.advance();
