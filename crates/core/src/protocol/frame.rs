@@ -242,12 +242,16 @@ pub struct FrameStats {
 }
 
 impl FrameStats {
-    /// Every refused frame except CRC errors: COBS, short, oversize and unparsable ones.
-    pub fn malformed_total(&self) -> u32 {
+    /// Frames refused for their framing: bad COBS, too short or too long.
+    pub fn framing_errors(&self) -> u32 {
         self.cobs_errors
             .wrapping_add(self.too_short)
             .wrapping_add(self.oversize)
-            .wrapping_add(self.malformed)
+    }
+
+    /// Every refused frame except CRC errors: COBS, short, oversize and unparsable ones.
+    pub fn malformed_total(&self) -> u32 {
+        self.framing_errors().wrapping_add(self.malformed)
     }
 
     /// Every refused frame.

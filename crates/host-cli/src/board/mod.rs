@@ -154,7 +154,7 @@ impl LinkStats {
         serde_json::json!({
             "frames": f.frames_ok,
             "crc_errors": f.crc_errors,
-            "framing_errors": f.cobs_errors.wrapping_add(f.too_short).wrapping_add(f.oversize),
+            "framing_errors": f.framing_errors(),
             "not_a_message": f.malformed,
             "lost": self.lost,
             "retransmissions": self.retransmissions,
@@ -170,9 +170,7 @@ impl LinkStats {
             f.frames_ok,
             f.bad_total(),
             f.crc_errors,
-            f.cobs_errors
-                .wrapping_add(f.too_short)
-                .wrapping_add(f.oversize),
+            f.framing_errors(),
             f.malformed,
             self.lost,
             self.retransmissions,

@@ -144,9 +144,7 @@ pub fn describe_stats(st: &TrackerStats) -> String {
         st.lost,
         st.refused(),
         f.crc_errors,
-        f.cobs_errors
-            .wrapping_add(f.too_short)
-            .wrapping_add(f.oversize),
+        f.framing_errors(),
         f.malformed,
         st.invalid,
         st.stale

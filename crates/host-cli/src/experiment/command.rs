@@ -278,7 +278,7 @@ fn tracker_json(st: &zeroslack_core::protocol::TrackerStats) -> serde_json::Valu
         "lost": st.lost,
         "refused": st.refused(),
         "crc_errors": f.crc_errors,
-        "framing_errors": f.cobs_errors.wrapping_add(f.too_short).wrapping_add(f.oversize),
+        "framing_errors": f.framing_errors(),
         "not_a_sample": f.malformed,
         "invalid": st.invalid,
         "stale": st.stale,
