@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use indicatif::{ProgressBar, ProgressStyle};
 use zeroslack_core::protocol::{BoardConfig, BoardState, HostMsg, TelemetryFields};
 
-use crate::board::open;
+use crate::board::{BoardError, open};
 use crate::cli::{StreamArgs, prepare_log_output};
 use crate::error::CliError;
 use crate::experiment::{check_followed, prepare};
@@ -134,6 +134,7 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
         if let Ok(s) = &streamed {
             late = s.late;
         }
+        let stopped_following = matches!(streamed, Err(BoardError::HeldMidStream { .. }));
         result = streamed
             .map(|_| ())
             .map_err(|e| CliError::failure(e.to_string()));
@@ -159,6 +160,10 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
             "the stream".to_owned()
         })
         .err();
+        if stopped_following && let Some(h) = held.take() {
+            // The hold, when and why, is the cause; the refusal of the rest followed from it.
+            result = Err(CliError::failure(h.to_string()));
+        }
     }
     if let Some(b) = &bar {
         b.finish_and_clear();

@@ -456,3 +456,76 @@ fn an_impaired_link_gives_the_table_of_a_clean_one() {
         &clean,
     );
 }
+
+/// A link that stalls mid-stream and comes back: the board holds where it was (its queue ran
+/// dry, or its watchdog held), the rest of the ramp no longer starts there, and the board
+/// refuses it. The host reports the hold (when, and why), not the refusal that followed, and
+/// leaves the board holding, ready for the next stream.
+#[test]
+fn a_stream_the_board_stopped_following_is_reported_by_its_hold() {
+    let dir = common::tmp_dir("stopped-following");
+    let ramp = dir.join("ramp.csv");
+    std::fs::write(&ramp, "t_s,ap_deg,rl_deg\n0,0,0\n6,60,0\n").unwrap();
+    let h = board_at(1.0);
+    let proxy = Proxy::start(h.addr().unwrap(), Impairment::default(), 3);
+    let addr = proxy.addr().to_string();
+    let tracker = h.tracker_addr().unwrap().to_string();
+    let out = dir.join("ramp.mcap");
+    let child = zeroslack(&[
+        "stream",
+        ramp.to_str().unwrap(),
+        "--connect",
+        &addr,
+        "--tracker",
+        &tracker,
+        "--no-progress",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .spawn()
+    .unwrap();
+    wait_until(&h, Duration::from_secs(30), |s| {
+        s.state == BoardState::Tracking
+    })
+    .expect("the board never started tracking");
+    std::thread::sleep(Duration::from_millis(1_500));
+    proxy.stall(true);
+    let held = wait_until(&h, Duration::from_secs(5), |s| {
+        s.state != BoardState::Tracking
+    })
+    .expect("still tracking 5 s into the stall");
+    assert_eq!(held.state, BoardState::Holding, "{held:?}");
+    std::thread::sleep(Duration::from_millis(1_000));
+    proxy.stall(false);
+    let started = Instant::now();
+    let text = finish(child, Duration::from_secs(20));
+    println!("{text}");
+    assert!(
+        started.elapsed() < Duration::from_secs(20),
+        "the host did not give up: {text}"
+    );
+    assert!(
+        text.contains("zeroslack: the stream: the board stopped following the trajectory")
+            && (text.contains("ran dry") || text.contains("watchdog"))
+            && !text.contains("rate limit"),
+        "{text}"
+    );
+    assert_eq!(h.snapshot().state, BoardState::Holding);
+    let short = trajectory(&dir, 2.0);
+    let o = zeroslack(&[
+        "stream",
+        short.to_str().unwrap(),
+        "--connect",
+        &addr,
+        "--tracker",
+        &tracker,
+        "--no-progress",
+        "--out",
+        dir.join("next.mcap").to_str().unwrap(),
+    ])
+    .output()
+    .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    end_state_is_ready(&h);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -171,8 +171,9 @@ fn calibrate_and_run(board: &[&str], dir: &std::path::Path, name: &str) -> serde
 }
 
 /// Board speed of the swap test: a calibration and a trial per board, slow enough that a
-/// loaded machine keeps the boards on their clocks (the rows depend on it).
-const SWAP_SPEED: f64 = 5.0;
+/// loaded machine keeps the boards on their clocks (the rows depend on it) and the host on
+/// its stream: the lead is at most 768 ticks, 0.3 s of wall time at this speed.
+const SWAP_SPEED: f64 = 2.5;
 
 /// Catheter B, attached to a board that ran catheter A and released it, engaged and
 /// calibrated there, runs as B does on a board that never had another catheter. Drifts are

@@ -65,6 +65,17 @@ pub enum BoardError {
         /// The board's reason.
         reason: NackReason,
     },
+    /// The board stopped following a stream (its setpoint queue ran dry or its watchdog
+    /// held, because the host fell behind it) and then refused the rest of the stream, which
+    /// no longer starts where the board holds.
+    #[error(
+        "the board stopped following the stream and holds (its setpoint queue ran dry or its \
+         watchdog held: the host fell behind it), then refused the rest: {reason}"
+    )]
+    HeldMidStream {
+        /// The board's reason for refusing the rest.
+        reason: NackReason,
+    },
     /// The board faulted or left the expected states.
     #[error("{0}")]
     State(String),
@@ -587,7 +598,8 @@ impl<T: Transport> Board<T> {
     /// batch in the board's queue ([`SETPOINT_QUEUE_POINTS`]), then `EndTrajectory`. A point
     /// that would reach the board after its tick is dropped and counted instead of sent, and
     /// a batch the board refuses as `TimeInPast` is counted the same way: the board
-    /// interpolates across the gap. Any other refusal ends the stream with an error.
+    /// interpolates across the gap. Any other refusal ends the stream with an error:
+    /// [`BoardError::HeldMidStream`] when the board already holds (the host fell behind it).
     /// `each_pump` runs after every pump (to drain telemetry into a log, show progress, or
     /// stop early by returning false, in which case the stream is cut short with `Hold`).
     pub fn stream(
@@ -684,6 +696,9 @@ impl<T: Transport> Board<T> {
                         done.late += n;
                         done.sent -= n.min(done.sent);
                         self.late_points += n;
+                    }
+                    Some(Err(reason)) if self.state == Some(BoardState::Holding) => {
+                        return Err(BoardError::HeldMidStream { reason });
                     }
                     Some(Err(reason)) => {
                         return Err(BoardError::Refused {

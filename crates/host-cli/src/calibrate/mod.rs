@@ -79,7 +79,9 @@ use crate::board::{Board, BoardError, Transport, open};
 use crate::calibration_file::{Estimate, FitReport};
 use crate::cli::{CalibrateArgs, check_output, prepare_log_output};
 use crate::error::CliError;
-use crate::experiment::{ExperimentError, check_followed, drain, per_tick, prepare};
+use crate::experiment::{
+    ExperimentError, Span, check_followed, drain, held_first, per_tick, prepare,
+};
 use crate::log::records::{RunMarker, RunPhase, axis_name};
 use crate::log::{LogError, LogWriter};
 use crate::metrics::{self, MetricsError};
@@ -373,20 +375,26 @@ fn run_axis<T: Transport>(
     if let Some(e) = failure {
         return Err(e);
     }
-    streamed?;
-    if stop.load(Ordering::Relaxed) {
-        return Ok(None);
-    }
-    board.wait_for(BoardState::Holding, 5_000 + u64::from(lead))?;
-    drain(board, rec, log, &mut tracker)?;
-    check_followed(rec, first, targets.len(), hz, || {
+    let label = || {
         format!(
             "calibration run {} ({} iteration {})",
             id.index,
             axis_name::as_str(id.axis),
             id.iteration
         )
-    })?;
+    };
+    let span = Span {
+        first,
+        ticks: targets.len(),
+        tick_hz: hz,
+    };
+    held_first(board, rec, log, &mut tracker, streamed, label, span)?;
+    if stop.load(Ordering::Relaxed) {
+        return Ok(None);
+    }
+    board.wait_for(BoardState::Holding, 5_000 + u64::from(lead))?;
+    drain(board, rec, log, &mut tracker)?;
+    check_followed(rec, first, targets.len(), hz, label)?;
     let end = board.board_tick().unwrap_or(first);
     log.write(
         rec.ns(end),

@@ -21,7 +21,7 @@ use zeroslack_core::protocol::{
 };
 use zeroslack_core::trajectory::{Sinusoid, Trajectory, TrajectoryError};
 
-use crate::board::{Board, BoardError, Transport, recover};
+use crate::board::{Board, BoardError, Streamed, Transport, recover};
 use crate::log::records::{RunMarker, RunPhase, axis_name};
 use crate::log::{LogError, LogWriter};
 use crate::metrics::{self, MetricsError, Table1};
@@ -196,6 +196,39 @@ pub(crate) fn check_followed(
         cause,
         holds: reported.max(seen),
     })
+}
+
+/// The board ticks a streamed trajectory covers.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Span {
+    /// The board tick of its first point.
+    pub first: u64,
+    /// Its length (ticks).
+    pub ticks: usize,
+    /// The board's tick rate (Hz).
+    pub tick_hz: u32,
+}
+
+/// The stream's outcome, except that a stream the board stopped following
+/// ([`BoardError::HeldMidStream`]) is reported by its hold, when and why
+/// ([`check_followed`]), rather than by the refusal of the rest that followed it.
+pub(crate) fn held_first<T: Transport>(
+    board: &mut Board<T>,
+    rec: &mut Recorder,
+    log: &mut LogWriter,
+    tracker: &mut Vec<metrics::TrackerSample>,
+    streamed: Result<Streamed, BoardError>,
+    label: impl FnOnce() -> String,
+    span: Span,
+) -> Result<Streamed, ExperimentError> {
+    match streamed {
+        Err(e @ BoardError::HeldMidStream { .. }) => {
+            drain(board, rec, log, tracker)?;
+            check_followed(rec, span.first, span.ticks, span.tick_hz, label)?;
+            Err(e.into())
+        }
+        other => Ok(other?),
+    }
 }
 
 /// What the experiment measured.
@@ -381,7 +414,14 @@ pub fn run<T: Transport>(
                 if let Some(e) = failure {
                     return Err(e);
                 }
-                let streamed = streamed?;
+                let label = || metrics::run_label(axis, trial, compensated);
+                let span = Span {
+                    first,
+                    ticks: n,
+                    tick_hz: hz,
+                };
+                let streamed =
+                    held_first(board, &mut rec, log, &mut tracker, streamed, label, span)?;
                 debug_assert_eq!(streamed.first, first);
                 if stop.load(Ordering::Relaxed) {
                     return interrupt(board, &mut rec, log);
@@ -389,9 +429,7 @@ pub fn run<T: Transport>(
                 // Let the board reach the last point and hold there.
                 board.wait_for(BoardState::Holding, 5_000 + u64::from(lead))?;
                 drain(board, &mut rec, log, &mut tracker)?;
-                check_followed(&mut rec, first, n, hz, || {
-                    metrics::run_label(axis, trial, compensated)
-                })?;
+                check_followed(&mut rec, first, n, hz, label)?;
                 let end = board.board_tick().unwrap_or(first);
                 log.write(
                     rec.ns(end),
