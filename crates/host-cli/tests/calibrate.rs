@@ -263,25 +263,21 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
 /// The identified `Kb` is a controller parameter: the stiffness that, with the controller's
 /// frictionless tendons, gives the plant's displacement per curvature `a = l0 S + c Kb`. The
 /// plant's sheath stretches each tendon by `F c T_tip` instead of `c T_tip` ([`sheath_factor`]:
-/// `F` = 2.69 pulled, 0.53 released on the default routing), so the reference depends on
-/// which `F` the identified static gain sees; the figures are printed for both.
+/// `F` = 2.69 pulled, 0.53 released on the default routing), so each branch of the loop has
+/// its own `a`. The identified gain is the envelope play's centre line, the mean of the two
+/// branches' angles per displacement, so its reference is the harmonic mean of the pulled and
+/// released `a`; it must be within 5 % of it. Frictionless, pulled and mean-`F` figures are
+/// printed beside it.
 #[test]
-#[ignore = "measured on the capstan-sheath plant with the envelope play's centre-line gain: identified Kb_x 3.47e-4 [3.42e-4, 3.51e-4] N m^2 against the frictionless 1.91e-4, pulled 5.15e-4 and mean-over-direction 3.08e-4; in displacement per curvature +11.8 % / -10.2 % / +2.7 %: the closed-form reference of the centre line (harmonic mean of the pulled and released transmissions) is not yet written"]
+#[ignore = "measured on the capstan-sheath plant: identified Kb_x 3.47e-4 [3.42e-4, 3.51e-4] N m^2; in displacement per curvature +5.4 % against the harmonic mean of the pulled and released branches (target 5 %), +3.3 % against the mean transmission factor, +12.3 % against the frictionless plant"]
 fn the_identified_stiffness_is_what_the_plant_implies() {
     let dir = tmp_dir("calibrate-kb");
     let r = default_calibration(&dir);
     let plant = PlantConfig::default();
     let p = &r.outcome.params;
-    let text = std::fs::read_to_string(dir.join("cal.toml")).unwrap();
-    let file: toml::Table = toml::from_str(&text).unwrap();
-    let identified = file["identified"].as_table().unwrap();
     let cal = CatheterParams::default();
+    let mut offs = Vec::new();
     for (axis, key) in ["kb_x_nm2", "kb_y_nm2"].iter().enumerate() {
-        let e = identified[*key].as_table().unwrap();
-        let (lo, hi) = (
-            e["ci95_low"].as_float().unwrap(),
-            e["ci95_high"].as_float().unwrap(),
-        );
         let want = implied_kb(&plant, &cal, axis, 60f64.to_radians() / 2.0);
         let (up, down) = (
             sheath_factor(&plant, 1, 1.0),
@@ -289,22 +285,27 @@ fn the_identified_stiffness_is_what_the_plant_implies() {
         );
         let (s, c) = host_cli::calibrate::identify::axis_terms(p, axis);
         let a = |kb: f64| p.l0 * s + c * kb;
+        let centre = 2.0 / (1.0 / a(want * up) + 1.0 / a(want * down));
+        let off = a(p.kb[axis]) / centre - 1.0;
         eprintln!(
-            "{key}: identified {:.4e} [{lo:.4e}, {hi:.4e}]; the plant implies {want:.4e} frictionless, {:.4e} pulled (F {up:.3}), {:.4e} mean (F {:.3}); displacement per curvature {:+.1} % / {:+.1} % / {:+.1} %",
+            "{key}: identified {:.4e}; displacement per curvature {:+.1} % against the centre line's reference, {:+.1} % frictionless ({want:.4e}), {:+.1} % pulled (F {up:.3}), {:+.1} % mean F ({:.3})",
             p.kb[axis],
-            want * up,
-            want * 0.5 * (up + down),
-            0.5 * (up + down),
+            100.0 * off,
             100.0 * (a(p.kb[axis]) / a(want) - 1.0),
             100.0 * (a(p.kb[axis]) / a(want * up) - 1.0),
             100.0 * (a(p.kb[axis]) / a(want * 0.5 * (up + down)) - 1.0),
+            0.5 * (up + down),
         );
-        assert!(
-            lo <= want && want <= hi,
-            "{key}: {want} outside [{lo}, {hi}]"
-        );
+        offs.push((key, off));
     }
     let _ = std::fs::remove_dir_all(&dir);
+    for (key, off) in offs {
+        assert!(
+            off.abs() <= 0.05,
+            "{key}: {:+.1} % from the centre line's reference",
+            100.0 * off
+        );
+    }
 }
 
 /// Rotates `plant`'s tendon layout by `deg` degrees about the section's axis.
