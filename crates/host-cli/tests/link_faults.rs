@@ -458,9 +458,10 @@ fn an_impaired_link_gives_the_table_of_a_clean_one() {
 }
 
 /// A link that stalls mid-stream and comes back: the board holds where it was (its queue ran
-/// dry, or its watchdog held), the rest of the ramp no longer starts there, and the board
-/// refuses it. The host reports the hold (when, and why), not the refusal that followed, and
-/// leaves the board holding, ready for the next stream.
+/// dry, or its watchdog held). The rest of the ramp no longer starts there: the board
+/// refuses it (the stream fails) or, when the host's next point is far enough ahead, takes
+/// it (the stream ends with a warning). Either way the host reports the hold, when and why,
+/// never the refusal that followed, and leaves the board holding, ready for the next stream.
 #[test]
 fn a_stream_the_board_stopped_following_is_reported_by_its_hold() {
     let dir = common::tmp_dir("stopped-following");
@@ -505,7 +506,7 @@ fn a_stream_the_board_stopped_following_is_reported_by_its_hold() {
         "the host did not give up: {text}"
     );
     assert!(
-        text.contains("zeroslack: the stream: the board stopped following the trajectory")
+        text.contains("the stream: the board stopped following the trajectory")
             && (text.contains("ran dry") || text.contains("watchdog"))
             && !text.contains("rate limit"),
         "{text}"

@@ -3,12 +3,12 @@ as a typed dict, errors that name the argument."""
 
 from __future__ import annotations
 
-import _thread
 import ast
 import inspect
 import json
 import math
 import pathlib
+import signal
 import threading
 import typing
 from collections.abc import Mapping
@@ -323,28 +323,28 @@ def test_the_experiment_releases_the_gil(tmp_path: pathlib.Path) -> None:
     assert during > 1000, f"the counter advanced only {during} times during the experiment"
 
 
+@pytest.mark.skipif(not hasattr(signal, "setitimer"), reason="no interval timer (SIGALRM) here")
 def test_ctrl_c_stops_the_experiment_and_finishes_the_log(tmp_path: pathlib.Path) -> None:
-    # The paper's full experiment (12 runs of 20 s) interrupted early, as Ctrl-C would.
+    # The paper's full experiment (12 runs of 20 s) interrupted early, as Ctrl-C would: a real
+    # signal, whose handler runs on the main thread each time the experiment's wait loop lets
+    # Python handle signals, and raises KeyboardInterrupt once the log is being written (so
+    # that it lands mid-run however loaded the machine is). No second thread races the run.
     out = tmp_path / "interrupted.mcap"
     partial = tmp_path / "interrupted.mcap.partial"
-    stop = threading.Event()
 
-    def interrupt_once_running() -> None:
-        # Ctrl-C once the log is being written, so that it lands mid-run however loaded the
-        # machine is.
-        while not stop.wait(0.01):
-            if partial.exists():
-                _thread.interrupt_main()
-                return
+    def interrupt_once_running(signum: int, frame: object) -> None:
+        if partial.exists():
+            signal.setitimer(signal.ITIMER_REAL, 0.0)
+            raise KeyboardInterrupt
 
-    watcher = threading.Thread(target=interrupt_once_running)
-    watcher.start()
+    previous = signal.signal(signal.SIGALRM, interrupt_once_running)
+    signal.setitimer(signal.ITIMER_REAL, 0.01, 0.01)
     try:
         with pytest.raises(KeyboardInterrupt):
             zs.run_experiment(out=out, no_progress=True)
     finally:
-        stop.set()
-        watcher.join()
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
     # The log was finished (not left as .partial) and holds fewer runs than planned.
     log = zs.read_mcap(out)
     phases = list(log["/experiment/run"]["phase"]) if "/experiment/run" in log else []

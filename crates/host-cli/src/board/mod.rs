@@ -599,7 +599,8 @@ impl<T: Transport> Board<T> {
     /// that would reach the board after its tick is dropped and counted instead of sent, and
     /// a batch the board refuses as `TimeInPast` is counted the same way: the board
     /// interpolates across the gap. Any other refusal ends the stream with an error:
-    /// [`BoardError::HeldMidStream`] when the board already holds (the host fell behind it).
+    /// [`BoardError::HeldMidStream`] when the board took a batch of this stream and then
+    /// holds, or refuses a batch as too fast a bend (the host fell behind it).
     /// `each_pump` runs after every pump (to drain telemetry into a log, show progress, or
     /// stop early by returning false, in which case the stream is cut short with `Hold`).
     pub fn stream(
@@ -633,6 +634,9 @@ impl<T: Transport> Board<T> {
             late: 0,
         };
         let mut batches: VecDeque<(u16, u64)> = VecDeque::new();
+        // Whether the board took a batch of this stream, so that a hold it is in now is one
+        // it came to while following this stream.
+        let mut accepted = false;
         let mut next = 0usize;
         while next < targets.len() || !batches.is_empty() {
             let board_now = self.board_now().unwrap_or(first);
@@ -691,13 +695,21 @@ impl<T: Transport> Board<T> {
             while let Some(&(seq, n)) = batches.front() {
                 match self.take_outcome(seq) {
                     None => break,
-                    Some(Ok(())) => {}
+                    Some(Ok(())) => accepted = true,
                     Some(Err(NackReason::TimeInPast)) => {
                         done.late += n;
                         done.sent -= n.min(done.sent);
                         self.late_points += n;
                     }
-                    Some(Err(reason)) if self.state == Some(BoardState::Holding) => {
+                    // After a batch was taken, a bend-rate refusal means the board no longer
+                    // measures from the stream's last point (the host checks its own
+                    // trajectory's rate), even when its telemetry saying so was lost on a
+                    // link that backed up.
+                    Some(Err(reason))
+                        if accepted
+                            && (self.state == Some(BoardState::Holding)
+                                || reason == NackReason::BendRateLimit) =>
+                    {
                         return Err(BoardError::HeldMidStream { reason });
                     }
                     Some(Err(reason)) => {
