@@ -11,15 +11,12 @@
 //! falls) instead of the constant width. [`CompensatorConfig::Fitted`] commands the exact
 //! inverse of the calibration's fitted model ([`crate::hysteresis`]: its envelope play where
 //! calibration selected one, else its Prandtl-Ishlinskii model), so the model maps the
-//! commanded angle back onto the desired one. The plant's play state is not measured; the
-//! control step runs the fitted model forward on every command it sends
-//! ([`crate::hysteresis::ObservedPlays`]), so a fitted inverse configured after other
-//! compensators starts from where their commands left the play.
+//! commanded angle back onto the desired one.
 //!
 //! Every compensator implements [`Compensator`].
 
 use crate::hysteresis::{
-    AxisHysteresis, EnvelopePlay, EnvelopeState, ObservedPlays, PiModel, PlaySum, RateEstimate,
+    AxisHysteresis, EnvelopePlay, EnvelopeState, PiModel, PlaySum, RateEstimate,
 };
 
 /// A per-axis map from the desired bending angle to the commanded one.
@@ -271,17 +268,6 @@ impl PiInverse {
     }
 }
 
-impl PiInverse {
-    /// Continues from where the model estimates the plant's plays, `observed` (the model's
-    /// forward plays run on the commands sent: [`AxisHysteresis::observe`]), instead of at
-    /// rest.
-    pub fn start_from(&mut self, observed: &ObservedPlays) {
-        if let Ok(inv) = self.model.inverse_from(observed.plays()) {
-            self.inverse = inv;
-        }
-    }
-}
-
 impl Compensator for PiInverse {
     fn compensate(&mut self, desired: f64, dt: f64) -> f64 {
         let rate = self.rate.update(desired, dt);
@@ -320,16 +306,6 @@ impl EnvelopeInverse {
             rate: RateEstimate::default(),
             started: false,
         })
-    }
-}
-
-impl EnvelopeInverse {
-    /// Continues from where the model estimates the plant's play, `observed` (the play run
-    /// forward on the commands sent: [`AxisHysteresis::observe`]), instead of at the state of
-    /// the rest band nearest the first desired angle.
-    pub fn start_from(&mut self, observed: &ObservedPlays) {
-        self.state = observed.envelope();
-        self.started = true;
     }
 }
 
@@ -400,19 +376,6 @@ impl AnyCompensator {
                 (None, Some(m)) => Ok(Self::Fitted(PiInverse::new(&m)?)),
                 (None, None) => Err(CompensatorError("model")),
             },
-        }
-    }
-}
-
-impl AnyCompensator {
-    /// A fitted inverse continues from `observed`, where the model estimates the plant's plays
-    /// (see [`PiInverse::start_from`], [`EnvelopeInverse::start_from`]); the others have no
-    /// such state.
-    pub fn start_from(&mut self, observed: &ObservedPlays) {
-        match self {
-            Self::None(_) | Self::Directional(_) => {}
-            Self::Fitted(c) => c.start_from(observed),
-            Self::Envelope(c) => c.start_from(observed),
         }
     }
 }

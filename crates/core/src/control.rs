@@ -12,7 +12,6 @@
 
 use crate::alloc::{AllocError, Allocator, Bound};
 use crate::compensate::{AnyCompensator, Compensator, CompensatorConfig, CompensatorError};
-use crate::hysteresis::ObservedPlays;
 use crate::model::Model;
 use crate::num::all_finite;
 use crate::params::{CatheterParams, ParamError};
@@ -114,8 +113,6 @@ pub struct ControlStep<const N: usize, C: Compensator + Clone = AnyCompensator> 
     model: Model<N>,
     allocator: Allocator<N>,
     compensators: [C; 2],
-    /// The fitted hysteresis model of each axis run on the commands sent, `[ap, rl]`.
-    observed: [ObservedPlays; 2],
     last_active: [Bound; N],
 }
 
@@ -135,26 +132,19 @@ impl<const N: usize> ControlStep<N, AnyCompensator> {
         config: &CompensatorConfig,
     ) -> Result<Self, CompensatorError> {
         let compensators = Self::compensators(model.params(), config)?;
-        let observed = at_rest(model.params());
         Ok(Self {
             model,
             allocator,
             compensators,
-            observed,
             last_active: [Bound::Lower; N],
         })
     }
 
-    /// Replaces both axes' compensators with fresh ones `config` describes, a fitted inverse
-    /// starting from where the model estimates the plays ([`ObservedPlays`]: the commands
-    /// sent so far moved them), and forgets the allocation's history, without rebuilding the
+    /// Replaces both axes' compensators with fresh ones `config` describes and forgets the
+    /// step's history, as [`Self::new`] with the same parameters would, without rebuilding the
     /// model and the allocator. A refused `config` changes nothing.
     pub fn reconfigure(&mut self, config: &CompensatorConfig) -> Result<(), CompensatorError> {
-        let mut compensators = Self::compensators(self.model.params(), config)?;
-        for (c, o) in compensators.iter_mut().zip(self.observed.iter()) {
-            c.start_from(o);
-        }
-        self.compensators = compensators;
+        self.compensators = Self::compensators(self.model.params(), config)?;
         self.last_active = [Bound::Lower; N];
         Ok(())
     }
@@ -184,7 +174,6 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
             model,
             allocator,
             compensators,
-            observed: at_rest(&params),
             last_active: [Bound::Lower; N],
         })
     }
@@ -199,20 +188,12 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
         &self.allocator
     }
 
-    /// Forgets the compensators' history, and takes the plays to be at rest under a straight
-    /// tip ([`crate::hysteresis::AxisHysteresis::at_rest`]): for a catheter just engaged or
-    /// pretensioned.
+    /// Forgets the compensators' history.
     pub fn reset(&mut self) {
         for c in self.compensators.iter_mut() {
             c.reset();
         }
-        self.observed = at_rest(self.model.params());
         self.last_active = [Bound::Lower; N];
-    }
-
-    /// Where the fitted model estimates each axis's plays, `[ap, rl]`.
-    pub fn observed(&self) -> &[ObservedPlays; 2] {
-        &self.observed
     }
 
     /// Checks a desired bend `[ap, rl]` (rad) against the envelope without changing anything.
@@ -251,10 +232,6 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
         ];
         let setpoint = self.plan(desired, commanded)?;
         self.compensators = comp;
-        let [h_ap, h_rl] = &self.model.params().hysteresis;
-        let [o_ap, o_rl] = &mut self.observed;
-        h_ap.observe(o_ap, commanded[0]);
-        h_rl.observe(o_rl, commanded[1]);
         self.last_active = setpoint.active;
         Ok(setpoint)
     }
@@ -290,16 +267,9 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
     }
 }
 
-/// Each axis's fitted plays at rest ([`crate::hysteresis::AxisHysteresis::at_rest`]).
-fn at_rest<const N: usize>(params: &CatheterParams<N>) -> [ObservedPlays; 2] {
-    let [h_ap, h_rl] = &params.hysteresis;
-    [h_ap.at_rest(), h_rl.at_rest()]
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hysteresis::{AxisHysteresis, EnvelopePlay, PiModel};
 
     fn step() -> ControlStep<4> {
         ControlStep::new(CatheterParams::default(), &CompensatorConfig::None).unwrap()
@@ -381,84 +351,5 @@ mod tests {
         let before = re.clone();
         assert!(re.reconfigure(&bad).is_err());
         assert_eq!(ramp_steps(&mut re), ramp_steps(&mut before.clone()));
-    }
-
-    /// The fitted model's output (rad) for the plays `o` at command `x` (no rate lag).
-    fn fitted_output(h: &AxisHysteresis, o: &ObservedPlays, x: f64) -> f64 {
-        match (&h.envelope, &h.model) {
-            (Some(e), _) => e.offset_rad + e.gain * o.plays()[0],
-            (None, Some(m)) => {
-                m.offset_rad
-                    + m.linear * x
-                    + m.plays()
-                        .zip(o.plays())
-                        .map(|((_, w), z)| w * z)
-                        .sum::<f64>()
-            }
-            (None, None) => x,
-        }
-    }
-
-    #[test]
-    fn a_fitted_inverse_starts_where_earlier_commands_left_the_plays() {
-        let envelope = AxisHysteresis {
-            envelope: Some(EnvelopePlay {
-                offset_rad: 0.01,
-                gain: 1.05,
-                half_width_rad: 0.09,
-                width_per_rad: 0.15,
-                rate_lag_s: 0.0,
-            }),
-            ..AxisHysteresis::default()
-        };
-        let mut pi = PiModel::identity();
-        pi.linear = 0.6;
-        pi.offset_rad = -0.01;
-        pi.count = 3;
-        pi.thresholds_rad[..3].copy_from_slice(&[0.03, 0.07, 0.12]);
-        pi.weights[..3].copy_from_slice(&[0.2, 0.1, 0.15]);
-        let pi = AxisHysteresis {
-            model: Some(pi),
-            ..AxisHysteresis::default()
-        };
-        for h in [envelope, pi] {
-            let p = CatheterParams::<4> {
-                hysteresis: [h, h],
-                ..CatheterParams::default()
-            };
-            let mut s = ControlStep::<4>::new(p, &CompensatorConfig::None).unwrap();
-            // A separate forward model run on every command sent.
-            let mut plant = [h.at_rest(); 2];
-            let mut send = |s: &mut ControlStep<4>, d: [f64; 2]| {
-                let sp = s.step(d, 1e-3).unwrap();
-                for (o, x) in plant.iter_mut().zip(sp.commanded) {
-                    h.observe(o, x);
-                }
-                (sp.commanded, plant)
-            };
-            // Uncompensated to 0.4 rad on AP and back to 0: the plays hold the tip bent.
-            for i in (0..=400).chain((0..400).rev()) {
-                send(&mut s, [f64::from(i) * 1e-3, 0.0]);
-            }
-            let (x, o) = send(&mut s, [0.0, 0.0]);
-            let left = fitted_output(&h, &o[0], x[0]);
-            assert!(left > 0.02, "the plays hold the tip at {left} rad");
-            assert_eq!(s.observed(), &o);
-            // The fitted inverse then brings the model's output to the desired angle at once,
-            // and keeps it there along a sinusoid.
-            s.reconfigure(&CompensatorConfig::Fitted).unwrap();
-            for k in 0..2000 {
-                let d = 0.3 * (f64::from(k) * 2e-3 * core::f64::consts::PI).sin();
-                let (x, o) = send(&mut s, [d, -0.5 * d]);
-                for axis in 0..2 {
-                    let want = [d, -0.5 * d][axis];
-                    let got = fitted_output(&h, &o[axis], x[axis]);
-                    assert!(
-                        (got - want).abs() < 1e-9,
-                        "step {k} axis {axis}: {got} for {want}"
-                    );
-                }
-            }
-        }
     }
 }

@@ -428,61 +428,6 @@ impl PiModel {
             state: [0.0; MAX_PLAYS],
         })
     }
-
-    /// The exact inverse ([`Self::inverse`]) in the state that matches the forward plays'
-    /// states `forward` (rad, `F_{r_i}[x]`, one per play): with `W_i = w0 + ... + w_i`, its
-    /// play `i` (threshold `r'_i`) is at `q_i = W_i z_i + sum_{j>i} w_j z_j`, the state it
-    /// reaches from rest when driven by the output of a forward model that reached `z` from
-    /// rest (`u - q_i = sum_{j<=i} w_j (z_j - z_i)`, within `r'_i` since the plays nest).
-    /// Missing entries count as 0 (rest).
-    pub fn inverse_from(&self, forward: &[f64]) -> Result<PlaySum, HysteresisError> {
-        let mut inv = self.inverse()?;
-        let n = usize::from(self.count);
-        let z = |j: usize| forward.get(j).copied().unwrap_or(0.0);
-        let mut w_upto = self.linear;
-        for (i, (q, (_, wi))) in inv.state.iter_mut().zip(self.plays()).take(n).enumerate() {
-            w_upto += wi;
-            let above: f64 = self
-                .plays()
-                .enumerate()
-                .skip(i + 1)
-                .map(|(j, (_, wj))| wj * z(j))
-                .sum();
-            *q = w_upto * z(i) + above;
-        }
-        Ok(inv)
-    }
-}
-
-/// Where a fitted model of one axis estimates the plant's plays, from the commands the board
-/// sent (whatever compensator sent them): the state a fitted inverse starts from, so it knows
-/// where the play has left the tip before it moves it. See [`AxisHysteresis::observe`].
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct ObservedPlays {
-    /// The plays' states (rad): the envelope play's `z` first, or the PI model's `F_{r_i}`.
-    plays: [f64; MAX_PLAYS],
-    /// The last command (rad).
-    command: f64,
-}
-
-impl ObservedPlays {
-    /// The plays' states (rad).
-    pub fn plays(&self) -> &[f64; MAX_PLAYS] {
-        &self.plays
-    }
-
-    /// The last command observed (rad).
-    pub fn command(&self) -> f64 {
-        self.command
-    }
-
-    /// The envelope play's state.
-    pub fn envelope(&self) -> EnvelopeState {
-        EnvelopeState {
-            z: self.plays[0],
-            x: self.command,
-        }
-    }
 }
 
 impl Backlash {
@@ -513,37 +458,6 @@ impl AxisHysteresis {
     /// one.
     pub fn has_fitted_model(&self) -> bool {
         self.model.is_some() || self.envelope.is_some()
-    }
-
-    /// The plays of the fitted model (the envelope play where present, else the PI model:
-    /// the fitted compensator's choice) for a tip straight at rest under a zero command:
-    /// the envelope play at the state of its band nearest straight
-    /// ([`EnvelopePlay::holding`]), the PI model's plays at rest (0). No model: all 0.
-    pub fn at_rest(&self) -> ObservedPlays {
-        let mut o = ObservedPlays::default();
-        if let (Some(e), true) = (&self.envelope, self.validate().is_ok()) {
-            o.plays[0] = e.holding(0.0, 0.0, 0.0).z;
-        }
-        o
-    }
-
-    /// Advances `o` by the command `x` (rad) sent to the plant: the fitted model's plays
-    /// (as [`Self::at_rest`] chooses it) run forward, `MAX_PLAYS` play updates at most. A
-    /// non-finite `x` changes nothing.
-    #[inline]
-    pub fn observe(&self, o: &mut ObservedPlays, x: f64) {
-        if !x.is_finite() {
-            return;
-        }
-        if let Some(e) = &self.envelope {
-            let mut state = o.envelope();
-            o.plays[0] = e.play(&mut state, x);
-        } else if let Some(m) = &self.model {
-            for (z, (r, _)) in o.plays.iter_mut().zip(m.plays()) {
-                *z = play(x, r, *z);
-            }
-        }
-        o.command = x;
     }
 
     /// Checks whatever is present.
@@ -692,24 +606,6 @@ mod tests {
         // Below zero the roles swap: still falling, |x| grows, the slope is 1 - k.
         let y = m.output(&mut s, -0.5, 0.0);
         assert!((y - (0.8 * -0.5 + 0.05)).abs() < 1e-12, "{y}");
-    }
-
-    #[test]
-    fn the_inverse_from_a_forward_state_is_the_inverse_driven_there_from_rest() {
-        let m = model(&[0.02, 0.05, 0.09, 0.14], &[0.1, 0.15, 0.05, 0.1], 0.6, 0.0);
-        let (mut fwd, mut driven) = (m.operator().unwrap(), m.inverse().unwrap());
-        let mut x = 0.0f64;
-        for k in 0..4000 {
-            // A wandering command with reversals of every size.
-            x = (x + 0.01 * (f64::from(k) * 0.37).sin() * (f64::from(k) * 0.013).cos())
-                .clamp(-0.6, 0.6);
-            let u = fwd.step(x);
-            driven.step(u);
-            let from = m.inverse_from(fwd.state()).unwrap();
-            for (a, b) in from.state().iter().zip(driven.state()) {
-                assert!((a - b).abs() < 1e-12, "step {k}: {a} against {b}");
-            }
-        }
     }
 
     #[test]
