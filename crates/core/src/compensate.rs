@@ -284,16 +284,21 @@ impl Compensator for PiInverse {
 /// angle's rate (rad/s). Constant time, no allocation.
 ///
 /// The plant's play state when the compensator starts is unknown: anywhere in the band that
-/// the command at rest (0) can hold. The first call takes the state of that band nearest the
-/// desired angle ([`EnvelopePlay::holding`]), so a desired angle the plant may already be at
-/// commands no motion: an idle axis is not driven across its play to correct a zero offset
-/// the play may have absorbed.
+/// the command it was last sent (0 at rest, else [`Self::start_at`]) can hold. The first call
+/// takes the state of that band nearest the desired angle ([`EnvelopePlay::holding`]), so a
+/// desired angle the plant may already be at commands no motion: an idle axis is not driven
+/// across its play to correct a zero offset the play may have absorbed. (Starting instead
+/// from the model run forward on the commands sent before does drive it across, whenever
+/// the estimate is off by more than nothing; on a plant without gravity that took the idle
+/// axis's error from 0.5 to 3.7 deg.)
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EnvelopeInverse {
     model: EnvelopePlay,
     state: EnvelopeState,
     rate: RateEstimate,
     started: bool,
+    /// The command the plant had when the compensator started (rad).
+    start_command: f64,
 }
 
 impl EnvelopeInverse {
@@ -305,7 +310,15 @@ impl EnvelopeInverse {
             state: EnvelopeState::default(),
             rate: RateEstimate::default(),
             started: false,
+            start_command: 0.0,
         })
+    }
+
+    /// Starts (or starts again) with the plant under the command `command` (rad): the last
+    /// one another compensator sent. A non-finite command counts as 0.
+    pub fn start_at(&mut self, command: f64) {
+        self.reset();
+        self.start_command = if command.is_finite() { command } else { 0.0 };
     }
 }
 
@@ -313,7 +326,7 @@ impl Compensator for EnvelopeInverse {
     fn compensate(&mut self, desired: f64, dt: f64) -> f64 {
         let rate = self.rate.update(desired, dt);
         if !self.started {
-            self.state = self.model.holding(0.0, desired, rate);
+            self.state = self.model.holding(self.start_command, desired, rate);
             self.started = true;
         }
         self.model.invert(&mut self.state, desired, rate)
@@ -323,6 +336,7 @@ impl Compensator for EnvelopeInverse {
         self.state = EnvelopeState::default();
         self.rate.reset();
         self.started = false;
+        self.start_command = 0.0;
     }
 }
 
@@ -376,6 +390,17 @@ impl AnyCompensator {
                 (None, Some(m)) => Ok(Self::Fitted(PiInverse::new(&m)?)),
                 (None, None) => Err(CompensatorError("model")),
             },
+        }
+    }
+}
+
+impl AnyCompensator {
+    /// Starts with the plant under the command `command` (rad), the last one sent: the
+    /// envelope inverse starts from the state of its band nearest the desired angle
+    /// ([`EnvelopeInverse::start_at`]); the others do not depend on it.
+    pub fn start_at(&mut self, command: f64) {
+        if let Self::Envelope(c) = self {
+            c.start_at(command);
         }
     }
 }

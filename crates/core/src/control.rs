@@ -113,6 +113,8 @@ pub struct ControlStep<const N: usize, C: Compensator + Clone = AnyCompensator> 
     model: Model<N>,
     allocator: Allocator<N>,
     compensators: [C; 2],
+    /// The angles last commanded (rad), `[ap, rl]`: where a fresh compensator finds the plant.
+    commanded: [f64; 2],
     last_active: [Bound; N],
 }
 
@@ -136,15 +138,21 @@ impl<const N: usize> ControlStep<N, AnyCompensator> {
             model,
             allocator,
             compensators,
+            commanded: [0.0; 2],
             last_active: [Bound::Lower; N],
         })
     }
 
-    /// Replaces both axes' compensators with fresh ones `config` describes and forgets the
-    /// step's history, as [`Self::new`] with the same parameters would, without rebuilding the
-    /// model and the allocator. A refused `config` changes nothing.
+    /// Replaces both axes' compensators with fresh ones `config` describes, starting where
+    /// the last commands left the plant ([`AnyCompensator::start_at`]), and forgets the
+    /// allocation's history, without rebuilding the model and the allocator. A refused
+    /// `config` changes nothing.
     pub fn reconfigure(&mut self, config: &CompensatorConfig) -> Result<(), CompensatorError> {
-        self.compensators = Self::compensators(self.model.params(), config)?;
+        let mut compensators = Self::compensators(self.model.params(), config)?;
+        for (c, x) in compensators.iter_mut().zip(self.commanded) {
+            c.start_at(x);
+        }
+        self.compensators = compensators;
         self.last_active = [Bound::Lower; N];
         Ok(())
     }
@@ -174,6 +182,7 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
             model,
             allocator,
             compensators,
+            commanded: [0.0; 2],
             last_active: [Bound::Lower; N],
         })
     }
@@ -188,11 +197,13 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
         &self.allocator
     }
 
-    /// Forgets the compensators' history.
+    /// Forgets the compensators' history and the last command (the plant at rest, straight:
+    /// just engaged or pretensioned).
     pub fn reset(&mut self) {
         for c in self.compensators.iter_mut() {
             c.reset();
         }
+        self.commanded = [0.0; 2];
         self.last_active = [Bound::Lower; N];
     }
 
@@ -232,6 +243,7 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
         ];
         let setpoint = self.plan(desired, commanded)?;
         self.compensators = comp;
+        self.commanded = commanded;
         self.last_active = setpoint.active;
         Ok(setpoint)
     }
@@ -351,5 +363,42 @@ mod tests {
         let before = re.clone();
         assert!(re.reconfigure(&bad).is_err());
         assert_eq!(ramp_steps(&mut re), ramp_steps(&mut before.clone()));
+    }
+
+    #[test]
+    fn a_fitted_inverse_configured_later_starts_where_the_last_command_left_the_plant() {
+        use crate::hysteresis::{AxisHysteresis, EnvelopePlay};
+        let play = AxisHysteresis {
+            envelope: Some(EnvelopePlay {
+                offset_rad: 0.0,
+                gain: 1.0,
+                half_width_rad: 0.09,
+                width_per_rad: 0.15,
+                rate_lag_s: 0.0,
+            }),
+            ..AxisHysteresis::default()
+        };
+        let p = CatheterParams::<4> {
+            hysteresis: [play, play],
+            ..CatheterParams::default()
+        };
+        let mut s = ControlStep::<4>::new(p, &CompensatorConfig::None).unwrap();
+        for i in 0..=100 {
+            s.step([f64::from(i) * 1e-3, 0.0], 1e-3).unwrap();
+        }
+        // The plant was last commanded 0.1 rad on AP, 0 on RL; 0.08 and 0.05 rad are outputs
+        // the play may hold there, so the fitted inverse moves neither command...
+        s.reconfigure(&CompensatorConfig::Fitted).unwrap();
+        let sp = s.step([0.08, 0.05], 1e-3).unwrap();
+        assert!((sp.commanded[0] - 0.1).abs() < 1e-12, "{:?}", sp.commanded);
+        assert!(sp.commanded[1].abs() < 1e-12, "{:?}", sp.commanded);
+        // ... while a desired angle beyond the band at 0.1 rad moves AP to its rising edge.
+        let sp = s.step([0.3, 0.05], 1e-3).unwrap();
+        assert!((sp.commanded[0] - (0.3 + 0.09) / 0.85).abs() < 1e-12);
+        // After a reset (engaged again) the plant is taken to rest at 0.
+        s.reset();
+        s.reconfigure(&CompensatorConfig::Fitted).unwrap();
+        let sp = s.step([0.08, 0.0], 1e-3).unwrap();
+        assert!(sp.commanded[0].abs() < 1e-12, "{:?}", sp.commanded);
     }
 }

@@ -633,3 +633,35 @@ fn a_command_right_behind_a_load_applies_after_it() {
     assert_eq!(*host.sim.firmware().calibration(), new);
     assert_eq!(host.state(), S::Tracking);
 }
+
+/// A tick applies at most one `Trajectory` batch (checking one costs up to about 63,000
+/// instructions on the Cortex-M4F, of a tick's 84,000): two batches whose bytes arrive in
+/// the same tick, well within what a tick reads, are answered a tick apart, in order, and the
+/// command behind them in the tick after; nothing is lost.
+#[test]
+fn batches_arriving_together_are_applied_one_a_tick() {
+    let mut host = ready();
+    let t = host.tick() + 100;
+    let points =
+        |from: u32| -> Vec<TrajPoint> { (from..from + 12).map(|i| pt(t + i, 0.0, 0.0)).collect() };
+    let sent = [
+        host.send(&batch(&points(0))),
+        host.send(&batch(&points(12))),
+        host.send(&HostMsg::GetStatus),
+    ];
+    let start = host.tick();
+    let mut at = [None; 3];
+    while at.iter().any(Option::is_none) {
+        assert!(host.tick() - start < 50, "answers at {at:?}");
+        host.run(1);
+        for (a, seq) in at.iter_mut().zip(sent) {
+            if let Some(i) = host.outcomes.iter().position(|o| o.seq == seq) {
+                assert_eq!(host.outcomes.remove(i).result, Ok(()));
+                *a = Some(host.tick());
+            }
+        }
+    }
+    let [first, second, status] = at.map(Option::unwrap);
+    assert_eq!((second, status), (first + 1, first + 2), "{at:?}");
+    assert_eq!(host.state(), S::Tracking);
+}

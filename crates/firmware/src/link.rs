@@ -14,12 +14,65 @@ use crate::hal::Link;
 
 /// Bytes of outgoing frames one tick may queue (answers, events, telemetry).
 const TX_CAPACITY: usize = 4096;
-/// Bytes read from the link per tick at most: a 921,600-baud UART delivers 92 per ms, so
-/// this is five times the line's rate and still takes a whole 32-point `Trajectory` batch
-/// (362 bytes) in one tick; it bounds what one tick decodes and checks to two batches,
-/// whatever burst a faster link (TCP to the simulated board, an emulated UART without a baud
-/// rate) delivers at once.
+/// Bytes decoded per tick at most: a 921,600-baud UART delivers 92 per ms, so this is five
+/// times the line's rate and still takes a whole 32-point `Trajectory` batch (362 bytes) in
+/// one tick, whatever burst a faster link (TCP to the simulated board, an emulated UART
+/// without a baud rate) delivers at once.
 const RX_BUDGET: usize = 512;
+
+/// Bytes read from the link at a time.
+const RX_CHUNK: usize = 256;
+
+/// Bytes read from the link and not yet decoded: what follows a `Trajectory` batch in the
+/// tick that applied one, or what exceeded the tick's [`RX_BUDGET`]. A tick applies at most
+/// one batch, since each costs up to about 63,000 instructions on the Cortex-M4F and two in
+/// one tick took it to 94,480, past the 84,000 of half a tick; the next batch waits here for
+/// the next tick.
+#[derive(Debug, Clone)]
+struct RxCarry {
+    buf: [u8; RX_CHUNK],
+    start: usize,
+    end: usize,
+}
+
+impl RxCarry {
+    fn new() -> Self {
+        Self {
+            buf: [0; RX_CHUNK],
+            start: 0,
+            end: 0,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.end - self.start
+    }
+
+    /// Reads at most `max` bytes from `link` into the empty carry; how many.
+    fn fill<L: Link>(&mut self, link: &mut L, max: usize) -> usize {
+        let want = max.min(RX_CHUNK);
+        let n = link
+            .read(self.buf.get_mut(..want).unwrap_or(&mut []))
+            .min(want);
+        self.start = 0;
+        self.end = n;
+        n
+    }
+
+    /// The `k`-th byte not yet decoded.
+    fn byte(&self, k: usize) -> u8 {
+        self.buf.get(self.start + k).copied().unwrap_or(0)
+    }
+
+    /// Marks `k` more bytes decoded.
+    fn consume(&mut self, k: usize) {
+        self.start = (self.start + k).min(self.end);
+        if self.start == self.end {
+            self.start = 0;
+            self.end = 0;
+        }
+    }
+}
 
 /// The frames queued for this tick's write to the link.
 #[derive(Clone)]
@@ -66,6 +119,7 @@ impl TxBuffer {
 #[derive(Debug, Clone)]
 pub(crate) struct Comms {
     decoder: FrameDecoder,
+    carry: RxCarry,
     receiver: ReliableReceiver,
     tx_seq: SeqCounter,
     tx: TxBuffer,
@@ -78,6 +132,7 @@ impl Comms {
     pub(crate) fn new() -> Self {
         Self {
             decoder: FrameDecoder::new(),
+            carry: RxCarry::new(),
             receiver: ReliableReceiver::new(),
             tx_seq: SeqCounter::new(),
             tx: TxBuffer::new(),
@@ -225,42 +280,55 @@ impl<const N: usize> Firmware<N> {
         }
     }
 
-    /// Reads what has arrived (at most [`RX_BUDGET`] bytes), applies every complete command
-    /// and queues its answer; returns whether a `Trajectory` batch was among them.
+    /// Decodes what has arrived (at most [`RX_BUDGET`] bytes), applies every complete
+    /// command and queues its answer, up to and including the first `Trajectory` batch (the
+    /// bytes after it wait for the next tick, [`RxCarry`]); returns whether a batch was
+    /// among them.
     pub(crate) fn receive<L: Link>(&mut self, link: &mut L) -> bool {
-        let mut buf = [0u8; 256];
         let mut budget = RX_BUDGET;
-        let mut batch = false;
         while budget > 0 {
-            let want = budget.min(buf.len());
-            let n = link.read(buf.get_mut(..want).unwrap_or(&mut []));
-            if n == 0 {
+            if self.comms.carry.len() == 0 && self.comms.carry.fill(link, budget) == 0 {
                 break;
             }
-            budget = budget.saturating_sub(n);
-            for &b in buf.get(..n).unwrap_or(&[]) {
-                let Some(frame) = self.comms.decoder.push_msg::<HostMsg>(b) else {
-                    continue;
-                };
-                // Frames apply in order and a staged load's answer comes first.
-                self.finish_calibration_load();
-                match self.comms.receiver.on_frame(frame) {
-                    Received::Apply { seq, msg } => {
-                        batch |= matches!(msg, HostMsg::Trajectory { .. });
-                        let outcome = self.apply(seq, &msg);
-                        if outcome == Ok(true) {
-                            continue;
-                        }
-                        let outcome = outcome.map(|_| ());
-                        let answer = self.comms.complete(seq, outcome);
-                        self.answer(&msg, outcome.is_ok(), &answer);
-                    }
-                    Received::Reply(answer) => self.send(&answer),
-                    Received::Ignore => {}
+            let n = self.comms.carry.len().min(budget);
+            budget -= n;
+            for k in 0..n {
+                let b = self.comms.carry.byte(k);
+                if self.decode(b) {
+                    self.comms.carry.consume(k + 1);
+                    return true;
                 }
             }
+            self.comms.carry.consume(n);
         }
-        batch
+        false
+    }
+
+    /// Feeds one byte to the decoder and applies the command it completes; whether that was
+    /// a `Trajectory` batch.
+    fn decode(&mut self, b: u8) -> bool {
+        let Some(frame) = self.comms.decoder.push_msg::<HostMsg>(b) else {
+            return false;
+        };
+        // Frames apply in order and a staged load's answer comes first.
+        self.finish_calibration_load();
+        match self.comms.receiver.on_frame(frame) {
+            Received::Apply { seq, msg } => {
+                let batch = matches!(msg, HostMsg::Trajectory { .. });
+                let outcome = self.apply(seq, &msg);
+                if outcome != Ok(true) {
+                    let outcome = outcome.map(|_| ());
+                    let answer = self.comms.complete(seq, outcome);
+                    self.answer(&msg, outcome.is_ok(), &answer);
+                }
+                batch
+            }
+            Received::Reply(answer) => {
+                self.send(&answer);
+                false
+            }
+            Received::Ignore => false,
+        }
     }
 
     /// Sends the answer to `msg`; a `Hello` accepted is answered with the handshake, a
