@@ -56,6 +56,21 @@ fn zeroslack(args: &[&str]) -> Command {
     c
 }
 
+/// `zeroslack stream TRAJ` to the board at `addr` with its tracker, logging to `out`.
+fn stream(traj: &Path, addr: &str, tracker: &str, out: &Path) -> Command {
+    zeroslack(&[
+        "stream",
+        traj.to_str().unwrap(),
+        "--connect",
+        addr,
+        "--tracker",
+        tracker,
+        "--no-progress",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
 fn finish(mut child: Child, timeout: Duration) -> String {
     let start = Instant::now();
     while start.elapsed() < timeout {
@@ -116,19 +131,7 @@ fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
             _ => Fault::Stall,
         };
         let out = dir.join(format!("cycle-{cycle}.mcap"));
-        let child = zeroslack(&[
-            "stream",
-            traj.to_str().unwrap(),
-            "--connect",
-            &addr,
-            "--tracker",
-            &tracker,
-            "--no-progress",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .spawn()
-        .unwrap();
+        let child = stream(&traj, &addr, &tracker, &out).spawn().unwrap();
         let tracking = wait_until(&h, Duration::from_secs(30), |s| {
             s.state == BoardState::Tracking && s.host_connected
         });
@@ -227,19 +230,7 @@ fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
     // And a host runs to the end afterwards, leaving the board ready for the next.
     let short = trajectory(&dir, 2.0);
     let out = dir.join("last.mcap");
-    let ok = zeroslack(&[
-        "stream",
-        short.to_str().unwrap(),
-        "--connect",
-        &addr,
-        "--tracker",
-        &tracker,
-        "--no-progress",
-        "--out",
-        out.to_str().unwrap(),
-    ])
-    .output()
-    .unwrap();
+    let ok = stream(&short, &addr, &tracker, &out).output().unwrap();
     assert!(
         ok.status.success(),
         "{}{}",
@@ -472,19 +463,7 @@ fn a_stream_the_board_stopped_following_is_reported_by_its_hold() {
     let addr = proxy.addr().to_string();
     let tracker = h.tracker_addr().unwrap().to_string();
     let out = dir.join("ramp.mcap");
-    let child = zeroslack(&[
-        "stream",
-        ramp.to_str().unwrap(),
-        "--connect",
-        &addr,
-        "--tracker",
-        &tracker,
-        "--no-progress",
-        "--out",
-        out.to_str().unwrap(),
-    ])
-    .spawn()
-    .unwrap();
+    let child = stream(&ramp, &addr, &tracker, &out).spawn().unwrap();
     wait_until(&h, Duration::from_secs(30), |s| {
         s.state == BoardState::Tracking
     })
@@ -513,19 +492,9 @@ fn a_stream_the_board_stopped_following_is_reported_by_its_hold() {
     );
     assert_eq!(h.snapshot().state, BoardState::Holding);
     let short = trajectory(&dir, 2.0);
-    let o = zeroslack(&[
-        "stream",
-        short.to_str().unwrap(),
-        "--connect",
-        &addr,
-        "--tracker",
-        &tracker,
-        "--no-progress",
-        "--out",
-        dir.join("next.mcap").to_str().unwrap(),
-    ])
-    .output()
-    .unwrap();
+    let o = stream(&short, &addr, &tracker, &dir.join("next.mcap"))
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     end_state_is_ready(&h);
     std::fs::remove_dir_all(&dir).unwrap();
