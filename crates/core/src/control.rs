@@ -2,7 +2,8 @@
 //! the host calls the very same function to predict, plan and analyse.
 //!
 //! ```text
-//! desired [ap, rl] (rad) -> compensate (per axis) -> q = angles / l0 (1/m)
+//! desired [ap, rl] (rad) -> minus the droop (fitted only) -> compensate (per axis)
+//!   -> q = angles / l0 (1/m)
 //!   -> tau = argmin 0.5 tau^T W tau, D tau = K q, tmin <= tau <= tmax (N)
 //!   -> y = G tau (m, eq 2) -> motor = spool_ratio * y (m)
 //! ```
@@ -12,6 +13,7 @@
 
 use crate::alloc::{AllocError, Allocator, Bound};
 use crate::compensate::{AnyCompensator, Compensator, CompensatorConfig, CompensatorError};
+use crate::droop::Droop;
 use crate::model::Model;
 use crate::num::all_finite;
 use crate::params::{CatheterParams, ParamError};
@@ -113,6 +115,9 @@ pub struct ControlStep<const N: usize, C: Compensator + Clone = AnyCompensator> 
     model: Model<N>,
     allocator: Allocator<N>,
     compensators: [C; 2],
+    /// The droop removed from the desired angles before compensation, `[ap, rl]`: the
+    /// calibrated one with the fitted compensator, none otherwise.
+    droop: [Droop; 2],
     /// The angles last commanded (rad), `[ap, rl]`: where a fresh compensator finds the plant.
     commanded: [f64; 2],
     last_active: [Bound; N],
@@ -123,7 +128,9 @@ impl<const N: usize> ControlStep<N, AnyCompensator> {
     /// (the calibrated ones from each axis's `params.hysteresis`).
     pub fn new(params: CatheterParams<N>, config: &CompensatorConfig) -> Result<Self, ConfigError> {
         let c = Self::compensators(&params, config)?;
-        Ok(Self::with_compensators(params, c)?)
+        let mut step = Self::with_compensators(params, c)?;
+        step.droop = Self::droop(&params, config);
+        Ok(step)
     }
 
     /// [`Self::new`] from a model and an allocator already built, each for the model's
@@ -134,10 +141,12 @@ impl<const N: usize> ControlStep<N, AnyCompensator> {
         config: &CompensatorConfig,
     ) -> Result<Self, CompensatorError> {
         let compensators = Self::compensators(model.params(), config)?;
+        let droop = Self::droop(model.params(), config);
         Ok(Self {
             model,
             allocator,
             compensators,
+            droop,
             commanded: [0.0; 2],
             last_active: [Bound::Lower; N],
         })
@@ -153,8 +162,18 @@ impl<const N: usize> ControlStep<N, AnyCompensator> {
             c.start_at(x);
         }
         self.compensators = compensators;
+        self.droop = Self::droop(self.model.params(), config);
         self.last_active = [Bound::Lower; N];
         Ok(())
+    }
+
+    /// The droop `config` removes: each axis's calibrated droop with the fitted compensator,
+    /// none otherwise (the droop belongs to the fitted model).
+    fn droop(params: &CatheterParams<N>, config: &CompensatorConfig) -> [Droop; 2] {
+        match config {
+            CompensatorConfig::Fitted => params.hysteresis.map(|h| h.droop.unwrap_or(Droop::NONE)),
+            _ => [Droop::NONE; 2],
+        }
     }
 
     /// The compensators `config` describes for `params`' hysteresis, `[ap, rl]`.
@@ -182,6 +201,7 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
             model,
             allocator,
             compensators,
+            droop: [Droop::NONE; 2],
             commanded: [0.0; 2],
             last_active: [Bound::Lower; N],
         })
@@ -237,9 +257,10 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
         }
         let mut comp = self.compensators.clone();
         let [c_ap, c_rl] = &mut comp;
+        let [d_ap, d_rl] = &self.droop;
         let commanded = [
-            c_ap.compensate(desired[0], dt),
-            c_rl.compensate(desired[1], dt),
+            c_ap.compensate(desired[0] - d_ap.at(desired), dt),
+            c_rl.compensate(desired[1] - d_rl.at(desired), dt),
         ];
         let setpoint = self.plan(desired, commanded)?;
         self.compensators = comp;
@@ -400,5 +421,61 @@ mod tests {
         s.reconfigure(&CompensatorConfig::Fitted).unwrap();
         let sp = s.step([0.08, 0.0], 1e-3).unwrap();
         assert!(sp.commanded[0].abs() < 1e-12, "{:?}", sp.commanded);
+    }
+
+    #[test]
+    fn the_fitted_compensator_removes_the_calibrated_droop_and_no_other_does() {
+        use crate::hysteresis::{AxisHysteresis, EnvelopePlay};
+        // A play-free unit-gain model, so the fitted inverse passes its input through.
+        let identity = EnvelopePlay {
+            offset_rad: 0.0,
+            gain: 1.0,
+            half_width_rad: 0.0,
+            width_per_rad: 0.0,
+            rate_lag_s: 0.0,
+        };
+        let axis = |droop| AxisHysteresis {
+            envelope: Some(identity),
+            droop: Some(droop),
+            ..AxisHysteresis::default()
+        };
+        let p = CatheterParams::<4> {
+            hysteresis: [
+                axis(Droop {
+                    per_rad_ap: 0.02,
+                    per_rad_rl: 0.04,
+                }),
+                axis(Droop {
+                    per_rad_ap: -0.01,
+                    per_rad_rl: 0.0,
+                }),
+            ],
+            ..CatheterParams::default()
+        };
+        let x = [0.3, -0.5];
+        let mut fitted = ControlStep::<4>::new(p, &CompensatorConfig::Fitted).unwrap();
+        let sp = fitted.step(x, 1e-3).unwrap();
+        let want = [x[0] - (0.02 * 0.09 + 0.04 * 0.25), x[1] - (-0.01 * 0.09)];
+        assert!(
+            (sp.commanded[0] - want[0]).abs() < 1e-12,
+            "{:?}",
+            sp.commanded
+        );
+        assert!(
+            (sp.commanded[1] - want[1]).abs() < 1e-12,
+            "{:?}",
+            sp.commanded
+        );
+        // The droop belongs to the fitted model: the other compensators leave it.
+        let mut none = ControlStep::<4>::new(p, &CompensatorConfig::None).unwrap();
+        assert_eq!(none.step(x, 1e-3).unwrap().commanded, x);
+        // Reconfigured to fitted, the droop comes with the model.
+        none.reconfigure(&CompensatorConfig::Fitted).unwrap();
+        let sp = none.step(x, 1e-3).unwrap();
+        assert!(
+            (sp.commanded[0] - want[0]).abs() < 1e-12,
+            "{:?}",
+            sp.commanded
+        );
     }
 }

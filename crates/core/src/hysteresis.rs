@@ -61,6 +61,8 @@
 use postcard_schema::Schema;
 use serde::{Deserialize, Serialize};
 
+use crate::droop::Droop;
+
 /// Most play operators of a model.
 pub const MAX_PLAYS: usize = 6;
 
@@ -101,7 +103,8 @@ pub struct Backlash {
     pub falling_rad: f64,
 }
 
-/// What a calibration measured of one axis's hysteresis; `None` where it measured nothing.
+/// What a calibration measured of one axis's hysteresis and droop; `None` where it measured
+/// nothing.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, Schema)]
 pub struct AxisHysteresis {
     /// Backlash per direction (the paper's directional compensator takes its shifts from it).
@@ -111,6 +114,8 @@ pub struct AxisHysteresis {
     /// The fitted envelope play, where calibration selected it over the PI model (the fitted
     /// compensator is then its inverse).
     pub envelope: Option<EnvelopePlay>,
+    /// The droop even in the bend ([`crate::droop`]), which the fitted compensator removes.
+    pub droop: Option<Droop>,
 }
 
 /// One generalised play of half-width `r + k |x|` (module docs, "The envelope play").
@@ -470,6 +475,9 @@ impl AxisHysteresis {
         }
         if let Some(e) = &self.envelope {
             e.validate()?;
+        }
+        if let Some(d) = &self.droop {
+            d.validate()?;
         }
         Ok(())
     }

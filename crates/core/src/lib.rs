@@ -9,6 +9,7 @@
 //! - [`geometry`]: constant-curvature tip pose, bending angle <-> curvature;
 //! - [`alloc`]: the minimum-energy tension allocation with `tmin <= tau <= tmax`;
 //! - [`hysteresis`]: the Prandtl-Ishlinskii hysteresis model, its exact inverse, the backlash;
+//! - [`droop`]: the even, pose-dependent sag of an axis under the section's weight;
 //! - [`compensate`]: hysteresis compensation behind the [`compensate::Compensator`] trait;
 //! - [`trajectory`]: eased sinusoids and minimum-jerk segments of bending angle;
 //! - [`control`]: the control step that turns a target into motor setpoints;
@@ -34,6 +35,7 @@
 pub mod alloc;
 pub mod compensate;
 pub mod control;
+pub mod droop;
 pub mod geometry;
 pub mod hysteresis;
 pub mod model;

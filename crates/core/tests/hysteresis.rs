@@ -162,6 +162,7 @@ fn the_control_step_builds_each_axis_from_its_own_calibration() {
         }),
         model: Some(m),
         envelope: None,
+        droop: None,
     };
     // Only AP is calibrated: the calibrated compensators name what RL lacks.
     let e = zeroslack_core::ControlStep::new(p, &CompensatorConfig::Fitted).unwrap_err();
@@ -191,6 +192,10 @@ fn a_four_tendon_calibration_with_full_models_fits_in_one_frame() {
         }),
         model: Some(m),
         envelope: None,
+        droop: Some(zeroslack_core::droop::Droop {
+            per_rad_ap: 0.01,
+            per_rad_rl: 0.02,
+        }),
     };
     p.hysteresis = [h, h];
     let msg = zeroslack_core::protocol::HostMsg::load_calibration(&p).unwrap();

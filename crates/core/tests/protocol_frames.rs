@@ -15,6 +15,7 @@ use heapless::Vec as HVec;
 use proptest::prelude::*;
 use zeroslack_core::CatheterParams;
 use zeroslack_core::compensate::CompensatorConfig;
+use zeroslack_core::droop::Droop;
 use zeroslack_core::hysteresis::{AxisHysteresis, Backlash, PiModel};
 use zeroslack_core::protocol::frame::{MAX_ENCODED, MAX_RAW_FRAME};
 use zeroslack_core::protocol::*;
@@ -51,7 +52,7 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
         (
             0,
             HostMsg::hello(SESSION),
-            "010101150491fee191f2bacdfdf201f8acd191010b611a2a00",
+            "0101011505e789e7eaf4c38bfadb01f8acd19101ac76cac500",
         ),
         (1, HostMsg::Engage, "02010601b383848900"),
         (
@@ -119,7 +120,7 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
         (
             8,
             HostMsg::load_calibration(&calibration_with_hysteresis()).unwrap(),
-            "02083c08b81e85eb51b8ae3f2d431cebe2362a3f2d431cebe2362a3f04613255302aa9533f406798d9e6aff53b613255302aa953bf704d3223ed4310bc04010101010101011a613255302aa9533f406798d9e6af053c613255302aa953bf04010101010103f03f010101010103f03f010101010103f03f010101010104f03f0401010101049cb84001010101049cb84001010101049cb84001010101049cb840010101010103e03f0101010101033e4001010101010b08407b14ae47e17ab43f01010101013d24408744e74a18570640019a9999999999b93f9a9999999999a93f017b14ae47e17a843f333333333333d33f9a9999999999a93f9a9999999999b93f01010101010101010101010101010101010101010101010101010101010101119a9999999999d93f333333333333d33f010101010101010101010101010101010101010101010101010101010101010a027b14ae47e17a943f0101010a96f7afc5020eec40bd00",
+            "02083c08b81e85eb51b8ae3f2d431cebe2362a3f2d431cebe2362a3f04613255302aa9533f406798d9e6aff53b613255302aa953bf704d3223ed4310bc04010101010101011a613255302aa9533f406798d9e6af053c613255302aa953bf04010101010103f03f010101010103f03f010101010103f03f010101010104f03f0401010101049cb84001010101049cb84001010101049cb84001010101049cb840010101010103e03f0101010101033e4001010101010b08407b14ae47e17ab43f01010101013d24408744e74a18570640019a9999999999b93f9a9999999999a93f017b14ae47e17a843f333333333333d33f9a9999999999a93f9a9999999999b93f01010101010101010101010101010101010101010101010101010101010101119a9999999999d93f333333333333d33f010101010101010101010101010101010101010101010101010101010101010a027b14ae47e17a943f02010101010101010109b81e85eb51b89e3f0101010abcc6d29d0fe9751b2d00",
         ),
         (9, HostMsg::Release, "0209060b153b426700"),
     ]
@@ -142,6 +143,10 @@ fn calibration_with_hysteresis() -> CatheterParams<4> {
         }),
         model: Some(m),
         envelope: None,
+        droop: Some(Droop {
+            per_rad_ap: 0.0,
+            per_rad_rl: 0.03,
+        }),
     };
     p
 }
@@ -157,7 +162,7 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
                 tendons: 4,
                 tick_hz: 1000,
             },
-            "010101180491fee191f2bacdfdf201f8acd1910104e807ded15a7d00",
+            "0101011805e789e7eaf4c38bfadb01f8acd1910104e80796cc3d2200",
         ),
         (1, BoardMsg::Ack { seq: 1 }, "0201070101aeb9e4f700"),
         (
@@ -233,8 +238,8 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
 fn schema_hash_and_version_are_pinned() {
     // Changing any message changes the hash. When this fails on purpose: bump
     // PROTOCOL_VERSION, pin the new hash here and regenerate the golden frames.
-    assert_eq!(SCHEMA_HASH, 0xf2fb_35d7_2238_7f11);
-    assert_eq!(PROTOCOL_VERSION, 4);
+    assert_eq!(SCHEMA_HASH, 0xdbf4_2e1f_4d59_c4e7);
+    assert_eq!(PROTOCOL_VERSION, 5);
     assert_eq!(MAX_FRAME, 507);
 }
 

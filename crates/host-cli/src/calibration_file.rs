@@ -36,6 +36,10 @@
 //! width_per_deg = 0.15       # k (per degree of command: dimensionless)
 //! rate_lag_s = 0.003
 //!
+//! [ap.droop]                 # optional: the offset even in the bend (zeroslack_core::droop)
+//! per_deg_ap = 0.0           # deg of offset per squared degree of AP bend (1/deg)
+//! per_deg_rl = 0.0006        # ... of RL bend
+//!
 //! [identified]               # optional, informational: each identified parameter
 //! l0_m = { value = 0.062, ci95_low = 0.0619, ci95_high = 0.0621 }
 //!
@@ -47,6 +51,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
+use zeroslack_core::droop::{Droop, MAX_DROOP_PER_RAD};
 use zeroslack_core::hysteresis::{AxisHysteresis, Backlash, EnvelopePlay, MAX_PLAYS, PiModel};
 use zeroslack_core::params::CatheterParams;
 
@@ -134,6 +139,19 @@ pub struct AxisTable {
     /// The envelope play, where calibration selected it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub envelope: Option<EnvelopeTable>,
+    /// The droop even in the bend, where calibration measured it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub droop: Option<DroopTable>,
+}
+
+/// An axis's droop in the file: offset (deg) per squared degree of bend (1/deg).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DroopTable {
+    /// Per squared degree of AP bend (1/deg).
+    pub per_deg_ap: f64,
+    /// Per squared degree of RL bend (1/deg).
+    pub per_deg_rl: f64,
 }
 
 /// An envelope play in the file (angles in degrees).
@@ -226,6 +244,7 @@ impl AxisTable {
                 width_per_rad: e.width_per_deg,
                 rate_lag_s: e.rate_lag_s,
             }),
+            droop: self.droop.map(|d| d.droop(axis)).transpose()?,
         };
         h.validate().map_err(|e| format!("[{axis}]: {e}"))?;
         Ok(h)
@@ -286,6 +305,33 @@ impl AxisTable {
                 width_per_deg: e.width_per_rad,
                 rate_lag_s: e.rate_lag_s,
             }),
+            droop: h.droop.map(|d| DroopTable {
+                per_deg_ap: d.per_rad_ap.to_radians(),
+                per_deg_rl: d.per_rad_rl.to_radians(),
+            }),
+        })
+    }
+}
+
+impl DroopTable {
+    /// The droop, each coefficient checked against [`MAX_DROOP_PER_RAD`]; the error names the
+    /// key.
+    fn droop(&self, axis: &str) -> Result<Droop, String> {
+        // Offset deg per deg^2 is (180 / pi) times offset rad per rad^2.
+        let limit = MAX_DROOP_PER_RAD.to_radians();
+        for (key, v) in [
+            ("per_deg_ap", self.per_deg_ap),
+            ("per_deg_rl", self.per_deg_rl),
+        ] {
+            if !(v.is_finite() && v.abs() <= limit) {
+                return Err(format!(
+                    "key `{axis}.droop.{key}` = {v}: must be finite and within +-{limit:.4} per degree"
+                ));
+            }
+        }
+        Ok(Droop {
+            per_rad_ap: self.per_deg_ap.to_degrees(),
+            per_rad_rl: self.per_deg_rl.to_degrees(),
         })
     }
 }
@@ -505,6 +551,10 @@ mod tests {
             }),
             model: Some(m),
             envelope: None,
+            droop: Some(Droop {
+                per_rad_ap: 0.0125,
+                per_rad_rl: -0.03,
+            }),
         };
         let mut report = FitReport::default();
         report.identified.insert(
@@ -528,6 +578,12 @@ mod tests {
         let (a, b) = (q.hysteresis[1].model.unwrap(), m);
         assert!((a.thresholds_rad[1] - b.thresholds_rad[1]).abs() < 1e-15);
         assert_eq!(a.weights, b.weights);
+        let (a, b) = (
+            q.hysteresis[1].droop.unwrap(),
+            p.hysteresis[1].droop.unwrap(),
+        );
+        assert!((a.per_rad_ap - b.per_rad_ap).abs() < 1e-15, "{a:?}");
+        assert!((a.per_rad_rl - b.per_rad_rl).abs() < 1e-15, "{a:?}");
         assert!((q.max_bending_angle - p.max_bending_angle).abs() < 1e-12);
     }
 
@@ -553,6 +609,35 @@ mod tests {
         assert_ne!(short, good);
         let e = parse_text(&short).unwrap_err();
         assert!(e.contains("`lt_m`") && e.contains("3 entries"), "{e}");
+    }
+
+    #[test]
+    fn a_bad_droop_table_is_named_by_its_key() {
+        let mut p = CatheterParams::<4>::default();
+        p.hysteresis[1] = AxisHysteresis {
+            backlash: Some(Backlash {
+                rising_rad: 0.07,
+                falling_rad: 0.06,
+            }),
+            model: Some(PiModel::identity()),
+            ..AxisHysteresis::default()
+        };
+        let text = to_toml(&p, &FitReport::default(), "").unwrap();
+        let good = format!("{text}\n[rl.droop]\nper_deg_ap = 0.0002\nper_deg_rl = 0.0\n");
+        let p = parse_text(&good).unwrap();
+        let d = p.hysteresis[1].droop.unwrap();
+        assert!(
+            (d.per_rad_ap - 0.0002_f64.to_degrees()).abs() < 1e-15,
+            "{d:?}"
+        );
+        let e = parse_text(&good.replace("per_deg_rl = 0.0\n", "")).unwrap_err();
+        assert!(e.contains("per_deg_rl"), "{e}");
+        let e = parse_text(&format!("{good}per_deg_z = 0.0\n")).unwrap_err();
+        assert!(e.contains("per_deg_z"), "{e}");
+        let e = parse_text(&good.replace("per_deg_ap = 0.0002", "per_deg_ap = 0.5")).unwrap_err();
+        assert!(e.contains("`rl.droop.per_deg_ap`"), "{e}");
+        let e = parse_text(&good.replace("per_deg_ap = 0.0002", "per_deg_ap = nan")).unwrap_err();
+        assert!(e.contains("`rl.droop.per_deg_ap`"), "{e}");
     }
 
     #[test]

@@ -365,6 +365,46 @@ fn a_rotated_tendon_layout_is_identified() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The droop is the section's weight: calibration finds it on the axis gravity bends, it
+/// mostly vanishes without gravity (what stays is the section's own even kinematics, 20 % of
+/// the weight's), nearly doubles with twice the load (measured 1.7 times: the sagging
+/// section's reach shortens, so the sag grows less than the load), and moves to the RL axis
+/// when the bench is turned a quarter.
+#[test]
+fn the_identified_droop_is_the_sections_weight() {
+    let droop = |name: &str, gravity: [f64; 3]| {
+        let dir = tmp_dir(&format!("calibrate-droop-{name}"));
+        let mut plant = PlantConfig::default();
+        plant.catheter.gravity_m_per_s2 = gravity;
+        let (_, r) = calibrate_plant(&dir, &plant, &["--iterations", "1"]);
+        let _ = std::fs::remove_dir_all(&dir);
+        let it = r.outcome.iterations.last().unwrap();
+        // Per degree, the idle axis's offset per squared degree: [RL per AP^2, AP per RL^2].
+        let per_deg = [it.droop[0].0.to_radians(), it.droop[1].0.to_radians()];
+        eprintln!(
+            "gravity {gravity:?}: droop rl per ap^2 {:+.6}, ap per rl^2 {:+.6} /deg",
+            per_deg[0], per_deg[1]
+        );
+        per_deg
+    };
+    let g = PlantConfig::default().catheter.gravity_m_per_s2;
+    let [_, ap] = droop("g", g);
+    let [_, ap0] = droop("none", [0.0; 3]);
+    let [_, ap2] = droop("2g", g.map(|v| 2.0 * v));
+    let [rl_turned, ap_turned] = droop("turned", [g[1], g[0], g[2]]);
+    assert!(ap > 1e-4, "the weight shows on AP: {ap}");
+    assert!(ap0.abs() < 0.3 * ap, "without gravity {ap0} vs {ap}");
+    let ratio = (ap2 - ap0) / (ap - ap0);
+    assert!(
+        (1.5..=2.2).contains(&ratio),
+        "twice the load: {ratio:.2} times the droop"
+    );
+    assert!(
+        rl_turned.abs() > 0.5 * ap && ap_turned.abs() < 0.25 * ap,
+        "turned bench: rl {rl_turned} ap {ap_turned}"
+    );
+}
+
 fn long() -> bool {
     std::env::var("ZEROSLACK_LONG_TESTS").is_ok_and(|v| v == "1")
 }

@@ -5,6 +5,7 @@
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::params::CatheterParams;
 
+use super::nnls::{Normal, inverse_subset};
 use crate::metrics::{AlignedSample, TrackerSample};
 use crate::pose::{direction_from_quaternion, on_axis};
 
@@ -82,6 +83,30 @@ pub fn fit_axis(samples: &[AlignedSample], axis: Axis) -> Option<AxisFit> {
         coupling_se,
         samples: samples.len(),
     })
+}
+
+/// The droop of the idle axis over a run on `axis` ([`zeroslack_core::droop`]): the
+/// least-squares fit `o = a + b m + q m^2` of the other axis's measured angle `o` on this
+/// axis's measured angle `m` (rad), the bend that sets the section's reach. `(q, se(q))` in
+/// 1/rad; `None` with fewer than four samples or when `m` does not vary.
+pub fn droop_fit(samples: &[AlignedSample], axis: Axis) -> Option<(f64, f64)> {
+    let mut n = Normal::new(3);
+    for s in samples {
+        let m = on_axis(s.measured, axis);
+        n.add(&[1.0, m, m * m], on_axis(s.measured, other(axis)));
+    }
+    if n.rows < 4 {
+        return None;
+    }
+    let inv = inverse_subset(&n, &[0, 1, 2])?;
+    let x: Vec<f64> = inv
+        .chunks(3)
+        .map(|row| row.iter().zip(&n.h).map(|(a, b)| a * b).sum())
+        .collect();
+    let var = n.sse(&x) / (n.rows as f64 - 3.0);
+    let q = *x.get(2)?;
+    let se = (var * inv.get(8)?).sqrt();
+    (q.is_finite() && se.is_finite()).then_some((q, se))
 }
 
 /// The layout rotation (rad) that cancels the coupling of the AP and RL fits:

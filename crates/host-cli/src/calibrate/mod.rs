@@ -64,6 +64,7 @@ pub mod pi_fit;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use zeroslack_core::droop::Droop;
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::hysteresis::{AxisHysteresis, EnvelopePlay, PiModel};
 use zeroslack_core::params::CatheterParams;
@@ -72,7 +73,7 @@ use zeroslack_core::trajectory::{Sinusoid, Trajectory, TrajectoryError};
 
 use self::envelope_fit::EnvelopeFit;
 use self::identify::{
-    AxisFit, fit_axis, rotated, rotation_error, section_length, stiffness_for_gain,
+    AxisFit, droop_fit, fit_axis, rotated, rotation_error, section_length, stiffness_for_gain,
 };
 use self::pi_fit::{AxisRun, PiFit, backlash, select_and_fit};
 use crate::board::{Board, BoardError, Transport, open};
@@ -213,6 +214,9 @@ pub struct Iteration {
     /// Envelope plays fitted to the AP and RL runs, where they predict the held-out runs
     /// better than the PI models (the gain and the compensator then come from them).
     pub envelopes: [Option<EnvelopeFit>; 2],
+    /// The idle axis's droop over the AP runs (the RL axis's `q_ap`) and over the RL runs
+    /// (the AP axis's `q_rl`), 1/rad, each with its standard error.
+    pub droop: [(f64, f64); 2],
     /// Mean angle error of all runs (rad), as in Table 1.
     pub angle_mae: f64,
     /// The next `Kb` (N m^2).
@@ -229,7 +233,7 @@ impl Iteration {
     /// The printed line.
     pub fn line(&self) -> String {
         format!(
-            "iter {}: static gain ap {:.4} rl {:.4}, in-phase {:.4} {:.4} (plays {} {}, rate lag {:.3} {:.3} s, held-out RMS {:.2} {:.2} deg; envelope play {} {})  coupling ap->rl {:+.4} rl->ap {:+.4}  Kb [{:.4e}, {:.4e}] N m^2  l0 {:.2} mm  rotation {:+.3} deg  angle MAE {:.2} deg  -> Kb [{:.4e}, {:.4e}] l0 {:.2} mm rotation {:+.3} deg (change {:.2} %)",
+            "iter {}: static gain ap {:.4} rl {:.4}, in-phase {:.4} {:.4} (plays {} {}, rate lag {:.3} {:.3} s, held-out RMS {:.2} {:.2} deg; envelope play {} {})  coupling ap->rl {:+.4} rl->ap {:+.4}  droop rl per ap^2 {:+.5} ap per rl^2 {:+.5} /deg  Kb [{:.4e}, {:.4e}] N m^2  l0 {:.2} mm  rotation {:+.3} deg  angle MAE {:.2} deg  -> Kb [{:.4e}, {:.4e}] l0 {:.2} mm rotation {:+.3} deg (change {:.2} %)",
             self.index,
             self.models[0].model.static_gain(),
             self.models[1].model.static_gain(),
@@ -245,6 +249,8 @@ impl Iteration {
             envelope_text(self.envelopes[1].as_ref()),
             self.ap.coupling,
             self.rl.coupling,
+            self.droop[0].0.to_radians(),
+            self.droop[1].0.to_radians(),
             self.kb[0],
             self.kb[1],
             self.l0 * 1e3,
@@ -495,12 +501,21 @@ pub fn calibrate<T: Transport>(
             let envelope = envelope_fit::fit(&runs, 0.5 * r_max).filter(|e| {
                 bic(e.rms, 5, model.samples) < bic(model.rms, pi_parameters(&model), model.samples)
             });
-            per_axis.push((coupling, model, envelope, runs));
+            let droop = droop_fit(&aligned, axis).ok_or_else(|| {
+                fit_error("the measured angle does not vary over the runs".to_owned())
+            })?;
+            per_axis.push((coupling, model, envelope, runs, droop));
         }
-        type PerAxis = (AxisFit, PiFit, Option<EnvelopeFit>, Vec<AxisRun>);
+        type PerAxis = (
+            AxisFit,
+            PiFit,
+            Option<EnvelopeFit>,
+            Vec<AxisRun>,
+            (f64, f64),
+        );
         let [
-            (ap, ap_model, ap_env, ap_runs),
-            (rl, rl_model, rl_env, rl_runs),
+            (ap, ap_model, ap_env, ap_runs, droop_from_ap),
+            (rl, rl_model, rl_env, rl_runs, droop_from_rl),
         ]: [PerAxis; 2] = per_axis.try_into().map_err(|_| CalibrateError::Fit {
             iteration,
             axis: "ap",
@@ -549,6 +564,7 @@ pub fn calibrate<T: Transport>(
             rl,
             models: [ap_model, rl_model],
             envelopes: [ap_env, rl_env],
+            droop: [droop_from_ap, droop_from_rl],
             angle_mae,
             next_kb,
             next_l0,
@@ -558,8 +574,24 @@ pub fn calibrate<T: Transport>(
         on_iteration(&it);
         iterations.push(it);
         let hysteresis = [
-            measured_hysteresis(&ap_model, ap_env.as_ref(), &ap_runs),
-            measured_hysteresis(&rl_model, rl_env.as_ref(), &rl_runs),
+            measured_hysteresis(
+                &ap_model,
+                ap_env.as_ref(),
+                &ap_runs,
+                Droop {
+                    per_rad_ap: 0.0,
+                    per_rad_rl: droop_from_rl.0,
+                },
+            ),
+            measured_hysteresis(
+                &rl_model,
+                rl_env.as_ref(),
+                &rl_runs,
+                Droop {
+                    per_rad_ap: droop_from_ap.0,
+                    per_rad_rl: 0.0,
+                },
+            ),
         ];
         params = rotated(initial, &params, next_rotation);
         params.kb = next_kb;
@@ -606,11 +638,13 @@ pub fn axis_gain(fit: &PiFit, envelope: Option<&EnvelopeFit>) -> (f64, f64) {
 /// the update removes the gain `g`, so a command `x` of the runs is `x' = g x` of the update,
 /// and a model `y = y0 + w F_r[x] - c v` becomes `y0 + (w / g) F_{g r}[x'] - (c / g) v'`
 /// (the envelope play: gain 1, half-width `g r`, the same growth `k`). The backlash is
-/// measured with that gain.
+/// measured with that gain. The droop is measured against the tip's own angles, so the gain
+/// does not change it.
 fn measured_hysteresis(
     fit: &PiFit,
     envelope: Option<&EnvelopeFit>,
     runs: &[AxisRun],
+    droop: Droop,
 ) -> AxisHysteresis {
     let (g, _) = axis_gain(fit, envelope);
     let offset = envelope.map_or(fit.model.offset_rad, |e| e.model.offset_rad);
@@ -639,6 +673,7 @@ fn measured_hysteresis(
             .then_some(m)
             .filter(|_| envelope.is_none()),
         envelope: envelope.filter(|e| e.validate().is_ok()),
+        droop: Some(droop).filter(|d| d.validate().is_ok()),
     }
 }
 
@@ -716,6 +751,14 @@ pub fn fit_report(initial: CatheterParams<4>, outcome: &Outcome) -> FitReport {
         sym - z * rot_se * g,
         sym + z * rot_se * g,
     );
+    // Per degree of bend, as the file stores the droop.
+    for (key, (q, se)) in [
+        ("rl_droop_per_deg_ap", it.droop[0]),
+        ("ap_droop_per_deg_rl", it.droop[1]),
+    ] {
+        let (q, se) = (q.to_radians(), se.to_radians());
+        est(key, q, q - z * se, q + z * se);
+    }
     for (name, env) in [("ap", &it.envelopes[0]), ("rl", &it.envelopes[1])] {
         if let Some(e) = env {
             r.residuals
