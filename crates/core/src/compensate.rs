@@ -379,8 +379,8 @@ impl AnyCompensator {
             CompensatorConfig::Measured { deadband, ramp_s } => {
                 let b = hysteresis.backlash.ok_or(CompensatorError("backlash"))?;
                 Ok(Self::Directional(DirectionalShift::asymmetric(
-                    b.rising_rad,
-                    b.falling_rad,
+                    f64::from(b.rising_rad),
+                    f64::from(b.falling_rad),
                     deadband,
                     ramp_s,
                 )?))

@@ -457,12 +457,12 @@ mod tests {
         let sp = fitted.step(x, 1e-3).unwrap();
         let want = [x[0] - (0.02 * 0.09 + 0.04 * 0.25), x[1] - (-0.01 * 0.09)];
         assert!(
-            (sp.commanded[0] - want[0]).abs() < 1e-12,
+            (sp.commanded[0] - want[0]).abs() < 1e-8,
             "{:?}",
             sp.commanded
         );
         assert!(
-            (sp.commanded[1] - want[1]).abs() < 1e-12,
+            (sp.commanded[1] - want[1]).abs() < 1e-8,
             "{:?}",
             sp.commanded
         );
@@ -473,7 +473,7 @@ mod tests {
         none.reconfigure(&CompensatorConfig::Fitted).unwrap();
         let sp = none.step(x, 1e-3).unwrap();
         assert!(
-            (sp.commanded[0] - want[0]).abs() < 1e-12,
+            (sp.commanded[0] - want[0]).abs() < 1e-8,
             "{:?}",
             sp.commanded
         );

@@ -29,10 +29,11 @@ pub const MAX_DROOP_RAD: f64 = 0.35;
 /// One axis's droop coefficients (module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, Schema)]
 pub struct Droop {
-    /// `q_ap`: offset per squared AP bend (1/rad).
-    pub per_rad_ap: f64,
+    /// `q_ap`: offset per squared AP bend (1/rad). Single precision (the fit's own error is
+    /// a few per cent), so the largest calibration fits in one frame.
+    pub per_rad_ap: f32,
     /// `q_rl`: offset per squared RL bend (1/rad).
-    pub per_rad_rl: f64,
+    pub per_rad_rl: f32,
 }
 
 impl Droop {
@@ -45,8 +46,8 @@ impl Droop {
     /// Checks that both coefficients are finite and within [`MAX_DROOP_PER_RAD`].
     pub fn validate(&self) -> Result<(), HysteresisError> {
         for (name, v) in [
-            ("droop_per_rad_ap", self.per_rad_ap),
-            ("droop_per_rad_rl", self.per_rad_rl),
+            ("droop_per_rad_ap", f64::from(self.per_rad_ap)),
+            ("droop_per_rad_rl", f64::from(self.per_rad_rl)),
         ] {
             if !v.is_finite() {
                 return Err(HysteresisError::NonFinite(name));
@@ -61,7 +62,8 @@ impl Droop {
     /// The droop (rad) at the bend `[ap, rl]` (rad): `q_ap x_ap^2 + q_rl x_rl^2`, within
     /// `+-MAX_DROOP_RAD`; 0 for a non-finite bend.
     pub fn at(&self, bend: [f64; 2]) -> f64 {
-        let d = self.per_rad_ap * bend[0] * bend[0] + self.per_rad_rl * bend[1] * bend[1];
+        let d = f64::from(self.per_rad_ap) * bend[0] * bend[0]
+            + f64::from(self.per_rad_rl) * bend[1] * bend[1];
         if d.is_finite() {
             d.clamp(-MAX_DROOP_RAD, MAX_DROOP_RAD)
         } else {
@@ -84,22 +86,22 @@ mod tests {
             assert_eq!(d.at([x, 0.0]), d.at([-x, 0.0]));
             assert_eq!(d.at([0.0, x]), d.at([0.0, -x]));
             let sum = d.at([x, 0.0]) + d.at([0.0, x]);
-            assert!((d.at([x, x]) - sum).abs() < 1e-15);
+            assert!((d.at([x, x]) - sum).abs() < 1e-12);
         }
-        assert!((d.at([0.0, 1.0]) + 0.03).abs() < 1e-15);
+        assert!((d.at([0.0, 1.0]) + 0.03).abs() < 1e-8);
         assert_eq!(d.at([0.0, 0.0]), 0.0);
     }
 
     #[test]
     fn the_droop_is_bounded_and_non_finite_input_gives_none() {
         let d = Droop {
-            per_rad_ap: MAX_DROOP_PER_RAD,
+            per_rad_ap: MAX_DROOP_PER_RAD as f32,
             per_rad_rl: 0.0,
         };
         assert_eq!(d.at([3.0, 0.0]), MAX_DROOP_RAD);
         assert_eq!(d.at([f64::NAN, 0.0]), 0.0);
         assert_eq!(d.at([f64::INFINITY, 0.0]), 0.0);
-        for bad in [f64::NAN, 0.6, -0.6] {
+        for bad in [f32::NAN, 0.6, -0.6] {
             let e = Droop {
                 per_rad_ap: 0.0,
                 per_rad_rl: bad,

@@ -97,10 +97,11 @@ pub struct PiModel {
 /// `rising`, while it falls the tip leads by `falling`. The loop's width is their sum.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Schema)]
 pub struct Backlash {
-    /// Lag on the rising branch (rad, >= 0).
-    pub rising_rad: f64,
+    /// Lag on the rising branch (rad, >= 0). Single precision, as measured (a hundredth of a
+    /// degree), so the largest calibration fits in one frame.
+    pub rising_rad: f32,
     /// Lead on the falling branch (rad, >= 0).
-    pub falling_rad: f64,
+    pub falling_rad: f32,
 }
 
 /// What a calibration measured of one axis's hysteresis and droop; `None` where it measured
@@ -439,8 +440,8 @@ impl Backlash {
     /// Checks that both shifts are finite and non-negative.
     pub fn validate(&self) -> Result<(), HysteresisError> {
         for (name, v) in [
-            ("rising_rad", self.rising_rad),
-            ("falling_rad", self.falling_rad),
+            ("rising_rad", f64::from(self.rising_rad)),
+            ("falling_rad", f64::from(self.falling_rad)),
         ] {
             if !v.is_finite() {
                 return Err(HysteresisError::NonFinite(name));
@@ -454,7 +455,7 @@ impl Backlash {
 
     /// The loop's width `rising + falling` (rad).
     pub fn width(&self) -> f64 {
-        self.rising_rad + self.falling_rad
+        f64::from(self.rising_rad) + f64::from(self.falling_rad)
     }
 }
 

@@ -233,8 +233,8 @@ impl AxisTable {
         };
         let h = AxisHysteresis {
             backlash: Some(Backlash {
-                rising_rad: self.backlash_rising_deg.to_radians(),
-                falling_rad: self.backlash_falling_deg.to_radians(),
+                rising_rad: self.backlash_rising_deg.to_radians() as f32,
+                falling_rad: self.backlash_falling_deg.to_radians() as f32,
             }),
             model,
             envelope: self.envelope.map(|e| EnvelopePlay {
@@ -291,8 +291,8 @@ impl AxisTable {
         }
         let m = h.model;
         Some(Self {
-            backlash_rising_deg: b.rising_rad.to_degrees(),
-            backlash_falling_deg: b.falling_rad.to_degrees(),
+            backlash_rising_deg: f64::from(b.rising_rad).to_degrees(),
+            backlash_falling_deg: f64::from(b.falling_rad).to_degrees(),
             pi_offset_deg: m.map(|m| m.offset_rad.to_degrees()),
             pi_linear: m.map(|m| m.linear),
             pi_thresholds_deg: m.map(|m| m.plays().map(|(r, _)| r.to_degrees()).collect()),
@@ -306,8 +306,8 @@ impl AxisTable {
                 rate_lag_s: e.rate_lag_s,
             }),
             droop: h.droop.map(|d| DroopTable {
-                per_deg_ap: d.per_rad_ap.to_radians(),
-                per_deg_rl: d.per_rad_rl.to_radians(),
+                per_deg_ap: f64::from(d.per_rad_ap).to_radians(),
+                per_deg_rl: f64::from(d.per_rad_rl).to_radians(),
             }),
         })
     }
@@ -330,8 +330,8 @@ impl DroopTable {
             }
         }
         Ok(Droop {
-            per_rad_ap: self.per_deg_ap.to_degrees(),
-            per_rad_rl: self.per_deg_rl.to_degrees(),
+            per_rad_ap: self.per_deg_ap.to_degrees() as f32,
+            per_rad_rl: self.per_deg_rl.to_degrees() as f32,
         })
     }
 }
@@ -582,8 +582,7 @@ mod tests {
             q.hysteresis[1].droop.unwrap(),
             p.hysteresis[1].droop.unwrap(),
         );
-        assert!((a.per_rad_ap - b.per_rad_ap).abs() < 1e-15, "{a:?}");
-        assert!((a.per_rad_rl - b.per_rad_rl).abs() < 1e-15, "{a:?}");
+        assert_eq!(a, b);
         assert!((q.max_bending_angle - p.max_bending_angle).abs() < 1e-12);
     }
 
@@ -626,10 +625,7 @@ mod tests {
         let good = format!("{text}\n[rl.droop]\nper_deg_ap = 0.0002\nper_deg_rl = 0.0\n");
         let p = parse_text(&good).unwrap();
         let d = p.hysteresis[1].droop.unwrap();
-        assert!(
-            (d.per_rad_ap - 0.0002_f64.to_degrees()).abs() < 1e-15,
-            "{d:?}"
-        );
+        assert_eq!(d.per_rad_ap, 0.0002_f64.to_degrees() as f32, "{d:?}");
         let e = parse_text(&good.replace("per_deg_rl = 0.0\n", "")).unwrap_err();
         assert!(e.contains("per_deg_rl"), "{e}");
         let e = parse_text(&format!("{good}per_deg_z = 0.0\n")).unwrap_err();

@@ -713,8 +713,8 @@ fn fitted_calibration(dir: &Path) -> std::path::PathBuf {
     m.validate().unwrap();
     // The backlash of the same loop, 2.4 deg each way (the file holds both or neither).
     let b = zeroslack_core::hysteresis::Backlash {
-        rising_rad: 2.4f64.to_radians(),
-        falling_rad: 2.4f64.to_radians(),
+        rising_rad: 2.4f32.to_radians(),
+        falling_rad: 2.4f32.to_radians(),
     };
     for h in p.hysteresis.iter_mut() {
         h.model = Some(m);

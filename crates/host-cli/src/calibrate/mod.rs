@@ -17,6 +17,11 @@
 //! - the layout rotation, from the antisymmetric cross-coupling between the axes (a rotated
 //!   layout couples `+g sin(phi)` from AP into RL and `-g sin(phi)` back);
 //! - the symmetric cross-coupling is reported (the residual slope into the other axis);
+//! - the droop of each axis even in the other's bend ([`zeroslack_core::droop`]: the
+//!   section's weight sags it less as the bend shortens its reach), the `q` of the fit
+//!   `o = a + b m + q m^2` of the idle axis's measured angle `o` on the swept axis's `m`
+//!   ([`identify::droop_fit`]). An axis's droop in its own bend is held at 0: the data show
+//!   no consistent term there (-0.0003 to +0.0002 per degree over the protocol's runs);
 //! - the zero offsets `y0` per axis (the measured angle at zero command), as the offsets of
 //!   the hysteresis models;
 //! - the hysteresis per axis: a Prandtl-Ishlinskii model ([`pi_fit`]), an envelope play
@@ -580,7 +585,7 @@ pub fn calibrate<T: Transport>(
                 &ap_runs,
                 Droop {
                     per_rad_ap: 0.0,
-                    per_rad_rl: droop_from_rl.0,
+                    per_rad_rl: droop_from_rl.0 as f32,
                 },
             ),
             measured_hysteresis(
@@ -588,7 +593,7 @@ pub fn calibrate<T: Transport>(
                 rl_env.as_ref(),
                 &rl_runs,
                 Droop {
-                    per_rad_ap: droop_from_ap.0,
+                    per_rad_ap: droop_from_ap.0 as f32,
                     per_rad_rl: 0.0,
                 },
             ),

@@ -308,8 +308,8 @@ pub fn backlash(runs: &[AxisRun], offset: f64, gain: f64) -> Option<Backlash> {
         v.get(v.len() / 2).copied()
     };
     Some(Backlash {
-        rising_rad: median(&mut up)?.max(0.0),
-        falling_rad: median(&mut down)?.max(0.0),
+        rising_rad: median(&mut up)?.max(0.0) as f32,
+        falling_rad: median(&mut down)?.max(0.0) as f32,
     })
 }
 
