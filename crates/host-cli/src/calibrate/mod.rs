@@ -20,8 +20,10 @@
 //! - the droop of each axis even in the other's bend ([`zeroslack_core::droop`]: the
 //!   section's weight sags it less as the bend shortens its reach), the `q` of the fit
 //!   `o = a + b m + q m^2` of the idle axis's measured angle `o` on the swept axis's `m`
-//!   ([`identify::droop_fit`]). An axis's droop in its own bend is held at 0: the data show
-//!   no consistent term there (-0.0003 to +0.0002 per degree over the protocol's runs);
+//!   ([`identify::droop_fit`]), reported with its interval and applied where it reaches 1
+//!   degree at the calibration's amplitude (`applied_droop`). An axis's droop in its own bend
+//!   is held at 0: the data show no consistent term there (-0.0003 to +0.0002 per degree over
+//!   the protocol's runs);
 //! - the zero offsets `y0` per axis (the measured angle at zero command), as the offsets of
 //!   the hysteresis models;
 //! - the hysteresis per axis: a Prandtl-Ishlinskii model ([`pi_fit`]), an envelope play
@@ -442,6 +444,23 @@ fn run_axis<T: Transport>(
     }))
 }
 
+/// The smallest droop corrected (rad), at the calibration's amplitude: the accuracy the
+/// fitted compensator aims at (1 degree).
+const MIN_DROOP_RAD: f64 = 1.0 * std::f64::consts::PI / 180.0;
+
+/// The droop coefficient `q` (1/rad) the compensator applies: `q` where the droop it removes
+/// at the calibration's `amplitude` (rad), `q A^2`, reaches [`MIN_DROOP_RAD`], else 0. A
+/// smaller one is not worth correcting: removing it drives the idle axis's inverse to its
+/// play's edge and back every half cycle of the other axis (about 13 degrees of command
+/// swing on the default plant), which costs more than the droop.
+fn applied_droop(q: f64, amplitude: f64) -> f32 {
+    if (q * amplitude * amplitude).abs() >= MIN_DROOP_RAD {
+        q as f32
+    } else {
+        0.0
+    }
+}
+
 /// Largest change of `Kb` per iteration: a factor of 2.
 const MAX_KB_STEP: f64 = 2.0;
 
@@ -585,7 +604,7 @@ pub fn calibrate<T: Transport>(
                 &ap_runs,
                 Droop {
                     per_rad_ap: 0.0,
-                    per_rad_rl: droop_from_rl.0 as f32,
+                    per_rad_rl: applied_droop(droop_from_rl.0, plan.amplitude),
                 },
             ),
             measured_hysteresis(
@@ -593,7 +612,7 @@ pub fn calibrate<T: Transport>(
                 rl_env.as_ref(),
                 &rl_runs,
                 Droop {
-                    per_rad_ap: droop_from_ap.0 as f32,
+                    per_rad_ap: applied_droop(droop_from_ap.0, plan.amplitude),
                     per_rad_rl: 0.0,
                 },
             ),
@@ -678,7 +697,7 @@ fn measured_hysteresis(
             .then_some(m)
             .filter(|_| envelope.is_none()),
         envelope: envelope.filter(|e| e.validate().is_ok()),
-        droop: Some(droop).filter(|d| d.validate().is_ok()),
+        droop: Some(droop).filter(|d| *d != Droop::NONE && d.validate().is_ok()),
     }
 }
 
