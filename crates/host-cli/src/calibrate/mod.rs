@@ -21,7 +21,8 @@
 //!   section's weight sags it less as the bend shortens its reach), the `q` of the fit
 //!   `o = a + b m + q m^2` of the idle axis's measured angle `o` on the swept axis's `m`
 //!   ([`identify::droop_fit`]), reported with its interval and applied where it reaches 1
-//!   degree at the calibration's amplitude (`applied_droop`). An axis's droop in its own bend
+//!   degree at the calibration's amplitude, after a layout update of at most 3 degrees
+//!   (`applied_droop`). An axis's droop in its own bend
 //!   is held at 0: the data show no consistent term there (-0.0003 to +0.0002 per degree over
 //!   the protocol's runs);
 //! - the zero offsets `y0` per axis (the measured angle at zero command), as the offsets of
@@ -448,13 +449,23 @@ fn run_axis<T: Transport>(
 /// fitted compensator aims at (1 degree).
 const MIN_DROOP_RAD: f64 = 1.0 * std::f64::consts::PI / 180.0;
 
+/// The largest rotation update (rad) after which the droop the iteration measured is applied:
+/// 3 degrees.
+const MAX_DROOP_ROTATION_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
+
 /// The droop coefficient `q` (1/rad) the compensator applies: `q` where the droop it removes
-/// at the calibration's `amplitude` (rad), `q A^2`, reaches [`MIN_DROOP_RAD`], else 0. A
-/// smaller one is not worth correcting: removing it drives the idle axis's inverse to its
-/// play's edge and back every half cycle of the other axis (about 13 degrees of command
-/// swing on the default plant), which costs more than the droop.
-fn applied_droop(q: f64, amplitude: f64) -> f32 {
-    if (q * amplitude * amplitude).abs() >= MIN_DROOP_RAD {
+/// at the calibration's `amplitude` (rad), `q A^2`, reaches [`MIN_DROOP_RAD`] and the layout
+/// the runs had was within [`MAX_DROOP_ROTATION_RAD`] of the identified one (`dphi`, the
+/// iteration's rotation update), else 0.
+///
+/// A smaller droop is not worth correcting: removing it drives the idle axis's inverse to its
+/// play's edge and back every half cycle of the other axis (about 13 degrees of command swing
+/// on the default plant), which costs more than the droop. Under a layout still rotated, the
+/// other axis couples into the idle one by a slope that differs between bending one way and
+/// the other (the sheath passes a pulled tendon's tension differently from a released one's),
+/// which is even in the bend too, and the rotation update changes it.
+fn applied_droop(q: f64, amplitude: f64, dphi: f64) -> f32 {
+    if (q * amplitude * amplitude).abs() >= MIN_DROOP_RAD && dphi.abs() <= MAX_DROOP_ROTATION_RAD {
         q as f32
     } else {
         0.0
@@ -604,7 +615,7 @@ pub fn calibrate<T: Transport>(
                 &ap_runs,
                 Droop {
                     per_rad_ap: 0.0,
-                    per_rad_rl: applied_droop(droop_from_rl.0, plan.amplitude),
+                    per_rad_rl: applied_droop(droop_from_rl.0, plan.amplitude, dphi),
                 },
             ),
             measured_hysteresis(
@@ -612,7 +623,7 @@ pub fn calibrate<T: Transport>(
                 rl_env.as_ref(),
                 &rl_runs,
                 Droop {
-                    per_rad_ap: applied_droop(droop_from_ap.0, plan.amplitude),
+                    per_rad_ap: applied_droop(droop_from_ap.0, plan.amplitude, dphi),
                     per_rad_rl: 0.0,
                 },
             ),
