@@ -472,6 +472,36 @@ fn applied_droop(q: f64, amplitude: f64, dphi: f64) -> f32 {
     }
 }
 
+/// The droop line of the summary: each idle axis's measured droop and whether the fitted
+/// compensator removes it (see [`applied_droop`]).
+fn droop_summary(outcome: &Outcome) -> String {
+    let Some(it) = outcome.iterations.last() else {
+        return "droop: not measured".to_owned();
+    };
+    let [h_ap, h_rl] = &outcome.params.hysteresis;
+    let applied = |d: Option<Droop>, q: fn(&Droop) -> f32| d.is_some_and(|d| q(&d) != 0.0);
+    let part = |name: &str, (q, _): (f64, f64), on: bool| {
+        format!(
+            "{name} {:+.5} /deg ({})",
+            q.to_radians(),
+            if on { "removed" } else { "not removed" }
+        )
+    };
+    format!(
+        "droop: {}, {} (the fitted compensator removes a droop of at least 1 deg at the amplitude, measured before a layout update of at most 3 deg)",
+        part(
+            "AP per RL^2",
+            it.droop[1],
+            applied(h_ap.droop, |d| d.per_rad_rl)
+        ),
+        part(
+            "RL per AP^2",
+            it.droop[0],
+            applied(h_rl.droop, |d| d.per_rad_ap)
+        ),
+    )
+}
+
 /// Largest change of `Kb` per iteration: a factor of 2.
 const MAX_KB_STEP: f64 = 2.0;
 
@@ -943,7 +973,7 @@ fn run_opened<T: Transport>(
     })?;
     let p = &outcome.params;
     let text = format!(
-        "{}: Kb [{:.4e}, {:.4e}] N m^2, layout rotated {:+.3} deg\ncalibration: {}\nlog: {} ({} bytes)\n",
+        "{}: Kb [{:.4e}, {:.4e}] N m^2, layout rotated {:+.3} deg\n{}\ncalibration: {}\nlog: {} ({} bytes)\n",
         if outcome.converged {
             format!("converged after {n} iteration(s)")
         } else {
@@ -958,9 +988,47 @@ fn run_opened<T: Transport>(
             .iterations
             .last()
             .map_or(0.0, |i| i.next_rotation.to_degrees()),
+        droop_summary(&outcome),
         path.display(),
         summary.path.display(),
         summary.bytes,
     );
     Ok(CalibrateReport { outcome, text })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_droop_is_applied_from_one_degree_at_the_amplitude_after_a_settled_layout() {
+        let amp = 60f64.to_radians();
+        let one_deg_at_60 = 1f64.to_radians() / (amp * amp);
+        let settled = 0.5f64.to_radians();
+        assert_eq!(
+            applied_droop(1.01 * one_deg_at_60, amp, settled),
+            (1.01 * one_deg_at_60) as f32
+        );
+        assert_eq!(
+            applied_droop(-1.01 * one_deg_at_60, amp, settled),
+            (-1.01 * one_deg_at_60) as f32
+        );
+        assert_eq!(applied_droop(0.99 * one_deg_at_60, amp, settled), 0.0);
+        // The same droop at half the amplitude is a quarter as large.
+        assert_eq!(applied_droop(2.0 * one_deg_at_60, 0.5 * amp, settled), 0.0);
+        // Measured under a layout the update then turned by more than 3 degrees.
+        assert_eq!(
+            applied_droop(5.0 * one_deg_at_60, amp, 3.1f64.to_radians()),
+            0.0
+        );
+        assert_eq!(
+            applied_droop(5.0 * one_deg_at_60, amp, -3.1f64.to_radians()),
+            0.0
+        );
+        assert_ne!(
+            applied_droop(5.0 * one_deg_at_60, amp, -2.9f64.to_radians()),
+            0.0
+        );
+        assert_eq!(applied_droop(f64::NAN, amp, settled), 0.0);
+    }
 }
