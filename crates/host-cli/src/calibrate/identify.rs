@@ -136,31 +136,6 @@ pub fn rotated(
     out
 }
 
-/// The model's sensitivity of the commanded tendon displacement to `Kb` at fixed curvature,
-/// `d ln y / d ln Kb = Kb c_t / (l0 r^2 + Kb c_t)`, with `c_t` the mean tendon compliance
-/// `lt / kt` (m/N) and `r^2` the mean squared tendon offset (m^2): the first slope of the
-/// gain's secant. Clamped to `[0.05, 1]`.
-pub fn model_sensitivity(p: &CatheterParams<4>, kb: f64) -> f64 {
-    let ct =
-        p.lt.iter()
-            .zip(p.kt.iter())
-            .map(|(l, k)| l / k)
-            .sum::<f64>()
-            / 4.0;
-    let r2 =
-        p.dx.iter()
-            .zip(p.dy.iter())
-            .map(|(x, y)| x * x + y * y)
-            .sum::<f64>()
-            / 4.0;
-    let s = kb * ct / (p.l0 * r2 + kb * ct);
-    if s.is_finite() {
-        s.clamp(0.05, 1.0)
-    } else {
-        0.5
-    }
-}
-
 /// The bending section's length (m) from tracker samples, with its standard error: under
 /// constant curvature a tip bent by `t` (rad) sits `|p| = l0 * 2 sin(t/2) / t` from the base,
 /// whatever the bending plane, so `l0 = sum |p| f / sum f^2`, `f = 2 sin(t/2) / t`, `t` the
@@ -229,47 +204,53 @@ pub fn stiffness_for_gain(p: &CatheterParams<4>, axis: usize, gain: f64, l0: f64
     (out > 0.0 && out.is_finite()).then_some(out)
 }
 
-/// Largest change of `ln Kb` in one iteration: a factor of 2.
-const MAX_LOG_STEP: f64 = std::f64::consts::LN_2;
-
-/// The secant on `ln g(ln Kb)` for one axis.
+/// The plant's transmission as one iteration measured it: `ln a_c`, the controller's
+/// displacement per curvature (m^2, [`axis_terms`]), and `ln h`, `h = g l0_c / a_c` (1/m),
+/// the plant's bend per commanded displacement times its length. A linear plant has the same
+/// `h` whatever `a_c`; a plant whose friction takes a fixed share of the stroke has `h` grow
+/// with the commanded displacement.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GainSecant {
-    /// Current slope `d ln g / d ln Kb`.
-    pub sensitivity: f64,
-    last: Option<(f64, f64)>,
+pub struct Transmission {
+    /// `ln a_c`.
+    pub ln_a: f64,
+    /// `ln h`.
+    pub ln_h: f64,
 }
 
-impl GainSecant {
-    /// A secant starting from `sensitivity`.
-    pub fn new(sensitivity: f64) -> Self {
-        Self {
-            sensitivity,
-            last: None,
-        }
+/// The bending stiffness (N m^2) of `axis` that gives unit gain, from a run with `p` loaded
+/// that measured the static gain `gain` and the identified length `l0` (m), and the
+/// transmission it measured ([`Transmission`]). With `h` taken as constant, unit gain
+/// needs `a = l0 / h`: [`stiffness_for_gain`]'s step. Given the previous iteration's
+/// transmission, the secant `ln h = ln h_1 + beta (ln a - ln a_1)` through both is used
+/// instead, unit gain at `ln a = (ln l0 - ln h_1 + beta ln a_1) / (1 + beta)`, when `beta`
+/// is within `[0, 2]` and the two displacements differ by more than 0.1 %; then
+/// `Kb = (a - l0 S) / c`. The plain step overshoots where `beta > 0`, so the loop would
+/// oscillate about the stiffness it seeks. `None` when the result is not positive.
+pub fn stiffness_for_gain_secant(
+    p: &CatheterParams<4>,
+    axis: usize,
+    gain: f64,
+    l0: f64,
+    previous: Option<Transmission>,
+) -> Option<(f64, Transmission)> {
+    let (s, c) = axis_terms(p, axis);
+    let kb = p.kb.get(axis).copied()?;
+    let a_c = p.l0 * s + c * kb;
+    let now = Transmission {
+        ln_a: a_c.ln(),
+        ln_h: (gain * p.l0 / a_c).ln(),
+    };
+    if !(now.ln_a.is_finite() && now.ln_h.is_finite()) {
+        return None;
     }
-
-    /// The next `Kb` (N m^2) after measuring `gain` with `kb`: `ln Kb' = ln Kb - ln g / s`,
-    /// `s` the secant slope through the last two measurements when they are far enough
-    /// apart (|d ln Kb| > 0.5 %) and the slope is plausible (0.05 ..= 2), else the previous
-    /// one; the step is at most a factor of 2. `None` when `gain` is not positive.
-    pub fn next(&mut self, kb: f64, gain: f64) -> Option<f64> {
-        if !(gain > 0.0 && kb > 0.0 && gain.is_finite()) {
-            return None;
-        }
-        let (lk, lg) = (kb.ln(), gain.ln());
-        if let Some((pk, pg)) = self.last
-            && (lk - pk).abs() > 5e-3
-        {
-            let s = (lg - pg) / (lk - pk);
-            if (0.05..=2.0).contains(&s) {
-                self.sensitivity = s;
-            }
-        }
-        self.last = Some((lk, lg));
-        let step = (-lg / self.sensitivity).clamp(-MAX_LOG_STEP, MAX_LOG_STEP);
-        Some((lk + step).exp())
-    }
+    let beta = previous
+        .filter(|q| (now.ln_a - q.ln_a).abs() > 1e-3)
+        .map(|q| (now.ln_h - q.ln_h) / (now.ln_a - q.ln_a))
+        .filter(|b| (0.0..=2.0).contains(b))
+        .unwrap_or(0.0);
+    let a = ((l0.ln() - now.ln_h + beta * now.ln_a) / (1.0 + beta)).exp();
+    let out = (a - l0 * s) / c;
+    (out > 0.0 && out.is_finite()).then_some((out, now))
 }
 
 #[cfg(test)]
@@ -316,17 +297,39 @@ mod tests {
     }
 
     #[test]
-    fn secant_converges_on_a_power_law_plant() {
-        // g = (Kb / 3e-4)^0.4: the gain is 1 at Kb = 3e-4.
-        let plant = |kb: f64| (kb / 3e-4f64).powf(0.4);
-        let mut sec = GainSecant::new(0.27);
-        let mut kb = 2e-4;
-        for _ in 0..6 {
-            kb = sec.next(kb, plant(kb)).unwrap();
+    fn the_secant_finds_unit_gain_on_a_plant_whose_transmission_grows_with_the_stroke() {
+        // h = h0 (a / a0)^0.5 at l0 = 62 mm: unit gain where h a = l0, a = (l0 / h0)^(2/3)
+        // a0^(1/3).
+        let (h0, a0, l0) = (2.6e5, 2.2e-7, 0.062f64);
+        let plant_gain = |p: &CatheterParams<4>| {
+            let (s, c) = axis_terms(p, 1);
+            let a = p.l0 * s + c * p.kb[1];
+            h0 * (a / a0).sqrt() * a / p.l0
+        };
+        let want = (l0 / h0).powf(2.0 / 3.0) * a0.powf(1.0 / 3.0);
+        let mut p = CatheterParams::<4>::default();
+        let (s, c) = axis_terms(&p, 1);
+        let mut previous = None;
+        let mut plain = p;
+        for _ in 0..3 {
+            let (kb, t) = stiffness_for_gain_secant(&p, 1, plant_gain(&p), l0, previous).unwrap();
+            previous = Some(t);
+            p.kb[1] = kb;
+            p.l0 = l0;
+            plain.kb[1] = stiffness_for_gain(&plain, 1, plant_gain(&plain), l0).unwrap();
+            plain.l0 = l0;
         }
-        assert!((kb / 3e-4 - 1.0).abs() < 1e-6, "{kb}");
-        assert!((sec.sensitivity - 0.4).abs() < 1e-6);
-        assert!(sec.next(kb, 0.0).is_none());
+        let a = |p: &CatheterParams<4>| l0 * s + c * p.kb[1];
+        // Exact after the second step: the secant is the plant's own line in log-log.
+        assert!((a(&p) / want - 1.0).abs() < 1e-9, "{} vs {want}", a(&p));
+        // The plain step oscillates about it, a factor -0.5 each step.
+        assert!(
+            (a(&plain) / want - 1.0).abs() > 1e-3,
+            "{} vs {want}",
+            a(&plain)
+        );
+        let flat = stiffness_for_gain_secant(&p, 1, 0.0, l0, None);
+        assert!(flat.is_none());
     }
 
     #[test]
@@ -360,7 +363,5 @@ mod tests {
             .collect();
         let (got, se) = section_length(&samples).unwrap();
         assert!((got - l0).abs() < 1e-12 && se < 1e-9, "{got} {se}");
-        let s = model_sensitivity(&CatheterParams::default(), 2e-4);
-        assert!((0.2..0.35).contains(&s), "{s}");
     }
 }

@@ -50,7 +50,13 @@
 //! (the slope once every play has engaged) is the gain of the catheter; the in-phase slope of
 //! a loop (`cov / var`) is smaller by the loop's width and would bias `Kb`. The run measured
 //! `g = a_c l0 / (a_p l0_c)`, so the plant's `a_p` follows and `Kb = (a_p - l0 S) / c` in one
-//! step ([`identify::stiffness_for_gain`]), at most a factor of 2 per iteration.
+//! step ([`identify::stiffness_for_gain`]) for a linear plant. The sheath's friction makes the
+//! plant's transmission `h = g l0_c / a_c` grow with the commanded stroke (`ln h` rises by
+//! about half of `ln a_c` on the default plant), so that step overshoots and the loop
+//! oscillates about the stiffness it seeks (on the default plant without drifts, Kb_y 4.00,
+//! 3.21, 3.67, 3.37e-4). From the second iteration on the step follows the secant through the
+//! last two iterations' `(ln a_c, ln h)` instead ([`identify::stiffness_for_gain_secant`]):
+//! the same plant converges to 3.50e-4 in three. At most a factor of 2 per iteration.
 //!
 //! **Layout.** `dphi = atan2((c_ap - c_rl) / 2, (g_ap + g_rl) / 2)`, the in-phase couplings `c`
 //! over the in-phase gains `g` (`cov / var` both: the loop lowers both slopes alike, so the
@@ -81,7 +87,8 @@ use zeroslack_core::trajectory::{Sinusoid, Trajectory, TrajectoryError};
 
 use self::envelope_fit::EnvelopeFit;
 use self::identify::{
-    AxisFit, droop_fit, fit_axis, rotated, rotation_error, section_length, stiffness_for_gain,
+    AxisFit, Transmission, droop_fit, fit_axis, rotated, rotation_error, section_length,
+    stiffness_for_gain, stiffness_for_gain_secant,
 };
 use self::pi_fit::{AxisRun, PiFit, backlash, select_and_fit};
 use crate::board::{Board, BoardError, Transport, open};
@@ -521,6 +528,7 @@ pub fn calibrate<T: Transport>(
     let mut params = *initial;
     params.hysteresis = [AxisHysteresis::default(); 2];
     let mut rotation = 0.0;
+    let mut transmissions: [Option<Transmission>; 2] = [None; 2];
     let mut iterations = Vec::new();
     let mut converged = false;
     let mut index = 0u32;
@@ -598,7 +606,12 @@ pub fn calibrate<T: Transport>(
             .enumerate()
         {
             let (gain, _) = axis_gain(fit, env.as_ref());
-            let found = stiffness_for_gain(&params, axis, gain, next_l0.0).ok_or_else(|| {
+            let previous = transmissions.get(axis).copied().flatten();
+            let found = stiffness_for_gain_secant(&params, axis, gain, next_l0.0, previous);
+            if let (Some((_, t)), Some(slot)) = (found, transmissions.get_mut(axis)) {
+                *slot = Some(t);
+            }
+            let found = found.map(|(kb, _)| kb).ok_or_else(|| {
                 CalibrateError::Fit {
                     iteration,
                     axis: if axis == 0 { "ap" } else { "rl" },
