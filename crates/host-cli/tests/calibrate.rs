@@ -269,11 +269,17 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
 /// released `a`; it must be within 5 % of it. Frictionless, pulled and mean-`F` figures are
 /// printed beside it.
 #[test]
-#[ignore = "measured on the capstan-sheath plant: identified Kb_x 3.47e-4 [3.42e-4, 3.51e-4] N m^2; in displacement per curvature +5.4 % against the harmonic mean of the pulled and released branches (target 5 %), +3.3 % against the mean transmission factor, +12.3 % against the frictionless plant"]
+#[ignore = "measured on the capstan-sheath plant, the loop converged in 4 iterations: identified Kb 3.43e-4 / 3.66e-4 N m^2; in displacement per curvature +5.2 % / +8.7 % against the harmonic mean of the pulled and released branches (target 5 %), +3.1 % / +6.9 % against the mean transmission factor, +12.0 % / +15.4 % against the frictionless plant"]
 fn the_identified_stiffness_is_what_the_plant_implies() {
     let dir = tmp_dir("calibrate-kb");
-    let r = default_calibration(&dir);
     let plant = PlantConfig::default();
+    // Converged, not stopped at the default plan's two iterations.
+    let (_, r) = calibrate_plant(&dir, &plant, &["--iterations", "8"]);
+    eprintln!(
+        "converged {} after {} iterations",
+        r.outcome.converged,
+        r.outcome.iterations.len()
+    );
     let p = &r.outcome.params;
     let cal = CatheterParams::default();
     let mut offs = Vec::new();
