@@ -22,9 +22,8 @@
 //!   `o = a + b m + q m^2` of the idle axis's measured angle `o` on the swept axis's `m`
 //!   ([`identify::droop_fit`]), reported with its interval and applied where it reaches 1
 //!   degree at the calibration's amplitude, after a layout update of at most 3 degrees
-//!   (`applied_droop`). An axis's droop in its own bend
-//!   is held at 0: the data show no consistent term there (-0.0003 to +0.0002 per degree over
-//!   the protocol's runs);
+//!   (`applied_droop`). An axis's droop in its own bend is held at 0: the data show no
+//!   consistent term there (-0.0003 to +0.0002 per degree over the protocol's runs);
 //! - the zero offsets `y0` per axis (the measured angle at zero command), as the offsets of
 //!   the hysteresis models;
 //! - the hysteresis per axis: a Prandtl-Ishlinskii model ([`pi_fit`]), an envelope play
