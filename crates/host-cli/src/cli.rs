@@ -58,10 +58,12 @@ Examples:
   zeroslack experiment --drive knob        the conventional knob-style drive, its dead zone
   zeroslack experiment --connect 127.0.0.1:7373 --calibration cal.toml")]
     Experiment(ExperimentArgs),
-    /// Identify the controller's bending stiffnesses K and tendon layout D (the paper's
-    /// calibration loop): per iteration one sinusoid per axis without compensation, the
-    /// measured gain and cross-coupling fitted against the desired angle, K and D updated,
-    /// until the parameters converge; then write them as a calibration file.
+    /// Identify the catheter from the EM tracker (the paper's calibration loop, extended): per
+    /// iteration two sinusoids per axis without compensation, from which the bending
+    /// stiffnesses K, the tendon layout's rotation (D), the section's length, the zero
+    /// offsets, each axis's hysteresis model and the droop of the section's weight are
+    /// fitted; K and D are updated until they converge; then all is written as a calibration
+    /// file.
     #[command(after_help = "\
 Examples:
   zeroslack calibrate --write-calibration cal.toml
