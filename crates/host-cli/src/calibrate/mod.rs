@@ -87,7 +87,7 @@ use zeroslack_core::trajectory::{Sinusoid, Trajectory, TrajectoryError};
 use self::envelope_fit::EnvelopeFit;
 use self::identify::{
     AxisFit, Transmission, droop_fit, fit_axis, rotated, rotation_error, section_length,
-    stiffness_for_gain, stiffness_for_gain_secant,
+    stiffness_for_gain_secant,
 };
 use self::pi_fit::{AxisRun, PiFit, backlash, select_and_fit};
 use crate::board::{Board, BoardError, Transport, open};
@@ -231,6 +231,9 @@ pub struct Iteration {
     /// The idle axis's droop over the AP runs (the RL axis's `q_ap`) and over the RL runs
     /// (the AP axis's `q_rl`), 1/rad, each with its standard error.
     pub droop: [(f64, f64); 2],
+    /// The previous iteration's transmission per axis, which the stiffness step's secant
+    /// went through (`None` in the first iteration).
+    pub transmission_before: [Option<Transmission>; 2],
     /// Mean angle error of all runs (rad), as in Table 1.
     pub angle_mae: f64,
     /// The next `Kb` (N m^2).
@@ -599,6 +602,7 @@ pub fn calibrate<T: Transport>(
             reason: "no usable tracker position for the section length".to_owned(),
         })?;
         let mut next_kb = params.kb;
+        let transmission_before = transmissions;
         for (axis, (kb, (fit, env))) in next_kb
             .iter_mut()
             .zip([(&ap_model, &ap_env), (&rl_model, &rl_env)])
@@ -642,6 +646,7 @@ pub fn calibrate<T: Transport>(
             models: [ap_model, rl_model],
             envelopes: [ap_env, rl_env],
             droop: [droop_from_ap, droop_from_rl],
+            transmission_before,
             angle_mae,
             next_kb,
             next_l0,
@@ -759,7 +764,7 @@ fn initial_for_report(p: &CatheterParams<4>) -> CatheterParams<4> {
 }
 
 /// Each identified parameter of the last iteration with its 95 % interval (1.96 standard
-/// errors, propagated through the stiffness's formula), and the fits' residuals.
+/// errors, propagated through the stiffness step's secant), and the fits' residuals.
 pub fn fit_report(initial: CatheterParams<4>, outcome: &Outcome) -> FitReport {
     let mut r = FitReport::default();
     let Some(it) = outcome.iterations.last() else {
@@ -789,7 +794,10 @@ pub fn fit_report(initial: CatheterParams<4>, outcome: &Outcome) -> FitReport {
     .enumerate()
     {
         let (g, gain_se) = axis_gain(fit, env.as_ref());
-        let at = |gain: f64| stiffness_for_gain(&ran, axis, gain, l0).unwrap_or(f64::NAN);
+        let before = it.transmission_before.get(axis).copied().flatten();
+        let at = |gain: f64| {
+            stiffness_for_gain_secant(&ran, axis, gain, l0, before).map_or(f64::NAN, |(kb, _)| kb)
+        };
         let kb = it.next_kb.get(axis).copied().unwrap_or(f64::NAN);
         est(key, kb, at(g + z * gain_se), at(g - z * gain_se));
         let name = if axis == 0 { "ap" } else { "rl" };
