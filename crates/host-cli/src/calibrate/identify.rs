@@ -285,6 +285,44 @@ mod tests {
     }
 
     #[test]
+    fn the_droop_is_the_quadratic_part_of_the_idle_axis() {
+        // Idle RL = 0.3 deg + 2 % coupling + 0.03 / rad of droop, over an AP sweep.
+        let (a, b, q) = (0.3f64.to_radians(), 0.02, 0.03);
+        let samples: Vec<AlignedSample> = (0..400)
+            .map(|k| {
+                let m = (k as f64 * 0.05).sin();
+                AlignedSample {
+                    t_s: k as f64,
+                    desired: [m, 0.0],
+                    measured: [m, a + b * m + q * m * m],
+                    position_error: 0.0,
+                    angle_error: 0.0,
+                }
+            })
+            .collect();
+        let (got, se) = droop_fit(&samples, Axis::Ap).unwrap();
+        assert!((got - q).abs() < 1e-12 && se < 1e-9, "{got} {se}");
+        // An idle axis without droop gives none, whatever its coupling.
+        let flat: Vec<AlignedSample> = samples
+            .iter()
+            .map(|s| AlignedSample {
+                measured: [s.measured[0], a + b * s.measured[0]],
+                ..*s
+            })
+            .collect();
+        assert!(droop_fit(&flat, Axis::Ap).unwrap().0.abs() < 1e-12);
+        assert!(droop_fit(&samples[..3], Axis::Ap).is_none());
+        let still: Vec<AlignedSample> = samples
+            .iter()
+            .map(|s| AlignedSample {
+                measured: [0.1, 0.0],
+                ..*s
+            })
+            .collect();
+        assert!(droop_fit(&still, Axis::Ap).is_none());
+    }
+
+    #[test]
     fn a_rotated_plant_gives_the_rotation_back() {
         // measured = g R(phi) desired: AP run couples +g sin(phi), RL run -g sin(phi).
         let (g, phi) = (0.9f64, 0.07f64);
