@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::hysteresis::HysteresisError;
 
-/// Largest `|q|` accepted (1/rad): ten times a catheter's own weight on the bench.
+/// Largest `|q|` accepted (1/rad): about 14 times the default bench plant's 0.036.
 pub const MAX_DROOP_PER_RAD: f64 = 0.5;
 
 /// Largest droop correction applied (rad), so a bend near the envelope cannot throw the
