@@ -35,11 +35,11 @@ RESULT_TYPES = {
 
 def test_public_names() -> None:
     # Everything of the native module but the helpers of zeroslack.sweep, the types of its
-    # results, the plotting module and sweep. (`_experiment_defaults` is for the tests only.)
+    # results, the plotting and error modules and sweep. (`_experiment_defaults` is for the tests only.)
     helpers = {"sweep_local", "sweep_run", "sweep_runs"}
     assert helpers <= set(native.__all__)
     public = [n for n in native.__all__ if n != "_experiment_defaults" and n not in helpers]
-    assert set(zs.__all__) == set(public) | {"plot", "sweep", "SweepResult"} | RESULT_TYPES
+    assert set(zs.__all__) == set(public) | {"errors", "plot", "sweep", "SweepResult"} | RESULT_TYPES
     for name in RESULT_TYPES:
         assert getattr(zs, name).__module__ == "zeroslack._results"
     for name in public:
@@ -47,6 +47,7 @@ def test_public_names() -> None:
     assert isinstance(zs.plot, types.ModuleType) and zs.plot.__name__ == "zeroslack.plot"
     assert callable(zs.plot.figure2)
     assert set(zs.plot.__all__) == {"RunSamples", "figure2", "run_samples"}
+    assert set(zs.errors.__all__) == {"ErrorParts", "RunParts", "decompose", "decompose_log", "main"}
     assert (zs.MIN_TENDONS, zs.MAX_TENDONS) == (3, 8)
     assert callable(zs.read_mcap) and callable(zs.run_experiment)
 

@@ -14,7 +14,8 @@ into Rust with the GIL released. Masked arrays are refused (``TypeError``).
 
 The paper's validation runs through the host command line's library: ``run_experiment``
 (``zeroslack experiment``), ``read_mcap`` (its MCAP logs as numpy columns) and
-``zeroslack.plot.figure2`` (Fig. 2 with matplotlib, an optional dependency); ``sweep`` runs
+``zeroslack.plot.figure2`` (Fig. 2 with matplotlib, an optional dependency);
+``zeroslack.errors`` splits a run's error into offset, gain, hysteresis and residual; ``sweep`` runs
 the experiment over many plant parameters and options, in threads or on a Dask cluster.
 
 ``SimulatedBoard`` keeps an in-process board between calls for the separable workflow:
@@ -44,7 +45,7 @@ from ._native import (
     tip_pose,
     write_calibration,
 )
-from . import plot
+from . import errors, plot
 from ._results import BoardLink, BoardStatus, CalibrationResult, ErrorRow, ExperimentResult, Reduction, RunResult, TipPose
 from .sweep import SweepResult, sweep
 
@@ -71,6 +72,7 @@ __all__ = [
     "__version__",
     "angles_from_curvature",
     "curvature_from_angles",
+    "errors",
     "plot",
     "read_mcap",
     "run_experiment",

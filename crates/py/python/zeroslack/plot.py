@@ -74,10 +74,17 @@ def _by_time(table: _Columns, *columns: str) -> list[npt.NDArray[np.float64]]:
 
 
 def run_samples(
-    log: Mapping[str, _Columns], axis: str, trial: int, compensated: bool
+    log: Mapping[str, _Columns],
+    axis: str,
+    trial: int,
+    compensated: bool,
+    compensator: str | None = None,
 ) -> RunSamples:
     """The samples of the run of ``axis`` (``"ap"``/``"rl"``), ``trial`` and condition in
-    ``log`` (a dict from ``zeroslack.read_mcap``).
+    ``log`` (a dict from ``zeroslack.read_mcap``); with ``compensator``, the run whose
+    compensator description (the run marker's ``compensator``: ``none``, ``directional ...``,
+    ``fitted ...``) starts with it, as a log with the fitted compensator has two compensated
+    runs per trial.
 
     The run spans its ``start`` marker to its ``end`` marker (the log's last target when it
     has none, as for a killed run). Raises ``ValueError`` naming the run when the log has no
@@ -87,9 +94,11 @@ def run_samples(
     if axis not in ("ap", "rl"):
         raise ValueError(f"axis must be 'ap' or 'rl', got {axis!r}")
     label = f"{axis} trial {trial} ({'comp' if compensated else 'no comp'})"
-    runs = _topic(
-        log, _RUNS, ("phase", "run", "axis", "trial", "compensated", "eval_start_s", "eval_end_s")
-    )
+    columns: tuple[str, ...] = ("phase", "axis", "trial", "compensated")
+    if compensator is not None:
+        columns += ("compensator",)
+        label += f" with compensator {compensator!r}"
+    runs = _topic(log, _RUNS, columns)
     phase = np.asarray(runs["phase"])
     start = (
         (phase == "start")
@@ -97,6 +106,8 @@ def run_samples(
         & (np.asarray(runs["trial"]) == trial)
         & (np.asarray(runs["compensated"]) == compensated)
     )
+    if compensator is not None:
+        start &= np.char.startswith(np.asarray(runs["compensator"], dtype=str), compensator)
     hits = np.flatnonzero(start)
     if hits.size == 0:
         have = sorted(
@@ -107,7 +118,20 @@ def run_samples(
             }
         )
         raise ValueError(f"the log has no run {label}; it has: {', '.join(have) or 'none'}")
-    i = int(hits[0])
+    return _marked_run(log, int(hits[0]))
+
+
+def _marked_run(log: Mapping[str, _Columns], i: int) -> RunSamples:
+    """The samples of the run whose ``start`` marker is row ``i`` of the log's
+    ``/experiment/run`` messages (see ``run_samples``)."""
+    runs = _topic(
+        log, _RUNS, ("phase", "run", "axis", "trial", "compensated", "eval_start_s", "eval_end_s")
+    )
+    phase = np.asarray(runs["phase"])
+    if not (0 <= i < phase.size and phase[i] == "start"):
+        raise ValueError(f"row {i} of {_RUNS} is not a run's start marker")
+    axis, trial, compensated = str(runs["axis"][i]), int(runs["trial"][i]), bool(runs["compensated"][i])
+    label = f"{axis} trial {trial} ({'comp' if compensated else 'no comp'})"
     times = np.asarray(runs["log_time_s"], dtype=np.float64)
     t0 = float(times[i])
     index = np.asarray(runs["run"])
