@@ -51,9 +51,9 @@
 //! `g = a_c l0 / (a_p l0_c)`, so the plant's `a_p` follows and `Kb = (a_p - l0 S) / c` in one
 //! step ([`identify::stiffness_for_gain`]) for a linear plant. The sheath's friction makes the
 //! plant's transmission `h = g l0_c / a_c` grow with the controller's displacement per
-//! curvature (`ln h` rises by about half of `ln a_c` on the default plant), so that step overshoots and the loop
-//! oscillates about the stiffness it seeks (on the default plant without drifts, Kb_y 4.00,
-//! 3.21, 3.67, 3.37e-4). From the second iteration on the step follows the secant through the
+//! curvature (`ln h` rises by about half of `ln a_c` on the default plant), so that step
+//! overshoots and the loop oscillates about the stiffness it seeks (on the default plant
+//! without drifts, Kb_y 4.00, 3.21, 3.67, 3.37e-4). From the second iteration on the step follows the secant through the
 //! last two iterations' `(ln a_c, ln h)` instead ([`identify::stiffness_for_gain_secant`]):
 //! the same plant converges to 3.50e-4 in three. At most a factor of 2 per iteration.
 //!
