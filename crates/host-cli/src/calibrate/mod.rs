@@ -55,7 +55,8 @@
 //! overshoots and the loop oscillates about the stiffness it seeks (on the default plant
 //! without drifts, Kb_y 4.00, 3.21, 3.67, 3.37e-4). From the second iteration on the step
 //! follows the secant through the last two iterations' `(ln a_c, ln h)` instead
-//! ([`identify::stiffness_for_gain_secant`]): the same plant converges to 3.50e-4 in three. At most a factor of 2 per iteration.
+//! ([`identify::stiffness_for_gain_secant`]): the same plant converges to 3.50e-4 in three.
+//! At most a factor of 2 per iteration.
 //!
 //! **Layout.** `dphi = atan2((c_ap - c_rl) / 2, (g_ap + g_rl) / 2)`, the in-phase couplings `c`
 //! over the in-phase gains `g` (`cov / var` both: the loop lowers both slopes alike, so the
