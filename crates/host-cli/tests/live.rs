@@ -20,7 +20,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use common::tmp_dir;
+use common::{board_at, tmp_dir};
 use host_cli::log::Topic;
 use tungstenite::client::IntoClientRequest;
 use tungstenite::http::HeaderValue;
@@ -187,13 +187,23 @@ fn log_messages(path: &Path) -> BTreeMap<(String, u64), Vec<Vec<u8>>> {
     out
 }
 
+/// Speed of the standalone board the viewer watches: its 80 s of board time take 8 s, far
+/// longer than connecting and subscribing (the in-process board runs them in well under a
+/// second, which a loaded machine can take to subscribe).
+const VIEWED_BOARD_SPEED: f64 = 10.0;
+
 #[test]
 fn a_viewer_receives_the_logs_channels_and_messages_while_the_run_goes_on() {
     let dir = tmp_dir("live-viewer");
     let log = dir.join("run.mcap");
+    let board = board_at(VIEWED_BOARD_SPEED);
+    let (addr, tracker) = (
+        board.addr().unwrap().to_string(),
+        board.tracker_addr().unwrap().to_string(),
+    );
     let mut args = RUN.to_vec();
     let out = log.to_str().unwrap();
-    args.extend(["--out", out]);
+    args.extend(["--out", out, "--connect", &addr, "--tracker", &tracker]);
     let served = Served::start(&args);
     let mut ws = connect(served.addr);
 
@@ -248,6 +258,7 @@ fn a_viewer_receives_the_logs_channels_and_messages_while_the_run_goes_on() {
             .is_some_and(|v| v.contains(data));
         assert!(same, "{topic} at {t} ns: not the log's message");
     }
+    board.stop().unwrap();
     let _ = std::fs::remove_dir_all(&dir);
 }
 
