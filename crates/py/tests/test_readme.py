@@ -38,6 +38,10 @@ def test_the_readme_example_runs_as_written(tmp_path: pathlib.Path) -> None:
     # It wrote what it says, where it says, and nothing else (no runs/ folder).
     assert sorted(p.name for p in tmp_path.iterdir()) == ["example.py", "fig2.png", "py.mcap"]
     assert (tmp_path / "fig2.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    # The positions (mm) and the compensated angle error it prints.
+    # The positions (mm), the compensated angle error, then each run's gain error, half-gap
+    # of the loop (the uncompensated tip lags: negative) and residual.
     lines = result.stdout.strip().splitlines()
-    assert float(lines[-1]) > 0.0
+    assert float(lines[-3]) > 0.0
+    none, shifted = (line.split() for line in lines[-2:])
+    assert none[0] == "none" and shifted[0] == "directional"
+    assert float(none[-2]) < 0.0 < float(shifted[-2]) - float(none[-2])
