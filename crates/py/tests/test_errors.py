@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pathlib
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -79,3 +81,13 @@ def test_the_command_line_prints_a_row_per_run_or_names_the_bad_file(
     missing = tmp_path / "missing.mcap"
     assert errors.main([str(missing)]) == 2
     assert str(missing) in capsys.readouterr().err
+    # The module runs as a program, warning-free.
+    run = subprocess.run(
+        [sys.executable, "-W", "error", "-m", "zeroslack.errors", str(experiment.log_path)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 0 and run.stderr == "", run.stderr
+    assert len(run.stdout.splitlines()) == 3

@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ._native import read_mcap
-from .plot import RunSamples, _marked_run
+from .._native import read_mcap
+from ..plot import RunSamples, _marked_run
 
 __all__ = ["ErrorParts", "RunParts", "decompose", "decompose_log", "main"]
 
@@ -155,7 +155,3 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{p.residual_mae_deg:5.2f}  {r.compensator}"
         )
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
