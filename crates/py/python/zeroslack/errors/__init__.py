@@ -8,9 +8,9 @@ in degrees, the error ``e = y - x`` is fitted by least squares as
 
 with ``s`` the sign of the input's rate (+1 rising, -1 falling, 0 at rest). ``gain`` is the
 output's gain error (the output has gain ``1 + gain``); ``direction`` is half the gap between
-the rising and the falling branch at zero input, the hysteresis left uncompensated (negative:
-over-compensated), and ``direction_per_deg`` how that half-gap grows with the bend; what none
-of them explain is the residual. The samples are those of ``zeroslack.plot.run_samples``
+the rising and the falling branch at zero input (negative: the tip lags, the hysteresis left
+uncompensated; positive: over-compensated), and ``direction_per_deg`` how that half-gap grows
+with the bend; what none of them explain is the residual. The samples are those of ``zeroslack.plot.run_samples``
 (the tracker samples in the run's evaluation window, the input interpolated at their times).
 
 From the command line, one row per run of a ``zeroslack experiment`` or ``zeroslack
@@ -32,11 +32,10 @@ import numpy as np
 import numpy.typing as npt
 
 from .._native import read_mcap
-from ..plot import RunSamples, _marked_run
+from ..plot import _MEASURED, _RUNS, _TARGET, RunSamples, _marked_run
 
 __all__ = ["ErrorParts", "RunParts", "decompose", "decompose_log", "main"]
 
-_RUNS = "/experiment/run"
 
 
 @dataclass(frozen=True)
@@ -110,7 +109,7 @@ def decompose_log(
     compensator description starts with it. Raises ``ValueError`` naming what the log
     lacks."""
     if isinstance(log, (str, os.PathLike)):
-        log = read_mcap(log, topics=[_RUNS, "/target", "/tip/measured"])
+        log = read_mcap(log, topics=[_RUNS, _TARGET, _MEASURED])
     runs = log.get(_RUNS)
     if runs is None or "compensator" not in runs:
         raise ValueError(f"the log has no {_RUNS} markers with a compensator")
