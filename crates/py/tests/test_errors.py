@@ -11,7 +11,7 @@ import pytest
 
 import zeroslack.errors as errors
 from conftest import Experiment
-from zeroslack.plot import RunSamples
+from zeroslack.plot import RunSamples, run_samples
 
 
 def closed_form_run(parts: dict[str, float], noise: float = 0.0) -> RunSamples:
@@ -91,3 +91,11 @@ def test_the_command_line_prints_a_row_per_run_or_names_the_bad_file(
     )
     assert run.returncode == 0 and run.stderr == "", run.stderr
     assert len(run.stdout.splitlines()) == 3
+
+
+def test_run_samples_picks_a_run_by_its_compensator(experiment: Experiment) -> None:
+    shifted = run_samples(experiment.log, "ap", 1, True, compensator="directional")
+    rows = errors.decompose_log(experiment.log, "directional")
+    assert errors.decompose(shifted) == rows[0].parts
+    with pytest.raises(ValueError, match=r"no run ap trial 1 \(comp\) with compensator 'fitted'"):
+        run_samples(experiment.log, "ap", 1, True, compensator="fitted")
