@@ -9,12 +9,14 @@
 //! When a calibration measured the backlash, [`CompensatorConfig::Measured`] takes the shifts
 //! from it per axis and direction (`+rising` while the desired angle rises, `-falling` while it
 //! falls) instead of the constant width. [`CompensatorConfig::Fitted`] commands the exact
-//! inverse of the calibration's fitted model ([`crate::hysteresis`]: its envelope play where
-//! calibration selected one, else its Prandtl-Ishlinskii model), so the model maps the
-//! commanded angle back onto the desired one.
+//! inverse of the calibration's fitted model (its generalized play
+//! ([`crate::generalized_play`]) or envelope play ([`crate::hysteresis`]) where calibration
+//! selected one, else its Prandtl-Ishlinskii model), so the model maps the commanded angle back
+//! onto the desired one.
 //!
 //! Every compensator implements [`Compensator`].
 
+use crate::generalized_play::{GeneralizedPlay, GeneralizedState};
 use crate::hysteresis::{
     AxisHysteresis, EnvelopePlay, EnvelopeState, PiModel, PlaySum, RateEstimate,
 };
@@ -340,6 +342,59 @@ impl Compensator for EnvelopeInverse {
     }
 }
 
+/// The exact inverse of a [`GeneralizedPlay`] (see [`crate::generalized_play`]), `v` the
+/// desired angle's rate (rad/s). At most [`crate::generalized_play::MAX_KNOTS`] segments
+/// scanned per call, no allocation. It starts as [`EnvelopeInverse`] does: in the state of the
+/// band that the last command can hold nearest the desired angle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GeneralizedInverse {
+    model: GeneralizedPlay,
+    state: GeneralizedState,
+    rate: RateEstimate,
+    started: bool,
+    /// The command the plant had when the compensator started (rad).
+    start_command: f64,
+}
+
+impl GeneralizedInverse {
+    /// The inverse of `model`, at rest; refused (`model`) when the model is invalid.
+    pub fn new(model: &GeneralizedPlay) -> Result<Self, CompensatorError> {
+        model.validate().map_err(|_| CompensatorError("model"))?;
+        Ok(Self {
+            model: *model,
+            state: GeneralizedState::default(),
+            rate: RateEstimate::default(),
+            started: false,
+            start_command: 0.0,
+        })
+    }
+
+    /// Starts (or starts again) with the plant under the command `command` (rad): the last
+    /// one another compensator sent. A non-finite command counts as 0.
+    pub fn start_at(&mut self, command: f64) {
+        self.reset();
+        self.start_command = if command.is_finite() { command } else { 0.0 };
+    }
+}
+
+impl Compensator for GeneralizedInverse {
+    fn compensate(&mut self, desired: f64, dt: f64) -> f64 {
+        let rate = self.rate.update(desired, dt);
+        if !self.started {
+            self.state = self.model.holding(self.start_command, desired, rate);
+            self.started = true;
+        }
+        self.model.invert(&mut self.state, desired, rate)
+    }
+
+    fn reset(&mut self) {
+        self.state = GeneralizedState::default();
+        self.rate.reset();
+        self.started = false;
+        self.start_command = 0.0;
+    }
+}
+
 /// The compensators the configuration can name, as one type for the control step. The fitted
 /// one is the largest; it stays inline (no heap on the board).
 #[allow(clippy::large_enum_variant)]
@@ -353,6 +408,8 @@ pub enum AnyCompensator {
     Fitted(PiInverse),
     /// See [`EnvelopeInverse`].
     Envelope(EnvelopeInverse),
+    /// See [`GeneralizedInverse`].
+    Generalized(GeneralizedInverse),
 }
 
 impl AnyCompensator {
@@ -385,22 +442,31 @@ impl AnyCompensator {
                     ramp_s,
                 )?))
             }
-            CompensatorConfig::Fitted => match (hysteresis.envelope, hysteresis.model) {
-                (Some(e), _) => Ok(Self::Envelope(EnvelopeInverse::new(&e)?)),
-                (None, Some(m)) => Ok(Self::Fitted(PiInverse::new(&m)?)),
-                (None, None) => Err(CompensatorError("model")),
-            },
+            CompensatorConfig::Fitted => {
+                match (
+                    hysteresis.generalized,
+                    hysteresis.envelope,
+                    hysteresis.model,
+                ) {
+                    (Some(g), _, _) => Ok(Self::Generalized(GeneralizedInverse::new(&g)?)),
+                    (None, Some(e), _) => Ok(Self::Envelope(EnvelopeInverse::new(&e)?)),
+                    (None, None, Some(m)) => Ok(Self::Fitted(PiInverse::new(&m)?)),
+                    (None, None, None) => Err(CompensatorError("model")),
+                }
+            }
         }
     }
 }
 
 impl AnyCompensator {
     /// Starts with the plant under the command `command` (rad), the last one sent: the
-    /// envelope inverse starts from the state of its band nearest the desired angle
-    /// ([`EnvelopeInverse::start_at`]); the others do not depend on it.
+    /// envelope and generalized inverses start from the state of their band nearest the
+    /// desired angle ([`EnvelopeInverse::start_at`]); the others do not depend on it.
     pub fn start_at(&mut self, command: f64) {
-        if let Self::Envelope(c) = self {
-            c.start_at(command);
+        match self {
+            Self::Envelope(c) => c.start_at(command),
+            Self::Generalized(c) => c.start_at(command),
+            _ => {}
         }
     }
 }
@@ -412,6 +478,7 @@ impl Compensator for AnyCompensator {
             Self::Directional(c) => c.compensate(desired, dt),
             Self::Fitted(c) => c.compensate(desired, dt),
             Self::Envelope(c) => c.compensate(desired, dt),
+            Self::Generalized(c) => c.compensate(desired, dt),
         }
     }
     fn reset(&mut self) {
@@ -420,6 +487,7 @@ impl Compensator for AnyCompensator {
             Self::Directional(c) => c.reset(),
             Self::Fitted(c) => c.reset(),
             Self::Envelope(c) => c.reset(),
+            Self::Generalized(c) => c.reset(),
         }
     }
 }

@@ -62,6 +62,7 @@ use postcard_schema::Schema;
 use serde::{Deserialize, Serialize};
 
 use crate::droop::Droop;
+use crate::generalized_play::GeneralizedPlay;
 
 /// Most play operators of a model.
 pub const MAX_PLAYS: usize = 6;
@@ -110,11 +111,15 @@ pub struct Backlash {
 pub struct AxisHysteresis {
     /// Backlash per direction (the paper's directional compensator takes its shifts from it).
     pub backlash: Option<Backlash>,
-    /// The fitted PI model (the fitted compensator is its inverse unless `envelope` is set).
+    /// The fitted PI model (the fitted compensator is its inverse unless `envelope` or
+    /// `generalized` is set).
     pub model: Option<PiModel>,
     /// The fitted envelope play, where calibration selected it over the PI model (the fitted
     /// compensator is then its inverse).
     pub envelope: Option<EnvelopePlay>,
+    /// The fitted generalized play, where calibration selected it over both (the fitted
+    /// compensator is then its inverse).
+    pub generalized: Option<GeneralizedPlay>,
     /// The droop even in the bend ([`crate::droop`]), which the fitted compensator removes.
     pub droop: Option<Droop>,
 }
@@ -232,7 +237,7 @@ impl EnvelopePlay {
 
 /// The rate lag `c v` (rad) within `+-MAX_RATE_LAG_RAD`; 0 for a non-finite product.
 #[inline]
-fn lag(c: f64, rate: f64) -> f64 {
+pub(crate) fn lag(c: f64, rate: f64) -> f64 {
     let l = c * rate;
     if l.is_finite() {
         l.clamp(-MAX_RATE_LAG_RAD, MAX_RATE_LAG_RAD)
@@ -251,6 +256,8 @@ pub enum HysteresisError {
     Invalid(&'static str),
     /// `count` is above [`MAX_PLAYS`].
     TooManyPlays,
+    /// `count` is above [`crate::generalized_play::MAX_KNOTS`].
+    TooManyKnots,
 }
 
 impl core::fmt::Display for HysteresisError {
@@ -259,6 +266,11 @@ impl core::fmt::Display for HysteresisError {
             Self::NonFinite(k) => write!(f, "hysteresis `{k}` must be finite"),
             Self::Invalid(k) => write!(f, "hysteresis `{k}` is out of range"),
             Self::TooManyPlays => write!(f, "hysteresis `count` is above {MAX_PLAYS}"),
+            Self::TooManyKnots => write!(
+                f,
+                "hysteresis `count` is above {}",
+                crate::generalized_play::MAX_KNOTS
+            ),
         }
     }
 }
@@ -460,10 +472,10 @@ impl Backlash {
 }
 
 impl AxisHysteresis {
-    /// Whether a fitted model (PI or envelope play) is present: the fitted compensator needs
-    /// one.
+    /// Whether a fitted model (PI, envelope or generalized play) is present: the fitted
+    /// compensator needs one.
     pub fn has_fitted_model(&self) -> bool {
-        self.model.is_some() || self.envelope.is_some()
+        self.model.is_some() || self.envelope.is_some() || self.generalized.is_some()
     }
 
     /// Checks whatever is present.
@@ -476,6 +488,9 @@ impl AxisHysteresis {
         }
         if let Some(e) = &self.envelope {
             e.validate()?;
+        }
+        if let Some(g) = &self.generalized {
+            g.validate()?;
         }
         if let Some(d) = &self.droop {
             d.validate()?;

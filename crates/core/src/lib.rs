@@ -36,6 +36,7 @@ pub mod alloc;
 pub mod compensate;
 pub mod control;
 pub mod droop;
+pub mod generalized_play;
 pub mod geometry;
 pub mod hysteresis;
 pub mod model;

@@ -1,6 +1,7 @@
-//! Properties of the Prandtl-Ishlinskii model and its inverse compensator: the inverse composed
-//! with the model is the identity (both ways, rate-dependent or not), non-negative weights make
-//! the model monotone, and the compensator never panics and stays bounded in size and time.
+//! Properties of the Prandtl-Ishlinskii model, the generalized play and their inverse
+//! compensators: the inverse composed with the model is the identity (both ways for the PI
+//! model, rate-dependent or not), the models are monotone, and the compensators never panic
+//! and stay bounded in size and time.
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,
@@ -10,8 +11,9 @@
 
 use proptest::prelude::*;
 use zeroslack_core::compensate::{
-    AnyCompensator, Compensator, CompensatorConfig, CompensatorError, PiInverse,
+    AnyCompensator, Compensator, CompensatorConfig, CompensatorError, GeneralizedInverse, PiInverse,
 };
+use zeroslack_core::generalized_play::{GeneralizedPlay, GeneralizedState, MAX_KNOTS};
 use zeroslack_core::hysteresis::{AxisHysteresis, Backlash, MAX_PLAYS, PiModel};
 use zeroslack_core::params::{CatheterParams, ParamError};
 
@@ -38,6 +40,46 @@ fn model() -> impl Strategy<Value = PiModel> {
             }
             m
         })
+}
+
+/// A valid generalized play: a centre line of slopes 0.3-2 and a band whose half-width
+/// `h0 + k |x - mid|` grows away from the middle of the knots, so the edges rise with slopes of
+/// at least 0.05 and do not cross past the ends.
+fn generalized() -> impl Strategy<Value = GeneralizedPlay> {
+    (
+        2..=MAX_KNOTS,
+        prop::collection::vec(0.3f64..2.0, MAX_KNOTS),
+        0.05f64..0.5,
+        -0.5f64..0.5,
+        0.0f64..0.3,
+        0.0f64..0.25,
+        -0.2f64..0.2,
+        0.0f64..0.2,
+    )
+        .prop_map(|(n, slopes, d, first, h0, k, offset, c)| {
+            let first = first - 0.5 * d * (n - 1) as f64;
+            let mut m = GeneralizedPlay {
+                first_knot_rad: first as f32,
+                knot_step_rad: d as f32,
+                count: n as u8,
+                rising_rad: [0.0; MAX_KNOTS],
+                falling_rad: [0.0; MAX_KNOTS],
+                rate_lag_s: c as f32,
+            };
+            let mid =
+                f64::from(m.knot_step_rad) * 0.5 * (n - 1) as f64 + f64::from(m.first_knot_rad);
+            let mut centre = offset;
+            for j in 0..n {
+                if j > 0 {
+                    centre += slopes[j] * f64::from(m.knot_step_rad);
+                }
+                let h = h0 + k * (m.knot(j) - mid).abs();
+                m.rising_rad[j] = (centre - h) as f32;
+                m.falling_rad[j] = (centre + h) as f32;
+            }
+            m
+        })
+        .prop_filter("valid after rounding to f32", |m| m.validate().is_ok())
 }
 
 /// A bounded random walk of angles (rad) with a reference rate (rad/s) per step.
@@ -125,6 +167,71 @@ proptest! {
     }
 
     #[test]
+    fn the_generalized_play_after_its_inverse_is_the_identity(
+        m in generalized(), ys in signal(),
+    ) {
+        let mut inv = m.holding(0.0, 0.0, 0.0);
+        let mut fwd = m.holding(0.0, 0.0, 0.0);
+        for (y, v) in ys {
+            let x = m.invert(&mut inv, y, v);
+            let again = m.output(&mut fwd, x, v);
+            // The lag is clamped alike both ways, so the composition is exact to rounding.
+            prop_assert!((again - y).abs() < 1e-6 * (1.0 + y.abs()), "{y} -> {x} -> {again}");
+        }
+    }
+
+    #[test]
+    fn the_generalized_play_is_monotone(m in generalized(), xs in signal()) {
+        let mut s = GeneralizedState::default();
+        let mut last: Option<(f64, f64)> = None;
+        for (x, _) in xs {
+            let y = m.output(&mut s, x, 0.0);
+            if let Some((lx, ly)) = last {
+                prop_assert!((y - ly) * (x - lx) >= -1e-12, "x {lx} -> {x}, y {ly} -> {y}");
+            }
+            last = Some((x, y));
+        }
+    }
+
+    #[test]
+    fn the_generalized_inverse_survives_any_input(
+        m in generalized(),
+        xs in prop::collection::vec(any::<f64>(), 1..64),
+        dts in prop::collection::vec(any::<f64>(), 64),
+        start in any::<f64>(),
+    ) {
+        let h = AxisHysteresis { generalized: Some(m), ..AxisHysteresis::default() };
+        let mut any = AnyCompensator::for_axis(&CompensatorConfig::Fitted, &h).unwrap();
+        any.start_at(start);
+        let mut comp = GeneralizedInverse::new(&m).unwrap();
+        for (x, dt) in xs.iter().zip(dts.iter()) {
+            let out = comp.compensate(*x, *dt);
+            let out_any = any.compensate(*x, *dt);
+            if x.is_finite() && x.abs() < 1e6 && dt.is_finite() {
+                prop_assert!(out.is_finite() && out_any.is_finite(), "{x} {dt} -> {out}");
+            }
+        }
+    }
+
+    #[test]
+    fn invalid_generalized_plays_are_refused(m in generalized(), which in 0..5usize, j in 0..MAX_KNOTS) {
+        let mut bad = m;
+        let j = j % usize::from(m.count);
+        match which {
+            0 => bad.count = MAX_KNOTS as u8 + 1,
+            1 => bad.knot_step_rad = -bad.knot_step_rad,
+            2 => bad.rising_rad[j] = f32::NAN,
+            // Edges that cross.
+            3 => bad.rising_rad[j] = bad.falling_rad[j] + 0.1,
+            _ => bad.rate_lag_s = -1.0,
+        }
+        let mut p = CatheterParams::<4>::default();
+        p.hysteresis[0].generalized = Some(bad);
+        prop_assert!(matches!(p.validate(), Err(ParamError::Hysteresis(0, _))));
+        prop_assert_eq!(GeneralizedInverse::new(&bad).err(), Some(CompensatorError("model")));
+    }
+
+    #[test]
     fn invalid_models_are_refused_by_the_calibration(m in model(), which in 0..4usize) {
         let mut bad = m;
         match which {
@@ -162,6 +269,7 @@ fn the_control_step_builds_each_axis_from_its_own_calibration() {
         }),
         model: Some(m),
         envelope: None,
+        generalized: None,
         droop: None,
     };
     // Only AP is calibrated: the calibrated compensators name what RL lacks.
@@ -178,31 +286,50 @@ fn the_control_step_builds_each_axis_from_its_own_calibration() {
 
 #[test]
 fn a_four_tendon_calibration_with_full_models_fits_in_one_frame() {
-    let mut p = CatheterParams::<4>::default();
     let mut m = PiModel::identity();
     m.count = MAX_PLAYS as u8;
     for i in 0..MAX_PLAYS {
         m.thresholds_rad[i] = 0.01 * (i + 1) as f64;
         m.weights[i] = 0.1;
     }
-    let h = AxisHysteresis {
-        backlash: Some(Backlash {
-            rising_rad: 0.1,
-            falling_rad: 0.1,
-        }),
-        model: Some(m),
-        envelope: None,
-        droop: Some(zeroslack_core::droop::Droop {
-            per_rad_ap: 0.01,
-            per_rad_rl: 0.02,
-        }),
+    // Calibration sends one fitted model per axis; each of the largest two on both axes.
+    let mut g = GeneralizedPlay {
+        first_knot_rad: -1.6,
+        knot_step_rad: 3.2 / (MAX_KNOTS - 1) as f32,
+        count: MAX_KNOTS as u8,
+        rising_rad: [0.0; MAX_KNOTS],
+        falling_rad: [0.0; MAX_KNOTS],
+        rate_lag_s: 0.003,
     };
-    p.hysteresis = [h, h];
-    let msg = zeroslack_core::protocol::HostMsg::load_calibration(&p).unwrap();
-    let mut buf = [0u8; zeroslack_core::protocol::frame::MAX_FRAME];
-    assert!(zeroslack_core::protocol::encode_frame(1, &msg, &mut buf).is_ok());
-    let zeroslack_core::protocol::HostMsg::LoadCalibration { cal, .. } = msg else {
-        panic!()
-    };
-    assert_eq!(cal.to_params::<4>().unwrap(), p);
+    for j in 0..MAX_KNOTS {
+        let x = g.knot(j) as f32;
+        g.rising_rad[j] = 0.9 * x - 0.1 + if x < 0.0 { 0.4 * x } else { 0.0 };
+        g.falling_rad[j] = 0.9 * x + 0.1 + if x > 0.0 { 0.4 * x } else { 0.0 };
+    }
+    g.validate().unwrap();
+    for (model, generalized) in [(Some(m), None), (None, Some(g))] {
+        let h = AxisHysteresis {
+            backlash: Some(Backlash {
+                rising_rad: 0.1,
+                falling_rad: 0.1,
+            }),
+            model,
+            envelope: None,
+            generalized,
+            droop: Some(zeroslack_core::droop::Droop {
+                per_rad_ap: 0.01,
+                per_rad_rl: 0.02,
+            }),
+        };
+        let mut p = CatheterParams::<4>::default();
+        p.hysteresis = [h, h];
+        let msg = zeroslack_core::protocol::HostMsg::load_calibration(&p).unwrap();
+        let mut buf = [0u8; zeroslack_core::protocol::frame::MAX_FRAME];
+        assert!(zeroslack_core::protocol::encode_frame(1, &msg, &mut buf).is_ok());
+        let zeroslack_core::protocol::HostMsg::LoadCalibration { cal, checksum } = msg else {
+            panic!()
+        };
+        assert!(cal.verify(checksum));
+        assert_eq!(cal.to_params::<4>().unwrap(), p);
+    }
 }

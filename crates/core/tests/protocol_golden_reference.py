@@ -5,8 +5,8 @@ CRC-32 and a plain COBS encoder: nothing from the Rust crate. Run `python3 FILE`
 the printed hex with the test's pinned strings. H is SCHEMA_HASH (pinned in the test too).
 """
 import struct, zlib
-H = 0xf2fb35d722387f11
-VERSION = 4
+H = 0x0078f2687abc8f57
+VERSION = 6
 def v(n):
     out = bytearray()
     while True:
@@ -40,9 +40,10 @@ PI_AP = (f64(0.01) + f64(0.3) + b''.join(f64(x) for x in [0.05, 0.1, 0, 0, 0, 0]
 CAL = (f64(0.060) + f64(2e-4) + f64(2e-4) + tendons(DX) + tendons(DY) + tendons([1.0] * 4)
        + tendons([6.3e3] * 4) + f64(0.5) + f64(30.0) + f64(3.0) + f64(0.080) + f64(10.0)
        + f64(math.radians(160.0))
-       + b'\x01' + f64(0.1) + f64(0.05) + b'\x01' + PI_AP   # AP: backlash, model
-       + b'\x00'                                          # AP: no envelope play
-       + b'\x00' + b'\x00' + b'\x00')                     # RL: nothing measured
+       + b'\x01' + f32(0.1) + f32(0.05) + b'\x01' + PI_AP   # AP: backlash, model
+       + b'\x00' + b'\x00'                               # AP: no envelope, generalized play
+       + b'\x01' + f32(0.0) + f32(0.03)                  # AP: droop
+       + b'\x00' * 5)                                     # RL: nothing measured
 host = [
  (0, b'\x00' + v(VERSION) + v(H) + v(0x12345678)),
  (1, b'\x01'),

@@ -36,6 +36,13 @@
 //! width_per_deg = 0.15       # k (per degree of command: dimensionless)
 //! rate_lag_s = 0.003
 //!
+//! [ap.generalized]           # optional: the generalized play, when calibration selected it
+//! first_knot_deg = -90.0     # command at the first knot (zeroslack_core::generalized_play)
+//! knot_step_deg = 90.0       # spacing of the knots
+//! rising_deg = [-105.0, -4.0, 62.0]  # the rising edge at each knot
+//! falling_deg = [-62.0, 4.0, 105.0]  # the falling edge at each knot
+//! rate_lag_s = 0.003
+//!
 //! [ap.droop]                 # optional: the offset even in the bend (zeroslack_core::droop)
 //! per_deg_ap = 0.0           # deg of offset per squared degree of AP bend (1/deg)
 //! per_deg_rl = 0.0006        # ... of RL bend
@@ -52,6 +59,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use zeroslack_core::droop::{Droop, MAX_DROOP_PER_RAD};
+use zeroslack_core::generalized_play::{GeneralizedPlay, MAX_KNOTS};
 use zeroslack_core::hysteresis::{AxisHysteresis, Backlash, EnvelopePlay, MAX_PLAYS, PiModel};
 use zeroslack_core::params::CatheterParams;
 
@@ -119,8 +127,8 @@ pub struct AxisTable {
     pub backlash_rising_deg: f64,
     /// Lead of the tip while the command falls (deg).
     pub backlash_falling_deg: f64,
-    // The PI model's keys: all present, or all absent where `envelope` is given
-    // (`hysteresis` names the one missing).
+    // The PI model's keys: all present, or all absent where `envelope` or `generalized` is
+    // given (`hysteresis` names the one missing).
     /// Zero offset `y0` (deg).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pi_offset_deg: Option<f64>,
@@ -139,6 +147,9 @@ pub struct AxisTable {
     /// The envelope play, where calibration selected it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub envelope: Option<EnvelopeTable>,
+    /// The generalized play, where calibration selected it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generalized: Option<GeneralizedTable>,
     /// The droop even in the bend, where calibration measured it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub droop: Option<DroopTable>,
@@ -168,6 +179,74 @@ pub struct EnvelopeTable {
     pub width_per_deg: f64,
     /// Rate lag `c` (s).
     pub rate_lag_s: f64,
+}
+
+/// A generalized play in the file (angles in degrees).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GeneralizedTable {
+    /// Command at the first knot (deg).
+    pub first_knot_deg: f64,
+    /// Spacing of the knots (deg).
+    pub knot_step_deg: f64,
+    /// The rising edge at each knot (deg).
+    pub rising_deg: Vec<f64>,
+    /// The falling edge at each knot (deg), as many as `rising_deg`.
+    pub falling_deg: Vec<f64>,
+    /// Rate lag `c` (s).
+    pub rate_lag_s: f64,
+}
+
+impl GeneralizedTable {
+    /// The model; the error names the key of a list of the wrong length.
+    fn model(&self, axis: &str) -> Result<GeneralizedPlay, String> {
+        let n = self.rising_deg.len();
+        if !(2..=MAX_KNOTS).contains(&n) {
+            return Err(format!(
+                "key `{axis}.generalized.rising_deg` has {n} entries, 2 to {MAX_KNOTS} are carried"
+            ));
+        }
+        if self.falling_deg.len() != n {
+            return Err(format!(
+                "key `{axis}.generalized.falling_deg` has {} entries, `{axis}.generalized.rising_deg` has {n}",
+                self.falling_deg.len()
+            ));
+        }
+        let mut m = GeneralizedPlay {
+            first_knot_rad: self.first_knot_deg.to_radians() as f32,
+            knot_step_rad: self.knot_step_deg.to_radians() as f32,
+            count: n as u8,
+            rising_rad: [0.0; MAX_KNOTS],
+            falling_rad: [0.0; MAX_KNOTS],
+            rate_lag_s: self.rate_lag_s as f32,
+        };
+        for (dst, src) in m.rising_rad.iter_mut().zip(&self.rising_deg) {
+            *dst = src.to_radians() as f32;
+        }
+        for (dst, src) in m.falling_rad.iter_mut().zip(&self.falling_deg) {
+            *dst = src.to_radians() as f32;
+        }
+        m.validate()
+            .map_err(|e| format!("[{axis}.generalized]: {e}"))?;
+        Ok(m)
+    }
+
+    fn from_model(m: &GeneralizedPlay) -> Self {
+        let n = usize::from(m.count).min(MAX_KNOTS);
+        let deg = |v: &[f32]| {
+            v.iter()
+                .take(n)
+                .map(|r| f64::from(*r).to_degrees())
+                .collect()
+        };
+        Self {
+            first_knot_deg: f64::from(m.first_knot_rad).to_degrees(),
+            knot_step_deg: f64::from(m.knot_step_rad).to_degrees(),
+            rising_deg: deg(&m.rising_rad),
+            falling_deg: deg(&m.falling_rad),
+            rate_lag_s: f64::from(m.rate_lag_s),
+        }
+    }
 }
 
 /// An identified value and its 95 % confidence interval.
@@ -220,14 +299,18 @@ impl AxisTable {
             (Some(offset), Some(linear), Some(thresholds), Some(weights), Some(lag)) => Some(
                 Self::pi_model(axis, offset, linear, thresholds, weights, lag)?,
             ),
-            _ if self.envelope.is_some() && present.iter().all(|(_, p)| !p) => None,
+            _ if (self.envelope.is_some() || self.generalized.is_some())
+                && present.iter().all(|(_, p)| !p) =>
+            {
+                None
+            }
             _ => {
                 let missing = present
                     .iter()
                     .find(|(_, p)| !p)
                     .map_or("pi_linear", |(k, _)| *k);
                 return Err(format!(
-                    "missing key `{axis}.{missing}` (or give `[{axis}.envelope]` without the pi_ keys)"
+                    "missing key `{axis}.{missing}` (or give `[{axis}.envelope]` or `[{axis}.generalized]` without the pi_ keys)"
                 ));
             }
         };
@@ -244,6 +327,11 @@ impl AxisTable {
                 width_per_rad: e.width_per_deg,
                 rate_lag_s: e.rate_lag_s,
             }),
+            generalized: self
+                .generalized
+                .as_ref()
+                .map(|g| g.model(axis))
+                .transpose()?,
             droop: self.droop.map(|d| d.droop(axis)).transpose()?,
         };
         h.validate().map_err(|e| format!("[{axis}]: {e}"))?;
@@ -286,7 +374,7 @@ impl AxisTable {
 
     fn from_hysteresis(h: &AxisHysteresis) -> Option<Self> {
         let b = h.backlash?;
-        if h.model.is_none() && h.envelope.is_none() {
+        if !h.has_fitted_model() {
             return None;
         }
         let m = h.model;
@@ -305,6 +393,7 @@ impl AxisTable {
                 width_per_deg: e.width_per_rad,
                 rate_lag_s: e.rate_lag_s,
             }),
+            generalized: h.generalized.as_ref().map(GeneralizedTable::from_model),
             droop: h.droop.map(|d| DroopTable {
                 per_deg_ap: f64::from(d.per_rad_ap).to_radians(),
                 per_deg_rl: f64::from(d.per_rad_rl).to_radians(),
@@ -551,6 +640,7 @@ mod tests {
             }),
             model: Some(m),
             envelope: None,
+            generalized: None,
             droop: Some(Droop {
                 per_rad_ap: 0.0125,
                 per_rad_rl: -0.03,
@@ -634,6 +724,86 @@ mod tests {
         assert!(e.contains("`rl.droop.per_deg_ap`"), "{e}");
         let e = parse_text(&good.replace("per_deg_ap = 0.0002", "per_deg_ap = nan")).unwrap_err();
         assert!(e.contains("`rl.droop.per_deg_ap`"), "{e}");
+    }
+
+    #[test]
+    fn a_generalized_play_loads_back_exactly_and_bad_tables_are_named_by_key() {
+        let mut g = GeneralizedPlay {
+            first_knot_rad: -1.5,
+            knot_step_rad: 0.25,
+            count: MAX_KNOTS as u8,
+            rising_rad: [0.0; MAX_KNOTS],
+            falling_rad: [0.0; MAX_KNOTS],
+            rate_lag_s: 0.003,
+        };
+        for j in 0..MAX_KNOTS {
+            let x = g.knot(j);
+            g.rising_rad[j] = (if x < 0.0 { 1.3 * x } else { 0.9 * x } - 0.06) as f32;
+            g.falling_rad[j] = (if x > 0.0 { 1.3 * x } else { 0.9 * x } + 0.07) as f32;
+        }
+        let mut p = CatheterParams::<4>::default();
+        p.hysteresis[0] = AxisHysteresis {
+            backlash: Some(Backlash {
+                rising_rad: 0.07,
+                falling_rad: 0.06,
+            }),
+            generalized: Some(g),
+            ..AxisHysteresis::default()
+        };
+        let good = to_toml(&p, &FitReport::default(), "").unwrap();
+        assert!(
+            good.contains("[ap.generalized]") && !good.contains("pi_linear"),
+            "{good}"
+        );
+        assert_eq!(parse_text(&good).unwrap(), p);
+        // The file with its `[ap.generalized]` table (the last one) replaced by `table`.
+        let head = good.split("[ap.generalized]").next().unwrap().to_owned();
+        let with = |table: &str| format!("{head}[ap.generalized]\n{table}");
+        let list = |v: &[f64]| format!("{v:?}");
+        let rising: Vec<f64> = g
+            .rising_rad
+            .iter()
+            .map(|r| f64::from(*r).to_degrees())
+            .collect();
+        let falling: Vec<f64> = g
+            .falling_rad
+            .iter()
+            .map(|r| f64::from(*r).to_degrees())
+            .collect();
+        let table = |r: &[f64], f: &[f64]| {
+            format!(
+                "first_knot_deg = -85.9\nknot_step_deg = 14.3\nrising_deg = {}\nfalling_deg = {}\nrate_lag_s = 0.003\n",
+                list(r),
+                list(f)
+            )
+        };
+        assert!(parse_text(&with(&table(&rising, &falling))).is_ok());
+        let e = parse_text(&with(&table(&rising, &falling[..12]))).unwrap_err();
+        assert!(
+            e.contains("`ap.generalized.falling_deg` has 12 entries"),
+            "{e}"
+        );
+        let longer: Vec<f64> = [-100.0].iter().chain(&rising).copied().collect();
+        let e = parse_text(&with(&table(&longer, &longer))).unwrap_err();
+        assert!(
+            e.contains("`ap.generalized.rising_deg` has 14 entries"),
+            "{e}"
+        );
+        let e = parse_text(&with(&table(&rising[..1], &falling[..1]))).unwrap_err();
+        assert!(
+            e.contains("`ap.generalized.rising_deg` has 1 entries"),
+            "{e}"
+        );
+        let missing = table(&rising, &falling).replace("rate_lag_s = 0.003\n", "");
+        let e = parse_text(&with(&missing)).unwrap_err();
+        assert!(e.contains("rate_lag_s"), "{e}");
+        let unknown = table(&rising, &falling).replace("knot_step_deg", "knot_spacing_deg");
+        let e = parse_text(&with(&unknown)).unwrap_err();
+        assert!(e.contains("knot_spacing_deg"), "{e}");
+        let mut crossed = rising.clone();
+        crossed[6] = falling[6] + 1.0;
+        let e = parse_text(&with(&table(&crossed, &falling))).unwrap_err();
+        assert!(e.contains("[ap.generalized]"), "{e}");
     }
 
     #[test]

@@ -218,7 +218,7 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
         loaded
             .hysteresis
             .iter()
-            .all(|h| (h.model.is_some() || h.envelope.is_some()) && h.backlash.is_some())
+            .all(|h| h.has_fitted_model() && h.backlash.is_some())
     );
     let file: toml::Table = toml::from_str(&text).unwrap();
     let identified = file["identified"].as_table().unwrap();
@@ -232,6 +232,22 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
         assert!(lo <= v && v <= hi, "{key}: {v} outside [{lo}, {hi}]");
     }
     assert!(file["residuals"].as_table().unwrap().len() >= 4);
+    // The sheath's loop is not a play of straight edges: the generalized play's free edges
+    // explain the runs better than the Prandtl-Ishlinskii model, by the information
+    // criterion that selected them, on both axes.
+    let last = its.last().unwrap();
+    for (axis, (g, pi)) in last.generalized.iter().zip(&last.models).enumerate() {
+        let g = g
+            .as_ref()
+            .unwrap_or_else(|| panic!("axis {axis}: no generalized play\n{}", r.text));
+        assert!(
+            g.rms < pi.rms,
+            "axis {axis}: generalized {} vs PI {} rad",
+            g.rms,
+            pi.rms
+        );
+        assert!(loaded.hysteresis[axis].generalized.is_some());
+    }
     // Two runs per axis and iteration in the log, each with a start and an end marker.
     let l = Log::read(&log).unwrap();
     assert!(!l.truncated);

@@ -28,11 +28,15 @@
 //!   the hysteresis models;
 //! - the hysteresis per axis: a Prandtl-Ishlinskii model ([`pi_fit`]), an envelope play
 //!   ([`envelope_fit`], a play whose half-width `r + k |x|` grows with the angle, as the
-//!   sheath's capstan friction grows with the tension that holds it), and the backlash per
-//!   direction. The model of the smaller Bayesian information criterion
-//!   `n ln(rms^2) + p ln(n)` is kept (only one fits in the calibration frame); where it is the
-//!   envelope play, the gain of the update is its centre line `g` (the mean of the slopes
-//!   while `|x|` grows and shrinks), not biased by the loop.
+//!   sheath's capstan friction grows with the tension that holds it), a generalized play
+//!   ([`generalized_fit`], whose rising and falling edges are free piecewise-linear curves:
+//!   the sheath's loop is steeper where the pulled tendon releases than where it pulls, and
+//!   kinks where the pair's other tendon takes over), and the backlash per direction. The
+//!   compensator is the inverse of the model of the smallest Bayesian information criterion
+//!   `n ln(rms^2) + p ln(n)` (only one fits in the calibration frame). The gain of the update
+//!   is the envelope play's centre line `g` (the mean of the slopes while `|x|` grows and
+//!   shrinks, not biased by the loop) where it beats the PI model, else the PI model's
+//!   static gain: the generalized play has no single gain.
 //!
 //! The tension bounds, spool ratio, stroke and force limit are held.
 //!
@@ -71,6 +75,7 @@
 //! where the residual is correlated in time.
 
 pub mod envelope_fit;
+pub mod generalized_fit;
 pub mod identify;
 pub mod nnls;
 pub mod pi_fit;
@@ -79,6 +84,7 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use zeroslack_core::droop::Droop;
+use zeroslack_core::generalized_play::GeneralizedPlay;
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::hysteresis::{AxisHysteresis, EnvelopePlay, PiModel};
 use zeroslack_core::params::CatheterParams;
@@ -86,6 +92,7 @@ use zeroslack_core::protocol::{BoardState, DriveMode, HostMsg};
 use zeroslack_core::trajectory::{Sinusoid, Trajectory, TrajectoryError};
 
 use self::envelope_fit::EnvelopeFit;
+use self::generalized_fit::GeneralizedFit;
 use self::identify::{
     AxisFit, Transmission, droop_fit, fit_axis, rotated, rotation_error, section_length,
     stiffness_for_gain_secant,
@@ -226,9 +233,13 @@ pub struct Iteration {
     pub rl: AxisFit,
     /// Hysteresis models fitted to the AP and RL runs.
     pub models: [PiFit; 2],
-    /// Envelope plays fitted to the AP and RL runs, where they predict the held-out runs
-    /// better than the PI models (the gain and the compensator then come from them).
+    /// Envelope plays fitted to the AP and RL runs, where they explain them better than the
+    /// PI models by the information criterion (the gain then comes from them, and the
+    /// compensator unless a generalized play was selected).
     pub envelopes: [Option<EnvelopeFit>; 2],
+    /// Generalized plays fitted to the AP and RL runs, where they explain them better than
+    /// both by the information criterion (the compensator then comes from them).
+    pub generalized: [Option<GeneralizedFit>; 2],
     /// The idle axis's droop over the AP runs (the RL axis's `q_ap`) and over the RL runs
     /// (the AP axis's `q_rl`), 1/rad, each with its standard error.
     pub droop: [(f64, f64); 2],
@@ -251,7 +262,7 @@ impl Iteration {
     /// The printed line.
     pub fn line(&self) -> String {
         format!(
-            "iter {}: static gain ap {:.4} rl {:.4}, in-phase {:.4} {:.4} (plays {} {}, rate lag {:.3} {:.3} s, held-out RMS {:.2} {:.2} deg; envelope play {} {})  coupling ap->rl {:+.4} rl->ap {:+.4}  droop rl per ap^2 {:+.5} ap per rl^2 {:+.5} /deg  Kb [{:.4e}, {:.4e}] N m^2  l0 {:.2} mm  rotation {:+.3} deg  angle MAE {:.2} deg  -> Kb [{:.4e}, {:.4e}] l0 {:.2} mm rotation {:+.3} deg (change {:.2} %)",
+            "iter {}: static gain ap {:.4} rl {:.4}, in-phase {:.4} {:.4} (plays {} {}, rate lag {:.3} {:.3} s, held-out RMS {:.2} {:.2} deg; envelope play {} {}; generalized play {} {})  coupling ap->rl {:+.4} rl->ap {:+.4}  droop rl per ap^2 {:+.5} ap per rl^2 {:+.5} /deg  Kb [{:.4e}, {:.4e}] N m^2  l0 {:.2} mm  rotation {:+.3} deg  angle MAE {:.2} deg  -> Kb [{:.4e}, {:.4e}] l0 {:.2} mm rotation {:+.3} deg (change {:.2} %)",
             self.index,
             self.models[0].model.static_gain(),
             self.models[1].model.static_gain(),
@@ -265,6 +276,8 @@ impl Iteration {
             self.models[1].heldout_rms.to_degrees(),
             envelope_text(self.envelopes[0].as_ref()),
             envelope_text(self.envelopes[1].as_ref()),
+            generalized_text(self.generalized[0].as_ref()),
+            generalized_text(self.generalized[1].as_ref()),
             self.ap.coupling,
             self.rl.coupling,
             self.droop[0].0.to_radians(),
@@ -296,6 +309,14 @@ fn envelope_text(e: Option<&EnvelopeFit>) -> String {
                 e.heldout_rms.to_degrees()
             )
         },
+    )
+}
+
+/// A generalized play for the iteration line: its residual.
+fn generalized_text(g: Option<&GeneralizedFit>) -> String {
+    g.map_or_else(
+        || "not selected".to_owned(),
+        |g| format!("[RMS {:.2} deg]", g.rms.to_degrees()),
     )
 }
 
@@ -574,24 +595,29 @@ pub fn calibrate<T: Transport>(
             let model = select_and_fit(&runs, r_max).ok_or_else(|| {
                 fit_error("too few tracker samples for the hysteresis model".to_owned())
             })?;
-            let envelope = envelope_fit::fit(&runs, 0.5 * r_max).filter(|e| {
-                bic(e.rms, 5, model.samples) < bic(model.rms, pi_parameters(&model), model.samples)
-            });
+            let pi_bic = bic(model.rms, pi_parameters(&model), model.samples);
+            let any_envelope = envelope_fit::fit(&runs, 0.5 * r_max);
+            let envelope_bic = any_envelope.map_or(f64::INFINITY, |e| bic(e.rms, 5, model.samples));
+            let generalized = any_envelope
+                .and_then(|e| generalized_fit::fit(&runs, &e.model))
+                .filter(|g| bic(g.rms, g.parameters(), model.samples) < pi_bic.min(envelope_bic));
+            let envelope = any_envelope.filter(|_| envelope_bic < pi_bic);
             let droop = droop_fit(&aligned, axis).ok_or_else(|| {
                 fit_error("the measured angle does not vary over the runs".to_owned())
             })?;
-            per_axis.push((coupling, model, envelope, runs, droop));
+            per_axis.push((coupling, model, envelope, generalized, runs, droop));
         }
         type PerAxis = (
             AxisFit,
             PiFit,
             Option<EnvelopeFit>,
+            Option<GeneralizedFit>,
             Vec<AxisRun>,
             (f64, f64),
         );
         let [
-            (ap, ap_model, ap_env, ap_runs, droop_from_ap),
-            (rl, rl_model, rl_env, rl_runs, droop_from_rl),
+            (ap, ap_model, ap_env, ap_gen, ap_runs, droop_from_ap),
+            (rl, rl_model, rl_env, rl_gen, rl_runs, droop_from_rl),
         ]: [PerAxis; 2] = per_axis.try_into().map_err(|_| CalibrateError::Fit {
             iteration,
             axis: "ap",
@@ -646,6 +672,7 @@ pub fn calibrate<T: Transport>(
             rl,
             models: [ap_model, rl_model],
             envelopes: [ap_env, rl_env],
+            generalized: [ap_gen, rl_gen],
             droop: [droop_from_ap, droop_from_rl],
             transmission_before,
             angle_mae,
@@ -660,6 +687,7 @@ pub fn calibrate<T: Transport>(
             measured_hysteresis(
                 &ap_model,
                 ap_env.as_ref(),
+                ap_gen.as_ref(),
                 &ap_runs,
                 Droop {
                     per_rad_ap: 0.0,
@@ -669,6 +697,7 @@ pub fn calibrate<T: Transport>(
             measured_hysteresis(
                 &rl_model,
                 rl_env.as_ref(),
+                rl_gen.as_ref(),
                 &rl_runs,
                 Droop {
                     per_rad_ap: applied_droop(droop_from_ap.0, plan.amplitude, dphi),
@@ -720,12 +749,20 @@ pub fn axis_gain(fit: &PiFit, envelope: Option<&EnvelopeFit>) -> (f64, f64) {
 /// The hysteresis of an axis as the file stores it, in the commands of the updated guess:
 /// the update removes the gain `g`, so a command `x` of the runs is `x' = g x` of the update,
 /// and a model `y = y0 + w F_r[x] - c v` becomes `y0 + (w / g) F_{g r}[x'] - (c / g) v'`
-/// (the envelope play: gain 1, half-width `g r`, the same growth `k`). The backlash is
-/// measured with that gain. The droop is measured against the tip's own angles, so the gain
-/// does not change it.
+/// (the envelope play: gain 1, half-width `g r`, the same growth `k`; the generalized play:
+/// its knots at `g x_j`, its lag `c / g`). The backlash is measured with that gain. The droop
+/// is measured against the tip's own angles, so the gain does not change it.
+///
+/// The generalized play moves with `g`, as the update predicts the plant's gain, not with
+/// the ratio of the controller's displacements per angle before and after the update (its
+/// map from the tendons' stroke to the angle): the transmission grows with that
+/// displacement, so the stroke ratio overshoots. Tried on the default plant without drifts
+/// it took the fitted row from 0.91 to 1.21 deg, and on the softer tendons' variant the gain
+/// error from -5..-10 % to +4..+9 %.
 fn measured_hysteresis(
     fit: &PiFit,
     envelope: Option<&EnvelopeFit>,
+    generalized: Option<&GeneralizedFit>,
     runs: &[AxisRun],
     droop: Droop,
 ) -> AxisHysteresis {
@@ -747,15 +784,27 @@ fn measured_hysteresis(
         rate_lag_s: e.model.rate_lag_s / g,
         ..e.model
     });
+    let generalized = generalized
+        .map(|f| GeneralizedPlay {
+            first_knot_rad: (f64::from(f.model.first_knot_rad) * g) as f32,
+            knot_step_rad: (f64::from(f.model.knot_step_rad) * g) as f32,
+            rate_lag_s: (f64::from(f.model.rate_lag_s) / g) as f32,
+            ..f.model
+        })
+        .filter(|m| m.validate().is_ok());
+    // The selected model only: two do not fit in one calibration frame.
+    let envelope = envelope
+        .filter(|e| e.validate().is_ok())
+        .filter(|_| generalized.is_none());
     AxisHysteresis {
         backlash: backlash(runs, offset, g),
-        // The selected model only: both do not fit in one calibration frame.
         model: m
             .validate()
             .is_ok()
             .then_some(m)
-            .filter(|_| envelope.is_none()),
-        envelope: envelope.filter(|e| e.validate().is_ok()),
+            .filter(|_| envelope.is_none() && generalized.is_none()),
+        envelope,
+        generalized,
         droop: Some(droop).filter(|d| *d != Droop::NONE && d.validate().is_ok()),
     }
 }
@@ -853,6 +902,12 @@ pub fn fit_report(initial: CatheterParams<4>, outcome: &Outcome) -> FitReport {
                 format!("{name}_envelope_heldout_deg"),
                 e.heldout_rms.to_degrees(),
             );
+        }
+    }
+    for (name, g) in [("ap", &it.generalized[0]), ("rl", &it.generalized[1])] {
+        if let Some(g) = g {
+            r.residuals
+                .insert(format!("{name}_generalized_deg"), g.rms.to_degrees());
         }
     }
     for (name, fit) in [("ap", &it.models[0]), ("rl", &it.models[1])] {

@@ -79,8 +79,9 @@ impl Normal {
     }
 }
 
-/// Solves `G_SS s = h_S` for the columns `set` by Cholesky; `None` when singular.
-fn solve_subset(n: &Normal, set: &[usize]) -> Option<Vec<f64>> {
+/// Solves `G_SS s = h_S` for the columns `set` by Cholesky (the unconstrained least squares
+/// with the other columns held at 0); `None` when singular.
+pub fn solve_subset(n: &Normal, set: &[usize]) -> Option<Vec<f64>> {
     let m = set.len();
     let mut l = vec![0.0; m * m];
     let at = |i: usize, j: usize| n.g.get(i * n.k + j).copied().unwrap_or(0.0);
