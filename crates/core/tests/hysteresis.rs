@@ -69,9 +69,9 @@ fn generalized() -> impl Strategy<Value = GeneralizedPlay> {
             let mid =
                 f64::from(m.knot_step_rad) * 0.5 * (n - 1) as f64 + f64::from(m.first_knot_rad);
             let mut centre = offset;
-            for j in 0..n {
+            for (j, slope) in slopes.iter().enumerate().take(n) {
                 if j > 0 {
-                    centre += slopes[j] * f64::from(m.knot_step_rad);
+                    centre += slope * f64::from(m.knot_step_rad);
                 }
                 let h = h0 + k * (m.knot(j) - mid).abs();
                 m.rising_rad[j] = (centre - h) as f32;
@@ -321,8 +321,10 @@ fn a_four_tendon_calibration_with_full_models_fits_in_one_frame() {
                 per_rad_rl: 0.02,
             }),
         };
-        let mut p = CatheterParams::<4>::default();
-        p.hysteresis = [h, h];
+        let p = CatheterParams::<4> {
+            hysteresis: [h, h],
+            ..CatheterParams::default()
+        };
         let msg = zeroslack_core::protocol::HostMsg::load_calibration(&p).unwrap();
         let mut buf = [0u8; zeroslack_core::protocol::frame::MAX_FRAME];
         assert!(zeroslack_core::protocol::encode_frame(1, &msg, &mut buf).is_ok());
