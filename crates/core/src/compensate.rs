@@ -282,34 +282,85 @@ impl Compensator for PiInverse {
     }
 }
 
-/// The exact inverse of an [`EnvelopePlay`] (see [`crate::hysteresis`]), `v` the desired
-/// angle's rate (rad/s). Constant time, no allocation.
+/// A model of one play whose exact inverse starts from the state nearest the desired angle:
+/// the envelope play ([`crate::hysteresis`]) and the generalized play
+/// ([`crate::generalized_play`]).
+pub trait SinglePlay: Copy {
+    /// The play's state.
+    type State: Copy + Default + PartialEq + core::fmt::Debug;
+    /// Whether the model meets its constraints.
+    fn is_valid(&self) -> bool;
+    /// The state nearest to output `y` (rad, at reference rate `rate`) that command `x` (rad)
+    /// can hold.
+    fn holding(&self, x: f64, y: f64, rate: f64) -> Self::State;
+    /// The command (rad) whose output is `y` (rad) at reference rate `rate` (rad/s),
+    /// advancing `state`.
+    fn invert(&self, state: &mut Self::State, y: f64, rate: f64) -> f64;
+}
+
+impl SinglePlay for EnvelopePlay {
+    type State = EnvelopeState;
+    fn is_valid(&self) -> bool {
+        self.validate().is_ok()
+    }
+    fn holding(&self, x: f64, y: f64, rate: f64) -> EnvelopeState {
+        EnvelopePlay::holding(self, x, y, rate)
+    }
+    fn invert(&self, state: &mut EnvelopeState, y: f64, rate: f64) -> f64 {
+        EnvelopePlay::invert(self, state, y, rate)
+    }
+}
+
+impl SinglePlay for GeneralizedPlay {
+    type State = GeneralizedState;
+    fn is_valid(&self) -> bool {
+        self.validate().is_ok()
+    }
+    fn holding(&self, x: f64, y: f64, rate: f64) -> GeneralizedState {
+        GeneralizedPlay::holding(self, x, y, rate)
+    }
+    fn invert(&self, state: &mut GeneralizedState, y: f64, rate: f64) -> f64 {
+        GeneralizedPlay::invert(self, state, y, rate)
+    }
+}
+
+/// The exact inverse of a [`SinglePlay`], `v` the desired angle's rate (rad/s). Bounded time
+/// (constant for the envelope play, at most [`crate::generalized_play::MAX_KNOTS`] segments
+/// for the generalized one), no allocation.
 ///
 /// The plant's play state when the compensator starts is unknown: anywhere in the band that
 /// the command it was last sent (0 at rest, else [`Self::start_at`]) can hold. The first call
-/// takes the state of that band nearest the desired angle ([`EnvelopePlay::holding`]), so a
+/// takes the state of that band nearest the desired angle ([`SinglePlay::holding`]), so a
 /// desired angle the plant may already be at commands no motion: an idle axis is not driven
 /// across its play to correct a zero offset the play may have absorbed. (Starting instead
 /// from the model run forward on the commands sent before does drive it across, whenever
 /// the estimate is off by more than nothing; on a plant without gravity that took the idle
 /// axis's error from 0.5 to 3.7 deg.)
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EnvelopeInverse {
-    model: EnvelopePlay,
-    state: EnvelopeState,
+pub struct PlayInverse<M: SinglePlay> {
+    model: M,
+    state: M::State,
     rate: RateEstimate,
     started: bool,
     /// The command the plant had when the compensator started (rad).
     start_command: f64,
 }
 
-impl EnvelopeInverse {
+/// The inverse of an [`EnvelopePlay`].
+pub type EnvelopeInverse = PlayInverse<EnvelopePlay>;
+
+/// The inverse of a [`GeneralizedPlay`].
+pub type GeneralizedInverse = PlayInverse<GeneralizedPlay>;
+
+impl<M: SinglePlay> PlayInverse<M> {
     /// The inverse of `model`, at rest; refused (`model`) when the model is invalid.
-    pub fn new(model: &EnvelopePlay) -> Result<Self, CompensatorError> {
-        model.validate().map_err(|_| CompensatorError("model"))?;
+    pub fn new(model: &M) -> Result<Self, CompensatorError> {
+        if !model.is_valid() {
+            return Err(CompensatorError("model"));
+        }
         Ok(Self {
             model: *model,
-            state: EnvelopeState::default(),
+            state: M::State::default(),
             rate: RateEstimate::default(),
             started: false,
             start_command: 0.0,
@@ -324,7 +375,7 @@ impl EnvelopeInverse {
     }
 }
 
-impl Compensator for EnvelopeInverse {
+impl<M: SinglePlay> Compensator for PlayInverse<M> {
     fn compensate(&mut self, desired: f64, dt: f64) -> f64 {
         let rate = self.rate.update(desired, dt);
         if !self.started {
@@ -335,60 +386,7 @@ impl Compensator for EnvelopeInverse {
     }
 
     fn reset(&mut self) {
-        self.state = EnvelopeState::default();
-        self.rate.reset();
-        self.started = false;
-        self.start_command = 0.0;
-    }
-}
-
-/// The exact inverse of a [`GeneralizedPlay`] (see [`crate::generalized_play`]), `v` the
-/// desired angle's rate (rad/s). At most [`crate::generalized_play::MAX_KNOTS`] segments
-/// scanned per call, no allocation. It starts as [`EnvelopeInverse`] does: in the state of the
-/// band that the last command can hold nearest the desired angle.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GeneralizedInverse {
-    model: GeneralizedPlay,
-    state: GeneralizedState,
-    rate: RateEstimate,
-    started: bool,
-    /// The command the plant had when the compensator started (rad).
-    start_command: f64,
-}
-
-impl GeneralizedInverse {
-    /// The inverse of `model`, at rest; refused (`model`) when the model is invalid.
-    pub fn new(model: &GeneralizedPlay) -> Result<Self, CompensatorError> {
-        model.validate().map_err(|_| CompensatorError("model"))?;
-        Ok(Self {
-            model: *model,
-            state: GeneralizedState::default(),
-            rate: RateEstimate::default(),
-            started: false,
-            start_command: 0.0,
-        })
-    }
-
-    /// Starts (or starts again) with the plant under the command `command` (rad): the last
-    /// one another compensator sent. A non-finite command counts as 0.
-    pub fn start_at(&mut self, command: f64) {
-        self.reset();
-        self.start_command = if command.is_finite() { command } else { 0.0 };
-    }
-}
-
-impl Compensator for GeneralizedInverse {
-    fn compensate(&mut self, desired: f64, dt: f64) -> f64 {
-        let rate = self.rate.update(desired, dt);
-        if !self.started {
-            self.state = self.model.holding(self.start_command, desired, rate);
-            self.started = true;
-        }
-        self.model.invert(&mut self.state, desired, rate)
-    }
-
-    fn reset(&mut self) {
-        self.state = GeneralizedState::default();
+        self.state = M::State::default();
         self.rate.reset();
         self.started = false;
         self.start_command = 0.0;

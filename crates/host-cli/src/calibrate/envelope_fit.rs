@@ -187,25 +187,9 @@ pub fn fit(runs: &[AxisRun], r_max: f64) -> Option<EnvelopeFit> {
 mod tests {
     use super::*;
 
-    /// `cycles` sinusoids of amplitude `a` and period `p` through `truth`, sampled every 25
-    /// ticks.
     fn run(truth: &EnvelopePlay, a: f64, p: f64) -> AxisRun {
-        let dt = 1e-3;
-        let n = (2.0 * p / dt) as usize;
-        let commanded: Vec<f64> = (0..n)
-            .map(|k| a * (2.0 * std::f64::consts::PI * k as f64 * dt / p).sin())
-            .collect();
         let mut state = EnvelopeState::default();
-        let mut rate = RateEstimate::default();
-        let y: Vec<f64> = commanded
-            .iter()
-            .map(|x| truth.output(&mut state, *x, rate.update(*x, dt)))
-            .collect();
-        AxisRun {
-            samples: (0..n).step_by(25).map(|k| (k, y[k])).collect(),
-            commanded,
-            dt,
-        }
+        AxisRun::sinusoid(a, p, |x, v| truth.output(&mut state, x, v))
     }
 
     #[test]

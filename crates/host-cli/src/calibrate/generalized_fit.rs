@@ -19,7 +19,7 @@
 //! amplitudes and periods: 0.1-0.3 predict alike, 1 and above start to flatten the edges'
 //! kinks. `c` is kept `>= 0` by refitting without it when the free solution is negative.
 
-use zeroslack_core::generalized_play::{GeneralizedPlay, MAX_KNOTS};
+use zeroslack_core::generalized_play::{GeneralizedPlay, GeneralizedState, MAX_KNOTS};
 use zeroslack_core::hysteresis::{EnvelopePlay, RateEstimate};
 
 use super::nnls::{Normal, solve_subset};
@@ -64,13 +64,19 @@ fn hat(m: &GeneralizedPlay, x: f64) -> [(usize, f64); 2] {
 /// moved along it.
 type Contact = Option<(usize, f64)>;
 
+/// The state nearest the run's first sample that its first command can hold: the plant's
+/// play after the runs before it.
+fn start_state(m: &GeneralizedPlay, run: &AxisRun) -> GeneralizedState {
+    let first_y = run.samples.first().map_or(0.0, |(_, y)| *y);
+    let first_x = run.commanded.first().copied().unwrap_or(0.0);
+    m.holding(first_x, first_y, 0.0)
+}
+
 /// Runs the play over `run` from the state nearest its first sample; per tick the contact and
 /// the reference rate.
 fn contacts(m: &GeneralizedPlay, run: &AxisRun) -> Vec<(Contact, f64)> {
     let mut rate = RateEstimate::default();
-    let first_y = run.samples.first().map_or(0.0, |(_, y)| *y);
-    let first_x = run.commanded.first().copied().unwrap_or(0.0);
-    let mut z = m.holding(first_x, first_y, 0.0).output();
+    let mut z = start_state(m, run).output();
     let mut contact: Contact = None;
     run.commanded
         .iter()
@@ -161,9 +167,7 @@ fn sse(m: &GeneralizedPlay, runs: &[AxisRun]) -> (f64, usize) {
     let (mut s, mut count) = (0.0, 0);
     for run in runs {
         let mut rate = RateEstimate::default();
-        let first_y = run.samples.first().map_or(0.0, |(_, y)| *y);
-        let first_x = run.commanded.first().copied().unwrap_or(0.0);
-        let mut state = m.holding(first_x, first_y, 0.0);
+        let mut state = start_state(m, run);
         let pred: Vec<f64> = run
             .commanded
             .iter()
@@ -179,6 +183,20 @@ fn sse(m: &GeneralizedPlay, runs: &[AxisRun]) -> (f64, usize) {
     (s, count)
 }
 
+/// A play with [`MAX_KNOTS`] knots spanning `SPAN` times `reach` (rad) each way, its edges
+/// and lag at 0.
+fn knot_grid(reach: f64) -> GeneralizedPlay {
+    let half = SPAN * reach;
+    GeneralizedPlay {
+        first_knot_rad: -half as f32,
+        knot_step_rad: (2.0 * half / (MAX_KNOTS - 1) as f64) as f32,
+        count: MAX_KNOTS as u8,
+        rising_rad: [0.0; MAX_KNOTS],
+        falling_rad: [0.0; MAX_KNOTS],
+        rate_lag_s: 0.0,
+    }
+}
+
 /// Fits a generalized play to `runs`, starting from `start` (the envelope play fitted to the
 /// same runs, whose straight edges are a generalized play's). `None` without samples, or when
 /// the fitted edges are not a valid model (an edge that falls, or edges that cross).
@@ -191,14 +209,9 @@ pub fn fit(runs: &[AxisRun], start: &EnvelopePlay) -> Option<GeneralizedFit> {
         return None;
     }
     let n = MAX_KNOTS;
-    let half = SPAN * reach;
     let mut m = GeneralizedPlay {
-        first_knot_rad: -half as f32,
-        knot_step_rad: (2.0 * half / (n - 1) as f64) as f32,
-        count: n as u8,
-        rising_rad: [0.0; MAX_KNOTS],
-        falling_rad: [0.0; MAX_KNOTS],
         rate_lag_s: start.rate_lag_s as f32,
+        ..knot_grid(reach)
     };
     for j in 0..n {
         let x = m.knot(j);
@@ -244,41 +257,28 @@ pub fn fit(runs: &[AxisRun], start: &EnvelopePlay) -> Option<GeneralizedFit> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use zeroslack_core::generalized_play::GeneralizedState;
 
-    /// `cycles` sinusoids of amplitude `a` and period `p` through `truth`, sampled every 25
-    /// ticks.
+    /// A start with straight edges, far from the truth's.
+    const START: EnvelopePlay = EnvelopePlay {
+        offset_rad: 0.0,
+        gain: 1.0,
+        half_width_rad: 0.1,
+        width_per_rad: 0.1,
+        rate_lag_s: 0.0,
+    };
+
     fn run(truth: &GeneralizedPlay, a: f64, p: f64) -> AxisRun {
-        let dt = 1e-3;
-        let n = (2.0 * p / dt) as usize;
-        let commanded: Vec<f64> = (0..n)
-            .map(|k| a * (2.0 * std::f64::consts::PI * k as f64 * dt / p).sin())
-            .collect();
         let mut state = GeneralizedState::default();
-        let mut rate = RateEstimate::default();
-        let y: Vec<f64> = commanded
-            .iter()
-            .map(|x| truth.output(&mut state, *x, rate.update(*x, dt)))
-            .collect();
-        AxisRun {
-            samples: (0..n).step_by(25).map(|k| (k, y[k])).collect(),
-            commanded,
-            dt,
-        }
+        AxisRun::sinusoid(a, p, |x, v| truth.output(&mut state, x, v))
     }
 
     /// A tendon-sheath loop: steep where the pulled tendon releases, shallow where it pulls,
     /// as a generalized play with its knots where the fit puts them.
     fn truth(reach: f64) -> GeneralizedPlay {
         let n = MAX_KNOTS;
-        let half = SPAN * reach;
         let mut m = GeneralizedPlay {
-            first_knot_rad: -half as f32,
-            knot_step_rad: (2.0 * half / (n - 1) as f64) as f32,
-            count: n as u8,
-            rising_rad: [0.0; MAX_KNOTS],
-            falling_rad: [0.0; MAX_KNOTS],
             rate_lag_s: 0.004,
+            ..knot_grid(reach)
         };
         // Rising: release slope 1.35 below zero, pull slope 0.9 above; falling mirrored;
         // both shifted by an offset of 0.01.
@@ -296,14 +296,7 @@ mod tests {
     fn the_edges_of_a_known_play_are_recovered_from_an_envelope_start() {
         let t = truth(1.0);
         let runs = [run(&t, 1.0, 8.0), run(&t, 0.5, 2.0)];
-        let start = EnvelopePlay {
-            offset_rad: 0.0,
-            gain: 1.0,
-            half_width_rad: 0.1,
-            width_per_rad: 0.1,
-            rate_lag_s: 0.0,
-        };
-        let f = fit(&runs, &start).unwrap();
+        let f = fit(&runs, &START).unwrap();
         assert!(f.rms < 2e-3, "{f:?}");
         // Where the runs reach (|x| <= 1 rad), the edges are the truth's.
         for x in [-0.9, -0.5, -0.1, 0.1, 0.5, 0.9] {
@@ -329,13 +322,6 @@ mod tests {
             dt: 1e-3,
             samples: vec![(0, 0.0), (50, 0.0)],
         };
-        let start = EnvelopePlay {
-            offset_rad: 0.0,
-            gain: 1.0,
-            half_width_rad: 0.1,
-            width_per_rad: 0.1,
-            rate_lag_s: 0.0,
-        };
-        assert!(fit(&[still], &start).is_none());
+        assert!(fit(&[still], &START).is_none());
     }
 }

@@ -39,6 +39,33 @@ pub struct AxisRun {
     pub samples: Vec<(usize, f64)>,
 }
 
+#[cfg(test)]
+impl AxisRun {
+    /// Two cycles of a sinusoid of amplitude `a` (rad) and period `p` (s) at 1 kHz through
+    /// `output` (command and its rate to the measured angle), sampled every 25 ticks as the
+    /// tracker does: the fits' tests' runs.
+    pub fn sinusoid(a: f64, p: f64, mut output: impl FnMut(f64, f64) -> f64) -> Self {
+        let dt = 1e-3;
+        let n = (2.0 * p / dt) as usize;
+        let commanded: Vec<f64> = (0..n)
+            .map(|k| a * (2.0 * std::f64::consts::PI * k as f64 * dt / p).sin())
+            .collect();
+        let mut rate = RateEstimate::default();
+        let y: Vec<f64> = commanded
+            .iter()
+            .map(|x| output(*x, rate.update(*x, dt)))
+            .collect();
+        Self {
+            samples: (0..n)
+                .step_by(25)
+                .filter_map(|k| Some((k, *y.get(k)?)))
+                .collect(),
+            commanded,
+            dt,
+        }
+    }
+}
+
 /// A fitted model with its statistics.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PiFit {
@@ -317,26 +344,9 @@ pub fn backlash(runs: &[AxisRun], offset: f64, gain: f64) -> Option<Backlash> {
 mod tests {
     use super::*;
 
-    /// A run of `cycles` sinusoids of amplitude `a` and period `p` through `truth`, sampled
-    /// every 25 ticks.
     fn run(truth: &PiModel, a: f64, p: f64) -> AxisRun {
-        let dt = 1e-3;
-        let n = (2.0 * p / dt) as usize;
-        let commanded: Vec<f64> = (0..n)
-            .map(|k| a * (2.0 * std::f64::consts::PI * k as f64 * dt / p).sin())
-            .collect();
         let mut op = truth.operator().unwrap();
-        let mut rate = RateEstimate::default();
-        let y: Vec<f64> = commanded
-            .iter()
-            .map(|x| truth.output(&mut op, *x, rate.update(*x, dt)))
-            .collect();
-        let samples = (0..n).step_by(25).map(|k| (k, y[k])).collect();
-        AxisRun {
-            commanded,
-            dt,
-            samples,
-        }
+        AxisRun::sinusoid(a, p, |x, v| truth.output(&mut op, x, v))
     }
 
     #[test]
