@@ -10,7 +10,10 @@
 //!   `update_b`, presolve off, verbose off, default tolerances (chordal decomposition is
 //!   compiled out: it needs clarabel's `sdp` feature, which is not enabled);
 //! - `control_step/*`: `ControlStep::step` along a 1 kHz sinusoid with the paper's
-//!   compensator, and the same including the trajectory sample.
+//!   compensator, and the same including the trajectory sample;
+//! - `compensate/*`: one call of each compensator along the same sinusoid: the paper's shift,
+//!   the inverses of a six-play Prandtl-Ishlinskii model, of an envelope play and of a
+//!   generalized play with every knot in use (the largest a calibration sends).
 //!
 //! Run: `cargo bench -p zeroslack-core --bench alloc` (or `bash scripts/bench-core.sh`, which
 //! also prints the medians and the clarabel ratios).
@@ -30,8 +33,10 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use support::{ClarabelRef, Rng, Zonotope};
-use zeroslack_core::compensate::CompensatorConfig;
+use zeroslack_core::compensate::{AnyCompensator, Compensator, CompensatorConfig};
+use zeroslack_core::generalized_play::{GeneralizedPlay, MAX_KNOTS};
 use zeroslack_core::geometry::Axis;
+use zeroslack_core::hysteresis::{AxisHysteresis, EnvelopePlay, MAX_PLAYS, PiModel};
 use zeroslack_core::trajectory::{Sinusoid, Trajectory};
 use zeroslack_core::{Allocator, Bound, CatheterParams, ControlStep};
 
@@ -188,6 +193,77 @@ fn control_step(c: &mut Criterion) {
     }
 }
 
+fn compensators(c: &mut Criterion) {
+    let dt = 1e-3;
+    let traj = Sinusoid::new(Axis::Ap, 70f64.to_radians(), 10.0, 1.0, 0.0, 2.0).unwrap();
+    let n = (traj.duration() / dt) as usize;
+    let desired: Vec<f64> = (0..n).map(|k| traj.sample(k as f64 * dt)[0]).collect();
+    let mut pi = PiModel::identity();
+    pi.linear = 0.3;
+    pi.count = MAX_PLAYS as u8;
+    for i in 0..MAX_PLAYS {
+        pi.thresholds_rad[i] = 0.02 * (i + 1) as f64;
+        pi.weights[i] = 0.15;
+    }
+    let envelope = EnvelopePlay {
+        offset_rad: 0.01,
+        gain: 1.0,
+        half_width_rad: 0.09,
+        width_per_rad: 0.14,
+        rate_lag_s: 0.003,
+    };
+    let mut generalized = GeneralizedPlay {
+        first_knot_rad: -1.6,
+        knot_step_rad: 3.2 / (MAX_KNOTS - 1) as f32,
+        count: MAX_KNOTS as u8,
+        rising_rad: [0.0; MAX_KNOTS],
+        falling_rad: [0.0; MAX_KNOTS],
+        rate_lag_s: 0.003,
+    };
+    for j in 0..MAX_KNOTS {
+        let x = generalized.knot(j) as f32;
+        generalized.rising_rad[j] = 0.9 * x - 0.07 + if x < 0.0 { 0.4 * x } else { 0.0 };
+        generalized.falling_rad[j] = 0.9 * x + 0.07 + if x > 0.0 { 0.4 * x } else { 0.0 };
+    }
+    let fitted =
+        |h: AxisHysteresis| AnyCompensator::for_axis(&CompensatorConfig::Fitted, &h).unwrap();
+    for (name, mut comp) in [
+        (
+            "directional",
+            AnyCompensator::from_config(&CompensatorConfig::paper()).unwrap(),
+        ),
+        (
+            "pi_inverse_6_plays",
+            fitted(AxisHysteresis {
+                model: Some(pi),
+                ..AxisHysteresis::default()
+            }),
+        ),
+        (
+            "envelope_inverse",
+            fitted(AxisHysteresis {
+                envelope: Some(envelope),
+                ..AxisHysteresis::default()
+            }),
+        ),
+        (
+            "generalized_inverse_13_knots",
+            fitted(AxisHysteresis {
+                generalized: Some(generalized),
+                ..AxisHysteresis::default()
+            }),
+        ),
+    ] {
+        let mut k = 0usize;
+        c.bench_function(&format!("compensate/{name}"), |b| {
+            b.iter(|| {
+                k = (k + 1) % n;
+                comp.compensate(black_box(desired[k]), dt)
+            })
+        });
+    }
+}
+
 fn config() -> Criterion {
     Criterion::default()
         .warm_up_time(Duration::from_millis(500))
@@ -198,6 +274,6 @@ fn config() -> Criterion {
 criterion_group! {
     name = benches;
     config = config();
-    targets = allocation, control_step
+    targets = allocation, control_step, compensators
 }
 criterion_main!(benches);
