@@ -3,7 +3,8 @@
 #
 #   1. cargo test --workspace             unit, property, reference and end-to-end tests (every
 #                                         MCAP log read back by the Python mcap package)
-#   2. cargo clippy --workspace ...       lints, warnings are errors
+#   2. cargo clippy --workspace ...       lints, warnings are errors, and rustdoc of the crates
+#                                         (a broken intra-doc link is an error)
 #   3. zeroslack-core and                 the no_std builds the board needs (skipped, with a
 #      zeroslack-firmware for thumbv7em   message, where the target cannot be installed)
 #   4. nostd-guard                        fails if std leaks into zeroslack-core or
@@ -94,6 +95,9 @@ else
     run "cargo clippy --workspace" cargo clippy --workspace --all-targets -- -D warnings
     run "cargo clippy host-cli --features live" \
         cargo clippy -p host-cli --features live --all-targets -- -D warnings
+    run "rustdoc (broken links are errors)" \
+        env RUSTDOCFLAGS="-D warnings" cargo doc --no-deps -p zeroslack-core \
+        -p zeroslack-firmware -p firmware-sim -p host-cli --features host-cli/live
 fi
 
 section "rustup target add $THUMB"

@@ -131,7 +131,7 @@ impl Default for Plant {
 impl Plant {
     /// Validates `config` and builds the plant at rest: rods retracted at 0, drivers
     /// disabled, the tendons slack at the spools and settled on their routed sheaths with the
-    /// bending section under its own weight ([`Self::settle`]), time 0.
+    /// bending section under its own weight (`settle`), time 0.
     pub fn new(config: PlantConfig) -> Result<Self, PlantError> {
         config.validate()?;
         Ok(Self::build(config))

@@ -82,8 +82,9 @@ fn token() -> io::Result<Option<String>> {
 
 impl Tcp {
     /// Connects to the board at `addr` and, if given, its tracker at `tracker_addr` (see
-    /// [`Serial::open`] for the forms it takes). With a token ([`token`]) the session opens
-    /// with the board's authentication line, `ZSAUTH <token>`.
+    /// [`Serial::open`] for the forms it takes). With a token (the environment variable
+    /// `ZEROSLACK_TOKEN`, or the first line of the file `ZEROSLACK_TOKEN_FILE` names) the
+    /// session opens with the board's authentication line, `ZSAUTH <token>`.
     pub fn connect(addr: &str, tracker_addr: Option<&str>) -> io::Result<Self> {
         let mut stream = TcpStream::connect(addr)
             .map_err(|e| io::Error::new(e.kind(), format!("cannot reach the board: {e}")))?;

@@ -9,7 +9,7 @@
 //! state nearest the run's first sample, as the plant's play after the runs before it), take
 //! the contacts, solve the linear least squares, and move halfway to the solution (the contact
 //! pattern changes with the edges, and the half step keeps the alternation from cycling), up
-//! to [`ITERATIONS`] times or until no knot moves by more than a microradian. Samples before
+//! to `ITERATIONS` (40) times or until no knot moves by more than a microradian. Samples before
 //! the play first touches an edge are held at the start state and give no row.
 //!
 //! A penalty `SMOOTHING * (v_{j-1} - 2 v_j + v_{j+1})` per interior knot and edge keeps the

@@ -1,7 +1,7 @@
 //! Non-negative least squares, `min |A x - b|^2` subject to `x >= 0`, by Lawson and Hanson's
 //! active-set algorithm (Solving Least Squares Problems, 1974, ch. 23), on the normal equations
 //! `G = A^T A`, `h = A^T b` (the problems here have at most a dozen columns and thousands of
-//! rows, so `G` is small and well scaled after [`Normal::scaled`]).
+//! rows, so `G` is small and well scaled by [`Normal::scales`]).
 
 /// The normal equations of a least-squares problem with `k` columns.
 #[derive(Debug, Clone, PartialEq)]

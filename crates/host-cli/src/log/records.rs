@@ -1,6 +1,6 @@
 //! The messages of a zeroslack log, one type per MCAP channel, in the units of their field
 //! names (`_deg`, `_mm`, `_n`, `_s`). Each is the JSON message itself: serialising one gives
-//! the channel's message, and its schema is in [`super::schema`].
+//! the channel's message, and its schema is derived from it (`schemars`, [`super::topics::Topic::json_schema`]).
 //!
 //! Floats are rounded as they are written (see [`super::round`]): 1e-4 for degrees,
 //! millimetres, newtons and seconds, 1e-6 for quaternion components. Constructors take SI

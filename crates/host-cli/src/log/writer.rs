@@ -29,9 +29,9 @@
 //!
 //! # Live view
 //!
-//! With the `live` feature, [`LogWriter::serve_live`] adds a second sink: every message
+//! With the `live` feature, `LogWriter::serve_live` adds a second sink: every message
 //! written to the file is also published, as the same bytes at the same log time, on the
-//! [`super::live::LiveView`]'s channel of its topic.
+//! live view's (`super::live::LiveView`) channel of its topic.
 
 use std::collections::BTreeMap;
 use std::fs::{self, File};
