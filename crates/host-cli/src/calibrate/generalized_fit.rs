@@ -15,9 +15,9 @@
 //! A penalty `SMOOTHING * (v_{j-1} - 2 v_j + v_{j+1})` per interior knot and edge keeps the
 //! edges straight where the data do not reach (the knots span 1.5 times the runs' largest
 //! command, so the inverse's larger strokes stay within them) and smooth where they do. Its
-//! weight was chosen by fitting one run of the default plant and predicting runs of other
-//! amplitudes and periods: 0.1-0.3 predict alike, 1 and above start to flatten the edges'
-//! kinks. `c` is kept `>= 0` by refitting without it when the free solution is negative.
+//! weight was chosen offline, by fitting one uncompensated run of the default plant (60 deg,
+//! 8 s) and predicting runs of 30 and 60 deg at 2, 8 and 32 s: 0.1 and 0.3 predict alike
+//! (0.42-0.85 deg RMS), 1 and above start to flatten the edges' kinks (3: 0.63-0.92). `c` is kept `>= 0` by refitting without it when the free solution is negative.
 
 use zeroslack_core::generalized_play::{GeneralizedPlay, GeneralizedState, MAX_KNOTS};
 use zeroslack_core::hysteresis::{EnvelopePlay, RateEstimate};
@@ -55,7 +55,7 @@ impl GeneralizedFit {
 fn hat(m: &GeneralizedPlay, x: f64) -> [(usize, f64); 2] {
     let n = usize::from(m.count);
     let s = (x - f64::from(m.first_knot_rad)) / f64::from(m.knot_step_rad);
-    let j = s.floor().clamp(0.0, (n - 2) as f64) as usize;
+    let j = s.floor().clamp(0.0, n.saturating_sub(2) as f64) as usize;
     let f = s - j as f64;
     [(j, 1.0 - f), (j + 1, f)]
 }
