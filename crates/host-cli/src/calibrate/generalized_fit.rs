@@ -17,7 +17,7 @@
 //! command, so the inverse's larger strokes stay within them) and smooth where they do. Its
 //! weight was chosen offline, by fitting one uncompensated run of the default plant (60 deg,
 //! 8 s) and predicting runs of 30 and 60 deg at 2, 8 and 32 s: 0.1 and 0.3 predict alike
-//! (0.42-0.85 deg RMS), 1 and above start to flatten the edges' kinks (3: 0.63-0.92). `c` is kept `>= 0` by refitting without it when the free solution is negative.
+//! (0.43-0.85 deg RMS), 1 and above start to flatten the edges' kinks (3: 0.63-0.92). `c` is kept `>= 0` by refitting without it when the free solution is negative.
 
 use zeroslack_core::generalized_play::{GeneralizedPlay, GeneralizedState, MAX_KNOTS};
 use zeroslack_core::hysteresis::{EnvelopePlay, RateEstimate};
