@@ -25,6 +25,8 @@
     clippy::indexing_slicing
 )]
 
+#[path = "../tests/support/plays.rs"]
+mod plays;
 #[path = "../tests/support/mod.rs"]
 mod support;
 
@@ -34,7 +36,6 @@ use std::time::Duration;
 use criterion::{Criterion, criterion_group, criterion_main};
 use support::{ClarabelRef, Rng, Zonotope};
 use zeroslack_core::compensate::{AnyCompensator, Compensator, CompensatorConfig};
-use zeroslack_core::generalized_play::{GeneralizedPlay, MAX_KNOTS};
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::hysteresis::{AxisHysteresis, EnvelopePlay, MAX_PLAYS, PiModel};
 use zeroslack_core::trajectory::{Sinusoid, Trajectory};
@@ -212,19 +213,7 @@ fn compensators(c: &mut Criterion) {
         width_per_rad: 0.14,
         rate_lag_s: 0.003,
     };
-    let mut generalized = GeneralizedPlay {
-        first_knot_rad: -1.6,
-        knot_step_rad: 3.2 / (MAX_KNOTS - 1) as f32,
-        count: MAX_KNOTS as u8,
-        rising_rad: [0.0; MAX_KNOTS],
-        falling_rad: [0.0; MAX_KNOTS],
-        rate_lag_s: 0.003,
-    };
-    for j in 0..MAX_KNOTS {
-        let x = generalized.knot(j) as f32;
-        generalized.rising_rad[j] = 0.9 * x - 0.07 + if x < 0.0 { 0.4 * x } else { 0.0 };
-        generalized.falling_rad[j] = 0.9 * x + 0.07 + if x > 0.0 { 0.4 * x } else { 0.0 };
-    }
+    let generalized = plays::sheath_play();
     let fitted =
         |h: AxisHysteresis| AnyCompensator::for_axis(&CompensatorConfig::Fitted, &h).unwrap();
     for (name, mut comp) in [

@@ -9,6 +9,9 @@
     clippy::indexing_slicing
 )]
 
+#[path = "support/plays.rs"]
+mod plays;
+
 use proptest::prelude::*;
 use zeroslack_core::compensate::{
     AnyCompensator, Compensator, CompensatorConfig, CompensatorError, GeneralizedInverse, PiInverse,
@@ -293,19 +296,7 @@ fn a_four_tendon_calibration_with_full_models_fits_in_one_frame() {
         m.weights[i] = 0.1;
     }
     // Calibration sends one fitted model per axis; each of the largest two on both axes.
-    let mut g = GeneralizedPlay {
-        first_knot_rad: -1.6,
-        knot_step_rad: 3.2 / (MAX_KNOTS - 1) as f32,
-        count: MAX_KNOTS as u8,
-        rising_rad: [0.0; MAX_KNOTS],
-        falling_rad: [0.0; MAX_KNOTS],
-        rate_lag_s: 0.003,
-    };
-    for j in 0..MAX_KNOTS {
-        let x = g.knot(j) as f32;
-        g.rising_rad[j] = 0.9 * x - 0.1 + if x < 0.0 { 0.4 * x } else { 0.0 };
-        g.falling_rad[j] = 0.9 * x + 0.1 + if x > 0.0 { 0.4 * x } else { 0.0 };
-    }
+    let g = plays::sheath_play();
     g.validate().unwrap();
     for (model, generalized) in [(Some(m), None), (None, Some(g))] {
         let h = AxisHysteresis {
