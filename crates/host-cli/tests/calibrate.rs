@@ -248,6 +248,15 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
         );
         assert!(loaded.hysteresis[axis].generalized.is_some());
     }
+    let line = r
+        .text
+        .lines()
+        .find(|l| l.starts_with("fitted compensator"))
+        .unwrap();
+    assert!(
+        line.contains("AP generalized play (residual") && line.contains("RL generalized play"),
+        "{line}"
+    );
     // Two runs per axis and iteration in the log, each with a start and an end marker.
     let l = Log::read(&log).unwrap();
     assert!(!l.truncated);

@@ -725,6 +725,50 @@ pub fn calibrate<T: Transport>(
     })
 }
 
+/// The line naming each axis's fitted compensator (the model the file holds) with its fit's
+/// in-sample residual.
+fn compensator_summary(outcome: &Outcome) -> String {
+    let last = outcome.iterations.last();
+    let axes: Vec<String> = ["AP", "RL"]
+        .iter()
+        .enumerate()
+        .map(|(axis, name)| {
+            let h = outcome
+                .params
+                .hysteresis
+                .get(axis)
+                .copied()
+                .unwrap_or_default();
+            let rms = |f: Option<f64>| {
+                f.map_or(String::new(), |r| {
+                    format!(" (residual {:.2} deg)", r.to_degrees())
+                })
+            };
+            let model = if h.generalized.is_some() {
+                let r = last
+                    .and_then(|i| i.generalized.get(axis).copied().flatten())
+                    .map(|g| g.rms);
+                format!("generalized play{}", rms(r))
+            } else if h.envelope.is_some() {
+                let r = last
+                    .and_then(|i| i.envelopes.get(axis).copied().flatten())
+                    .map(|e| e.rms);
+                format!("envelope play{}", rms(r))
+            } else if h.model.is_some() {
+                let r = last.and_then(|i| i.models.get(axis)).map(|m| m.rms);
+                format!("Prandtl-Ishlinskii model{}", rms(r))
+            } else {
+                "none (no valid model)".to_owned()
+            };
+            format!("{name} {model}")
+        })
+        .collect();
+    format!(
+        "fitted compensator (--compensator fitted): {}",
+        axes.join(", ")
+    )
+}
+
 /// The Bayesian information criterion `n ln(rms^2) + p ln(n)` of a fit of `p` parameters
 /// to `n` samples with residual `rms`: the smaller wins.
 fn bic(rms: f64, p: usize, n: usize) -> f64 {
@@ -1049,7 +1093,7 @@ fn run_opened<T: Transport>(
     })?;
     let p = &outcome.params;
     let text = format!(
-        "{}: Kb [{:.4e}, {:.4e}] N m^2, layout rotated {:+.3} deg\n{}\ncalibration: {}\nlog: {} ({} bytes)\n",
+        "{}: Kb [{:.4e}, {:.4e}] N m^2, layout rotated {:+.3} deg\n{}\n{}\ncalibration: {}\nlog: {} ({} bytes)\n",
         if outcome.converged {
             format!("converged after {n} iteration(s)")
         } else {
@@ -1064,6 +1108,7 @@ fn run_opened<T: Transport>(
             .iterations
             .last()
             .map_or(0.0, |i| i.next_rotation.to_degrees()),
+        compensator_summary(&outcome),
         droop_summary(&outcome),
         path.display(),
         summary.path.display(),
