@@ -2,11 +2,18 @@
 //! the host calls the very same function to predict, plan and analyse.
 //!
 //! ```text
-//! desired [ap, rl] (rad) -> minus the droop (fitted only) -> compensate (per axis)
+//! desired [ap, rl] (rad) -> u = R(-phi) [ap, rl], the layout's frame
+//!   -> minus the droop (fitted only) -> compensate (per axis of the frame) -> R(phi) u
 //!   -> q = angles / l0 (1/m)
 //!   -> tau = argmin 0.5 tau^T W tau, D tau = K q, tmin <= tau <= tmax (N)
 //!   -> y = G tau (m, eq 2) -> motor = spool_ratio * y (m)
 //! ```
+//!
+//! `phi` is the layout's rotation ([`CatheterParams::layout_rotation`], see
+//! [`compensation_frame`]): the hysteresis lives in the tendons and their sheaths, so each
+//! compensator acts along the axis one tendon pair bends. On a layout rotated against AP and
+//! RL, a bend along AP moves the other pair too; compensated per AP and RL axis instead,
+//! that pair's share would stay inside its play. On a symmetric layout the frame is AP and RL.
 //!
 //! Motor positions are relative to each motor's position where its tendon is just taut at zero
 //! tension; the firmware adds that offset, found while pretensioning.
@@ -14,9 +21,34 @@
 use crate::alloc::{AllocError, Allocator, Bound};
 use crate::compensate::{AnyCompensator, Compensator, CompensatorConfig, CompensatorError};
 use crate::droop::Droop;
+use crate::geometry::BendFrame;
 use crate::model::Model;
 use crate::num::all_finite;
 use crate::params::{CatheterParams, ParamError};
+
+/// The smallest layout rotation (rad) the compensators turn with: 1 degree.
+///
+/// Below it the layout counts as aligned with AP and RL. The other pair's share of a bend is
+/// then under 1.7 %, about 1 degree at the paper's 60, while the plays' inverses step across
+/// their whole band (about 11 degrees wide at zero on the default plant) for any reversal of
+/// their input, however small: the plant's own small loops are narrower than the band. On
+/// the default plant (layout turned 0.3 degrees) the fitted row's angle MAE was 1.71 deg with
+/// the compensators in the identified frame (-0.19 degrees) and 1.23 in AP and RL; on the
+/// same plant turned by 3, 6 and 10 degrees the frame gave 1.28, 1.92 and 2.12 deg against
+/// 1.96, 3.03 and 4.16.
+pub const MIN_FRAME_ROTATION_RAD: f64 = core::f64::consts::PI / 180.0;
+
+/// The frame the droop and the compensators of `params` act in: its layout's rotation
+/// ([`CatheterParams::layout_rotation`]) where that reaches [`MIN_FRAME_ROTATION_RAD`], AP
+/// and RL otherwise.
+pub fn compensation_frame<const N: usize>(params: &CatheterParams<N>) -> BendFrame {
+    let phi = params.layout_rotation();
+    if phi.abs() >= MIN_FRAME_ROTATION_RAD {
+        BendFrame::new(phi)
+    } else {
+        BendFrame::IDENTITY
+    }
+}
 
 /// Everything one control step computed.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -118,7 +150,9 @@ pub struct ControlStep<const N: usize, C: Compensator + Clone = AnyCompensator> 
     /// The droop removed from the desired angles before compensation, `[ap, rl]`: the
     /// calibrated one with the fitted compensator, none otherwise.
     droop: [Droop; 2],
-    /// The angles last commanded (rad), `[ap, rl]`: where a fresh compensator finds the plant.
+    /// Where the droop and the compensators act ([`compensation_frame`]).
+    frame: BendFrame,
+    /// The angles last commanded (rad), in `frame`: where a fresh compensator finds the plant.
     commanded: [f64; 2],
     last_active: [Bound; N],
 }
@@ -142,11 +176,13 @@ impl<const N: usize> ControlStep<N, AnyCompensator> {
     ) -> Result<Self, CompensatorError> {
         let compensators = Self::compensators(model.params(), config)?;
         let droop = Self::droop(model.params(), config);
+        let frame = compensation_frame(model.params());
         Ok(Self {
             model,
             allocator,
             compensators,
             droop,
+            frame,
             commanded: [0.0; 2],
             last_active: [Bound::Lower; N],
         })
@@ -202,6 +238,7 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
             allocator,
             compensators,
             droop: [Droop::NONE; 2],
+            frame: compensation_frame(&params),
             commanded: [0.0; 2],
             last_active: [Bound::Lower; N],
         })
@@ -257,14 +294,15 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
         }
         let mut comp = self.compensators.clone();
         let [c_ap, c_rl] = &mut comp;
-        let [d_ap, d_rl] = &self.droop;
-        let commanded = [
-            c_ap.compensate(desired[0] - d_ap.at(desired), dt),
-            c_rl.compensate(desired[1] - d_rl.at(desired), dt),
+        let [d_u, d_v] = &self.droop;
+        let u = self.frame.to_frame(desired);
+        let in_frame = [
+            c_ap.compensate(u[0] - d_u.at(u), dt),
+            c_rl.compensate(u[1] - d_v.at(u), dt),
         ];
-        let setpoint = self.plan(desired, commanded)?;
+        let setpoint = self.plan(desired, self.frame.from_frame(in_frame))?;
         self.compensators = comp;
-        self.commanded = commanded;
+        self.commanded = in_frame;
         self.last_active = setpoint.active;
         Ok(setpoint)
     }
@@ -477,5 +515,92 @@ mod tests {
             "{:?}",
             sp.commanded
         );
+    }
+
+    /// `p` with its tendon layout turned by `angle` (rad) about the catheter's axis.
+    fn turned(p: CatheterParams<4>, angle: f64) -> CatheterParams<4> {
+        let (sin, cos) = (angle.sin(), angle.cos());
+        let mut q = p;
+        for i in 0..4 {
+            q.dx[i] = cos * p.dx[i] - sin * p.dy[i];
+            q.dy[i] = sin * p.dx[i] + cos * p.dy[i];
+        }
+        q
+    }
+
+    #[test]
+    fn on_a_turned_layout_each_compensator_acts_along_its_tendon_pair() {
+        use crate::hysteresis::{AxisHysteresis, EnvelopePlay};
+        let play = AxisHysteresis {
+            envelope: Some(EnvelopePlay {
+                offset_rad: 0.0,
+                gain: 1.0,
+                half_width_rad: 0.09,
+                width_per_rad: 0.15,
+                rate_lag_s: 0.0,
+            }),
+            droop: Some(Droop {
+                per_rad_ap: 0.0,
+                per_rad_rl: 0.03,
+            }),
+            ..AxisHysteresis::default()
+        };
+        let p = CatheterParams::<4> {
+            hysteresis: [play, play],
+            ..CatheterParams::default()
+        };
+        let phi = 15f64.to_radians();
+        let frame = BendFrame::new(phi);
+        let mut plain = ControlStep::<4>::new(p, &CompensatorConfig::Fitted).unwrap();
+        let mut rotated =
+            ControlStep::<4>::new(turned(p, phi), &CompensatorConfig::Fitted).unwrap();
+        // A path through both branches of both plays: the turned layout's step is the
+        // symmetric one's turned with it.
+        for i in 0..400 {
+            let t = f64::from(i) * 0.01;
+            let u = [0.6 * (1.3 * t).sin(), 0.3 * (0.7 * t).sin() - 0.1];
+            let a = plain.step(u, 1e-3).unwrap();
+            let b = rotated.step(frame.from_frame(u), 1e-3).unwrap();
+            let want = frame.from_frame(a.commanded);
+            for k in 0..2 {
+                assert!(
+                    (b.commanded[k] - want[k]).abs() < 1e-12,
+                    "{i}: {b:?} {want:?}"
+                );
+            }
+            for (x, y) in a.tension.iter().zip(b.tension.iter()) {
+                assert!((x - y).abs() < 1e-9, "{i}: {a:?} {b:?}");
+            }
+        }
+        // A bend along the first pair leaves the second pair's command where it was.
+        let sp = rotated.step(frame.from_frame([0.5, -0.1]), 1e-3).unwrap();
+        let still = rotated.step(frame.from_frame([0.55, -0.1]), 1e-3).unwrap();
+        let (u0, u1) = (
+            frame.to_frame(sp.commanded),
+            frame.to_frame(still.commanded),
+        );
+        assert!((u0[1] - u1[1]).abs() < 1e-12, "{u0:?} {u1:?}");
+    }
+
+    #[test]
+    fn a_layout_turned_by_less_than_a_degree_is_compensated_in_ap_and_rl() {
+        let p = CatheterParams::<4>::default();
+        assert_eq!(compensation_frame(&p), BendFrame::IDENTITY);
+        assert_eq!(
+            compensation_frame(&turned(p, 0.99f64.to_radians())),
+            BendFrame::IDENTITY
+        );
+        assert_eq!(
+            compensation_frame(&turned(p, -0.99f64.to_radians())),
+            BendFrame::IDENTITY
+        );
+        for deg in [-1.01, 1.01, 3.0, -30.0] {
+            let phi = f64::to_radians(deg);
+            let u = compensation_frame(&turned(p, phi)).to_frame([phi.cos(), phi.sin()]);
+            assert!(
+                (u[0] - 1.0).abs() < 1e-12 && u[1].abs() < 1e-12,
+                "{deg}: {u:?}"
+            );
+        }
     }
 }

@@ -9,7 +9,8 @@
 //! y_k = y0 + (hysteresis of x_k) + q_ap x_ap^2 + q_rl x_rl^2
 //! ```
 //!
-//! for axis `k`, `x` the bend `[ap, rl]` (rad) and `q` (rad of offset per rad^2 of bend,
+//! for axis `k`, `x` the bend `[ap, rl]` (rad, in the layout's frame, as the compensators
+//! see it: [`crate::control`]) and `q` (rad of offset per rad^2 of bend,
 //! `1/rad`). Calibration measures `q` from the angle the idle axis shows while the other axis
 //! sweeps, and the fitted compensator subtracts the droop from the desired angle before it
 //! inverts the hysteresis.

@@ -28,6 +28,49 @@ impl Axis {
     }
 }
 
+/// Bend angles `[ap, rl]` (rad) along axes turned by `angle` (rad) about the catheter's axis,
+/// counter-clockwise from AP toward RL: the frame of a tendon layout rotated by `angle`
+/// ([`crate::params::CatheterParams::layout_rotation`]), whose pairs each bend along one of
+/// its axes. A bend `v` is `u = R(-angle) v` in the frame and `v = R(angle) u` back.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BendFrame {
+    cos: f64,
+    sin: f64,
+}
+
+impl BendFrame {
+    /// The AP and RL axes themselves.
+    pub const IDENTITY: Self = Self { cos: 1.0, sin: 0.0 };
+
+    /// The frame turned by `angle` (rad); the identity for a non-finite angle.
+    pub fn new(angle: f64) -> Self {
+        if angle.is_finite() {
+            Self {
+                cos: libm::cos(angle),
+                sin: libm::sin(angle),
+            }
+        } else {
+            Self::IDENTITY
+        }
+    }
+
+    /// `v` (AP, RL) in this frame: `R(-angle) v`.
+    pub fn to_frame(&self, v: [f64; 2]) -> [f64; 2] {
+        [
+            self.cos * v[0] + self.sin * v[1],
+            -self.sin * v[0] + self.cos * v[1],
+        ]
+    }
+
+    /// `u` (this frame) in AP and RL: `R(angle) u`.
+    pub fn from_frame(&self, u: [f64; 2]) -> [f64; 2] {
+        [
+            self.cos * u[0] - self.sin * u[1],
+            self.sin * u[0] + self.cos * u[1],
+        ]
+    }
+}
+
 /// Pose of the catheter tip relative to the base of the bending section.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TipPose {

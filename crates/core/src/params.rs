@@ -44,8 +44,10 @@ pub struct CatheterParams<const N: usize> {
     /// Largest bending angle the envelope allows in any plane (rad). Default 160 degrees: the
     /// deflection of an AcuNav-type catheter each way.
     pub max_bending_angle: f64,
-    /// Hysteresis of the AP and RL axes as calibrated (backlash, Prandtl-Ishlinskii model).
-    /// Default: nothing measured.
+    /// Hysteresis of the AP and RL axes as calibrated (backlash, Prandtl-Ishlinskii model),
+    /// each along its axis of the layout's frame ([`Self::layout_rotation`],
+    /// [`crate::control`]): AP and RL themselves on a symmetric layout. Default: nothing
+    /// measured.
     pub hysteresis: [AxisHysteresis; 2],
 }
 
@@ -189,6 +191,23 @@ impl<const N: usize> CatheterParams<N> {
         Ok(())
     }
 
+    /// The rotation (rad) of the tendon layout about the catheter's axis from
+    /// [`Self::symmetric`]'s (the first tendon at +x): the `N`-fold mean angle
+    /// `atan2(sum sin(N a_i), sum cos(N a_i)) / N`, `a_i = atan2(dy_i, dx_i)`, in
+    /// `[-pi/N, pi/N]`. Exact for an evenly spaced layout turned by less than `pi/N`; 0 when
+    /// the tendons' angles cancel.
+    pub fn layout_rotation(&self) -> f64 {
+        let n = N as f64;
+        let (mut s, mut c) = (0.0, 0.0);
+        for (x, y) in self.dx.iter().zip(self.dy.iter()) {
+            let a = n * libm::atan2(*y, *x);
+            s += libm::sin(a);
+            c += libm::cos(a);
+        }
+        let phi = libm::atan2(s, c) / n;
+        if phi.is_finite() { phi } else { 0.0 }
+    }
+
     /// Tendon `i`'s column of D (eq 1): `[-dy_i, dx_i]` (m).
     pub fn moment_arms(&self) -> [[f64; 2]; N] {
         let mut d = [[0.0; 2]; N];
@@ -248,6 +267,26 @@ mod tests {
             p.validate(),
             Err(ParamError::OutOfRange("max_bending_angle"))
         );
+    }
+
+    #[test]
+    fn the_layout_rotation_is_the_turn_from_the_symmetric_layout() {
+        assert!(CatheterParams::<4>::default().layout_rotation().abs() < 1e-15);
+        assert!(
+            CatheterParams::<3>::symmetric(0.002)
+                .layout_rotation()
+                .abs()
+                < 1e-15
+        );
+        for deg in [-44.0, -15.0, -0.3, 0.0, 2.0, 15.0, 30.0, 44.0] {
+            let phi = f64::to_radians(deg);
+            let mut p = CatheterParams::<4>::default();
+            for (x, y) in p.dx.iter_mut().zip(p.dy.iter_mut()) {
+                let (a, r) = (y.atan2(*x) + phi, x.hypot(*y));
+                (*x, *y) = (r * a.cos(), r * a.sin());
+            }
+            assert!((p.layout_rotation() - phi).abs() < 1e-12, "{deg}");
+        }
     }
 
     #[test]

@@ -372,8 +372,9 @@ fn calibrate_plant(
     (plant_file, r)
 }
 
+/// The calibration runs go along the layout's frame, so the other tendon pair holds still
+/// and the coupling measures the rotation alone.
 #[test]
-#[ignore = "measured on the capstan-sheath plant with the envelope play's centre-line gain: rotation 21.3 deg after 3 iterations (plant 15 deg; Kb 4.2e-4, change 7.8 %, not converged): the rotation estimate from in-phase couplings is still biased by the direction-dependent transmission"]
 fn a_rotated_tendon_layout_is_identified() {
     let dir = tmp_dir("calibrate-rot");
     let mut plant = PlantConfig::default();
@@ -612,6 +613,8 @@ struct VariantResult {
     line: String,
     reduction_pct: f64,
     l0_error: f64,
+    /// Identified minus the plant's layout rotation (rad).
+    rotation_error: f64,
     fitted_not_worse: bool,
 }
 
@@ -659,6 +662,7 @@ fn run_variant(dir: &Path, variant: &Variant, protocol: &[&str]) -> VariantResul
                 line,
                 reduction_pct: f64::NAN,
                 l0_error: (p.l0 / l0 - 1.0).abs(),
+                rotation_error: last.next_rotation - layout_rotation(&plant),
                 fitted_not_worse: false,
             };
         }
@@ -685,6 +689,7 @@ fn run_variant(dir: &Path, variant: &Variant, protocol: &[&str]) -> VariantResul
         line,
         reduction_pct,
         l0_error: (p.l0 / l0 - 1.0).abs(),
+        rotation_error: last.next_rotation - layout_rotation(&plant),
         fitted_not_worse: mae("fitted") <= mae("no_comp"),
     }
 }
@@ -693,10 +698,10 @@ const VARIANT_HEADER: &str = "| variant | l0 found / plant (mm) | Kb x / y (N m^
 
 /// Every seeded plant variant (`ZEROSLACK_LONG_TESTS=1`; otherwise the first alone, on a
 /// short protocol), each calibrated from scratch: the section length within 5 % of the
-/// plant's, and the fitted compensator never worse than none in angle. Prints the README's
-/// table with the reduction against none (70 % is met on some variants, not all: reported,
-/// not asserted); the stiffness (against the mean-over-direction reference) and the rotation
-/// are reported too (see the two ignored tests).
+/// plant's, the layout rotation within 0.75 degrees (5 % of the rotated variant's), and the
+/// fitted compensator never worse than none in angle and, on the paper's protocol, at least
+/// 70 % better. Prints the README's table; the stiffness (against the mean-over-direction
+/// reference) is reported, not asserted (see the ignored test).
 #[test]
 fn seeded_variants_are_identified_and_compensated() {
     let dir = tmp_dir("calibrate-variants");
@@ -729,7 +734,12 @@ fn seeded_variants_are_identified_and_compensated() {
     );
     for r in &results {
         assert!(r.l0_error < 0.05, "{}", r.line);
+        // 5 % of the rotated variant's 15 degrees.
+        assert!(r.rotation_error.abs() < 0.75f64.to_radians(), "{}", r.line);
         assert!(r.fitted_not_worse, "{}", r.line);
+        if long() {
+            assert!(r.reduction_pct >= 70.0, "{}", r.line);
+        }
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

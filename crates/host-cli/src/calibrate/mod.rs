@@ -45,7 +45,10 @@
 //! Each iteration loads the current guess and runs, per axis and without compensation, an
 //! eased sinusoid of `--amplitude-deg` and `--period-s` and one of half the amplitude and a
 //! quarter of the period: two amplitudes and two speeds, so the model selection has a run to
-//! hold out either way.
+//! hold out either way. "Per axis" is per axis of the guess's layout frame (the AP and RL axes
+//! turned by its layout rotation, [`zeroslack_core::geometry::BendFrame`]): each run then
+//! moves one tendon pair and holds the other still, and every fit below sees the command and
+//! the measured angles in that frame.
 //!
 //! # The update
 //!
@@ -65,7 +68,12 @@
 //! **Layout.** `dphi = atan2((c_ap - c_rl) / 2, (g_ap + g_rl) / 2)`, the in-phase couplings `c`
 //! over the in-phase gains `g` (`cov / var` both: the loop lowers both slopes alike, so the
 //! ratio stays the rotation's tangent), is added to the rotation of the initial layout:
-//! `(dx_i, dy_i) <- R(phi) (dx_i, dy_i)_0`.
+//! `(dx_i, dy_i) <- R(phi) (dx_i, dy_i)_0`. Because each run moves one pair only, the pair
+//! moves the tip along its own bending direction whatever the guess, and `dphi` is the
+//! angle between that direction and the guess's. Runs along AP and RL under a turned guess
+//! would move the other pair a little too, inside its sheath's play, so that the tip moves
+//! less than the rotation predicts, and the rotation would be overestimated (a 15 degree
+//! layout was found at 23.7 that way).
 //!
 //! **Stop** when every relative change (`Kb` per axis, `l0`, `dphi`) is below `--tolerance`,
 //! or after `--iterations`. The file holds the last update, with the last iteration's
@@ -85,7 +93,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use zeroslack_core::droop::Droop;
 use zeroslack_core::generalized_play::GeneralizedPlay;
-use zeroslack_core::geometry::Axis;
+use zeroslack_core::geometry::{Axis, BendFrame};
 use zeroslack_core::hysteresis::{AxisHysteresis, EnvelopePlay, PiModel};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{BoardState, DriveMode, HostMsg};
@@ -367,22 +375,34 @@ struct Recorded {
     axis: AxisRun,
 }
 
-/// One uncompensated sinusoid on `id.axis` with calibration `cal` loaded; `None` when
-/// `stop` was set (the board is then held and stopped by the caller).
+/// A calibration run's sinusoid on one axis of the layout's frame (the layout's rotation,
+/// however small): the axis one tendon pair bends, so the other pair holds still and its play
+/// cannot hide the coupling that measures the rotation. The compensators act in that frame
+/// from a rotation of a degree on ([`zeroslack_core::control::compensation_frame`]).
+struct Along<'a> {
+    sinus: &'a Sinusoid,
+    frame: BendFrame,
+}
+
+/// One uncompensated sinusoid `along` its axis `id.axis` of the frame, with calibration
+/// `cal` loaded; `None` when `stop` was set (the board is then held and stopped by the
+/// caller). The fits' run holds the command and the measured angle along that axis.
 #[allow(clippy::too_many_arguments)]
 fn run_axis<T: Transport>(
     board: &mut Board<T>,
     rec: &mut Recorder,
     log: &mut LogWriter,
     plan: &CalibrationPlan,
-    sinus: &Sinusoid,
+    along: &Along<'_>,
     cal: &CatheterParams<4>,
     id: &RunId,
     stop: &AtomicBool,
 ) -> Result<Option<Recorded>, ExperimentError> {
     let hz = board.tick_hz();
     let lead = board.stream_lead(plan.lead_ticks);
-    let targets = per_tick(sinus, hz);
+    let (sinus, frame) = (along.sinus, along.frame);
+    let in_frame = per_tick(sinus, hz);
+    let targets: Vec<[f64; 2]> = in_frame.iter().map(|t| frame.from_frame(*t)).collect();
     let (w0, w1) = (0.0, sinus.duration());
     let first = board.board_tick().unwrap_or(0) + u64::from(lead);
     let t_first = first as f64 / f64::from(hz);
@@ -446,7 +466,7 @@ fn run_axis<T: Transport>(
         &marker(RunPhase::End, Some(wall.elapsed().as_secs_f64())),
     )?;
     let desired = rec.take_desired();
-    let commanded: Vec<f64> = targets.iter().map(|t| on_axis(*t, id.axis)).collect();
+    let commanded: Vec<f64> = in_frame.iter().map(|t| on_axis(*t, id.axis)).collect();
     let dt = 1.0 / f64::from(hz);
     let samples = tracker
         .iter()
@@ -454,7 +474,7 @@ fn run_axis<T: Transport>(
             let k = ((s.time_s - t_first) / dt).round();
             let angles = angles_from_quaternion(s.quaternion).ok()?;
             (k >= 0.0 && (k as usize) < commanded.len())
-                .then(|| (k as usize, on_axis(angles, id.axis)))
+                .then(|| (k as usize, on_axis(frame.to_frame(angles), id.axis)))
         })
         .collect();
     Ok(Some(Recorded {
@@ -560,6 +580,7 @@ pub fn calibrate<T: Transport>(
     for iteration in 1..=plan.iterations {
         // Loads the guess (the catheter is straight between runs) and turns compensation off.
         prepare(board, &params, DriveMode::ZeroSlack)?;
+        let frame = BendFrame::new(params.layout_rotation());
         let mut errors = Vec::new();
         let mut tracker = Vec::new();
         let mut per_axis = Vec::with_capacity(2);
@@ -579,13 +600,21 @@ pub fn calibrate<T: Transport>(
                     axis,
                 };
                 index += 1;
-                let Some(r) = run_axis(board, &mut rec, log, plan, &sinus, &params, &id, stop)?
+                let along = Along {
+                    sinus: &sinus,
+                    frame,
+                };
+                let Some(r) = run_axis(board, &mut rec, log, plan, &along, &params, &id, stop)?
                 else {
                     return Err(interrupt(board, &mut rec, log));
                 };
                 let samples = metrics::align(&r.run)?;
                 errors.extend(samples.iter().map(|s| s.angle_error));
-                aligned.extend(samples);
+                aligned.extend(samples.into_iter().map(|s| metrics::AlignedSample {
+                    desired: frame.to_frame(s.desired),
+                    measured: frame.to_frame(s.measured),
+                    ..s
+                }));
                 tracker.extend(r.run.tracker.iter().copied());
                 runs.push(r.axis);
             }
