@@ -49,7 +49,7 @@ pub const PAPER_REDUCTION: Reduction = Reduction {
 pub struct LoggedRuns {
     /// The runs without a compensator or with the directional one, in log order.
     pub runs: Vec<metrics::Run>,
-    /// The runs with the fitted compensator (marker [`crate::experiment::FITTED_DESCRIPTION`]), in
+    /// The runs with the fitted compensator (marker [`crate::experiment::is_fitted`]), in
     /// log order.
     pub fitted: Vec<metrics::Run>,
     /// Board time the runs span (s).
@@ -161,7 +161,7 @@ pub fn runs_from_log(log: &Log) -> Result<LoggedRuns, CliError> {
                 quaternion: r.quaternion_wxyz,
             })
             .collect();
-        let into = if m.compensator == crate::experiment::FITTED_DESCRIPTION {
+        let into = if crate::experiment::is_fitted(&m.compensator) {
             &mut fitted
         } else {
             &mut runs

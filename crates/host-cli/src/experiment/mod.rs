@@ -487,9 +487,16 @@ fn interrupt<T: Transport>(
     Err(ExperimentError::Interrupted)
 }
 
-/// The run marker's compensator description of the fitted compensator: what the report sorts
-/// its runs by.
-pub const FITTED_DESCRIPTION: &str = "fitted prandtl-ishlinskii inverse";
+/// The run marker's compensator description of the fitted compensator (the inverse of each
+/// axis's model in the calibration: a Prandtl-Ishlinskii model, an envelope play or a
+/// generalized play): what the report sorts its runs by.
+pub const FITTED_DESCRIPTION: &str = "fitted hysteresis inverse";
+
+/// Whether a run marker's compensator description names the fitted compensator, as written
+/// now or by versions that named every fitted model a Prandtl-Ishlinskii inverse.
+pub fn is_fitted(description: &str) -> bool {
+    description == FITTED_DESCRIPTION || description == "fitted prandtl-ishlinskii inverse"
+}
 
 /// `none`, or `directional width=20deg deadband=0.5deg ramp=0s`.
 pub fn describe(c: &CompensatorConfig) -> String {
@@ -515,4 +522,25 @@ pub fn describe(c: &CompensatorConfig) -> String {
 /// `ap` / `rl`.
 pub fn axis_label(axis: Axis) -> &'static str {
     axis_name::as_str(axis)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_fitted_runs_are_found_by_their_description_old_or_new() {
+        assert!(is_fitted(&describe(&CompensatorConfig::Fitted)));
+        assert!(is_fitted("fitted prandtl-ishlinskii inverse"));
+        for other in [
+            CompensatorConfig::None,
+            CompensatorConfig::paper(),
+            CompensatorConfig::Measured {
+                deadband: 0.0,
+                ramp_s: 0.0,
+            },
+        ] {
+            assert!(!is_fitted(&describe(&other)), "{other:?}");
+        }
+    }
 }
