@@ -21,7 +21,7 @@
 use crate::alloc::{AllocError, Allocator, Bound};
 use crate::compensate::{AnyCompensator, Compensator, CompensatorConfig, CompensatorError};
 use crate::droop::Droop;
-use crate::geometry::BendFrame;
+use crate::geometry::{Axis, BendFrame};
 use crate::model::Model;
 use crate::num::all_finite;
 use crate::params::{CatheterParams, ParamError};
@@ -297,8 +297,8 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
         let [d_u, d_v] = &self.droop;
         let u = self.frame.to_frame(desired);
         let in_frame = [
-            c_ap.compensate(u[0] - d_u.at(u), dt),
-            c_rl.compensate(u[1] - d_v.at(u), dt),
+            c_ap.compensate(u[0] - d_u.at(u, Axis::Ap), dt),
+            c_rl.compensate(u[1] - d_v.at(u, Axis::Rl), dt),
         ];
         let setpoint = self.plan(desired, self.frame.from_frame(in_frame))?;
         self.compensators = comp;
@@ -480,12 +480,12 @@ mod tests {
         let p = CatheterParams::<4> {
             hysteresis: [
                 axis(Droop {
-                    per_rad_ap: 0.02,
-                    per_rad_rl: 0.04,
+                    quadratic: 0.04,
+                    linear: 0.01,
                 }),
                 axis(Droop {
-                    per_rad_ap: -0.01,
-                    per_rad_rl: 0.0,
+                    quadratic: -0.01,
+                    linear: -0.02,
                 }),
             ],
             ..CatheterParams::default()
@@ -493,7 +493,11 @@ mod tests {
         let x = [0.3, -0.5];
         let mut fitted = ControlStep::<4>::new(p, &CompensatorConfig::Fitted).unwrap();
         let sp = fitted.step(x, 1e-3).unwrap();
-        let want = [x[0] - (0.02 * 0.09 + 0.04 * 0.25), x[1] - (-0.01 * 0.09)];
+        // Each axis's offset in the other axis's bend: even (droop) and linear (coupling).
+        let want = [
+            x[0] - (0.04 * 0.25 + 0.01 * -0.5),
+            x[1] - (-0.01 * 0.09 - 0.02 * 0.3),
+        ];
         assert!(
             (sp.commanded[0] - want[0]).abs() < 1e-8,
             "{:?}",
@@ -540,13 +544,20 @@ mod tests {
                 rate_lag_s: 0.0,
             }),
             droop: Some(Droop {
-                per_rad_ap: 0.0,
-                per_rad_rl: 0.03,
+                quadratic: 0.03,
+                linear: 0.02,
             }),
             ..AxisHysteresis::default()
         };
+        // The first pair droops in the second's bend; the second pair does not.
         let p = CatheterParams::<4> {
-            hysteresis: [play, play],
+            hysteresis: [
+                play,
+                AxisHysteresis {
+                    droop: None,
+                    ..play
+                },
+            ],
             ..CatheterParams::default()
         };
         let phi = 15f64.to_radians();

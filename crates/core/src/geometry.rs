@@ -54,6 +54,11 @@ impl BendFrame {
         }
     }
 
+    /// The angle (rad) the frame is turned by, in `[-pi, pi]`.
+    pub fn angle(&self) -> f64 {
+        libm::atan2(self.sin, self.cos)
+    }
+
     /// `v` (AP, RL) in this frame: `R(-angle) v`.
     pub fn to_frame(&self, v: [f64; 2]) -> [f64; 2] {
         [

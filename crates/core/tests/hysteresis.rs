@@ -308,8 +308,8 @@ fn a_four_tendon_calibration_with_full_models_fits_in_one_frame() {
             envelope: None,
             generalized,
             droop: Some(zeroslack_core::droop::Droop {
-                per_rad_ap: 0.01,
-                per_rad_rl: 0.02,
+                quadratic: 0.02,
+                linear: 0.03,
             }),
         };
         let p = CatheterParams::<4> {
@@ -318,7 +318,14 @@ fn a_four_tendon_calibration_with_full_models_fits_in_one_frame() {
         };
         let msg = zeroslack_core::protocol::HostMsg::load_calibration(&p).unwrap();
         let mut buf = [0u8; zeroslack_core::protocol::frame::MAX_FRAME];
-        assert!(zeroslack_core::protocol::encode_frame(1, &msg, &mut buf).is_ok());
+        let enc = zeroslack_core::protocol::encode_frame(1, &msg, &mut buf);
+        let mut raw = [0u8; 1024];
+        let payload = postcard::to_slice(&msg, &mut raw).map(|v| v.len());
+        assert!(
+            enc.is_ok(),
+            "{enc:?}: payload {payload:?} of {}",
+            zeroslack_core::protocol::frame::MAX_PAYLOAD
+        );
         let zeroslack_core::protocol::HostMsg::LoadCalibration { cal, checksum } = msg else {
             panic!()
         };

@@ -52,7 +52,7 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
         (
             0,
             HostMsg::hello(SESSION),
-            "0101011306d79ef2d587cdbc3cf8acd191011ed1d29300",
+            "010101150795af84e9ccb8e6d5b601f8acd19101e680aae600",
         ),
         (1, HostMsg::Engage, "02010601b383848900"),
         (
@@ -120,7 +120,7 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
         (
             8,
             HostMsg::load_calibration(&calibration_with_hysteresis()).unwrap(),
-            "02083c08b81e85eb51b8ae3f2d431cebe2362a3f2d431cebe2362a3f04613255302aa9533f406798d9e6aff53b613255302aa953bf704d3223ed4310bc04010101010101011a613255302aa9533f406798d9e6af053c613255302aa953bf04010101010103f03f010101010103f03f010101010103f03f010101010104f03f0401010101049cb84001010101049cb84001010101049cb84001010101049cb840010101010103e03f0101010101033e4001010101010b08407b14ae47e17ab43f01010101013524408744e74a1857064001cdcccc3dcdcc4c3d017b14ae47e17a843f333333333333d33f9a9999999999a93f9a9999999999b93f01010101010101010101010101010101010101010101010101010101010101119a9999999999d93f333333333333d33f010101010101010101010101010101010101010101010101010101010101010a027b14ae47e17a943f010201010101058fc2f53c010101010ac0e4d8eb0255bf8a6500",
+            "02083c08b81e85eb51b8ae3f2d431cebe2362a3f2d431cebe2362a3f04613255302aa9533f406798d9e6aff53b613255302aa953bf704d3223ed4310bc04010101010101011a613255302aa9533f406798d9e6af053c613255302aa953bf04010101010103f03f010101010103f03f010101010103f03f010101010104f03f0401010101049cb84001010101049cb84001010101049cb84001010101049cb840010101010103e03f0101010101033e4001010101010b08407b14ae47e17ab43f01010101013524408744e74a1857064001cdcccc3dcdcc4c3d017b14ae47e17a843f333333333333d33f9a9999999999a93f9a9999999999b93f01010101010101010101010101010101010101010101010101010101010101119a9999999999d93f333333333333d33f010101010101010101010101010101010101010101010101010101010101010a027b14ae47e17a943f010a018fc2f53c0ad7233c010101010ac5c289e104493aca5000",
         ),
         (9, HostMsg::Release, "0209060b153b426700"),
     ]
@@ -145,8 +145,8 @@ fn calibration_with_hysteresis() -> CatheterParams<4> {
         envelope: None,
         generalized: None,
         droop: Some(Droop {
-            per_rad_ap: 0.0,
-            per_rad_rl: 0.03,
+            quadratic: 0.03,
+            linear: 0.01,
         }),
     };
     p
@@ -163,7 +163,7 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
                 tendons: 4,
                 tick_hz: 1000,
             },
-            "0101011606d79ef2d587cdbc3cf8acd1910104e807c654cd1600",
+            "010101180795af84e9ccb8e6d5b601f8acd1910104e807c0e3645000",
         ),
         (1, BoardMsg::Ack { seq: 1 }, "0201070101aeb9e4f700"),
         (
@@ -239,8 +239,8 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
 fn schema_hash_and_version_are_pinned() {
     // Changing any message changes the hash. When this fails on purpose: bump
     // PROTOCOL_VERSION, pin the new hash here and regenerate the golden frames.
-    assert_eq!(SCHEMA_HASH, 0x0078_f268_7abc_8f57);
-    assert_eq!(PROTOCOL_VERSION, 6);
+    assert_eq!(SCHEMA_HASH, 0xb6ab_99c4_cd21_1795);
+    assert_eq!(PROTOCOL_VERSION, 7);
     assert_eq!(MAX_FRAME, 507);
 }
 

@@ -5,8 +5,8 @@ CRC-32 and a plain COBS encoder: nothing from the Rust crate. Run `python3 FILE`
 the printed hex with the test's pinned strings. H is SCHEMA_HASH (pinned in the test too).
 """
 import struct, zlib
-H = 0x0078f2687abc8f57
-VERSION = 6
+H = 0xb6ab99c4cd211795
+VERSION = 7
 def v(n):
     out = bytearray()
     while True:
@@ -42,7 +42,7 @@ CAL = (f64(0.060) + f64(2e-4) + f64(2e-4) + tendons(DX) + tendons(DY) + tendons(
        + f64(math.radians(160.0))
        + b'\x01' + f32(0.1) + f32(0.05) + b'\x01' + PI_AP   # AP: backlash, model
        + b'\x00' + b'\x00'                               # AP: no envelope, generalized play
-       + b'\x01' + f32(0.0) + f32(0.03)                  # AP: droop
+       + b'\x01' + f32(0.03) + f32(0.01)                 # AP: droop q, b
        + b'\x00' * 5)                                     # RL: nothing measured
 host = [
  (0, b'\x00' + v(VERSION) + v(H) + v(0x12345678)),

@@ -43,9 +43,11 @@
 //! falling_deg = [-62.0, 4.0, 105.0]  # the falling edge at each knot
 //! rate_lag_s = 0.003
 //!
-//! [ap.droop]                 # optional: the offset even in the bend (zeroslack_core::droop)
-//! per_deg_ap = 0.0           # deg of offset per squared degree of AP bend (1/deg)
-//! per_deg_rl = 0.0006        # ... of RL bend
+//! [ap.droop]                 # optional: the offset in the other axis's bend (zeroslack_core::droop)
+//! per_deg_rl = 0.0006        # deg of offset per squared degree of RL bend (1/deg); in
+//!                            # [rl.droop], per_deg_ap. The own axis's key, which files
+//!                            # before the linear term held, is accepted at 0
+//! linear = 0.01              # optional: deg of offset per degree of RL bend
 //!
 //! [identified]               # optional, informational: each identified parameter
 //! l0_m = { value = 0.062, ci95_low = 0.0619, ci95_high = 0.0621 }
@@ -58,7 +60,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
-use zeroslack_core::droop::{Droop, MAX_DROOP_PER_RAD};
+use zeroslack_core::droop::{Droop, MAX_COUPLING, MAX_DROOP_PER_RAD};
 use zeroslack_core::generalized_play::{GeneralizedPlay, MAX_KNOTS};
 use zeroslack_core::hysteresis::{AxisHysteresis, Backlash, EnvelopePlay, MAX_PLAYS, PiModel};
 use zeroslack_core::params::CatheterParams;
@@ -155,14 +157,20 @@ pub struct AxisTable {
     pub droop: Option<DroopTable>,
 }
 
-/// An axis's droop in the file: offset (deg) per squared degree of bend (1/deg).
+/// An axis's droop in the file: offset (deg) per squared degree (1/deg) and per degree of
+/// the other axis's bend. The key of the axis's own bend is read, and accepted at 0 only.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DroopTable {
-    /// Per squared degree of AP bend (1/deg).
-    pub per_deg_ap: f64,
-    /// Per squared degree of RL bend (1/deg).
-    pub per_deg_rl: f64,
+    /// Per squared degree of AP bend (1/deg): the RL axis's droop.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub per_deg_ap: Option<f64>,
+    /// Per squared degree of RL bend (1/deg): the AP axis's droop.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub per_deg_rl: Option<f64>,
+    /// Per degree of the other axis's bend (deg/deg).
+    #[serde(default)]
+    pub linear: f64,
 }
 
 /// An envelope play in the file (angles in degrees).
@@ -372,7 +380,7 @@ impl AxisTable {
         Ok(m)
     }
 
-    fn from_hysteresis(h: &AxisHysteresis) -> Option<Self> {
+    fn from_hysteresis(h: &AxisHysteresis, axis: &str) -> Option<Self> {
         let b = h.backlash?;
         if !h.has_fitted_model() {
             return None;
@@ -394,33 +402,50 @@ impl AxisTable {
                 rate_lag_s: e.rate_lag_s,
             }),
             generalized: h.generalized.as_ref().map(GeneralizedTable::from_model),
-            droop: h.droop.map(|d| DroopTable {
-                per_deg_ap: f64::from(d.per_rad_ap).to_radians(),
-                per_deg_rl: f64::from(d.per_rad_rl).to_radians(),
+            droop: h.droop.map(|d| {
+                let q = Some(f64::from(d.quadratic).to_radians());
+                let (per_deg_ap, per_deg_rl) = if axis == "ap" { (None, q) } else { (q, None) };
+                DroopTable {
+                    per_deg_ap,
+                    per_deg_rl,
+                    linear: f64::from(d.linear),
+                }
             }),
         })
     }
 }
 
 impl DroopTable {
-    /// The droop, each coefficient checked against [`MAX_DROOP_PER_RAD`]; the error names the
-    /// key.
+    /// The droop of `axis` (`ap` or `rl`), each coefficient checked against its limit
+    /// ([`MAX_DROOP_PER_RAD`], [`MAX_COUPLING`]); the error names the key.
     fn droop(&self, axis: &str) -> Result<Droop, String> {
+        let (own_key, own, other_key, other) = if axis == "ap" {
+            ("per_deg_ap", self.per_deg_ap, "per_deg_rl", self.per_deg_rl)
+        } else {
+            ("per_deg_rl", self.per_deg_rl, "per_deg_ap", self.per_deg_ap)
+        };
+        if let Some(v) = own.filter(|v| *v != 0.0) {
+            return Err(format!(
+                "key `{axis}.droop.{own_key}` = {v}: an axis's droop in its own bend is not modelled (only 0 is accepted)"
+            ));
+        }
+        let q = other.ok_or_else(|| format!("key `{axis}.droop.{other_key}` is missing"))?;
         // Offset deg per deg^2 is (180 / pi) times offset rad per rad^2.
         let limit = MAX_DROOP_PER_RAD.to_radians();
-        for (key, v) in [
-            ("per_deg_ap", self.per_deg_ap),
-            ("per_deg_rl", self.per_deg_rl),
-        ] {
-            if !(v.is_finite() && v.abs() <= limit) {
-                return Err(format!(
-                    "key `{axis}.droop.{key}` = {v}: must be finite and within +-{limit:.4} per degree"
-                ));
-            }
+        if !(q.is_finite() && q.abs() <= limit) {
+            return Err(format!(
+                "key `{axis}.droop.{other_key}` = {q}: must be finite and within +-{limit:.4} per degree"
+            ));
+        }
+        let b = self.linear;
+        if !(b.is_finite() && b.abs() <= MAX_COUPLING) {
+            return Err(format!(
+                "key `{axis}.droop.linear` = {b}: must be finite and within +-{MAX_COUPLING}"
+            ));
         }
         Ok(Droop {
-            per_rad_ap: self.per_deg_ap.to_degrees() as f32,
-            per_rad_rl: self.per_deg_rl.to_degrees() as f32,
+            quadratic: q.to_degrees() as f32,
+            linear: b as f32,
         })
     }
 }
@@ -473,8 +498,8 @@ impl CalibrationFile {
             motor_force_max_n: p.motor_force_max,
             max_bending_angle_deg: p.max_bending_angle.to_degrees(),
             catheter_id: None,
-            ap: AxisTable::from_hysteresis(ap),
-            rl: AxisTable::from_hysteresis(rl),
+            ap: AxisTable::from_hysteresis(ap, "ap"),
+            rl: AxisTable::from_hysteresis(rl, "rl"),
             identified: (!report.identified.is_empty()).then(|| report.identified.clone()),
             residuals: (!report.residuals.is_empty()).then(|| report.residuals.clone()),
         }
@@ -642,8 +667,8 @@ mod tests {
             envelope: None,
             generalized: None,
             droop: Some(Droop {
-                per_rad_ap: 0.0125,
-                per_rad_rl: -0.03,
+                quadratic: 0.0125,
+                linear: -0.03,
             }),
         };
         let mut report = FitReport::default();
@@ -712,12 +737,24 @@ mod tests {
             ..AxisHysteresis::default()
         };
         let text = to_toml(&p, &FitReport::default(), "").unwrap();
-        let good = format!("{text}\n[rl.droop]\nper_deg_ap = 0.0002\nper_deg_rl = 0.0\n");
-        let p = parse_text(&good).unwrap();
+        // As files before the linear term wrote it: both keys, the own one 0.
+        let old = format!("{text}\n[rl.droop]\nper_deg_ap = 0.0002\nper_deg_rl = 0.0\n");
+        let p = parse_text(&old).unwrap();
         let d = p.hysteresis[1].droop.unwrap();
-        assert_eq!(d.per_rad_ap, 0.0002_f64.to_degrees() as f32, "{d:?}");
-        let e = parse_text(&good.replace("per_deg_rl = 0.0\n", "")).unwrap_err();
-        assert!(e.contains("per_deg_rl"), "{e}");
+        assert_eq!(d.quadratic, 0.0002_f64.to_degrees() as f32, "{d:?}");
+        assert_eq!(d.linear, 0.0, "{d:?}");
+        let good = format!("{text}\n[rl.droop]\nper_deg_ap = 0.0002\nlinear = -0.01\n");
+        let d = parse_text(&good).unwrap().hysteresis[1].droop.unwrap();
+        assert_eq!(d.linear, -0.01, "{d:?}");
+        let e = parse_text(&old.replace("per_deg_rl = 0.0", "per_deg_rl = 0.001")).unwrap_err();
+        assert!(
+            e.contains("`rl.droop.per_deg_rl`") && e.contains("own bend"),
+            "{e}"
+        );
+        let e = parse_text(&good.replace("per_deg_ap = 0.0002\n", "")).unwrap_err();
+        assert!(e.contains("`rl.droop.per_deg_ap` is missing"), "{e}");
+        let e = parse_text(&good.replace("linear = -0.01", "linear = 0.3")).unwrap_err();
+        assert!(e.contains("`rl.droop.linear`"), "{e}");
         let e = parse_text(&format!("{good}per_deg_z = 0.0\n")).unwrap_err();
         assert!(e.contains("per_deg_z"), "{e}");
         let e = parse_text(&good.replace("per_deg_ap = 0.0002", "per_deg_ap = 0.5")).unwrap_err();

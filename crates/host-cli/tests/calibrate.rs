@@ -414,7 +414,7 @@ fn the_identified_droop_is_the_sections_weight() {
         // What the compensator removes is what the summary says it removes.
         let removed = r.outcome.params.hysteresis[0]
             .droop
-            .is_some_and(|d| d.per_rad_rl != 0.0);
+            .is_some_and(|d| d.quadratic != 0.0);
         let line = r.text.lines().find(|l| l.starts_with("droop: ")).unwrap();
         let ap_part = line.split(", RL per AP^2").next().unwrap();
         let said = if removed {
@@ -424,7 +424,7 @@ fn the_identified_droop_is_the_sections_weight() {
         };
         assert!(ap_part.ends_with(said), "{line}");
         // Per degree, the idle axis's offset per squared degree: [RL per AP^2, AP per RL^2].
-        let per_deg = [it.droop[0].0.to_radians(), it.droop[1].0.to_radians()];
+        let per_deg = [it.droop[0].q.to_radians(), it.droop[1].q.to_radians()];
         eprintln!(
             "gravity {gravity:?}: droop rl per ap^2 {:+.6}, ap per rl^2 {:+.6} /deg",
             per_deg[0], per_deg[1]
@@ -433,15 +433,13 @@ fn the_identified_droop_is_the_sections_weight() {
     };
     let g = PlantConfig::default().catheter.gravity_m_per_s2;
     let ([_, ap], removed) = droop("g", g);
-    let ([_, ap0], removed0) = droop("none", [0.0; 3]);
+    let ([_, ap0], _) = droop("none", [0.0; 3]);
     let ([_, ap2], _) = droop("2g", g.map(|v| 2.0 * v));
     let ([rl_turned, ap_turned], _) = droop("turned", [g[1], g[0], g[2]]);
-    // The weight's droop is removed; the 0.5 deg left without gravity is below the 1 deg
-    // worth a crossing of the idle axis's play.
-    assert!(
-        removed && !removed0,
-        "removed with gravity {removed}, without {removed0}"
-    );
+    // The weight's droop is removed. Without gravity the even part is 0.5 deg at 60, and
+    // whether it goes with the linear part (the plant's coupling, which gravity does not
+    // make) depends on that coupling.
+    assert!(removed, "the weight's droop is not removed");
     assert!(ap > 1e-4, "the weight shows on AP: {ap}");
     assert!(ap0.abs() < 0.3 * ap, "without gravity {ap0} vs {ap}");
     let ratio = (ap2 - ap0) / (ap - ap0);

@@ -85,11 +85,25 @@ pub fn fit_axis(samples: &[AlignedSample], axis: Axis) -> Option<AxisFit> {
     })
 }
 
+/// The idle axis over a run on `axis` ([`droop_fit`]): the even part (the droop) and the
+/// linear part (the coupling) of its measured angle in the swept axis's measured angle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DroopFit {
+    /// `q` (1/rad): offset per squared radian of the swept axis's bend.
+    pub q: f64,
+    /// Standard error of `q`.
+    pub q_se: f64,
+    /// `b` (rad/rad): offset per radian of the swept axis's bend.
+    pub b: f64,
+    /// Standard error of `b`.
+    pub b_se: f64,
+}
+
 /// The droop of the idle axis over a run on `axis` ([`zeroslack_core::droop`]): the
 /// least-squares fit `o = a + b m + q m^2` of the other axis's measured angle `o` on this
-/// axis's measured angle `m` (rad), the bend that sets the section's reach. `(q, se(q))` in
-/// 1/rad; `None` with fewer than four samples or when `m` does not vary.
-pub fn droop_fit(samples: &[AlignedSample], axis: Axis) -> Option<(f64, f64)> {
+/// axis's measured angle `m` (rad), the bend that sets the section's reach. `None` with
+/// fewer than four samples or when `m` does not vary.
+pub fn droop_fit(samples: &[AlignedSample], axis: Axis) -> Option<DroopFit> {
     let mut n = Normal::new(3);
     for s in samples {
         let m = on_axis(s.measured, axis);
@@ -104,9 +118,16 @@ pub fn droop_fit(samples: &[AlignedSample], axis: Axis) -> Option<(f64, f64)> {
         .map(|row| row.iter().zip(&n.h).map(|(a, b)| a * b).sum())
         .collect();
     let var = n.sse(&x) / (n.rows as f64 - 3.0);
-    let q = *x.get(2)?;
-    let se = (var * inv.get(8)?).sqrt();
-    (q.is_finite() && se.is_finite()).then_some((q, se))
+    let fit = DroopFit {
+        q: *x.get(2)?,
+        q_se: (var * inv.get(8)?).sqrt(),
+        b: *x.get(1)?,
+        b_se: (var * inv.get(4)?).sqrt(),
+    };
+    [fit.q, fit.q_se, fit.b, fit.b_se]
+        .iter()
+        .all(|v| v.is_finite())
+        .then_some(fit)
 }
 
 /// The layout rotation (rad) that cancels the coupling of the AP and RL fits:
@@ -300,8 +321,9 @@ mod tests {
                 }
             })
             .collect();
-        let (got, se) = droop_fit(&samples, Axis::Ap).unwrap();
-        assert!((got - q).abs() < 1e-12 && se < 1e-9, "{got} {se}");
+        let got = droop_fit(&samples, Axis::Ap).unwrap();
+        assert!((got.q - q).abs() < 1e-12 && got.q_se < 1e-9, "{got:?}");
+        assert!((got.b - b).abs() < 1e-12 && got.b_se < 1e-9, "{got:?}");
         // An idle axis without droop gives none, whatever its coupling.
         let flat: Vec<AlignedSample> = samples
             .iter()
@@ -310,7 +332,7 @@ mod tests {
                 ..*s
             })
             .collect();
-        assert!(droop_fit(&flat, Axis::Ap).unwrap().0.abs() < 1e-12);
+        assert!(droop_fit(&flat, Axis::Ap).unwrap().q.abs() < 1e-12);
         assert!(droop_fit(&samples[..3], Axis::Ap).is_none());
         let still: Vec<AlignedSample> = samples
             .iter()

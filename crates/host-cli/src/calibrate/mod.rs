@@ -17,13 +17,15 @@
 //! - the layout rotation, from the antisymmetric cross-coupling between the axes (a rotated
 //!   layout couples `+g sin(phi)` from AP into RL and `-g sin(phi)` back);
 //! - the symmetric cross-coupling is reported (the residual slope into the other axis);
-//! - the droop of each axis even in the other's bend ([`zeroslack_core::droop`]: the
-//!   section's weight sags it less as the bend shortens its reach), the `q` of the fit
-//!   `o = a + b m + q m^2` of the idle axis's measured angle `o` on the swept axis's `m`
-//!   ([`identify::droop_fit`]), reported with its interval and applied where it reaches 1
-//!   degree at the calibration's amplitude, after a layout update of at most 3 degrees
-//!   (`applied_droop`). An axis's droop in its own bend is held at 0: the data show no
-//!   consistent term there (-0.0003 to +0.0002 per degree over the protocol's runs);
+//! - the droop of each axis in the other's bend ([`zeroslack_core::droop`]: the section's
+//!   weight sags it less as the bend shortens its reach, and not alike to both sides), the
+//!   `q` and `b` of the fit `o = a + b m + q m^2` of the idle axis's measured angle `o` on the
+//!   swept axis's `m` ([`identify::droop_fit`]), `b` moved from the runs' frame to the one the
+//!   update compensates in (`droop_linear`). Both are reported with their intervals and
+//!   applied where together they reach 1 degree at the calibration's amplitude, after a
+//!   layout update of at most 3 degrees (`applied_droop`). An axis's droop in its own bend is
+//!   held at 0: the data show no consistent term there (-0.0003 to +0.0002 per degree over
+//!   the protocol's runs);
 //! - the zero offsets `y0` per axis (the measured angle at zero command), as the offsets of
 //!   the hysteresis models;
 //! - the hysteresis per axis: a Prandtl-Ishlinskii model ([`pi_fit`]), an envelope play
@@ -91,6 +93,7 @@ pub mod pi_fit;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use zeroslack_core::control::compensation_frame;
 use zeroslack_core::droop::Droop;
 use zeroslack_core::generalized_play::GeneralizedPlay;
 use zeroslack_core::geometry::{Axis, BendFrame};
@@ -102,7 +105,7 @@ use zeroslack_core::trajectory::{Sinusoid, Trajectory, TrajectoryError};
 use self::envelope_fit::EnvelopeFit;
 use self::generalized_fit::GeneralizedFit;
 use self::identify::{
-    AxisFit, Transmission, droop_fit, fit_axis, rotated, rotation_error, section_length,
+    AxisFit, DroopFit, Transmission, droop_fit, fit_axis, rotated, rotation_error, section_length,
     stiffness_for_gain_secant,
 };
 use self::pi_fit::{AxisRun, PiFit, backlash, select_and_fit};
@@ -248,9 +251,12 @@ pub struct Iteration {
     /// Generalized plays fitted to the AP and RL runs, where they explain them better than
     /// both by the information criterion (the compensator then comes from them).
     pub generalized: [Option<GeneralizedFit>; 2],
-    /// The idle axis's droop over the AP runs (the RL axis's `q_ap`) and over the RL runs
-    /// (the AP axis's `q_rl`), 1/rad, each with its standard error.
-    pub droop: [(f64, f64); 2],
+    /// The idle axis's droop and coupling over the AP runs (the RL axis's `q_ap`) and over
+    /// the RL runs (the AP axis's `q_rl`).
+    pub droop: [DroopFit; 2],
+    /// The linear part of the droop of each idle axis (AP runs' RL, RL runs' AP) in the frame
+    /// the update compensates in (rad/rad, `droop_linear`).
+    pub droop_linear: [f64; 2],
     /// The previous iteration's transmission per axis, which the stiffness step's secant
     /// went through (`None` in the first iteration).
     pub transmission_before: [Option<Transmission>; 2],
@@ -270,7 +276,7 @@ impl Iteration {
     /// The printed line.
     pub fn line(&self) -> String {
         format!(
-            "iter {}: static gain ap {:.4} rl {:.4}, in-phase {:.4} {:.4} (plays {} {}, rate lag {:.3} {:.3} s, held-out RMS {:.2} {:.2} deg; envelope play {} {}; generalized play {} {})  coupling ap->rl {:+.4} rl->ap {:+.4}  droop rl per ap^2 {:+.5} ap per rl^2 {:+.5} /deg  Kb [{:.4e}, {:.4e}] N m^2  l0 {:.2} mm  rotation {:+.3} deg  angle MAE {:.2} deg  -> Kb [{:.4e}, {:.4e}] l0 {:.2} mm rotation {:+.3} deg (change {:.2} %)",
+            "iter {}: static gain ap {:.4} rl {:.4}, in-phase {:.4} {:.4} (plays {} {}, rate lag {:.3} {:.3} s, held-out RMS {:.2} {:.2} deg; envelope play {} {}; generalized play {} {})  coupling ap->rl {:+.4} rl->ap {:+.4}  droop rl per ap^2 {:+.5} ap per rl^2 {:+.5} /deg (linear {:+.4} {:+.4})  Kb [{:.4e}, {:.4e}] N m^2  l0 {:.2} mm  rotation {:+.3} deg  angle MAE {:.2} deg  -> Kb [{:.4e}, {:.4e}] l0 {:.2} mm rotation {:+.3} deg (change {:.2} %)",
             self.index,
             self.models[0].model.static_gain(),
             self.models[1].model.static_gain(),
@@ -288,8 +294,10 @@ impl Iteration {
             generalized_text(self.generalized[1].as_ref()),
             self.ap.coupling,
             self.rl.coupling,
-            self.droop[0].0.to_radians(),
-            self.droop[1].0.to_radians(),
+            self.droop[0].q.to_radians(),
+            self.droop[1].q.to_radians(),
+            self.droop[0].b,
+            self.droop[1].b,
             self.kb[0],
             self.kb[1],
             self.l0 * 1e3,
@@ -504,10 +512,11 @@ const MIN_DROOP_RAD: f64 = 1.0 * std::f64::consts::PI / 180.0;
 /// 3 degrees.
 const MAX_DROOP_ROTATION_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
 
-/// The droop coefficient `q` (1/rad) the compensator applies: `q` where the droop it removes
-/// at the calibration's `amplitude` (rad), `q A^2`, reaches [`MIN_DROOP_RAD`] and the layout
-/// the runs had was within [`MAX_DROOP_ROTATION_RAD`] of the identified one (`dphi`, the
-/// iteration's rotation update), else 0.
+/// The droop the compensator applies on an axis whose idle runs fitted `fit`, with the
+/// linear term `linear` (rad/rad, [`droop_linear`]): both where the offset they remove at the
+/// calibration's `amplitude` (rad), `|q| A^2 + |b| A`, reaches [`MIN_DROOP_RAD`] and the
+/// layout the runs had was within [`MAX_DROOP_ROTATION_RAD`] of the identified one (`dphi`,
+/// the iteration's rotation update), else none.
 ///
 /// A smaller droop is not worth correcting: removing it drives the idle axis's inverse to its
 /// play's edge and back every half cycle of the other axis (about 13 degrees of command swing
@@ -515,11 +524,33 @@ const MAX_DROOP_ROTATION_RAD: f64 = 3.0 * std::f64::consts::PI / 180.0;
 /// other axis couples into the idle one by a slope that differs between bending one way and
 /// the other (the sheath passes a pulled tendon's tension differently from a released one's),
 /// which is even in the bend too, and the rotation update changes it.
-fn applied_droop(q: f64, amplitude: f64, dphi: f64) -> f32 {
-    if (q * amplitude * amplitude).abs() >= MIN_DROOP_RAD && dphi.abs() <= MAX_DROOP_ROTATION_RAD {
-        q as f32
+fn applied_droop(fit: &DroopFit, linear: f64, amplitude: f64, dphi: f64) -> Droop {
+    let removed = fit.q.abs() * amplitude * amplitude + linear.abs() * amplitude;
+    if removed >= MIN_DROOP_RAD && dphi.abs() <= MAX_DROOP_ROTATION_RAD {
+        Droop {
+            quadratic: fit.q as f32,
+            linear: linear as f32,
+        }
     } else {
-        0.0
+        Droop::NONE
+    }
+}
+
+/// The linear term `b` (rad/rad) of an idle axis's droop ([`zeroslack_core::droop`]) in the
+/// frame the updated guess compensates in: the fit's `b`, measured in the runs' frame (turned
+/// by `run_frame`, rad), moved to the compensation frame of the update (turned by
+/// `next_frame`). For `d = next_frame - run_frame` a bend `(s, o)` of the swept and idle axes
+/// in the runs' frame is `(s, o - d s)` on AP's sweep and `(s, o + d s)` on RL's there, to
+/// first order: so AP's `b` (idle over the RL runs) gains `d` and RL's loses it. On a plant
+/// whose pairs are only turned, and compensated in the frame, that leaves no coupling; where
+/// the compensators stay in AP and RL ([`zeroslack_core::control::compensation_frame`]) the
+/// other pair's share of the update is held in its play, so the coupling is the pairs' own,
+/// seen from AP and RL.
+fn droop_linear(fit: &DroopFit, idle: Axis, run_frame: f64, next_frame: f64) -> f64 {
+    let d = next_frame - run_frame;
+    match idle {
+        Axis::Ap => fit.b + d,
+        Axis::Rl => fit.b - d,
     }
 }
 
@@ -530,26 +561,18 @@ fn droop_summary(outcome: &Outcome) -> String {
         return "droop: not measured".to_owned();
     };
     let [h_ap, h_rl] = &outcome.params.hysteresis;
-    let applied = |d: Option<Droop>, q: fn(&Droop) -> f32| d.is_some_and(|d| q(&d) != 0.0);
-    let part = |name: &str, (q, _): (f64, f64), on: bool| {
-        format!(
-            "{name} {:+.5} /deg ({})",
-            q.to_radians(),
-            if on { "removed" } else { "not removed" }
-        )
+    let part = |name: &str, other: &str, fit: &DroopFit, applied: Option<Droop>| match applied {
+        Some(d) => format!(
+            "{name} {:+.5} /deg and {:+.4} per deg of {other} (removed)",
+            fit.q.to_radians(),
+            d.linear
+        ),
+        None => format!("{name} {:+.5} /deg (not removed)", fit.q.to_radians()),
     };
     format!(
-        "droop: {}, {} (the fitted compensator removes a droop of at least 1 deg at the amplitude, measured before a layout update of at most 3 deg)",
-        part(
-            "AP per RL^2",
-            it.droop[1],
-            applied(h_ap.droop, |d| d.per_rad_rl)
-        ),
-        part(
-            "RL per AP^2",
-            it.droop[0],
-            applied(h_rl.droop, |d| d.per_rad_ap)
-        ),
+        "droop: {}, {} (the fitted compensator removes a droop and coupling of at least 1 deg at the amplitude, measured before a layout update of at most 3 deg)",
+        part("AP per RL^2", "RL", &it.droop[1], h_ap.droop),
+        part("RL per AP^2", "AP", &it.droop[0], h_rl.droop),
     )
 }
 
@@ -642,7 +665,7 @@ pub fn calibrate<T: Transport>(
             Option<EnvelopeFit>,
             Option<GeneralizedFit>,
             Vec<AxisRun>,
-            (f64, f64),
+            DroopFit,
         );
         let [
             (ap, ap_model, ap_env, ap_gen, ap_runs, droop_from_ap),
@@ -692,6 +715,12 @@ pub fn calibrate<T: Transport>(
             .fold(dphi.abs(), f64::max)
             .max((next_l0.0 / params.l0 - 1.0).abs());
         let angle_mae = errors.iter().sum::<f64>() / errors.len().max(1) as f64;
+        let run_frame = params.layout_rotation();
+        let next_frame = compensation_frame(&rotated(initial, &params, next_rotation)).angle();
+        let droop_linear = [
+            droop_linear(&droop_from_ap, Axis::Rl, run_frame, next_frame),
+            droop_linear(&droop_from_rl, Axis::Ap, run_frame, next_frame),
+        ];
         let it = Iteration {
             index: iteration,
             kb: params.kb,
@@ -703,6 +732,7 @@ pub fn calibrate<T: Transport>(
             envelopes: [ap_env, rl_env],
             generalized: [ap_gen, rl_gen],
             droop: [droop_from_ap, droop_from_rl],
+            droop_linear,
             transmission_before,
             angle_mae,
             next_kb,
@@ -718,20 +748,14 @@ pub fn calibrate<T: Transport>(
                 ap_env.as_ref(),
                 ap_gen.as_ref(),
                 &ap_runs,
-                Droop {
-                    per_rad_ap: 0.0,
-                    per_rad_rl: applied_droop(droop_from_rl.0, plan.amplitude, dphi),
-                },
+                applied_droop(&droop_from_rl, droop_linear[1], plan.amplitude, dphi),
             ),
             measured_hysteresis(
                 &rl_model,
                 rl_env.as_ref(),
                 rl_gen.as_ref(),
                 &rl_runs,
-                Droop {
-                    per_rad_ap: applied_droop(droop_from_ap.0, plan.amplitude, dphi),
-                    per_rad_rl: 0.0,
-                },
+                applied_droop(&droop_from_ap, droop_linear[0], plan.amplitude, dphi),
             ),
         ];
         params = rotated(initial, &params, next_rotation);
@@ -960,12 +984,19 @@ pub fn fit_report(initial: CatheterParams<4>, outcome: &Outcome) -> FitReport {
         sym + z * rot_se * g,
     );
     // Per degree of bend, as the file stores the droop.
-    for (key, (q, se)) in [
+    for (key, d) in [
         ("rl_droop_per_deg_ap", it.droop[0]),
         ("ap_droop_per_deg_rl", it.droop[1]),
     ] {
-        let (q, se) = (q.to_radians(), se.to_radians());
+        let (q, se) = (d.q.to_radians(), d.q_se.to_radians());
         est(key, q, q - z * se, q + z * se);
+    }
+    // In the frame the calibration compensates in, deg per deg.
+    for (key, d, b) in [
+        ("rl_droop_linear", it.droop[0], it.droop_linear[0]),
+        ("ap_droop_linear", it.droop[1], it.droop_linear[1]),
+    ] {
+        est(key, b, b - z * d.b_se, b + z * d.b_se);
     }
     for (name, env) in [("ap", &it.envelopes[0]), ("rl", &it.envelopes[1])] {
         if let Some(e) = env {
@@ -1155,30 +1186,62 @@ mod tests {
         let amp = 60f64.to_radians();
         let one_deg_at_60 = 1f64.to_radians() / (amp * amp);
         let settled = 0.5f64.to_radians();
+        let fit = |q: f64| DroopFit {
+            q,
+            q_se: 0.0,
+            b: 0.0,
+            b_se: 0.0,
+        };
+        let applied = |q: f64, b: f64, a: f64, dphi: f64| applied_droop(&fit(q), b, a, dphi);
+        let both = |q: f64, b: f64| Droop {
+            quadratic: q as f32,
+            linear: b as f32,
+        };
+        let q = 1.01 * one_deg_at_60;
+        assert_eq!(applied(q, 0.0, amp, settled), both(q, 0.0));
+        assert_eq!(applied(-q, 0.0, amp, settled), both(-q, 0.0));
         assert_eq!(
-            applied_droop(1.01 * one_deg_at_60, amp, settled),
-            (1.01 * one_deg_at_60) as f32
+            applied(0.99 * one_deg_at_60, 0.0, amp, settled),
+            Droop::NONE
         );
-        assert_eq!(
-            applied_droop(-1.01 * one_deg_at_60, amp, settled),
-            (-1.01 * one_deg_at_60) as f32
-        );
-        assert_eq!(applied_droop(0.99 * one_deg_at_60, amp, settled), 0.0);
+        // The linear part counts towards the degree, whatever its sign.
+        let half = 0.5 * one_deg_at_60;
+        let b = 0.51f64.to_radians() / amp;
+        assert_eq!(applied(half, -b, amp, settled), both(half, -b));
+        assert_eq!(applied(half, 0.45 * b, amp, settled), Droop::NONE);
         // The same droop at half the amplitude is a quarter as large.
-        assert_eq!(applied_droop(2.0 * one_deg_at_60, 0.5 * amp, settled), 0.0);
+        assert_eq!(
+            applied(2.0 * one_deg_at_60, 0.0, 0.5 * amp, settled),
+            Droop::NONE
+        );
         // Measured under a layout the update then turned by more than 3 degrees.
-        assert_eq!(
-            applied_droop(5.0 * one_deg_at_60, amp, 3.1f64.to_radians()),
-            0.0
-        );
-        assert_eq!(
-            applied_droop(5.0 * one_deg_at_60, amp, -3.1f64.to_radians()),
-            0.0
-        );
+        for dphi in [3.1, -3.1] {
+            let dphi = f64::to_radians(dphi);
+            assert_eq!(applied(5.0 * one_deg_at_60, b, amp, dphi), Droop::NONE);
+        }
         assert_ne!(
-            applied_droop(5.0 * one_deg_at_60, amp, -2.9f64.to_radians()),
-            0.0
+            applied(5.0 * one_deg_at_60, 0.0, amp, -2.9f64.to_radians()),
+            Droop::NONE
         );
-        assert_eq!(applied_droop(f64::NAN, amp, settled), 0.0);
+        assert_eq!(applied(f64::NAN, 0.0, amp, settled), Droop::NONE);
+    }
+
+    #[test]
+    fn the_linear_term_moves_with_the_frame_the_update_compensates_in() {
+        let fit = DroopFit {
+            q: 0.0,
+            q_se: 0.0,
+            b: 0.01,
+            b_se: 0.0,
+        };
+        // Runs in a frame turned by 0.012 rad; the update compensates in AP and RL.
+        assert!((droop_linear(&fit, Axis::Ap, -0.012, 0.0) - 0.022).abs() < 1e-12);
+        assert!((droop_linear(&fit, Axis::Rl, -0.012, 0.0) + 0.002).abs() < 1e-12);
+        // A plant whose pairs are turned by 0.2 rad from a guess at 0: the AP runs' idle RL
+        // couples by +0.2, the RL runs' idle AP by -0.2, and in the frame of the update,
+        // turned by 0.2 as well, neither is left.
+        let turned = |b| DroopFit { b, ..fit };
+        assert!(droop_linear(&turned(-0.2), Axis::Ap, 0.0, 0.2).abs() < 1e-12);
+        assert!(droop_linear(&turned(0.2), Axis::Rl, 0.0, 0.2).abs() < 1e-12);
     }
 }
