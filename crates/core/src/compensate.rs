@@ -296,6 +296,11 @@ pub trait SinglePlay: Copy {
     /// The command (rad) whose output is `y` (rad) at reference rate `rate` (rad/s),
     /// advancing `state`.
     fn invert(&self, state: &mut Self::State, y: f64, rate: f64) -> f64;
+    /// The play's output that `invert` moves to for `y` at `rate` (rad, the play's own
+    /// units: before the envelope play's offset and gain).
+    fn target(&self, y: f64, rate: f64) -> f64;
+    /// The play's output (rad, its own units) and command (rad) in `state`.
+    fn held(state: &Self::State) -> (f64, f64);
 }
 
 impl SinglePlay for EnvelopePlay {
@@ -308,6 +313,12 @@ impl SinglePlay for EnvelopePlay {
     }
     fn invert(&self, state: &mut EnvelopeState, y: f64, rate: f64) -> f64 {
         EnvelopePlay::invert(self, state, y, rate)
+    }
+    fn target(&self, y: f64, rate: f64) -> f64 {
+        EnvelopePlay::target(self, y, rate)
+    }
+    fn held(state: &EnvelopeState) -> (f64, f64) {
+        (state.output(), state.command())
     }
 }
 
@@ -322,7 +333,24 @@ impl SinglePlay for GeneralizedPlay {
     fn invert(&self, state: &mut GeneralizedState, y: f64, rate: f64) -> f64 {
         GeneralizedPlay::invert(self, state, y, rate)
     }
+    fn target(&self, y: f64, rate: f64) -> f64 {
+        GeneralizedPlay::target(self, y, rate)
+    }
+    fn held(state: &GeneralizedState) -> (f64, f64) {
+        (state.output(), state.command())
+    }
 }
+
+/// The smallest reversal (rad, of the play's output) on which a play's inverse steps to the
+/// other edge ([`PlayInverse`]).
+///
+/// A hundredth of a degree: far above the rounding of a streamed trajectory (single
+/// precision: 4e-6 degrees at 60), and below the small reversals the compensation acts on:
+/// the droop correction's own turns are a few hundredths to a tenth of a degree, and with a
+/// tenth as the threshold the 30 degree rows of the out-of-sample table lost 0.08-0.13 deg
+/// (a hundredth: 0.00-0.03). Jitter larger than this is motion to the inverse, which follows
+/// it as the plant's model asks; a noisy source is to be filtered before it is streamed.
+pub const MIN_REVERSAL_RAD: f64 = 0.01 * core::f64::consts::PI / 180.0;
 
 /// The exact inverse of a [`SinglePlay`], `v` the desired angle's rate (rad/s). Bounded time
 /// (constant for the envelope play, at most [`crate::generalized_play::MAX_KNOTS`] segments
@@ -336,11 +364,22 @@ impl SinglePlay for GeneralizedPlay {
 /// from the model run forward on the commands sent before does drive it across, whenever
 /// the estimate is off by more than nothing; on a plant without gravity that took the idle
 /// axis's error from 0.5 to 3.7 deg.)
+///
+/// The exact inverse steps across the whole band for any reversal of the desired angle,
+/// however small. Fed an idle axis's desired angle of 0 with 1e-4 degrees of jitter, it
+/// stepped the command between -7 and +7 degrees, and the plant's tip (whose loop is not
+/// exactly the model's) wandered further (its spread 0.27 -> 0.33 degrees). So a reversal, or the first move after the
+/// start, moves the command only once the desired output is more than [`MIN_REVERSAL_RAD`]
+/// from where the play holds it (a play operator of that width on the direction, as the
+/// directional shift's deadband). Until then the command holds and the model's output stays
+/// within that of the desired.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlayInverse<M: SinglePlay> {
     model: M,
     state: M::State,
     rate: RateEstimate,
+    /// The direction the play's output last moved: +1 up, -1 down, 0 not yet.
+    direction: i8,
     started: bool,
     /// The command the plant had when the compensator started (rad).
     start_command: f64,
@@ -362,6 +401,7 @@ impl<M: SinglePlay> PlayInverse<M> {
             model: *model,
             state: M::State::default(),
             rate: RateEstimate::default(),
+            direction: 0,
             started: false,
             start_command: 0.0,
         })
@@ -382,12 +422,23 @@ impl<M: SinglePlay> Compensator for PlayInverse<M> {
             self.state = self.model.holding(self.start_command, desired, rate);
             self.started = true;
         }
+        let (z, x) = M::held(&self.state);
+        let d = self.model.target(desired, rate) - z;
+        if d * f64::from(self.direction) <= 0.0 && d.abs() <= MIN_REVERSAL_RAD {
+            return x;
+        }
+        if d > 0.0 {
+            self.direction = 1;
+        } else if d < 0.0 {
+            self.direction = -1;
+        }
         self.model.invert(&mut self.state, desired, rate)
     }
 
     fn reset(&mut self) {
         self.state = M::State::default();
         self.rate.reset();
+        self.direction = 0;
         self.started = false;
         self.start_command = 0.0;
     }
@@ -586,16 +637,81 @@ mod tests {
         for _ in 0..100 {
             assert_eq!(c.compensate(0.0, 1e-3), 0.0);
         }
-        // The forward model from the state the inverse assumed reproduces the desired angle.
+        // The forward model from the state the inverse assumed reproduces the desired angle,
+        // once the desired angle has left the held output by more than the smallest reversal.
         let mut fwd = m.holding(0.0, 0.0, 0.0);
         for i in 1..=400 {
             let y = i as f64 * 0.1 * DEG;
             let x = c.compensate(y, 1e-3);
-            assert!((m.output(&mut fwd, x, 0.0) - y).abs() < 1e-12, "{i}");
+            let e = (m.output(&mut fwd, x, 0.0) - y).abs();
+            let bound = if y > MIN_REVERSAL_RAD * 1.0001 {
+                1e-12
+            } else {
+                MIN_REVERSAL_RAD
+            };
+            assert!(e <= bound, "{i}: {e}");
         }
         // Desired beyond the band: the command moves at once.
         c.reset();
         assert!(c.compensate(-10.0 * DEG, 1e-3) < -10.0 * DEG);
+    }
+
+    /// A desired angle that jitters by less than the smallest reversal (peak to peak) about a
+    /// constant
+    /// commands no motion, from rest or from an edge; a larger reversal steps to the other edge
+    /// at once, and the model's output never leaves the desired angle by more than it. (The
+    /// rate lag, when fitted, turns a jitter's rate into a shift of its own: `c` times the
+    /// rate.)
+    #[test]
+    fn the_play_inverses_hold_still_under_jitter_and_follow_real_reversals() {
+        let mut g = GeneralizedPlay {
+            first_knot_rad: -1.0,
+            knot_step_rad: 1.0,
+            count: 3,
+            rising_rad: [0.0; crate::generalized_play::MAX_KNOTS],
+            falling_rad: [0.0; crate::generalized_play::MAX_KNOTS],
+            rate_lag_s: 0.0,
+        };
+        g.rising_rad[..3].copy_from_slice(&[-1.5, -0.1, 0.7]);
+        g.falling_rad[..3].copy_from_slice(&[-0.7, 0.1, 1.5]);
+        let mut c = GeneralizedInverse::new(&g).unwrap();
+        let jitter =
+            |i: u32| 0.45 * MIN_REVERSAL_RAD * if i.is_multiple_of(3) { 1.0 } else { -1.0 };
+        for i in 0..1000 {
+            assert_eq!(c.compensate(jitter(i), 1e-3), 0.0, "{i}");
+        }
+        // Up onto the rising edge, then jitter there: the command stays on the edge.
+        let mut x = 0.0;
+        for i in 0..=300 {
+            x = c.compensate(f64::from(i) * 1e-3, 1e-3);
+        }
+        assert!(x > 0.0);
+        let top = 0.3;
+        // The jitter's first step goes on up the edge (a rise is followed at once); after it
+        // the command holds.
+        let x1 = c.compensate(top + jitter(0), 1e-3);
+        assert!(x1 > x && x1 - x < 2.0 * MIN_REVERSAL_RAD, "{x} {x1}");
+        let x = x1;
+        for i in 1..1000 {
+            assert_eq!(c.compensate(top + jitter(i), 1e-3), x, "{i}");
+        }
+        // A reversal past the smallest one reaches the falling edge at once.
+        let down = c.compensate(top - 2.0 * MIN_REVERSAL_RAD, 1e-3);
+        assert!(down < x - 0.1, "{down} {x}");
+        // Along a wavering path the model's output from the inverse's start stays within the
+        // smallest reversal of the desired angle.
+        let mut c = GeneralizedInverse::new(&g).unwrap();
+        let mut fwd = g.holding(0.0, 0.0, 0.0);
+        for i in 0..5000 {
+            let t = f64::from(i) * 1e-3;
+            let y = 0.5 * (1.7 * t).sin() + 0.002 * (97.0 * t).sin();
+            let x = c.compensate(y, 1e-3);
+            let out = g.output(&mut fwd, x, 0.0);
+            assert!(
+                (out - y).abs() <= MIN_REVERSAL_RAD + 1e-12,
+                "{i}: {out} {y}"
+            );
+        }
     }
 
     #[test]

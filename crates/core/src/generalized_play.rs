@@ -77,6 +77,11 @@ impl GeneralizedState {
     pub fn output(&self) -> f64 {
         self.z
     }
+
+    /// The command `x` (rad) the state was last moved by.
+    pub fn command(&self) -> f64 {
+        self.x
+    }
 }
 
 /// One edge: knots `x_0 + j d`, values `v_j`.
@@ -213,11 +218,17 @@ impl GeneralizedPlay {
         state.z - lag(f64::from(self.rate_lag_s), rate)
     }
 
+    /// The play's output `z = y + c v` (rad) the output `y` (rad) asks for at reference rate
+    /// `rate` (rad/s).
+    pub fn target(&self, y: f64, rate: f64) -> f64 {
+        y + lag(f64::from(self.rate_lag_s), rate)
+    }
+
     /// The command (rad) whose output is `y` (rad) at reference rate `rate` (rad/s): the exact
     /// inverse of the module docs, advancing `state`.
     #[inline]
     pub fn invert(&self, state: &mut GeneralizedState, y: f64, rate: f64) -> f64 {
-        let u = y + lag(f64::from(self.rate_lag_s), rate);
+        let u = self.target(y, rate);
         let x = if u > state.z {
             self.edge(&self.rising_rad).inverse(u)
         } else if u < state.z {

@@ -147,6 +147,18 @@ pub struct EnvelopeState {
     x: f64,
 }
 
+impl EnvelopeState {
+    /// The play's output `z` (rad, before the offset and gain).
+    pub fn output(&self) -> f64 {
+        self.z
+    }
+
+    /// The command `x` (rad) the state was last moved by.
+    pub fn command(&self) -> f64 {
+        self.x
+    }
+}
+
 impl EnvelopePlay {
     /// Checks the constraints of the module docs; names the field.
     pub fn validate(&self) -> Result<(), HysteresisError> {
@@ -212,11 +224,17 @@ impl EnvelopePlay {
         self.offset_rad + self.gain * self.play(state, x) - lag(self.rate_lag_s, rate)
     }
 
+    /// The play's output `z = (y - y0 + c v) / g` (rad) the output `y` (rad) asks for at
+    /// reference rate `rate` (rad/s).
+    pub fn target(&self, y: f64, rate: f64) -> f64 {
+        (y - self.offset_rad + lag(self.rate_lag_s, rate)) / self.gain
+    }
+
     /// The command (rad) whose output is `y` (rad) at reference rate `rate` (rad/s): the exact
     /// inverse of the module docs, advancing `state`.
     #[inline]
     pub fn invert(&self, state: &mut EnvelopeState, y: f64, rate: f64) -> f64 {
-        let u = (y - self.offset_rad + lag(self.rate_lag_s, rate)) / self.gain;
+        let u = self.target(y, rate);
         let (r, k) = (self.half_width_rad, self.width_per_rad);
         let x = if u > state.z {
             let a = u + r;
