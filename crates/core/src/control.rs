@@ -31,7 +31,9 @@ use crate::params::{CatheterParams, ParamError};
 /// Below it the layout counts as aligned with AP and RL. The other pair's share of a bend is
 /// then under 1.7 %, about 1 degree at the paper's 60, while the plays' inverses step across
 /// their whole band (about 11 degrees wide at zero on the default plant) for any reversal of
-/// their input, however small: the plant's own small loops are narrower than the band. On
+/// their input past [`crate::compensate::MIN_REVERSAL_RAD`], and the idle pair's loop while
+/// the other pair bends is not the one calibration measured, so the plant does not follow
+/// those steps as the model says. On
 /// the default plant (layout turned 0.3 degrees) the fitted row's angle MAE was 1.71 deg with
 /// the compensators in the identified frame (-0.19 degrees) and 1.23 in AP and RL; on the
 /// same plant turned by 3, 6 and 10 degrees the frame gave 1.28, 1.92 and 2.12 deg against
