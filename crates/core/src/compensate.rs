@@ -299,6 +299,9 @@ pub trait SinglePlay: Copy {
     /// The play's output that `invert` moves to for `y` at `rate` (rad, the play's own
     /// units: before the envelope play's offset and gain).
     fn target(&self, y: f64, rate: f64) -> f64;
+    /// The command (rad) that moves the play's output to `u` (its own units), advancing
+    /// `state`.
+    fn invert_target(&self, state: &mut Self::State, u: f64) -> f64;
     /// The play's output (rad, its own units) and command (rad) in `state`.
     fn held(state: &Self::State) -> (f64, f64);
 }
@@ -316,6 +319,9 @@ impl SinglePlay for EnvelopePlay {
     }
     fn target(&self, y: f64, rate: f64) -> f64 {
         EnvelopePlay::target(self, y, rate)
+    }
+    fn invert_target(&self, state: &mut EnvelopeState, u: f64) -> f64 {
+        EnvelopePlay::invert_target(self, state, u)
     }
     fn held(state: &EnvelopeState) -> (f64, f64) {
         (state.output(), state.command())
@@ -335,6 +341,9 @@ impl SinglePlay for GeneralizedPlay {
     }
     fn target(&self, y: f64, rate: f64) -> f64 {
         GeneralizedPlay::target(self, y, rate)
+    }
+    fn invert_target(&self, state: &mut GeneralizedState, u: f64) -> f64 {
+        GeneralizedPlay::invert_target(self, state, u)
     }
     fn held(state: &GeneralizedState) -> (f64, f64) {
         (state.output(), state.command())
@@ -423,7 +432,8 @@ impl<M: SinglePlay> Compensator for PlayInverse<M> {
             self.started = true;
         }
         let (z, x) = M::held(&self.state);
-        let d = self.model.target(desired, rate) - z;
+        let u = self.model.target(desired, rate);
+        let d = u - z;
         if d * f64::from(self.direction) <= 0.0 && d.abs() <= MIN_REVERSAL_RAD {
             return x;
         }
@@ -432,7 +442,7 @@ impl<M: SinglePlay> Compensator for PlayInverse<M> {
         } else if d < 0.0 {
             self.direction = -1;
         }
-        self.model.invert(&mut self.state, desired, rate)
+        self.model.invert_target(&mut self.state, u)
     }
 
     fn reset(&mut self) {

@@ -228,7 +228,13 @@ impl GeneralizedPlay {
     /// inverse of the module docs, advancing `state`.
     #[inline]
     pub fn invert(&self, state: &mut GeneralizedState, y: f64, rate: f64) -> f64 {
-        let u = self.target(y, rate);
+        self.invert_target(state, self.target(y, rate))
+    }
+
+    /// The command (rad) that moves the play's output to `u` ([`Self::target`]), advancing
+    /// `state`.
+    #[inline]
+    pub fn invert_target(&self, state: &mut GeneralizedState, u: f64) -> f64 {
         let x = if u > state.z {
             self.edge(&self.rising_rad).inverse(u)
         } else if u < state.z {

@@ -234,7 +234,13 @@ impl EnvelopePlay {
     /// inverse of the module docs, advancing `state`.
     #[inline]
     pub fn invert(&self, state: &mut EnvelopeState, y: f64, rate: f64) -> f64 {
-        let u = self.target(y, rate);
+        self.invert_target(state, self.target(y, rate))
+    }
+
+    /// The command (rad) that moves the play's output to `u` ([`Self::target`]), advancing
+    /// `state`.
+    #[inline]
+    pub fn invert_target(&self, state: &mut EnvelopeState, u: f64) -> f64 {
         let (r, k) = (self.half_width_rad, self.width_per_rad);
         let x = if u > state.z {
             let a = u + r;
