@@ -3,9 +3,9 @@
 //!
 //! A section held horizontal sags under its own weight, by `y0` straight (the zero offset of
 //! the hysteresis models). Bending it in the other plane shortens its horizontal reach and so
-//! the moment its weight applies, and the sag changes with the square of that bend; a section
-//! whose tendons' arms differ either way does not sag alike to both sides, which adds a part
-//! linear in it:
+//! the moment its weight applies, and the sag changes with the square of that bend. A part
+//! linear in that bend is a coupling no rotation of the layout explains (on the default plant
+//! RL couples into AP by about 0.012, with or without gravity, and AP into RL by none):
 //!
 //! ```text
 //! y_k = y0 + (hysteresis of x_k) + q x_j^2 + b x_j

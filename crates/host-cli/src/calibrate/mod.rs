@@ -18,7 +18,8 @@
 //!   layout couples `+g sin(phi)` from AP into RL and `-g sin(phi)` back);
 //! - the symmetric cross-coupling is reported (the residual slope into the other axis);
 //! - the droop of each axis in the other's bend ([`zeroslack_core::droop`]: the section's
-//!   weight sags it less as the bend shortens its reach, and not alike to both sides), the
+//!   weight sags it less as the bend shortens its reach; the plant also couples one way, with
+//!   or without gravity, by a slope no rotation removes), the
 //!   `q` and `b` of the fit `o = a + b m + q m^2` of the idle axis's measured angle `o` on the
 //!   swept axis's `m` ([`identify::droop_fit`]), `b` moved from the runs' frame to the one the
 //!   update compensates in (`droop_linear`). Both are reported with their intervals and
