@@ -46,7 +46,7 @@ pub enum CompensatorConfig {
         /// Time (s) for the shift to swing from `-w/2` to `+w/2`; 0 steps at once.
         ramp_s: f64,
     },
-    /// The inverse of the calibration's fitted Prandtl-Ishlinskii model, per axis.
+    /// The inverse of the calibration's fitted model, per axis (module docs).
     Fitted,
     /// The directional shift with the calibration's measured backlash, per axis and direction.
     Measured {

@@ -44,7 +44,7 @@ pub struct CatheterParams<const N: usize> {
     /// Largest bending angle the envelope allows in any plane (rad). Default 160 degrees: the
     /// deflection of an AcuNav-type catheter each way.
     pub max_bending_angle: f64,
-    /// Hysteresis of the AP and RL axes as calibrated (backlash, Prandtl-Ishlinskii model),
+    /// Hysteresis of the AP and RL axes as calibrated (backlash, fitted model, droop),
     /// each along its axis of the layout's frame ([`Self::layout_rotation`],
     /// [`crate::control`]): AP and RL themselves on a symmetric layout. Default: nothing
     /// measured.

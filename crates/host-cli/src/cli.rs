@@ -324,7 +324,7 @@ pub enum CompensatorKind {
     Directional,
     /// No compensation.
     None,
-    /// The inverse of the calibration's fitted Prandtl-Ishlinskii model (`--calibration` from
+    /// The inverse of the calibration's fitted hysteresis model, per axis (`--calibration` from
     /// `zeroslack calibrate`).
     Fitted,
 }

@@ -40,7 +40,7 @@ pub struct WireCalibration {
     pub motor_force_max_n: f64,
     /// Largest bending angle of the envelope (rad).
     pub max_bending_angle_rad: f64,
-    /// Hysteresis of the AP and RL axes (backlash, Prandtl-Ishlinskii model), as calibrated.
+    /// Hysteresis of the AP and RL axes (backlash, fitted model, droop), as calibrated.
     pub hysteresis: [AxisHysteresis; 2],
 }
 

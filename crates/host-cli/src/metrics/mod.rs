@@ -308,7 +308,7 @@ pub struct Table1 {
     pub dead_zone_deg: f64,
     /// Mean dead zone of the runs with compensation (deg); NaN if none measurable.
     pub dead_zone_comp_deg: f64,
-    /// With the fitted (Prandtl-Ishlinskii inverse) compensator, when it ran.
+    /// With the fitted compensator (the inverse of the calibration's model), when it ran.
     pub fitted: Option<Row>,
     /// Reduction of the MAEs with the fitted compensator against none (%).
     pub fitted_reduction_pct: Option<Reduction>,
