@@ -51,7 +51,9 @@ pub enum LoopError {
     NoLoop,
 }
 
-/// Monotonic branches of `u`: `(start, end, rising)` index ranges, inclusive of both ends.
+/// Monotonic branches of `u`: `(start, end, rising)` index ranges, inclusive of both ends. A
+/// sample equal to the one before continues the branch it is in: an input held for a sample
+/// (a quantised motor setpoint near its turning point) does not split a sweep.
 pub(crate) fn branches(u: &[f64]) -> Vec<(usize, usize, bool)> {
     let mut out = Vec::new();
     let mut start = 0;
@@ -60,7 +62,7 @@ pub(crate) fn branches(u: &[f64]) -> Vec<(usize, usize, bool)> {
         let d = match w {
             [a, b] if b > a => Some(true),
             [a, b] if b < a => Some(false),
-            _ => None,
+            _ => continue,
         };
         if d != dir {
             if let Some(r) = dir {
@@ -199,6 +201,21 @@ mod tests {
         let yb: Vec<f64> = backlash(&u, 8.0, 0.0).iter().map(|v| 0.9 * v).collect();
         let w = loop_width(&u, &yb).unwrap();
         assert!((w.mean - 7.2).abs() < 1e-9, "{w:?}");
+    }
+
+    #[test]
+    fn a_quantised_input_held_for_samples_keeps_its_branches() {
+        // The input rounded to steps that hold it for about 13 samples in a row mid-sweep, as
+        // a finely sampled, quantised setpoint is.
+        let u: Vec<f64> = sinusoid(60.0, 2.0, 20_000)
+            .iter()
+            .map(|x| (x / 0.5).round() * 0.5)
+            .collect();
+        assert!(u.windows(2).filter(|w| w[0] == w[1]).count() > 15_000);
+        let y = backlash(&u, 20.0, 0.0);
+        let w = loop_width(&u, &y).unwrap();
+        assert!((w.mean - 20.0).abs() < 1e-9, "{w:?}");
+        assert_eq!(w.points, GRID_POINTS);
     }
 
     #[test]
