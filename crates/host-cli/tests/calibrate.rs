@@ -511,6 +511,208 @@ fn out_of_sample_the_fitted_compensator_is_never_worse_than_none() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Calibrates `plant` (default plan) into `dir` and runs the paper's protocol on it with that
+/// calibration, or with `stale` where given, logging to `dir/protocol.mcap`: `(none, fitted)`
+/// angle MAE (deg) and the fitted row's position MAE (mm).
+fn calibrated_protocol(dir: &Path, plant: &PlantConfig, stale: Option<&Path>) -> [f64; 3] {
+    let (plant_file, _) = calibrate_plant(dir, plant, &[]);
+    let own = dir.join("cal.toml");
+    let json = experiment_json_with(
+        dir,
+        Some(stale.unwrap_or(&own)),
+        "protocol",
+        &["--plant", plant_file.to_str().unwrap()],
+    );
+    let f = |row: &str, key: &str| json[row][key].as_f64().unwrap();
+    [
+        f("no_comp", "angle_mae_deg"),
+        f("fitted", "angle_mae_deg"),
+        f("fitted", "position_mae_mm"),
+    ]
+}
+
+/// The tendons of the default layout's pair that bends `axis` (`ap` or `rl`).
+fn pair_of(axis: zeroslack_core::geometry::Axis) -> [usize; 2] {
+    match axis {
+        zeroslack_core::geometry::Axis::Ap => [1, 3],
+        zeroslack_core::geometry::Axis::Rl => [0, 2],
+    }
+}
+
+/// The force loop of each tendon of a pair, with the tendon's index.
+type PairLoops = [Option<(usize, f64)>; 2];
+
+/// Each run of the log at `path`: its middle time (s) and, per tendon of the pair it bends,
+/// the force loop, the mean gap in log tension between the tendon's pulling and releasing
+/// branches at equal motor setpoint (`metrics::loop_width` of `ln T` against the setpoint,
+/// sign turned so that pulling above releasing is positive). A tendon whose whole sheath
+/// slips has `T = T_tip exp(+-mu Phi)` on the two branches, a gap of `2 mu Phi`. `None` for a
+/// tendon whose setpoint does not sweep its range both ways in one go (the fitted inverse's
+/// steps at a reversal break its branches).
+fn force_loops(path: &Path) -> Vec<(f64, PairLoops)> {
+    let log = Log::read(path).unwrap();
+    let tension_at: std::collections::BTreeMap<u64, _> =
+        log.tendons.iter().map(|(t, r)| (*t, r)).collect();
+    let ns = |s: f64| (s * 1e9) as u64;
+    log.runs
+        .iter()
+        .filter(|(_, m)| m.phase == host_cli::log::records::RunPhase::End)
+        .map(|(_, m)| {
+            let inside = |t: u64| t >= ns(m.eval_start_s) && t <= ns(m.eval_end_s);
+            let loops = pair_of(m.axis).map(|i| {
+                // A tendon paid out to its slack counts at 10 mN.
+                let (setpoint, log_tension): (Vec<f64>, Vec<f64>) = log
+                    .motors
+                    .iter()
+                    .filter(|(t, _)| inside(*t))
+                    .filter_map(|(t, motors)| {
+                        let tension = tension_at.get(t)?.tension_n[i];
+                        Some((motors.setpoint_mm[i], tension.max(0.01).ln()))
+                    })
+                    .unzip();
+                host_cli::metrics::loop_width(&setpoint, &log_tension)
+                    .ok()
+                    .map(|gap| (i, -gap.mean))
+            });
+            (0.5 * (m.eval_start_s + m.eval_end_s), loops)
+        })
+        .collect()
+}
+
+fn correlation(pairs: &[(f64, f64)]) -> f64 {
+    let n = pairs.len() as f64;
+    let (mx, my) = pairs
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
+    let (sxy, sxx, syy) = pairs.iter().fold((0.0, 0.0, 0.0), |(a, b, c), (x, y)| {
+        (
+            a + (x - mx) * (y - my),
+            b + (x - mx).powi(2),
+            c + (y - my).powi(2),
+        )
+    });
+    sxy / (sxx * syy).sqrt()
+}
+
+/// The fitted compensator is a model of the friction it was calibrated on. Over twelve seeds
+/// of the default plant's drift (each calibrated, then the paper's protocol, whose fitted
+/// trials run from 40 to 360 s of plant time), it must keep its 70 % reduction on every one;
+/// on the plant without drifts with its sheath's friction 10 % lower or higher, the plant's
+/// own calibration must beat the default plant's on each. The board's force loop
+/// ([`force_loops`]) must follow the default plant's friction drift over the protocol's
+/// trials, which all send the same commands (correlation above 0.5 per tendon); how much it
+/// moves with the command alone (the protocol at 30 degrees on the plant without drifts) is
+/// printed. Prints the README's figures. With `ZEROSLACK_LONG_TESTS=1` only (about 90 s in
+/// release).
+#[test]
+fn the_fitted_compensator_holds_the_friction_it_was_calibrated_on() {
+    if !long() {
+        eprintln!("skipped: set ZEROSLACK_LONG_TESTS=1");
+        return;
+    }
+    let dir = tmp_dir("calibrate-drift");
+    let mut reductions = Vec::new();
+    let mut followed = Vec::new();
+    eprintln!("| drift seed | angle MAE none / fitted (deg) | fitted position MAE (mm) |");
+    eprintln!("|---|---|---|");
+    for seed in 1..=12 {
+        let mut plant = PlantConfig::default();
+        plant.drift.seed = seed;
+        let [none, fitted, position] = calibrated_protocol(&dir, &plant, None);
+        eprintln!("| {seed} | {none:.2} / {fitted:.2} | {position:.2} |");
+        reductions.push((seed, 1.0 - fitted / none));
+        if seed == PlantConfig::default().drift.seed {
+            // The plant's friction multiplier of each tendon at a run's middle, the wear left
+            // out (the tendon's travel is the plant's).
+            let d = &plant.drift;
+            let mut drift = firmware_sim::plant::drift::Drift::new(
+                d.friction_rms,
+                d.stiffness_rms,
+                d.time_constant_s,
+                0.0,
+                d.seed,
+            );
+            let mut per_tendon: [Vec<(f64, f64)>; 4] = Default::default();
+            for (t, loops) in force_loops(&dir.join("protocol.mcap")) {
+                let multiplier = drift.scales(t).0;
+                for (i, w) in loops.into_iter().flatten() {
+                    per_tendon[i].push((w, multiplier.get(i).unwrap()));
+                }
+            }
+            for (i, pairs) in per_tendon.iter().enumerate() {
+                let (lo, hi) = pairs.iter().fold((f64::INFINITY, 0f64), |(a, b), (w, _)| {
+                    (a.min(*w), b.max(*w))
+                });
+                let r = correlation(pairs);
+                eprintln!(
+                    "tendon {i}: force loop {lo:.2}-{hi:.2} over the protocol's {} runs, correlation {r:.2} with the friction multiplier",
+                    pairs.len()
+                );
+                followed.push((i, r));
+            }
+        }
+    }
+    let still = |scale: f64| {
+        let mut p = PlantConfig::default();
+        p.drift.friction_rms = 0.0;
+        p.drift.stiffness_rms = 0.0;
+        p.drift.friction_wear_per_m = 0.0;
+        p.sheath.friction_coefficient = p.sheath.friction_coefficient.map(|mu| mu * scale);
+        p
+    };
+    let nominal = dir.join("nominal.toml");
+    let [_, at_nominal, _] = calibrated_protocol(&dir, &still(1.0), None);
+    std::fs::copy(dir.join("cal.toml"), &nominal).unwrap();
+    eprintln!("without drifts: fitted {at_nominal:.2} deg on the plant it was calibrated on");
+    // The same plant and friction under another command: the protocol at 30 degrees.
+    let mean_loop = |log: &Path| {
+        let loops: Vec<f64> = force_loops(log)
+            .into_iter()
+            .flat_map(|(_, loops)| loops.into_iter().flatten().map(|(_, w)| w))
+            .collect();
+        loops.iter().sum::<f64>() / loops.len() as f64
+    };
+    let at_60 = mean_loop(&dir.join("protocol.mcap"));
+    experiment_json_with(
+        &dir,
+        Some(&nominal),
+        "protocol",
+        &[
+            "--plant",
+            dir.join("plant.toml").to_str().unwrap(),
+            "--amplitude-deg",
+            "30",
+        ],
+    );
+    let at_30 = mean_loop(&dir.join("protocol.mcap"));
+    eprintln!(
+        "without drifts: mean force loop {at_60:.2} at 60 degrees, {at_30:.2} at 30 ({:+.1} %)",
+        100.0 * (at_30 / at_60 - 1.0)
+    );
+    let mut stale_worse = Vec::new();
+    for scale in [0.9, 1.1] {
+        let [_, own, _] = calibrated_protocol(&dir, &still(scale), None);
+        let [_, stale, _] = calibrated_protocol(&dir, &still(scale), Some(&nominal));
+        eprintln!(
+            "sheath friction x{scale}: fitted {own:.2} deg calibrated on it, {stale:.2} deg calibrated at x1"
+        );
+        stale_worse.push((scale, own < stale));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    for (seed, r) in reductions {
+        assert!(r >= 0.7, "drift seed {seed}: {:.0} % reduction", 100.0 * r);
+    }
+    for (scale, ok) in stale_worse {
+        assert!(
+            ok,
+            "friction x{scale}: the stale calibration did as well as the plant's own"
+        );
+    }
+    for (i, r) in followed {
+        assert!(r > 0.5, "tendon {i}: force loop correlation {r:.2}");
+    }
+}
+
 /// A seeded plant variant: its name and how it differs from the default plant.
 struct Variant {
     name: &'static str,
