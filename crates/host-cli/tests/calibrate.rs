@@ -294,46 +294,54 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
 /// released `a`; it must be within 5 % of it. Frictionless, pulled and mean-`F` figures are
 /// printed beside it.
 #[test]
-#[ignore = "measured on the capstan-sheath plant, the loop converged in 4 iterations: identified Kb 3.43e-4 / 3.66e-4 N m^2; in displacement per curvature +5.2 % / +8.7 % against the harmonic mean of the pulled and released branches (target 5 %), +3.1 % / +6.9 % against the mean transmission factor, +12.0 % / +15.4 % against the frictionless plant"]
+#[ignore = "measured on the capstan-sheath plant, the loop converged in 4 iterations: identified Kb 3.43e-4 / 3.66e-4 N m^2; in displacement per curvature +5.1 % / +8.7 % against the harmonic mean of the pulled and released branches (target 5 %), +3.0 % / +6.9 % against the mean transmission factor, +12.0 % / +15.3 % against the frictionless plant; without the drifts, in 3 iterations to 3.83e-4 / 3.50e-4 N m^2, +8.0 % / +7.5 % (+5.9 % / +5.7 % against the mean factor)"]
 fn the_identified_stiffness_is_what_the_plant_implies() {
     let dir = tmp_dir("calibrate-kb");
-    let plant = PlantConfig::default();
-    // Converged, not stopped at the default plan's two iterations.
-    let (_, r) = calibrate_plant(&dir, &plant, &["--iterations", "8"]);
-    eprintln!(
-        "converged {} after {} iterations",
-        r.outcome.converged,
-        r.outcome.iterations.len()
-    );
-    let p = &r.outcome.params;
+    let mut still = PlantConfig::default();
+    still.drift.friction_rms = 0.0;
+    still.drift.stiffness_rms = 0.0;
+    still.drift.friction_wear_per_m = 0.0;
     let cal = CatheterParams::default();
     let mut offs = Vec::new();
-    for (axis, key) in ["kb_x_nm2", "kb_y_nm2"].iter().enumerate() {
-        let want = implied_kb(&plant, &cal, axis, 60f64.to_radians() / 2.0);
-        let (up, down) = (
-            sheath_factor(&plant, 1, 1.0),
-            sheath_factor(&plant, 1, -1.0),
-        );
-        let (s, c) = host_cli::calibrate::identify::axis_terms(p, axis);
-        let a = |kb: f64| p.l0 * s + c * kb;
-        let centre = 2.0 / (1.0 / a(want * up) + 1.0 / a(want * down));
-        let off = a(p.kb[axis]) / centre - 1.0;
+    for (name, plant) in [
+        ("default plant", PlantConfig::default()),
+        ("without drifts", still),
+    ] {
+        // Converged, not stopped at the default plan's two iterations.
+        let (_, r) = calibrate_plant(&dir, &plant, &["--iterations", "8"]);
         eprintln!(
-            "{key}: identified {:.4e}; displacement per curvature {:+.1} % against the centre line's reference, {:+.1} % frictionless ({want:.4e}), {:+.1} % pulled (F {up:.3}), {:+.1} % mean F ({:.3})",
-            p.kb[axis],
-            100.0 * off,
-            100.0 * (a(p.kb[axis]) / a(want) - 1.0),
-            100.0 * (a(p.kb[axis]) / a(want * up) - 1.0),
-            100.0 * (a(p.kb[axis]) / a(want * 0.5 * (up + down)) - 1.0),
-            0.5 * (up + down),
+            "{name}: converged {} after {} iterations",
+            r.outcome.converged,
+            r.outcome.iterations.len()
         );
-        offs.push((key, off));
+        let p = &r.outcome.params;
+        for (axis, key) in ["kb_x_nm2", "kb_y_nm2"].iter().enumerate() {
+            let want = implied_kb(&plant, &cal, axis, 60f64.to_radians() / 2.0);
+            let (up, down) = (
+                sheath_factor(&plant, 1, 1.0),
+                sheath_factor(&plant, 1, -1.0),
+            );
+            let (s, c) = host_cli::calibrate::identify::axis_terms(p, axis);
+            let a = |kb: f64| p.l0 * s + c * kb;
+            let centre = 2.0 / (1.0 / a(want * up) + 1.0 / a(want * down));
+            let off = a(p.kb[axis]) / centre - 1.0;
+            eprintln!(
+                "{name}, {key}: identified {:.4e}; displacement per curvature {:+.1} % against the centre line's reference, {:+.1} % frictionless ({want:.4e}), {:+.1} % pulled (F {up:.3}), {:+.1} % mean F ({:.3})",
+                p.kb[axis],
+                100.0 * off,
+                100.0 * (a(p.kb[axis]) / a(want) - 1.0),
+                100.0 * (a(p.kb[axis]) / a(want * up) - 1.0),
+                100.0 * (a(p.kb[axis]) / a(want * 0.5 * (up + down)) - 1.0),
+                0.5 * (up + down),
+            );
+            offs.push((name, key, off));
+        }
     }
     let _ = std::fs::remove_dir_all(&dir);
-    for (key, off) in offs {
+    for (name, key, off) in offs {
         assert!(
             off.abs() <= 0.05,
-            "{key}: {:+.1} % from the centre line's reference",
+            "{name}, {key}: {:+.1} % from the centre line's reference",
             100.0 * off
         );
     }
