@@ -297,15 +297,11 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
 #[ignore = "measured on the capstan-sheath plant, the loop converged in 4 iterations: identified Kb 3.43e-4 / 3.66e-4 N m^2; in displacement per curvature +5.1 % / +8.7 % against the harmonic mean of the pulled and released branches (target 5 %), +3.0 % / +6.9 % against the mean transmission factor, +12.0 % / +15.3 % against the frictionless plant; without the drifts, in 3 iterations to 3.83e-4 / 3.50e-4 N m^2, +8.0 % / +7.5 % (+5.9 % / +5.7 % against the mean factor)"]
 fn the_identified_stiffness_is_what_the_plant_implies() {
     let dir = tmp_dir("calibrate-kb");
-    let mut still = PlantConfig::default();
-    still.drift.friction_rms = 0.0;
-    still.drift.stiffness_rms = 0.0;
-    still.drift.friction_wear_per_m = 0.0;
     let cal = CatheterParams::default();
     let mut offs = Vec::new();
     for (name, plant) in [
         ("default plant", PlantConfig::default()),
-        ("without drifts", still),
+        ("without drifts", without_drifts()),
     ] {
         // Converged, not stopped at the default plan's two iterations.
         let (_, r) = calibrate_plant(&dir, &plant, &["--iterations", "8"]);
@@ -345,6 +341,15 @@ fn the_identified_stiffness_is_what_the_plant_implies() {
             100.0 * off
         );
     }
+}
+
+/// The default plant with its friction, stiffness and wear drifts at 0.
+fn without_drifts() -> PlantConfig {
+    let mut p = PlantConfig::default();
+    p.drift.friction_rms = 0.0;
+    p.drift.stiffness_rms = 0.0;
+    p.drift.friction_wear_per_m = 0.0;
+    p
 }
 
 /// Rotates `plant`'s tendon layout by `deg` degrees about the section's axis.
@@ -661,10 +666,7 @@ fn the_fitted_compensator_holds_the_friction_it_was_calibrated_on() {
         }
     }
     let still = |scale: f64| {
-        let mut p = PlantConfig::default();
-        p.drift.friction_rms = 0.0;
-        p.drift.stiffness_rms = 0.0;
-        p.drift.friction_wear_per_m = 0.0;
+        let mut p = without_drifts();
         p.sheath.friction_coefficient = p.sheath.friction_coefficient.map(|mu| mu * scale);
         p
     };
