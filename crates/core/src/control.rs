@@ -348,6 +348,17 @@ mod tests {
         ControlStep::new(CatheterParams::default(), &CompensatorConfig::None).unwrap()
     }
 
+    /// An envelope play of unit gain, half-width 0.09 rad at rest growing by 0.15 per rad.
+    fn play_of_0_09_rad() -> crate::hysteresis::EnvelopePlay {
+        crate::hysteresis::EnvelopePlay {
+            offset_rad: 0.0,
+            gain: 1.0,
+            half_width_rad: 0.09,
+            width_per_rad: 0.15,
+            rate_lag_s: 0.0,
+        }
+    }
+
     #[test]
     fn forward_of_the_setpoint_is_the_target() {
         let mut s = step();
@@ -428,15 +439,9 @@ mod tests {
 
     #[test]
     fn a_fitted_inverse_configured_later_starts_where_the_last_command_left_the_plant() {
-        use crate::hysteresis::{AxisHysteresis, EnvelopePlay};
+        use crate::hysteresis::AxisHysteresis;
         let play = AxisHysteresis {
-            envelope: Some(EnvelopePlay {
-                offset_rad: 0.0,
-                gain: 1.0,
-                half_width_rad: 0.09,
-                width_per_rad: 0.15,
-                rate_lag_s: 0.0,
-            }),
+            envelope: Some(play_of_0_09_rad()),
             ..AxisHysteresis::default()
         };
         let p = CatheterParams::<4> {
@@ -536,15 +541,9 @@ mod tests {
 
     #[test]
     fn on_a_turned_layout_each_compensator_acts_along_its_tendon_pair() {
-        use crate::hysteresis::{AxisHysteresis, EnvelopePlay};
+        use crate::hysteresis::AxisHysteresis;
         let play = AxisHysteresis {
-            envelope: Some(EnvelopePlay {
-                offset_rad: 0.0,
-                gain: 1.0,
-                half_width_rad: 0.09,
-                width_per_rad: 0.15,
-                rate_lag_s: 0.0,
-            }),
+            envelope: Some(play_of_0_09_rad()),
             droop: Some(Droop {
                 quadratic: 0.03,
                 linear: 0.02,
