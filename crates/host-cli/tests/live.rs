@@ -163,6 +163,28 @@ fn subscribe(ws: &mut WebSocket<TcpStream>, channels: &[&Advertised]) {
     ws.send(Message::Text(msg.to_string().into())).unwrap();
 }
 
+/// Subscribes to `channels` (as [`subscribe`]) and reads until the first `messageData` frame,
+/// which it returns. The Foxglove SDK (0.30) enqueues a channel's advertisement before it
+/// records the channel for the client, so a subscription sent back at once can be refused with
+/// an "Unknown channel ID" status; such a subscription is sent again, at most 50 times.
+fn subscribe_confirmed(ws: &mut WebSocket<TcpStream>, channels: &[&Advertised]) -> Vec<u8> {
+    subscribe(ws, channels);
+    let mut resent = 0;
+    loop {
+        match ws.read().unwrap() {
+            Message::Binary(frame) if message_data(&frame).is_some() => return frame.to_vec(),
+            Message::Text(text) if text.contains("Unknown channel ID") => {
+                assert!(resent < 50, "every subscription refused: {text}");
+                resent += 1;
+                std::thread::sleep(Duration::from_millis(20));
+                subscribe(ws, channels);
+            }
+            Message::Close(c) => panic!("closed before a message arrived: {c:?}"),
+            _ => {}
+        }
+    }
+}
+
 /// A `messageData` frame: opcode 1, subscription id (u32), log time (u64 ns), payload.
 fn message_data(frame: &[u8]) -> Option<(usize, u64, &[u8])> {
     let (&op, rest) = frame.split_first()?;
@@ -226,9 +248,13 @@ fn a_viewer_receives_the_logs_channels_and_messages_while_the_run_goes_on() {
         .iter()
         .map(|t| channels.iter().find(|c| c.topic == *t).unwrap())
         .collect();
-    subscribe(&mut ws, &subscribed);
+    let first = subscribe_confirmed(&mut ws, &subscribed);
     let mut received: Vec<(usize, u64, Vec<u8>)> = Vec::new();
     let mut per_sub = [0usize; 3];
+    if let Some((sub, t, data)) = message_data(&first) {
+        per_sub[sub] += 1;
+        received.push((sub, t, data.to_vec()));
+    }
     loop {
         match ws.read() {
             Ok(Message::Binary(frame)) => {
@@ -306,8 +332,8 @@ fn a_viewer_that_stops_reading_neither_slows_nor_changes_the_run() {
     let mut ws = connect(served.addr);
     let channels = advertised(&mut ws);
     let all: Vec<&Advertised> = channels.iter().collect();
-    subscribe(&mut ws, &all);
-    // From here the client reads nothing until the run has ended.
+    subscribe_confirmed(&mut ws, &all);
+    // From its first message on the client reads nothing until the run has ended.
     served.wait();
     let stalled = start.elapsed();
     println!(
