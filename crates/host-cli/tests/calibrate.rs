@@ -32,9 +32,12 @@ const SHORT: [&str; 4] = ["--period-s", "4", "--ease-s", "1"];
 /// The stiffness (N m^2) of `axis` that the controller's model needs to bend like `plant`,
 /// with the controller's tendon radius and compliance held at `cal`'s: unit gain from the
 /// commanded to the plant's curvature. The controller commands `Delta_i = d_ci (l0 + c_c Kb /
-/// S_c) q` (eq 1-2 with its own arms `d_c`, `S_c = sum d_ci^2`); the plant bends by
-/// `q_p = sum d_pi Delta_i / (l0 S_p + c_p Kb_p (1 + s t^2))`, so unit gain needs
-/// `Kb = (S_c / c_c) ((l0 S_p + c_p Kb_p (1 + s t^2)) / P - l0)`, `P = sum d_pi d_ci`, the
+/// S_c) q` (eq 1-2 with its own arms `d_c`, `S_c = sum d_ci^2`). Tendon `i` of the plant, of
+/// compliance `c_i = L_i / EA_i`, pulls with `T_i = (Delta_i - d_pi l0 q_p) / c_i`, and the
+/// section balances `Kb_p (1 + s t^2) q_p = sum d_pi T_i`, so it bends by
+/// `q_p = W Delta / (Kb_p (1 + s t^2) + l0 S_p)` with the compliance-weighted sums
+/// `S_p = sum d_pi^2 / c_i` and `W Delta = sum d_pi Delta_i / c_i`. Unit gain needs
+/// `Kb = (S_c / c_c) ((Kb_p (1 + s t^2) + l0 S_p) / P - l0)`, `P = sum d_pi d_ci / c_i`, the
 /// plant's stiffening taken at the RMS angle `t` of a sinusoid of amplitude `amplitude` (rad).
 fn implied_kb(
     plant: &PlantConfig,
@@ -45,8 +48,8 @@ fn implied_kb(
     implied_kb_through(plant, cal, axis, amplitude, 1.0)
 }
 
-/// [`implied_kb`] with the plant's tendon stretch `c_p Kb_p` scaled by `sheath`, the sheath's
-/// transmission factor ([`sheath_factor`]).
+/// [`implied_kb`] with each of the plant's tendon compliances `c_i` scaled by `sheath`, the
+/// sheath's transmission factor ([`sheath_factor`]).
 fn implied_kb_through(
     plant: &PlantConfig,
     cal: &zeroslack_core::CatheterParams<4>,
@@ -60,14 +63,21 @@ fn implied_kb_through(
     } else {
         (plant.catheter.offset_x_mm.map(|v| v * 1e-3), cal.dx)
     };
-    let (sp, sc, cross) = (dot(dp, dp), dot(dc, dc), dot(dp, dc));
-    let mean_c = |l: [f64; 4], k: [f64; 4]| l.iter().zip(k).map(|(l, k)| l / k).sum::<f64>() / 4.0;
-    let cp = mean_c(plant.tendons.length_m, plant.tendons.axial_stiffness_n);
-    let cc = mean_c(cal.lt, cal.kt);
+    let weighted = |a: [f64; 4], b: [f64; 4]| {
+        (0..4)
+            .map(|i| {
+                let compliance =
+                    sheath * plant.tendons.length_m[i] / plant.tendons.axial_stiffness_n[i];
+                a[i] * b[i] / compliance
+            })
+            .sum::<f64>()
+    };
+    let (sp, sc, cross) = (weighted(dp, dp), dot(dc, dc), weighted(dp, dc));
+    let cc = cal.lt.iter().zip(cal.kt).map(|(l, k)| l / k).sum::<f64>() / 4.0;
     let l0 = plant.catheter.length_mm * 1e-3;
     let t2 = 0.5 * amplitude * amplitude;
     let kb = plant.catheter.kb_nm2[axis] * (1.0 + plant.catheter.stiffening_per_rad2 * t2);
-    sc / cc * ((l0 * sp + sheath * cp * kb) / cross - l0)
+    sc / cc * ((kb + l0 * sp) / cross - l0)
 }
 
 /// The stretch of a tendon per unit tension at its distal end, relative to the stretch of a
@@ -289,12 +299,17 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
 /// frictionless tendons, gives the plant's displacement per curvature `a = l0 S + c Kb`. The
 /// plant's sheath stretches each tendon by `F c T_tip` instead of `c T_tip` ([`sheath_factor`]:
 /// `F` = 2.69 pulled, 0.53 released on the default routing), so each branch of the loop has
-/// its own `a`. The identified gain is the envelope play's centre line, the mean of the two
-/// branches' angles per displacement, so its reference is the harmonic mean of the pulled and
-/// released `a`; it must be within 5 % of it. Frictionless, pulled and mean-`F` figures are
-/// printed beside it.
+/// its own `a` where the whole sheath slips. The identified gain is the envelope play's
+/// centre line, the mean of the two branches' angles per displacement, so this test takes the
+/// harmonic mean of the pulled and released `a` as its reference; it must be within 5 % of
+/// it. Frictionless, pulled and mean-`F` figures are printed beside it, and the loop's branch
+/// slopes over shares of the amplitude: where the sheath slips only in part (near the
+/// reversals and where the pair's other tendon takes over) the slope is not the full slip's,
+/// so the plant implies a different single stiffness for each share of the loop a fit
+/// weighs. [`on_a_linear_plant_the_identified_stiffness_is_the_closed_form`] checks the
+/// identification where the plant implies one.
 #[test]
-#[ignore = "measured on the capstan-sheath plant, the loop converged in 4 iterations: identified Kb 3.43e-4 / 3.66e-4 N m^2; in displacement per curvature +5.1 % / +8.7 % against the harmonic mean of the pulled and released branches (target 5 %), +3.0 % / +6.9 % against the mean transmission factor, +12.0 % / +15.3 % against the frictionless plant; without the drifts, in 3 iterations to 3.83e-4 / 3.50e-4 N m^2, +8.0 % / +7.5 % (+5.9 % / +5.7 % against the mean factor)"]
+#[ignore = "measured on the capstan-sheath plant, the loop converged in 4 iterations: identified Kb 3.43e-4 / 3.66e-4 N m^2; in displacement per curvature +5.7 % / +8.1 % against the harmonic mean of the full-slip pulled and released branches (target 5 %), +3.7 % / +6.1 % against the mean transmission factor; without the drifts, in 3 iterations to 3.83e-4 / 3.50e-4 N m^2, +8.6 % / +6.9 % (+6.6 % / +5.0 % against the mean factor). The loop's mean branch slope is 0.55-0.61 within 20 % of the amplitude and 0.94-0.96 within 60 %: no single stiffness is the plant's"]
 fn the_identified_stiffness_is_what_the_plant_implies() {
     let dir = tmp_dir("calibrate-kb");
     let cal = CatheterParams::default();
@@ -310,6 +325,7 @@ fn the_identified_stiffness_is_what_the_plant_implies() {
             r.outcome.converged,
             r.outcome.iterations.len()
         );
+        print_branch_slopes(name, &dir.join("cal.mcap"));
         let p = &r.outcome.params;
         for (axis, key) in ["kb_x_nm2", "kb_y_nm2"].iter().enumerate() {
             let want = implied_kb(&plant, &cal, axis, 60f64.to_radians() / 2.0);
@@ -341,6 +357,188 @@ fn the_identified_stiffness_is_what_the_plant_implies() {
             100.0 * off
         );
     }
+}
+
+/// Prints the slopes of the loop of each axis's main run (the amplitude's) in the last
+/// iteration of the calibration log at `path`: the measured angle per commanded angle on the
+/// rising and the falling branch, fitted where the command is within a share of the
+/// amplitude, and the peak-to-peak ratio. A loop of two parallel lines gives one slope
+/// throughout; the sheath's loop does not.
+fn print_branch_slopes(name: &str, path: &Path) {
+    let logged = host_cli::report::runs_from_log(&Log::read(path).unwrap()).unwrap();
+    let last = &logged.runs[logged.runs.len().saturating_sub(4)..];
+    for run in [&last[0], &last[2]] {
+        let axis = run.axis.index();
+        let samples = host_cli::metrics::align(run).unwrap();
+        let xy: Vec<(f64, f64)> = samples
+            .iter()
+            .map(|s| (s.desired[axis], s.measured[axis]))
+            .collect();
+        let amplitude = xy.iter().map(|(x, _)| x.abs()).fold(0.0, f64::max);
+        let slope = |rising: bool, share: f64| {
+            let branch: Vec<(f64, f64)> = xy
+                .windows(2)
+                .filter(|w| (w[1].0 > w[0].0) == rising && w[1].0.abs() <= share * amplitude)
+                .map(|w| w[1])
+                .collect();
+            let n = branch.len() as f64;
+            let (mx, my) = branch
+                .iter()
+                .fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
+            let sxy: f64 = branch.iter().map(|(x, y)| (x - mx) * (y - my)).sum();
+            let sxx: f64 = branch.iter().map(|(x, _)| (x - mx) * (x - mx)).sum();
+            sxy / sxx
+        };
+        let shares: Vec<String> = [0.2, 0.4, 0.6, 0.8, 0.95]
+            .iter()
+            .map(|f| {
+                format!(
+                    "{:.2} within {:.0} %",
+                    0.5 * (slope(true, *f) + slope(false, *f)),
+                    100.0 * f
+                )
+            })
+            .collect();
+        let span = |v: &dyn Fn(&(f64, f64)) -> f64| {
+            let (lo, hi) = xy
+                .iter()
+                .map(v)
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                    (a.min(x), b.max(x))
+                });
+            hi - lo
+        };
+        eprintln!(
+            "{name}, {:?} run: branch slope {}; peak to peak {:.2}",
+            run.axis,
+            shares.join(", "),
+            span(&|p| p.1) / span(&|p| p.0)
+        );
+    }
+}
+
+/// The plant where [`implied_kb`] is exact: the default one without friction in its sheaths
+/// and lumens, without gravity, stiffening and drifts. Its tracker keeps its noise.
+fn linear_plant() -> PlantConfig {
+    let mut p = without_drifts();
+    p.sheath.friction_coefficient = [0.0; 4];
+    p.sheath.coulomb_n = [0.0; 4];
+    p.sheath.viscous_n_s_per_m = [0.0; 4];
+    p.catheter.lumen_friction_coefficient = [0.0; 4];
+    p.catheter.gravity_m_per_s2 = [0.0; 3];
+    p.catheter.stiffening_per_rad2 = 0.0;
+    p
+}
+
+/// Where the plant's bending is linear in the tendon displacements, the stiffness it implies
+/// is the closed form of [`implied_kb`] with nothing left to define: calibrated from the
+/// paper's defaults, the identified displacement per curvature (the observable) must be
+/// within 5 % of it on each axis, the section's length within 1 % and the layout rotation
+/// within 0.75 degrees, on the default plant and on each variant that changes the bending
+/// section or the tendons (all of them with `ZEROSLACK_LONG_TESTS=1`, two otherwise). The
+/// closed form holds while every tendon is taut; a variant whose tendons go slack in the
+/// last iteration's runs is reported, not compared (arms 20 % shorter than the controller's:
+/// its released tendons pay out more than their path shortens).
+#[test]
+fn on_a_linear_plant_the_identified_stiffness_is_the_closed_form() {
+    let dir = tmp_dir("calibrate-linear");
+    let all = variants();
+    let mechanical: Vec<&Variant> = all
+        .iter()
+        .filter(|v| !v.name.contains("friction") && !v.name.contains("routing"))
+        .collect();
+    let chosen = if long() {
+        &mechanical[..]
+    } else {
+        &mechanical[1..3]
+    };
+    let (mut failures, mut slack) = (Vec::new(), Vec::new());
+    for v in std::iter::once(None).chain(chosen.iter().map(Some)) {
+        let mut plant = linear_plant();
+        if let Some(v) = v {
+            (v.change)(&mut plant);
+        }
+        let name = v.map_or("default", |v| v.name);
+        let (_, r) = calibrate_plant(&dir, &plant, &["--iterations", "4"]);
+        let p = &r.outcome.params;
+        let rotation = r.outcome.iterations.last().unwrap().next_rotation;
+        // In displacement per curvature, the observable, and in the stiffness, which is a
+        // quarter of it on the default plant and so four times as sensitive.
+        let (a_off, kb_off): (Vec<f64>, Vec<f64>) = (0..2)
+            .map(|axis| {
+                let want = implied_kb(&plant, p, axis, 0.0);
+                let (s, c) = host_cli::calibrate::identify::axis_terms(p, axis);
+                let a = |kb: f64| p.l0 * s + c * kb;
+                (a(p.kb[axis]) / a(want) - 1.0, p.kb[axis] / want - 1.0)
+            })
+            .unzip();
+        let l0_off = p.l0 / (plant.catheter.length_mm * 1e-3) - 1.0;
+        let slack_share = slack_share_of_last_iteration(&dir.join("cal.mcap"), &plant);
+        let rotation_off = (rotation - layout_rotation(&plant)).to_degrees();
+        let line = format!(
+            "{name}: displacement per curvature {:+.2} % / {:+.2} % (Kb {:+.2} % / {:+.2} %), l0 {:+.2} %, rotation {rotation_off:+.3} deg, after {} iterations",
+            100.0 * a_off[0],
+            100.0 * a_off[1],
+            100.0 * kb_off[0],
+            100.0 * kb_off[1],
+            100.0 * l0_off,
+            r.outcome.iterations.len()
+        );
+        eprintln!(
+            "{line}; a bending tendon slack {:.1} % of the time",
+            100.0 * slack_share
+        );
+        if slack_share > 0.01 {
+            eprintln!("{name}: a tendon went slack, outside the closed form");
+            slack.push(name);
+            continue;
+        }
+        if a_off.iter().any(|o| o.abs() > 0.05) || l0_off.abs() > 0.01 || rotation_off.abs() > 0.75
+        {
+            failures.push(line);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert!(!slack.contains(&"default"), "the default plant went slack");
+}
+
+/// Tension (N) below which a tendon counts as slack: five times the driver's force noise.
+const MIN_TAUT_N: f64 = 0.05;
+
+/// The largest share of the board's ticks in which a tendon that bends the run's axis was
+/// slack (below [`MIN_TAUT_N`]), over the runs of the last calibration iteration (two per
+/// axis) in the log at `path`. A tendon bends an axis where its arm about it in `plant` is
+/// at least half the largest.
+fn slack_share_of_last_iteration(path: &Path, plant: &PlantConfig) -> f64 {
+    use host_cli::log::records::RunPhase;
+    let log = Log::read(path).unwrap();
+    let starts: Vec<&host_cli::log::records::RunMarker> = log
+        .runs
+        .iter()
+        .filter(|(_, m)| m.phase == RunPhase::Start)
+        .map(|(_, m)| m)
+        .collect();
+    let mut worst: f64 = 0.0;
+    for m in &starts[starts.len().saturating_sub(4)..] {
+        let arms = match m.axis {
+            zeroslack_core::geometry::Axis::Ap => plant.catheter.offset_y_mm,
+            zeroslack_core::geometry::Axis::Rl => plant.catheter.offset_x_mm,
+        }
+        .map(f64::abs);
+        let largest = arms.iter().copied().fold(0.0, f64::max);
+        let ticks: Vec<&Vec<f64>> = log
+            .tendons
+            .iter()
+            .filter(|(t, _)| (m.eval_start_s..=m.eval_end_s).contains(&(*t as f64 * 1e-9)))
+            .map(|(_, r)| &r.tension_n)
+            .collect();
+        for i in (0..4).filter(|i| arms[*i] >= 0.5 * largest) {
+            let slack = ticks.iter().filter(|r| r[i] < MIN_TAUT_N).count();
+            worst = worst.max(slack as f64 / ticks.len().max(1) as f64);
+        }
+    }
+    worst
 }
 
 /// The default plant with its friction, stiffness and wear drifts at 0.

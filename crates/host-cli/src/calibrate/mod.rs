@@ -10,7 +10,10 @@
 //! and tendon compliance enter only through `a`: scaling `Kb` and `c` inversely, or the arms
 //! and `l0` inversely, leaves every measurement unchanged. So the tendon radius, `lt` and `kt`
 //! are **held** at the initial guess and `Kb` is **identified** as the stiffness that
-//! reproduces `a` with them. The other identified parameters:
+//! reproduces `a` with them. Where the catheter's arms are shorter than the guess's, `Kb`
+//! absorbs them and comes out low; at 20 % shorter the released tendon pays out more than its
+//! path shortens and goes slack for part of each cycle (on the plant without friction). The
+//! other identified parameters:
 //!
 //! - the bending section's length `l0`, from the tip positions alone: under constant
 //!   curvature `|p| = l0 * 2 sin(t/2) / t` for a tip bent by `t` ([`identify::section_length`]);
