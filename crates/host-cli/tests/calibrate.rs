@@ -668,6 +668,15 @@ fn long() -> bool {
     std::env::var("ZEROSLACK_LONG_TESTS").is_ok_and(|v| v == "1")
 }
 
+/// Whether a test that runs only in long mode is skipped (saying so).
+fn skipped_unless_long() -> bool {
+    let skip = !long();
+    if skip {
+        eprintln!("skipped: set ZEROSLACK_LONG_TESTS=1");
+    }
+    skip
+}
+
 /// Out of sample: the default plant calibrated once (its board and wall time printed), then
 /// the paper's protocol (3 trials per axis, two cycles) at every period and amplitude of the
 /// table, with none, the directional shift of the measured width and the fitted compensator.
@@ -675,8 +684,7 @@ fn long() -> bool {
 /// `ZEROSLACK_LONG_TESTS=1` only (about 4,300 s of board time).
 #[test]
 fn out_of_sample_the_fitted_compensator_is_never_worse_than_none() {
-    if !long() {
-        eprintln!("skipped: set ZEROSLACK_LONG_TESTS=1");
+    if skipped_unless_long() {
         return;
     }
     let dir = tmp_dir("calibrate-oos");
@@ -817,8 +825,7 @@ fn correlation(pairs: &[(f64, f64)]) -> f64 {
 /// release).
 #[test]
 fn the_fitted_compensator_holds_the_friction_it_was_calibrated_on() {
-    if !long() {
-        eprintln!("skipped: set ZEROSLACK_LONG_TESTS=1");
+    if skipped_unless_long() {
         return;
     }
     let dir = tmp_dir("calibrate-drift");
