@@ -436,9 +436,10 @@ fn linear_plant() -> PlantConfig {
 /// within 5 % of it on each axis, the section's length within 1 % and the layout rotation
 /// within 0.75 degrees, on the default plant and on each variant that changes the bending
 /// section or the tendons (all of them with `ZEROSLACK_LONG_TESTS=1`, two otherwise). The
-/// closed form holds while every tendon is taut; a variant whose tendons go slack in the
-/// last iteration's runs is reported, not compared (arms 20 % shorter than the controller's:
-/// its released tendons pay out more than their path shortens).
+/// closed form holds while every tendon is taut; a variant whose bending tendons go slack in
+/// the last iteration's runs is reported, not compared, and may only be one whose arms are
+/// more than 5 % shorter than the controller's (20 % shorter: its released tendons pay out
+/// more than their path shortens).
 #[test]
 fn on_a_linear_plant_the_identified_stiffness_is_the_closed_form() {
     let dir = tmp_dir("calibrate-linear");
@@ -489,8 +490,12 @@ fn on_a_linear_plant_the_identified_stiffness_is_the_closed_form() {
             100.0 * slack_share
         );
         if slack_share > 0.01 {
+            // Only arms shorter than the controller's pay a released tendon out past its path.
+            let arm = |x: [f64; 4], y: [f64; 4]| (0..4).map(|i| x[i].hypot(y[i])).sum::<f64>();
+            let shorter = arm(plant.catheter.offset_x_mm, plant.catheter.offset_y_mm) * 1e-3
+                < 0.95 * arm(p.dx, p.dy);
             eprintln!("{name}: a tendon went slack, outside the closed form");
-            slack.push(name);
+            slack.push((name, shorter));
             continue;
         }
         if a_off.iter().any(|o| o.abs() > 0.05) || l0_off.abs() > 0.01 || rotation_off.abs() > 0.75
@@ -500,7 +505,10 @@ fn on_a_linear_plant_the_identified_stiffness_is_the_closed_form() {
     }
     let _ = std::fs::remove_dir_all(&dir);
     assert!(failures.is_empty(), "{failures:#?}");
-    assert!(!slack.contains(&"default"), "the default plant went slack");
+    assert!(
+        slack.iter().all(|(_, shorter)| *shorter),
+        "slack with arms as long as the controller's: {slack:?}"
+    );
 }
 
 /// Tension (N) below which a tendon counts as slack: five times the driver's force noise.
