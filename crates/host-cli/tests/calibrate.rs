@@ -435,11 +435,12 @@ fn linear_plant() -> PlantConfig {
 /// paper's defaults, the identified displacement per curvature (the observable) must be
 /// within 5 % of it on each axis, the section's length within 1 % and the layout rotation
 /// within 0.75 degrees, on the default plant and on each variant that changes the bending
-/// section or the tendons (all of them with `ZEROSLACK_LONG_TESTS=1`, two otherwise). The
-/// closed form holds while every tendon is taut; a variant whose bending tendons go slack in
-/// the last iteration's runs is reported, not compared, and may only be one whose arms are
-/// more than 5 % shorter than the controller's (20 % shorter: its released tendons pay out
-/// more than their path shortens).
+/// section or the tendons (all of them with `ZEROSLACK_LONG_TESTS=1`, Kb -30 % and offsets
+/// -20 % otherwise). The closed form holds while every tendon is taut. A variant whose arms
+/// are more than 5 % shorter than the controller's held ones goes slack (20 % shorter: its
+/// released tendons pay out more than their path shortens); it is calibrated again from a
+/// guess that holds its arms, as a user who measured them would, and must then stay taut and
+/// meet the closed form.
 #[test]
 fn on_a_linear_plant_the_identified_stiffness_is_the_closed_form() {
     let dir = tmp_dir("calibrate-linear");
@@ -448,67 +449,104 @@ fn on_a_linear_plant_the_identified_stiffness_is_the_closed_form() {
         .iter()
         .filter(|v| !v.name.contains("friction") && !v.name.contains("routing"))
         .collect();
-    let chosen = if long() {
-        &mechanical[..]
-    } else {
-        &mechanical[1..3]
-    };
-    let (mut failures, mut slack) = (Vec::new(), Vec::new());
-    for v in std::iter::once(None).chain(chosen.iter().map(Some)) {
+    let chosen = mechanical
+        .into_iter()
+        .filter(|v| long() || v.name == "kb -30 %" || v.name == "offsets -20 %");
+    let mut failures = Vec::new();
+    for v in std::iter::once(None).chain(chosen.map(Some)) {
         let mut plant = linear_plant();
         if let Some(v) = v {
             (v.change)(&mut plant);
         }
         let name = v.map_or("default", |v| v.name);
-        let (_, r) = calibrate_plant(&dir, &plant, &["--iterations", "4"]);
-        let p = &r.outcome.params;
-        let rotation = r.outcome.iterations.last().unwrap().next_rotation;
-        // In displacement per curvature, the observable, and in the stiffness, which is a
-        // quarter of it on the default plant and so four times as sensitive.
-        let (a_off, kb_off): (Vec<f64>, Vec<f64>) = (0..2)
-            .map(|axis| {
-                let want = implied_kb(&plant, p, axis, 0.0);
-                let (s, c) = host_cli::calibrate::identify::axis_terms(p, axis);
-                let a = |kb: f64| p.l0 * s + c * kb;
-                (a(p.kb[axis]) / a(want) - 1.0, p.kb[axis] / want - 1.0)
-            })
-            .unzip();
-        let l0_off = p.l0 / (plant.catheter.length_mm * 1e-3) - 1.0;
-        let slack_share = slack_share_of_last_iteration(&dir.join("cal.mcap"), &plant);
-        let rotation_off = (rotation - layout_rotation(&plant)).to_degrees();
-        let line = format!(
-            "{name}: displacement per curvature {:+.2} % / {:+.2} % (Kb {:+.2} % / {:+.2} %), l0 {:+.2} %, rotation {rotation_off:+.3} deg, after {} iterations",
-            100.0 * a_off[0],
-            100.0 * a_off[1],
-            100.0 * kb_off[0],
-            100.0 * kb_off[1],
-            100.0 * l0_off,
-            r.outcome.iterations.len()
-        );
-        eprintln!(
-            "{line}; a bending tendon slack {:.1} % of the time",
-            100.0 * slack_share
-        );
-        if slack_share > 0.01 {
-            // Only arms shorter than the controller's pay a released tendon out past its path.
-            let arm = |x: [f64; 4], y: [f64; 4]| (0..4).map(|i| x[i].hypot(y[i])).sum::<f64>();
-            let shorter = arm(plant.catheter.offset_x_mm, plant.catheter.offset_y_mm) * 1e-3
-                < 0.95 * arm(p.dx, p.dy);
-            eprintln!("{name}: a tendon went slack, outside the closed form");
-            slack.push((name, shorter));
-            continue;
+        let mut check = closed_form_check(&dir, name, &plant, &[]);
+        if check.slack_share > 0.01 && check.arms_shorter {
+            // What a user who measured the arms does: start from a guess that holds them.
+            let guess = CatheterParams {
+                dx: plant.catheter.offset_x_mm.map(|v| v * 1e-3),
+                dy: plant.catheter.offset_y_mm.map(|v| v * 1e-3),
+                ..CatheterParams::default()
+            };
+            let file = dir.join("guess.toml");
+            let text = host_cli::calibration_file::to_toml(&guess, &Default::default(), "guess");
+            std::fs::write(&file, text.unwrap()).unwrap();
+            let given = format!("{name}, the arms given");
+            check = closed_form_check(
+                &dir,
+                &given,
+                &plant,
+                &["--calibration", file.to_str().unwrap()],
+            );
         }
-        if a_off.iter().any(|o| o.abs() > 0.05) || l0_off.abs() > 0.01 || rotation_off.abs() > 0.75
-        {
-            failures.push(line);
+        if !check.meets || check.slack_share > 0.01 {
+            failures.push(check.line);
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
     assert!(failures.is_empty(), "{failures:#?}");
-    assert!(
-        slack.iter().all(|(_, shorter)| *shorter),
-        "slack with arms as long as the controller's: {slack:?}"
+}
+
+/// What [`closed_form_check`] found.
+struct ClosedFormCheck {
+    /// The figures, for the test's output.
+    line: String,
+    /// The displacement per curvature within 5 %, the length within 1 % and the rotation within
+    /// 0.75 degrees.
+    meets: bool,
+    /// [`slack_share_of_last_iteration`].
+    slack_share: f64,
+    /// The plant's arms more than 5 % shorter than the identified controller's.
+    arms_shorter: bool,
+}
+
+/// Calibrates `plant` (four iterations at most, then `extra` flags) and compares what it
+/// identified with the closed form of [`implied_kb`], in displacement per curvature (the
+/// observable) and in the stiffness, which is a quarter of it on the default plant and so
+/// four times as sensitive.
+fn closed_form_check(
+    dir: &Path,
+    name: &str,
+    plant: &PlantConfig,
+    extra: &[&str],
+) -> ClosedFormCheck {
+    let mut args = vec!["--iterations", "4"];
+    args.extend(extra);
+    let (_, r) = calibrate_plant(dir, plant, &args);
+    let p = &r.outcome.params;
+    let rotation = r.outcome.iterations.last().unwrap().next_rotation;
+    let (a_off, kb_off): (Vec<f64>, Vec<f64>) = (0..2)
+        .map(|axis| {
+            let want = implied_kb(plant, p, axis, 0.0);
+            let (s, c) = host_cli::calibrate::identify::axis_terms(p, axis);
+            let a = |kb: f64| p.l0 * s + c * kb;
+            (a(p.kb[axis]) / a(want) - 1.0, p.kb[axis] / want - 1.0)
+        })
+        .unzip();
+    let l0_off = p.l0 / (plant.catheter.length_mm * 1e-3) - 1.0;
+    let slack_share = slack_share_of_last_iteration(&dir.join("cal.mcap"), plant);
+    let rotation_off = (rotation - layout_rotation(plant)).to_degrees();
+    let line = format!(
+        "{name}: displacement per curvature {:+.2} % / {:+.2} % (Kb {:+.2} % / {:+.2} %), l0 {:+.2} %, rotation {rotation_off:+.3} deg, after {} iterations; a bending tendon slack {:.1} % of the time",
+        100.0 * a_off[0],
+        100.0 * a_off[1],
+        100.0 * kb_off[0],
+        100.0 * kb_off[1],
+        100.0 * l0_off,
+        r.outcome.iterations.len(),
+        100.0 * slack_share
     );
+    eprintln!("{line}");
+    // Only arms shorter than the controller's pay a released tendon out past its path.
+    let arm = |x: [f64; 4], y: [f64; 4]| (0..4).map(|i| x[i].hypot(y[i])).sum::<f64>();
+    ClosedFormCheck {
+        meets: a_off.iter().all(|o| o.abs() <= 0.05)
+            && l0_off.abs() <= 0.01
+            && rotation_off.abs() <= 0.75,
+        line,
+        slack_share,
+        arms_shorter: arm(plant.catheter.offset_x_mm, plant.catheter.offset_y_mm) * 1e-3
+            < 0.95 * arm(p.dx, p.dy),
+    }
 }
 
 /// Tension (N) below which a tendon counts as slack: five times the driver's force noise.

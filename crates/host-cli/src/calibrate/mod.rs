@@ -12,8 +12,9 @@
 //! are **held** at the initial guess and `Kb` is **identified** as the stiffness that
 //! reproduces `a` with them. Where the catheter's arms are shorter than the guess's, `Kb`
 //! absorbs them and comes out low; at 20 % shorter the released tendon pays out more than its
-//! path shortens and goes slack for part of each cycle (on the plant without friction). The
-//! other identified parameters:
+//! path shortens and goes slack for part of each cycle (on the plant without friction); a
+//! guess given with `--calibration` that holds the catheter's arms avoids it. The other
+//! identified parameters:
 //!
 //! - the bending section's length `l0`, from the tip positions alone: under constant
 //!   curvature `|p| = l0 * 2 sin(t/2) / t` for a tip bent by `t` ([`identify::section_length`]);
