@@ -375,26 +375,20 @@ fn print_branch_slopes(name: &str, path: &Path) {
             .map(|s| (s.desired[axis], s.measured[axis]))
             .collect();
         let amplitude = xy.iter().map(|(x, _)| x.abs()).fold(0.0, f64::max);
-        let slope = |rising: bool, share: f64| {
+        let branch_slope = |rising: bool, share: f64| {
             let branch: Vec<(f64, f64)> = xy
                 .windows(2)
                 .filter(|w| (w[1].0 > w[0].0) == rising && w[1].0.abs() <= share * amplitude)
                 .map(|w| w[1])
                 .collect();
-            let n = branch.len() as f64;
-            let (mx, my) = branch
-                .iter()
-                .fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
-            let sxy: f64 = branch.iter().map(|(x, y)| (x - mx) * (y - my)).sum();
-            let sxx: f64 = branch.iter().map(|(x, _)| (x - mx) * (x - mx)).sum();
-            sxy / sxx
+            slope(&branch)
         };
         let shares: Vec<String> = [0.2, 0.4, 0.6, 0.8, 0.95]
             .iter()
             .map(|f| {
                 format!(
                     "{:.2} within {:.0} %",
-                    0.5 * (slope(true, *f) + slope(false, *f)),
+                    0.5 * (branch_slope(true, *f) + branch_slope(false, *f)),
                     100.0 * f
                 )
             })
@@ -845,18 +839,29 @@ fn force_loops(path: &Path) -> Vec<(f64, PairLoops)> {
 }
 
 fn correlation(pairs: &[(f64, f64)]) -> f64 {
+    let (sxy, sxx, syy) = centred_sums(pairs);
+    sxy / (sxx * syy).sqrt()
+}
+
+/// The least-squares slope of `y` on `x` over `pairs`.
+fn slope(pairs: &[(f64, f64)]) -> f64 {
+    let (sxy, sxx, _) = centred_sums(pairs);
+    sxy / sxx
+}
+
+/// `(sum dx dy, sum dx^2, sum dy^2)` of `pairs` about their means.
+fn centred_sums(pairs: &[(f64, f64)]) -> (f64, f64, f64) {
     let n = pairs.len() as f64;
     let (mx, my) = pairs
         .iter()
         .fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
-    let (sxy, sxx, syy) = pairs.iter().fold((0.0, 0.0, 0.0), |(a, b, c), (x, y)| {
+    pairs.iter().fold((0.0, 0.0, 0.0), |(a, b, c), (x, y)| {
         (
             a + (x - mx) * (y - my),
             b + (x - mx).powi(2),
             c + (y - my).powi(2),
         )
-    });
-    sxy / (sxx * syy).sqrt()
+    })
 }
 
 /// The fitted compensator is a model of the friction it was calibrated on. Over twelve seeds
