@@ -872,8 +872,8 @@ fn centred_sums(pairs: &[(f64, f64)]) -> (f64, f64, f64) {
 /// ([`force_loops`]) must follow the default plant's friction drift over the protocol's
 /// trials, which all send the same commands (correlation above 0.5 per tendon); how much it
 /// moves with the command alone (the protocol at 30 degrees on the plant without drifts) is
-/// printed. Prints the README's figures. With `ZEROSLACK_LONG_TESTS=1` only (about 90 s in
-/// release).
+/// printed. Prints the figures of `docs/calibration.md` ("The paper's protocol"). With
+/// `ZEROSLACK_LONG_TESTS=1` only (about 90 s in release).
 #[test]
 fn the_fitted_compensator_holds_the_friction_it_was_calibrated_on() {
     if skipped_unless_long() {
