@@ -1,9 +1,9 @@
 //! `zeroslack calibrate` on the in-process simulator: from the paper's defaults it identifies
-//! what the plant implies (the section length, the stiffness inside its interval, a rotated
-//! layout), the file it writes loads, its fitted compensator is never worse than none and its
-//! row joins Table 1 with the keys of the others; Ctrl-C writes nothing, and a bad output path
-//! stops it before any motion. "What the plant implies" is computed from the plant file here
-//! only; the calibration never reads it.
+//! what the plant implies (the section length, the stiffness inside its interval, a gain that
+//! holds at speeds it never ran, a rotated layout), the file it writes loads, its fitted
+//! compensator is never worse than none and its row joins Table 1 with the keys of the
+//! others; Ctrl-C writes nothing, and a bad output path stops it before any motion. "What the
+//! plant implies" is computed from the plant file here only; the calibration never reads it.
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,
@@ -356,6 +356,121 @@ fn the_identified_stiffness_is_what_the_plant_implies() {
             "{name}, {key}: {:+.1} % from the centre line's reference",
             100.0 * off
         );
+    }
+}
+
+/// The centre-line gain `[ap, rl]` of the uncompensated runs in the experiment log at `path`:
+/// the envelope play ([`host_cli::calibrate::envelope_fit`], the calibration's own estimator
+/// of the gain) fitted per axis over that axis's runs, with half-widths up to a quarter of
+/// `amplitude` (rad) as calibration allows.
+fn centre_line_gains(path: &Path, amplitude: f64) -> [f64; 2] {
+    use host_cli::calibrate::pi_fit::AxisRun;
+    let logged = host_cli::report::runs_from_log(&Log::read(path).unwrap()).unwrap();
+    [0, 1].map(|axis| {
+        let runs: Vec<AxisRun> = logged
+            .runs
+            .iter()
+            .filter(|r| !r.compensated && r.axis.index() == axis)
+            .map(|r| {
+                let t0 = r.desired[0].0;
+                let dt = r.desired[1].0 - t0;
+                let commanded: Vec<f64> = r.desired.iter().map(|(_, d)| d[axis]).collect();
+                let samples = r
+                    .tracker
+                    .iter()
+                    .filter_map(|s| {
+                        let k = ((s.time_s - t0) / dt).round();
+                        let angles = host_cli::pose::angles_from_quaternion(s.quaternion).ok()?;
+                        (k >= 0.0 && (k as usize) < commanded.len())
+                            .then(|| (k as usize, angles[axis]))
+                    })
+                    .collect();
+                AxisRun {
+                    commanded,
+                    dt,
+                    samples,
+                }
+            })
+            .collect();
+        host_cli::calibrate::envelope_fit::fit(&runs, 0.25 * amplitude)
+            .unwrap()
+            .model
+            .gain
+    })
+}
+
+/// Out of sample, the identified gain: the default plant without its drifts calibrated once
+/// (default plan: 60 degrees at 8 s and 30 at 2 s), then uncompensated runs under that
+/// calibration at other periods and amplitudes, and their centre-line gain
+/// ([`centre_line_gains`]). The sheath's friction is Coulomb's, so the loop does not depend on
+/// the speed: at the calibration's amplitude the gain must be within 5 % of 1 at 4, 16 and
+/// 32 s, which the calibration never ran. It does depend on the amplitude, as a larger bend
+/// slips more of the sheath: the gain must grow with the amplitude (30, 45, 60, 75 degrees at
+/// 8 s), so the stiffness a friction plant implies is one per amplitude. The table is
+/// printed; in CI one period (4 s) and two amplitudes run.
+#[test]
+fn the_identified_gain_holds_at_other_speeds_and_grows_with_the_amplitude() {
+    let dir = tmp_dir("calibrate-gain-oos");
+    let (plant_file, _) = calibrate_plant(&dir, &without_drifts(), &[]);
+    let cal = dir.join("cal.toml");
+    // (period, amplitude): off the calibration's speed at its amplitude, then the amplitudes
+    // at one period.
+    let (periods, sweep_period, amplitudes): (&[&str], &str, &[&str]) = if long() {
+        (&["4", "16", "32"], "8", &["30", "45", "60", "75"])
+    } else {
+        (&["4"], "4", &["30", "60"])
+    };
+    let mut cells: Vec<(&str, &str)> = periods.iter().map(|p| (*p, "60")).collect();
+    cells.extend(amplitudes.iter().map(|a| (sweep_period, *a)));
+    let mut gains = std::collections::BTreeMap::new();
+    for &(period, amplitude) in &cells {
+        if gains.contains_key(&(period, amplitude)) {
+            continue;
+        }
+        let name = format!("gain-{period}-{amplitude}");
+        experiment_json_with(
+            &dir,
+            Some(&cal),
+            &name,
+            &[
+                "--plant",
+                plant_file.to_str().unwrap(),
+                "--compensator",
+                "none",
+                "--trials",
+                "2",
+                "--period-s",
+                period,
+                "--amplitude-deg",
+                amplitude,
+            ],
+        );
+        let a: f64 = amplitude.parse().unwrap();
+        let g = centre_line_gains(&dir.join(format!("{name}.mcap")), a.to_radians());
+        eprintln!(
+            "{period} s, {amplitude} deg: centre-line gain AP {:.4} RL {:.4}",
+            g[0], g[1]
+        );
+        gains.insert((period, amplitude), g);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    for p in periods {
+        for g in gains[&(*p, "60")] {
+            assert!((g - 1.0).abs() <= 0.05, "{p} s, 60 deg: gain {g:.4}");
+        }
+    }
+    for w in amplitudes.windows(2) {
+        let (lo, hi) = (gains[&(sweep_period, w[0])], gains[&(sweep_period, w[1])]);
+        for axis in 0..2 {
+            assert!(
+                hi[axis] > lo[axis],
+                "axis {axis}: gain {:.4} at {} deg, {:.4} at {} deg",
+                lo[axis],
+                w[0],
+                hi[axis],
+                w[1]
+            );
+        }
     }
 }
 

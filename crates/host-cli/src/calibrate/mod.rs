@@ -43,7 +43,10 @@
 //!   `n ln(rms^2) + p ln(n)` (only one fits in the calibration frame). The gain of the update
 //!   is the envelope play's centre line `g` (the mean of the slopes while `|x|` grows and
 //!   shrinks, not biased by the loop) where it beats the PI model, else the PI model's
-//!   static gain: the generalized play has no single gain.
+//!   static gain: the generalized play has no single gain. Through a sheath with Coulomb
+//!   friction that gain does not depend on the speed but grows with the amplitude (a larger
+//!   bend slips more of the sheath), so `Kb` is the stiffness of unit centre-line gain at the
+//!   calibration's amplitude.
 //!
 //! The tension bounds, spool ratio, stroke and force limit are held.
 //!
