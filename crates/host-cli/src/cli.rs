@@ -464,9 +464,10 @@ pub struct CalibrateArgs {
     /// The board (`--calibration` is the initial guess; default the paper's defaults).
     #[command(flatten)]
     pub board: BoardArgs,
-    /// Most calibration iterations (each runs two sinusoids per axis).
-    #[arg(long, value_name = "N", default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=100))]
-    pub iterations: u32,
+    /// Most calibration iterations (each runs two sinusoids per axis) [default: 2, and up to
+    /// 4 while the last one measured a centre-line gain more than 10 % from 1]
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=100))]
+    pub iterations: Option<u32>,
     /// Stop when every parameter's relative change in an iteration is below this.
     #[arg(long, value_name = "REL", default_value_t = 0.01, value_parser = positive, allow_negative_numbers = true)]
     pub tolerance: f64,

@@ -1326,6 +1326,52 @@ fn seeded_variants_are_identified_and_compensated() {
 }
 
 /// The default options of `zeroslack calibrate`.
+/// Without `--iterations` the loop goes on past its second iteration while an axis's
+/// measured gain is more than 10 % from 1, up to four, and stops once both are within: on
+/// tendons half as stiff (second iteration at about 0.77) it takes a third; on the default
+/// plant (1.04 / 1.03) two. With `--iterations 2` the softer tendons stop at two.
+#[test]
+fn the_default_plan_iterates_until_the_measured_gain_is_within_10_percent() {
+    let dir = tmp_dir("calibrate-settled");
+    let mut softer = PlantConfig::default();
+    let change = variants()
+        .into_iter()
+        .find(|v| v.name == "softer tendons")
+        .unwrap()
+        .change;
+    change(&mut softer);
+    let gains = |r: &CalibrateReport| -> Vec<[f64; 2]> {
+        r.outcome
+            .iterations
+            .iter()
+            .map(|it| {
+                [0, 1].map(|a| calibrate::axis_gain(&it.models[a], it.envelopes[a].as_ref()).0)
+            })
+            .collect()
+    };
+    let settled = |g: &[f64; 2]| g.iter().all(|g| (g - 1.0).abs() <= calibrate::SETTLED_GAIN);
+    let (_, r) = calibrate_plant(&dir, &softer, &[]);
+    let g = gains(&r);
+    eprintln!("softer tendons: gains per iteration {g:.4?}");
+    assert!(
+        g.len() >= 3 && g.len() <= 4,
+        "{} iterations: {g:?}",
+        g.len()
+    );
+    assert!(g[1..g.len() - 1].iter().all(|g| !settled(g)), "{g:?}");
+    assert!(settled(&g[g.len() - 1]) || g.len() == 4, "{g:?}");
+    assert!(r.outcome.gain_settled || r.outcome.converged || g.len() == 4);
+    let (_, r) = calibrate_plant(&dir, &softer, &["--iterations", "2"]);
+    assert_eq!(r.outcome.iterations.len(), 2);
+    assert!(!r.outcome.gain_settled);
+    let (_, r) = calibrate_plant(&dir, &PlantConfig::default(), &[]);
+    let g = gains(&r);
+    eprintln!("default plant: gains per iteration {g:.4?}");
+    assert_eq!(g.len(), 2, "{g:?}");
+    assert!(r.outcome.gain_settled && settled(&g[1]), "{g:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 fn default_args() -> host_cli::cli::CalibrateArgs {
     let cli = Cli::try_parse_from(["zeroslack", "calibrate", "--write-calibration", "x"]).unwrap();
     let Sub::Calibrate(a) = cli.command else {

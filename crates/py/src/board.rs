@@ -195,10 +195,11 @@ impl PySimulatedBoard {
 
     /// Calibrates the attached catheter (``zeroslack calibrate``): per iteration and axis an
     /// uncompensated sinusoid of ``amplitude_deg`` and ``period_s`` and one of half the
-    /// amplitude and a quarter of the period, the parameters and the hysteresis model fitted
+    /// amplitude and a quarter of the period (``iterations`` of them; without it 2, and up to
+    /// 4 while the last measured a gain more than 10 % from 1), the parameters and the hysteresis model fitted
     /// from the tracker's data, logged to the MCAP file ``out``; writes the calibration file
     /// ``write_calibration`` with the attached catheter's id and returns a dict:
-    /// ``converged``, ``iterations``, ``kb`` (N m^2 per axis), ``rotation_deg`` (the
+    /// ``converged``, ``gain_settled``, ``iterations``, ``kb`` (N m^2 per axis), ``rotation_deg`` (the
     /// layout's identified rotation), ``catheter_id``, ``calibration`` and ``log`` (the two
     /// paths) and ``text`` (what the command prints). ``calibration`` is the initial guess
     /// (the default calibration without), refused when identified on another catheter unless
@@ -206,7 +207,7 @@ impl PySimulatedBoard {
     /// with ``load_calibration``. ``ValueError`` names a bad argument or file,
     /// ``RuntimeError`` a refusal or failure of the board; nothing is written then.
     #[pyo3(signature = (
-        write_calibration, *, out, iterations = 2, tolerance = 0.01, amplitude_deg = 60.0,
+        write_calibration, *, out, iterations = None, tolerance = 0.01, amplitude_deg = 60.0,
         period_s = 8.0, cycles = 1.0, ease_s = 1.0, calibration = None,
         ignore_catheter_id = false
     ))]
@@ -216,7 +217,7 @@ impl PySimulatedBoard {
         py: Python<'py>,
         write_calibration: PathBuf,
         out: PathBuf,
-        iterations: u32,
+        iterations: Option<u32>,
         tolerance: f64,
         amplitude_deg: f64,
         period_s: f64,
@@ -225,9 +226,9 @@ impl PySimulatedBoard {
         calibration: Option<PathBuf>,
         ignore_catheter_id: bool,
     ) -> PyResult<Bound<'py, PyAny>> {
-        if !(1..=100).contains(&iterations) {
+        if let Some(n) = iterations.filter(|n| !(1..=100).contains(n)) {
             return Err(PyValueError::new_err(format!(
-                "iterations = {iterations}: must be from 1 to 100"
+                "iterations = {n}: must be from 1 to 100"
             )));
         }
         for (name, v, zero_ok) in [
@@ -278,6 +279,7 @@ impl PySimulatedBoard {
             let o = &report.outcome;
             Ok(serde_json::json!({
                 "converged": o.converged,
+                "gain_settled": o.gain_settled,
                 "iterations": o.iterations.len(),
                 "kb": o.params.kb,
                 "rotation_deg": o.iterations.last().map_or(0.0, |i| i.next_rotation.to_degrees()),

@@ -86,11 +86,19 @@
 //! layout was found at 23.7 that way).
 //!
 //! **Stop** when every relative change (`Kb` per axis, `l0`, `dphi`) is below `--tolerance`,
-//! or after `--iterations`. The file holds the last update, with the last iteration's
-//! hysteresis models normalised to unit static gain (the update removes the gain) and its
-//! backlash, and each identified parameter with a 95 % confidence interval and the fits'
-//! residuals. The intervals treat the tracker samples as independent, so they are optimistic
-//! where the residual is correlated in time.
+//! or after `--iterations`. Without `--iterations`, also after the second iteration once the
+//! gain each axis measured is within 10 % of 1 ([`SETTLED_GAIN`]), and after the fourth at
+//! most. The file's hysteresis models were fitted at the last iteration's stroke and are
+//! rescaled by the update's `1 / g`; the plant's transmission grows by about half of the
+//! stroke's change (above), so a model rescaled by `g` mispredicts its gain by about
+//! `|ln g| / 2`, and 10 % keeps that within 5 %. On the default plant the second iteration
+//! measures 1.04 / 1.03, so the default plan stays at two (50 s of runs).
+//!
+//! The file holds the last update, with the last iteration's hysteresis models normalised to
+//! unit static gain (the update removes the gain) and its backlash, and each identified
+//! parameter with a 95 % confidence interval and the fits' residuals. The intervals treat the
+//! tracker samples as independent, so they are optimistic where the residual is correlated in
+//! time.
 
 pub mod envelope_fit;
 pub mod generalized_fit;
@@ -130,6 +138,15 @@ use crate::metrics::{self, MetricsError};
 use crate::pose::{angles_from_quaternion, on_axis};
 use crate::recorder::Recorder;
 
+/// The default plan's iterations: at least this many, then more while the last measured a
+/// gain further than [`SETTLED_GAIN`] from 1, up to [`SETTLED_MAX_ITERATIONS`].
+pub const SETTLED_MIN_ITERATIONS: u32 = 2;
+/// The most iterations of the default plan.
+pub const SETTLED_MAX_ITERATIONS: u32 = 4;
+/// The default plan's largest relative gain error `|g - 1|` of the last iteration at which
+/// the loop stops (module docs, "Stop").
+pub const SETTLED_GAIN: f64 = 0.10;
+
 /// What one calibration does.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrationPlan {
@@ -145,6 +162,9 @@ pub struct CalibrationPlan {
     pub iterations: u32,
     /// Relative parameter change below which the loop stops.
     pub tolerance: f64,
+    /// Where set, the loop also stops after [`SETTLED_MIN_ITERATIONS`] once every axis's
+    /// measured gain is within this of 1 (relative).
+    pub settled_gain: Option<f64>,
     /// How far ahead of the board the trajectory is streamed (ticks).
     pub lead_ticks: u32,
 }
@@ -157,8 +177,9 @@ impl CalibrationPlan {
             period_s: args.period_s,
             cycles: args.cycles,
             ease_s: args.ease_s,
-            iterations: args.iterations,
+            iterations: args.iterations.unwrap_or(SETTLED_MAX_ITERATIONS),
             tolerance: args.tolerance,
+            settled_gain: args.iterations.is_none().then_some(SETTLED_GAIN),
             lead_ticks: 60,
         }
     }
@@ -353,6 +374,9 @@ pub struct Outcome {
     pub params: CatheterParams<4>,
     /// Whether the last change was below the tolerance.
     pub converged: bool,
+    /// Whether the default plan stopped because every axis's measured gain was within
+    /// [`SETTLED_GAIN`] of 1.
+    pub gain_settled: bool,
 }
 
 /// Ctrl-C: hold, then stop (tensions ramp to tmin), log what came.
@@ -606,6 +630,7 @@ pub fn calibrate<T: Transport>(
     let mut transmissions: [Option<Transmission>; 2] = [None; 2];
     let mut iterations = Vec::new();
     let mut converged = false;
+    let mut gain_settled = false;
     let mut index = 0u32;
     let r_max = 0.5 * plan.amplitude;
     for iteration in 1..=plan.iterations {
@@ -689,6 +714,7 @@ pub fn calibrate<T: Transport>(
             reason: "no usable tracker position for the section length".to_owned(),
         })?;
         let mut next_kb = params.kb;
+        let mut gains = [1.0; 2];
         let transmission_before = transmissions;
         for (axis, (kb, (fit, env))) in next_kb
             .iter_mut()
@@ -696,6 +722,9 @@ pub fn calibrate<T: Transport>(
             .enumerate()
         {
             let (gain, _) = axis_gain(fit, env.as_ref());
+            if let Some(slot) = gains.get_mut(axis) {
+                *slot = gain;
+            }
             let previous = transmissions.get(axis).copied().flatten();
             let found = stiffness_for_gain_secant(&params, axis, gain, next_l0.0, previous);
             if let (Some((_, t)), Some(slot)) = (found, transmissions.get_mut(axis)) {
@@ -770,9 +799,13 @@ pub fn calibrate<T: Transport>(
         params.kb = next_kb;
         params.l0 = next_l0.0;
         rotation = next_rotation;
-        if change < plan.tolerance || iteration == plan.iterations {
+        let settled = plan.settled_gain.is_some_and(|t| {
+            iteration >= SETTLED_MIN_ITERATIONS && gains.iter().all(|g| (g - 1.0).abs() <= t)
+        });
+        if change < plan.tolerance || settled || iteration == plan.iterations {
             params.hysteresis = hysteresis;
             converged = change < plan.tolerance;
+            gain_settled = settled;
             break;
         }
     }
@@ -783,7 +816,22 @@ pub fn calibrate<T: Transport>(
         iterations,
         params,
         converged,
+        gain_settled,
     })
+}
+
+/// Why the loop stopped, for the printed summary and the file's header.
+fn stop_reason(outcome: &Outcome, tolerance: f64) -> String {
+    if outcome.converged {
+        format!("converged (change below {tolerance})")
+    } else if outcome.gain_settled {
+        format!(
+            "settled (gains within {:.0} % of 1, last change above {tolerance})",
+            100.0 * SETTLED_GAIN
+        )
+    } else {
+        format!("not converged (last change above {tolerance})")
+    }
 }
 
 /// The line naming each axis's fitted compensator (the model the file holds) with its fit's
@@ -1137,11 +1185,7 @@ fn run_opened<T: Transport>(
     let n = outcome.iterations.len();
     let header = format!(
         "zeroslack calibrate: {n} iteration(s), {}; amplitude {} deg, period {} s, on {}",
-        if outcome.converged {
-            format!("converged (change below {})", plan.tolerance)
-        } else {
-            "not converged".to_owned()
-        },
+        stop_reason(&outcome, plan.tolerance),
         args.amplitude_deg,
         args.period_s,
         board.transport().describe()
@@ -1161,15 +1205,8 @@ fn run_opened<T: Transport>(
     })?;
     let p = &outcome.params;
     let text = format!(
-        "{}: Kb [{:.4e}, {:.4e}] N m^2, layout rotated {:+.3} deg\n{}\n{}\ncalibration: {}\nlog: {} ({} bytes)\n",
-        if outcome.converged {
-            format!("converged after {n} iteration(s)")
-        } else {
-            format!(
-                "not converged after {n} iteration(s) (last change above {})",
-                plan.tolerance
-            )
-        },
+        "{} after {n} iteration(s): Kb [{:.4e}, {:.4e}] N m^2, layout rotated {:+.3} deg\n{}\n{}\ncalibration: {}\nlog: {} ({} bytes)\n",
+        stop_reason(&outcome, plan.tolerance),
         p.kb[0],
         p.kb[1],
         outcome

@@ -476,7 +476,7 @@ class SimulatedBoard:
         write_calibration: _Path,
         *,
         out: _Path,
-        iterations: int = 2,
+        iterations: int | None = None,
         tolerance: float = 0.01,
         amplitude_deg: float = 60.0,
         period_s: float = 8.0,
@@ -487,10 +487,11 @@ class SimulatedBoard:
     ) -> CalibrationResult:
         """Calibrates the attached catheter (``zeroslack calibrate``): per iteration and axis an
         uncompensated sinusoid of ``amplitude_deg`` and ``period_s`` and one of half the
-        amplitude and a quarter of the period, the parameters and the hysteresis model fitted
-        from the tracker's data, logged to the MCAP file ``out``; writes the calibration file
+        amplitude and a quarter of the period (``iterations`` of them; without it 2, and up to
+        4 while the last measured a gain more than 10 % from 1), the parameters and the
+        hysteresis model fitted from the tracker's data, logged to the MCAP file ``out``; writes the calibration file
         ``write_calibration`` with the attached catheter's id and returns a dict:
-        ``converged``, ``iterations``, ``kb`` (N m^2 per axis), ``rotation_deg`` (the
+        ``converged``, ``gain_settled``, ``iterations``, ``kb`` (N m^2 per axis), ``rotation_deg`` (the
         layout's identified rotation), ``catheter_id``, ``calibration`` and ``log`` (the two
         paths) and ``text`` (what the command prints). ``calibration`` is the initial guess
         (the default calibration without), refused when identified on another catheter unless

@@ -179,6 +179,9 @@ class CalibrationResult(TypedDict):
 
     #: Whether the last iteration changed every parameter by less than the tolerance.
     converged: bool
+    #: Whether the loop stopped after its second iteration or later because every axis's
+    #: measured gain was within 10 % of 1 (without ``iterations`` only).
+    gain_settled: bool
     #: Iterations run.
     iterations: int
     #: The identified bending stiffness per axis (AP, RL), N m^2.
