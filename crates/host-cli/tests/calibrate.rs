@@ -309,7 +309,7 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
 /// weighs. [`on_a_linear_plant_the_identified_stiffness_is_the_closed_form`] checks the
 /// identification where the plant implies one.
 #[test]
-#[ignore = "measured on the capstan-sheath plant, the loop converged in 4 iterations: identified Kb 3.43e-4 / 3.66e-4 N m^2; in displacement per curvature +5.7 % / +8.1 % against the harmonic mean of the full-slip pulled and released branches (target 5 %), +3.7 % / +6.1 % against the mean transmission factor; without the drifts, in 3 iterations to 3.83e-4 / 3.50e-4 N m^2, +8.6 % / +6.9 % (+6.6 % / +5.0 % against the mean factor). The loop's mean branch slope is 0.55-0.61 within 20 % of the amplitude and 0.94-0.96 within 60 %: no single stiffness is the plant's"]
+#[ignore = "measured on the capstan-sheath plant, the loop converged in 4 iterations: identified Kb 3.43e-4 / 3.66e-4 N m^2; in displacement per curvature +5.7 % / +8.1 % against the harmonic mean of the full-slip pulled and released branches (target 5 %), +3.7 % / +6.1 % against the mean transmission factor; without the drifts, in 3 iterations to 3.83e-4 / 3.50e-4 N m^2, +8.6 % / +6.9 % (+6.6 % / +5.0 % against the mean factor). The loop's mean branch slope is 0.55-0.61 within 20 % of the amplitude and 0.94-0.96 within 60 %, and at one stiffness its centre-line gain is 0.885-1.021 over 30-75 degrees: no single stiffness is the plant's"]
 fn the_identified_stiffness_is_what_the_plant_implies() {
     let dir = tmp_dir("calibrate-kb");
     let cal = CatheterParams::default();
