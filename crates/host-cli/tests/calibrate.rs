@@ -1325,7 +1325,6 @@ fn seeded_variants_are_identified_and_compensated() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The default options of `zeroslack calibrate`.
 /// Without `--iterations` the loop goes on past its second iteration while an axis's
 /// measured gain is more than 10 % from 1, up to four, and stops once both are within: on
 /// tendons half as stiff (second iteration at about 0.77) it takes a third; on the default
@@ -1372,6 +1371,7 @@ fn the_default_plan_iterates_until_the_measured_gain_is_within_10_percent() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The default options of `zeroslack calibrate`.
 fn default_args() -> host_cli::cli::CalibrateArgs {
     let cli = Cli::try_parse_from(["zeroslack", "calibrate", "--write-calibration", "x"]).unwrap();
     let Sub::Calibrate(a) = cli.command else {

@@ -196,11 +196,11 @@ impl PySimulatedBoard {
     /// Calibrates the attached catheter (``zeroslack calibrate``): per iteration and axis an
     /// uncompensated sinusoid of ``amplitude_deg`` and ``period_s`` and one of half the
     /// amplitude and a quarter of the period (``iterations`` of them; without it 2, and up to
-    /// 4 while the last measured a gain more than 10 % from 1), the parameters and the hysteresis model fitted
-    /// from the tracker's data, logged to the MCAP file ``out``; writes the calibration file
-    /// ``write_calibration`` with the attached catheter's id and returns a dict:
-    /// ``converged``, ``gain_settled``, ``iterations``, ``kb`` (N m^2 per axis), ``rotation_deg`` (the
-    /// layout's identified rotation), ``catheter_id``, ``calibration`` and ``log`` (the two
+    /// 4 while the last measured a gain more than 10 % from 1), the parameters and the
+    /// hysteresis model fitted from the tracker's data, logged to the MCAP file ``out``;
+    /// writes the calibration file ``write_calibration`` with the attached catheter's id and
+    /// returns a dict: ``converged``, ``gain_settled``, ``iterations``, ``kb`` (N m^2 per
+    /// axis), ``rotation_deg`` (the layout's identified rotation), ``catheter_id``, ``calibration`` and ``log`` (the two
     /// paths) and ``text`` (what the command prints). ``calibration`` is the initial guess
     /// (the default calibration without), refused when identified on another catheter unless
     /// ``ignore_catheter_id``. The controller keeps its calibration: load the written file
