@@ -22,17 +22,25 @@ const MIN_TAUT_N: f64 = 0.05;
 
 /// Share of the board's ticks, per tendon, in which the plant's distal tension was below
 /// [`MIN_TAUT_N`] while the paper's sinusoid (60 deg, 8 s) ran on `axis`, on `plant` under
-/// the paper's default calibration.
+/// the paper's default calibration, and the least distal tension (N) of any tendon.
 fn slack_at_the_tip(plant: PlantConfig, axis: Axis) -> [f64; 4] {
+    slack_at_the_tip_with(plant, CatheterParams::<4>::default(), axis).0
+}
+
+/// [`slack_at_the_tip`] under the calibration `cal`, with the least distal tension (N).
+fn slack_at_the_tip_with(
+    plant: PlantConfig,
+    cal: CatheterParams<4>,
+    axis: Axis,
+) -> ([f64; 4], f64) {
     let fw = FirmwareConfig::default();
-    let cal = CatheterParams::<4>::default();
     let sim = Simulator::new(plant, cal, fw).unwrap();
     let mut b = Board::connect(InProcess::new(sim)).unwrap();
     prepare(&mut b, &cal, DriveMode::ZeroSlack).unwrap();
     let plan = Plan::default();
     let targets = per_tick(&plan.sinusoid(axis).unwrap(), b.tick_hz());
     let lead = b.stream_lead(plan.lead_ticks);
-    let (mut ticks, mut slack) = (0usize, [0usize; 4]);
+    let (mut ticks, mut slack, mut least) = (0usize, [0usize; 4], f64::INFINITY);
     b.stream(&targets, lead, |b| {
         b.inbox.telemetry.clear();
         b.inbox.events.clear();
@@ -42,12 +50,13 @@ fn slack_at_the_tip(plant: PlantConfig, axis: Axis) -> [f64; 4] {
             .zip(b.transport().sim().plant().distal_tensions())
         {
             *s += usize::from(t < MIN_TAUT_N);
+            least = least.min(t);
         }
         true
     })
     .unwrap();
     b.wait_for(BoardState::Holding, 5_000).unwrap();
-    slack.map(|s| s as f64 / ticks.max(1) as f64)
+    (slack.map(|s| s as f64 / ticks.max(1) as f64), least)
 }
 
 fn percent(shares: [f64; 4]) -> [f64; 4] {
@@ -86,4 +95,33 @@ fn no_tendon_goes_slack_at_the_tip_during_the_papers_sinusoid() {
         "a tendon was slack at the tip {:.1} % of a run",
         100.0 * worst
     );
+}
+
+#[test]
+fn a_minimum_raised_by_the_sheaths_capstan_factor_keeps_every_tendon_taut_at_the_tip() {
+    // The board holds the spool side at tmin or above; a tendon pulled through the sheath
+    // keeps `exp(-mu Phi)` of that at its far end (the capstan equation, Phi the routing's
+    // total wrap). Raised by the worst tendon's factor, the bound holds at the tip as well.
+    let plant = PlantConfig::default();
+    let wrap = plant.shaft.routing.first().map_or(0.0, |r| r.total_wrap());
+    let factor = plant
+        .sheath
+        .friction_coefficient
+        .iter()
+        .map(|mu| (mu * wrap).exp())
+        .fold(1.0, f64::max);
+    let mut cal = CatheterParams::<4>::default();
+    let tip_min = cal.tmin;
+    cal.tmin = tip_min * factor;
+    for axis in [Axis::Ap, Axis::Rl] {
+        let (shares, least) = slack_at_the_tip_with(plant.clone(), cal, axis);
+        println!(
+            "{axis:?} sinusoid, tmin {tip_min} N x {factor:.2} = {:.2} N at the spool: % of \
+             ticks slack at the tip {:?}, least tip-side tension {least:.3} N",
+            cal.tmin,
+            percent(shares)
+        );
+        assert!(shares.iter().all(|s| *s == 0.0), "{axis:?}: {shares:?}");
+        assert!(least >= MIN_TAUT_N, "{axis:?}: {least} N");
+    }
 }
