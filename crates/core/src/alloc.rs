@@ -834,7 +834,7 @@ mod tests {
     #[test]
     fn straight_means_every_tendon_at_tmin() {
         let a = default().allocate([0.0, 0.0]).unwrap();
-        assert_eq!(a.tension, [0.5; 4]);
+        assert_eq!(a.tension, [CatheterParams::<4>::default().tmin; 4]);
         assert_eq!(a.active, [Bound::Lower; 4]);
     }
 
@@ -849,7 +849,7 @@ mod tests {
             let t0 = p.tmin + p.kb[1] * ky / 1.2e-3;
             assert!((a.tension[0] - t0).abs() < 1e-12 * t0);
             for t in [a.tension[1], a.tension[2], a.tension[3]] {
-                assert!((t - 0.5).abs() < 1e-12);
+                assert!((t - p.tmin).abs() < 1e-12);
             }
             assert_eq!(a.active[0], Bound::Free);
         }
@@ -858,8 +858,8 @@ mod tests {
         let m = moment_of(&p, &a.tension);
         assert!((m[0] - p.kb[0] * -20.0).abs() < 1e-15);
         assert!((m[1] - p.kb[1] * 15.0).abs() < 1e-15);
-        assert!((a.tension[2] - 0.5).abs() < 1e-12);
-        assert!((a.tension[3] - 0.5).abs() < 1e-12);
+        assert!((a.tension[2] - p.tmin).abs() < 1e-12);
+        assert!((a.tension[3] - p.tmin).abs() < 1e-12);
     }
 
     #[test]

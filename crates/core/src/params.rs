@@ -29,7 +29,11 @@ pub struct CatheterParams<const N: usize> {
     /// Length-normalised stiffness of each tendon `k_t = E A` (N). Default 6.3e3 N: a 0.2 mm
     /// steel tendon stretches about 0.16 mm per newton over 1 m (DESIGN.md).
     pub kt: [f64; N],
-    /// Minimum tension of every tendon (N): the zero-slack bound. Default 0.5 N (estimate).
+    /// Minimum tension of every tendon at the spool (N): the zero-slack bound. A tendon pulled
+    /// through its sheath keeps `exp(-mu Phi)` of it at the tip (the capstan equation, `mu` the
+    /// sheath's friction coefficient, `Phi` its routing's total wrap), so the bound at the
+    /// spool is the tip's minimum times `exp(mu Phi)`. Default 2.5 N: 0.5 N at the tip through
+    /// about 450 degrees of routing at `mu` 0.2 (estimate).
     pub tmin: f64,
     /// Maximum tension of every tendon (N). Default 30 N: 3 x the motor's ~10 N peak force.
     pub tmax: f64,
@@ -114,7 +118,7 @@ impl<const N: usize> CatheterParams<N> {
             dy,
             lt: [1.0; N],
             kt: [6.3e3; N],
-            tmin: 0.5,
+            tmin: 2.5,
             tmax: 30.0,
             spool_ratio: 3.0,
             stroke: 0.080,

@@ -208,17 +208,19 @@ fn sheath_friction_while_moving_is_no_tension_low() {
         host.run(1);
         lowest = lowest.min(host.sim.plant().proximal_tensions()[1]);
     }
-    assert!(lowest < 0.25, "spool-side tension fell to {lowest} N only");
+    let half = 0.5 * CatheterParams::<4>::default().tmin;
+    assert!(lowest < half, "spool-side tension fell to {lowest} N only");
     assert_eq!(host.state(), S::Holding);
     host.run(1000);
     assert_eq!(host.state(), S::Holding, "{:?}", host.faults());
-    assert!(host.sim.plant().proximal_tensions()[1] > 0.25);
+    assert!(host.sim.plant().proximal_tensions()[1] > half);
 }
 
 #[test]
 fn tendons_stiffer_than_their_calibration_are_tension_high() {
-    // The calibration allows 3 N. The tendons are three times stiffer than calibrated: the
-    // stretch the controller plans for ~1.5 N above tmin on the pulled tendon takes ~4.5 N.
+    // The calibration allows 3 N above a 0.5 N minimum. The tendons are three times stiffer
+    // than calibrated: the stretch the controller plans for ~1.5 N above tmin on the pulled
+    // tendon takes ~4.5 N.
     let mut plant = quiet_plant();
     for k in plant.tendons.axial_stiffness_n.iter_mut() {
         *k *= 3.0;
@@ -226,6 +228,7 @@ fn tendons_stiffer_than_their_calibration_are_tension_high() {
     // A section that does not shorten under the load, so the stretch is all the tendons'.
     plant.catheter.axial_stiffness_n = 1e12;
     let cal = CatheterParams {
+        tmin: 0.5,
         tmax: 3.0,
         ..CatheterParams::default()
     };

@@ -156,9 +156,10 @@ fn held_without_motion(host: &mut TestHost, msg: HostMsg, ticks: u32) {
 /// queueing, a few points a tick) and the board holds before it moves toward it.
 #[test]
 fn infeasible_targets_are_held_before_motion() {
-    // Tensions: with tmax = 2 N, a 60 degree bend needs more than tmax.
+    // Tensions: with tmax = 1.5 N above tmin, a 60 degree bend needs more than tmax (tmin
+    // plus Kb kappa / r, about 2.9 N more).
     let cal = CatheterParams {
-        tmax: 2.0,
+        tmax: CatheterParams::<4>::default().tmin + 1.5,
         ..CatheterParams::default()
     };
     let mut host = TestHost::with(quiet_plant(), cal, FirmwareConfig::default());

@@ -13,6 +13,7 @@ mod support;
 
 use firmware_sim::plant::{AttachError, FAN_LOCK_M, FrontConfig, PlantConfig};
 use support::{TestHost, quiet_plant};
+use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{BoardState as S, FaultKind, HostMsg, NackReason};
 use zeroslack_firmware::FirmwareConfig;
 
@@ -154,13 +155,16 @@ fn another_catheter_is_engaged_at_its_own_anchors_and_reports_its_id() {
     assert!(max_abs(&contact_b, &want) < 1e-12);
     assert!(max_abs(&contact_a, &contact_b) > 1e-3);
     // The board's zeros moved with the anchors: each offset lies past B's contact by its
-    // slack (taken up by pretensioning) and well apart from A's.
+    // slack (taken up by pretensioning) and well apart from A's, within half the stretch the
+    // calibration gives the tendon at tmin (the sheath's friction holds part of it).
     let off = *host.sim.firmware().offsets().unwrap();
+    let cal = CatheterParams::<4>::default();
     for i in 0..4 {
         let slack = b.tendons.slack_mm[i] * 1e-3 * 3.0;
+        let stretch = cal.tmin * cal.lt[i] / cal.kt[i] * cal.spool_ratio;
         let from_contact = off[i] - contact_b[i];
         assert!(
-            (from_contact - slack).abs() < 0.4e-3,
+            (from_contact - slack).abs() < 0.2e-3 + 0.5 * stretch,
             "motor {i}: zero {} mm past contact, slack {} mm of rod",
             from_contact * 1e3,
             slack * 1e3

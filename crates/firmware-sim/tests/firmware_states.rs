@@ -10,7 +10,7 @@
 mod support;
 
 use firmware_sim::sim::Simulator;
-use support::{TestHost, points, quiet_plant};
+use support::{TestHost, near_tmin, points, quiet_plant};
 use zeroslack_core::params::CatheterParams;
 use zeroslack_core::protocol::{BoardConfig, BoardState as S, EventKind, HostMsg};
 use zeroslack_firmware::FirmwareConfig;
@@ -59,14 +59,15 @@ fn engages_on_magnetic_contact_then_pretensions_to_tmin() {
             (S::Pretensioning, S::Ready),
         ]
     );
-    // Zero slack: every tendon carries tmin = 0.5 N at the spool (plant truth).
+    // Zero slack: every tendon carries tmin at the spool (plant truth).
     host.run(20);
     for t in host.sim.plant().proximal_tensions() {
-        assert!((t - 0.5).abs() < 0.1, "tension {t} N after pretension");
+        assert!(near_tmin(t), "tension {t} N after pretension");
     }
-    // And the catheter is straight.
+    // And the catheter is straight, within what equal spool tensions pull unequally at the
+    // tip through sheaths whose friction differs by +-5 %.
     let a = host.sim.plant().bending_angles();
-    assert!(a[0].abs() < deg(2.0) && a[1].abs() < deg(2.0), "{a:?}");
+    assert!(a[0].abs() < deg(3.0) && a[1].abs() < deg(3.0), "{a:?}");
 }
 
 #[test]
@@ -284,7 +285,7 @@ fn stop_ramps_to_tmin(setup: impl FnOnce(&mut TestHost), from: S) {
     assert!(largest < 0.02, "tension step {largest} N in one tick");
     host.run(100);
     for t in host.sim.plant().proximal_tensions() {
-        assert!((t - 0.5).abs() < 0.1, "tension {t} N when stopped");
+        assert!(near_tmin(t), "tension {t} N when stopped");
     }
     let a = host.sim.plant().bending_angles();
     assert!(a[0].abs() < deg(3.0) && a[1].abs() < deg(3.0), "{a:?}");

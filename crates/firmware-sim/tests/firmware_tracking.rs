@@ -18,7 +18,10 @@ fn engages_pretensions_and_tracks_a_sinusoid() {
     // Every tendon taut near tmin.
     let tension = host.telemetry.last().unwrap().tension_n.clone();
     for t in &tension {
-        assert!((*t - 0.5).abs() < 0.1, "tension {t} after pretension");
+        assert!(
+            support::near_tmin(f64::from(*t)),
+            "tension {t} after pretension"
+        );
     }
     let amp = 40f64.to_radians();
     host.stream(8000, |t| {

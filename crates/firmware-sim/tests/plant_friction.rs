@@ -325,7 +325,12 @@ fn repeated_trials_differ_as_on_a_bench() {
     let (drifting, d) = spread(PlantConfig::default());
     let (still, s) = spread(steady());
     println!("noiseless angle MAE of 3 trials: drifting {drifting:.3?}, without drift {still:.3?}");
-    assert!(s < 0.02, "without drift the trials repeat: {still:?}");
+    // Without drift only the sheath's state after the first trial (pretensioned, not yet
+    // cycled) sets the trials apart, by a small fraction of what the drift does.
+    assert!(
+        s < 0.1 * d,
+        "without drift the trials repeat: {still:?} vs {drifting:?}"
+    );
     assert!(d > 0.1, "drift makes trials differ: {drifting:?}");
 }
 

@@ -2,8 +2,8 @@
 //! back up to it by a bounded correction of its motor setpoint.
 //!
 //! After a move the sheath's friction keeps the tendons tensioned toward the tip while the
-//! spool side of those paid out last relaxes, on the default plant to about 0 N against a
-//! `tmin` of 0.5 N, for longer than the `tmin / 2` guard allows at rest. What the board
+//! spool side of those paid out last relaxes, on the default plant far below `tmin` (the
+//! sheath holds the difference), for longer than the `tmin / 2` guard allows at rest. What the board
 //! measures (the spool side) then says nothing about slack at the tip, and the guard latched a
 //! fault at the end of every run. The floor restores what the board measures instead of
 //! loosening the guard: each tendon's correction `c` (m of motor travel, added to its setpoint)

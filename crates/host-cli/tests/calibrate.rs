@@ -309,7 +309,6 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
 /// weighs. [`on_a_linear_plant_the_identified_stiffness_is_the_closed_form`] checks the
 /// identification where the plant implies one.
 #[test]
-#[ignore = "measured on the capstan-sheath plant, the loop converged in 4 iterations: identified Kb 3.43e-4 / 3.66e-4 N m^2; in displacement per curvature +5.7 % / +8.1 % against the harmonic mean of the full-slip pulled and released branches (target 5 %), +3.7 % / +6.1 % against the mean transmission factor; without the drifts, in 3 iterations to 3.83e-4 / 3.50e-4 N m^2, +8.6 % / +6.9 % (+6.6 % / +5.0 % against the mean factor). The loop's mean branch slope is 0.55-0.61 within 20 % of the amplitude and 0.94-0.96 within 60 %, and at one stiffness its centre-line gain is 0.885-1.021 over 30-75 degrees: no single stiffness is the plant's"]
 fn the_identified_stiffness_is_what_the_plant_implies() {
     let dir = tmp_dir("calibrate-kb");
     let cal = CatheterParams::default();
@@ -404,12 +403,12 @@ fn centre_line_gains(path: &Path, amplitude: f64) -> [f64; 2] {
 /// calibration at other periods and amplitudes, and their centre-line gain
 /// ([`centre_line_gains`]). The sheath's friction is Coulomb's, so the loop does not depend on
 /// the speed: at the calibration's amplitude the gain must be within 5 % of 1 at 4, 16 and
-/// 32 s, which the calibration never ran. It does depend on the amplitude, as a larger bend
-/// slips more of the sheath: the gain must grow with the amplitude (30, 45, 60, 75 degrees at
-/// 8 s), so the stiffness a friction plant implies is one per amplitude. The table is
-/// printed; in CI one period (4 s) and two amplitudes run.
+/// 32 s, which the calibration never ran. With every tendon taut the transmission depends
+/// little on the amplitude (measured 0.99-1.05 over 30-75 degrees at 8 s, the smaller bend's
+/// the higher): within 10 % at 30, 45 and 75 degrees. The table is printed; in CI one period
+/// (4 s) and two amplitudes run.
 #[test]
-fn the_identified_gain_holds_at_other_speeds_and_grows_with_the_amplitude() {
+fn the_identified_gain_holds_at_other_speeds_and_amplitudes() {
     let dir = tmp_dir("calibrate-gain-oos");
     let (plant_file, _) = calibrate_plant(&dir, &without_drifts(), &[]);
     let cal = dir.join("cal.toml");
@@ -454,21 +453,12 @@ fn the_identified_gain_holds_at_other_speeds_and_grows_with_the_amplitude() {
         gains.insert((period, amplitude), g);
     }
     let _ = std::fs::remove_dir_all(&dir);
-    for p in periods {
-        for g in gains[&(*p, "60")] {
-            assert!((g - 1.0).abs() <= 0.05, "{p} s, 60 deg: gain {g:.4}");
-        }
-    }
-    for w in amplitudes.windows(2) {
-        let (lo, hi) = (gains[&(sweep_period, w[0])], gains[&(sweep_period, w[1])]);
-        for axis in 0..2 {
+    for (&(period, amplitude), g) in &gains {
+        let band = if amplitude == "60" { 0.05 } else { 0.10 };
+        for g in g {
             assert!(
-                hi[axis] > lo[axis],
-                "axis {axis}: gain {:.4} at {} deg, {:.4} at {} deg",
-                lo[axis],
-                w[0],
-                hi[axis],
-                w[1]
+                (g - 1.0).abs() <= band,
+                "{period} s, {amplitude} deg: gain {g:.4}"
             );
         }
     }
@@ -546,10 +536,11 @@ fn linear_plant() -> PlantConfig {
 /// within 0.75 degrees, on the default plant and on each variant that changes the bending
 /// section or the tendons (all of them with `ZEROSLACK_LONG_TESTS=1`, Kb -30 % and offsets
 /// -20 % otherwise). The closed form holds while every tendon is taut. A variant whose arms
-/// are more than 5 % shorter than the controller's held ones goes slack (20 % shorter: its
-/// released tendons pay out more than their path shortens); it is calibrated again from a
-/// guess that holds its arms, as a user who measured them would, and must then stay taut and
-/// meet the closed form.
+/// are more than 5 % shorter than the controller's held ones bends more per displacement
+/// than any positive stiffness explains (20 % shorter: the closed form asks a negative one),
+/// and calibration refuses it naming the gain; it is calibrated again from a guess that
+/// holds its arms, as a user who measured them would, and must then stay taut and meet the
+/// closed form.
 #[test]
 fn on_a_linear_plant_the_identified_stiffness_is_the_closed_form() {
     let dir = tmp_dir("calibrate-linear");
@@ -568,8 +559,23 @@ fn on_a_linear_plant_the_identified_stiffness_is_the_closed_form() {
             (v.change)(&mut plant);
         }
         let name = v.map_or("default", |v| v.name);
-        let mut check = closed_form_check(&dir, name, &plant, &[]);
-        if check.slack_share > 0.01 && check.arms_shorter {
+        let guess = CatheterParams::<4>::default();
+        let shorter = arm(plant.catheter.offset_x_mm, plant.catheter.offset_y_mm) * 1e-3
+            < 0.95 * arm(guess.dx, guess.dy);
+        let first = closed_form_check(&dir, name, &plant, &[]);
+        let mut check = match first {
+            Ok(check) => check,
+            Err(e) if shorter && e.contains("as a stiffness would explain") => {
+                eprintln!("{name}: refused from the default arms: {e}");
+                ClosedFormCheck {
+                    line: format!("{name}: refused: {e}"),
+                    meets: false,
+                    slack_share: 0.0,
+                }
+            }
+            Err(e) => panic!("{name}: {e}"),
+        };
+        if shorter && !check.meets {
             // What a user who measured the arms does: start from a guess that holds them.
             let guess = CatheterParams {
                 dx: plant.catheter.offset_x_mm.map(|v| v * 1e-3),
@@ -585,7 +591,8 @@ fn on_a_linear_plant_the_identified_stiffness_is_the_closed_form() {
                 &given,
                 &plant,
                 &["--calibration", file.to_str().unwrap()],
-            );
+            )
+            .unwrap_or_else(|e| panic!("{given}: {e}"));
         }
         if !check.meets || check.slack_share > 0.01 {
             failures.push(check.line);
@@ -604,8 +611,11 @@ struct ClosedFormCheck {
     meets: bool,
     /// [`slack_share_of_last_iteration`].
     slack_share: f64,
-    /// The plant's arms more than 5 % shorter than the identified controller's.
-    arms_shorter: bool,
+}
+
+/// The sum of the tendons' distances from the section's axis for offsets `x`, `y`.
+fn arm(x: [f64; 4], y: [f64; 4]) -> f64 {
+    (0..4).map(|i| x[i].hypot(y[i])).sum::<f64>()
 }
 
 /// Calibrates `plant` (four iterations at most, then `extra` flags) and compares what it
@@ -617,10 +627,10 @@ fn closed_form_check(
     name: &str,
     plant: &PlantConfig,
     extra: &[&str],
-) -> ClosedFormCheck {
+) -> Result<ClosedFormCheck, String> {
     let mut args = vec!["--iterations", "4"];
     args.extend(extra);
-    let (_, r) = calibrate_plant(dir, plant, &args);
+    let r = try_calibrate_plant(dir, plant, &args).map_err(|e| e.message)?;
     let p = &r.outcome.params;
     let rotation = r.outcome.iterations.last().unwrap().next_rotation;
     let (a_off, kb_off): (Vec<f64>, Vec<f64>) = (0..2)
@@ -645,17 +655,13 @@ fn closed_form_check(
         100.0 * slack_share
     );
     eprintln!("{line}");
-    // Only arms shorter than the controller's pay a released tendon out past its path.
-    let arm = |x: [f64; 4], y: [f64; 4]| (0..4).map(|i| x[i].hypot(y[i])).sum::<f64>();
-    ClosedFormCheck {
+    Ok(ClosedFormCheck {
         meets: a_off.iter().all(|o| o.abs() <= 0.05)
             && l0_off.abs() <= 0.01
             && rotation_off.abs() <= 0.75,
         line,
         slack_share,
-        arms_shorter: arm(plant.catheter.offset_x_mm, plant.catheter.offset_y_mm) * 1e-3
-            < 0.95 * arm(p.dx, p.dy),
-    }
+    })
 }
 
 /// Tension (N) below which a tendon counts as slack: five times the driver's force noise.
@@ -722,6 +728,16 @@ fn calibrate_plant(
     plant: &PlantConfig,
     extra: &[&str],
 ) -> (std::path::PathBuf, CalibrateReport) {
+    let r = try_calibrate_plant(dir, plant, extra).unwrap();
+    (dir.join("plant.toml"), r)
+}
+
+/// [`calibrate_plant`], with calibration's error instead of a panic.
+fn try_calibrate_plant(
+    dir: &Path,
+    plant: &PlantConfig,
+    extra: &[&str],
+) -> Result<CalibrateReport, host_cli::error::CliError> {
     let plant_file = dir.join("plant.toml");
     std::fs::write(&plant_file, plant.to_toml().unwrap()).unwrap();
     let (cal, log) = (dir.join("cal.toml"), dir.join("cal.mcap"));
@@ -734,8 +750,7 @@ fn calibrate_plant(
         log.to_str().unwrap(),
     ];
     args.extend(extra);
-    let r = calibrate_full(&args, false, true).unwrap();
-    (plant_file, r)
+    calibrate_full(&args, false, true)
 }
 
 /// The calibration runs go along the layout's frame, so the other tendon pair holds still
@@ -763,11 +778,10 @@ fn a_rotated_tendon_layout_is_identified() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The droop is the section's weight: calibration finds it on the axis gravity bends, it
-/// mostly vanishes without gravity (what stays is the section's own even kinematics, 20 % of
-/// the weight's), nearly doubles with twice the load (measured 1.7 times: the sagging
-/// section's reach shortens, so the sag grows less than the load), and moves to the RL axis
-/// when the bench is turned a quarter.
+/// The droop is the section's weight: calibration finds it on the axis gravity bends; what
+/// stays without gravity is the section's own even kinematics (measured: 30 % of the
+/// weight's part on AP, the part that gravity adds); the weight's part doubles with twice the
+/// load (measured 1.99 times) and moves to the RL axis when the bench is turned a quarter.
 #[test]
 fn the_identified_droop_is_the_sections_weight() {
     let droop = |name: &str, gravity: [f64; 3]| {
@@ -799,23 +813,27 @@ fn the_identified_droop_is_the_sections_weight() {
     };
     let g = PlantConfig::default().catheter.gravity_m_per_s2;
     let ([_, ap], removed) = droop("g", g);
-    let ([_, ap0], _) = droop("none", [0.0; 3]);
+    let ([rl0, ap0], _) = droop("none", [0.0; 3]);
     let ([_, ap2], _) = droop("2g", g.map(|v| 2.0 * v));
     let ([rl_turned, ap_turned], _) = droop("turned", [g[1], g[0], g[2]]);
     // The weight's droop is removed. Without gravity the even part is 0.5 deg at 60, and
     // whether it goes with the linear part (the plant's coupling, which gravity does not
     // make) depends on that coupling.
     assert!(removed, "the weight's droop is not removed");
-    assert!(ap > 1e-4, "the weight shows on AP: {ap}");
-    assert!(ap0.abs() < 0.3 * ap, "without gravity {ap0} vs {ap}");
-    let ratio = (ap2 - ap0) / (ap - ap0);
+    let weight = ap - ap0;
+    assert!(
+        ap > 1e-4 && weight > 1e-4,
+        "the weight shows on AP: {ap} ({ap0} without)"
+    );
+    assert!(ap0.abs() < 0.5 * weight, "without gravity {ap0} vs {ap}");
+    let ratio = (ap2 - ap0) / weight;
     assert!(
         (1.5..=2.2).contains(&ratio),
         "twice the load: {ratio:.2} times the droop"
     );
     assert!(
-        rl_turned.abs() > 0.5 * ap && ap_turned.abs() < 0.25 * ap,
-        "turned bench: rl {rl_turned} ap {ap_turned}"
+        (rl_turned - rl0).abs() > 0.5 * weight && (ap_turned - ap0).abs() < 0.25 * weight,
+        "turned bench: rl {rl_turned} ap {ap_turned} ({rl0}, {ap0} without gravity)"
     );
 }
 
@@ -1326,19 +1344,21 @@ fn seeded_variants_are_identified_and_compensated() {
 }
 
 /// Without `--iterations` the loop goes on past its second iteration while an axis's
-/// measured gain is more than 10 % from 1, up to four, and stops once both are within: on
-/// tendons half as stiff (second iteration at about 0.77) it takes a third; on the default
-/// plant (1.04 / 1.03) two. With `--iterations 2` the softer tendons stop at two.
+/// measured gain is more than 10 % from 1, up to four, and stops once both are within: from
+/// a guess four times too stiff (each step changes Kb by a factor of 2 at most) it takes a
+/// third; from the paper's defaults two. With `--iterations 2` the stiff guess stops at two.
 #[test]
 fn the_default_plan_iterates_until_the_measured_gain_is_within_10_percent() {
     let dir = tmp_dir("calibrate-settled");
-    let mut softer = PlantConfig::default();
-    let change = variants()
-        .into_iter()
-        .find(|v| v.name == "softer tendons")
-        .unwrap()
-        .change;
-    change(&mut softer);
+    let default = CatheterParams::<4>::default();
+    let stiff = CatheterParams {
+        kb: default.kb.map(|k| 4.0 * k),
+        ..default
+    };
+    let guess = dir.join("stiff.toml");
+    let text = host_cli::calibration_file::to_toml(&stiff, &Default::default(), "guess");
+    std::fs::write(&guess, text.unwrap()).unwrap();
+    let from_stiff = ["--calibration", guess.to_str().unwrap()];
     let gains = |r: &CalibrateReport| -> Vec<[f64; 2]> {
         r.outcome
             .iterations
@@ -1349,9 +1369,10 @@ fn the_default_plan_iterates_until_the_measured_gain_is_within_10_percent() {
             .collect()
     };
     let settled = |g: &[f64; 2]| g.iter().all(|g| (g - 1.0).abs() <= calibrate::SETTLED_GAIN);
-    let (_, r) = calibrate_plant(&dir, &softer, &[]);
+    let plant = PlantConfig::default();
+    let (_, r) = calibrate_plant(&dir, &plant, &from_stiff);
     let g = gains(&r);
-    eprintln!("softer tendons: gains per iteration {g:.4?}");
+    eprintln!("from a guess 4 x too stiff: gains per iteration {g:.4?}");
     assert!(
         g.len() >= 3 && g.len() <= 4,
         "{} iterations: {g:?}",
@@ -1360,10 +1381,14 @@ fn the_default_plan_iterates_until_the_measured_gain_is_within_10_percent() {
     assert!(g[1..g.len() - 1].iter().all(|g| !settled(g)), "{g:?}");
     assert!(settled(&g[g.len() - 1]) || g.len() == 4, "{g:?}");
     assert!(r.outcome.gain_settled || r.outcome.converged || g.len() == 4);
-    let (_, r) = calibrate_plant(&dir, &softer, &["--iterations", "2"]);
+    let (_, r) = calibrate_plant(
+        &dir,
+        &plant,
+        &[&from_stiff[..], &["--iterations", "2"]].concat(),
+    );
     assert_eq!(r.outcome.iterations.len(), 2);
     assert!(!r.outcome.gain_settled);
-    let (_, r) = calibrate_plant(&dir, &PlantConfig::default(), &[]);
+    let (_, r) = calibrate_plant(&dir, &plant, &[]);
     let g = gains(&r);
     eprintln!("default plant: gains per iteration {g:.4?}");
     assert_eq!(g.len(), 2, "{g:?}");

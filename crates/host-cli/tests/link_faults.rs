@@ -22,6 +22,7 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use common::proxy::{Impairment, Proxy, Rng};
 use common::{board_at, wait_until};
+use firmware_sim::plant::PlantConfig;
 use firmware_sim::server::{ServerConfig, ServerHandle};
 use host_cli::cli::{Cli, Command as Sub};
 use zeroslack_core::params::CatheterParams;
@@ -286,7 +287,11 @@ fn impaired_experiment(
     clean: &serde_json::Value,
 ) {
     for attempt in 1..=ATTEMPTS {
-        let h = board_at(speed);
+        let h = common::board_with(ServerConfig {
+            speed,
+            plant: steady_plant(),
+            ..ServerConfig::default()
+        });
         let late_before = h.snapshot().pacing.late_ticks;
         let run = std::panic::AssertUnwindSafe(|| impaired_run(name, &h, imp, extra, clean));
         let outcome = std::panic::catch_unwind(run);
@@ -404,10 +409,30 @@ fn impaired_run(
     common::python_check(&[&log], &[]);
 }
 
+/// The default plant without its drifts. A standalone board's plant runs from its start,
+/// so its drifts are at other values than an in-process run's when the experiment begins
+/// (by tens of seconds of plant time at 50x); a comparison of tables across the two is one
+/// of the link alone on a plant that does not drift.
+fn steady_plant() -> PlantConfig {
+    let mut p = PlantConfig::default();
+    p.drift.friction_rms = 0.0;
+    p.drift.stiffness_rms = 0.0;
+    p.drift.friction_wear_per_m = 0.0;
+    p
+}
+
 #[test]
 fn an_impaired_link_gives_the_table_of_a_clean_one() {
     let dir = common::tmp_dir("impaired-clean");
-    let clean = experiment("", "", &dir.join("clean.mcap"));
+    let plant = dir.join("steady.toml");
+    std::fs::write(&plant, steady_plant().to_toml().unwrap()).unwrap();
+    let clean = common::short_experiment(
+        "",
+        "",
+        &["--plant", plant.to_str().unwrap()],
+        &dir.join("clean.mcap"),
+    )
+    .unwrap();
     impaired_experiment(
         "bit errors 1e-3, 1 % dropped and duplicated chunks",
         // Real time, as a bench's link is: at 1e-3 per byte a third of the 32-point batches

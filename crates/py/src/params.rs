@@ -181,7 +181,8 @@ impl PyCatheterParams {
     }
 
     /// The paper's robot: four tendons at 0/90/180/270 degrees on a 1.2 mm radius, a
-    /// 60 mm bending section, tmin 0.5 N, tmax 30 N, a 3:1 spool.
+    /// 60 mm bending section, tmin 2.5 N at the spool (0.5 N at the tip through the sheath),
+    /// tmax 30 N, a 3:1 spool.
     #[staticmethod]
     fn default() -> Self {
         AnyParams::from(CatheterParams::<4>::paper_default()).into()

@@ -68,14 +68,15 @@ def test_matrices_follow_eqs_1_and_2(model: zs.Model) -> None:
     assert model.G[0, 0] != 1.0
 
 
-def test_symmetric_closed_form(model: zs.Model) -> None:
+def test_symmetric_closed_form(params: zs.CatheterParams, model: zs.Model) -> None:
     # Bending about y: tendon 0 (+x) pulls, every other tendon sits at tmin.
+    tmin = params.tmin
     for ky in (1.0, 10.0, 40.0):
         tau = model.allocate([0.0, ky])
         assert tau.shape == (4,)
-        assert tau[0] == pytest.approx(0.5 + 2e-4 * ky / R, rel=1e-12)
-        np.testing.assert_allclose(tau[1:], 0.5, rtol=1e-12)
-    np.testing.assert_array_equal(model.allocate([0.0, 0.0]), [0.5] * 4)
+        assert tau[0] == pytest.approx(tmin + 2e-4 * ky / R, rel=1e-12)
+        np.testing.assert_allclose(tau[1:], tmin, rtol=1e-12)
+    np.testing.assert_array_equal(model.allocate([0.0, 0.0]), [tmin] * 4)
 
 
 @pytest.mark.parametrize("model", models(), ids=lambda m: f"N{m.n_tendons}")
@@ -149,19 +150,22 @@ def test_empty_batches_keep_their_shape(model: zs.Model) -> None:
 
 
 @pytest.mark.parametrize("method", ["allocate", "inverse", "motor_positions"])
-def test_infeasible_rows_are_named(model: zs.Model, method: str) -> None:
+def test_infeasible_rows_are_named(
+    params: zs.CatheterParams, model: zs.Model, method: str
+) -> None:
     # tmax - tmin over one moment arm is the largest curvature one tendon can hold.
-    k_max = (30.0 - 0.5) * R / 2e-4
+    k_max = (params.tmax - params.tmin) * R / 2e-4
     q = np.zeros((40, 2))
     q[:, 1] = np.linspace(0.0, 0.99 * k_max, 40)
     getattr(model, method)(q)
     q[17, 1] = 1.01 * k_max
     q[30, 0] = 10 * k_max
-    with pytest.raises(zs.InfeasibleError, match=r"^row 17: q = \[0\.0, 178\.") as err:
+    over = int(1.01 * k_max)
+    with pytest.raises(zs.InfeasibleError, match=rf"^row 17: q = \[0\.0, {over}\.") as err:
         getattr(model, method)(q)
     assert isinstance(err.value, ValueError)
     assert "infeasible" in str(err.value)
-    with pytest.raises(zs.InfeasibleError, match=r"^q = \[0\.0, 178\.\d+\]: requested curvature"):
+    with pytest.raises(zs.InfeasibleError, match=rf"^q = \[0\.0, {over}\.\d+\]: requested curvature"):
         getattr(model, method)(q[17])
 
 

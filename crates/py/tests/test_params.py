@@ -35,7 +35,7 @@ def test_default_is_the_papers_robot(params: zs.CatheterParams) -> None:
     assert params.n_tendons == 4
     assert params.l0 == 0.06
     assert params.kb == (2e-4, 2e-4)
-    assert (params.tmin, params.tmax, params.spool_ratio) == (0.5, 30.0, 3.0)
+    assert (params.tmin, params.tmax, params.spool_ratio) == (2.5, 30.0, 3.0)
     assert params.stroke == 0.080
     assert params.motor_force_max == 10.0
     assert math.isclose(params.max_bending_angle, math.radians(160.0), rel_tol=1e-15)
@@ -84,7 +84,7 @@ def test_every_supported_tendon_count(n: int) -> None:
     np.testing.assert_allclose(sym.dx, 1e-3 * np.cos(phi), atol=1e-18)
     np.testing.assert_allclose(sym.dy, 1e-3 * np.sin(phi), atol=1e-18)
     explicit = zs.CatheterParams(
-        0.06, 2e-4, sym.dx, sym.dy, [1.0] * n, [6.3e3] * n, 0.5, 30.0
+        0.06, 2e-4, sym.dx, sym.dy, [1.0] * n, [6.3e3] * n, 2.5, 30.0
     )
     assert explicit == sym
 
@@ -172,7 +172,7 @@ def test_from_dict_names_bad_keys(params: zs.CatheterParams) -> None:
 def test_replace_validates_and_leaves_the_original(params: zs.CatheterParams) -> None:
     changed = params.replace(tmin=1.0, kb=[1e-4, 3e-4])
     assert changed.tmin == 1.0 and changed.kb == (1e-4, 3e-4)
-    assert params.tmin == 0.5
+    assert params.tmin == 2.5
     assert changed != params
     with pytest.raises(ValueError, match="tension bounds"):
         params.replace(tmin=31.0)

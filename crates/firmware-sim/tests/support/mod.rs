@@ -18,6 +18,13 @@ use zeroslack_core::protocol::{
 };
 use zeroslack_firmware::FirmwareConfig;
 
+/// Whether a spool-side tension `t` (N) is the default calibration's `tmin`, within 5 % and
+/// the driver's force noise.
+pub fn near_tmin(t: f64) -> bool {
+    let tmin = CatheterParams::<4>::default().tmin;
+    (t - tmin).abs() < 0.05 * tmin + 0.05
+}
+
 /// The default plant with a fiftieth of its capstan friction (friction x wrap about 0.03), a
 /// tenth of its tension-independent friction and a twentieth of its viscous drag: the
 /// default plant's friction drops the paying-out tendon below `tmin / 2` while tracking;

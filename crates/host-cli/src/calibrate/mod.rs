@@ -735,7 +735,7 @@ pub fn calibrate<T: Transport>(
                     iteration,
                     axis: if axis == 0 { "ap" } else { "rl" },
                     reason: format!(
-                        "static gain {gain:.4}: the tip does not follow the target as a stiffness would explain (check the tendons and the tracker)"
+                        "static gain {gain:.4}: the tip does not follow the target as a stiffness would explain (above 1: the tendons' arms may be shorter than the guess's, give them with --calibration; else check the tendons and the tracker)"
                     ),
                 }
             })?;

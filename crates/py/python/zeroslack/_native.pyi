@@ -97,7 +97,8 @@ class CatheterParams:
     @staticmethod
     def default() -> CatheterParams:
         """The paper's robot: four tendons at 0/90/180/270 degrees on a 1.2 mm radius, a
-        60 mm bending section, tmin 0.5 N, tmax 30 N, a 3:1 spool."""
+        60 mm bending section, tmin 2.5 N at the spool (0.5 N at the tip through the sheath),
+        tmax 30 N, a 3:1 spool."""
     @staticmethod
     def symmetric(n_tendons: int, radius: float) -> CatheterParams:
         """``n_tendons`` tendons evenly spaced on a circle of ``radius`` (m), the first at +x,
