@@ -129,8 +129,10 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
 /// The default catheter with a 0.5 N minimum tension (the golden bytes' value) and the AP
 /// axis's backlash and a two-play model measured.
 fn calibration_with_hysteresis() -> CatheterParams<4> {
-    let mut p = CatheterParams::<4>::default();
-    p.tmin = 0.5;
+    let mut p = CatheterParams::<4> {
+        tmin: 0.5,
+        ..Default::default()
+    };
     let mut m = PiModel::identity();
     m.offset_rad = 0.01;
     m.linear = 0.3;

@@ -266,11 +266,6 @@ fn end_state_is_ready(h: &ServerHandle) {
     }
 }
 
-/// A short experiment over `addr` with its tracker; the `--json` table.
-fn experiment(addr: &str, tracker: &str, out: &Path) -> serde_json::Value {
-    common::short_experiment(addr, tracker, &[], out).unwrap()
-}
-
 /// The short experiment with `extra` flags on a board at `speed` through a proxy impairing
 /// its link by `imp`: the table of the clean in-process run, the board's counters seeing the
 /// bad frames, the board ready afterwards.

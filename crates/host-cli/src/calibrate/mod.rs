@@ -44,9 +44,11 @@
 //!   is the envelope play's centre line `g` (the mean of the slopes while `|x|` grows and
 //!   shrinks, not biased by the loop) where it beats the PI model, else the PI model's
 //!   static gain: the generalized play has no single gain. Through a sheath with Coulomb
-//!   friction that gain does not depend on the speed but grows with the amplitude (a larger
-//!   bend slips more of the sheath), so `Kb` is the stiffness of unit centre-line gain at the
-//!   calibration's amplitude.
+//!   friction that gain does not depend on the speed and, with every tendon taut, little on
+//!   the amplitude (a few percent higher for a smaller bend), so `Kb` is the stiffness of
+//!   unit centre-line gain at the calibration's amplitude. A gain above what the stiffness
+//!   can explain at all (the tip bends more per displacement than the arms alone allow) is an
+//!   error naming it: the catheter's arms are shorter than the guess's.
 //!
 //! The tension bounds, spool ratio, stroke and force limit are held.
 //!
