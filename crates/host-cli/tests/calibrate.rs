@@ -24,7 +24,7 @@ use host_cli::cli::{Cli, Command as Sub};
 use host_cli::log::read::Log;
 use zeroslack_core::CatheterParams;
 
-use common::tmp_dir;
+use common::{tmp_dir, without_drifts};
 
 /// Shorter runs than the defaults, to keep the tests quick.
 const SHORT: [&str; 4] = ["--period-s", "4", "--ease-s", "1"];
@@ -700,15 +700,6 @@ fn slack_share_of_last_iteration(path: &Path, plant: &PlantConfig) -> f64 {
         }
     }
     worst
-}
-
-/// The default plant with its friction, stiffness and wear drifts at 0.
-fn without_drifts() -> PlantConfig {
-    let mut p = PlantConfig::default();
-    p.drift.friction_rms = 0.0;
-    p.drift.stiffness_rms = 0.0;
-    p.drift.friction_wear_per_m = 0.0;
-    p
 }
 
 /// Rotates `plant`'s tendon layout by `deg` degrees about the section's axis.

@@ -22,7 +22,6 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use common::proxy::{Impairment, Proxy, Rng};
 use common::{board_at, wait_until};
-use firmware_sim::plant::PlantConfig;
 use firmware_sim::server::{ServerConfig, ServerHandle};
 use host_cli::cli::{Cli, Command as Sub};
 use zeroslack_core::params::CatheterParams;
@@ -284,7 +283,7 @@ fn impaired_experiment(
     for attempt in 1..=ATTEMPTS {
         let h = common::board_with(ServerConfig {
             speed,
-            plant: steady_plant(),
+            plant: common::without_drifts(),
             ..ServerConfig::default()
         });
         let late_before = h.snapshot().pacing.late_ticks;
@@ -404,23 +403,15 @@ fn impaired_run(
     common::python_check(&[&log], &[]);
 }
 
-/// The default plant without its drifts. A standalone board's plant runs from its start,
-/// so its drifts are at other values than an in-process run's when the experiment begins
-/// (by tens of seconds of plant time at 50x); a comparison of tables across the two is one
-/// of the link alone on a plant that does not drift.
-fn steady_plant() -> PlantConfig {
-    let mut p = PlantConfig::default();
-    p.drift.friction_rms = 0.0;
-    p.drift.stiffness_rms = 0.0;
-    p.drift.friction_wear_per_m = 0.0;
-    p
-}
-
+/// A standalone board's plant runs from its start, so its drifts are at other values than an
+/// in-process run's when the experiment begins (by tens of seconds of plant time at 50x); the
+/// tables are compared on a plant without drifts ([`common::without_drifts`]), so that they
+/// differ by the link alone.
 #[test]
 fn an_impaired_link_gives_the_table_of_a_clean_one() {
     let dir = common::tmp_dir("impaired-clean");
     let plant = dir.join("steady.toml");
-    std::fs::write(&plant, steady_plant().to_toml().unwrap()).unwrap();
+    std::fs::write(&plant, common::without_drifts().to_toml().unwrap()).unwrap();
     let clean = common::short_experiment(
         "",
         "",

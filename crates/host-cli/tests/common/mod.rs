@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
+use firmware_sim::plant::PlantConfig;
 use firmware_sim::server::{self, ServerConfig, ServerHandle, Snapshot};
 
 /// Runs the `zeroslack` binary with `args` to its end.
@@ -147,4 +148,13 @@ pub fn tables_close(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
             );
         }
     }
+}
+
+/// The default plant with its friction, stiffness and wear drifts at 0.
+pub fn without_drifts() -> PlantConfig {
+    let mut p = PlantConfig::default();
+    p.drift.friction_rms = 0.0;
+    p.drift.stiffness_rms = 0.0;
+    p.drift.friction_wear_per_m = 0.0;
+    p
 }
