@@ -28,6 +28,9 @@ pub trait Compensator {
     fn compensate(&mut self, desired: f64, dt: f64) -> f64;
     /// Forgets the history (direction of motion), as at power-up.
     fn reset(&mut self);
+    /// The other axis's desired bend (rad) for the next calls, for a model whose loop depends
+    /// on it ([`SinglePlay::in_other_bend`]); the others ignore it.
+    fn set_other_bend(&mut self, _other: f64) {}
 }
 
 /// How to compensate, as configured from the host or a file.
@@ -304,6 +307,9 @@ pub trait SinglePlay: Copy {
     fn invert_target(&self, state: &mut Self::State, u: f64) -> f64;
     /// The play's output (rad, its own units) and command (rad) in `state`.
     fn held(state: &Self::State) -> (f64, f64);
+    /// The model with the other axis bent by `other` (rad): the generalized play's band
+    /// narrows ([`GeneralizedPlay::in_other_bend`]); the envelope play does not model it.
+    fn in_other_bend(&self, other: f64) -> Self;
 }
 
 impl SinglePlay for EnvelopePlay {
@@ -326,6 +332,9 @@ impl SinglePlay for EnvelopePlay {
     fn held(state: &EnvelopeState) -> (f64, f64) {
         (state.output(), state.command())
     }
+    fn in_other_bend(&self, _other: f64) -> Self {
+        *self
+    }
 }
 
 impl SinglePlay for GeneralizedPlay {
@@ -347,6 +356,9 @@ impl SinglePlay for GeneralizedPlay {
     }
     fn held(state: &GeneralizedState) -> (f64, f64) {
         (state.output(), state.command())
+    }
+    fn in_other_bend(&self, other: f64) -> Self {
+        GeneralizedPlay::in_other_bend(self, other)
     }
 }
 
@@ -392,6 +404,9 @@ pub struct PlayInverse<M: SinglePlay> {
     started: bool,
     /// The command the plant had when the compensator started (rad).
     start_command: f64,
+    /// The other axis's bend (rad), in which the model's band is taken
+    /// ([`SinglePlay::in_other_bend`]).
+    other_bend: f64,
 }
 
 /// The inverse of an [`EnvelopePlay`].
@@ -413,6 +428,7 @@ impl<M: SinglePlay> PlayInverse<M> {
             direction: 0,
             started: false,
             start_command: 0.0,
+            other_bend: 0.0,
         })
     }
 
@@ -427,12 +443,13 @@ impl<M: SinglePlay> PlayInverse<M> {
 impl<M: SinglePlay> Compensator for PlayInverse<M> {
     fn compensate(&mut self, desired: f64, dt: f64) -> f64 {
         let rate = self.rate.update(desired, dt);
+        let model = self.model.in_other_bend(self.other_bend);
         if !self.started {
-            self.state = self.model.holding(self.start_command, desired, rate);
+            self.state = model.holding(self.start_command, desired, rate);
             self.started = true;
         }
         let (z, x) = M::held(&self.state);
-        let u = self.model.target(desired, rate);
+        let u = model.target(desired, rate);
         let d = u - z;
         if d * f64::from(self.direction) <= 0.0 && d.abs() <= MIN_REVERSAL_RAD {
             return x;
@@ -442,7 +459,7 @@ impl<M: SinglePlay> Compensator for PlayInverse<M> {
         } else if d < 0.0 {
             self.direction = -1;
         }
-        self.model.invert_target(&mut self.state, u)
+        model.invert_target(&mut self.state, u)
     }
 
     fn reset(&mut self) {
@@ -451,6 +468,11 @@ impl<M: SinglePlay> Compensator for PlayInverse<M> {
         self.direction = 0;
         self.started = false;
         self.start_command = 0.0;
+        self.other_bend = 0.0;
+    }
+
+    fn set_other_bend(&mut self, other: f64) {
+        self.other_bend = other;
     }
 }
 
@@ -547,6 +569,13 @@ impl Compensator for AnyCompensator {
             Self::Fitted(c) => c.reset(),
             Self::Envelope(c) => c.reset(),
             Self::Generalized(c) => c.reset(),
+        }
+    }
+    fn set_other_bend(&mut self, other: f64) {
+        match self {
+            Self::Envelope(c) => c.set_other_bend(other),
+            Self::Generalized(c) => c.set_other_bend(other),
+            _ => {}
         }
     }
 }
@@ -681,6 +710,7 @@ mod tests {
             rising_rad: [0.0; crate::generalized_play::MAX_KNOTS],
             falling_rad: [0.0; crate::generalized_play::MAX_KNOTS],
             rate_lag_s: 0.0,
+            narrowing_per_rad2: 0.0,
         };
         g.rising_rad[..3].copy_from_slice(&[-1.5, -0.1, 0.7]);
         g.falling_rad[..3].copy_from_slice(&[-0.7, 0.1, 1.5]);

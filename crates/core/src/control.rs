@@ -298,6 +298,8 @@ impl<const N: usize, C: Compensator + Clone> ControlStep<N, C> {
         let [c_ap, c_rl] = &mut comp;
         let [d_u, d_v] = &self.droop;
         let u = self.frame.to_frame(desired);
+        c_ap.set_other_bend(u[1]);
+        c_rl.set_other_bend(u[0]);
         let in_frame = [
             c_ap.compensate(u[0] - d_u.at(u, Axis::Ap), dt),
             c_rl.compensate(u[1] - d_v.at(u, Axis::Rl), dt),

@@ -25,6 +25,22 @@
 //! `r + k |x|` ([`crate::hysteresis::EnvelopePlay`], the special case of straight edges
 //! kinked at zero) can follow.
 //!
+//! # In the other axis's bend
+//!
+//! The play of an axis's tendon pair narrows as the other pair bends the section: on the
+//! default plant the idle RL pair's loop, swept by +-10 degrees of command, is 12.2 degrees
+//! wide with AP straight, 10.8 with AP at +60 and 9.7 at -60. The band in the other axis's
+//! bend `x_o` (rad) is the own one scaled about its centre line by
+//!
+//! ```text
+//! s = max(1 - n x_o^2, MIN_BAND_SCALE),
+//! gamma_r,s = m + s (gamma_r - m),  gamma_f,s = m + s (gamma_f - m),  m = (gamma_r + gamma_f) / 2,
+//! ```
+//!
+//! `n` (1/rad^2, `0 <= n <= MAX_NARROWING`) the band's narrowing. Both scaled edges are
+//! weighted means of the two with non-negative weights, so they keep every constraint above
+//! ([`GeneralizedPlay::in_other_bend`]).
+//!
 //! # The inverse
 //!
 //! With `u = y + c v` the desired state of the play: `u > z` commands the rising edge's
@@ -44,6 +60,13 @@ pub const MAX_KNOTS: usize = 13;
 /// Least slope of an edge (output per command): the inverse's largest gain is its reciprocal.
 pub const MIN_SLOPE: f64 = 0.05;
 
+/// Largest narrowing `n` of the band in the other axis's bend (1/rad^2): the band halves at
+/// 23 degrees.
+pub const MAX_NARROWING: f64 = 3.0;
+
+/// Least scale of the band in the other axis's bend (module docs).
+pub const MIN_BAND_SCALE: f64 = 0.5;
+
 /// A generalized play (module docs): its edges' values at evenly spaced knots.
 ///
 /// Single precision, as fitted (a millionth of a degree), so the largest calibration fits in
@@ -62,6 +85,9 @@ pub struct GeneralizedPlay {
     pub falling_rad: [f32; MAX_KNOTS],
     /// Rate lag `c` (s).
     pub rate_lag_s: f32,
+    /// Narrowing `n` of the band in the other axis's bend (1/rad^2; module docs): 0 where the
+    /// band does not depend on it.
+    pub narrowing_per_rad2: f32,
 }
 
 /// The state of a [`GeneralizedPlay`] or of its inverse: the play's output `z` (rad) and the
@@ -176,6 +202,12 @@ impl GeneralizedPlay {
         if self.rate_lag_s < 0.0 {
             return Err(HysteresisError::Invalid("rate_lag_s"));
         }
+        if !self.narrowing_per_rad2.is_finite() {
+            return Err(HysteresisError::NonFinite("narrowing_per_rad2"));
+        }
+        if !(0.0..=MAX_NARROWING).contains(&f64::from(self.narrowing_per_rad2)) {
+            return Err(HysteresisError::Invalid("narrowing_per_rad2"));
+        }
         let (r, f) = (self.edge(&self.rising_rad), self.edge(&self.falling_rad));
         for (name, e) in [("rising_rad", r), ("falling_rad", f)] {
             if e.v.iter().any(|v| !v.is_finite()) {
@@ -193,6 +225,34 @@ impl GeneralizedPlay {
             return Err(HysteresisError::Invalid("falling_rad"));
         }
         Ok(())
+    }
+
+    /// The scale `s` of the band with the other axis bent by `other` (rad; module docs): 1
+    /// for a non-finite bend.
+    pub fn band_scale(&self, other: f64) -> f64 {
+        let s = 1.0 - f64::from(self.narrowing_per_rad2) * other * other;
+        if s.is_finite() {
+            s.clamp(MIN_BAND_SCALE, 1.0)
+        } else {
+            1.0
+        }
+    }
+
+    /// The play with the other axis bent by `other` (rad): its edges scaled about their
+    /// centre line by [`Self::band_scale`], its narrowing then 0 (module docs). The play
+    /// itself where the scale is 1.
+    pub fn in_other_bend(&self, other: f64) -> Self {
+        let s = self.band_scale(other);
+        if s >= 1.0 {
+            return *self;
+        }
+        let (a, b) = ((0.5 * (1.0 + s)) as f32, (0.5 * (1.0 - s)) as f32);
+        let mut m = *self;
+        for (r, f) in m.rising_rad.iter_mut().zip(m.falling_rad.iter_mut()) {
+            (*r, *f) = (a * *r + b * *f, b * *r + a * *f);
+        }
+        m.narrowing_per_rad2 = 0.0;
+        m
     }
 
     /// The state nearest to output `y` (rad, at reference rate `rate`) that command `x` (rad)
@@ -264,6 +324,7 @@ mod tests {
             rising_rad: [0.0; MAX_KNOTS],
             falling_rad: [0.0; MAX_KNOTS],
             rate_lag_s: 0.0,
+            narrowing_per_rad2: 0.0,
         };
         m.rising_rad[..3].copy_from_slice(&[-1.5, -0.1, 0.7]);
         m.falling_rad[..3].copy_from_slice(&[-0.7, 0.1, 1.5]);
@@ -350,5 +411,44 @@ mod tests {
         m = model();
         m.rate_lag_s = -0.1;
         assert_eq!(m.validate(), Err(HysteresisError::Invalid("rate_lag_s")));
+        m = model();
+        m.narrowing_per_rad2 = -0.1;
+        assert_eq!(
+            m.validate(),
+            Err(HysteresisError::Invalid("narrowing_per_rad2"))
+        );
+        m.narrowing_per_rad2 = f32::NAN;
+        assert_eq!(
+            m.validate(),
+            Err(HysteresisError::NonFinite("narrowing_per_rad2"))
+        );
+    }
+
+    #[test]
+    fn the_band_narrows_about_its_centre_line_in_the_other_axis_s_bend() {
+        let m = GeneralizedPlay {
+            narrowing_per_rad2: 0.5,
+            ..model()
+        };
+        m.validate().unwrap();
+        assert_eq!(m.in_other_bend(0.0), m);
+        assert_eq!(m.band_scale(f64::NAN), 1.0);
+        // At 1 rad the band is half as wide (the floor); at 0.5 rad 7/8 of it.
+        for (other, s) in [
+            (0.5, 0.875),
+            (-0.5, 0.875),
+            (1.0, 0.5),
+            (3.0, MIN_BAND_SCALE),
+        ] {
+            let b = m.in_other_bend(other);
+            b.validate().unwrap();
+            assert_eq!(b.narrowing_per_rad2, 0.0);
+            for x in [-1.5, -0.3, 0.0, 0.4, 2.0] {
+                let (w0, w) = (m.falling(x) - m.rising(x), b.falling(x) - b.rising(x));
+                let (c0, c) = (m.falling(x) + m.rising(x), b.falling(x) + b.rising(x));
+                assert!((w - s * w0).abs() < 1e-6, "{other} {x}: {w} {w0}");
+                assert!((c - c0).abs() < 1e-6);
+            }
+        }
     }
 }

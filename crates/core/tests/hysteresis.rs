@@ -68,6 +68,7 @@ fn generalized() -> impl Strategy<Value = GeneralizedPlay> {
                 rising_rad: [0.0; MAX_KNOTS],
                 falling_rad: [0.0; MAX_KNOTS],
                 rate_lag_s: c as f32,
+                narrowing_per_rad2: 0.0,
             };
             let mid =
                 f64::from(m.knot_step_rad) * 0.5 * (n - 1) as f64 + f64::from(m.first_knot_rad);

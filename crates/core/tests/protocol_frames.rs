@@ -52,7 +52,7 @@ fn golden_host() -> Vec<(u16, HostMsg, &'static str)> {
         (
             0,
             HostMsg::hello(SESSION),
-            "010101150795af84e9ccb8e6d5b601f8acd19101e680aae600",
+            "010101150893e3e4ebafd7aeddee01f8acd191018da3718c00",
         ),
         (1, HostMsg::Engage, "02010601b383848900"),
         (
@@ -167,7 +167,7 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
                 tendons: 4,
                 tick_hz: 1000,
             },
-            "010101180795af84e9ccb8e6d5b601f8acd1910104e807c0e3645000",
+            "010101180893e3e4ebafd7aeddee01f8acd1910104e80756bb4ebb00",
         ),
         (1, BoardMsg::Ack { seq: 1 }, "0201070101aeb9e4f700"),
         (
@@ -243,8 +243,8 @@ fn golden_board() -> Vec<(u16, BoardMsg, &'static str)> {
 fn schema_hash_and_version_are_pinned() {
     // Changing any message changes the hash. When this fails on purpose: bump
     // PROTOCOL_VERSION, pin the new hash here and regenerate the golden frames.
-    assert_eq!(SCHEMA_HASH, 0xb6ab_99c4_cd21_1795);
-    assert_eq!(PROTOCOL_VERSION, 7);
+    assert_eq!(SCHEMA_HASH, 0xeeba_baba_fd79_3193);
+    assert_eq!(PROTOCOL_VERSION, 8);
     assert_eq!(MAX_FRAME, 507);
 }
 

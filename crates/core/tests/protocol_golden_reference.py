@@ -5,8 +5,8 @@ CRC-32 and a plain COBS encoder: nothing from the Rust crate. Run `python3 FILE`
 the printed hex with the test's pinned strings. H is SCHEMA_HASH (pinned in the test too).
 """
 import struct, zlib
-H = 0xb6ab99c4cd211795
-VERSION = 7
+H = 0xeebababafd793193
+VERSION = 8
 def v(n):
     out = bytearray()
     while True:

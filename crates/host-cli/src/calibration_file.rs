@@ -42,6 +42,7 @@
 //! rising_deg = [-105.0, -4.0, 62.0]  # the rising edge at each knot
 //! falling_deg = [-62.0, 4.0, 105.0]  # the falling edge at each knot
 //! rate_lag_s = 0.003
+//! band_narrowing_per_deg2 = 4.5e-5  # optional: the band's narrowing in the other axis's bend
 //!
 //! [ap.droop]                 # optional: the offset in the other axis's bend (zeroslack_core::droop)
 //! per_deg_rl = 0.0006        # deg of offset per squared degree of RL bend (1/deg); in
@@ -203,6 +204,10 @@ pub struct GeneralizedTable {
     pub falling_deg: Vec<f64>,
     /// Rate lag `c` (s).
     pub rate_lag_s: f64,
+    /// Narrowing of the band per squared degree of the other axis's bend (1/deg^2,
+    /// [`zeroslack_core::generalized_play`]); absent: 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub band_narrowing_per_deg2: Option<f64>,
 }
 
 impl GeneralizedTable {
@@ -227,6 +232,8 @@ impl GeneralizedTable {
             rising_rad: [0.0; MAX_KNOTS],
             falling_rad: [0.0; MAX_KNOTS],
             rate_lag_s: self.rate_lag_s as f32,
+            narrowing_per_rad2: (self.band_narrowing_per_deg2.unwrap_or(0.0) * DEG_PER_RAD_2)
+                as f32,
         };
         for (dst, src) in m.rising_rad.iter_mut().zip(&self.rising_deg) {
             *dst = src.to_radians() as f32;
@@ -253,9 +260,14 @@ impl GeneralizedTable {
             rising_deg: deg(&m.rising_rad),
             falling_deg: deg(&m.falling_rad),
             rate_lag_s: f64::from(m.rate_lag_s),
+            band_narrowing_per_deg2: (m.narrowing_per_rad2 != 0.0)
+                .then(|| f64::from(m.narrowing_per_rad2) / DEG_PER_RAD_2),
         }
     }
 }
+
+/// Squared degrees per squared radian.
+const DEG_PER_RAD_2: f64 = (180.0 / std::f64::consts::PI) * (180.0 / std::f64::consts::PI);
 
 /// An identified value and its 95 % confidence interval.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -772,6 +784,7 @@ mod tests {
             rising_rad: [0.0; MAX_KNOTS],
             falling_rad: [0.0; MAX_KNOTS],
             rate_lag_s: 0.003,
+            narrowing_per_rad2: 0.4,
         };
         for j in 0..MAX_KNOTS {
             let x = g.knot(j);

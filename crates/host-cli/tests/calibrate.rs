@@ -267,10 +267,25 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
         line.contains("AP generalized play (residual") && line.contains("RL generalized play"),
         "{line}"
     );
-    // Two runs per axis and iteration in the log, each with a start and an end marker.
+    // Two runs per axis and iteration in the log, and the band run after the last, each with
+    // a start and an end marker.
     let l = Log::read(&log).unwrap();
     assert!(!l.truncated);
-    assert_eq!(l.runs.len(), 8 * its.len());
+    assert_eq!(l.runs.len(), 8 * its.len() + 2);
+    // The band run fitted each play's narrowing in the other axis's bend, within its
+    // bounds, and its residual is no worse than the play's own band's.
+    for (axis, f) in r.outcome.band.iter().enumerate() {
+        let f = f.unwrap_or_else(|| panic!("axis {axis}: no band fit\n{}", r.text));
+        assert!((0.0..=3.0).contains(&f.narrowing_per_rad2), "{f:?}");
+        assert!(f.rms <= f.rms_unscaled && f.samples >= 40, "{f:?}");
+        assert_eq!(
+            loaded.hysteresis[axis]
+                .generalized
+                .unwrap()
+                .narrowing_per_rad2,
+            f.narrowing_per_rad2 as f32
+        );
+    }
     assert!(l.runs.iter().all(|(_, m)| !m.compensated));
     // Table 1 gains the fitted row, with the keys of the others, and it is not worse than none.
     let json = experiment_json(&dir, Some(&cal), "after");
@@ -855,10 +870,16 @@ fn out_of_sample_the_fitted_compensator_is_never_worse_than_none() {
     let wall = std::time::Instant::now();
     let r = default_calibration(&dir);
     let wall_s = wall.elapsed().as_secs_f64();
-    let board_s = r.outcome.iterations.len() as f64
-        * host_cli::calibrate::CalibrationPlan::from_args(&default_args()).iteration_s();
+    let plan = host_cli::calibrate::CalibrationPlan::from_args(&default_args());
+    let band_s = if r.outcome.band.iter().any(Option::is_some) {
+        plan.band_s()
+    } else {
+        0.0
+    };
+    let board_s = r.outcome.iterations.len() as f64 * plan.iteration_s() + band_s;
+    assert!(board_s <= 60.0, "{board_s} s of board time");
     eprintln!(
-        "calibration: {} iterations, {board_s:.1} s of board time (runs), {wall_s:.2} s wall",
+        "calibration: {} iterations, {board_s:.2} s of board time (runs, {band_s:.2} of them the band run), {wall_s:.2} s wall",
         r.outcome.iterations.len()
     );
     let cal = dir.join("cal.toml");

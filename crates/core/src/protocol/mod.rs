@@ -46,7 +46,7 @@ pub use tracker::{
 };
 
 /// Version of the protocol. Bump it with every change to the message table or the framing.
-pub const PROTOCOL_VERSION: u16 = 7;
+pub const PROTOCOL_VERSION: u16 = 8;
 
 /// The fastest bend a trajectory may command (rad/s, in each of the AP and RL planes), the
 /// board's stated rate limit: 4 pi rad/s (720 deg/s, 0.72 deg per tick at 1 kHz, 45 mm/s of

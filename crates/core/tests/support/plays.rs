@@ -15,6 +15,7 @@ pub fn sheath_play() -> GeneralizedPlay {
         rising_rad: [0.0; MAX_KNOTS],
         falling_rad: [0.0; MAX_KNOTS],
         rate_lag_s: 0.003,
+        narrowing_per_rad2: 0.5,
     };
     for j in 0..MAX_KNOTS {
         let x = g.knot(j) as f32;

@@ -194,6 +194,7 @@ fn knot_grid(reach: f64) -> GeneralizedPlay {
         rising_rad: [0.0; MAX_KNOTS],
         falling_rad: [0.0; MAX_KNOTS],
         rate_lag_s: 0.0,
+        narrowing_per_rad2: 0.0,
     }
 }
 

@@ -62,6 +62,13 @@
 //! moves one tendon pair and holds the other still, and every fit below sees the command and
 //! the measured angles in that frame.
 //!
+//! After the last iteration, where an axis's selected model is a generalized play, one more
+//! run under the identified guess ([`band`], 8.25 s) holds each axis at plus and minus the
+//! amplitude while the other swings by 10 degrees, and fits how much each play's band
+//! narrows in the other axis's bend: the fitted compensator crosses an idle axis's play to
+//! remove the droop and coupling, and with the other axis bent the band it crosses is
+//! narrower than the one the sweeps measured.
+//!
 //! # The update
 //!
 //! **Gain jointly with the hysteresis.** The fitted model's static gain `g = w0 + sum w_i`
@@ -94,7 +101,7 @@
 //! rescaled by the update's `1 / g`; the plant's transmission grows by about half of the
 //! stroke's change (above), so a model rescaled by `g` mispredicts its gain by about
 //! `|ln g| / 2`, and 10 % keeps that within 5 %. On the default plant the second iteration
-//! measures 1.04 / 1.03, so the default plan stays at two (50 s of runs).
+//! measures 1.04 / 1.03, so the default plan stays at two (50 s of runs, 58.25 s with the band run).
 //!
 //! The file holds the last update, with the last iteration's hysteresis models normalised to
 //! unit static gain (the update removes the gain) and its backlash, and each identified
@@ -102,6 +109,7 @@
 //! tracker samples as independent, so they are optimistic where the residual is correlated in
 //! time.
 
+pub mod band;
 pub mod envelope_fit;
 pub mod generalized_fit;
 pub mod identify;
@@ -212,6 +220,13 @@ impl CalibrationPlan {
                 0.25 * self.ease_s,
             )?,
         ])
+    }
+
+    /// Board time (s) of the band run ([`band`]), made after the last iteration where a
+    /// generalized play was selected.
+    pub fn band_s(&self) -> f64 {
+        let hz = 1000;
+        band::targets(self.amplitude, hz).0.len().saturating_sub(1) as f64 / f64::from(hz)
     }
 
     /// Board time (s) of one iteration's runs.
@@ -379,6 +394,9 @@ pub struct Outcome {
     /// Whether the default plan stopped because every axis's measured gain was within
     /// [`SETTLED_GAIN`] of 1.
     pub gain_settled: bool,
+    /// The narrowing of each axis's generalized play in the other axis's bend, where one was
+    /// selected ([`band`]).
+    pub band: [Option<band::NarrowingFit>; 2],
 }
 
 /// Ctrl-C: hold, then stop (tensions ramp to tmin), log what came.
@@ -441,11 +459,85 @@ fn run_axis<T: Transport>(
     stop: &AtomicBool,
 ) -> Result<Option<Recorded>, ExperimentError> {
     let hz = board.tick_hz();
-    let lead = board.stream_lead(plan.lead_ticks);
-    let (sinus, frame) = (along.sinus, along.frame);
+    let sinus = along.sinus;
     let in_frame = per_tick(sinus, hz);
+    let shape = RunShape {
+        amplitude_deg: sinus.peak().to_degrees(),
+        period_s: {
+            let (a, b) = sinus.window();
+            (b - a) / plan.cycles
+        },
+        cycles: plan.cycles,
+    };
+    let Some(r) = run_targets(
+        board,
+        rec,
+        log,
+        plan,
+        &in_frame,
+        along.frame,
+        &shape,
+        cal,
+        id,
+        stop,
+    )?
+    else {
+        return Ok(None);
+    };
+    let axis = r.along(&in_frame, id.axis);
+    Ok(Some(Recorded { run: r.run, axis }))
+}
+
+/// What a calibration run's marker says of its trajectory.
+struct RunShape {
+    amplitude_deg: f64,
+    period_s: f64,
+    cycles: f64,
+}
+
+/// A streamed calibration run: the Table 1 run (window: the whole run) and the tracker's
+/// angles in the run's frame, each at its tick index from the run's first.
+struct Streamed {
+    run: metrics::Run,
+    dt: f64,
+    samples: Vec<(usize, [f64; 2])>,
+}
+
+impl Streamed {
+    /// The fits' run of `axis`: the command `in_frame` and the measured angle along it.
+    fn along(&self, in_frame: &[[f64; 2]], axis: Axis) -> AxisRun {
+        AxisRun {
+            commanded: in_frame.iter().map(|t| on_axis(*t, axis)).collect(),
+            dt: self.dt,
+            samples: self
+                .samples
+                .iter()
+                .map(|(k, a)| (*k, on_axis(*a, axis)))
+                .collect(),
+        }
+    }
+}
+
+/// Streams the uncompensated targets `in_frame` (one per tick, in `frame`), with calibration
+/// `cal` loaded; `None` when `stop` was set.
+#[allow(clippy::too_many_arguments)]
+fn run_targets<T: Transport>(
+    board: &mut Board<T>,
+    rec: &mut Recorder,
+    log: &mut LogWriter,
+    plan: &CalibrationPlan,
+    in_frame: &[[f64; 2]],
+    frame: BendFrame,
+    shape: &RunShape,
+    cal: &CatheterParams<4>,
+    id: &RunId,
+    stop: &AtomicBool,
+) -> Result<Option<Streamed>, ExperimentError> {
+    let hz = board.tick_hz();
+    let lead = board.stream_lead(plan.lead_ticks);
     let targets: Vec<[f64; 2]> = in_frame.iter().map(|t| frame.from_frame(*t)).collect();
-    let (w0, w1) = (0.0, sinus.duration());
+    let duration = in_frame.len().saturating_sub(1) as f64 / f64::from(hz.max(1));
+    let (w0, w1) = (0.0, duration);
     let first = board.board_tick().unwrap_or(0) + u64::from(lead);
     let t_first = first as f64 / f64::from(hz);
     let marker = |phase, wall_s| RunMarker {
@@ -456,12 +548,9 @@ fn run_axis<T: Transport>(
         compensated: false,
         drive: DriveMode::ZeroSlack,
         compensator: "none".to_owned(),
-        amplitude_deg: sinus.peak().to_degrees(),
-        period_s: {
-            let (a, b) = sinus.window();
-            (b - a) / plan.cycles
-        },
-        cycles: plan.cycles,
+        amplitude_deg: shape.amplitude_deg,
+        period_s: shape.period_s,
+        cycles: shape.cycles,
         l0_mm: cal.l0 * 1e3,
         eval_start_s: t_first + w0,
         eval_end_s: t_first + w1,
@@ -508,18 +597,17 @@ fn run_axis<T: Transport>(
         &marker(RunPhase::End, Some(wall.elapsed().as_secs_f64())),
     )?;
     let desired = rec.take_desired();
-    let commanded: Vec<f64> = in_frame.iter().map(|t| on_axis(*t, id.axis)).collect();
     let dt = 1.0 / f64::from(hz);
     let samples = tracker
         .iter()
         .filter_map(|s| {
             let k = ((s.time_s - t_first) / dt).round();
             let angles = angles_from_quaternion(s.quaternion).ok()?;
-            (k >= 0.0 && (k as usize) < commanded.len())
-                .then(|| (k as usize, on_axis(frame.to_frame(angles), id.axis)))
+            (k >= 0.0 && (k as usize) < in_frame.len())
+                .then(|| (k as usize, frame.to_frame(angles)))
         })
         .collect();
-    Ok(Some(Recorded {
+    Ok(Some(Streamed {
         run: metrics::Run {
             axis: id.axis,
             trial: id.iteration,
@@ -530,11 +618,8 @@ fn run_axis<T: Transport>(
             desired,
             tracker,
         },
-        axis: AxisRun {
-            commanded,
-            dt,
-            samples,
-        },
+        dt,
+        samples,
     }))
 }
 
@@ -811,6 +896,13 @@ pub fn calibrate<T: Transport>(
             break;
         }
     }
+    let last = iterations.last().map_or(0, |i: &Iteration| i.index);
+    let id = RunId {
+        index,
+        iteration: last,
+        axis: Axis::Ap,
+    };
+    let band = narrowing(board, &mut rec, log, plan, &mut params, &id, stop)?;
     let end_tick = board.board_tick().unwrap_or(0);
     let status = board.status()?;
     rec.status(log, end_tick, &status, board.retransmissions())?;
@@ -819,7 +911,61 @@ pub fn calibrate<T: Transport>(
         params,
         converged,
         gain_settled,
+        band,
     })
+}
+
+/// The band run ([`band`]) under the identified `params`, where an axis's fitted model is a
+/// generalized play, and each such play's narrowing fitted and set in `params`. The run is
+/// logged as `id`.
+fn narrowing<T: Transport>(
+    board: &mut Board<T>,
+    rec: &mut Recorder,
+    log: &mut LogWriter,
+    plan: &CalibrationPlan,
+    params: &mut CatheterParams<4>,
+    id: &RunId,
+    stop: &AtomicBool,
+) -> Result<[Option<band::NarrowingFit>; 2], CalibrateError> {
+    let plays = params.hysteresis.map(|h| h.generalized);
+    if plays.iter().all(Option::is_none) {
+        return Ok([None; 2]);
+    }
+    prepare(board, params, DriveMode::ZeroSlack)?;
+    let (in_frame, swings) = band::targets(plan.amplitude, board.tick_hz());
+    let shape = RunShape {
+        amplitude_deg: plan.amplitude.to_degrees(),
+        period_s: band::SWING_PERIOD_S,
+        cycles: 2.0,
+    };
+    let frame = BendFrame::new(params.layout_rotation());
+    let Some(r) = run_targets(
+        board, rec, log, plan, &in_frame, frame, &shape, params, id, stop,
+    )?
+    else {
+        return Err(interrupt(board, rec, log));
+    };
+    let mut fits = [None; 2];
+    for (k, axis) in [Axis::Ap, Axis::Rl].into_iter().enumerate() {
+        let (Some(Some(play)), Some(slot)) = (plays.get(k), fits.get_mut(k)) else {
+            continue;
+        };
+        let run = r.along(&in_frame, axis);
+        let pairs: Vec<(band::Swing, &AxisRun)> = swings
+            .iter()
+            .filter(|s| s.axis == axis)
+            .map(|s| (*s, &run))
+            .collect();
+        let found = band::fit(play, &pairs);
+        if let (Some(f), Some(h)) = (found, params.hysteresis.get_mut(k)) {
+            h.generalized = Some(GeneralizedPlay {
+                narrowing_per_rad2: f.narrowing_per_rad2 as f32,
+                ..*play
+            });
+        }
+        *slot = found;
+    }
+    Ok(fits)
 }
 
 /// Why the loop stopped, for the printed summary and the file's header.
@@ -877,6 +1023,31 @@ fn compensator_summary(outcome: &Outcome) -> String {
     format!(
         "fitted compensator (--compensator fitted): {}",
         axes.join(", ")
+    )
+}
+
+/// The line of each generalized play's narrowing in the other axis's bend, with the band
+/// run's residual before and after it.
+fn band_summary(outcome: &Outcome) -> String {
+    let part = |name: &str, other: &str, f: Option<&band::NarrowingFit>| {
+        f.map_or_else(
+            || format!("{name} not fitted (no generalized play)"),
+            |f| {
+                let a = 60f64.to_radians();
+                format!(
+                    "{name} {:.3e} per deg^2 of {other} (band {:.0} % at {other} 60 deg; residual {:.2} -> {:.2} deg)",
+                    f.narrowing_per_rad2 * (std::f64::consts::PI / 180.0).powi(2),
+                    100.0 * (1.0 - f.narrowing_per_rad2 * a * a).max(zeroslack_core::generalized_play::MIN_BAND_SCALE),
+                    f.rms_unscaled.to_degrees(),
+                    f.rms.to_degrees()
+                )
+            },
+        )
+    };
+    format!(
+        "band in the other axis's bend: {}, {}",
+        part("AP", "RL", outcome.band[0].as_ref()),
+        part("RL", "AP", outcome.band[1].as_ref())
     )
 }
 
@@ -1072,6 +1243,16 @@ pub fn fit_report(initial: CatheterParams<4>, outcome: &Outcome) -> FitReport {
                 .insert(format!("{name}_generalized_deg"), g.rms.to_degrees());
         }
     }
+    for (name, f) in [("ap", &outcome.band[0]), ("rl", &outcome.band[1])] {
+        if let Some(f) = f {
+            r.residuals
+                .insert(format!("{name}_band_deg"), f.rms.to_degrees());
+            r.residuals.insert(
+                format!("{name}_band_unscaled_deg"),
+                f.rms_unscaled.to_degrees(),
+            );
+        }
+    }
     for (name, fit) in [("ap", &it.models[0]), ("rl", &it.models[1])] {
         r.residuals
             .insert(format!("{name}_hysteresis_deg"), fit.rms.to_degrees());
@@ -1207,7 +1388,7 @@ fn run_opened<T: Transport>(
     })?;
     let p = &outcome.params;
     let text = format!(
-        "{} after {n} iteration(s): Kb [{:.4e}, {:.4e}] N m^2, layout rotated {:+.3} deg\n{}\n{}\ncalibration: {}\nlog: {} ({} bytes)\n",
+        "{} after {n} iteration(s): Kb [{:.4e}, {:.4e}] N m^2, layout rotated {:+.3} deg\n{}\n{}\n{}\ncalibration: {}\nlog: {} ({} bytes)\n",
         stop_reason(&outcome, plan.tolerance),
         p.kb[0],
         p.kb[1],
@@ -1216,6 +1397,7 @@ fn run_opened<T: Transport>(
             .last()
             .map_or(0.0, |i| i.next_rotation.to_degrees()),
         compensator_summary(&outcome),
+        band_summary(&outcome),
         droop_summary(&outcome),
         path.display(),
         summary.path.display(),
