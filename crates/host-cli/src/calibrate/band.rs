@@ -8,21 +8,28 @@
 //! the default plant the RL pair's loop under +-10 degrees of command is 12.2 degrees wide
 //! with AP straight, 10.8 at AP +60 and 9.7 at -60. The run holds each axis in turn at
 //! `+A` and `-A` (the calibration's amplitude) and swings the other through
-//! `B sin(2 pi t / T)` for two periods at each; the fit scales the axis's fitted play by
+//! `B sin(2 pi t / T)` for two periods at each. The sheath's play is not one play: the band a
+//! swing crosses narrows with the swing (the fit below finds RL's band at AP 60 degrees 89 %
+//! of its own with `B` = 10 degrees and 86 % with 7), so `B` is the swing the compensator
+//! makes there ([`swing_amplitude`]): half the play's width plus the droop and coupling it
+//! removes over the amplitude. The fit the fit scales the axis's fitted play by
 //! `s = 1 - n x_o^2` and takes the `n` whose output, plus a constant per swing (the droop and
 //! coupling at that bend), is nearest the measured angle after the first trough (by then the
 //! swing of `2 B` has put the play on its falling edge from any state a band narrower than
 //! that leaves).
 
+use zeroslack_core::droop::Droop;
 use zeroslack_core::generalized_play::{GeneralizedPlay, MAX_NARROWING};
 use zeroslack_core::geometry::Axis;
 use zeroslack_core::hysteresis::RateEstimate;
 
 use super::pi_fit::AxisRun;
 
-/// Amplitude `B` of the swings (rad): 10 degrees, so the swing of 20 crosses a band of 12
-/// and moves the tip by the rest.
-pub const SWING_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
+/// Least swing amplitude `B` (rad), by which it crosses the play's width: 2 degrees.
+pub const MIN_SWING_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
+
+/// Largest swing amplitude `B` (rad): 15 degrees.
+pub const MAX_SWING_RAD: f64 = 15.0 * std::f64::consts::PI / 180.0;
 
 /// Period `T` of the swings (s).
 pub const SWING_PERIOD_S: f64 = 0.5;
@@ -45,10 +52,52 @@ pub struct Swing {
     pub end: usize,
 }
 
-/// The run's targets in the layout's frame, one per tick at `tick_hz`, and its swings: AP to
-/// `+A`, RL swings; AP to `-A`, RL swings; AP back and RL to `+A`, AP swings; RL to `-A`, AP
-/// swings; RL back.
-pub fn targets(amplitude: f64, tick_hz: u32) -> (Vec<[f64; 2]>, Vec<Swing>) {
+/// The command (rad) at which `edge` (increasing) reaches `y`, by bisection within +-4 rad.
+fn edge_inverse(edge: impl Fn(f64) -> f64, y: f64) -> f64 {
+    let (mut lo, mut hi) = (-4.0, 4.0);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if edge(mid) < y {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// The swing amplitude `B` (rad) the compensator makes on an axis whose play is `play` and
+/// whose droop is `droop`, at the other axis's `amplitude` (rad): half of the play's width in
+/// command at zero (between its edges at the band's centre there) plus the range of the
+/// droop's correction over `+-amplitude`, at least [`MIN_SWING_RAD`] past half the width, at
+/// most [`MAX_SWING_RAD`].
+pub fn swing_amplitude(play: &GeneralizedPlay, droop: Option<Droop>, amplitude: f64) -> f64 {
+    let y = 0.5 * (play.rising(0.0) + play.falling(0.0));
+    let width = edge_inverse(|x| play.rising(x), y) - edge_inverse(|x| play.falling(x), y);
+    let correction = droop.map_or(0.0, |d| {
+        let at = |k: usize| {
+            let x = amplitude * (k as f64 / 50.0 - 1.0);
+            f64::from(d.quadratic) * x * x + f64::from(d.linear) * x
+        };
+        let (lo, hi) = (0..=100)
+            .map(at)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+                (l.min(v), h.max(v))
+            });
+        hi - lo
+    });
+    let b = (0.5 * (width + correction)).max(0.5 * width + MIN_SWING_RAD);
+    if b.is_finite() {
+        b.min(MAX_SWING_RAD)
+    } else {
+        MAX_SWING_RAD
+    }
+}
+
+/// The run's targets in the layout's frame, one per tick at `tick_hz`, and its swings of
+/// amplitude `swing` (rad, `[ap, rl]`): AP to `+A`, RL swings; AP to `-A`, RL swings; AP
+/// back and RL to `+A`, AP swings; RL to `-A`, AP swings; RL back.
+pub fn targets(amplitude: f64, swing: [f64; 2], tick_hz: u32) -> (Vec<[f64; 2]>, Vec<Swing>) {
     let dt = 1.0 / f64::from(tick_hz.max(1));
     let ticks = |s: f64| (s / dt).round() as usize;
     let mut out: Vec<[f64; 2]> = vec![[0.0, 0.0]];
@@ -68,14 +117,14 @@ pub fn targets(amplitude: f64, tick_hz: u32) -> (Vec<[f64; 2]>, Vec<Swing>) {
     };
     let swing = |out: &mut Vec<[f64; 2]>, swings: &mut Vec<Swing>, axis: Axis| {
         let held = out.last().copied().unwrap_or_default();
-        let other_bend = match axis {
-            Axis::Ap => held[1],
-            Axis::Rl => held[0],
+        let (other_bend, b) = match axis {
+            Axis::Ap => (held[1], swing[0]),
+            Axis::Rl => (held[0], swing[1]),
         };
         let start = out.len();
         let n = ticks(2.0 * SWING_PERIOD_S);
         for k in 1..=n {
-            let x = SWING_RAD * (std::f64::consts::TAU * k as f64 * dt / SWING_PERIOD_S).sin();
+            let x = b * (std::f64::consts::TAU * k as f64 * dt / SWING_PERIOD_S).sin();
             out.push(match axis {
                 Axis::Ap => [x, other_bend],
                 Axis::Rl => [other_bend, x],
@@ -113,6 +162,8 @@ pub struct NarrowingFit {
     pub rms: f64,
     /// Tracker samples fitted.
     pub samples: usize,
+    /// Amplitude `B` of the swings fitted (rad).
+    pub swing_rad: f64,
 }
 
 /// The RMS residual (rad) of `play` narrowed by `n` over `swings` (each with its run along
@@ -199,11 +250,20 @@ pub fn fit(play: &GeneralizedPlay, swings: &[(Swing, &AxisRun)]) -> Option<Narro
     if rms_unscaled <= rms {
         (n, rms) = (0.0, rms_unscaled);
     }
+    let swing_rad = swings
+        .iter()
+        .filter_map(|(s, r)| {
+            r.commanded
+                .get(s.start..s.end)
+                .map(|x| x.iter().fold(0.0f64, |m, v| m.max(v.abs())))
+        })
+        .fold(0.0, f64::max);
     Some(NarrowingFit {
         narrowing_per_rad2: n,
         rms_unscaled,
         rms,
         samples,
+        swing_rad,
     })
 }
 
@@ -234,7 +294,7 @@ mod tests {
     /// The run of `truth` through the band run's targets, sampled every 25 ticks, with an
     /// offset `q x_o^2` per swing as a droop would give.
     fn measured(truth: &GeneralizedPlay, axis: Axis) -> (Vec<Swing>, AxisRun) {
-        let (targets, swings) = targets(1.05, 1000);
+        let (targets, swings) = targets(1.05, [0.17, 0.15], 1000);
         let i = if axis == Axis::Ap { 0 } else { 1 };
         let commanded: Vec<f64> = targets.iter().map(|t| t[i]).collect();
         let mut state = GeneralizedState::default();
@@ -263,7 +323,7 @@ mod tests {
 
     #[test]
     fn the_run_holds_each_axis_at_both_bends_while_the_other_swings() {
-        let (t, swings) = targets(1.0, 1000);
+        let (t, swings) = targets(1.0, [0.2, 0.15], 1000);
         assert_eq!(t.first(), Some(&[0.0, 0.0]));
         let last = t.last().unwrap();
         assert!(last[0].abs() < 1e-12 && last[1].abs() < 1e-12);
@@ -281,7 +341,8 @@ mod tests {
             let i = if s.axis == Axis::Ap { 0 } else { 1 };
             let x: Vec<f64> = t[s.start..s.end].iter().map(|p| p[i]).collect();
             let peak = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            assert!((peak - SWING_RAD).abs() < 1e-4);
+            let b = if s.axis == Axis::Ap { 0.2 } else { 0.15 };
+            assert!((peak - b).abs() < 1e-4);
             assert!(
                 t[s.start..s.end]
                     .iter()
@@ -296,6 +357,32 @@ mod tests {
         assert!(step < 4e-3, "{step}");
         // 9 s of board time at most.
         assert!(t.len() < 9_000, "{}", t.len());
+    }
+
+    #[test]
+    fn the_swing_crosses_the_play_by_the_correction_the_compensator_makes() {
+        // Width 0.2 rad in command at zero (edges of slope 1, 0.1 either side of x).
+        let p = play(0.0);
+        let droop = |b: f32| {
+            Some(Droop {
+                quadratic: 0.0,
+                linear: b,
+            })
+        };
+        // A correction of 0.2 rad over +-1 rad: half of 0.2 + 0.2.
+        assert!((swing_amplitude(&p, droop(0.1), 1.0) - 0.2).abs() < 1e-6);
+        // A small one, or none: half the width and the least margin past it.
+        let least = 0.1 + MIN_SWING_RAD;
+        assert!((swing_amplitude(&p, droop(0.01), 1.0) - least).abs() < 1e-6);
+        assert!((swing_amplitude(&p, None, 1.0) - least).abs() < 1e-6);
+        // An even droop's range is one-sided: 0.2 over +-1.
+        let even = Some(Droop {
+            quadratic: 0.2,
+            linear: 0.0,
+        });
+        assert!((swing_amplitude(&p, even, 1.0) - 0.2).abs() < 1e-6);
+        // Never past the largest swing.
+        assert_eq!(swing_amplitude(&p, droop(0.2), 10.0), MAX_SWING_RAD);
     }
 
     #[test]

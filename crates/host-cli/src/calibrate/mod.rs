@@ -64,8 +64,9 @@
 //!
 //! After the last iteration, where an axis's selected model is a generalized play, one more
 //! run under the identified guess ([`band`], 8.25 s) holds each axis at plus and minus the
-//! amplitude while the other swings by 10 degrees, and fits how much each play's band
-//! narrows in the other axis's bend: the fitted compensator crosses an idle axis's play to
+//! amplitude while the other swings across its play by as much as the fitted compensator
+//! would (about 8 degrees on the default plant), and fits how much each play's band narrows
+//! in the other axis's bend: the fitted compensator crosses an idle axis's play to
 //! remove the droop and coupling, and with the other axis bent the band it crosses is
 //! narrower than the one the sweeps measured.
 //!
@@ -226,7 +227,11 @@ impl CalibrationPlan {
     /// generalized play was selected.
     pub fn band_s(&self) -> f64 {
         let hz = 1000;
-        band::targets(self.amplitude, hz).0.len().saturating_sub(1) as f64 / f64::from(hz)
+        band::targets(self.amplitude, [band::MAX_SWING_RAD; 2], hz)
+            .0
+            .len()
+            .saturating_sub(1) as f64
+            / f64::from(hz)
     }
 
     /// Board time (s) of one iteration's runs.
@@ -932,7 +937,12 @@ fn narrowing<T: Transport>(
         return Ok([None; 2]);
     }
     prepare(board, params, DriveMode::ZeroSlack)?;
-    let (in_frame, swings) = band::targets(plan.amplitude, board.tick_hz());
+    let swing = params.hysteresis.map(|h| {
+        h.generalized.map_or(band::MAX_SWING_RAD, |g| {
+            band::swing_amplitude(&g, h.droop, plan.amplitude)
+        })
+    });
+    let (in_frame, swings) = band::targets(plan.amplitude, swing, board.tick_hz());
     let shape = RunShape {
         amplitude_deg: plan.amplitude.to_degrees(),
         period_s: band::SWING_PERIOD_S,
@@ -1035,9 +1045,10 @@ fn band_summary(outcome: &Outcome) -> String {
             |f| {
                 let a = 60f64.to_radians();
                 format!(
-                    "{name} {:.3e} per deg^2 of {other} (band {:.0} % at {other} 60 deg; residual {:.2} -> {:.2} deg)",
+                    "{name} {:.3e} per deg^2 of {other} (band {:.0} % at {other} 60 deg; swings of {:.1} deg, residual {:.2} -> {:.2} deg)",
                     f.narrowing_per_rad2 * (std::f64::consts::PI / 180.0).powi(2),
                     100.0 * (1.0 - f.narrowing_per_rad2 * a * a).max(zeroslack_core::generalized_play::MIN_BAND_SCALE),
+                    f.swing_rad.to_degrees(),
                     f.rms_unscaled.to_degrees(),
                     f.rms.to_degrees()
                 )
