@@ -59,7 +59,7 @@ for round in $(seq 1 "$ROUNDS"); do
 done
 python3 -c "print(f'  2 threads / 1 thread, mean of the rounds: {${SUM[2]} / ${SUM[1]}:.2f}x (target >= 1.7x)')"
 
-PY="$ROOT/.venv/bin/python"
+PY="${ZEROSLACK_VENV:-$ROOT/.venv}/bin/python"
 if [ -x "$PY" ] && "$PY" -c 'import zeroslack, dask.distributed' 2>/dev/null; then
     "$PY" "$ROOT/crates/py/bench/bench_sweep.py" "$WORK/bench.toml"
     printf '  (load average %s)\n' "$(cut -d' ' -f1-3 /proc/loadavg)"

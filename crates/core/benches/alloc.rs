@@ -13,7 +13,8 @@
 //!   compensator, and the same including the trajectory sample;
 //! - `compensate/*`: one call of each compensator along the same sinusoid: the paper's shift,
 //!   the inverses of a six-play Prandtl-Ishlinskii model, of an envelope play and of a
-//!   generalized play with every knot in use (the largest a calibration sends).
+//!   generalized play with every knot in use (the largest a calibration sends), and that play
+//!   as an idle axis's inverse while the other axis sweeps (its band narrowed at every call).
 //!
 //! Run: `cargo bench -p zeroslack-core --bench alloc` (or `bash scripts/bench-core.sh`, which
 //! also prints the medians and the clarabel ratios).
@@ -251,6 +252,19 @@ fn compensators(c: &mut Criterion) {
             })
         });
     }
+    // An idle axis's inverse while the other axis sweeps: the band narrowed at every call.
+    let mut idle = fitted(AxisHysteresis {
+        generalized: Some(generalized),
+        ..AxisHysteresis::default()
+    });
+    let mut k = 0usize;
+    c.bench_function("compensate/generalized_inverse_in_the_other_bend", |b| {
+        b.iter(|| {
+            k = (k + 1) % n;
+            idle.set_other_bend(black_box(desired[k]));
+            idle.compensate(black_box(0.02 * desired[k]), dt)
+        })
+    });
 }
 
 fn config() -> Criterion {

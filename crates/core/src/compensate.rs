@@ -307,9 +307,10 @@ pub trait SinglePlay: Copy {
     fn invert_target(&self, state: &mut Self::State, u: f64) -> f64;
     /// The play's output (rad, its own units) and command (rad) in `state`.
     fn held(state: &Self::State) -> (f64, f64);
-    /// The model with the other axis bent by `other` (rad): the generalized play's band
-    /// narrows ([`GeneralizedPlay::in_other_bend`]); the envelope play does not model it.
-    fn in_other_bend(&self, other: f64) -> Self;
+    /// The model with the other axis bent by `other` (rad), where that changes it: the
+    /// generalized play's band narrows ([`GeneralizedPlay::in_other_bend`]); the envelope
+    /// play does not model it.
+    fn in_other_bend(&self, other: f64) -> Option<Self>;
 }
 
 impl SinglePlay for EnvelopePlay {
@@ -332,8 +333,8 @@ impl SinglePlay for EnvelopePlay {
     fn held(state: &EnvelopeState) -> (f64, f64) {
         (state.output(), state.command())
     }
-    fn in_other_bend(&self, _other: f64) -> Self {
-        *self
+    fn in_other_bend(&self, _other: f64) -> Option<Self> {
+        None
     }
 }
 
@@ -357,8 +358,8 @@ impl SinglePlay for GeneralizedPlay {
     fn held(state: &GeneralizedState) -> (f64, f64) {
         (state.output(), state.command())
     }
-    fn in_other_bend(&self, other: f64) -> Self {
-        GeneralizedPlay::in_other_bend(self, other)
+    fn in_other_bend(&self, other: f64) -> Option<Self> {
+        (self.band_scale(other) < 1.0).then(|| GeneralizedPlay::in_other_bend(self, other))
     }
 }
 
@@ -443,7 +444,8 @@ impl<M: SinglePlay> PlayInverse<M> {
 impl<M: SinglePlay> Compensator for PlayInverse<M> {
     fn compensate(&mut self, desired: f64, dt: f64) -> f64 {
         let rate = self.rate.update(desired, dt);
-        let model = self.model.in_other_bend(self.other_bend);
+        let scaled = self.model.in_other_bend(self.other_bend);
+        let model = scaled.as_ref().unwrap_or(&self.model);
         if !self.started {
             self.state = model.holding(self.start_command, desired, rate);
             self.started = true;
