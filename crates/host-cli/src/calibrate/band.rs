@@ -214,7 +214,7 @@ fn residual(play: &GeneralizedPlay, n: f64, swings: &[(Swing, &AxisRun)]) -> (f6
 const SCAN: usize = 60;
 
 /// The narrowing `n` in `[0, MAX_NARROWING]` of `play` that best explains `swings` (a scan of
-/// [`SCAN`] steps, then a golden section in the best step's neighbours, to 1e-5 of the
+/// 60 steps, then a golden section in the best step's neighbours, to 1e-5 of the
 /// range); `None` without samples.
 pub fn fit(play: &GeneralizedPlay, swings: &[(Swing, &AxisRun)]) -> Option<NarrowingFit> {
     let (rms_unscaled, samples) = residual(play, 0.0, swings);
