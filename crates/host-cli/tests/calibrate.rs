@@ -1239,20 +1239,27 @@ fn run_variant(dir: &Path, variant: &Variant, protocol: &[&str]) -> VariantResul
     let p = &r.outcome.params;
     let last = r.outcome.iterations.last().unwrap();
     let l0 = plant.catheter.length_mm * 1e-3;
-    // The stiffness the plant implies for the controller's frictionless tendons, with the
-    // sheath's stretch taken as the mean of the pulled and released transmissions (the
-    // reference of `the_identified_stiffness_is_what_the_plant_implies`), compared in
-    // displacement per curvature, the observable.
-    let f = 0.5 * (sheath_factor(&plant, 1, 1.0) + sheath_factor(&plant, 1, -1.0));
+    // The stiffness the plant implies for the controller's frictionless tendons, compared in
+    // displacement per curvature, the observable: with the sheath's stretch taken as the mean
+    // of the pulled and released transmissions, and as the centre line between the loop's
+    // full-slip branches (the harmonic mean of their displacements per curvature, the
+    // reference of `the_identified_stiffness_is_what_the_plant_implies`).
+    let (up, down) = (
+        sheath_factor(&plant, 1, 1.0),
+        sheath_factor(&plant, 1, -1.0),
+    );
     let kb_dev: Vec<String> = (0..2)
         .map(|axis| {
-            let want = implied_kb_through(&plant, p, axis, 60f64.to_radians() / 2.0, f);
+            let implied = |f: f64| implied_kb_through(&plant, p, axis, 60f64.to_radians() / 2.0, f);
             let (s, c) = host_cli::calibrate::identify::axis_terms(p, axis);
             let a = |kb: f64| p.l0 * s + c * kb;
+            let mean = a(implied(0.5 * (up + down)));
+            let centre = 2.0 / (1.0 / a(implied(up)) + 1.0 / a(implied(down)));
             format!(
-                "{:.3e} ({:+.1} %)",
+                "{:.3e} ({:+.1} %, centre line {:+.1} %)",
                 p.kb[axis],
-                100.0 * (a(p.kb[axis]) / a(want) - 1.0)
+                100.0 * (a(p.kb[axis]) / mean - 1.0),
+                100.0 * (a(p.kb[axis]) / centre - 1.0)
             )
         })
         .collect();
@@ -1305,7 +1312,7 @@ fn run_variant(dir: &Path, variant: &Variant, protocol: &[&str]) -> VariantResul
     }
 }
 
-const VARIANT_HEADER: &str = "| variant | l0 found / plant (mm) | Kb x / y (N m^2; vs the mean-direction reference) | rotation found / plant (deg) | loop (deg) | angle MAE none / directional / fitted (deg) | fitted vs none |";
+const VARIANT_HEADER: &str = "| variant | l0 found / plant (mm) | Kb x / y (N m^2; vs the mean-transmission and the centre-line references) | rotation found / plant (deg) | loop (deg) | angle MAE none / directional / fitted (deg) | fitted vs none |";
 
 /// Every seeded plant variant (`ZEROSLACK_LONG_TESTS=1`; otherwise the first alone, on a
 /// short protocol), each calibrated from scratch: the section length within 5 % of the
