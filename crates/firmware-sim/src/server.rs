@@ -15,7 +15,9 @@
 //! not, like a real board when its cable is pulled: the next host finds it as the last one
 //! left it (holding after the watchdog fired, say). Over TCP one host is served at a time; a
 //! second host that connects while one is connected is **refused**: it is sent one line,
-//! `firmware-sim: refused: another host is connected ...`, and its connection closed.
+//! `firmware-sim: refused: another host is connected ...`, and its connection closed. A host
+//! whose connection has closed is not connected, even before the board has read its end: one
+//! that goes away and comes straight back is served.
 //!
 //! **Access.** With a pre-shared token ([`ServerConfig::token`]; the binary requires one when
 //! it listens on anything but loopback) a TCP host must open with the line
@@ -334,7 +336,22 @@ impl HostLink {
         }
     }
 
-    /// Accepts a waiting host (or refuses it when one is connected).
+    /// Whether the connected host has gone with nothing left unread: its side closed, or the
+    /// connection broke. What it sent before closing is still to be read while `peek` sees it.
+    fn host_gone(&self) -> bool {
+        let Some(h) = &self.host else {
+            return false;
+        };
+        match h.stream.peek(&mut [0u8; 1]) {
+            Ok(0) => true,
+            Ok(_) => false,
+            Err(e) => !(would_block(&e) || e.kind() == ErrorKind::Interrupted),
+        }
+    }
+
+    /// Accepts a waiting host (or refuses it when one is connected). A host that left is
+    /// forgotten first, so one that reconnects at once after closing is not refused for
+    /// its own old connection.
     fn accept(&mut self) {
         let BoardPort::Tcp(listener) = &self.port else {
             return;
@@ -342,6 +359,10 @@ impl HostLink {
         loop {
             match listener.accept() {
                 Ok((stream, peer)) => {
+                    if self.host_gone() {
+                        self.host = None;
+                        self.backlog.clear();
+                    }
                     if self.host.is_some() {
                         self.hosts_refused += 1;
                         eprintln!("firmware-sim: refused {peer}: another host is connected");
@@ -681,10 +702,10 @@ impl Server {
         let mut done: u64 = 0;
         let mut out = Vec::new();
         while !self.stop.load(Ordering::Relaxed) {
-            self.link.accept();
-            self.tracker.accept();
             let pending = self.sim.host_pending();
             self.link.receive(&mut self.sim);
+            self.link.accept();
+            self.tracker.accept();
             if self.sim.host_pending() > pending {
                 self.last_rx_tick = self.sim.board_tick();
             }
@@ -831,4 +852,53 @@ pub fn spawn_tcp(
     let board = BoardPort::bind(board_addr)?;
     let tracker = TrackerPort::bind(tracker_addr)?;
     Ok(spawn(Server::new(config, board, tracker)?)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Calls `accept` until `done` holds, for at most 2 s.
+    fn accept_until(link: &mut HostLink, done: impl Fn(&HostLink) -> bool) {
+        let deadline = Instant::now() + Duration::from_secs(2);
+        while !done(link) {
+            assert!(Instant::now() < deadline, "timed out");
+            link.accept();
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    fn peer(link: &HostLink) -> Option<SocketAddr> {
+        link.host.as_ref().and_then(|h| h.stream.peer_addr().ok())
+    }
+
+    /// A host that reconnects at once after closing is served, even when the board has not
+    /// read the old connection's end yet (no `receive` runs here); one that connects while
+    /// another is open is refused.
+    #[test]
+    fn a_closed_host_is_forgotten_when_the_next_connects() {
+        let port = BoardPort::bind("127.0.0.1:0").unwrap();
+        let addr = port.local_addr().unwrap();
+        let mut link = HostLink::new(port, None).unwrap();
+        let a = TcpStream::connect(addr).unwrap();
+        let a_addr = a.local_addr().unwrap();
+        accept_until(&mut link, |l| peer(l) == Some(a_addr));
+        assert!(!link.host_gone());
+        drop(a);
+        let deadline = Instant::now() + Duration::from_secs(2);
+        while !link.host_gone() {
+            assert!(
+                Instant::now() < deadline,
+                "the closed host never looked gone"
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let b = TcpStream::connect(addr).unwrap();
+        let b_addr = b.local_addr().unwrap();
+        accept_until(&mut link, |l| peer(l) == Some(b_addr));
+        assert_eq!(link.hosts_refused, 0);
+        let _c = TcpStream::connect(addr).unwrap();
+        accept_until(&mut link, |l| l.hosts_refused == 1);
+        assert_eq!(peer(&link), Some(b_addr));
+    }
 }

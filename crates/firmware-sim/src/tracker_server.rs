@@ -141,6 +141,8 @@ impl TrackerPort {
         let Self::Tcp { listener, clients } = self else {
             return;
         };
+        // Those that left make room before the newcomers are counted.
+        clients.retain_mut(|c| c.0.drain_input());
         loop {
             match listener.accept() {
                 Ok((stream, _)) => {
@@ -157,7 +159,6 @@ impl TrackerPort {
                 Err(_) => break,
             }
         }
-        clients.retain_mut(|c| c.0.drain_input());
     }
 
     /// Streams `samples` to whoever listens.
