@@ -20,6 +20,10 @@ use crate::server::Pty;
 
 /// Most tracker clients connected at once over TCP; more are refused (closed at once).
 pub const MAX_CLIENTS: usize = 8;
+
+/// Most bytes read (and ignored) from one client per poll.
+const DRAIN_PER_POLL: usize = 4096;
+
 /// Bytes kept per TCP client that does not read fast enough.
 const CLIENT_BACKLOG: usize = 64 * 1024;
 
@@ -67,13 +71,17 @@ impl Client {
         alive
     }
 
-    /// Drains (and ignores) what the client sent; false when it closed the connection.
+    /// Drains (and ignores) up to [`DRAIN_PER_POLL`] bytes of what the client sent; false
+    /// when it closed the connection. The bound keeps a client that sends without pause from
+    /// holding the board's loop: the rest waits for the next poll, and TCP's flow control
+    /// slows the sender.
     fn drain_input(&mut self) -> bool {
-        let mut buf = [0u8; 256];
-        loop {
+        let mut buf = [0u8; 1024];
+        let mut drained = 0;
+        while drained < DRAIN_PER_POLL {
             match self.stream.read(&mut buf) {
                 Ok(0) => return false,
-                Ok(_) => {}
+                Ok(n) => drained += n,
                 Err(e) if e.kind() == ErrorKind::Interrupted => {}
                 Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
                     return true;
@@ -81,6 +89,7 @@ impl Client {
                 Err(_) => return false,
             }
         }
+        true
     }
 }
 
@@ -177,5 +186,48 @@ impl TrackerPort {
                 Self::Pty(p) => p.write_line(frame),
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+    use std::net::TcpListener;
+
+    /// One poll reads a bounded share of what a client sent and leaves the rest unread; the
+    /// client's close is seen once it is all read.
+    #[test]
+    fn a_client_that_floods_the_port_is_drained_a_bounded_share_per_poll() {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let mut sender = TcpStream::connect(listener.local_addr().unwrap()).unwrap();
+        let (stream, _) = listener.accept().unwrap();
+        let sent = 8 * DRAIN_PER_POLL;
+        sender.write_all(&vec![0u8; sent]).unwrap();
+        drop(sender);
+        stream.set_nonblocking(true).unwrap();
+        let mut client = Client {
+            stream,
+            backlog: Vec::new(),
+        };
+        // Wait until every byte has arrived, then one poll must leave most of them.
+        let mut peek = vec![0u8; sent + 1];
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+        while client.stream.peek(&mut peek).unwrap_or(0) < sent {
+            assert!(std::time::Instant::now() < deadline, "the bytes never arrived");
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        assert!(client.drain_input());
+        let left = client.stream.peek(&mut peek).unwrap();
+        assert!(
+            left >= sent - DRAIN_PER_POLL - 1024,
+            "{left} of {sent} left"
+        );
+        let mut polls = 1;
+        while client.drain_input() {
+            polls += 1;
+            assert!(polls < 100, "the closed client was never seen");
+        }
+        assert!(polls >= sent / (DRAIN_PER_POLL + 1024), "{polls} polls");
     }
 }
