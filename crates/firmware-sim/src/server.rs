@@ -855,6 +855,7 @@ pub fn spawn_tcp(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::panic)]
 mod tests {
     use super::*;
 

@@ -190,6 +190,7 @@ impl TrackerPort {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::panic)]
 mod tests {
     use super::*;
     use std::io::Write;
@@ -214,7 +215,10 @@ mod tests {
         let mut peek = vec![0u8; sent + 1];
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
         while client.stream.peek(&mut peek).unwrap_or(0) < sent {
-            assert!(std::time::Instant::now() < deadline, "the bytes never arrived");
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the bytes never arrived"
+            );
             std::thread::sleep(std::time::Duration::from_millis(1));
         }
         assert!(client.drain_input());
