@@ -12,7 +12,7 @@
 //! swing crosses narrows with the swing (the fit below finds RL's band at AP 60 degrees 89 %
 //! of its own with `B` = 10 degrees and 86 % with 7), so `B` is the swing the compensator
 //! makes there ([`swing_amplitude`]): half the play's width plus the droop and coupling it
-//! removes over the amplitude. The fit the fit scales the axis's fitted play by
+//! removes over the amplitude. The fit scales the axis's fitted play by
 //! `s = 1 - n x_o^2` and takes the `n` whose output, plus a constant per swing (the droop and
 //! coupling at that bend), is nearest the measured angle after the first trough (by then the
 //! swing of `2 B` has put the play on its falling edge from any state a band narrower than
