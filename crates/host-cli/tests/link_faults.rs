@@ -109,8 +109,16 @@ fn summary(name: &str, v: &mut [u32]) -> String {
     )
 }
 
+/// One test of this file at a time: each runs a board against the wall clock, and the
+/// impaired link's run in real time would otherwise share the machine with a hundred hosts
+/// killed against a board at 10x, so that a starved host, not the link, let the queue run dry.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn every_link_fault_holds_within_the_watchdog_and_the_next_host_runs() {
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let cycles = env_u64("ZEROSLACK_FAULT_CYCLES", 100);
     let seed = env_u64("ZEROSLACK_FAULT_SEED", 12);
     let dir = common::tmp_dir("link-faults");
@@ -409,6 +417,9 @@ fn impaired_run(
 /// differ by the link alone.
 #[test]
 fn an_impaired_link_gives_the_table_of_a_clean_one() {
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let dir = common::tmp_dir("impaired-clean");
     let plant = dir.join("steady.toml");
     std::fs::write(&plant, common::without_drifts().to_toml().unwrap()).unwrap();
@@ -466,6 +477,9 @@ fn an_impaired_link_gives_the_table_of_a_clean_one() {
 /// never the refusal that followed, and leaves the board holding, ready for the next stream.
 #[test]
 fn a_stream_the_board_stopped_following_is_reported_by_its_hold() {
+    let _one = SERIAL
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let dir = common::tmp_dir("stopped-following");
     let ramp = dir.join("ramp.csv");
     std::fs::write(&ramp, "t_s,ap_deg,rl_deg\n0,0,0\n6,60,0\n").unwrap();
