@@ -317,7 +317,8 @@ fn calibration_finds_the_length_and_its_fitted_compensator_is_not_worse_than_non
 /// its own `a` where the whole sheath slips. The identified gain is the envelope play's
 /// centre line, the mean of the two branches' angles per displacement, so this test takes the
 /// harmonic mean of the pulled and released `a` as its reference; it must be within 5 % of
-/// it. Frictionless, pulled and mean-`F` figures are printed beside it, and the loop's branch
+/// it, and of the plant's own centre line ([`plant_centre_line_gain`], measured on runs
+/// without drifts). Frictionless, pulled and mean-`F` figures are printed beside it, and the loop's branch
 /// slopes over shares of the amplitude: where the sheath slips only in part (near the
 /// reversals and where the pair's other tendon takes over) the slope is not the full slip's,
 /// so the plant implies a different single stiffness for each share of the loop a fit
@@ -341,6 +342,7 @@ fn the_identified_stiffness_is_what_the_plant_implies() {
         );
         print_branch_slopes(name, &dir.join("cal.mcap"));
         let p = &r.outcome.params;
+        let plant_gain = plant_centre_line_gain(&dir, &plant, p);
         for (axis, key) in ["kb_x_nm2", "kb_y_nm2"].iter().enumerate() {
             let want = implied_kb(&plant, &cal, axis, 60f64.to_radians() / 2.0);
             let (up, down) = (
@@ -352,23 +354,29 @@ fn the_identified_stiffness_is_what_the_plant_implies() {
             let centre = 2.0 / (1.0 / a(want * up) + 1.0 / a(want * down));
             let off = a(p.kb[axis]) / centre - 1.0;
             eprintln!(
-                "{name}, {key}: identified {:.4e}; displacement per curvature {:+.1} % against the centre line's reference, {:+.1} % frictionless ({want:.4e}), {:+.1} % pulled (F {up:.3}), {:+.1} % mean F ({:.3})",
+                "{name}, {key}: identified {:.4e}; displacement per curvature {:+.1} % against the plant's centre line, {:+.1} % against the full-slip centre line's reference, {:+.1} % frictionless ({want:.4e}), {:+.1} % pulled (F {up:.3}), {:+.1} % mean F ({:.3})",
                 p.kb[axis],
+                100.0 * (plant_gain[axis] - 1.0),
                 100.0 * off,
                 100.0 * (a(p.kb[axis]) / a(want) - 1.0),
                 100.0 * (a(p.kb[axis]) / a(want * up) - 1.0),
                 100.0 * (a(p.kb[axis]) / a(want * 0.5 * (up + down)) - 1.0),
                 0.5 * (up + down),
             );
-            offs.push((name, key, off));
+            offs.push((name, key, off, plant_gain[axis] - 1.0));
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
-    for (name, key, off) in offs {
+    for (name, key, off, measured) in offs {
         assert!(
             off.abs() <= 0.05,
-            "{name}, {key}: {:+.1} % from the centre line's reference",
+            "{name}, {key}: {:+.1} % from the full-slip centre line's reference",
             100.0 * off
+        );
+        assert!(
+            measured.abs() <= 0.05,
+            "{name}, {key}: {:+.1} % from the plant's centre line",
+            100.0 * measured
         );
     }
 }
@@ -615,6 +623,41 @@ fn on_a_linear_plant_the_identified_stiffness_is_the_closed_form() {
     }
     let _ = std::fs::remove_dir_all(&dir);
     assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// The reference of the seeded variants' stiffness, [`plant_centre_line_gain`], measures the
+/// plant's displacement per curvature: where the plant implies one, it reads the closed form.
+/// The paper's defaults, uncalibrated, on the linear plant and on it with stiffer tendons:
+/// the measured gain within 0.5 % of `a(Kb) / a(implied)`, the controller's displacement per
+/// curvature over the plant's (measured: within 0.1 %).
+#[test]
+fn the_plants_centre_line_reads_the_closed_form_where_there_is_one() {
+    let dir = tmp_dir("calibrate-reference");
+    // The section's length the plant's, as calibration finds it, so the gain in angle is the
+    // gain in curvature.
+    let params = CatheterParams::<4> {
+        l0: linear_plant().catheter.length_mm * 1e-3,
+        ..CatheterParams::default()
+    };
+    let mut stiff = linear_plant();
+    stiff.tendons.axial_stiffness_n = stiff.tendons.axial_stiffness_n.map(|k| 2.0 * k);
+    for (name, plant) in [
+        ("linear", linear_plant()),
+        ("linear, stiffer tendons", stiff),
+    ] {
+        let measured = plant_centre_line_gain(&dir, &plant, &params);
+        for (axis, g) in measured.into_iter().enumerate() {
+            let (s, c) = host_cli::calibrate::identify::axis_terms(&params, axis);
+            let a = |kb: f64| params.l0 * s + c * kb;
+            let want = a(params.kb[axis]) / a(implied_kb(&plant, &params, axis, 0.0));
+            eprintln!("{name}, axis {axis}: centre-line gain {g:.4}, closed form {want:.4}");
+            assert!(
+                (g / want - 1.0).abs() <= 0.005,
+                "{name}, axis {axis}: {g} vs {want}"
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// What [`closed_form_check`] found.
@@ -1227,6 +1270,47 @@ struct VariantResult {
     /// Identified minus the plant's layout rotation (rad).
     rotation_error: f64,
     fitted_not_worse: bool,
+    /// The plant's centre-line gain `[ap, rl]` under the calibration ([`plant_centre_line_gain`]).
+    plant_gain: [f64; 2],
+}
+
+/// The centre-line gain `[ap, rl]` ([`centre_line_gains`]) of `plant` without its drifts under
+/// the identified parameters `params`, uncompensated at the calibration's amplitude and
+/// period (60 deg, 8 s): the plant's own displacement per curvature `a_p` on the
+/// calibration's measure of the loop, against the identified `a`, is `a / a_p = gain`. With
+/// the sheath's friction the plant implies no single stiffness (the branches' slopes change
+/// over the loop), so this is the one the calibration's model of the loop defines, read from
+/// runs it never saw on a plant whose friction holds still. The hysteresis models are left
+/// out, so no fitted run (whose inverse can ask more than the motors give at 60 deg on the
+/// high friction) precedes the second trial.
+fn plant_centre_line_gain(dir: &Path, plant: &PlantConfig, params: &CatheterParams<4>) -> [f64; 2] {
+    let mut still = plant.clone();
+    still.drift.friction_rms = 0.0;
+    still.drift.stiffness_rms = 0.0;
+    still.drift.friction_wear_per_m = 0.0;
+    let file = dir.join("still.toml");
+    std::fs::write(&file, still.to_toml().unwrap()).unwrap();
+    let cal = dir.join("still-cal.toml");
+    let bare = CatheterParams {
+        hysteresis: Default::default(),
+        ..*params
+    };
+    let text = host_cli::calibration_file::to_toml(&bare, &Default::default(), "identified");
+    std::fs::write(&cal, text.unwrap()).unwrap();
+    experiment_json_with(
+        dir,
+        Some(&cal),
+        "still",
+        &[
+            "--plant",
+            file.to_str().unwrap(),
+            "--compensator",
+            "none",
+            "--trials",
+            "2",
+        ],
+    );
+    centre_line_gains(&dir.join("still.mcap"), 60f64.to_radians())
 }
 
 /// Calibrates `variant` from the paper's defaults (the default plan) and runs `protocol`
@@ -1239,28 +1323,37 @@ fn run_variant(dir: &Path, variant: &Variant, protocol: &[&str]) -> VariantResul
     let p = &r.outcome.params;
     let last = r.outcome.iterations.last().unwrap();
     let l0 = plant.catheter.length_mm * 1e-3;
-    // The stiffness the plant implies for the controller's frictionless tendons, compared in
-    // displacement per curvature, the observable: with the sheath's stretch taken as the mean
-    // of the pulled and released transmissions, and as the centre line between the loop's
-    // full-slip branches (the harmonic mean of their displacements per curvature, the
-    // reference of `the_identified_stiffness_is_what_the_plant_implies`).
+    // The identified stiffness against the plant's, in displacement per curvature `a`, the
+    // observable: first the plant's own centre line, measured on runs without drifts; then
+    // the full-slip closed form, with the sheath's stretch taken as the centre line between
+    // the pulled and released branches (the harmonic mean of their `a`, the reference of
+    // `the_identified_stiffness_is_what_the_plant_implies`) and as the mean transmission.
+    let plant_gain = plant_centre_line_gain(dir, &plant, p);
     let (up, down) = (
         sheath_factor(&plant, 1, 1.0),
         sheath_factor(&plant, 1, -1.0),
     );
-    let kb_dev: Vec<String> = (0..2)
+    let columns: Vec<[String; 3]> = (0..2)
         .map(|axis| {
             let implied = |f: f64| implied_kb_through(&plant, p, axis, 60f64.to_radians() / 2.0, f);
             let (s, c) = host_cli::calibrate::identify::axis_terms(p, axis);
             let a = |kb: f64| p.l0 * s + c * kb;
+            let g = plant_gain[axis];
             let mean = a(implied(0.5 * (up + down)));
             let centre = 2.0 / (1.0 / a(implied(up)) + 1.0 / a(implied(down)));
-            format!(
-                "{:.3e} ({:+.1} %, centre line {:+.1} %)",
-                p.kb[axis],
-                100.0 * (a(p.kb[axis]) / mean - 1.0),
-                100.0 * (a(p.kb[axis]) / centre - 1.0)
-            )
+            [
+                format!("{:.3e}", p.kb[axis]),
+                format!(
+                    "{:+.1} % ({:.3e})",
+                    100.0 * (g - 1.0),
+                    (a(p.kb[axis]) / g - p.l0 * s) / c
+                ),
+                format!(
+                    "{:+.1} % ({:+.1} %)",
+                    100.0 * (a(p.kb[axis]) / centre - 1.0),
+                    100.0 * (a(p.kb[axis]) / mean - 1.0)
+                ),
+            ]
         })
         .collect();
     let mut args = vec!["--plant", plant_file.to_str().unwrap()];
@@ -1282,18 +1375,23 @@ fn run_variant(dir: &Path, variant: &Variant, protocol: &[&str]) -> VariantResul
                 l0_error: (p.l0 / l0 - 1.0).abs(),
                 rotation_error: last.next_rotation - layout_rotation(&plant),
                 fitted_not_worse: false,
+                plant_gain,
             };
         }
     };
     let mae = |k: &str| json[k]["angle_mae_deg"].as_f64().unwrap();
     let reduction_pct = 100.0 * (1.0 - mae("fitted") / mae("no_comp"));
     let line = format!(
-        "| {} | {:.2} / {:.2} | {} / {} | {:+.2} / {:+.2} | {:.1} | {:.2} / {:.2} / {:.2} | {:.0} % |",
+        "| {} | {:.2} / {:.2} | {} / {} | {} / {} | {} / {} | {:+.2} / {:+.2} | {:.1} | {:.2} / {:.2} / {:.2} | {:.0} % |",
         variant.name,
         p.l0 * 1e3,
         l0 * 1e3,
-        kb_dev[0],
-        kb_dev[1],
+        columns[0][0],
+        columns[1][0],
+        columns[0][1],
+        columns[1][1],
+        columns[0][2],
+        columns[1][2],
         last.next_rotation.to_degrees(),
         layout_rotation(&plant).to_degrees(),
         json["hysteresis_width_deg"].as_f64().unwrap_or(f64::NAN),
@@ -1309,17 +1407,20 @@ fn run_variant(dir: &Path, variant: &Variant, protocol: &[&str]) -> VariantResul
         l0_error: (p.l0 / l0 - 1.0).abs(),
         rotation_error: last.next_rotation - layout_rotation(&plant),
         fitted_not_worse: mae("fitted") <= mae("no_comp"),
+        plant_gain,
     }
 }
 
-const VARIANT_HEADER: &str = "| variant | l0 found / plant (mm) | Kb x / y (N m^2; vs the mean-transmission and the centre-line references) | rotation found / plant (deg) | loop (deg) | angle MAE none / directional / fitted (deg) | fitted vs none |";
+const VARIANT_HEADER: &str = "| variant | l0 found / plant (mm) | Kb x / y found (N m^2) | its `a` vs the plant's centre line, x / y (the Kb that gives it) | vs the full-slip centre line (mean transmission) | rotation found / plant (deg) | loop (deg) | angle MAE none / directional / fitted (deg) | fitted vs none |";
 
 /// Every seeded plant variant (`ZEROSLACK_LONG_TESTS=1`; otherwise the first alone, on a
 /// short protocol), each calibrated from scratch: the section length within 5 % of the
 /// plant's, the layout rotation within 0.75 degrees (5 % of the rotated variant's), and the
 /// fitted compensator never worse than none in angle and, on the paper's protocol, at least
-/// 70 % better. Prints the README's table; the stiffness (against the mean-over-direction
-/// reference) is reported, not asserted (see the ignored test).
+/// 70 % better. The identified displacement per curvature within 5 % of the plant's centre
+/// line ([`plant_centre_line_gain`]) on both axes: on every variant run, but with all nine on
+/// at least eight, the count, as a calibration stopped within its 10 % settling band
+/// while the friction drifts can land a little past 5 %. Prints the README's table.
 #[test]
 fn seeded_variants_are_identified_and_compensated() {
     let dir = tmp_dir("calibrate-variants");
@@ -1331,7 +1432,7 @@ fn seeded_variants_are_identified_and_compensated() {
         p.extend(SHORT);
         (&all[..1], p)
     };
-    eprintln!("{VARIANT_HEADER}\n|---|---|---|---|---|---|---|");
+    eprintln!("{VARIANT_HEADER}\n|---|---|---|---|---|---|---|---|---|");
     // `ZEROSLACK_VARIANT=NAME` runs that variant alone; each keeps its files in its own
     // directory until the test passes.
     let only = std::env::var("ZEROSLACK_VARIANT").ok();
@@ -1348,6 +1449,20 @@ fn seeded_variants_are_identified_and_compensated() {
     let met = results.iter().filter(|r| r.reduction_pct >= 70.0).count();
     eprintln!(
         "fitted at least 70 % better than none on {met} of {}",
+        results.len()
+    );
+    let kb_met = results
+        .iter()
+        .filter(|r| r.plant_gain.iter().all(|g| (g - 1.0).abs() <= 0.05))
+        .count();
+    eprintln!(
+        "displacement per curvature within 5 % of the plant's centre line on {kb_met} of {}",
+        results.len()
+    );
+    let allowed = if results.len() == all.len() { 1 } else { 0 };
+    assert!(
+        kb_met + allowed >= results.len(),
+        "{kb_met} of {} within 5 % of the plant's centre line",
         results.len()
     );
     for r in &results {
