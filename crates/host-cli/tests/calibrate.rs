@@ -1701,3 +1701,123 @@ fn an_unwritable_calibration_path_exits_2_before_any_motion() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--write-calibration"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The mean of `p_measured - p_arc` over the tracker samples of `runs` whose measured bend is
+/// within `max_bend` (rad) of straight (all with `INFINITY`), `p_arc` the constant-curvature
+/// tip at the measured tip direction on the run's `l0` (m), and the count.
+fn off_the_arc(runs: &[host_cli::metrics::Run], max_bend: f64) -> ([f64; 3], usize) {
+    let (mut sum, mut n) = ([0.0; 3], 0);
+    for r in runs {
+        let at: std::collections::HashMap<u64, [f64; 3]> = r
+            .tracker
+            .iter()
+            .map(|s| (s.time_s.to_bits(), s.position_m))
+            .collect();
+        for s in host_cli::metrics::align(r).unwrap() {
+            if s.measured[0].hypot(s.measured[1]) > max_bend {
+                continue;
+            }
+            let arc = host_cli::pose::model_tip(s.measured, r.l0)
+                .unwrap()
+                .position;
+            let measured = at[&s.t_s.to_bits()];
+            for k in 0..3 {
+                sum[k] += measured[k] - arc[k];
+            }
+            n += 1;
+        }
+    }
+    (sum.map(|v| v / n.max(1) as f64), n)
+}
+
+/// The constant-curvature arc is the controller's kinematics, and the section sags below it
+/// under its weight: with the tip's direction held (the droop compensated), a cantilever of
+/// weight `w` per length and tip load `F` bends by `kappa(s) = kappa_t - (w (L - s)^2 / 2 +
+/// F (L - s)) / EI`, and its tip sits `(w L^4 / 24 + F L^3 / 12) / EI` below the arc of the
+/// same tip angle (small deflection); the plant's per-step model, whose segments balance at
+/// their midpoints (`SEGMENTS`), gives the midpoint rule of it, `sum (w x_j^2 / 2 + F x_j)
+/// (x_j - L / 2) h / EI` at `x_j = (j + 1/2) h` from the tip (15/16 of it with 4 segments). On
+/// the default plant without drifts, calibrated and then tracking the paper's sinusoids (one
+/// trial: none, directional, fitted), the tip's mean offset from the arc at its measured
+/// direction, within 10 degrees of straight, must be that along gravity (-y) within 5 %, and
+/// under 0.1 mm across it; with gravity off, under 0.1 mm. The
+/// position error the offset leaves in the fitted runs, with the offset measured on the
+/// same experiment's other runs removed from the model's tip, is printed.
+#[test]
+fn the_tip_sags_below_the_arc_by_the_cantilevers_closed_form() {
+    let dir = tmp_dir("calibrate-sag");
+    let mut level = without_drifts();
+    level.catheter.gravity_m_per_s2 = [0.0; 3];
+    for (name, plant) in [("gravity", without_drifts()), ("no gravity", level)] {
+        let (plant_file, _) = calibrate_plant(&dir, &plant, &[]);
+        experiment_json_with(
+            &dir,
+            Some(&dir.join("cal.toml")),
+            "sag",
+            &["--plant", plant_file.to_str().unwrap(), "--trials", "1"],
+        );
+        let logged =
+            host_cli::report::runs_from_log(&Log::read(dir.join("sag.mcap")).unwrap()).unwrap();
+        let every: Vec<_> = logged.runs.iter().chain(&logged.fitted).cloned().collect();
+        let (near, n) = off_the_arc(&every, 10f64.to_radians());
+        let c = &plant.catheter;
+        let g = -c.gravity_m_per_s2[1];
+        let (l, ei) = (c.length_mm * 1e-3, c.kb_nm2[0]);
+        let w = c.mass_per_length_g_per_m * 1e-3 * g;
+        let f = c.tip_mass_g * 1e-3 * g;
+        let exact = (w * l.powi(4) / 24.0 + f * l.powi(3) / 12.0) / ei;
+        let segments = firmware_sim::plant::catheter::SEGMENTS;
+        let h = l / segments as f64;
+        let sag = (0..segments)
+            .map(|j| {
+                let x = (j as f64 + 0.5) * h;
+                (w * x * x / 2.0 + f * x) * (x - l / 2.0) * h / ei
+            })
+            .sum::<f64>();
+        let (all, _) = off_the_arc(&logged.runs, f64::INFINITY);
+        let mae = |offset: [f64; 3]| {
+            let (mut sum, mut k) = (0.0, 0.0);
+            for r in &logged.fitted {
+                let at: std::collections::HashMap<u64, [f64; 3]> = r
+                    .tracker
+                    .iter()
+                    .map(|s| (s.time_s.to_bits(), s.position_m))
+                    .collect();
+                for s in host_cli::metrics::align(r).unwrap() {
+                    let model = host_cli::pose::model_tip(s.desired, r.l0).unwrap().position;
+                    let p = at[&s.t_s.to_bits()];
+                    sum += (0..3)
+                        .map(|j| (model[j] + offset[j] - p[j]).powi(2))
+                        .sum::<f64>()
+                        .sqrt();
+                    k += 1.0;
+                }
+            }
+            1e3 * sum / k
+        };
+        eprintln!(
+            "{name}: tip off the arc within 10 deg of straight [{:+.3}, {:+.3}, {:+.3}] mm over {n} samples (closed form {:+.3} along gravity, the plant's segments {:+.3}); fitted position MAE {:.3} mm against the arc, {:.3} with the other runs' mean offset [{:+.3}, {:+.3}, {:+.3}] mm added",
+            1e3 * near[0],
+            1e3 * near[1],
+            1e3 * near[2],
+            -1e3 * exact,
+            -1e3 * sag,
+            mae([0.0; 3]),
+            mae(all),
+            1e3 * all[0],
+            1e3 * all[1],
+            1e3 * all[2],
+        );
+        assert!(n > 100, "{name}: {n} samples near straight");
+        if g > 0.0 {
+            assert!(
+                ((-near[1]) / sag - 1.0).abs() <= 0.05,
+                "{name}: {near:?} against {sag}"
+            );
+        } else {
+            assert!(near[1].abs() < 1e-4, "{name}: {near:?}");
+        }
+        assert!(near[0].hypot(near[2]) < 1e-4, "{name}: {near:?}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
