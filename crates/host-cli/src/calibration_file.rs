@@ -19,6 +19,7 @@
 //! motor_force_max_n = 10.0
 //! max_bending_angle_deg = 160.0
 //! catheter_id = 2            # optional: the catheter it was identified on
+//! tip_offset_m = [0.0, -7.0e-4, 0.0]  # optional: the tip's offset from the arc (host only)
 //!
 //! [ap]                       # optional: the AP axis's hysteresis (same keys under [rl])
 //! backlash_rising_deg = 4.1  # lag of the tip while the command rises
@@ -67,6 +68,7 @@ use zeroslack_core::hysteresis::{AxisHysteresis, Backlash, EnvelopePlay, MAX_PLA
 use zeroslack_core::params::CatheterParams;
 
 use crate::error::CliError;
+use crate::pose::Kinematics;
 
 /// The version this build reads and writes.
 pub const VERSION: u32 = 2;
@@ -108,6 +110,11 @@ pub struct CalibrationFile {
     /// if it had one. Loading the file onto another catheter is refused.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub catheter_id: Option<u32>,
+    /// The tip's offset from the constant-curvature arc at its direction (m, base frame),
+    /// which the host's model tip adds ([`crate::pose::Kinematics`]); the board does not use
+    /// it. None: the arc alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tip_offset_m: Option<Vec<f64>>,
     /// Hysteresis of the AP axis.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ap: Option<AxisTable>,
@@ -288,6 +295,8 @@ pub struct FitReport {
     pub identified: BTreeMap<String, Estimate>,
     /// RMS residuals (key with unit -> value).
     pub residuals: BTreeMap<String, f64>,
+    /// The tip's identified offset from the arc (m), written as `tip_offset_m`.
+    pub tip_offset_m: Option<[f64; 3]>,
 }
 
 fn tendons(key: &str, v: &[f64]) -> Result<[f64; TENDONS], String> {
@@ -510,6 +519,7 @@ impl CalibrationFile {
             motor_force_max_n: p.motor_force_max,
             max_bending_angle_deg: p.max_bending_angle.to_degrees(),
             catheter_id: None,
+            tip_offset_m: report.tip_offset_m.map(|o| o.to_vec()),
             ap: AxisTable::from_hysteresis(ap, "ap"),
             rl: AxisTable::from_hysteresis(rl, "rl"),
             identified: (!report.identified.is_empty()).then(|| report.identified.clone()),
@@ -551,7 +561,7 @@ pub fn to_toml_for(
 }
 
 /// Parses a calibration file's text; errors name the key.
-fn parse_text(text: &str) -> Result<CatheterParams<4>, String> {
+fn parse_text(text: &str) -> Result<(CatheterParams<4>, Kinematics), String> {
     let table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
     match table.get("version") {
         None => {
@@ -569,15 +579,51 @@ fn parse_text(text: &str) -> Result<CatheterParams<4>, String> {
     let file: CalibrationFile = toml::from_str(text).map_err(|e| e.to_string())?;
     let params = file.params()?;
     params.validate().map_err(|e| e.to_string())?;
-    Ok(params)
+    let tip_offset_m = match &file.tip_offset_m {
+        None => [0.0; 3],
+        Some(v) => tip_offset(v)?,
+    };
+    Ok((
+        params,
+        Kinematics {
+            l0: params.l0,
+            tip_offset_m,
+        },
+    ))
+}
+
+/// The largest tip offset a file may give (m): a tenth of a metre is no sag.
+const MAX_TIP_OFFSET_M: f64 = 0.1;
+
+fn tip_offset(v: &[f64]) -> Result<[f64; 3], String> {
+    let o = <[f64; 3]>::try_from(v).map_err(|_| {
+        format!(
+            "key `tip_offset_m` has {} entries, it needs 3 (x, y, z)",
+            v.len()
+        )
+    })?;
+    if !o
+        .iter()
+        .all(|x| x.is_finite() && x.abs() <= MAX_TIP_OFFSET_M)
+    {
+        return Err(format!(
+            "key `tip_offset_m` must be finite and at most {MAX_TIP_OFFSET_M} m per axis, got {o:?}"
+        ));
+    }
+    Ok(o)
 }
 
 /// Reads and validates a calibration file; errors name the file and the key.
 pub fn load(path: &Path) -> Result<CatheterParams<4>, CliError> {
+    load_with_kinematics(path).map(|(p, _)| p)
+}
+
+/// [`load`], with the host's kinematics the file describes: its `l0` and `tip_offset_m`.
+pub fn load_with_kinematics(path: &Path) -> Result<(CatheterParams<4>, Kinematics), CliError> {
     let name = path.display();
     let text = std::fs::read_to_string(path)
         .map_err(|e| CliError::input(format!("{name}: cannot read: {e}")))?;
-    parse(&name.to_string(), &text)
+    parse_with_kinematics(&name.to_string(), &text)
 }
 
 /// The catheter id a calibration file records (`catheter_id`), if any; errors name the file.
@@ -621,12 +667,59 @@ pub fn check_catheter(
 
 /// Parses and validates the text of a calibration file named `name` in errors.
 pub fn parse(name: &str, text: &str) -> Result<CatheterParams<4>, CliError> {
+    parse_with_kinematics(name, text).map(|(p, _)| p)
+}
+
+/// [`parse`], with the host's kinematics the text describes (see [`load_with_kinematics`]).
+pub fn parse_with_kinematics(
+    name: &str,
+    text: &str,
+) -> Result<(CatheterParams<4>, Kinematics), CliError> {
     parse_text(text).map_err(|e| CliError::input(format!("{name}: {}", e.trim_end())))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The parameters of a file's text.
+    fn parse_text(text: &str) -> Result<CatheterParams<4>, String> {
+        super::parse_text(text).map(|(p, _)| p)
+    }
+
+    #[test]
+    fn the_tip_offset_is_written_read_and_checked_naming_the_key() {
+        let p = CatheterParams::<4>::default();
+        let report = FitReport {
+            tip_offset_m: Some([1e-5, -7.2e-4, -6e-5]),
+            ..FitReport::default()
+        };
+        let text = to_toml(&p, &report, "").unwrap();
+        let (q, k) = super::parse_text(&text).unwrap();
+        assert_eq!(q, p);
+        assert_eq!(k.tip_offset_m, [1e-5, -7.2e-4, -6e-5]);
+        assert_eq!(k.l0, p.l0);
+        // Without the key: the arc alone.
+        let (_, k) = super::parse_text(&full()).unwrap();
+        assert_eq!(k, Kinematics::arc(p.l0));
+        let line = text
+            .lines()
+            .find(|l| l.starts_with("tip_offset_m"))
+            .unwrap()
+            .to_owned();
+        for (bad, says) in [
+            ("tip_offset_m = [0.0, 1e-3]", "has 2 entries, it needs 3"),
+            (
+                "tip_offset_m = [0.0, 1e-3, 0.0, 0.0]",
+                "has 4 entries, it needs 3",
+            ),
+            ("tip_offset_m = [0.0, nan, 0.0]", "must be finite"),
+            ("tip_offset_m = [0.0, 2.0, 0.0]", "at most 0.1 m"),
+        ] {
+            let e = super::parse_text(&text.replace(&line, bad)).unwrap_err();
+            assert!(e.contains("tip_offset_m") && e.contains(says), "{bad}: {e}");
+        }
+    }
 
     fn full() -> String {
         to_toml(&CatheterParams::<4>::default(), &FitReport::default(), "").unwrap()

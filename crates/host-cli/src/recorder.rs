@@ -68,7 +68,7 @@ impl HoldCause {
 #[derive(Debug)]
 pub struct Recorder {
     tick_hz: u32,
-    l0: f64,
+    kinematics: pose::Kinematics,
     scene_every: u64,
     last_state: Option<BoardState>,
     last_measured: Option<[f64; 2]>,
@@ -90,11 +90,11 @@ fn f64s(v: &[f32]) -> Vec<f64> {
 }
 
 impl Recorder {
-    /// A recorder for a board at `tick_hz` whose controller has section length `l0` (m).
-    pub fn new(tick_hz: u32, l0: f64) -> Self {
+    /// A recorder for a board at `tick_hz`, its model tips those of `kinematics`.
+    pub fn new(tick_hz: u32, kinematics: pose::Kinematics) -> Self {
         Self {
             tick_hz: tick_hz.max(1),
-            l0,
+            kinematics,
             scene_every: u64::from((tick_hz / SCENE_HZ).max(1)),
             last_state: None,
             last_measured: None,
@@ -172,7 +172,8 @@ impl Recorder {
             )?;
         }
         if tick.is_multiple_of(self.scene_every)
-            && let Ok(scene) = foxglove::bending_section(ns, self.l0, desired, self.last_measured)
+            && let Ok(scene) =
+                foxglove::bending_section(ns, self.kinematics.l0, desired, self.last_measured)
         {
             log.write(ns, &scene)?;
         }
@@ -288,8 +289,8 @@ impl Recorder {
             let ns = s_to_ns(s.time_s);
             if let Some(d) = metrics::desired_at(&self.desired, s.time_s)
                 && let (Ok(model), Ok(tip)) = (
-                    TipModelRecord::compare(d, self.l0, measured),
-                    pose::model_tip(d, self.l0),
+                    TipModelRecord::compare(d, &self.kinematics, measured),
+                    self.kinematics.tip(d),
                 )
             {
                 log.write(ns, &model)?;

@@ -139,6 +139,12 @@ pub fn runs_from_log(log: &Log) -> Result<LoggedRuns, CliError> {
                 m.l0_mm
             )));
         }
+        if !m.tip_offset_mm.iter().all(|v| v.is_finite()) {
+            return Err(CliError::input(format!(
+                "{label}: tip_offset_mm must be finite, got {:?}",
+                m.tip_offset_mm
+            )));
+        }
         if !(m.eval_start_s.is_finite() && m.eval_end_s.is_finite())
             || m.eval_end_s <= m.eval_start_s
         {
@@ -172,6 +178,7 @@ pub fn runs_from_log(log: &Log) -> Result<LoggedRuns, CliError> {
             compensated: m.compensated,
             drive: m.drive,
             l0: m.l0_mm * 1e-3,
+            tip_offset_m: m.tip_offset_mm.map(|v| v * 1e-3),
             window_s: (m.eval_start_s, m.eval_end_s),
             desired,
             tracker: samples,

@@ -61,7 +61,7 @@ pub fn resample(points: &[TrajectoryPoint], tick_hz: u32) -> Result<Vec<[f64; 2]
 
 /// Runs the stream; returns the lines to print.
 pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<String, CliError> {
-    let cal = open::calibration(&args.board)?;
+    let (cal, kinematics) = open::calibration_with_kinematics(&args.board)?;
     args.compensation.fitted_models(&cal)?;
     let envelope = trajectory_csv::bending_envelope(cal.max_bending_angle);
     let points = trajectory_csv::read_with(&args.trajectory, &envelope)
@@ -77,7 +77,7 @@ pub fn run(args: &StreamArgs, show_progress: bool, stop: &AtomicBool) -> Result<
     let mut log = args.live.serve(log)?;
     crate::log::provenance::record_session(&mut log, &args.board, &cal, &mut board)
         .map_err(CliError::failure)?;
-    let mut rec = Recorder::new(hz, cal.l0);
+    let mut rec = Recorder::new(hz, kinematics);
     let bar = show_progress.then(|| {
         let b = ProgressBar::new(targets.len() as u64);
         b.set_style(

@@ -1730,26 +1730,50 @@ fn off_the_arc(runs: &[host_cli::metrics::Run], max_bend: f64) -> ([f64; 3], usi
     (sum.map(|v| v / n.max(1) as f64), n)
 }
 
-/// The constant-curvature arc is the controller's kinematics, and the section sags below it
-/// under its weight: with the tip's direction held (the droop compensated), a cantilever of
-/// weight `w` per length and tip load `F` bends by `kappa(s) = kappa_t - (w (L - s)^2 / 2 +
-/// F (L - s)) / EI`, and its tip sits `(w L^4 / 24 + F L^3 / 12) / EI` below the arc of the
-/// same tip angle (small deflection); the plant's per-step model, whose segments balance at
-/// their midpoints (`SEGMENTS`), gives the midpoint rule of it, `sum (w x_j^2 / 2 + F x_j)
-/// (x_j - L / 2) h / EI` at `x_j = (j + 1/2) h` from the tip (15/16 of it with 4 segments). On
-/// the default plant without drifts, calibrated and then tracking the paper's sinusoids (one
-/// trial: none, directional, fitted), the tip's mean offset from the arc at its measured
-/// direction, within 10 degrees of straight, must be that along gravity (-y) within 5 %, and
-/// under 0.1 mm across it; with gravity off, under 0.1 mm. The
-/// position error the offset leaves in the fitted runs, with the offset measured on the
-/// same experiment's other runs removed from the model's tip, is printed.
+/// The pooled position MAE (mm) of `runs`, their errors measured against the arc alone when
+/// `arc_only`, else against each run's kinematics.
+fn position_mae_mm(runs: &[host_cli::metrics::Run], arc_only: bool) -> f64 {
+    let (mut sum, mut n) = (0.0, 0.0);
+    for r in runs {
+        let mut r = r.clone();
+        if arc_only {
+            r.tip_offset_m = [0.0; 3];
+        }
+        let e = host_cli::metrics::evaluate(&r).unwrap();
+        let k = e.samples.len() as f64;
+        sum += e.position.mae * k;
+        n += k;
+    }
+    1e3 * sum / n
+}
+
+/// The constant-curvature arc alone cannot place the tip: under its weight, with the tip's
+/// direction held (the droop compensated), a cantilever of weight `w` per length and tip
+/// load `F` bends by `kappa(s) = kappa_t - (w (L - s)^2 / 2 + F (L - s)) / EI`, and its tip
+/// sits `(w L^4 / 24 + F L^3 / 12) / EI` below the arc of the same tip angle (small
+/// deflection); the plant's per-step model, whose segments balance at their midpoints
+/// (`SEGMENTS`), gives the midpoint rule of it, `sum (w x_j^2 / 2 + F x_j) (x_j - L / 2) h /
+/// EI` at `x_j = (j + 1/2) h` from the tip (15/16 of it with 4 segments). On the default plant
+/// without drifts, calibrated, then tracking the paper's sinusoids (one trial: none,
+/// directional, fitted):
+/// - the tip's mean offset from the arc at its measured direction, within 10 degrees of
+///   straight, is that along gravity (-y) within 5 %, and under 0.1 mm across it;
+/// - the offset calibration identified (its mean over the bends of the calibration's runs)
+///   is the experiment's within 0.1 mm on every axis, out of sample (the sag is smaller in a
+///   larger bend, and the calibration's runs at half the amplitude spend more of their time
+///   near straight: measured 0.04 mm apart);
+/// - with it in the model tip, the fitted runs' position MAE is at least 20 % below the
+///   arc's alone.
+///
+/// With gravity off the offsets are under 0.1 mm and the MAE moves by less than 2 %.
 #[test]
-fn the_tip_sags_below_the_arc_by_the_cantilevers_closed_form() {
+fn the_tip_sags_below_the_arc_by_the_cantilevers_closed_form_and_calibration_finds_it() {
     let dir = tmp_dir("calibrate-sag");
     let mut level = without_drifts();
     level.catheter.gravity_m_per_s2 = [0.0; 3];
     for (name, plant) in [("gravity", without_drifts()), ("no gravity", level)] {
-        let (plant_file, _) = calibrate_plant(&dir, &plant, &[]);
+        let (plant_file, r) = calibrate_plant(&dir, &plant, &[]);
+        let identified = r.outcome.iterations.last().unwrap().tip_offset.0;
         experiment_json_with(
             &dir,
             Some(&dir.join("cal.toml")),
@@ -1760,6 +1784,7 @@ fn the_tip_sags_below_the_arc_by_the_cantilevers_closed_form() {
             host_cli::report::runs_from_log(&Log::read(dir.join("sag.mcap")).unwrap()).unwrap();
         let every: Vec<_> = logged.runs.iter().chain(&logged.fitted).cloned().collect();
         let (near, n) = off_the_arc(&every, 10f64.to_radians());
+        let (all, _) = off_the_arc(&every, f64::INFINITY);
         let c = &plant.catheter;
         let g = -c.gravity_m_per_s2[1];
         let (l, ei) = (c.length_mm * 1e-3, c.kb_nm2[0]);
@@ -1774,50 +1799,48 @@ fn the_tip_sags_below_the_arc_by_the_cantilevers_closed_form() {
                 (w * x * x / 2.0 + f * x) * (x - l / 2.0) * h / ei
             })
             .sum::<f64>();
-        let (all, _) = off_the_arc(&logged.runs, f64::INFINITY);
-        let mae = |offset: [f64; 3]| {
-            let (mut sum, mut k) = (0.0, 0.0);
-            for r in &logged.fitted {
-                let at: std::collections::HashMap<u64, [f64; 3]> = r
-                    .tracker
-                    .iter()
-                    .map(|s| (s.time_s.to_bits(), s.position_m))
-                    .collect();
-                for s in host_cli::metrics::align(r).unwrap() {
-                    let model = host_cli::pose::model_tip(s.desired, r.l0).unwrap().position;
-                    let p = at[&s.t_s.to_bits()];
-                    sum += (0..3)
-                        .map(|j| (model[j] + offset[j] - p[j]).powi(2))
-                        .sum::<f64>()
-                        .sqrt();
-                    k += 1.0;
-                }
-            }
-            1e3 * sum / k
+        let (with, arc) = (
+            position_mae_mm(&logged.fitted, false),
+            position_mae_mm(&logged.fitted, true),
+        );
+        let mm = |v: [f64; 3]| {
+            format!(
+                "[{:+.3}, {:+.3}, {:+.3}] mm",
+                1e3 * v[0],
+                1e3 * v[1],
+                1e3 * v[2]
+            )
         };
         eprintln!(
-            "{name}: tip off the arc within 10 deg of straight [{:+.3}, {:+.3}, {:+.3}] mm over {n} samples (closed form {:+.3} along gravity, the plant's segments {:+.3}); fitted position MAE {:.3} mm against the arc, {:.3} with the other runs' mean offset [{:+.3}, {:+.3}, {:+.3}] mm added",
-            1e3 * near[0],
-            1e3 * near[1],
-            1e3 * near[2],
+            "{name}: tip off the arc within 10 deg of straight {} over {n} samples (closed form {:+.3} mm along gravity, the plant's segments {:+.3}); over every bend {}, identified {}; fitted position MAE {with:.3} mm, {arc:.3} against the arc alone",
+            mm(near),
             -1e3 * exact,
             -1e3 * sag,
-            mae([0.0; 3]),
-            mae(all),
-            1e3 * all[0],
-            1e3 * all[1],
-            1e3 * all[2],
+            mm(all),
+            mm(identified),
         );
         assert!(n > 100, "{name}: {n} samples near straight");
+        assert!(near[0].hypot(near[2]) < 1e-4, "{name}: {near:?}");
+        for k in 0..3 {
+            assert!(
+                (identified[k] - all[k]).abs() < 1e-4,
+                "{name}: identified {identified:?}, measured {all:?}"
+            );
+        }
         if g > 0.0 {
             assert!(
                 ((-near[1]) / sag - 1.0).abs() <= 0.05,
                 "{name}: {near:?} against {sag}"
             );
+            assert!(with <= 0.8 * arc, "{name}: {with} against {arc}");
         } else {
             assert!(near[1].abs() < 1e-4, "{name}: {near:?}");
+            assert!(identified.iter().all(|v| v.abs() < 1e-4), "{identified:?}");
+            assert!(
+                (with / arc - 1.0).abs() < 0.02,
+                "{name}: {with} against {arc}"
+            );
         }
-        assert!(near[0].hypot(near[2]) < 1e-4, "{name}: {near:?}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

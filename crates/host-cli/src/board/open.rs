@@ -16,6 +16,7 @@ use zeroslack_firmware::FirmwareConfig;
 use super::{Board, Serial, Tcp, Transport};
 use crate::cli::{BoardArgs, BoardTarget};
 use crate::error::CliError;
+use crate::pose::Kinematics;
 
 /// A transport chosen at run time.
 pub type DynTransport = Box<dyn Transport + Send>;
@@ -59,9 +60,19 @@ fn default_tracker(addr: &str) -> Option<String> {
 
 /// The controller calibration: `--calibration FILE` or the paper's defaults.
 pub fn calibration(args: &BoardArgs) -> Result<CatheterParams<4>, CliError> {
+    calibration_with_kinematics(args).map(|(p, _)| p)
+}
+
+/// [`calibration`], with the host's kinematics it describes (the arc alone without a file).
+pub fn calibration_with_kinematics(
+    args: &BoardArgs,
+) -> Result<(CatheterParams<4>, Kinematics), CliError> {
     match &args.calibration {
-        Some(path) => crate::calibration_file::load(path),
-        None => Ok(CatheterParams::default()),
+        Some(path) => crate::calibration_file::load_with_kinematics(path),
+        None => {
+            let p = CatheterParams::default();
+            Ok((p, Kinematics::arc(p.l0)))
+        }
     }
 }
 

@@ -192,6 +192,41 @@ pub fn section_length(samples: &[TrackerSample]) -> Option<(f64, f64)> {
     (l0 > 0.0 && l0.is_finite()).then_some((l0, se))
 }
 
+/// The tip's mean offset from the constant-curvature arc (m, base frame) over tracker
+/// samples, with its standard error per axis: `mean(p - l0 u(d))`, `l0 u(d)` the arc's tip
+/// whose direction is the sample's `d` ([`crate::pose::model_tip`] of its angles). Under its
+/// weight a section whose tip direction is held sags below the arc
+/// ([`crate::pose::Kinematics`]); the arc cannot show it, as it fixes the tip's position by
+/// its direction. `None` with fewer than three usable samples.
+pub fn tip_offset(samples: &[TrackerSample], l0: f64) -> Option<([f64; 3], [f64; 3])> {
+    let residuals: Vec<[f64; 3]> = samples
+        .iter()
+        .filter_map(|s| {
+            let d = direction_from_quaternion(s.quaternion).ok()?;
+            let angles = zeroslack_core::geometry::angles_from_direction(d).ok()?;
+            let arc = crate::pose::model_tip(angles, l0).ok()?;
+            let ([px, py, pz], [ax, ay, az]) = (s.position_m, arc.position);
+            let r = [px - ax, py - ay, pz - az];
+            r.iter().all(|v| v.is_finite()).then_some(r)
+        })
+        .collect();
+    let n = residuals.len();
+    if n < 3 {
+        return None;
+    }
+    let nf = n as f64;
+    let add = |a: [f64; 3], b: [f64; 3]| [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
+    let mean = residuals
+        .iter()
+        .fold([0.0; 3], |acc, r| add(acc, *r))
+        .map(|v| v / nf);
+    let [mx, my, mz] = mean;
+    let ss = residuals.iter().fold([0.0; 3], |acc, [x, y, z]| {
+        add(acc, [(x - mx).powi(2), (y - my).powi(2), (z - mz).powi(2)])
+    });
+    Some((mean, ss.map(|v| (v / (nf - 1.0) / nf).sqrt())))
+}
+
 /// `(S, c)` of `axis` (0: AP, moment arms `-dy_i`; 1: RL, `dx_i`): the summed squared moment
 /// arms `S` (m^2) and the mean tendon compliance `c = lt / kt` (m/N). The displacement the
 /// controller commands per unit curvature, projected on the moment arms, is `a = l0 S + c Kb`
@@ -423,5 +458,42 @@ mod tests {
             .collect();
         let (got, se) = section_length(&samples).unwrap();
         assert!((got - l0).abs() < 1e-12 && se < 1e-9, "{got} {se}");
+    }
+
+    #[test]
+    fn the_tip_offset_is_the_mean_distance_from_the_arc() {
+        let (l0, offset) = (0.0617, [2e-5, -7.5e-4, -4e-5]);
+        let sample = |k: usize, wobble: f64| {
+            let a = [0.03 * k as f64 - 0.6, 0.5 - 0.02 * k as f64];
+            let pose = crate::pose::model_tip(a, l0).unwrap();
+            TrackerSample {
+                seq: k as u64,
+                time_s: k as f64,
+                position_m: [0, 1, 2].map(|i| pose.position[i] + offset[i] + wobble),
+                quaternion: pose.quaternion,
+            }
+        };
+        let exact: Vec<TrackerSample> = (0..50).map(|k| sample(k, 0.0)).collect();
+        let (got, se) = tip_offset(&exact, l0).unwrap();
+        for i in 0..3 {
+            assert!(
+                (got[i] - offset[i]).abs() < 1e-12 && se[i] < 1e-12,
+                "{got:?} {se:?}"
+            );
+        }
+        // Noise of +-0.1 mm on every axis, alternating: the mean is the offset and the error
+        // is 0.1 mm over the root of the count.
+        let noisy: Vec<TrackerSample> = (0..50)
+            .map(|k| sample(k, if k % 2 == 0 { 1e-4 } else { -1e-4 }))
+            .collect();
+        let (got, se) = tip_offset(&noisy, l0).unwrap();
+        for i in 0..3 {
+            assert!((got[i] - offset[i]).abs() < 1e-12, "{got:?}");
+            assert!(
+                (se[i] - 1e-4 * (50.0f64 / 49.0).sqrt() / 50f64.sqrt()).abs() < 1e-9,
+                "{se:?}"
+            );
+        }
+        assert!(tip_offset(&exact[..2], l0).is_none());
     }
 }

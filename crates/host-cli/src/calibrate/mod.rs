@@ -18,6 +18,11 @@
 //!
 //! - the bending section's length `l0`, from the tip positions alone: under constant
 //!   curvature `|p| = l0 * 2 sin(t/2) / t` for a tip bent by `t` ([`identify::section_length`]);
+//! - the tip's offset from that arc at its measured direction, the mean over the last
+//!   iteration's samples ([`identify::tip_offset`]): the section's sag under its weight,
+//!   which the arc cannot show, and any registration offset of the tracker. The host's
+//!   model tip adds it ([`crate::pose::Kinematics`]); the board, which tracks angles, does
+//!   not use it;
 //! - the layout rotation, from the antisymmetric cross-coupling between the axes (a rotated
 //!   layout couples `+g sin(phi)` from AP into RL and `-g sin(phi)` back);
 //! - the symmetric cross-coupling is reported (the residual slope into the other axis);
@@ -317,6 +322,9 @@ pub struct Iteration {
     pub next_kb: [f64; 2],
     /// `l0` measured from the tip positions (m) and its standard error.
     pub next_l0: (f64, f64),
+    /// The tip's mean offset from the arc of `next_l0` (m, base frame) and its standard error
+    /// per axis ([`identify::tip_offset`]).
+    pub tip_offset: ([f64; 3], [f64; 3]),
     /// The next rotation (rad).
     pub next_rotation: f64,
     /// Largest relative parameter change of the update.
@@ -557,6 +565,7 @@ fn run_targets<T: Transport>(
         period_s: shape.period_s,
         cycles: shape.cycles,
         l0_mm: cal.l0 * 1e3,
+        tip_offset_mm: [0.0; 3],
         eval_start_s: t_first + w0,
         eval_end_s: t_first + w1,
         wall_s,
@@ -619,6 +628,7 @@ fn run_targets<T: Transport>(
             compensated: false,
             drive: DriveMode::ZeroSlack,
             l0: cal.l0,
+            tip_offset_m: [0.0; 3],
             window_s: (t_first + w0, t_first + w1),
             desired,
             tracker,
@@ -680,6 +690,24 @@ fn droop_linear(fit: &DroopFit, idle: Axis, run_frame: f64, next_frame: f64) -> 
 
 /// The droop line of the summary: each idle axis's measured droop and whether the fitted
 /// compensator removes it (see [`applied_droop`]).
+/// The summary's line of the section's length and the tip's offset from its arc.
+fn tip_summary(outcome: &Outcome) -> String {
+    let Some(it) = outcome.iterations.last() else {
+        return "tip: not measured".to_owned();
+    };
+    let ([x, y, z], [sx, sy, sz]) = it.tip_offset;
+    format!(
+        "tip: section length {:.2} mm; the tip off its arc by [{:+.3}, {:+.3}, {:+.3}] mm (+-{:.3}, {:.3}, {:.3}; the section's sag, which the model tip adds)",
+        it.next_l0.0 * 1e3,
+        x * 1e3,
+        y * 1e3,
+        z * 1e3,
+        1.96 * sx * 1e3,
+        1.96 * sy * 1e3,
+        1.96 * sz * 1e3,
+    )
+}
+
 fn droop_summary(outcome: &Outcome) -> String {
     let Some(it) = outcome.iterations.last() else {
         return "droop: not measured".to_owned();
@@ -715,7 +743,7 @@ pub fn calibrate<T: Transport>(
     on_iteration: &mut dyn FnMut(&Iteration),
 ) -> Result<Outcome, CalibrateError> {
     let hz = board.tick_hz();
-    let mut rec = Recorder::new(hz, initial.l0);
+    let mut rec = Recorder::new(hz, crate::pose::Kinematics::arc(initial.l0));
     let mut params = *initial;
     params.hysteresis = [AxisHysteresis::default(); 2];
     let mut rotation = 0.0;
@@ -805,6 +833,12 @@ pub fn calibrate<T: Transport>(
             axis: "ap",
             reason: "no usable tracker position for the section length".to_owned(),
         })?;
+        let tip_offset =
+            identify::tip_offset(&tracker, next_l0.0).ok_or_else(|| CalibrateError::Fit {
+                iteration,
+                axis: "ap",
+                reason: "no usable tracker position for the tip's offset".to_owned(),
+            })?;
         let mut next_kb = params.kb;
         let mut gains = [1.0; 2];
         let transmission_before = transmissions;
@@ -866,6 +900,7 @@ pub fn calibrate<T: Transport>(
             angle_mae,
             next_kb,
             next_l0,
+            tip_offset,
             next_rotation,
             change,
         };
@@ -1170,6 +1205,10 @@ pub fn fit_report(initial: CatheterParams<4>, outcome: &Outcome) -> FitReport {
     };
     let (l0, l0_se) = it.next_l0;
     est("l0_m", l0, l0 - z * l0_se, l0 + z * l0_se);
+    let (offset, offset_se) = it.tip_offset;
+    for ((axis, o), se) in ["x", "y", "z"].iter().zip(offset).zip(offset_se) {
+        est(&format!("tip_offset_{axis}_m"), o, o - z * se, o + z * se);
+    }
     let mut ran = rotated(&initial, &initial, it.rotation);
     ran.kb = it.kb;
     ran.l0 = it.l0;
@@ -1272,6 +1311,7 @@ pub fn fit_report(initial: CatheterParams<4>, outcome: &Outcome) -> FitReport {
             fit.heldout_rms.to_degrees(),
         );
     }
+    r.tip_offset_m = Some(it.tip_offset.0);
     r
 }
 
@@ -1399,7 +1439,7 @@ fn run_opened<T: Transport>(
     })?;
     let p = &outcome.params;
     let text = format!(
-        "{} after {n} iteration(s): Kb [{:.4e}, {:.4e}] N m^2, layout rotated {:+.3} deg\n{}\n{}\n{}\ncalibration: {}\nlog: {} ({} bytes)\n",
+        "{} after {n} iteration(s): Kb [{:.4e}, {:.4e}] N m^2, layout rotated {:+.3} deg\n{}\n{}\n{}\n{}\ncalibration: {}\nlog: {} ({} bytes)\n",
         stop_reason(&outcome, plan.tolerance),
         p.kb[0],
         p.kb[1],
@@ -1410,6 +1450,7 @@ fn run_opened<T: Transport>(
         compensator_summary(&outcome),
         band_summary(&outcome),
         droop_summary(&outcome),
+        tip_summary(&outcome),
         path.display(),
         summary.path.display(),
         summary.bytes,

@@ -13,6 +13,7 @@ use crate::board::{Board, Transport, open};
 use crate::cli::{CompensatorKind, ExperimentArgs, check_output, prepare_log_output};
 use crate::error::CliError;
 use crate::log::LogWriter;
+use crate::pose::Kinematics;
 use crate::report::{format_table, table_json};
 
 /// What `zeroslack experiment` produced.
@@ -36,7 +37,11 @@ fn failure(e: ExperimentError) -> CliError {
 /// the directional compensator (its width measured when `cal` holds the backlash), and when
 /// `cal` holds fitted hysteresis models for both axes each trial also runs the fitted
 /// compensator. `--compensator fitted` without them is refused (exit code 2).
-pub fn plan(args: &ExperimentArgs, cal: &CatheterParams<4>) -> Result<Plan, CliError> {
+pub fn plan(
+    args: &ExperimentArgs,
+    cal: &CatheterParams<4>,
+    kinematics: &Kinematics,
+) -> Result<Plan, CliError> {
     let fitted = args.compensation.fitted_models(cal)?;
     let compensator = match args.compensation.compensator {
         Some(CompensatorKind::None) => CompensatorConfig::None,
@@ -56,6 +61,7 @@ pub fn plan(args: &ExperimentArgs, cal: &CatheterParams<4>) -> Result<Plan, CliE
         telemetry_fields: args.link.telemetry_fields.fields(),
         point_every_ticks: args.link.point_every,
         lead_ticks: args.link.lead_ticks,
+        tip_offset_m: kinematics.tip_offset_m,
     })
 }
 
@@ -101,9 +107,10 @@ pub fn run_on<T: Transport>(
 /// touched; the calibration and the plan.
 fn checked(args: &ExperimentArgs) -> Result<(CatheterParams<4>, Plan), RunError> {
     args.check()?;
-    let cal = open::calibration(&args.board).map_err(|e| RunError::about("calibration", e))?;
+    let (cal, kinematics) = open::calibration_with_kinematics(&args.board)
+        .map_err(|e| RunError::about("calibration", e))?;
     args.check_envelope(cal.max_bending_angle)?;
-    let plan = plan(args, &cal).map_err(|e| RunError::about("compensator", e))?;
+    let plan = plan(args, &cal, &kinematics).map_err(|e| RunError::about("compensator", e))?;
     plan.sinusoid(zeroslack_core::geometry::Axis::Ap)
         .map_err(|e| CliError::input(format!("trajectory: {e}")))?;
     prepare_log_output(args.out.is_some(), &args.out_path())

@@ -58,6 +58,9 @@ pub struct Plan {
     /// One trajectory point every this many ticks, interpolated linearly by the board.
     /// Default 1 (a point per tick).
     pub point_every_ticks: u32,
+    /// The model tip's offset from the arc (m, base frame) the position errors are measured
+    /// against, with the calibration's `l0` ([`crate::pose::Kinematics`]). Default none.
+    pub tip_offset_m: [f64; 3],
 }
 
 impl Default for Plan {
@@ -76,6 +79,7 @@ impl Default for Plan {
             telemetry_every_ticks: 1,
             telemetry_fields: TelemetryFields::ALL,
             point_every_ticks: 1,
+            tip_offset_m: [0.0; 3],
         }
     }
 }
@@ -356,7 +360,11 @@ pub fn run<T: Transport>(
 ) -> Result<Outcome, ExperimentError> {
     let wall = Instant::now();
     let hz = board.tick_hz();
-    let mut rec = Recorder::new(hz, cal.l0);
+    let kinematics = crate::pose::Kinematics {
+        l0: cal.l0,
+        tip_offset_m: plan.tip_offset_m,
+    };
+    let mut rec = Recorder::new(hz, kinematics);
     let total = plan.total_ticks(hz);
     let start_tick = board.board_tick().unwrap_or(0);
     let mut done = 0u64;
@@ -393,6 +401,7 @@ pub fn run<T: Transport>(
                     period_s: plan.period_s,
                     cycles: plan.cycles,
                     l0_mm: cal.l0 * 1e3,
+                    tip_offset_mm: plan.tip_offset_m.map(|v| v * 1e3),
                     eval_start_s: t_first + w0,
                     eval_end_s: t_first + w1,
                     wall_s,
@@ -447,6 +456,7 @@ pub fn run<T: Transport>(
                     compensated,
                     drive: plan.drive,
                     l0: cal.l0,
+                    tip_offset_m: plan.tip_offset_m,
                     window_s: (t_first + w0, t_first + w1),
                     desired: rec.take_desired(),
                     tracker,

@@ -117,8 +117,8 @@ impl JsonRecord for TipMeasuredRecord {
     const TOPIC: Topic = Topic::TipMeasured;
 }
 
-/// `/tip/model`: the constant-curvature model's tip for the desired angle at the time of a
-/// tracker sample, and its errors against that sample (the quantities of the paper's
+/// `/tip/model`: the model's tip ([`crate::pose::Kinematics`]: the constant-curvature arc and
+/// the tip's identified offset from it) for the desired angle at the time of a tracker sample, and its errors against that sample (the quantities of the paper's
 /// Table 1, sample by sample).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[schemars(title = "zeroslack.TipModel", deny_unknown_fields)]
@@ -141,14 +141,14 @@ pub struct TipModelRecord {
 }
 
 impl TipModelRecord {
-    /// The model tip for `desired = [ap, rl]` (rad) on a section of length `l0` (m), compared
-    /// with the tracker sample `measured`.
+    /// The model tip of `kinematics` for `desired = [ap, rl]` (rad), compared with the
+    /// tracker sample `measured`.
     pub fn compare(
         desired: [f64; 2],
-        l0: f64,
+        kinematics: &pose::Kinematics,
         measured: &TipMeasuredRecord,
     ) -> Result<Self, GeometryError> {
-        let model = pose::model_tip(desired, l0)?;
+        let model = kinematics.tip(desired)?;
         let mp = measured.position_m();
         let err = model
             .position
@@ -323,6 +323,11 @@ pub struct RunMarker {
     /// Bending-section length of the controller's calibration (mm): the constant-curvature
     /// model the errors are measured against.
     pub l0_mm: f64,
+    /// The model tip's offset from the constant-curvature arc (mm, base frame) that the
+    /// errors are measured against as well ([`crate::pose::Kinematics`]); logs without the
+    /// field measured against the arc alone.
+    #[serde(default)]
+    pub tip_offset_mm: [f64; 3],
     /// Start of the evaluation window, in log time (s of board time).
     pub eval_start_s: f64,
     /// End of the evaluation window, in log time (s).
@@ -447,7 +452,7 @@ mod tests {
         assert!((m.ap_deg - 0.3_f64.to_degrees()).abs() < 1e-9);
         assert!((m.rl_deg + 0.2_f64.to_degrees()).abs() < 1e-9);
         // The model at the same angles matches exactly.
-        let c = TipModelRecord::compare([0.3, -0.2], 0.06, &m).unwrap();
+        let c = TipModelRecord::compare([0.3, -0.2], &pose::Kinematics::arc(0.06), &m).unwrap();
         assert!(c.position_error_mm < 1e-9 && c.angle_error_deg < 1e-6);
         // In one plane: 1 mm off in x, 2 degrees off in AP.
         let p1 = pose::model_tip([0.3, 0.0], 0.06).unwrap();
@@ -455,7 +460,8 @@ mod tests {
         let mut shifted =
             TipMeasuredRecord::from_sample(&sample(p1.position, p2.quaternion)).unwrap();
         shifted.position_mm[0] += 1.0;
-        let c = TipModelRecord::compare([0.3, 0.0], 0.06, &shifted).unwrap();
+        let c =
+            TipModelRecord::compare([0.3, 0.0], &pose::Kinematics::arc(0.06), &shifted).unwrap();
         assert!((c.position_error_mm - 1.0).abs() < 1e-9);
         assert!((c.angle_error_deg - 2.0).abs() < 1e-6);
     }
@@ -474,6 +480,7 @@ mod tests {
             period_s: 8.0,
             cycles: 2.0,
             l0_mm: 60.0,
+            tip_offset_mm: [0.0, -0.7, 0.0],
             eval_start_s: 1.0,
             eval_end_s: 17.0,
             wall_s: Some(0.3),

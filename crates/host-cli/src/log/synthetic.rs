@@ -152,6 +152,7 @@ pub fn write_run(
         period_s: run.period_s,
         cycles: (run.duration_s / run.period_s).floor(),
         l0_mm: l0 * 1e3,
+        tip_offset_mm: [0.0; 3],
         eval_start_s: t0_s,
         eval_end_s: t0_s + run.duration_s,
         wall_s,
@@ -230,7 +231,8 @@ pub fn write_run(
                 quaternion: p.quaternion,
             })?;
             measured_angles = [measured.ap_deg.to_radians(), measured.rl_deg.to_radians()];
-            let model = TipModelRecord::compare(on_axis(desired), l0, &measured)?;
+            let model =
+                TipModelRecord::compare(on_axis(desired), &pose::Kinematics::arc(l0), &measured)?;
             let mp = pose::model_tip(on_axis(desired), l0)?;
             log.write(ns, &measured)?;
             log.write(ns, &model)?;

@@ -10,8 +10,10 @@
 //! - the desired angles `[ap, rl]` at `t` are interpolated linearly between the two
 //!   neighbouring `/target` samples (1 kHz, so the interpolation error is below 1e-4 deg for
 //!   the paper's sinusoids); samples outside the span of the targets are skipped;
-//! - the **desired tip** is the constant-curvature model's tip for those angles on the
-//!   calibration's `l0`: `q = angles / l0`, [`zeroslack_core::geometry::tip_pose`];
+//! - the **desired tip** is the model's tip for those angles ([`crate::pose::Kinematics`]):
+//!   the constant-curvature arc on the calibration's `l0` (`q = angles / l0`,
+//!   [`zeroslack_core::geometry::tip_pose`]), shifted by the tip's offset from the arc that
+//!   calibration identified (none without a calibration that holds one);
 //! - the **position error** is the distance `|p_desired - p_measured|` (m);
 //! - the **angle error** is the angle between the desired and the measured tip directions
 //!   ([`zeroslack_core::geometry::angle_between`]), in [0, pi]. This is the tip's orientation
@@ -68,6 +70,8 @@ pub struct Run {
     pub drive: DriveMode,
     /// Bending-section length of the model (m).
     pub l0: f64,
+    /// The model tip's offset from the arc (m, base frame; [`pose::Kinematics`]).
+    pub tip_offset_m: [f64; 3],
     /// Evaluation window `(start, end)` (s, log time).
     pub window_s: (f64, f64),
     /// Desired angles `(t s, [ap, rl] rad)`, time increasing.
@@ -77,6 +81,14 @@ pub struct Run {
 }
 
 impl Run {
+    /// The kinematics the run's errors are measured against.
+    pub fn kinematics(&self) -> pose::Kinematics {
+        pose::Kinematics {
+            l0: self.l0,
+            tip_offset_m: self.tip_offset_m,
+        }
+    }
+
     /// `ap trial 2 (comp)`.
     pub fn label(&self) -> String {
         run_label(self.axis, self.trial, self.compensated)
@@ -166,7 +178,7 @@ pub fn align(run: &Run) -> Result<Vec<AlignedSample>, MetricsError> {
         let Some(desired) = desired_at(&run.desired, s.time_s) else {
             continue;
         };
-        let model = pose::model_tip(desired, run.l0).map_err(geo)?;
+        let model = run.kinematics().tip(desired).map_err(geo)?;
         let direction = pose::direction_from_quaternion(s.quaternion).map_err(geo)?;
         let measured = geometry::angles_from_direction(direction).map_err(geo)?;
         if !s.position_m.iter().all(|v| v.is_finite()) {
@@ -463,6 +475,7 @@ mod tests {
             compensated,
             drive: DriveMode::ZeroSlack,
             l0: L0,
+            tip_offset_m: [0.0; 3],
             window_s: (0.0, 8.0),
             desired,
             tracker,
@@ -494,6 +507,22 @@ mod tests {
         assert!(r.angle.std < 1e-9);
         let w = r.loop_width.unwrap();
         assert!(w.mean.abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_kinematics_offset_is_the_model_tips() {
+        let shifted = Run {
+            tip_offset_m: [2e-3, 0.0, 0.0],
+            ..run(Axis::Ap, false, |_, d| d, 2e-3)
+        };
+        let r = evaluate(&shifted).unwrap();
+        assert!(r.position.mae < 1e-12, "{:?}", r.position);
+        let against = Run {
+            tip_offset_m: [0.0, 1e-3, 0.0],
+            ..run(Axis::Ap, false, |_, d| d, 0.0)
+        };
+        let r = evaluate(&against).unwrap();
+        assert!((r.position.mae - 1e-3).abs() < 1e-12, "{:?}", r.position);
     }
 
     #[test]

@@ -20,6 +20,7 @@ use crate::calibrate::{self, CalibrationPlan};
 use crate::cli::{Cli, Command};
 use crate::experiment::{self, ExperimentError};
 use crate::log::LogWriter;
+use crate::pose::Kinematics;
 use crate::report::table_json;
 
 /// How a run ended.
@@ -72,16 +73,24 @@ pub struct RunRecord {
     pub log: Option<PathBuf>,
 }
 
+/// The run's calibration, the host's kinematics it describes and, when identified, its text.
 fn calibration_of(
     spec: &RunSpec,
     stop: &AtomicBool,
-) -> Result<(CatheterParams<4>, Option<String>), String> {
+) -> Result<(CatheterParams<4>, Kinematics, Option<String>), String> {
     match &spec.calibration {
-        Calibration::Paper => Ok((CatheterParams::default(), None)),
-        Calibration::File { name, text } => crate::calibration_file::parse(name, text)
-            .map(|c| (c, None))
-            .map_err(|e| e.message),
-        Calibration::Identify { args } => identify(spec, args, stop).map(|(c, t)| (c, Some(t))),
+        Calibration::Paper => {
+            let p = CatheterParams::default();
+            Ok((p, Kinematics::arc(p.l0), None))
+        }
+        Calibration::File { name, text } => {
+            crate::calibration_file::parse_with_kinematics(name, text)
+                .map(|(c, k)| (c, k, None))
+                .map_err(|e| e.message)
+        }
+        Calibration::Identify { args } => {
+            identify(spec, args, stop).map(|(c, k, t)| (c, k, Some(t)))
+        }
     }
 }
 
@@ -92,7 +101,7 @@ fn identify(
     spec: &RunSpec,
     args: &[String],
     stop: &AtomicBool,
-) -> Result<(CatheterParams<4>, String), String> {
+) -> Result<(CatheterParams<4>, Kinematics, String), String> {
     let argv = [
         "zeroslack",
         "calibrate",
@@ -118,13 +127,14 @@ fn identify(
     let outcome = result.map_err(|e| format!("calibration: {e}"))?;
     let text = crate::calibration_file::to_toml(
         &outcome.params,
-        &crate::calibration_file::FitReport::default(),
+        &calibrate::fit_report(initial, &outcome),
         "identified by zeroslack sweep",
     )
     .map_err(|e| e.message)?;
-    let params =
-        crate::calibration_file::parse("identified calibration", &text).map_err(|e| e.message)?;
-    Ok((params, text))
+    let (params, kinematics) =
+        crate::calibration_file::parse_with_kinematics("identified calibration", &text)
+            .map_err(|e| e.message)?;
+    Ok((params, kinematics, text))
 }
 
 fn open(spec: &RunSpec, cal: &CatheterParams<4>) -> Result<Board<InProcess>, String> {
@@ -214,13 +224,13 @@ fn run_table(
     record: &mut RunRecord,
 ) -> Result<serde_json::Value, RunFailure> {
     let args = spec.experiment()?;
-    let (cal, identified) = calibration_of(spec, stop)?;
+    let (cal, kinematics, identified) = calibration_of(spec, stop)?;
     record.identified_calibration = identified;
     if stop.load(Ordering::Relaxed) {
         return Err(RunFailure::Interrupted);
     }
     // The checks `zeroslack experiment` makes before it opens the board.
-    let plan = experiment::plan(&args, &cal).map_err(|e| e.message)?;
+    let plan = experiment::plan(&args, &cal, &kinematics).map_err(|e| e.message)?;
     plan.sinusoid(Axis::Ap)
         .map_err(|e| format!("trajectory: {e}"))?;
     if plan.amplitude > cal.max_bending_angle {
