@@ -141,7 +141,9 @@ fn arc_line(points: Vec<[f64; 3]>, color: Color) -> LinePrimitive {
 
 /// The bending section at log time `ns` as entity `bending_section` in [`BASE_FRAME`]: the
 /// model arc for the desired angles (blue) and, when given, the arc of constant curvature
-/// through the measured tip direction (orange). Angles `[ap, rl]` in rad, `l0` in m. Each arc
+/// through the measured tip direction (orange). The arcs are the constant-curvature shape
+/// alone: the model tip's frame adds the tip's identified offset from the arc
+/// ([`crate::pose::Kinematics`], under a millimetre), the shape does not. Angles `[ap, rl]` in rad, `l0` in m. Each arc
 /// has [`ARC_POINTS`] points; the entity lives until replaced (zero lifetime).
 pub fn bending_section(
     ns: u64,
