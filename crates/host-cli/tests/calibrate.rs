@@ -1285,9 +1285,7 @@ struct VariantResult {
 /// high friction) precedes the second trial.
 fn plant_centre_line_gain(dir: &Path, plant: &PlantConfig, params: &CatheterParams<4>) -> [f64; 2] {
     let mut still = plant.clone();
-    still.drift.friction_rms = 0.0;
-    still.drift.stiffness_rms = 0.0;
-    still.drift.friction_wear_per_m = 0.0;
+    common::drifts_off(&mut still);
     let file = dir.join("still.toml");
     std::fs::write(&file, still.to_toml().unwrap()).unwrap();
     let cal = dir.join("still-cal.toml");

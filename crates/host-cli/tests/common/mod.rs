@@ -153,8 +153,13 @@ pub fn tables_close(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
 /// The default plant with its friction, stiffness and wear drifts at 0.
 pub fn without_drifts() -> PlantConfig {
     let mut p = PlantConfig::default();
-    p.drift.friction_rms = 0.0;
-    p.drift.stiffness_rms = 0.0;
-    p.drift.friction_wear_per_m = 0.0;
+    drifts_off(&mut p);
     p
+}
+
+/// Turns off `plant`'s drifts: friction, stiffness and wear.
+pub fn drifts_off(plant: &mut PlantConfig) {
+    plant.drift.friction_rms = 0.0;
+    plant.drift.stiffness_rms = 0.0;
+    plant.drift.friction_wear_per_m = 0.0;
 }
