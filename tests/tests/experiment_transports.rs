@@ -19,6 +19,7 @@ use common::python_check;
 /// Simulated seconds per wall second of the standalone board.
 const SPEED: f64 = 5.0;
 
+/// `name` in the test's temporary directory, which the test removes when it passes.
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("zeroslack-e2e-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
@@ -110,4 +111,5 @@ fn same_table_in_process_over_tcp_and_over_a_pty() {
     close(&local, &over_tcp, "in process vs tcp");
     close(&local, &over_pty, "in process vs pty");
     python_check(&[&local_log, &tcp_log, &pty_log]);
+    let _ = std::fs::remove_dir_all(local_log.parent().unwrap());
 }

@@ -52,7 +52,7 @@ const LINK: [&str; 8] = [
 /// link), so the tracker's 40 Hz samples fall at other instants of the plant's motion.
 const ROW_TOLERANCE: f64 = 0.01;
 
-/// The test's temporary directory.
+/// The test's temporary directory; the test removes it when it passes.
 fn tmp_dir() -> PathBuf {
     let d = std::env::temp_dir().join(format!("zeroslack-qemu-pil-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
@@ -369,4 +369,6 @@ fn the_qemu_board_gives_the_in_process_row_and_holds_when_its_host_is_killed() {
         after["state"] == "holding" && after["fault"].is_null(),
         "the board after its host was killed: {after}"
     );
+    drop(board);
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -23,10 +23,11 @@ use host_cli::trajectory_csv::{MAX_T_S, bending_envelope, parse_with};
 use proptest::prelude::*;
 
 /// A small complete log (2 s of synthetic telemetry, flushed every 0.25 s) and its bytes.
-fn log_bytes() -> &'static (PathBuf, Vec<u8>) {
-    static LOG: OnceLock<(PathBuf, Vec<u8>)> = OnceLock::new();
+fn log_bytes() -> &'static Vec<u8> {
+    static LOG: OnceLock<Vec<u8>> = OnceLock::new();
     LOG.get_or_init(|| {
-        let path = common::tmp_dir("reader-props").join("small.mcap");
+        let dir = common::tmp_dir("reader-props");
+        let path = dir.join("small.mcap");
         let mut log = LogWriter::create_with(&path, LogOptions::default()).unwrap();
         let run = SyntheticRun {
             duration_s: 2.0,
@@ -35,15 +36,17 @@ fn log_bytes() -> &'static (PathBuf, Vec<u8>) {
         };
         write_run(&mut log, &run, 0, 1_000_000_000).unwrap();
         log.finish().unwrap();
-        let bytes = std::fs::read(&path).unwrap();
-        (path, bytes)
+        std::fs::read(&path).unwrap()
     })
 }
 
-fn write(name: &str, bytes: &[u8]) -> PathBuf {
-    let p = common::tmp_dir("reader-props").join(name);
+/// `bytes` written to `name` in a scratch directory of its own (named for the file, so
+/// tests running at once keep apart), which goes with the returned guard.
+fn write(name: &str, bytes: &[u8]) -> (common::TmpDir, PathBuf) {
+    let dir = common::tmp_dir(&format!("reader-props-{name}"));
+    let p = dir.join(name);
     std::fs::write(&p, bytes).unwrap();
-    p
+    (dir, p)
 }
 
 fn check_read(path: &Path) {
@@ -61,11 +64,11 @@ proptest! {
     /// Any 8 bytes overwritten anywhere (the report's 7.6e18-byte allocation was one).
     #[test]
     fn an_overwritten_log_is_an_error_or_a_log(offset in 0usize..1_000_000, value: u64) {
-        let (_, good) = log_bytes();
-        let mut bad = good.clone();
+        let mut bad = log_bytes().clone();
         let at = offset % bad.len().saturating_sub(8).max(1);
         bad[at..at + 8].copy_from_slice(&value.to_le_bytes());
-        check_read(&write("overwritten.mcap", &bad));
+        let (_dir, path) = write("overwritten.mcap", &bad);
+        check_read(&path);
         for complete in [true, false] {
             for m in host_cli::log::read::messages(&bad, complete) {
                 if m.is_err() { break; }
@@ -77,9 +80,9 @@ proptest! {
     /// `recover` writes exactly those into a complete file.
     #[test]
     fn a_truncated_log_recovers_what_it_holds(cut in 0usize..1_000_000) {
-        let (_, good) = log_bytes();
+        let good = log_bytes();
         let cut = cut % good.len();
-        let partial = write("cut.mcap.partial", &good[..cut]);
+        let (_dir, partial) = write("cut.mcap.partial", &good[..cut]);
         let read = Log::read(&partial);
         let out = partial.with_file_name("cut-recovered.mcap");
         match host_cli::log::recover::recover(&partial, &out) {
@@ -132,11 +135,11 @@ proptest! {
 
 #[test]
 fn report_of_a_damaged_log_is_bad_input_not_an_abort() {
-    let (_, good) = log_bytes();
+    let good = log_bytes();
     for at in [584usize, 600, 1000, good.len() / 2] {
         let mut bad = good.clone();
         bad[at..at + 8].copy_from_slice(&[0xff; 8]);
-        let path = write("damaged.mcap", &bad);
+        let (_dir, path) = write("damaged.mcap", &bad);
         let out = Command::new(env!("CARGO_BIN_EXE_zeroslack"))
             .arg("report")
             .arg(&path)

@@ -64,11 +64,39 @@ pub fn status_json(addr: &str) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
-/// A fresh directory under the system temp dir, unique to this test process.
-pub fn tmp_dir(name: &str) -> PathBuf {
+/// A fresh directory under the system temp dir, unique to this test process: removed when
+/// the test that made it passes, kept (and named on stderr) when it fails, for the logs.
+pub fn tmp_dir(name: &str) -> TmpDir {
     let d = std::env::temp_dir().join(format!("zeroslack-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
-    d
+    TmpDir(d)
+}
+
+/// A test's scratch directory ([`tmp_dir`]); derefs to its path.
+#[derive(Debug)]
+pub struct TmpDir(PathBuf);
+
+impl std::ops::Deref for TmpDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for TmpDir {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TmpDir {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept for inspection: {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
 }
 
 /// Runs `tests/check_mcap.py` (the Python `mcap` reader plus `jsonschema` and `mcap-protobuf-support`: every message of
