@@ -787,8 +787,7 @@ fn try_calibrate_plant(
     plant: &PlantConfig,
     extra: &[&str],
 ) -> Result<CalibrateReport, host_cli::error::CliError> {
-    let plant_file = dir.join("plant.toml");
-    std::fs::write(&plant_file, plant.to_toml().unwrap()).unwrap();
+    let plant_file = write_plant(dir, plant);
     let (cal, log) = (dir.join("cal.toml"), dir.join("cal.mcap"));
     let mut args = vec![
         "--plant",
@@ -800,6 +799,13 @@ fn try_calibrate_plant(
     ];
     args.extend(extra);
     calibrate_full(&args, false, true)
+}
+
+/// Writes `plant` to `dir/plant.toml`, returning that path.
+fn write_plant(dir: &Path, plant: &PlantConfig) -> std::path::PathBuf {
+    let plant_file = dir.join("plant.toml");
+    std::fs::write(&plant_file, plant.to_toml().unwrap()).unwrap();
+    plant_file
 }
 
 /// The calibration runs go along the layout's frame, so the other tendon pair holds still
@@ -919,10 +925,19 @@ fn out_of_sample_the_fitted_compensator_is_never_worse_than_none() {
     } else {
         0.0
     };
-    let board_s = r.outcome.iterations.len() as f64 * plan.iteration_s() + band_s;
-    assert!(board_s <= 60.0, "{board_s} s of board time");
+    let trajectory_s = r.outcome.iterations.len() as f64 * plan.iteration_s() + band_s;
+    // Board time as the log has it: from the first run's start to the last run's end, and
+    // before that the board's engaging and pretension, which every command that starts the
+    // board has.
+    let log = Log::read(dir.join("cal.mcap")).unwrap();
+    let (Some(first), Some(last)) = (log.runs.first(), log.runs.last()) else {
+        panic!("no runs in the calibration's log")
+    };
+    let runs_s = (last.0 - first.0) as f64 * 1e-9;
+    let startup_s = first.0 as f64 * 1e-9;
+    assert!(runs_s <= 60.0, "{runs_s} s of board time");
     eprintln!(
-        "calibration: {} iterations, {board_s:.2} s of board time (runs, {band_s:.2} of them the band run), {wall_s:.2} s wall",
+        "calibration: {} iterations, {runs_s:.2} s of board time from its first run's start to its last run's end ({trajectory_s:.2} of trajectory, {band_s:.2} of them the band run), after {startup_s:.2} s of engaging and pretension; {wall_s:.2} s wall",
         r.outcome.iterations.len()
     );
     let cal = dir.join("cal.toml");
@@ -964,9 +979,16 @@ fn out_of_sample_the_fitted_compensator_is_never_worse_than_none() {
 fn calibrated_protocol(dir: &Path, plant: &PlantConfig, stale: Option<&Path>) -> [f64; 3] {
     let (plant_file, _) = calibrate_plant(dir, plant, &[]);
     let own = dir.join("cal.toml");
+    protocol_on(dir, &plant_file, stale.unwrap_or(&own))
+}
+
+/// The paper's protocol on the plant file `plant_file` with `calibration`, logging to
+/// `dir/protocol.mcap`: `(none, fitted)` angle MAE (deg) and the fitted row's position MAE
+/// (mm).
+fn protocol_on(dir: &Path, plant_file: &Path, calibration: &Path) -> [f64; 3] {
     let json = experiment_json_with(
         dir,
-        Some(stale.unwrap_or(&own)),
+        Some(calibration),
         "protocol",
         &["--plant", plant_file.to_str().unwrap()],
     );
@@ -1054,9 +1076,12 @@ fn centred_sums(pairs: &[(f64, f64)]) -> (f64, f64, f64) {
 
 /// The fitted compensator is a model of the friction it was calibrated on. Over twelve seeds
 /// of the default plant's drift (each calibrated, then the paper's protocol, whose fitted
-/// trials run from 40 to 360 s of plant time), it must keep its 70 % reduction on every one;
-/// on the plant without drifts with its sheath's friction 10 % lower or higher, the plant's
-/// own calibration must beat the default plant's on each. The board's force loop
+/// trials run from 40 to 360 s of plant time), it must keep its 70 % reduction on every one,
+/// both calibrated on each seed and calibrated once at the friction's mean (on the plant
+/// without drifts), and the latter, the most a compensator calibrated once can know of a
+/// drifting friction, must do better over the seeds on average. On the plant without drifts
+/// with its sheath's friction 10 % lower or higher, the plant's own calibration must beat the
+/// default plant's on each. The board's force loop
 /// ([`force_loops`]) must follow the default plant's friction drift over the protocol's
 /// trials, which all send the same commands (correlation above 0.5 per tendon); how much it
 /// moves with the command alone (the protocol at 30 degrees on the plant without drifts) is
@@ -1068,16 +1093,44 @@ fn the_fitted_compensator_holds_the_friction_it_was_calibrated_on() {
         return;
     }
     let dir = tmp_dir("calibrate-drift");
+    let still = |scale: f64| {
+        let mut p = without_drifts();
+        p.sheath.friction_coefficient = p.sheath.friction_coefficient.map(|mu| mu * scale);
+        p
+    };
+    // Calibrated on the plant without drifts, the compensator holds the friction's mean: the
+    // best a compensator calibrated once can know of a drifting friction.
+    let nominal = dir.join("nominal.toml");
+    let [_, at_nominal, _] = calibrated_protocol(&dir, &still(1.0), None);
+    std::fs::copy(dir.join("cal.toml"), &nominal).unwrap();
+    eprintln!("without drifts: fitted {at_nominal:.2} deg on the plant it was calibrated on");
+    let mean_loop = |log: &Path| {
+        let loops: Vec<f64> = force_loops(log)
+            .into_iter()
+            .flat_map(|(_, loops)| loops.into_iter().flatten().map(|(_, w)| w))
+            .collect();
+        loops.iter().sum::<f64>() / loops.len() as f64
+    };
+    let at_60 = mean_loop(&dir.join("protocol.mcap"));
     let mut reductions = Vec::new();
     let mut followed = Vec::new();
-    eprintln!("| drift seed | angle MAE none / fitted (deg) | fitted position MAE (mm) |");
-    eprintln!("|---|---|---|");
+    let mut own_and_mean = Vec::new();
+    eprintln!(
+        "| drift seed | angle MAE none / fitted (deg) | fitted position MAE (mm) | fitted at the friction's mean (deg / mm) |"
+    );
+    eprintln!("|---|---|---|---|");
     for seed in 1..=12 {
         let mut plant = PlantConfig::default();
         plant.drift.seed = seed;
+        let at_mean = protocol_on(&dir, &write_plant(&dir, &plant), &nominal);
         let [none, fitted, position] = calibrated_protocol(&dir, &plant, None);
-        eprintln!("| {seed} | {none:.2} / {fitted:.2} | {position:.2} |");
-        reductions.push((seed, 1.0 - fitted / none));
+        eprintln!(
+            "| {seed} | {none:.2} / {fitted:.2} | {position:.2} | {:.2} / {:.2} |",
+            at_mean[1], at_mean[2]
+        );
+        own_and_mean.push((fitted, at_mean[1]));
+        reductions.push((seed, "its own", 1.0 - fitted / none));
+        reductions.push((seed, "the mean's", 1.0 - at_mean[1] / at_mean[0]));
         if seed == PlantConfig::default().drift.seed {
             // The plant's friction multiplier of each tendon at a run's middle, the wear left
             // out (the tendon's travel is the plant's).
@@ -1109,24 +1162,20 @@ fn the_fitted_compensator_holds_the_friction_it_was_calibrated_on() {
             }
         }
     }
-    let still = |scale: f64| {
-        let mut p = without_drifts();
-        p.sheath.friction_coefficient = p.sheath.friction_coefficient.map(|mu| mu * scale);
-        p
-    };
-    let nominal = dir.join("nominal.toml");
-    let [_, at_nominal, _] = calibrated_protocol(&dir, &still(1.0), None);
-    std::fs::copy(dir.join("cal.toml"), &nominal).unwrap();
-    eprintln!("without drifts: fitted {at_nominal:.2} deg on the plant it was calibrated on");
+    let mean = |v: &mut dyn Iterator<Item = f64>| v.sum::<f64>() / 12.0;
+    let (own_mean, at_mean_mean) = (
+        mean(&mut own_and_mean.iter().map(|p| p.0)),
+        mean(&mut own_and_mean.iter().map(|p| p.1)),
+    );
+    let at_mean_best = own_and_mean
+        .iter()
+        .map(|p| p.1)
+        .fold(f64::INFINITY, f64::min);
+    eprintln!(
+        "fitted angle MAE over the seeds: mean {own_mean:.2} deg calibrated on each, {at_mean_mean:.2} at the friction's mean (best {at_mean_best:.2})"
+    );
     // The same plant and friction under another command: the protocol at 30 degrees.
-    let mean_loop = |log: &Path| {
-        let loops: Vec<f64> = force_loops(log)
-            .into_iter()
-            .flat_map(|(_, loops)| loops.into_iter().flatten().map(|(_, w)| w))
-            .collect();
-        loops.iter().sum::<f64>() / loops.len() as f64
-    };
-    let at_60 = mean_loop(&dir.join("protocol.mcap"));
+    write_plant(&dir, &still(1.0));
     experiment_json_with(
         &dir,
         Some(&nominal),
@@ -1153,9 +1202,17 @@ fn the_fitted_compensator_holds_the_friction_it_was_calibrated_on() {
         stale_worse.push((scale, own < stale));
     }
     let _ = std::fs::remove_dir_all(&dir);
-    for (seed, r) in reductions {
-        assert!(r >= 0.7, "drift seed {seed}: {:.0} % reduction", 100.0 * r);
+    for (seed, calibration, r) in reductions {
+        assert!(
+            r >= 0.7,
+            "drift seed {seed}, {calibration} calibration: {:.0} % reduction",
+            100.0 * r
+        );
     }
+    assert!(
+        at_mean_mean < own_mean,
+        "calibrated at the friction's mean {at_mean_mean:.2} deg, on each seed {own_mean:.2}"
+    );
     for (scale, ok) in stale_worse {
         assert!(
             ok,
@@ -1675,7 +1732,7 @@ fn an_unwritable_calibration_path_exits_2_before_any_motion() {
     for bad in [
         dir.join("no-such-dir").join("cal.toml"),
         Path::new("/proc/zeroslack-cal.toml").to_path_buf(),
-        dir.clone(),
+        dir.to_path_buf(),
     ] {
         let out = Command::new(env!("CARGO_BIN_EXE_zeroslack"))
             .args(["calibrate", "--write-calibration"])
