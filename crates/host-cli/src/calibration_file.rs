@@ -57,6 +57,9 @@
 //! [residuals]                # optional, informational: RMS residual of each fit
 //! ap_hysteresis_deg = 0.4
 //! ```
+//!
+//! The informational tables hold only the keys a calibration writes ([`IDENTIFIED_KEYS`],
+//! [`RESIDUAL_KEYS`]), so a key misspelt or added there is refused like one anywhere else.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -72,6 +75,44 @@ use crate::pose::Kinematics;
 
 /// The version this build reads and writes.
 pub const VERSION: u32 = 2;
+
+/// The keys of `[identified]`: each parameter calibration identifies, its unit in its name.
+pub const IDENTIFIED_KEYS: [&str; 16] = [
+    "l0_m",
+    "tip_offset_x_m",
+    "tip_offset_y_m",
+    "tip_offset_z_m",
+    "kb_x_nm2",
+    "kb_y_nm2",
+    "ap_static_gain",
+    "rl_static_gain",
+    "ap_zero_offset_deg",
+    "rl_zero_offset_deg",
+    "layout_rotation_deg",
+    "cross_coupling",
+    "ap_droop_per_deg_rl",
+    "rl_droop_per_deg_ap",
+    "ap_droop_linear",
+    "rl_droop_linear",
+];
+
+/// The keys of `[residuals]`: each fit's RMS residual (deg), in sample or held out.
+pub const RESIDUAL_KEYS: [&str; 14] = [
+    "ap_hysteresis_deg",
+    "rl_hysteresis_deg",
+    "ap_hysteresis_heldout_deg",
+    "rl_hysteresis_heldout_deg",
+    "ap_envelope_deg",
+    "rl_envelope_deg",
+    "ap_envelope_heldout_deg",
+    "rl_envelope_heldout_deg",
+    "ap_generalized_deg",
+    "rl_generalized_deg",
+    "ap_band_deg",
+    "rl_band_deg",
+    "ap_band_unscaled_deg",
+    "rl_band_unscaled_deg",
+];
 
 /// Tendons of the catheter the host drives.
 const TENDONS: usize = 4;
@@ -577,6 +618,8 @@ fn parse_text(text: &str) -> Result<(CatheterParams<4>, Kinematics), String> {
         }
     }
     let file: CalibrationFile = toml::from_str(text).map_err(|e| e.to_string())?;
+    known_keys("identified", file.identified.as_ref(), &IDENTIFIED_KEYS)?;
+    known_keys("residuals", file.residuals.as_ref(), &RESIDUAL_KEYS)?;
     let params = file.params()?;
     params.validate().map_err(|e| e.to_string())?;
     let tip_offset_m = match &file.tip_offset_m {
@@ -590,6 +633,25 @@ fn parse_text(text: &str) -> Result<(CatheterParams<4>, Kinematics), String> {
             tip_offset_m,
         },
     ))
+}
+
+/// Refuses a key of the informational table `[name]` that is not in `known`.
+fn known_keys<V>(
+    name: &str,
+    table: Option<&BTreeMap<String, V>>,
+    known: &[&str],
+) -> Result<(), String> {
+    match table
+        .into_iter()
+        .flat_map(BTreeMap::keys)
+        .find(|k| !known.contains(&k.as_str()))
+    {
+        Some(k) => Err(format!(
+            "key `{name}.{k}`: unknown, expected one of `{}`",
+            known.join("`, `")
+        )),
+        None => Ok(()),
+    }
 }
 
 /// The largest tip offset a file may give (m): a tenth of a metre is no sag.
@@ -723,6 +785,33 @@ mod tests {
 
     fn full() -> String {
         to_toml(&CatheterParams::<4>::default(), &FitReport::default(), "").unwrap()
+    }
+
+    #[test]
+    fn every_informational_key_loads_and_any_other_is_refused_naming_it() {
+        let p = CatheterParams::<4>::default();
+        let estimate = Estimate {
+            value: 1.0,
+            ci95_low: 0.9,
+            ci95_high: 1.1,
+        };
+        let mut report = FitReport::default();
+        for k in IDENTIFIED_KEYS {
+            report.identified.insert(k.to_owned(), estimate);
+        }
+        for k in RESIDUAL_KEYS {
+            report.residuals.insert(k.to_owned(), 0.2);
+        }
+        let text = to_toml(&p, &report, "").unwrap();
+        assert_eq!(parse_text(&text).unwrap(), p);
+        // Appended at the end, a key lands in the last table, `[residuals]`.
+        let e = parse_text(&format!("{text}bogus = 1.0\n")).unwrap_err();
+        assert!(e.starts_with("key `residuals.bogus`: unknown"), "{e}");
+        let mut misspelt = report.clone();
+        misspelt.identified.insert("l0_mm".to_owned(), estimate);
+        let e = parse_text(&to_toml(&p, &misspelt, "").unwrap()).unwrap_err();
+        assert!(e.starts_with("key `identified.l0_mm`: unknown"), "{e}");
+        assert!(e.contains("`l0_m`"), "{e}");
     }
 
     #[test]
