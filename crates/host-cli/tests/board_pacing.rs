@@ -1,7 +1,9 @@
 //! A standalone board that falls behind its clock says so: its status counts the ticks that
 //! ran more than the bound late (and the worst lag), `zeroslack status` shows them, and the
 //! host warns at the end of a run during which the board fell behind (a line on stderr and
-//! the count in `--json`). A board at real time reports none.
+//! the count in `--json`). A board at real time reports none. A host that paused without
+//! reading the board catches up with its clock before it streams, and calibration refuses a
+//! run whose points reached the board too late.
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,
@@ -134,5 +136,80 @@ fn a_board_at_real_time_reports_no_lag() {
     if late == 0 {
         assert!(t.contains("pacing: on time"), "{t}");
     }
+    handle.stop().unwrap();
+}
+
+/// A host that computed for a while without reading the board (calibration fits an axis
+/// between runs) catches up before a stream picks its first tick from the latest tick heard
+/// of: before, that tick is the one from before the pause, so the stream's first points
+/// would be due before they could arrive (at 10x a fit's pause cost the next run 191 points,
+/// at 20x 1308); after, it is the board's present tick, to what a loaded machine delays.
+#[test]
+fn after_a_pause_the_host_catches_up_with_the_boards_clock() {
+    let _one = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let handle = board_at(1.0);
+    let addr = handle.addr().unwrap().to_string();
+    let tracker = handle.tracker_addr().unwrap().to_string();
+    let transport = host_cli::board::Tcp::connect(&addr, Some(&tracker)).unwrap();
+    let mut board = host_cli::board::Board::connect(transport).unwrap();
+    for _ in 0..50 {
+        board.pump().unwrap();
+    }
+    let heard = |b: &host_cli::board::Board<_>| b.board_tick().unwrap();
+    let present = || u64::from(handle.snapshot().tick);
+    let pause = Duration::from_millis(400);
+    std::thread::sleep(pause);
+    let behind_before = present().saturating_sub(heard(&board));
+    board.catch_up().unwrap();
+    let behind_after = present().saturating_sub(heard(&board));
+    eprintln!(
+        "after a {} ms pause the host had heard of a tick {behind_before} behind the board's; after catching up {behind_after}",
+        pause.as_millis()
+    );
+    assert!(behind_before >= 300, "{behind_before} ticks behind before");
+    assert!(behind_after <= 100, "{behind_after} ticks behind after");
+    drop(board);
+    handle.stop().unwrap();
+}
+
+/// Calibration fits the command it asked for, point by point: against a board faster than
+/// the host can stream, whose points are due before they can reach it, it stops at the first
+/// run with the cause, writes no calibration file, and leaves the board holding.
+#[test]
+fn calibration_refuses_a_run_whose_points_came_too_late() {
+    let _one = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let handle = board_at(IMPOSSIBLE_SPEED);
+    let addr = handle.addr().unwrap().to_string();
+    let tracker = handle.tracker_addr().unwrap().to_string();
+    let dir = common::tmp_dir("calibrate-late");
+    let cal = dir.join("cal.toml");
+    let log = dir.join("cal.mcap");
+    let o = zeroslack(&[
+        "calibrate",
+        "--connect",
+        &addr,
+        "--tracker",
+        &tracker,
+        "--write-calibration",
+        cal.to_str().unwrap(),
+        "--out",
+        log.to_str().unwrap(),
+    ]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{t}");
+    assert!(
+        t.contains("calibration run 0") && t.contains("fell behind"),
+        "{t}"
+    );
+    assert!(!cal.exists(), "a calibration file was written: {t}");
+    let v = status_json(&addr);
+    assert!(
+        v["state"] == "holding" && v["fault"].is_null(),
+        "the board after the refused run: {v}"
+    );
     handle.stop().unwrap();
 }

@@ -76,6 +76,20 @@ pub enum BoardError {
         /// The board's reason for refusing the rest.
         reason: NackReason,
     },
+    /// The host fell behind the board before the stream's first point was taken: it
+    /// skipped the points due before they could arrive, and the board, holding where the
+    /// stream should have started, refused the next as too far a jump.
+    #[error(
+        "the host fell behind the board: the stream's first {late} point(s) were due before \
+         they could reach it, and the board refused the next: {reason} (a board run faster \
+         than this host can stream, or a loaded host)"
+    )]
+    FellBehind {
+        /// Points skipped as late.
+        late: u64,
+        /// The board's reason for refusing the next.
+        reason: NackReason,
+    },
     /// The board faulted or left the expected states.
     #[error("{0}")]
     State(String),
@@ -362,6 +376,20 @@ impl<T: Transport> Board<T> {
         }
     }
 
+    /// Reads what the board sent while the host was busy elsewhere, so that the latest tick
+    /// heard of is the board's present one (to half a round trip) when a stream picks its
+    /// first tick from it: after a pause without pumping (calibration's fits between runs)
+    /// that tick is the board's past, and the stream's first points would be late. One pump
+    /// reads all that has arrived. In process, where the host's clock is the board's and a
+    /// pump is what makes the board tick, there is nothing to catch up.
+    pub fn catch_up(&mut self) -> Result<(), BoardError> {
+        if self.transport.clock_is_the_boards() {
+            Ok(())
+        } else {
+            self.pump()
+        }
+    }
+
     /// Lets one board tick pass: reads and dispatches what arrived, retransmits what timed out.
     pub fn pump(&mut self) -> Result<(), BoardError> {
         self.rx.clear();
@@ -600,7 +628,9 @@ impl<T: Transport> Board<T> {
     /// a batch the board refuses as `TimeInPast` is counted the same way: the board
     /// interpolates across the gap. Any other refusal ends the stream with an error:
     /// [`BoardError::HeldMidStream`] when the board took a batch of this stream and then
-    /// holds, or refuses a batch as too fast a bend (the host fell behind it).
+    /// holds, or refuses a batch as too fast a bend (the host fell behind it);
+    /// [`BoardError::FellBehind`] when it refuses the first batch as too fast a bend after
+    /// points were skipped as late.
     /// `each_pump` runs after every pump (to drain telemetry into a log, show progress, or
     /// stop early by returning false, in which case the stream is cut short with `Hold`).
     pub fn stream(
@@ -711,6 +741,12 @@ impl<T: Transport> Board<T> {
                                 || reason == NackReason::BendRateLimit) =>
                     {
                         return Err(BoardError::HeldMidStream { reason });
+                    }
+                    Some(Err(reason @ NackReason::BendRateLimit)) if done.late > 0 => {
+                        return Err(BoardError::FellBehind {
+                            late: done.late,
+                            reason,
+                        });
                     }
                     Some(Err(reason)) => {
                         return Err(BoardError::Refused {

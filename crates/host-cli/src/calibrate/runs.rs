@@ -157,6 +157,7 @@ pub(super) fn run_targets<T: Transport>(
     let targets: Vec<[f64; 2]> = in_frame.iter().map(|t| frame.from_frame(*t)).collect();
     let duration = in_frame.len().saturating_sub(1) as f64 / f64::from(hz.max(1));
     let (w0, w1) = (0.0, duration);
+    board.catch_up()?;
     let first = board.board_tick().unwrap_or(0) + u64::from(lead);
     let t_first = first as f64 / f64::from(hz);
     let marker = |phase, wall_s| RunMarker {
@@ -204,13 +205,20 @@ pub(super) fn run_targets<T: Transport>(
         ticks: targets.len(),
         tick_hz: hz,
     };
-    held_first(board, rec, log, &mut tracker, streamed, label, span)?;
+    let streamed = held_first(board, rec, log, &mut tracker, streamed, label, span)?;
     if stop.load(Ordering::Relaxed) {
         return Ok(None);
     }
     board.wait_for(BoardState::Holding, 5_000 + u64::from(lead))?;
     drain(board, rec, log, &mut tracker)?;
     check_followed(rec, first, targets.len(), hz, label)?;
+    if streamed.late > 0 {
+        return Err(ExperimentError::Skipped {
+            run: label(),
+            late: streamed.late,
+            points: targets.len(),
+        });
+    }
     let end = board.board_tick().unwrap_or(first);
     log.write(
         rec.ns(end),

@@ -165,6 +165,21 @@ pub enum ExperimentError {
         /// Holds during the trajectory.
         holds: usize,
     },
+    /// Points of a run's trajectory reached the board too late and were skipped, where the
+    /// run needs every one (calibration fits the command it asked for, point by point).
+    #[error(
+        "{run}: {late} of its {points} trajectory points were due before they could reach \
+         the board and were skipped, so the board did not run the trajectory asked for (the \
+         host fell behind it: a board run faster than this host can stream, or a loaded host)"
+    )]
+    Skipped {
+        /// The run.
+        run: String,
+        /// Points skipped.
+        late: u64,
+        /// Points of the trajectory.
+        points: usize,
+    },
 }
 
 /// The trajectory streamed from board tick `first` over `ticks` ticks ran to its last point
