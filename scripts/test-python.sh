@@ -33,14 +33,18 @@ PY="$VENV/bin/python"
 export PATH="$VENV/bin:$PATH"
 "$PY" --version
 
-section "test dependencies (maturin, numpy, pytest, mypy, clarabel, mcap, matplotlib)"
+section "test dependencies (maturin, numpy, pytest, mypy, clarabel, mcap, matplotlib, dask, pandas)"
 # matplotlib: zeroslack.plot (an optional dependency of the package, tested with Agg).
 "$PY" -m pip install --quiet "maturin>=1.9,<2" numpy pytest mypy clarabel mcap matplotlib
 # dask[distributed]: zeroslack.sweep on a Dask cluster (the optional extra zeroslack[dask]); where
 # it cannot be installed, its test skips and says so.
 "$PY" -m pip install --quiet "dask[distributed]" \
     || echo "dask[distributed] could not be installed: the Dask sweep test will be skipped"
-"$PY" -m pip list --format=freeze 2>/dev/null | grep -iE '^(maturin|numpy|pytest|mypy|clarabel|mcap|matplotlib|dask|distributed)==' || true
+# pandas: SweepResult.frame (optional: None without it); where it cannot be installed, its
+# test skips and says so.
+"$PY" -m pip install --quiet pandas \
+    || echo "pandas could not be installed: the sweep's DataFrame test will be skipped"
+"$PY" -m pip list --format=freeze 2>/dev/null | grep -iE '^(maturin|numpy|pytest|mypy|clarabel|mcap|matplotlib|dask|distributed|pandas)==' || true
 
 section "build the wheel (maturin build --release, $PY_DIR)"
 # Built once; the test venv and a second, fresh venv both install this very file.
